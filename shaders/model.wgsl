@@ -1,0 +1,92 @@
+// The rotor model's right-hand side, f32.
+//
+// Rust twin: `src/model.rs` (`Coeffs`, `magnet_pair`, `rhs`, `is_diverged`). Keep the
+// operations and their order identical to the Rust code: the CPU f32 engine (`cpu-f32`) is
+// checked against this shader to ~1e-5 (`tests/gpu.rs`). Signs are MODEL.md's: keep the
+// `+ alpha` coupling and the friction direction as written.
+//
+// This file has no entry point: it is prepended to `rk4.wgsl` (and validated alone too).
+
+// Derived parameters of one point. Rust twin: `model::Coeffs<f32>` (field for field).
+struct Coeffs {
+    two_zeta_r: f32,
+    r2: f32,
+    r2_over_gamma: f32,
+    r2_w: f32,
+    u_omega2: f32,
+    c_mag: f32,
+    p: f32,
+    d: f32,
+    alpha: f32,
+    k: f32,
+    mu_k: f32,
+    clearance: f32,
+}
+
+// State split as positions (xD, yD, xJ, yJ) and velocities (xD', yD', xJ', yJ').
+struct State {
+    pos: vec4<f32>,
+    vel: vec4<f32>,
+}
+
+// (F+, F-) of one magnet pair; MODEL.md's FX+/FX- with x = displacement, v = velocity.
+fn magnet_pair(c: Coeffs, x: f32, v: f32) -> vec2<f32> {
+    let ctrl = c.p * x + c.d * v;
+    let num_p = 1.0 - ctrl;
+    let num_m = 1.0 + ctrl;
+    let den_p = 1.0 - x;
+    let den_m = 1.0 + x;
+    let qp = num_p / den_p;
+    let qm = num_m / den_m;
+    return vec2<f32>(c.c_mag * qp * qp, c.c_mag * qm * qm);
+}
+
+// s' = f(s) at forcing phase cs = (cos, sin) of Omega tau.
+fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
+    let xd = s.pos.x;
+    let yd = s.pos.y;
+    let xj = s.pos.z;
+    let yj = s.pos.w;
+    let vxd = s.vel.x;
+    let vyd = s.vel.y;
+    let vxj = s.vel.z;
+    let vyj = s.vel.w;
+
+    let fxpm = magnet_pair(c, xj, vxj);
+    let fypm = magnet_pair(c, yj, vyj);
+    let fx = fxpm.x - fxpm.y + c.alpha * xj * (fypm.x + fypm.y);
+    let fy = fypm.x - fypm.y + c.alpha * yj * (fxpm.x + fxpm.y);
+
+    // Auxiliary bearing contact; direction cosines from x/rho, y/rho (never atan(y/x)).
+    let rho = sqrt(xj * xj + yj * yj);
+    let eps = rho - c.clearance;
+    var fax = 0.0;
+    var fay = 0.0;
+    if (eps > 0.0) {
+        let inv_rho = 1.0 / rho;
+        let cos_psi = xj * inv_rho;
+        let sin_psi = yj * inv_rho;
+        let fn_ = c.k * eps;
+        let ft = c.mu_k * eps;
+        fax = -fn_ * cos_psi + ft * sin_psi;
+        fay = -fn_ * sin_psi - ft * cos_psi;
+    }
+
+    let dx = xd - xj;
+    let dy = yd - yj;
+    let axd = -c.two_zeta_r * vxd - c.r2 * dx + c.u_omega2 * cs.x;
+    let ayd = -c.two_zeta_r * vyd - c.r2 * dy - c.r2_w + c.u_omega2 * cs.y;
+    let axj = fx + fax + c.r2_over_gamma * dx;
+    let ayj = fy + fay + c.r2_over_gamma * dy - c.r2_w;
+
+    return State(vec4<f32>(vxd, vyd, vxj, vyj), vec4<f32>(axd, ayd, axj, ayj));
+}
+
+// Journal at a magnet pole, or a non-finite state (MODEL.md, "Validity and failure").
+// Written with comparisons only: `x < 1.0` is false for NaN, and |inf| < 1e30 is false.
+fn is_diverged(s: State) -> bool {
+    let ok_pole = abs(s.pos.z) < 1.0 && abs(s.pos.w) < 1.0;
+    let big = vec4<f32>(1e30);
+    let ok_finite = all(abs(s.pos) < big) && all(abs(s.vel) < big);
+    return !(ok_pole && ok_finite);
+}

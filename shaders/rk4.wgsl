@@ -1,0 +1,122 @@
+// Lockstep fixed-step RK4 over many lanes (one parameter point per lane), f32.
+//
+// Rust twin: `src/integrate/rk4.rs` (`step`, `ForcingTable`, `RotorStepper::period`), run in
+// f32 by the `cpu-f32` engine. Same stage order, same update expression
+// `y + h/6 (k1 + 2 k2 + 2 k3 + k4)`, same forcing table: the phase at half step m of a period
+// is pi m / N, read from the lane's table at `forcing[table + m]`, indexed by the lane's
+// integer step counter `j` — never from an accumulated float time.
+//
+// Each lane carries its own clock (step j within the period, period index) and its own N and
+// h = T / N, so its section hits land exactly on period boundaries. The host buckets lanes
+// whose N are equal or close (`engine::gpu::BUCKET_SPREAD`) into one dispatch stream, so a
+// lane at Omega = 5 never waits for the steps of a lane at Omega = 0.05. A dispatch advances
+// every live lane by `params.steps` steps, or until it completes period `period_end`, the end
+// of the current readback chunk, where it waits (idle) for the slower lanes of its bucket.
+//
+// Hits (the state at the end of each recorded period) go to `hits`, slot = period - hit_base,
+// laid out [slot][component][lane] so neighbouring lanes write neighbouring words.
+//
+// Mesa's software drivers silently stop a shader's loops after 65535 iterations per
+// invocation; the host keeps `steps` far below that (`engine::gpu::MAX_STEPS_PER_DISPATCH`).
+//
+// A lane that diverges stops at that step with status = 1 + the period it diverged in; later
+// dispatches skip it. No other lane is affected.
+
+// Rust twin: `engine::gpu::Lane`.
+struct Lane {
+    c: Coeffs,
+    h: f32,
+    n: u32,
+    table: u32,
+    _pad: u32,
+}
+
+// Rust twin: `engine::gpu::DispatchParams`.
+struct DispatchParams {
+    lanes: u32,
+    steps: u32,
+    period_end: u32,
+    record_from: u32,
+    hit_base: u32,
+    hit_slots: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: DispatchParams;
+@group(0) @binding(1) var<storage, read> lanes: array<Lane>;
+@group(0) @binding(2) var<storage, read> forcing: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read_write> state: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read_write> clock: array<vec2<u32>>;
+@group(0) @binding(5) var<storage, read_write> status: array<u32>;
+@group(0) @binding(6) var<storage, read_write> hits: array<f32>;
+
+fn axpy(a: f32, x: State, y: State) -> State {
+    return State(y.pos + a * x.pos, y.vel + a * x.vel);
+}
+
+@compute @workgroup_size(64)
+fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let lane = gid.x;
+    if (lane >= params.lanes || status[lane] != 0u) {
+        return;
+    }
+    var clk = clock[lane];
+    if (clk.y >= params.period_end) {
+        return;
+    }
+    let ln = lanes[lane];
+    let c = ln.c;
+    let h = ln.h;
+    let half_h = h / 2.0;
+    let sixth_h = h / 6.0;
+    var s = State(state[2u * lane], state[2u * lane + 1u]);
+    var j = clk.x;
+    var period = clk.y;
+    var st = 0u;
+
+    for (var i = 0u; i < params.steps; i = i + 1u) {
+        let m = ln.table + 2u * j;
+        let k1 = rhs(c, forcing[m], s);
+        let k2 = rhs(c, forcing[m + 1u], axpy(half_h, k1, s));
+        let k3 = rhs(c, forcing[m + 1u], axpy(half_h, k2, s));
+        let k4 = rhs(c, forcing[m + 2u], axpy(h, k3, s));
+        s = State(
+            s.pos + sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
+            s.vel + sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
+        );
+        if (is_diverged(s)) {
+            st = period + 1u;
+            break;
+        }
+        j = j + 1u;
+        if (j == ln.n) {
+            if (period >= params.record_from) {
+                let slot = period - params.hit_base;
+                if (slot < params.hit_slots) {
+                    let stride = params.lanes;
+                    let base = slot * 8u * stride + lane;
+                    hits[base] = s.pos.x;
+                    hits[base + stride] = s.pos.y;
+                    hits[base + 2u * stride] = s.pos.z;
+                    hits[base + 3u * stride] = s.pos.w;
+                    hits[base + 4u * stride] = s.vel.x;
+                    hits[base + 5u * stride] = s.vel.y;
+                    hits[base + 6u * stride] = s.vel.z;
+                    hits[base + 7u * stride] = s.vel.w;
+                }
+            }
+            j = 0u;
+            period = period + 1u;
+            if (period >= params.period_end) {
+                break;
+            }
+        }
+    }
+    state[2u * lane] = s.pos;
+    state[2u * lane + 1u] = s.vel;
+    clock[lane] = vec2<u32>(j, period);
+    if (st != 0u) {
+        status[lane] = st;
+    }
+}

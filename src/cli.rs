@@ -1,0 +1,228 @@
+//! Command-line arguments and what each command does with them.
+//!
+//! Arguments become a validated [`Plan`] here; every rejection is an input error (exit 2)
+//! that names the flag and the allowed values, raised before any output is written.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+
+use crate::engine::{self, EngineKind};
+use crate::plan::{parse_initial, parse_set, Axis, Numerics, Plan, StartMode};
+use crate::{scan, validate, InputError};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "rotorsweep",
+    version,
+    about = "Parameter sweeps of a magnetically supported flexible rotor with an auxiliary bearing, on the GPU and the CPU"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Scan a parameter grid and classify every point (summary.csv, scan.json).
+    Scan(ScanArgs),
+    /// Compare the GPU engine (or another) with the rk45 reference on a sample of points.
+    Validate(ValidateArgs),
+    /// List the wgpu adapters this machine offers.
+    Adapters,
+}
+
+/// The plan: axes, fixed values, start and numerics.
+#[derive(Debug, Clone, Args)]
+pub struct PlanArgs {
+    /// A grid axis NAME=START:STOP:COUNT (inclusive; repeat for up to 3 axes; the first is the
+    /// continuation axis). Without any: the seed's Figure 3(a) sweep, omega=0.05:5:496 with
+    /// mu=0 and k=0 unless --set says otherwise.
+    #[arg(long = "axis", value_name = "NAME=START:STOP:COUNT")]
+    pub axes: Vec<String>,
+    /// Fix a parameter NAME=VALUE (repeatable); seed values otherwise.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub sets: Vec<String>,
+    /// Initial state, 8 comma-separated numbers xd,yd,xj,yj,vxd,vyd,vxj,vyj.
+    #[arg(long, value_name = "S", default_value = "0,0,0.01,0,0,0,0,0")]
+    pub initial: String,
+    /// Along the first axis, start each point from the previous point's final state.
+    #[arg(long)]
+    pub continuation: bool,
+    /// Forcing periods discarded before recording.
+    #[arg(long, default_value_t = Numerics::default().transient)]
+    pub transient: u32,
+    /// Section hits recorded per point.
+    #[arg(long, default_value_t = Numerics::default().record)]
+    pub record: u32,
+    /// Largest fixed RK4 step (N = ceil(T / max-step) steps per forcing period).
+    #[arg(long, default_value_t = Numerics::default().max_step)]
+    pub max_step: f64,
+    /// Period tolerance: max-norm distance of positions, in units of the air gap.
+    #[arg(long, default_value_t = Numerics::default().tol)]
+    pub tol: f64,
+    /// Largest period looked for.
+    #[arg(long, default_value_t = Numerics::default().max_period)]
+    pub max_period: u32,
+    /// Relative tolerance of the rk45 engine.
+    #[arg(long, default_value_t = Numerics::default().rtol)]
+    pub rtol: f64,
+    /// Absolute tolerance of the rk45 engine.
+    #[arg(long, default_value_t = Numerics::default().atol)]
+    pub atol: f64,
+}
+
+impl PlanArgs {
+    /// Turn the arguments into a validated plan.
+    pub fn to_plan(&self) -> anyhow::Result<Plan> {
+        let mut axes: Vec<Axis> = self
+            .axes
+            .iter()
+            .map(|a| a.parse())
+            .collect::<Result<_, _>>()?;
+        let mut plan = Plan::new(Vec::new());
+        if axes.is_empty() {
+            axes.push("omega=0.05:5:496".parse()?);
+            plan.params.mu = 0.0;
+            plan.params.k = 0.0;
+        }
+        plan.axes = axes;
+        for s in &self.sets {
+            let (idx, v) = parse_set(s)?;
+            plan.params.set(idx, v);
+        }
+        plan.initial = parse_initial(&self.initial)?;
+        plan.start = if self.continuation {
+            StartMode::Continuation
+        } else {
+            StartMode::Fresh
+        };
+        plan.numerics = Numerics {
+            transient: self.transient,
+            record: self.record,
+            max_step: self.max_step,
+            tol: self.tol,
+            max_period: self.max_period,
+            rtol: self.rtol,
+            atol: self.atol,
+        };
+        plan.validate()?;
+        Ok(plan)
+    }
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct EngineArgs {
+    /// Engine: auto (GPU if an adapter exists, else cpu), gpu, cpu, cpu-f32, rk45.
+    #[arg(long, value_enum, default_value_t = EngineKind::Auto)]
+    pub engine: EngineKind,
+    /// Pick the wgpu adapter whose name contains this (see `rotorsweep adapters`).
+    #[arg(long, value_name = "SUBSTRING")]
+    pub adapter: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ScanArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out/scan")]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    #[command(flatten)]
+    pub plan: PlanArgs,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Points sampled evenly from the plan (all when the plan is smaller).
+    #[arg(long, default_value_t = 256)]
+    pub sample: u64,
+    /// Least fraction of points whose period class must agree.
+    #[arg(long, default_value_t = 0.98)]
+    pub min_agreement: f64,
+    /// Largest section distance (max-norm, units of the air gap) between the engines'
+    /// cycles at points both call periodic with the same period.
+    #[arg(long, default_value_t = 1e-4)]
+    pub max_distance: f64,
+    /// Points allowed above --max-distance (bifurcation-boundary points converge slowly);
+    /// default: 2% of the periodic points.
+    #[arg(long)]
+    pub allowed_outliers: Option<u64>,
+}
+
+/// Run a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Scan(a) => run_scan(a),
+        Command::Validate(a) => validate::run_cli(a),
+        Command::Adapters => {
+            let list = engine::gpu::list_adapters();
+            if list.is_empty() {
+                println!("no wgpu adapters found (for the software adapter: apt-get install mesa-vulkan-drivers libvulkan1)");
+            }
+            for (i, a) in list.iter().enumerate() {
+                println!("{i}: {}  driver: {}", a.label(), a.driver);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
+    let plan = a.plan.to_plan()?;
+    let mut engine = engine::make_engine(a.engine.engine, a.engine.adapter.as_deref())?;
+    scan::prepare_out_dir(&a.out, a.force)?;
+    let info = engine.info();
+    eprintln!(
+        "rotorsweep: {} points, engine {} ({}{})",
+        plan.n_points(),
+        info.name,
+        info.precision,
+        info.adapter
+            .as_ref()
+            .map(|s| format!(", adapter {s}"))
+            .unwrap_or_default()
+    );
+    let quiet = a.quiet;
+    let t0 = std::time::Instant::now();
+    let report = scan::run_scan(&plan, engine.as_mut(), &a.out, |done, total| {
+        if !quiet {
+            eprintln!(
+                "rotorsweep: {done}/{total} points ({:.1} s)",
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    })
+    .with_context(|| format!("scan into {}", a.out.display()))?;
+    println!("points:   {}", report.points);
+    println!(
+        "engine:   {} ({}{})",
+        report.engine.name,
+        report.engine.precision,
+        report
+            .engine
+            .adapter
+            .as_ref()
+            .map(|s| format!(", {s}"))
+            .unwrap_or_default()
+    );
+    println!("time:     {:.2} s", report.elapsed_s);
+    println!("classes:  {}", report.counts);
+    println!("summary:  {}", a.out.join("summary.csv").display());
+    println!("plan:     {}", a.out.join("scan.json").display());
+    if report.counts.total() != report.points {
+        return Err(InputError::new("internal: class counts do not add up").into());
+    }
+    Ok(())
+}

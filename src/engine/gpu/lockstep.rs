@@ -1,0 +1,498 @@
+//! Host side of the lockstep RK4 kernel (`shaders/rk4.wgsl`): buffers, buckets, dispatches
+//! and readback.
+//!
+//! A call to [`Lockstep::run`] covers whole continuation chains. For each position along the
+//! chains (one position when starting fresh) the points are sorted by their steps per period
+//! N and cut into **buckets** whose N lie within [`BUCKET_SPREAD`] of each other, so a lane
+//! never waits for much more work than its own. A bucket runs as:
+//!
+//! 1. upload per-lane parameters ([`Lane`]), the forcing tables of the bucket's N values,
+//!    start states, zeroed clocks and status;
+//! 2. the transient: dispatches of at most [`MAX_STEPS_PER_DISPATCH`] steps, all in one
+//!    submission with no readback;
+//! 3. the recorded periods in chunks of `slots` periods: each chunk's dispatches, then a copy
+//!    of the chunk's hits (and the status words) to a staging buffer, one wait, one read;
+//! 4. the final states and clocks.
+//!
+//! Only section hits and final states cross to the host, never the trajectory. Buffer sizes
+//! come from the device's limits (`max_storage_buffer_binding_size`, `max_buffer_size`,
+//! `max_compute_workgroups_per_dimension`), not from assumptions.
+
+use std::ops::Range;
+use std::sync::mpsc;
+
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+use super::{GpuContext, SHADER_SOURCE};
+use crate::integrate::rk4::{steps_per_period, ForcingTable};
+use crate::model::{Coeffs, Params, State, DIM};
+use crate::plan::{Numerics, Plan, StartMode};
+use crate::section::PointRun;
+
+/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
+/// shader's loops after 65535 iterations per invocation, so this must stay well below that
+/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
+pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
+
+/// Lanes whose N differ by up to this factor share a bucket (the faster ones idle at most
+/// `1 - 1/BUCKET_SPREAD` of the time at chunk ends). Exact-N buckets would leave a 256-value
+/// Omega axis with 256 tiny dispatch streams.
+pub const BUCKET_SPREAD: f64 = 1.08;
+
+/// Most recorded periods per readback chunk.
+const MAX_SLOTS: u32 = 64;
+
+const WORKGROUP: u32 = 64;
+
+/// Per-lane parameters. WGSL twin: `Lane` in `shaders/rk4.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Lane {
+    pub c: Coeffs<f32>,
+    /// h = T / N.
+    pub h: f32,
+    /// N, steps per forcing period.
+    pub n: u32,
+    /// Offset of this lane's forcing table (2N + 1 entries) in the forcing buffer.
+    pub table: u32,
+    pub _pad: u32,
+}
+
+/// Uniform of one dispatch stream. WGSL twin: `DispatchParams` in `shaders/rk4.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+pub struct DispatchParams {
+    pub lanes: u32,
+    pub steps: u32,
+    pub period_end: u32,
+    pub record_from: u32,
+    pub hit_base: u32,
+    pub hit_slots: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+/// One point to integrate: where its result goes, its parameters and start state.
+struct Job {
+    slot: usize,
+    params: Params,
+    n: u32,
+    start: State<f64>,
+}
+
+struct Buffers {
+    lanes_cap: u32,
+    slots: u32,
+    forcing_cap: u64,
+    uniform: wgpu::Buffer,
+    lanes: wgpu::Buffer,
+    forcing: wgpu::Buffer,
+    state: wgpu::Buffer,
+    clock: wgpu::Buffer,
+    status: wgpu::Buffer,
+    hits: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+/// The compiled kernel on a device, and reusable buffers.
+pub struct Lockstep {
+    pub ctx: GpuContext,
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+    bufs: Option<Buffers>,
+    /// Lane-steps executed by the last [`Lockstep::run`].
+    pub lane_steps: u64,
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl Lockstep {
+    /// Compile the shader and build the pipeline (once per engine).
+    pub fn new(ctx: GpuContext) -> Self {
+        let module = ctx
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("rk4.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(SHADER_SOURCE.into()),
+            });
+        let layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("rk4 bindings"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    },
+                    storage_entry(1, true),
+                    storage_entry(2, true),
+                    storage_entry(3, false),
+                    storage_entry(4, false),
+                    storage_entry(5, false),
+                    storage_entry(6, false),
+                ],
+            });
+        let pl = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("rk4 layout"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+        let pipeline = ctx
+            .device
+            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("rk4_lockstep"),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some("rk4_lockstep"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+        Lockstep {
+            ctx,
+            layout,
+            pipeline,
+            bufs: None,
+            lane_steps: 0,
+        }
+    }
+
+    /// Largest binding the device allows, in bytes.
+    fn max_binding(&self) -> u64 {
+        (self.ctx.limits.max_storage_buffer_binding_size as u64)
+            .min(self.ctx.limits.max_buffer_size)
+    }
+
+    /// Most lanes one bucket may hold on this device.
+    pub fn max_lanes(&self) -> u32 {
+        let by_dispatch =
+            self.ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
+        let by_memory = self.max_binding() / std::mem::size_of::<Lane>() as u64;
+        by_dispatch.min(by_memory).min(u32::MAX as u64) as u32
+    }
+
+    fn ensure_buffers(&mut self, lanes: u32, record: u32, forcing_entries: u64) {
+        let hit_bytes_per_slot = lanes as u64 * DIM as u64 * 4;
+        let slots = (self.max_binding() / hit_bytes_per_slot)
+            .min(MAX_SLOTS as u64)
+            .min(record as u64)
+            .max(1) as u32;
+        if let Some(b) = &self.bufs {
+            if b.lanes_cap >= lanes && b.slots >= slots && b.forcing_cap >= forcing_entries {
+                return;
+            }
+        }
+        let dev = &self.ctx.device;
+        let lanes_cap = lanes.max(self.bufs.as_ref().map_or(0, |b| b.lanes_cap));
+        let forcing_cap = forcing_entries.max(self.bufs.as_ref().map_or(0, |b| b.forcing_cap));
+        let slots = (self.max_binding() / (lanes_cap as u64 * DIM as u64 * 4))
+            .min(MAX_SLOTS as u64)
+            .min(record.max(slots) as u64)
+            .max(1) as u32;
+        let storage = |label, size: u64| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let l = lanes_cap as u64;
+        let uniform = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("dispatch params"),
+            contents: bytemuck::bytes_of(&DispatchParams::zeroed()),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        });
+        let lanes_buf = storage("lanes", l * std::mem::size_of::<Lane>() as u64);
+        let forcing = storage("forcing", forcing_cap * 8);
+        let state = storage("state", l * 32);
+        let clock = storage("clock", l * 8);
+        let status = storage("status", l * 4);
+        let hits = storage("hits", l * slots as u64 * 32);
+        // Staging holds either a chunk of hits plus status, or final state + clock + status.
+        let staging_size = (l * slots as u64 * 32).max(l * 40) + l * 4;
+        let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("staging"),
+            size: staging_size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: buffer.as_entire_binding(),
+            }
+        }
+        let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("rk4 bind group"),
+            layout: &self.layout,
+            entries: &[
+                entry(0, &uniform),
+                entry(1, &lanes_buf),
+                entry(2, &forcing),
+                entry(3, &state),
+                entry(4, &clock),
+                entry(5, &status),
+                entry(6, &hits),
+            ],
+        });
+        self.bufs = Some(Buffers {
+            lanes_cap,
+            slots,
+            forcing_cap,
+            uniform,
+            lanes: lanes_buf,
+            forcing,
+            state,
+            clock,
+            status,
+            hits,
+            staging,
+            bind_group,
+        });
+    }
+
+    /// Encode `dispatches` dispatches of the kernel over `lanes` lanes.
+    fn encode_steps(&self, enc: &mut wgpu::CommandEncoder, lanes: u32, dispatches: u32) {
+        let b = self.bufs.as_ref().unwrap();
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("rk4 steps"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &b.bind_group, &[]);
+        for _ in 0..dispatches {
+            pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP), 1, 1);
+        }
+    }
+
+    /// Map the first `bytes` of the staging buffer, copy them out, unmap.
+    fn read_staging(&self, bytes: u64) -> anyhow::Result<Vec<u8>> {
+        let b = self.bufs.as_ref().unwrap();
+        let slice = b.staging.slice(..bytes);
+        let (tx, rx) = mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+        rx.recv()?
+            .map_err(|e| anyhow::anyhow!("mapping the staging buffer: {e}"))?;
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| anyhow::anyhow!("reading the staging buffer: {e:?}"))?
+            .to_vec();
+        b.staging.unmap();
+        Ok(data)
+    }
+
+    /// Integrate one bucket of jobs (N values within [`BUCKET_SPREAD`]).
+    fn run_bucket(&mut self, numerics: &Numerics, jobs: &[Job]) -> anyhow::Result<Vec<PointRun>> {
+        let lanes = jobs.len() as u32;
+        // One forcing table per distinct N, concatenated.
+        let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
+        let mut forcing: Vec<[f32; 2]> = Vec::new();
+        let mut lane_data = Vec::with_capacity(jobs.len());
+        for j in jobs {
+            let offset = match tables.iter().find(|(n, _)| *n == j.n) {
+                Some(&(_, off)) => off,
+                None => {
+                    let off = forcing.len() as u32;
+                    forcing.extend(
+                        ForcingTable::<f32>::new(j.n)
+                            .cos_sin
+                            .iter()
+                            .map(|&(c, s)| [c, s]),
+                    );
+                    tables.push((j.n, off));
+                    off
+                }
+            };
+            lane_data.push(Lane {
+                c: Coeffs::<f32>::new(&j.params),
+                h: (j.params.period() / j.n as f64) as f32,
+                n: j.n,
+                table: offset,
+                _pad: 0,
+            });
+        }
+        let n_max = jobs.iter().map(|j| j.n).max().unwrap_or(1);
+        self.ensure_buffers(lanes, numerics.record, forcing.len() as u64);
+        let b = self.bufs.as_ref().unwrap();
+        let slots = b.slots;
+        let q = &self.ctx.queue;
+        q.write_buffer(&b.lanes, 0, bytemuck::cast_slice(&lane_data));
+        q.write_buffer(&b.forcing, 0, bytemuck::cast_slice(&forcing));
+        let states: Vec<f32> = jobs
+            .iter()
+            .flat_map(|j| j.start.iter().map(|&x| x as f32))
+            .collect();
+        q.write_buffer(&b.state, 0, bytemuck::cast_slice(&states));
+        q.write_buffer(&b.clock, 0, &vec![0u8; lanes as usize * 8]);
+        q.write_buffer(&b.status, 0, &vec![0u8; lanes as usize * 4]);
+
+        let dispatches = |periods: u32| -> u32 {
+            (periods as u64 * n_max as u64).div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32
+        };
+        let params = |period_end, hit_base, hit_slots| DispatchParams {
+            lanes,
+            steps: MAX_STEPS_PER_DISPATCH,
+            period_end,
+            record_from: numerics.transient,
+            hit_base,
+            hit_slots,
+            _pad0: 0,
+            _pad1: 0,
+        };
+
+        if numerics.transient > 0 {
+            q.write_buffer(
+                &b.uniform,
+                0,
+                bytemuck::bytes_of(&params(numerics.transient, 0, 0)),
+            );
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            self.encode_steps(&mut enc, lanes, dispatches(numerics.transient));
+            q.submit([enc.finish()]);
+        }
+
+        let total = numerics.transient + numerics.record;
+        let mut hits: Vec<Vec<State<f64>>> = (0..jobs.len())
+            .map(|_| Vec::with_capacity(numerics.record as usize))
+            .collect();
+        let mut p0 = numerics.transient;
+        while p0 < total {
+            let p1 = (p0 + slots).min(total);
+            let b = self.bufs.as_ref().unwrap();
+            q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params(p1, p0, slots)));
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            self.encode_steps(&mut enc, lanes, dispatches(p1 - p0));
+            let hit_bytes = (p1 - p0) as u64 * lanes as u64 * 32;
+            enc.copy_buffer_to_buffer(&b.hits, 0, &b.staging, 0, hit_bytes);
+            enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, hit_bytes, lanes as u64 * 4);
+            q.submit([enc.finish()]);
+            let data = self.read_staging(hit_bytes + lanes as u64 * 4)?;
+            let h: &[f32] = bytemuck::cast_slice(&data[..hit_bytes as usize]);
+            let status: &[u32] = bytemuck::cast_slice(&data[hit_bytes as usize..]);
+            let l = lanes as usize;
+            for (lane, lane_hits) in hits.iter_mut().enumerate() {
+                // status = 1 + the period that failed; periods before it completed.
+                let good_until = if status[lane] == 0 {
+                    p1
+                } else {
+                    (status[lane] - 1).min(p1)
+                };
+                for period in p0..good_until {
+                    let base = (period - p0) as usize * DIM * l + lane;
+                    lane_hits.push(std::array::from_fn(|c| h[base + c * l] as f64));
+                }
+            }
+            p0 = p1;
+        }
+
+        // Final states, clocks and status.
+        let b = self.bufs.as_ref().unwrap();
+        let l = lanes as u64;
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        enc.copy_buffer_to_buffer(&b.state, 0, &b.staging, 0, l * 32);
+        enc.copy_buffer_to_buffer(&b.clock, 0, &b.staging, l * 32, l * 8);
+        enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, l * 40, l * 4);
+        q.submit([enc.finish()]);
+        let data = self.read_staging(l * 44)?;
+        let st: &[f32] = bytemuck::cast_slice(&data[..(l * 32) as usize]);
+        let clock: &[u32] = bytemuck::cast_slice(&data[(l * 32) as usize..(l * 40) as usize]);
+        let status: &[u32] = bytemuck::cast_slice(&data[(l * 40) as usize..]);
+
+        let mut out = Vec::with_capacity(jobs.len());
+        for (lane, (job, lane_hits)) in jobs.iter().zip(hits).enumerate() {
+            let diverged_at = (status[lane] != 0).then(|| status[lane] - 1);
+            let periods_done = clock[2 * lane + 1] as u64;
+            self.lane_steps += periods_done * job.n as u64 + clock[2 * lane] as u64;
+            debug_assert!(diverged_at.is_some() || periods_done == total as u64);
+            out.push(PointRun {
+                hits: lane_hits,
+                diverged_at,
+                final_state: std::array::from_fn(|c| st[lane * DIM + c] as f64),
+            });
+        }
+        Ok(out)
+    }
+
+    /// Integrate the chain-aligned point range `points` of `plan`.
+    pub fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
+        self.lane_steps = 0;
+        let chains: Vec<Range<u64>> = plan.chains(points.clone()).collect();
+        let len = plan.chain_len();
+        let mut results: Vec<Option<PointRun>> = (points.start..points.end).map(|_| None).collect();
+        let max_lanes = self.max_lanes() as usize;
+        for i in 0..len {
+            let mut jobs: Vec<Job> = chains
+                .iter()
+                .map(|c| {
+                    let idx = c.start + i;
+                    let slot = (idx - points.start) as usize;
+                    let start = match (plan.start, i) {
+                        (StartMode::Continuation, i) if i > 0 => match &results[slot - 1] {
+                            Some(prev) if prev.diverged_at.is_none() => prev.final_state,
+                            _ => plan.initial,
+                        },
+                        _ => plan.initial,
+                    };
+                    let params = plan.point_params(idx);
+                    let n = steps_per_period(params.period(), plan.numerics.max_step);
+                    Job {
+                        slot,
+                        params,
+                        n,
+                        start,
+                    }
+                })
+                .collect();
+            jobs.sort_by_key(|j| j.n);
+            let mut k = 0;
+            while k < jobs.len() {
+                let n_min = jobs[k].n as f64;
+                let mut e = k + 1;
+                while e < jobs.len()
+                    && e - k < max_lanes
+                    && jobs[e].n as f64 <= n_min * BUCKET_SPREAD
+                {
+                    e += 1;
+                }
+                let runs = self.run_bucket(&plan.numerics, &jobs[k..e])?;
+                for (job, run) in jobs[k..e].iter().zip(runs) {
+                    results[job.slot] = Some(run);
+                }
+                k = e;
+            }
+        }
+        Ok(results
+            .into_iter()
+            .map(|r| r.expect("every point run"))
+            .collect())
+    }
+}

@@ -1,0 +1,86 @@
+//! Engines: the things that turn a range of plan points into [`PointRun`]s.
+//!
+//! All engines implement [`Engine`] over the same [`Plan`] and hand back raw section hits;
+//! classification and output are shared ([`crate::scan`]). A call covers whole continuation
+//! chains (see [`Plan::chains`]); under continuation each chain's points run in order, each
+//! starting from the previous point's final state, or from the plan's initial state when the
+//! previous point diverged (a diverged state cannot be continued).
+//!
+//! - [`cpu::CpuEngine`]: fixed-step RK4 on all cores (rayon over chains), in f64 (`cpu`) or
+//!   in f32 (`cpu-f32`, the operation-for-operation twin of the GPU shader).
+//! - [`rk45::Rk45Engine`]: adaptive Dormand–Prince in f64, the accuracy reference.
+//! - [`gpu::GpuEngine`]: lockstep RK4 in a WGSL compute shader (f32).
+
+use std::ops::Range;
+
+use serde::Serialize;
+
+use crate::plan::Plan;
+use crate::section::PointRun;
+
+pub mod cpu;
+pub mod gpu;
+pub mod rk45;
+
+/// What ran a scan, for `scan.json` and the human summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EngineInfo {
+    /// `cpu`, `cpu-f32`, `rk45` or `gpu`.
+    pub name: String,
+    /// `f64` or `f32`.
+    pub precision: String,
+    /// The wgpu adapter (name, backend, type), for the GPU engine.
+    pub adapter: Option<String>,
+    /// Worker threads, for the CPU engines.
+    pub threads: Option<usize>,
+}
+
+/// A scan engine.
+pub trait Engine {
+    fn info(&self) -> EngineInfo;
+
+    /// How many points one call should cover to keep the engine busy while bounding memory
+    /// (rounded by the caller to whole chains).
+    fn preferred_tile(&self, plan: &Plan) -> u64;
+
+    /// Integrate the points `points` (chain-aligned) and return one run per point, in order.
+    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>>;
+}
+
+/// Engine choice on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EngineKind {
+    /// The GPU when an adapter exists (hardware first, then software), else `cpu`.
+    Auto,
+    /// WGSL compute shader on a wgpu adapter (f32).
+    Gpu,
+    /// Fixed-step RK4 on all CPU cores, f64.
+    Cpu,
+    /// Fixed-step RK4 on all CPU cores, f32: the CPU twin of the shader.
+    CpuF32,
+    /// Adaptive Dormand–Prince 5(4), f64: the accuracy reference.
+    Rk45,
+}
+
+/// Build the engine for a choice. `auto` prefers a GPU adapter and falls back to `cpu` with
+/// a notice on stderr; `gpu` without an adapter is an input error (exit 2) that says how to
+/// get one.
+pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Box<dyn Engine>> {
+    Ok(match kind {
+        EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),
+        EngineKind::CpuF32 => Box::new(cpu::CpuEngine::<f32>::new()),
+        EngineKind::Rk45 => Box::new(rk45::Rk45Engine),
+        EngineKind::Gpu => Box::new(
+            gpu::GpuEngine::open(adapter)
+                .map_err(|e| crate::InputError::new(format!("--engine gpu: {e}")))?,
+        ),
+        EngineKind::Auto => match gpu::GpuEngine::open(adapter) {
+            Ok(g) => Box::new(g),
+            Err(e) => {
+                eprintln!("rotorsweep: notice: no GPU engine ({e}); using the cpu engine");
+                Box::new(cpu::CpuEngine::<f64>::new())
+            }
+        },
+    })
+}

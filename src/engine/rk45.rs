@@ -1,0 +1,95 @@
+//! The reference engine: adaptive Dormand–Prince 5(4) in f64, one point per rayon task.
+//!
+//! Each forcing period is one [`Dopri5::integrate`] call over local time `[0, T]`, so every
+//! section time is hit exactly and the forcing phase `Omega t` never grows beyond `2 pi`. The
+//! step size carries from one period to the next. The largest step is `T / 16` so the
+//! controller cannot step over a whole forcing cycle. A point diverges at the first accepted
+//! state with the journal at a pole, or when the integrator gives up (step underflow).
+
+use std::ops::Range;
+
+use rayon::prelude::*;
+
+use super::{Engine, EngineInfo};
+use crate::integrate::dopri5::{Dopri5, Options};
+use crate::model::{self, Coeffs, State};
+use crate::plan::{Plan, StartMode};
+use crate::section::{run_point, PointRun};
+
+/// Dormand–Prince reference engine.
+#[derive(Debug, Default)]
+pub struct Rk45Engine;
+
+/// Integrate one point from `start` with Dormand–Prince; also returns the solver's counters.
+pub fn run_point_rk45(
+    plan: &Plan,
+    params: &model::Params,
+    start: State<f64>,
+) -> (PointRun, crate::integrate::dopri5::Stats) {
+    let c = Coeffs::<f64>::new(params);
+    let period = params.period();
+    let omega = params.omega;
+    let mut solver = Dopri5::<8>::new(Options {
+        rtol: plan.numerics.rtol,
+        atol: plan.numerics.atol,
+        h_max: period / 16.0,
+        max_steps: 10_000_000,
+    });
+    let run = run_point(
+        &plan.numerics,
+        start,
+        |x| x,
+        |s| {
+            let res = solver.integrate_until(
+                |t, y| {
+                    let ph = omega * t;
+                    model::rhs(&c, ph.cos(), ph.sin(), y)
+                },
+                0.0,
+                period,
+                s,
+                model::is_diverged,
+            );
+            matches!(res, Ok(None))
+        },
+    );
+    (run, solver.stats)
+}
+
+/// Integrate one chain with the reference integrator.
+pub fn run_chain_rk45(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
+    let mut out: Vec<PointRun> = Vec::new();
+    for idx in chain {
+        let params = plan.point_params(idx);
+        let start = match (plan.start, out.last()) {
+            (StartMode::Continuation, Some(prev)) if prev.diverged_at.is_none() => prev.final_state,
+            _ => plan.initial,
+        };
+        out.push(run_point_rk45(plan, &params, start).0);
+    }
+    out
+}
+
+impl Engine for Rk45Engine {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            name: "rk45".into(),
+            precision: "f64".into(),
+            adapter: None,
+            threads: Some(rayon::current_num_threads()),
+        }
+    }
+
+    fn preferred_tile(&self, plan: &Plan) -> u64 {
+        (rayon::current_num_threads() as u64 * 16).max(plan.chain_len())
+    }
+
+    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
+        let chains: Vec<Range<u64>> = plan.chains(points).collect();
+        let runs: Vec<Vec<PointRun>> = chains
+            .into_par_iter()
+            .map(|c| run_chain_rk45(plan, c))
+            .collect();
+        Ok(runs.into_iter().flatten().collect())
+    }
+}

@@ -1,0 +1,196 @@
+//! Classical fixed-step Runge–Kutta 4 with the clock kept as an integer step counter.
+//!
+//! A forcing period T is split into exactly `N = ceil(T / max_step)` steps of `h = T / N`, so
+//! the section time `tau_n = n T` is always a step boundary. The forcing phase is never
+//! computed from an accumulated float time: [`ForcingTable`] holds `cos`/`sin` of the phase at
+//! every half step of one period (`2N + 1` entries, computed in f64 and rounded once), indexed
+//! by the step counter. The GPU shader (`shaders/rk4.wgsl`) uses the same table and the same
+//! stage order as [`step`], which is why the f32 instance of this file is its CPU twin.
+
+use num_traits::Float;
+
+use crate::model::{self, Coeffs, State};
+
+/// Where within a step a stage is evaluated: the three time points of classical RK4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// t
+    Start,
+    /// t + h/2
+    Mid,
+    /// t + h
+    End,
+}
+
+/// Steps per forcing period for a maximum step: `N = ceil(T / max_step)`, at least 1.
+pub fn steps_per_period(period: f64, max_step: f64) -> u32 {
+    // The small slack keeps T/max_step that is an integer up to rounding from adding a step.
+    let n = (period / max_step * (1.0 - 1e-12)).ceil();
+    n.max(1.0) as u32
+}
+
+/// One classical RK4 step of size `h` for any right-hand side `f(stage, y)`.
+///
+/// The update is written `y + h/6 (k1 + 2 k2 + 2 k3 + k4)` in that order; the shader does the
+/// same so the f32 twin matches it operation for operation.
+#[inline(always)]
+pub fn step<T: Float, const N: usize>(
+    mut f: impl FnMut(Stage, &[T; N]) -> [T; N],
+    y: &[T; N],
+    h: T,
+) -> [T; N] {
+    let two = T::one() + T::one();
+    let half_h = h / two;
+    let sixth_h = h / (two * (two + T::one()));
+    let k1 = f(Stage::Start, y);
+    let y2: [T; N] = std::array::from_fn(|i| y[i] + half_h * k1[i]);
+    let k2 = f(Stage::Mid, &y2);
+    let y3: [T; N] = std::array::from_fn(|i| y[i] + half_h * k2[i]);
+    let k3 = f(Stage::Mid, &y3);
+    let y4: [T; N] = std::array::from_fn(|i| y[i] + h * k3[i]);
+    let k4 = f(Stage::End, &y4);
+    std::array::from_fn(|i| y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]))
+}
+
+/// `cos`/`sin` of the forcing phase at every half step of one period.
+#[derive(Debug, Clone)]
+pub struct ForcingTable<T> {
+    /// Steps per period.
+    pub n: u32,
+    /// Entry `m` is the phase `pi m / N`, `m = 0 ..= 2N`.
+    pub cos_sin: Vec<(T, T)>,
+}
+
+impl<T: Float> ForcingTable<T> {
+    pub fn new(n: u32) -> Self {
+        let cos_sin = (0..=2 * n as u64)
+            .map(|m| {
+                let ph = std::f64::consts::PI * m as f64 / n as f64;
+                (T::from(ph.cos()).unwrap(), T::from(ph.sin()).unwrap())
+            })
+            .collect();
+        ForcingTable { n, cos_sin }
+    }
+
+    /// Phase at stage `stage` of step `j` (0-based within the period).
+    #[inline(always)]
+    pub fn at(&self, j: u32, stage: Stage) -> (T, T) {
+        let m = 2 * j as usize
+            + match stage {
+                Stage::Start => 0,
+                Stage::Mid => 1,
+                Stage::End => 2,
+            };
+        self.cos_sin[m]
+    }
+}
+
+/// A rotor point ready to step: its coefficients, step size and forcing table.
+#[derive(Debug, Clone)]
+pub struct RotorStepper<T> {
+    pub coeffs: Coeffs<T>,
+    pub h: T,
+    pub table: ForcingTable<T>,
+}
+
+impl<T: Float> RotorStepper<T> {
+    pub fn new(params: &model::Params, max_step: f64) -> Self {
+        let period = params.period();
+        let n = steps_per_period(period, max_step);
+        RotorStepper {
+            coeffs: Coeffs::new(params),
+            h: T::from(period / n as f64).unwrap(),
+            table: ForcingTable::new(n),
+        }
+    }
+
+    /// Steps per period.
+    pub fn n(&self) -> u32 {
+        self.table.n
+    }
+
+    /// Advance one full forcing period in place. Returns `false` (and stops) as soon as the
+    /// state diverges (MODEL.md: journal at a pole or non-finite state).
+    #[inline]
+    pub fn period(&self, s: &mut State<T>) -> bool {
+        for j in 0..self.table.n {
+            *s = step(
+                |stage, y| {
+                    let (c, sn) = self.table.at(j, stage);
+                    model::rhs(&self.coeffs, c, sn, y)
+                },
+                s,
+                self.h,
+            );
+            if model::is_diverged(s) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::reference::ForcedOscillator;
+
+    fn error_with_steps(n: u32) -> f64 {
+        let prob = ForcedOscillator::default();
+        let t_end = prob.t_end;
+        let h = t_end / n as f64;
+        let mut y = prob.y0();
+        for j in 0..n {
+            let t0 = j as f64 * h;
+            y = step(
+                |stage, y| {
+                    let t = match stage {
+                        Stage::Start => t0,
+                        Stage::Mid => t0 + 0.5 * h,
+                        Stage::End => t0 + h,
+                    };
+                    prob.rhs(t, y)
+                },
+                &y,
+                h,
+            );
+        }
+        let exact = prob.exact(t_end);
+        (y[0] - exact[0]).abs().max((y[1] - exact[1]).abs())
+    }
+
+    #[test]
+    fn fourth_order_convergence() {
+        let errs: Vec<f64> = [50, 100, 200, 400]
+            .iter()
+            .map(|&n| error_with_steps(n))
+            .collect();
+        for w in errs.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(
+                (3.8..4.3).contains(&order),
+                "observed order {order}, errors {errs:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn steps_per_period_is_ceiling() {
+        assert_eq!(steps_per_period(1.0, 0.02), 50);
+        assert_eq!(steps_per_period(1.001, 0.02), 51);
+        assert_eq!(steps_per_period(0.001, 0.02), 1);
+        let t = std::f64::consts::TAU / 0.75;
+        assert_eq!(steps_per_period(t, 0.02), 419);
+    }
+
+    #[test]
+    fn forcing_table_is_exact_at_period_ends() {
+        let t = ForcingTable::<f32>::new(419);
+        assert_eq!(t.cos_sin[0], (1.0, 0.0));
+        let (c, s) = t.cos_sin[2 * 419];
+        assert_eq!(c, 1.0);
+        assert!(s.abs() < 1e-6);
+        let (c, _) = t.cos_sin[419];
+        assert_eq!(c, -1.0);
+    }
+}

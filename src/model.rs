@@ -1,0 +1,418 @@
+//! The rotor model of `shared/MODEL.md`: parameters, their validity, and the right-hand side.
+//!
+//! This is the one CPU copy of the physics. Every CPU integrator calls [`rhs`], which is
+//! generic over the float type so the f64 reference engines and the f32 twin of the GPU
+//! shader (`shaders/rk4.wgsl`, which mirrors [`rhs`] line by line) share one formula.
+//!
+//! The right-hand side does not take time: it takes the forcing phase as `(cos, sin)` of
+//! `Omega tau`. Integrators derive that phase from an integer step counter (fixed step) or
+//! from the time since the last section (adaptive), never from a long float clock.
+//!
+//! Parameters are turned once per point into [`Coeffs`], the derived constants the
+//! right-hand side needs (`r^2`, `c = 1/(4(P-1))`, ...), so the inner loop does no divisions
+//! that depend only on parameters.
+
+use num_traits::Float;
+use serde::{Deserialize, Serialize};
+
+/// Number of state components: `[xD, yD, xJ, yJ, xD', yD', xJ', yJ']`.
+pub const DIM: usize = 8;
+
+/// Names of the state components, in state order (used in files and plots).
+pub const STATE_NAMES: [&str; DIM] = ["xd", "yd", "xj", "yj", "vxd", "vyd", "vxj", "vyj"];
+
+/// A state vector.
+pub type State<T> = [T; DIM];
+
+/// The twelve model parameters, by the names of MODEL.md, in this fixed order.
+pub const PARAM_NAMES: [&str; 12] = [
+    "omega",
+    "mu",
+    "k",
+    "u",
+    "w",
+    "gamma",
+    "alpha",
+    "zeta",
+    "freq_ratio",
+    "p",
+    "d",
+    "clearance",
+];
+
+/// One parameter point. Field names match MODEL.md; defaults are the seed values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Params {
+    /// Speed parameter Omega = omega / omega_n (forcing frequency).
+    pub omega: f64,
+    /// Coulomb friction coefficient of the journal on the auxiliary bearing.
+    pub mu: f64,
+    /// Stiffness ratio K: auxiliary contact stiffness / magnetic bearing linear stiffness.
+    pub k: f64,
+    /// Unbalance U = u / g0.
+    pub u: f64,
+    /// Gravity parameter W.
+    pub w: f64,
+    /// Journal mass / half disk mass.
+    pub gamma: f64,
+    /// Geometric coupling of the magnet pairs.
+    pub alpha: f64,
+    /// Disk damping ratio.
+    pub zeta: f64,
+    /// omega_n / omega_r.
+    pub freq_ratio: f64,
+    /// Proportional gain P (> 1).
+    pub p: f64,
+    /// Derivative gain D.
+    pub d: f64,
+    /// Auxiliary bearing clearance / g0.
+    pub clearance: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::SEED
+    }
+}
+
+/// Why a parameter value is rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter '{0}' (known: {names})", names = PARAM_NAMES.join(", "))]
+    Unknown(String),
+    #[error("parameter '{name}' = {value} is out of range: allowed {range}")]
+    OutOfRange {
+        name: &'static str,
+        value: f64,
+        range: &'static str,
+    },
+}
+
+impl Params {
+    /// The seed paper's values (MODEL.md, "Parameters"): mu = 0.2 and K = 2.5 when fixed,
+    /// Omega = 0.75 (the value of the seed's mu and K sweeps).
+    pub const SEED: Params = Params {
+        omega: 0.75,
+        mu: 0.2,
+        k: 2.5,
+        u: 0.05,
+        w: 0.0,
+        gamma: 0.2,
+        alpha: 0.24,
+        zeta: 0.001,
+        freq_ratio: 1.5,
+        p: 1.1,
+        d: 0.03,
+        clearance: 0.5,
+    };
+
+    /// Index of a parameter name in [`PARAM_NAMES`].
+    pub fn index_of(name: &str) -> Result<usize, ParamError> {
+        PARAM_NAMES
+            .iter()
+            .position(|n| *n == name)
+            .ok_or_else(|| ParamError::Unknown(name.to_string()))
+    }
+
+    /// Value by index in [`PARAM_NAMES`].
+    pub fn get(&self, index: usize) -> f64 {
+        self.as_array()[index]
+    }
+
+    /// Set by index in [`PARAM_NAMES`].
+    pub fn set(&mut self, index: usize, value: f64) {
+        let mut a = self.as_array();
+        a[index] = value;
+        *self = Self::from_array(a);
+    }
+
+    /// All values in [`PARAM_NAMES`] order.
+    pub fn as_array(&self) -> [f64; 12] {
+        [
+            self.omega,
+            self.mu,
+            self.k,
+            self.u,
+            self.w,
+            self.gamma,
+            self.alpha,
+            self.zeta,
+            self.freq_ratio,
+            self.p,
+            self.d,
+            self.clearance,
+        ]
+    }
+
+    /// Inverse of [`Params::as_array`].
+    pub fn from_array(a: [f64; 12]) -> Self {
+        Params {
+            omega: a[0],
+            mu: a[1],
+            k: a[2],
+            u: a[3],
+            w: a[4],
+            gamma: a[5],
+            alpha: a[6],
+            zeta: a[7],
+            freq_ratio: a[8],
+            p: a[9],
+            d: a[10],
+            clearance: a[11],
+        }
+    }
+
+    /// Check one value against MODEL.md's "Validity" section.
+    pub fn check_value(name: &'static str, value: f64) -> Result<(), ParamError> {
+        let bad = |range| Err(ParamError::OutOfRange { name, value, range });
+        if !value.is_finite() {
+            return bad("a finite number");
+        }
+        match name {
+            "p" if value <= 1.0 => bad("p > 1 (c = 1/(4(P-1)) divides by P-1)"),
+            "gamma" if value <= 0.0 => bad("gamma > 0"),
+            "freq_ratio" if value <= 0.0 => bad("freq_ratio > 0"),
+            "omega" if value <= 0.0 => bad("omega > 0"),
+            "mu" if value < 0.0 => bad("mu >= 0"),
+            "k" if value < 0.0 => bad("k >= 0"),
+            "zeta" if value < 0.0 => bad("zeta >= 0"),
+            "clearance" if !(0.0..1.0).contains(&value) => bad("0 <= clearance < 1"),
+            _ => Ok(()),
+        }
+    }
+
+    /// Validate every parameter; the error names the first one out of range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (name, v) in PARAM_NAMES.iter().zip(self.as_array()) {
+            Self::check_value(name, v)?;
+        }
+        Ok(())
+    }
+
+    /// Forcing period T = 2 pi / Omega.
+    pub fn period(&self) -> f64 {
+        std::f64::consts::TAU / self.omega
+    }
+}
+
+/// Constants derived from [`Params`] once per point; what [`rhs`] and the shader consume.
+///
+/// `#[repr(C)]` and `Pod` in its f32 form so it doubles as the GPU's per-lane parameter record
+/// (`LaneCoeffs` in `shaders/rk4.wgsl`; sizes checked by `tests/shaders.rs`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Coeffs<T> {
+    /// 2 zeta r: disk damping.
+    pub two_zeta_r: T,
+    /// r^2 = (omega_r / omega_n)^2: shaft stiffness seen by the disk.
+    pub r2: T,
+    /// r^2 / gamma: shaft stiffness seen by the journal.
+    pub r2_over_gamma: T,
+    /// r^2 W: gravity.
+    pub r2_w: T,
+    /// U Omega^2: unbalance forcing amplitude.
+    pub u_omega2: T,
+    /// c = 1 / (4 (P - 1)): magnetic force scale.
+    pub c_mag: T,
+    /// P: proportional gain.
+    pub p: T,
+    /// D: derivative gain.
+    pub d: T,
+    /// alpha: X/Y coupling.
+    pub alpha: T,
+    /// K: contact stiffness.
+    pub k: T,
+    /// mu K: friction stiffness.
+    pub mu_k: T,
+    /// c_a: auxiliary bearing clearance.
+    pub clearance: T,
+}
+
+// SAFETY-free Pod: Coeffs<f32> is 12 f32 with repr(C), no padding.
+unsafe impl bytemuck::Zeroable for Coeffs<f32> {}
+unsafe impl bytemuck::Pod for Coeffs<f32> {}
+
+impl<T: Float> Coeffs<T> {
+    /// Derive in f64 and round once to `T`, so f32 and f64 engines see the same parameters
+    /// up to one rounding.
+    pub fn new(p: &Params) -> Self {
+        let r = 1.0 / p.freq_ratio;
+        let r2 = r * r;
+        let c = |x: f64| T::from(x).expect("finite parameter");
+        Coeffs {
+            two_zeta_r: c(2.0 * p.zeta * r),
+            r2: c(r2),
+            r2_over_gamma: c(r2 / p.gamma),
+            r2_w: c(r2 * p.w),
+            u_omega2: c(p.u * p.omega * p.omega),
+            c_mag: c(1.0 / (4.0 * (p.p - 1.0))),
+            p: c(p.p),
+            d: c(p.d),
+            alpha: c(p.alpha),
+            k: c(p.k),
+            mu_k: c(p.mu * p.k),
+            clearance: c(p.clearance),
+        }
+    }
+}
+
+/// Magnetic bearing force pair along one axis: returns `(F+, F-)` for displacement `x` and
+/// velocity `v` (MODEL.md: `F+ = c (1 - P x - D v)^2 / (1 - x)^2`, `F- = c (1 + P x + D v)^2 /
+/// (1 + x)^2`).
+#[inline(always)]
+fn magnet_pair<T: Float>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
+    let one = T::one();
+    let ctrl = c.p * x + c.d * v;
+    let num_p = one - ctrl;
+    let num_m = one + ctrl;
+    let den_p = one - x;
+    let den_m = one + x;
+    let qp = num_p / den_p;
+    let qm = num_m / den_m;
+    (c.c_mag * qp * qp, c.c_mag * qm * qm)
+}
+
+/// The right-hand side `s' = f(s)` at forcing phase `(cos Omega tau, sin Omega tau)`.
+///
+/// Signs exactly as in MODEL.md (including `+ alpha` coupling and the friction direction).
+#[inline(always)]
+pub fn rhs<T: Float>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<T> {
+    let [xd, yd, xj, yj, vxd, vyd, vxj, vyj] = *s;
+
+    let (fxp, fxm) = magnet_pair(c, xj, vxj);
+    let (fyp, fym) = magnet_pair(c, yj, vyj);
+    let fx = fxp - fxm + c.alpha * xj * (fyp + fym);
+    let fy = fyp - fym + c.alpha * yj * (fxp + fxm);
+
+    // Auxiliary bearing: piecewise-linear contact with Coulomb friction. Direction cosines
+    // come from x/rho and y/rho (never atan(y/x), which loses the quadrant).
+    let rho = (xj * xj + yj * yj).sqrt();
+    let eps = rho - c.clearance;
+    let (fax, fay) = if eps > T::zero() {
+        let inv_rho = T::one() / rho;
+        let cos_psi = xj * inv_rho;
+        let sin_psi = yj * inv_rho;
+        let fn_ = c.k * eps;
+        let ft = c.mu_k * eps;
+        (-fn_ * cos_psi + ft * sin_psi, -fn_ * sin_psi - ft * cos_psi)
+    } else {
+        (T::zero(), T::zero())
+    };
+
+    let dx = xd - xj;
+    let dy = yd - yj;
+    let axd = -c.two_zeta_r * vxd - c.r2 * dx + c.u_omega2 * cos_ph;
+    let ayd = -c.two_zeta_r * vyd - c.r2 * dy - c.r2_w + c.u_omega2 * sin_ph;
+    let axj = fx + fax + c.r2_over_gamma * dx;
+    let ayj = fy + fay + c.r2_over_gamma * dy - c.r2_w;
+
+    [vxd, vyd, vxj, vyj, axd, ayd, axj, ayj]
+}
+
+/// Has the point diverged? The journal at a magnet pole (|xJ| >= 1 or |yJ| >= 1) or a
+/// non-finite state (MODEL.md, "Validity and failure").
+#[inline(always)]
+pub fn is_diverged<T: Float>(s: &State<T>) -> bool {
+    let one = T::one();
+    !(s[2].abs() < one && s[3].abs() < one) || s.iter().any(|x| !x.is_finite())
+}
+
+/// The default initial state: xJ = 0.01, everything else 0 (off-centre so the unstable
+/// centred equilibrium is left at once).
+pub const DEFAULT_INITIAL: State<f64> = [0.0, 0.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rhs_matches_model_md_written_out() {
+        // An off-centre state in contact (rho > clearance), evaluated against MODEL.md's
+        // equations typed in directly, independently of Coeffs.
+        let p = Params::SEED;
+        let s = [0.1, -0.2, 0.45, 0.3, 0.01, -0.02, 0.05, -0.04];
+        let (ct, st) = (0.3f64.cos(), 0.3f64.sin());
+        let got = rhs(&Coeffs::<f64>::new(&p), ct, st, &s);
+
+        let r = 1.0 / p.freq_ratio;
+        let cc = 1.0 / (4.0 * (p.p - 1.0));
+        let (xd, yd, xj, yj, vxd, vyd, vxj, vyj) = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7]);
+        let fxp = cc * (1.0 - p.p * xj - p.d * vxj).powi(2) / (1.0 - xj).powi(2);
+        let fxm = cc * (1.0 + p.p * xj + p.d * vxj).powi(2) / (1.0 + xj).powi(2);
+        let fyp = cc * (1.0 - p.p * yj - p.d * vyj).powi(2) / (1.0 - yj).powi(2);
+        let fym = cc * (1.0 + p.p * yj + p.d * vyj).powi(2) / (1.0 + yj).powi(2);
+        let fx = fxp - fxm + p.alpha * xj * (fyp + fym);
+        let fy = fyp - fym + p.alpha * yj * (fxp + fxm);
+        let rho = (xj * xj + yj * yj).sqrt();
+        let eps = rho - p.clearance;
+        assert!(eps > 0.0, "test state must be in contact");
+        let psi = yj.atan2(xj);
+        let fax = -p.k * eps * psi.cos() + p.mu * p.k * eps * psi.sin();
+        let fay = -p.k * eps * psi.sin() - p.mu * p.k * eps * psi.cos();
+        let want = [
+            vxd,
+            vyd,
+            vxj,
+            vyj,
+            -2.0 * p.zeta * r * vxd - r * r * (xd - xj) + p.u * p.omega.powi(2) * ct,
+            -2.0 * p.zeta * r * vyd - r * r * (yd - yj) - r * r * p.w + p.u * p.omega.powi(2) * st,
+            fx + fax - (r * r / p.gamma) * (xj - xd),
+            fy + fay - (r * r / p.gamma) * (yj - yd) - r * r * p.w,
+        ];
+        for i in 0..DIM {
+            assert!(
+                (got[i] - want[i]).abs() < 1e-12,
+                "component {i}: {} vs {}",
+                got[i],
+                want[i]
+            );
+        }
+    }
+
+    #[test]
+    fn no_contact_inside_clearance() {
+        let mut p = Params::SEED;
+        let s = [0.0, 0.0, 0.2, 0.1, 0.0, 0.0, 0.0, 0.0];
+        let a = rhs(&Coeffs::<f64>::new(&p), 1.0, 0.0, &s);
+        p.k = 0.0;
+        p.mu = 0.0;
+        let b = rhs(&Coeffs::<f64>::new(&p), 1.0, 0.0, &s);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn validation_names_parameter() {
+        let mut p = Params::SEED;
+        p.p = 1.0;
+        let e = p.validate().unwrap_err().to_string();
+        assert!(e.contains("'p'") && e.contains("p > 1"), "{e}");
+        let mut p = Params::SEED;
+        p.clearance = 1.0;
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("clearance < 1"));
+        let mut p = Params::SEED;
+        p.omega = 0.0;
+        assert!(p.validate().unwrap_err().to_string().contains("omega > 0"));
+        assert!(Params::index_of("nope").is_err());
+    }
+
+    #[test]
+    fn divergence_detection() {
+        let mut s = [0.0; DIM];
+        assert!(!is_diverged(&s));
+        s[2] = 1.0;
+        assert!(is_diverged(&s));
+        s[2] = 0.0;
+        s[3] = -1.0;
+        assert!(is_diverged(&s));
+        s[3] = 0.0;
+        s[6] = f64::NAN;
+        assert!(is_diverged(&s));
+        s[6] = f64::INFINITY;
+        assert!(is_diverged(&s));
+    }
+}

@@ -1,0 +1,471 @@
+//! A scan plan: which parameter points, from which initial states, with which numerics.
+//!
+//! Points form a grid of 1 to 3 axes over any of the twelve parameters, the rest fixed. The
+//! point index runs with the **first axis fastest**: `index = i0 + n0 (i1 + n1 i2)`. That
+//! makes a continuation chain (all points along the first axis for fixed values of the others)
+//! a contiguous index range, so tiles and shards can be cut on chain boundaries by arithmetic.
+
+use std::ops::Range;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::classify::DEFAULT_TOL;
+use crate::model::{ParamError, Params, State, DEFAULT_INITIAL, PARAM_NAMES};
+
+/// Largest grid a plan accepts (point indices stay below 2^32 on the GPU with room to spare).
+pub const MAX_POINTS: u64 = 1 << 30;
+/// At most this many axes.
+pub const MAX_AXES: usize = 3;
+
+/// A plan that cannot be run, with the field and what is allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    #[error("--axis '{0}': expected NAME=START:STOP:COUNT, e.g. omega=0.05:5:200")]
+    AxisSyntax(String),
+    #[error("--axis '{text}': {what} '{value}' is not a number")]
+    AxisNumber {
+        text: String,
+        what: &'static str,
+        value: String,
+    },
+    #[error("--axis '{0}': COUNT must be an integer >= 1")]
+    AxisCount(String),
+    #[error("--set '{0}': expected NAME=VALUE, e.g. mu=0.2")]
+    SetSyntax(String),
+    #[error("--set '{text}': '{value}' is not a number")]
+    SetNumber { text: String, value: String },
+    #[error("{0}")]
+    Param(#[from] ParamError),
+    #[error("--axis {name}: an axis end {source}")]
+    AxisParam { name: String, source: ParamError },
+    #[error("too many axes: {0} given, at most {MAX_AXES} allowed")]
+    TooManyAxes(usize),
+    #[error("parameter '{0}' is given as an axis twice")]
+    DuplicateAxis(String),
+    #[error("the grid has {0} points; at most {MAX_POINTS} allowed (split it into shards or several scans)")]
+    TooLarge(u128),
+    #[error(
+        "--initial: expected 8 comma-separated numbers (xd,yd,xj,yj,vxd,vyd,vxj,vyj), got '{0}'"
+    )]
+    Initial(String),
+    #[error("--initial: the journal must start inside the magnet gap (|xj| < 1 and |yj| < 1)")]
+    InitialOutside,
+    #[error("{field} = {value}: allowed {range}")]
+    Numerics {
+        field: &'static str,
+        value: String,
+        range: &'static str,
+    },
+}
+
+/// One grid axis: `count` values from `start` to `stop` inclusive, evenly spaced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axis {
+    pub name: String,
+    pub start: f64,
+    pub stop: f64,
+    pub count: u32,
+}
+
+impl Axis {
+    /// Index of this axis's parameter in [`PARAM_NAMES`].
+    pub fn param_index(&self) -> usize {
+        Params::index_of(&self.name).expect("validated axis name")
+    }
+
+    /// The `i`-th value (`start` when `count` is 1). Computed from the index, not accumulated.
+    pub fn value(&self, i: u32) -> f64 {
+        if self.count <= 1 {
+            self.start
+        } else if i + 1 == self.count {
+            self.stop
+        } else {
+            self.start + (self.stop - self.start) * (i as f64 / (self.count - 1) as f64)
+        }
+    }
+}
+
+impl FromStr for Axis {
+    type Err = PlanError;
+    fn from_str(text: &str) -> Result<Self, PlanError> {
+        let (name, range) = text
+            .split_once('=')
+            .ok_or_else(|| PlanError::AxisSyntax(text.into()))?;
+        let parts: Vec<&str> = range.split(':').collect();
+        if parts.len() != 3 {
+            return Err(PlanError::AxisSyntax(text.into()));
+        }
+        let name = name.trim();
+        Params::index_of(name)?;
+        let num = |what, v: &str| {
+            v.trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| PlanError::AxisNumber {
+                    text: text.into(),
+                    what,
+                    value: v.into(),
+                })
+        };
+        let start = num("START", parts[0])?;
+        let stop = num("STOP", parts[1])?;
+        let count: u32 = parts[2]
+            .trim()
+            .parse()
+            .ok()
+            .filter(|c| *c >= 1)
+            .ok_or_else(|| PlanError::AxisCount(text.into()))?;
+        Ok(Axis {
+            name: name.to_string(),
+            start,
+            stop,
+            count,
+        })
+    }
+}
+
+/// Parse `NAME=VALUE` for `--set`.
+pub fn parse_set(text: &str) -> Result<(usize, f64), PlanError> {
+    let (name, value) = text
+        .split_once('=')
+        .ok_or_else(|| PlanError::SetSyntax(text.into()))?;
+    let idx = Params::index_of(name.trim())?;
+    let v = value
+        .trim()
+        .parse::<f64>()
+        .map_err(|_| PlanError::SetNumber {
+            text: text.into(),
+            value: value.into(),
+        })?;
+    Params::check_value(PARAM_NAMES[idx], v)?;
+    Ok((idx, v))
+}
+
+/// Parse `--initial` (8 comma-separated numbers).
+pub fn parse_initial(text: &str) -> Result<State<f64>, PlanError> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| PlanError::Initial(text.into()))?;
+    let s: State<f64> = v.try_into().map_err(|_| PlanError::Initial(text.into()))?;
+    if s.iter().any(|x| !x.is_finite()) {
+        return Err(PlanError::Initial(text.into()));
+    }
+    Ok(s)
+}
+
+/// How each point's integration starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StartMode {
+    /// Every point from the plan's initial state.
+    Fresh,
+    /// Along the first axis, each point from the previous point's final state.
+    Continuation,
+}
+
+/// Integration and classification settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Numerics {
+    /// Forcing periods discarded before recording.
+    pub transient: u32,
+    /// Section hits recorded per point.
+    pub record: u32,
+    /// Largest fixed RK4 step; N = ceil(T / max_step) steps per period.
+    pub max_step: f64,
+    /// Classification tolerance (max-norm on positions, units of the air gap).
+    pub tol: f64,
+    /// Largest period looked for.
+    pub max_period: u32,
+    /// Relative tolerance of the rk45 reference.
+    pub rtol: f64,
+    /// Absolute tolerance of the rk45 reference.
+    pub atol: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics {
+            transient: 500,
+            record: 128,
+            max_step: 0.02,
+            tol: DEFAULT_TOL,
+            max_period: 32,
+            rtol: 1e-10,
+            atol: 1e-12,
+        }
+    }
+}
+
+impl Numerics {
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |field, value: String, range| {
+            Err(PlanError::Numerics {
+                field,
+                value,
+                range,
+            })
+        };
+        if self.record < 2 {
+            return bad("--record", self.record.to_string(), ">= 2");
+        }
+        if self.max_period < 1 || self.max_period >= self.record {
+            return bad(
+                "--max-period",
+                self.max_period.to_string(),
+                "1 ..= record - 1 (a period p needs at least p + 1 hits)",
+            );
+        }
+        if !(self.max_step > 0.0 && self.max_step <= 1.0) {
+            return bad("--max-step", self.max_step.to_string(), "0 < max-step <= 1");
+        }
+        if !(self.tol > 0.0 && self.tol < 1.0) {
+            return bad("--tol", self.tol.to_string(), "0 < tol < 1");
+        }
+        if !(self.rtol > 0.0 && self.rtol < 1.0) {
+            return bad("--rtol", self.rtol.to_string(), "0 < rtol < 1");
+        }
+        if !(self.atol > 0.0 && self.atol < 1.0) {
+            return bad("--atol", self.atol.to_string(), "0 < atol < 1");
+        }
+        Ok(())
+    }
+}
+
+/// Everything needed to run a scan exactly again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plan {
+    /// Fixed parameter values (an axis overrides its parameter).
+    pub params: Params,
+    /// 1 to 3 axes; the first is the continuation axis.
+    pub axes: Vec<Axis>,
+    /// Initial state of every fresh point and of every chain's first point.
+    pub initial: State<f64>,
+    pub start: StartMode,
+    pub numerics: Numerics,
+}
+
+impl Plan {
+    /// A plan with the seed's parameters, default numerics and the given axes.
+    pub fn new(axes: Vec<Axis>) -> Self {
+        Plan {
+            params: Params::SEED,
+            axes,
+            initial: DEFAULT_INITIAL,
+            start: StartMode::Fresh,
+            numerics: Numerics::default(),
+        }
+    }
+
+    /// Check everything a run depends on; the error names the field.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        self.params.validate()?;
+        if self.axes.is_empty() {
+            return Err(PlanError::AxisSyntax("(none given)".into()));
+        }
+        if self.axes.len() > MAX_AXES {
+            return Err(PlanError::TooManyAxes(self.axes.len()));
+        }
+        for (i, a) in self.axes.iter().enumerate() {
+            let idx = Params::index_of(&a.name)?;
+            if self.axes[..i].iter().any(|b| b.name == a.name) {
+                return Err(PlanError::DuplicateAxis(a.name.clone()));
+            }
+            if a.count == 0 {
+                return Err(PlanError::AxisCount(a.name.clone()));
+            }
+            // Every validity constraint is an interval, so the two ends decide.
+            for v in [a.start, a.stop] {
+                Params::check_value(PARAM_NAMES[idx], v).map_err(|source| {
+                    PlanError::AxisParam {
+                        name: a.name.clone(),
+                        source,
+                    }
+                })?;
+            }
+        }
+        let total: u128 = self.axes.iter().map(|a| a.count as u128).product();
+        if total > MAX_POINTS as u128 {
+            return Err(PlanError::TooLarge(total));
+        }
+        if self.initial.iter().any(|x| !x.is_finite()) {
+            return Err(PlanError::Initial(format!("{:?}", self.initial)));
+        }
+        if self.initial[2].abs() >= 1.0 || self.initial[3].abs() >= 1.0 {
+            return Err(PlanError::InitialOutside);
+        }
+        self.numerics.validate()
+    }
+
+    /// Number of grid points.
+    pub fn n_points(&self) -> u64 {
+        self.axes.iter().map(|a| a.count as u64).product()
+    }
+
+    /// Grid coordinates of a point (unused axes are 0).
+    pub fn coords(&self, index: u64) -> [u32; MAX_AXES] {
+        let mut c = [0u32; MAX_AXES];
+        let mut rest = index;
+        for (k, a) in self.axes.iter().enumerate() {
+            c[k] = (rest % a.count as u64) as u32;
+            rest /= a.count as u64;
+        }
+        c
+    }
+
+    /// The parameters of one point.
+    pub fn point_params(&self, index: u64) -> Params {
+        let c = self.coords(index);
+        let mut p = self.params;
+        for (k, a) in self.axes.iter().enumerate() {
+            p.set(a.param_index(), a.value(c[k]));
+        }
+        p
+    }
+
+    /// Points per chain: the first axis's count under continuation, else 1.
+    pub fn chain_len(&self) -> u64 {
+        match self.start {
+            StartMode::Continuation => self.axes[0].count as u64,
+            StartMode::Fresh => 1,
+        }
+    }
+
+    /// Chains (index ranges integrated in order, state carried) within a range of points that
+    /// starts and ends on chain boundaries.
+    pub fn chains(&self, points: Range<u64>) -> impl Iterator<Item = Range<u64>> + '_ {
+        let len = self.chain_len();
+        assert!(
+            points.start % len == 0 && (points.end % len == 0 || points.end == self.n_points()),
+            "point range {points:?} is not aligned to chains of {len}"
+        );
+        (points.start / len..points.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)
+    }
+
+    /// Names of the parameters that vary, in axis order.
+    pub fn axis_names(&self) -> Vec<&str> {
+        self.axes.iter().map(|a| a.name.as_str()).collect()
+    }
+
+    /// The parameter columns of `summary.csv`: `omega, mu, k` always, then any other axis
+    /// parameters in [`PARAM_NAMES`] order.
+    pub fn summary_params(&self) -> Vec<usize> {
+        let mut cols = vec![0, 1, 2];
+        for (i, n) in PARAM_NAMES.iter().enumerate().skip(3) {
+            if self.axes.iter().any(|a| a.name == *n) {
+                cols.push(i);
+            }
+        }
+        cols
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_parse() {
+        let a: Axis = "omega=0.05:5:200".parse().unwrap();
+        assert_eq!(
+            a,
+            Axis {
+                name: "omega".into(),
+                start: 0.05,
+                stop: 5.0,
+                count: 200
+            }
+        );
+        assert_eq!(a.value(0), 0.05);
+        assert_eq!(a.value(199), 5.0);
+        assert!("omega=0:1".parse::<Axis>().is_err());
+        assert!("omega0:1:3".parse::<Axis>().is_err());
+        assert!(matches!(
+            "omega=0:1:0".parse::<Axis>(),
+            Err(PlanError::AxisCount(_))
+        ));
+        assert!(matches!(
+            "bogus=0:1:3".parse::<Axis>(),
+            Err(PlanError::Param(ParamError::Unknown(_)))
+        ));
+        assert!(matches!(
+            "k=a:1:3".parse::<Axis>(),
+            Err(PlanError::AxisNumber { .. })
+        ));
+        let one: Axis = "k=2.5:9:1".parse().unwrap();
+        assert_eq!(one.value(0), 2.5);
+    }
+
+    #[test]
+    fn index_is_first_axis_fastest() {
+        let plan = Plan::new(vec![
+            "omega=1:2:3".parse().unwrap(),
+            "k=0:1:2".parse().unwrap(),
+        ]);
+        assert_eq!(plan.n_points(), 6);
+        assert_eq!(plan.coords(4), [1, 1, 0]);
+        let p = plan.point_params(4);
+        assert_eq!((p.omega, p.k), (1.5, 1.0));
+        assert_eq!(p.mu, Params::SEED.mu);
+    }
+
+    #[test]
+    fn chains_are_contiguous_first_axis_runs() {
+        let mut plan = Plan::new(vec![
+            "k=0:5:4".parse().unwrap(),
+            "mu=0:0.4:3".parse().unwrap(),
+        ]);
+        assert_eq!(plan.chains(0..12).count(), 12);
+        plan.start = StartMode::Continuation;
+        let c: Vec<_> = plan.chains(0..12).collect();
+        assert_eq!(c, vec![0..4, 4..8, 8..12]);
+        assert_eq!(plan.chains(4..8).collect::<Vec<_>>(), vec![4..8]);
+    }
+
+    #[test]
+    fn validation_errors_name_the_field() {
+        let mut plan = Plan::new(vec!["clearance=0.2:1.0:3".parse().unwrap()]);
+        let e = plan.validate().unwrap_err().to_string();
+        assert!(e.contains("clearance") && e.contains("< 1"), "{e}");
+        plan.axes = vec!["omega=0:1:3".parse().unwrap()];
+        assert!(plan
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("omega > 0"));
+        plan.axes = (0..4).map(|_| "k=0:1:2".parse().unwrap()).collect();
+        assert_eq!(plan.validate(), Err(PlanError::TooManyAxes(4)));
+        plan.axes = vec!["k=0:1:2".parse().unwrap(), "k=0:1:2".parse().unwrap()];
+        assert!(matches!(plan.validate(), Err(PlanError::DuplicateAxis(_))));
+        plan.axes = vec!["k=0:1:2000".parse().unwrap(); 1];
+        plan.axes.push("mu=0:1:2000".parse().unwrap());
+        plan.axes.push("omega=1:2:2000".parse().unwrap());
+        assert!(matches!(plan.validate(), Err(PlanError::TooLarge(_))));
+        plan.axes = vec!["k=0:1:2".parse().unwrap()];
+        plan.numerics.max_period = plan.numerics.record;
+        assert!(plan
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("--max-period"));
+    }
+
+    #[test]
+    fn set_and_initial_parse() {
+        assert_eq!(parse_set("mu=0.3").unwrap(), (1, 0.3));
+        assert!(parse_set("p=1").unwrap_err().to_string().contains("p > 1"));
+        assert!(parse_set("mu").is_err());
+        assert!(parse_set("mu=x").is_err());
+        assert_eq!(
+            parse_initial("0,0,0.01,0,0,0,0,0").unwrap(),
+            DEFAULT_INITIAL
+        );
+        assert!(parse_initial("0,0,0").is_err());
+    }
+}

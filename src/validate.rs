@@ -1,0 +1,180 @@
+//! `rotorsweep validate`: an engine against the `rk45` reference on the same points.
+//!
+//! The plan is thinned to at most `--sample` points (each axis keeps its ends, with fewer
+//! values in between) and run on both engines from fresh starts. Reported: the fraction of
+//! points with the same period class, and for points both engines call period-p the
+//! distance between their cycles: for each of the engine's last p hits the nearest of the
+//! reference's last p hits (max-norm on positions), the largest of those. Comparing cycles,
+//! not hit sequences, makes the figure independent of which point of a period-p orbit each
+//! engine's recording happens to start on.
+
+use crate::classify::{position_distance, Class};
+use crate::cli::ValidateArgs;
+use crate::engine::{self, rk45::Rk45Engine, Engine};
+use crate::plan::{Axis, Plan, StartMode};
+use crate::section::PointRun;
+
+/// The outcome of comparing two engines' runs of the same plan.
+#[derive(Debug, Clone, Default)]
+pub struct Comparison {
+    pub points: u64,
+    /// Points with the same class.
+    pub agree: u64,
+    /// Cycle distances of the points both call periodic with the same period.
+    pub distances: Vec<f64>,
+    /// (point, engine class, reference class) where they differ.
+    pub disagreements: Vec<(u64, Class, Class)>,
+}
+
+impl Comparison {
+    pub fn agreement(&self) -> f64 {
+        if self.points == 0 {
+            1.0
+        } else {
+            self.agree as f64 / self.points as f64
+        }
+    }
+
+    fn sorted(&self) -> Vec<f64> {
+        let mut d = self.distances.clone();
+        d.sort_by(f64::total_cmp);
+        d
+    }
+
+    pub fn max_distance(&self) -> f64 {
+        self.sorted().last().copied().unwrap_or(0.0)
+    }
+
+    pub fn median_distance(&self) -> f64 {
+        let d = self.sorted();
+        if d.is_empty() {
+            0.0
+        } else {
+            d[d.len() / 2]
+        }
+    }
+
+    pub fn outliers(&self, max_distance: f64) -> u64 {
+        self.distances.iter().filter(|&&d| d > max_distance).count() as u64
+    }
+}
+
+/// Distance between the period-p cycles at the end of two hit sequences.
+pub fn cycle_distance(
+    a: &[crate::model::State<f64>],
+    b: &[crate::model::State<f64>],
+    p: usize,
+) -> f64 {
+    let ta = &a[a.len().saturating_sub(p)..];
+    let tb = &b[b.len().saturating_sub(p)..];
+    ta.iter()
+        .map(|x| {
+            tb.iter()
+                .map(|y| position_distance(x, y))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Compare runs of the same points (`first` is the index of the first).
+pub fn compare(plan: &Plan, first: u64, runs: &[PointRun], reference: &[PointRun]) -> Comparison {
+    let mut c = Comparison::default();
+    for (k, (a, r)) in runs.iter().zip(reference).enumerate() {
+        let (ca, cr) = (a.classify(&plan.numerics), r.classify(&plan.numerics));
+        c.points += 1;
+        if ca == cr {
+            c.agree += 1;
+            if let Class::Periodic(p) = ca {
+                c.distances
+                    .push(cycle_distance(&a.hits, &r.hits, p as usize));
+            }
+        } else {
+            c.disagreements.push((first + k as u64, ca, cr));
+        }
+    }
+    c
+}
+
+/// A plan of at most `sample` points spanning the same ranges, started fresh.
+pub fn thin_plan(plan: &Plan, sample: u64) -> Plan {
+    let mut p = plan.clone();
+    p.start = StartMode::Fresh;
+    let total = plan.n_points() as f64;
+    if total > sample as f64 {
+        let f = (sample as f64 / total).powf(1.0 / plan.axes.len() as f64);
+        p.axes = plan
+            .axes
+            .iter()
+            .map(|a| Axis {
+                count: ((a.count as f64 * f).floor() as u32).clamp(1, a.count),
+                ..a.clone()
+            })
+            .collect();
+    }
+    p
+}
+
+pub fn run_cli(a: ValidateArgs) -> anyhow::Result<()> {
+    let plan = a.plan.to_plan()?;
+    if !(0.0..=1.0).contains(&a.min_agreement) {
+        return Err(crate::InputError::new("--min-agreement: allowed 0 ..= 1").into());
+    }
+    if plan.start == StartMode::Continuation {
+        eprintln!("rotorsweep: notice: validate compares fresh starts; --continuation ignored");
+    }
+    let thin = thin_plan(&plan, a.sample.max(1));
+    let mut eng = engine::make_engine(a.engine.engine, a.engine.adapter.as_deref())?;
+    let info = eng.info();
+    let n = thin.n_points();
+    eprintln!(
+        "rotorsweep: validating {} ({}) against rk45 on {n} points",
+        info.name, info.precision
+    );
+    let t0 = std::time::Instant::now();
+    let runs = eng.run(&thin, 0..n)?;
+    let t_eng = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let reference = Rk45Engine.run(&thin, 0..n)?;
+    let t_ref = t1.elapsed().as_secs_f64();
+    let c = compare(&thin, 0, &runs, &reference);
+    let allowed = a
+        .allowed_outliers
+        .unwrap_or(((c.distances.len() as f64) * 0.02).floor() as u64);
+    let outliers = c.outliers(a.max_distance);
+    println!(
+        "engine:            {} ({}{})",
+        info.name,
+        info.precision,
+        info.adapter.map(|s| format!(", {s}")).unwrap_or_default()
+    );
+    println!("points:            {n} (engine {t_eng:.2} s, rk45 {t_ref:.2} s)");
+    println!(
+        "class agreement:   {}/{} = {:.4} (min {})",
+        c.agree,
+        c.points,
+        c.agreement(),
+        a.min_agreement
+    );
+    println!("periodic compared: {}", c.distances.len());
+    println!(
+        "cycle distance:    median {:.3e}, max {:.3e}",
+        c.median_distance(),
+        c.max_distance()
+    );
+    println!(
+        "above {:.1e}:      {outliers} (allowed {allowed})",
+        a.max_distance
+    );
+    for (i, ca, cr) in c.disagreements.iter().take(20) {
+        let p = thin.point_params(*i);
+        println!(
+            "  differs at point {i} (omega {}, mu {}, k {}): engine {:?}, rk45 {:?}",
+            p.omega, p.mu, p.k, ca, cr
+        );
+    }
+    if c.agreement() < a.min_agreement || outliers > allowed {
+        anyhow::bail!("validation failed: below the thresholds above");
+    }
+    println!("validation passed");
+    Ok(())
+}
