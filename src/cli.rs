@@ -218,6 +218,11 @@ fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
             .unwrap_or_default()
     );
     println!("time:     {:.2} s", report.elapsed_s);
+    println!(
+        "speed:    {:.3e} lane-steps/s ({} RK4 lane-steps)",
+        report.lane_steps as f64 / report.elapsed_s.max(1e-9),
+        report.lane_steps
+    );
     println!("classes:  {}", report.counts);
     println!("summary:  {}", a.out.join("summary.csv").display());
     println!("plan:     {}", a.out.join("scan.json").display());

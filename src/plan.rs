@@ -82,7 +82,10 @@ impl Axis {
         } else if i + 1 == self.count {
             self.stop
         } else {
-            self.start + (self.stop - self.start) * (i as f64 / (self.count - 1) as f64)
+            // One division of the weighted ends: exact for integer-valued ends (k = 1.13, not
+            // 1.1300000000000001), and never accumulated.
+            let m = (self.count - 1) as f64;
+            (self.start * (m - i as f64) + self.stop * i as f64) / m
         }
     }
 }
@@ -191,7 +194,7 @@ pub struct Numerics {
 impl Default for Numerics {
     fn default() -> Self {
         Numerics {
-            transient: 500,
+            transient: 1000,
             record: 128,
             max_step: 0.02,
             tol: DEFAULT_TOL,
@@ -342,7 +345,7 @@ impl Plan {
     pub fn chains(&self, points: Range<u64>) -> impl Iterator<Item = Range<u64>> + '_ {
         let len = self.chain_len();
         assert!(
-            points.start % len == 0 && (points.end % len == 0 || points.end == self.n_points()),
+            points.start.is_multiple_of(len) && (points.end.is_multiple_of(len) || points.end == self.n_points()),
             "point range {points:?} is not aligned to chains of {len}"
         );
         (points.start / len..points.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)

@@ -61,6 +61,8 @@ impl std::fmt::Display for ClassCounts {
 #[derive(Debug, Clone, Serialize)]
 pub struct ScanReport {
     pub points: u64,
+    /// RK4 steps times lanes the plan needed (for rk45: the fixed-step equivalent).
+    pub lane_steps: u64,
     pub counts: ClassCounts,
     pub elapsed_s: f64,
     pub engine: EngineInfo,
@@ -75,6 +77,7 @@ struct ScanJson<'a> {
     engine: &'a EngineInfo,
     points: u64,
     elapsed_s: f64,
+    lane_steps: u64,
     counts: &'a ClassCounts,
 }
 
@@ -148,6 +151,17 @@ pub fn summary_row(plan: &Plan, index: u64, class: Class, run: &PointRun) -> Vec
     row
 }
 
+/// Fixed-step RK4 lane-steps of one point's run: completed periods times N.
+pub fn run_lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
+    let params = plan.point_params(index);
+    let n = crate::integrate::rk4::steps_per_period(params.period(), plan.numerics.max_step);
+    let periods = match run.diverged_at {
+        Some(p) => p as u64,
+        None => (plan.numerics.transient + plan.numerics.record) as u64,
+    };
+    periods * n as u64
+}
+
 /// Tile size in points for an engine, rounded to whole chains.
 pub fn tile_points(plan: &Plan, engine: &dyn Engine) -> u64 {
     let chain = plan.chain_len();
@@ -170,6 +184,7 @@ pub fn run_scan(
         .with_context(|| format!("creating {}", partial.display()))?;
     csv.write_record(summary_header(plan))?;
     let mut counts = ClassCounts::default();
+    let mut lane_steps = 0u64;
     let tile = tile_points(plan, engine);
     let mut start = 0;
     while start < n {
@@ -184,6 +199,7 @@ pub fn run_scan(
             end - start
         );
         for (k, run) in runs.iter().enumerate() {
+            lane_steps += run_lane_steps(plan, start + k as u64, run);
             let class = run.classify(&plan.numerics);
             counts.add(class);
             csv.write_record(summary_row(plan, start + k as u64, class, run))?;
@@ -205,6 +221,7 @@ pub fn run_scan(
         engine: &engine_info,
         points: n,
         elapsed_s,
+        lane_steps,
         counts: &counts,
     };
     fs::write(
@@ -214,6 +231,7 @@ pub fn run_scan(
     fs::rename(&partial, out.join("summary.csv"))?;
     Ok(ScanReport {
         points: n,
+        lane_steps,
         counts,
         elapsed_s,
         engine: engine_info,

@@ -1,0 +1,233 @@
+//! The command line: parsing, bad input (exit 2, a message naming the problem, nothing
+//! written), and a real scan's outputs.
+
+use std::path::Path;
+use std::process::Command;
+
+use clap::Parser;
+use rotorsweep::cli::{Cli, Command as Sub};
+
+fn rotorsweep(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args(args)
+        .output()
+        .expect("run rotorsweep")
+}
+
+/// Run a scan that must be rejected; check exit 2, the message, and that `--out` was not made.
+fn rejected(extra: &[&str], needle: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let out_s = out.to_str().unwrap();
+    let mut args = vec!["scan", "--engine", "cpu", "--out", out_s, "--quiet"];
+    args.extend_from_slice(extra);
+    let o = rotorsweep(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{extra:?}: exit {:?}, stderr: {err}",
+        o.status
+    );
+    assert!(
+        err.contains(needle),
+        "{extra:?}: message lacks '{needle}': {err}"
+    );
+    assert!(!out.exists(), "{extra:?}: --out was created");
+}
+
+#[test]
+fn bad_input_exits_2_and_writes_nothing() {
+    rejected(&["--axis", "omega=0.1:1"], "NAME=START:STOP:COUNT");
+    rejected(&["--axis", "omega0.1:1:3"], "NAME=START:STOP:COUNT");
+    rejected(&["--axis", "omega=a:1:3"], "START 'a' is not a number");
+    rejected(&["--axis", "spin=0:1:3"], "unknown parameter 'spin'");
+    rejected(&["--set", "spin=3"], "unknown parameter 'spin'");
+    rejected(&["--axis", "k=0:1:3", "--set", "p=1"], "p > 1");
+    rejected(&["--axis", "p=0.5:2:3"], "p > 1");
+    rejected(
+        &["--axis", "k=0:1:3", "--set", "clearance=1"],
+        "clearance < 1",
+    );
+    rejected(&["--axis", "omega=0:1:3"], "omega > 0");
+    rejected(&["--axis", "k=0:5:0"], "COUNT must be an integer >= 1");
+    rejected(
+        &[
+            "--axis",
+            "k=0:5:2",
+            "--axis",
+            "mu=0:0.4:2",
+            "--axis",
+            "omega=1:2:2",
+            "--axis",
+            "u=0:1:2",
+        ],
+        "too many axes: 4 given, at most 3",
+    );
+    rejected(
+        &["--axis", "k=0:5:2", "--axis", "k=0:1:2"],
+        "given as an axis twice",
+    );
+    rejected(
+        &["--axis", "k=0:5:2", "--record", "10", "--max-period", "10"],
+        "--max-period",
+    );
+    rejected(
+        &["--axis", "k=0:5:2", "--initial", "0,0,1.5,0,0,0,0,0"],
+        "--initial",
+    );
+    rejected(&["--axis", "k=0:5:2", "--tol", "0"], "--tol");
+}
+
+#[test]
+fn gpu_engine_without_adapter_exits_2_with_help() {
+    // Asking wgpu for a backend this platform lacks leaves it with no adapter.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args([
+            "scan",
+            "--axis",
+            "k=0:1:2",
+            "--engine",
+            "gpu",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .env("WGPU_BACKEND", "dx12")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("no GPU adapter") && err.contains("mesa-vulkan-drivers"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn existing_out_needs_force() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("keep.txt"), "x").unwrap();
+    let o = rotorsweep(&[
+        "scan",
+        "--axis",
+        "k=0:1:2",
+        "--engine",
+        "cpu",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert!(!dir.path().join("summary.csv").exists());
+}
+
+#[test]
+fn parse_scan_flags() {
+    let cli = Cli::try_parse_from([
+        "rotorsweep",
+        "scan",
+        "--axis",
+        "omega=0.1:2:5",
+        "--axis",
+        "k=0:5:3",
+        "--set",
+        "mu=0.3",
+        "--continuation",
+        "--transient",
+        "50",
+        "--record",
+        "64",
+        "--max-step",
+        "0.01",
+        "--tol",
+        "1e-5",
+        "--max-period",
+        "16",
+        "--engine",
+        "cpu-f32",
+        "--out",
+        "x",
+    ])
+    .unwrap();
+    let Sub::Scan(a) = cli.command else {
+        panic!("not scan")
+    };
+    let plan = a.plan.to_plan().unwrap();
+    assert_eq!(plan.axes.len(), 2);
+    assert_eq!(plan.n_points(), 15);
+    assert_eq!(plan.params.mu, 0.3);
+    assert_eq!(plan.start, rotorsweep::plan::StartMode::Continuation);
+    assert_eq!(plan.numerics.transient, 50);
+    assert_eq!(plan.numerics.record, 64);
+    assert_eq!(plan.numerics.max_step, 0.01);
+    assert_eq!(plan.numerics.tol, 1e-5);
+    assert_eq!(plan.numerics.max_period, 16);
+    assert_eq!(a.engine.engine, rotorsweep::engine::EngineKind::CpuF32);
+    assert!(Cli::try_parse_from(["rotorsweep", "scan", "--engine", "warp"]).is_err());
+    assert!(Cli::try_parse_from(["rotorsweep", "scan", "--record", "-3"]).is_err());
+
+    // No axis: the seed's Figure 3(a) sweep.
+    let Sub::Scan(a) = Cli::try_parse_from(["rotorsweep", "scan"]).unwrap().command else {
+        panic!()
+    };
+    let plan = a.plan.to_plan().unwrap();
+    assert_eq!(
+        (plan.axes[0].name.as_str(), plan.params.mu, plan.params.k),
+        ("omega", 0.0, 0.0)
+    );
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn scan_writes_summary_and_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let o = rotorsweep(&[
+        "scan",
+        "--axis",
+        "omega=0.5:1.5:4",
+        "--axis",
+        "u=0.05:0.45:2",
+        "--set",
+        "k=0",
+        "--set",
+        "mu=0",
+        "--transient",
+        "200",
+        "--record",
+        "40",
+        "--engine",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("engine:   cpu (f64)") && stdout.contains("points:   8"),
+        "{stdout}"
+    );
+    let csv = read(&out.join("summary.csv"));
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "point,omega,mu,k,u,period,status,xd,yd,xj,yj");
+    assert_eq!(lines.len(), 9);
+    // First axis fastest: row 1 is omega 0.5 / u 0.05, row 5 is omega 0.5 / u 0.45.
+    assert!(lines[1].starts_with("0,0.5,0,0,0.05,"), "{}", lines[1]);
+    assert!(lines[5].starts_with("4,0.5,0,0,0.45,"), "{}", lines[5]);
+    // u = 0.45 without the auxiliary bearing reaches a pole: diverged rows have no section.
+    assert!(csv.lines().any(|l| l.contains(",-1,diverged,,,,")), "{csv}");
+    assert!(csv.lines().any(|l| l.contains(",1,periodic,")), "{csv}");
+    let json: serde_json::Value = serde_json::from_str(&read(&out.join("scan.json"))).unwrap();
+    assert_eq!(json["plan"]["numerics"]["record"], 40);
+    assert_eq!(json["plan"]["params"]["k"], 0.0);
+    assert_eq!(json["engine"]["name"], "cpu");
+    assert_eq!(json["points"], 8);
+    assert!(!out.join("summary.csv.partial").exists());
+}

@@ -1,0 +1,50 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::sync::{Mutex, MutexGuard, OnceLock};
+
+use rotorsweep::engine::gpu::GpuEngine;
+
+/// One GPU engine for the whole test binary, behind a lock: lavapipe shares the two cores
+/// with the test threads, and one device keeps its buffers warm across tests.
+static GPU: OnceLock<Mutex<Option<GpuEngine>>> = OnceLock::new();
+
+/// The shared GPU engine, or `None` with a loud skip notice when no adapter exists. With
+/// `ROTORSWEEP_REQUIRE_GPU=1` (CI sets it) a missing adapter is a test failure instead.
+pub fn gpu(test: &str) -> Option<MutexGuard<'static, Option<GpuEngine>>> {
+    let cell = GPU.get_or_init(|| {
+        Mutex::new(match GpuEngine::open(None) {
+            Ok(e) => {
+                eprintln!("GPU tests use adapter {}", e.adapter().label());
+                Some(e)
+            }
+            Err(err) => {
+                if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
+                    panic!("ROTORSWEEP_REQUIRE_GPU=1 but no GPU adapter: {err}");
+                }
+                None
+            }
+        })
+    });
+    let guard = cell.lock().unwrap_or_else(|e| e.into_inner());
+    if guard.is_none() {
+        if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("{test}: ROTORSWEEP_REQUIRE_GPU=1 but no GPU adapter");
+        }
+        eprintln!(
+            "\n==== SKIPPED {test}: no GPU adapter (install mesa-vulkan-drivers for the \
+             software one; set ROTORSWEEP_REQUIRE_GPU=1 to make this a failure) ====\n"
+        );
+        return None;
+    }
+    Some(guard)
+}
+
+/// Largest max-norm difference of the position parts of two hit sequences of equal length.
+pub fn max_position_diff(a: &[[f64; 8]], b: &[[f64; 8]]) -> f64 {
+    assert_eq!(a.len(), b.len(), "hit counts differ");
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| rotorsweep::classify::position_distance(x, y))
+        .fold(0.0, f64::max)
+}

@@ -1,0 +1,118 @@
+//! Every shader parses and validates with naga (no GPU needed), and the buffer structs of the
+//! Rust side have the sizes and field offsets the WGSL declares.
+
+use std::mem::{offset_of, size_of};
+
+use rotorsweep::engine::gpu::{DispatchParams, Lane, SHADER_SOURCE};
+use rotorsweep::model::Coeffs;
+
+fn parse_and_validate(name: &str, src: &str) -> naga::Module {
+    let module = naga::front::wgsl::parse_str(src)
+        .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)));
+    module
+}
+
+/// (size, [(member, offset)]) of a WGSL struct.
+fn wgsl_struct(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
+    for (_, ty) in module.types.iter() {
+        if ty.name.as_deref() == Some(name) {
+            if let naga::TypeInner::Struct { members, span } = &ty.inner {
+                let m = members
+                    .iter()
+                    .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                    .collect();
+                return (*span, m);
+            }
+        }
+    }
+    panic!("struct {name} not found in the shader");
+}
+
+#[test]
+fn every_shader_validates() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "wgsl") {
+            let src = std::fs::read_to_string(&path).unwrap();
+            // Kernels use the model's types: validate them the way the engine loads them.
+            let full = if path.ends_with("model.wgsl") {
+                src
+            } else {
+                format!("{}\n{}", include_str!("../shaders/model.wgsl"), src)
+            };
+            parse_and_validate(&path.display().to_string(), &full);
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "found only {n} shaders");
+    let m = parse_and_validate("engine source", SHADER_SOURCE);
+    assert!(m.entry_points.iter().any(|e| e.name == "rk4_lockstep"));
+}
+
+#[test]
+fn struct_layouts_match_wgsl() {
+    let m = parse_and_validate("engine source", SHADER_SOURCE);
+
+    let (size, members) = wgsl_struct(&m, "Coeffs");
+    assert_eq!(size as usize, size_of::<Coeffs<f32>>());
+    let rust = [
+        ("two_zeta_r", offset_of!(Coeffs<f32>, two_zeta_r)),
+        ("r2", offset_of!(Coeffs<f32>, r2)),
+        ("r2_over_gamma", offset_of!(Coeffs<f32>, r2_over_gamma)),
+        ("r2_w", offset_of!(Coeffs<f32>, r2_w)),
+        ("u_omega2", offset_of!(Coeffs<f32>, u_omega2)),
+        ("c_mag", offset_of!(Coeffs<f32>, c_mag)),
+        ("p", offset_of!(Coeffs<f32>, p)),
+        ("d", offset_of!(Coeffs<f32>, d)),
+        ("alpha", offset_of!(Coeffs<f32>, alpha)),
+        ("k", offset_of!(Coeffs<f32>, k)),
+        ("mu_k", offset_of!(Coeffs<f32>, mu_k)),
+        ("clearance", offset_of!(Coeffs<f32>, clearance)),
+    ];
+    assert_eq!(members.len(), rust.len());
+    for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {
+        assert_eq!((wn.as_str(), *wo as usize), (rn, ro), "Coeffs member");
+    }
+
+    let (size, members) = wgsl_struct(&m, "Lane");
+    assert_eq!(size as usize, size_of::<Lane>());
+    let rust = [
+        ("c", offset_of!(Lane, c)),
+        ("h", offset_of!(Lane, h)),
+        ("n", offset_of!(Lane, n)),
+        ("table", offset_of!(Lane, table)),
+        ("_pad", offset_of!(Lane, _pad)),
+    ];
+    for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {
+        assert_eq!((wn.as_str(), *wo as usize), (rn, ro), "Lane member");
+    }
+
+    let (size, members) = wgsl_struct(&m, "DispatchParams");
+    assert_eq!(size as usize, size_of::<DispatchParams>());
+    let rust = [
+        ("lanes", offset_of!(DispatchParams, lanes)),
+        ("steps", offset_of!(DispatchParams, steps)),
+        ("period_end", offset_of!(DispatchParams, period_end)),
+        ("record_from", offset_of!(DispatchParams, record_from)),
+        ("hit_base", offset_of!(DispatchParams, hit_base)),
+        ("hit_slots", offset_of!(DispatchParams, hit_slots)),
+        ("_pad0", offset_of!(DispatchParams, _pad0)),
+        ("_pad1", offset_of!(DispatchParams, _pad1)),
+    ];
+    assert_eq!(members.len(), rust.len());
+    for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {
+        assert_eq!(
+            (wn.as_str(), *wo as usize),
+            (rn, ro),
+            "DispatchParams member"
+        );
+    }
+}
