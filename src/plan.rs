@@ -345,7 +345,8 @@ impl Plan {
     pub fn chains(&self, points: Range<u64>) -> impl Iterator<Item = Range<u64>> + '_ {
         let len = self.chain_len();
         assert!(
-            points.start.is_multiple_of(len) && (points.end.is_multiple_of(len) || points.end == self.n_points()),
+            points.start.is_multiple_of(len)
+                && (points.end.is_multiple_of(len) || points.end == self.n_points()),
             "point range {points:?} is not aligned to chains of {len}"
         );
         (points.start / len..points.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)

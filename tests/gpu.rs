@@ -114,10 +114,7 @@ fn diverged_lanes_do_not_disturb_others() {
     let cpu_classes: Vec<Class> = cpu.iter().map(|r| r.classify(&plan.numerics)).collect();
     assert_eq!(classes, cpu_classes);
     let diverged = classes.iter().filter(|c| **c == Class::Diverged).count();
-    assert!(
-        (2..=8).contains(&diverged),
-        "want a mix, got {classes:?}"
-    );
+    assert!((2..=8).contains(&diverged), "want a mix, got {classes:?}");
     // Each surviving lane equals the same point run alone.
     for i in 0..10u64 {
         if classes[i as usize] != Class::Diverged {

@@ -179,7 +179,9 @@ impl Lockstep {
 
     /// Largest binding the device allows, in bytes.
     fn max_binding(&self) -> u64 {
-        self.ctx.limits.max_storage_buffer_binding_size
+        self.ctx
+            .limits
+            .max_storage_buffer_binding_size
             .min(self.ctx.limits.max_buffer_size)
     }
 
