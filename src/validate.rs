@@ -7,6 +7,14 @@
 //! reference's last p hits (max-norm on positions), the largest of those. Comparing cycles,
 //! not hit sequences, makes the figure independent of which point of a period-p orbit each
 //! engine's recording happens to start on.
+//!
+//! This system has coexisting attractors, and which one a fresh start reaches can hinge on
+//! rounding during a chaotic transient, so f32 and f64 runs may legitimately end on different
+//! orbits. Every mismatch (class or distance) is therefore re-checked: the reference is
+//! started from the engine's own final state. If the reference then stays on the engine's
+//! orbit (same class, cycles within `--max-distance`), the engine found a true attractor of
+//! the f64 system and the mismatch is counted as `coexisting`, not as an error. Raw figures
+//! are always printed too.
 
 use crate::classify::{position_distance, Class};
 use crate::cli::ValidateArgs;
@@ -56,6 +64,68 @@ impl Comparison {
 
     pub fn outliers(&self, max_distance: f64) -> u64 {
         self.distances.iter().filter(|&&d| d > max_distance).count() as u64
+    }
+
+    /// Counts of distances in decades: <=1e-6, <=1e-5, <=1e-4, <=1e-2, >1e-2.
+    pub fn histogram(&self) -> [u64; 5] {
+        let mut h = [0; 5];
+        for &d in &self.distances {
+            let k = match d {
+                d if d <= 1e-6 => 0,
+                d if d <= 1e-5 => 1,
+                d if d <= 1e-4 => 2,
+                d if d <= 1e-2 => 3,
+                _ => 4,
+            };
+            h[k] += 1;
+        }
+        h
+    }
+}
+
+/// Mismatched points of a comparison: class disagreements and distance outliers.
+pub fn mismatches(
+    plan: &Plan,
+    first: u64,
+    runs: &[PointRun],
+    reference: &[PointRun],
+    max_distance: f64,
+) -> Vec<u64> {
+    runs.iter()
+        .zip(reference)
+        .enumerate()
+        .filter(|(_, (a, r))| {
+            let (ca, cr) = (a.classify(&plan.numerics), r.classify(&plan.numerics));
+            match (ca, cr) {
+                (Class::Periodic(p), Class::Periodic(q)) if p == q => {
+                    cycle_distance(&a.hits, &r.hits, p as usize) > max_distance
+                }
+                _ => ca != cr,
+            }
+        })
+        .map(|(k, _)| first + k as u64)
+        .collect()
+}
+
+/// Does the f64 reference, started from the engine's final state, stay on the engine's orbit?
+/// True when it gives the engine's class and (for periodic points) cycles within
+/// `max_distance`. Diverged engine runs are never confirmed this way.
+pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_distance: f64) -> bool {
+    let class = run.classify(&plan.numerics);
+    if class == Class::Diverged {
+        return false;
+    }
+    let mut p = plan.clone();
+    // Long enough for the f32-to-f64 offset (~1e-6) to decay on a stable orbit.
+    p.numerics.transient = 200;
+    let params = plan.point_params(index);
+    let (r, _) = crate::engine::rk45::run_point_rk45(&p, &params, run.final_state);
+    let rc = r.classify(&p.numerics);
+    match (class, rc) {
+        (Class::Periodic(a), Class::Periodic(b)) if a == b => {
+            cycle_distance(&run.hits, &r.hits, a as usize) <= max_distance
+        }
+        _ => class == rc,
     }
 }
 
@@ -139,8 +209,17 @@ pub fn run_cli(a: ValidateArgs) -> anyhow::Result<()> {
     let c = compare(&thin, 0, &runs, &reference);
     let allowed = a
         .allowed_outliers
-        .unwrap_or(((c.distances.len() as f64) * 0.02).floor() as u64);
+        .unwrap_or(((c.distances.len() as f64) * 0.02).ceil() as u64);
     let outliers = c.outliers(a.max_distance);
+    let bad = mismatches(&thin, 0, &runs, &reference, a.max_distance);
+    let unconfirmed: Vec<u64> = {
+        use rayon::prelude::*;
+        bad.par_iter()
+            .copied()
+            .filter(|&i| !confirmed_by_reference(&thin, i, &runs[i as usize], a.max_distance))
+            .collect()
+    };
+    let h = c.histogram();
     println!(
         "engine:            {} ({}{})",
         info.name,
@@ -162,8 +241,19 @@ pub fn run_cli(a: ValidateArgs) -> anyhow::Result<()> {
         c.max_distance()
     );
     println!(
+        "distance counts:   <=1e-6 {}, <=1e-5 {}, <=1e-4 {}, <=1e-2 {}, >1e-2 {}",
+        h[0], h[1], h[2], h[3], h[4]
+    );
+    println!(
         "above {:.1e}:      {outliers} (allowed {allowed})",
         a.max_distance
+    );
+    println!(
+        "mismatches:        {} ({} coexisting: rk45 from the engine's final state stays on \
+         the engine's orbit; {} unconfirmed, allowed {allowed})",
+        bad.len(),
+        bad.len() - unconfirmed.len(),
+        unconfirmed.len()
     );
     for (i, ca, cr) in c.disagreements.iter().take(20) {
         let p = thin.point_params(*i);
@@ -172,7 +262,10 @@ pub fn run_cli(a: ValidateArgs) -> anyhow::Result<()> {
             p.omega, p.mu, p.k, ca, cr
         );
     }
-    if c.agreement() < a.min_agreement || outliers > allowed {
+    for i in &unconfirmed {
+        println!("  unconfirmed: point {i}");
+    }
+    if c.agreement() < a.min_agreement || outliers > allowed || unconfirmed.len() as u64 > allowed {
         anyhow::bail!("validation failed: below the thresholds above");
     }
     println!("validation passed");

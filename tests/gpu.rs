@@ -10,7 +10,7 @@ use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::Engine;
 use rotorsweep::model::Params;
 use rotorsweep::plan::{Plan, StartMode};
-use rotorsweep::validate::compare;
+use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
 
 /// Tolerance of GPU vs the CPU f32 twin over 50 periods at periodic points. Both run the same
 /// f32 operations; they differ only where the GPU compiler contracts a*b+c into an FMA.
