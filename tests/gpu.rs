@@ -167,6 +167,18 @@ fn gpu_agrees_with_rk45_on_a_32x32_map() {
         "too few periodic points to compare"
     );
     assert!(c.outliers(REF_TOL) <= allowed);
+    // Most mismatches are coexisting attractors: the reference started from the GPU's final
+    // state stays on the GPU's orbit.
+    let bad = mismatches(&plan, 0, &a, &r, REF_TOL);
+    let unconfirmed = bad
+        .iter()
+        .filter(|&&i| !confirmed_by_reference(&plan, i, &a[i as usize], REF_TOL))
+        .count();
+    eprintln!("mismatches {}, unconfirmed {unconfirmed}", bad.len());
+    assert!(
+        unconfirmed as u64 <= allowed,
+        "{unconfirmed} unconfirmed mismatches"
+    );
 }
 
 #[test]
