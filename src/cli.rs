@@ -10,7 +10,8 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::engine::{self, EngineKind};
 use crate::plan::{parse_initial, parse_set, Axis, Numerics, Plan, StartMode};
-use crate::{scan, validate, InputError};
+use crate::sink::mcap::Compression;
+use crate::{hitfile, scan, validate, InputError};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -31,6 +32,29 @@ pub enum Command {
     Validate(ValidateArgs),
     /// List the wgpu adapters this machine offers.
     Adapters,
+    /// Summarise a hits.mcap file and check its integrity (CRCs); exit 1 if damaged.
+    Info {
+        file: PathBuf,
+        /// Salvage the complete chunks of a damaged or truncated file into this new file.
+        #[arg(long, value_name = "OUT.mcap")]
+        recover: Option<PathBuf>,
+    },
+    /// Rebuild summary.csv from a hits.mcap without integrating again.
+    Reclassify {
+        file: PathBuf,
+        /// Classification tolerance (default: the scan's).
+        #[arg(long)]
+        tol: Option<f64>,
+        /// Largest period looked for (default: the scan's).
+        #[arg(long)]
+        max_period: Option<u32>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Overwrite a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+    },
 }
 
 /// The plan: axes, fixed values, start and numerics.
@@ -137,6 +161,12 @@ pub struct ScanArgs {
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Chunk compression of hits.mcap.
+    #[arg(long, value_enum, default_value_t = Compression::Zstd)]
+    pub compression: Compression,
+    /// Do not write hits.mcap (summary.csv and scan.json only).
+    #[arg(long)]
+    pub no_hits: bool,
 }
 
 #[derive(Debug, Args)]
@@ -166,6 +196,19 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Scan(a) => run_scan(a),
         Command::Validate(a) => validate::run_cli(a),
+        Command::Info { file, recover } => hitfile::info(&file, recover.as_deref()),
+        Command::Reclassify {
+            file,
+            tol,
+            max_period,
+            out,
+            force,
+        } => {
+            let counts = hitfile::reclassify(&file, tol, max_period, &out, force)?;
+            println!("classes:  {counts}");
+            println!("summary:  {}", out.join("summary.csv").display());
+            Ok(())
+        }
         Command::Adapters => {
             let list = engine::gpu::list_adapters();
             if list.is_empty() {
@@ -196,7 +239,10 @@ fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
     );
     let quiet = a.quiet;
     let t0 = std::time::Instant::now();
-    let report = scan::run_scan(&plan, engine.as_mut(), &a.out, |done, total| {
+    let opts = scan::ScanOptions {
+        mcap: (!a.no_hits).then_some(a.compression),
+    };
+    let report = scan::run_scan(&plan, engine.as_mut(), &a.out, opts, |done, total| {
         if !quiet {
             eprintln!(
                 "rotorsweep: {done}/{total} points ({:.1} s)",
@@ -225,6 +271,16 @@ fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
     );
     println!("classes:  {}", report.counts);
     println!("summary:  {}", a.out.join("summary.csv").display());
+    if let Some(m) = &report.mcap {
+        println!(
+            "hits:     {} ({} hits, {:.1} B/hit uncompressed, {:.1} B/hit on disk; outputs took {:.2} s)",
+            a.out.join("hits.mcap").display(),
+            m.hits,
+            m.hit_payload_bytes as f64 / m.hits.max(1) as f64,
+            m.file_bytes as f64 / m.hits.max(1) as f64,
+            report.sink_s
+        );
+    }
     println!("plan:     {}", a.out.join("scan.json").display());
     if report.counts.total() != report.points {
         return Err(InputError::new("internal: class counts do not add up").into());

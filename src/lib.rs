@@ -10,17 +10,20 @@
 //! - [`engine`]: CPU, reference and GPU engines behind one trait; [`engine::gpu`] is the only
 //!   module that touches wgpu.
 //! - [`section`] and [`classify`]: section hits per point and their period class.
-//! - [`scan`]: tiles through an engine into `summary.csv` and `scan.json`.
+//! - [`scan`]: tiles through an engine into `summary.csv`, `scan.json` and `hits.mcap`
+//!   ([`sink`]).
 //! - [`cli`]: command-line arguments to a validated plan.
 
 pub mod classify;
 pub mod cli;
 pub mod engine;
+pub mod hitfile;
 pub mod integrate;
 pub mod model;
 pub mod plan;
 pub mod scan;
 pub mod section;
+pub mod sink;
 pub mod validate;
 
 /// Bad input from the user: printed as is and mapped to exit code 2.

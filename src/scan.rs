@@ -3,7 +3,8 @@
 //! The output directory is checked before any work starts (an existing non-empty directory
 //! needs `--force`). Rows are appended to `summary.csv.partial` tile by tile and the file is
 //! renamed to `summary.csv` only when the whole plan is done, together with `scan.json`; so a
-//! directory holding `summary.csv` always holds a finished scan.
+//! directory holding `summary.csv` always holds a finished scan. Every tile's hits also go to
+//! `hits.mcap` ([`crate::sink::mcap`]), renamed from `hits.mcap.partial` the same way.
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -16,9 +17,10 @@ use serde::Serialize;
 
 use crate::classify::Class;
 use crate::engine::{Engine, EngineInfo};
-use crate::model::PARAM_NAMES;
 use crate::plan::Plan;
 use crate::section::PointRun;
+use crate::sink::csv::{summary_header, summary_row};
+use crate::sink::mcap::{Compression, McapSink, McapStats};
 use crate::InputError;
 
 /// Counts of points per class, keyed for display in a stable order.
@@ -65,6 +67,9 @@ pub struct ScanReport {
     pub lane_steps: u64,
     pub counts: ClassCounts,
     pub elapsed_s: f64,
+    /// Seconds spent classifying and writing outputs (not integrating).
+    pub sink_s: f64,
+    pub mcap: Option<McapStats>,
     pub engine: EngineInfo,
     pub out: PathBuf,
 }
@@ -73,6 +78,7 @@ pub struct ScanReport {
 #[derive(Serialize)]
 struct ScanJson<'a> {
     rotorsweep_version: &'static str,
+    git_revision: &'static str,
     plan: &'a Plan,
     engine: &'a EngineInfo,
     points: u64,
@@ -117,40 +123,6 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Header of `summary.csv` for a plan.
-pub fn summary_header(plan: &Plan) -> Vec<String> {
-    let mut h = vec!["point".to_string()];
-    h.extend(
-        plan.summary_params()
-            .iter()
-            .map(|&i| PARAM_NAMES[i].to_string()),
-    );
-    h.extend(
-        ["period", "status", "xd", "yd", "xj", "yj"]
-            .iter()
-            .map(|s| s.to_string()),
-    );
-    h
-}
-
-/// One row of `summary.csv`.
-pub fn summary_row(plan: &Plan, index: u64, class: Class, run: &PointRun) -> Vec<String> {
-    let params = plan.point_params(index);
-    let mut row = vec![index.to_string()];
-    row.extend(
-        plan.summary_params()
-            .iter()
-            .map(|&i| params.get(i).to_string()),
-    );
-    row.push(class.code().to_string());
-    row.push(class.status().to_string());
-    match (class, run.last_hit()) {
-        (Class::Diverged, _) | (_, None) => row.extend(std::iter::repeat_n(String::new(), 4)),
-        (_, Some(h)) => row.extend(h[..4].iter().map(|v| v.to_string())),
-    }
-    row
-}
-
 /// Fixed-step RK4 lane-steps of one point's run: completed periods times N.
 pub fn run_lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
     let params = plan.point_params(index);
@@ -169,42 +141,69 @@ pub fn tile_points(plan: &Plan, engine: &dyn Engine) -> u64 {
     want.div_ceil(chain) * chain
 }
 
+/// What besides `summary.csv` a scan writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScanOptions {
+    /// Stream every hit to `hits.mcap`; `None` writes no MCAP file.
+    pub mcap: Option<Compression>,
+}
+
+impl Default for ScanOptions {
+    fn default() -> Self {
+        ScanOptions {
+            mcap: Some(Compression::Zstd),
+        }
+    }
+}
+
 /// Run a validated plan through an engine into `out` (which [`prepare_out_dir`] prepared).
 /// `on_tile(done, total)` is called after every tile.
 pub fn run_scan(
     plan: &Plan,
     engine: &mut dyn Engine,
     out: &Path,
+    opts: ScanOptions,
     mut on_tile: impl FnMut(u64, u64),
 ) -> anyhow::Result<ScanReport> {
     let t0 = Instant::now();
     let n = plan.n_points();
+    let engine_info = engine.info();
     let partial = out.join("summary.csv.partial");
-    let mut csv = csv::Writer::from_path(&partial)
+    let mut csv = ::csv::Writer::from_path(&partial)
         .with_context(|| format!("creating {}", partial.display()))?;
     csv.write_record(summary_header(plan))?;
+    let mut mcap = match opts.mcap {
+        Some(c) => Some(McapSink::create(out, plan, &engine_info, c)?),
+        None => None,
+    };
     let mut counts = ClassCounts::default();
     let mut lane_steps = 0u64;
+    let mut sink_s = 0.0;
     let tile = tile_points(plan, engine);
     let mut start = 0;
     while start < n {
         let end = (start + tile).min(n);
         let runs = engine
             .run(plan, start..end)
-            .with_context(|| format!("engine {} on points {start}..{end}", engine.info().name))?;
+            .with_context(|| format!("engine {} on points {start}..{end}", engine_info.name))?;
         anyhow::ensure!(
             runs.len() as u64 == end - start,
             "engine returned {} runs for {} points",
             runs.len(),
             end - start
         );
-        for (k, run) in runs.iter().enumerate() {
+        let ts = Instant::now();
+        let classes: Vec<Class> = runs.iter().map(|r| r.classify(&plan.numerics)).collect();
+        for (k, (run, &class)) in runs.iter().zip(&classes).enumerate() {
             lane_steps += run_lane_steps(plan, start + k as u64, run);
-            let class = run.classify(&plan.numerics);
             counts.add(class);
             csv.write_record(summary_row(plan, start + k as u64, class, run))?;
         }
         csv.flush()?;
+        if let Some(m) = mcap.as_mut() {
+            m.write_batch(start, &runs, &classes)?;
+        }
+        sink_s += ts.elapsed().as_secs_f64();
         on_tile(end, n);
         start = end;
     }
@@ -212,11 +211,17 @@ pub fn run_scan(
     file.flush()?;
     file.sync_all()?;
     drop(file);
+    let ts = Instant::now();
+    let mcap_stats = match mcap {
+        Some(m) => Some(m.finish()?),
+        None => None,
+    };
+    sink_s += ts.elapsed().as_secs_f64();
 
-    let engine_info = engine.info();
     let elapsed_s = t0.elapsed().as_secs_f64();
     let json = ScanJson {
         rotorsweep_version: env!("CARGO_PKG_VERSION"),
+        git_revision: crate::sink::mcap::git_revision(),
         plan,
         engine: &engine_info,
         points: n,
@@ -234,27 +239,9 @@ pub fn run_scan(
         lane_steps,
         counts,
         elapsed_s,
+        sink_s,
+        mcap: mcap_stats,
         engine: engine_info,
         out: out.to_path_buf(),
     })
-}
-
-/// Read back a `summary.csv`: `(point, period code)` per row.
-pub fn read_summary_periods(path: &Path) -> anyhow::Result<Vec<(u64, i32)>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let headers = r.headers()?.clone();
-    let col = |name: &str| {
-        headers
-            .iter()
-            .position(|h| h == name)
-            .with_context(|| format!("{}: no '{name}' column", path.display()))
-    };
-    let (ip, iper) = (col("point")?, col("period")?);
-    let mut out = Vec::new();
-    for rec in r.records() {
-        let rec = rec?;
-        out.push((rec[ip].parse()?, rec[iper].parse()?));
-    }
-    Ok(out)
 }

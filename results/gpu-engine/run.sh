@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Regenerates results/gpu-engine/RESULTS.md: GPU engine speed on a 64k-point fresh scan (and
+# the same scan on the cpu engine), GPU-vs-rk45 validation on the 32 x 32 acceptance map, and
+# the seed's continuation K sweep on gpu vs cpu. Run from the repository root:
+#   bash results/gpu-engine/run.sh
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+cargo build --release -q
+bin=target/release/rotorsweep
+tmp=$(mktemp -d)
+out=results/gpu-engine/RESULTS.md
+exec 3>"$out.partial"
+{
+  echo "# GPU engine: speed and validation"
+  echo
+  echo "Regenerate: \`bash results/gpu-engine/run.sh\`"
+  echo
+  echo "- date: $(date -u +%Y-%m-%dT%H:%MZ)"
+  echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+  echo "- machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
+  echo "- adapters: $($bin adapters 2>/dev/null | tr '\n' ' ')"
+  echo "- GPU device tool: none was lent to this session"
+} >&3
+
+scan() { # name, engine, args...
+  local name=$1 engine=$2; shift 2
+  echo >&3
+  echo "## $name ($engine)" >&3
+  echo >&3
+  echo '```' >&3
+  echo "rotorsweep scan $* --engine $engine" >&3
+  $bin scan "$@" --engine "$engine" --out "$tmp/$name-$engine" --force --quiet 2>/dev/null >&3
+  echo '```' >&3
+}
+
+grid=(--axis omega=0.3:3:256 --axis k=0:5:256 --set mu=0.2 --transient 100 --record 64)
+scan fresh-64k gpu "${grid[@]}"
+scan fresh-64k cpu "${grid[@]}"
+
+echo >&3; echo "## GPU vs rk45, 32 x 32 map (Omega 0.3..3 x K 0..5, mu 0.2, fresh)" >&3; echo >&3
+echo '```' >&3
+echo "rotorsweep validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --sample 1024" >&3
+$bin validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --sample 1024 2>/dev/null >&3
+echo '```' >&3
+
+kargs=(--axis k=0:5:501 --set omega=0.75 --set mu=0.2 --continuation)
+scan k-sweep cpu "${kargs[@]}"
+scan k-sweep gpu "${kargs[@]}"
+python3 - "$tmp/k-sweep-cpu/summary.csv" "$tmp/k-sweep-gpu/summary.csv" >&3 <<'PY'
+import csv, sys
+a = list(csv.DictReader(open(sys.argv[1])))
+b = list(csv.DictReader(open(sys.argv[2])))
+def runs(rows):
+    out = []
+    for r in rows:
+        if out and out[-1][2] == r['period']:
+            out[-1][1] = r['k']
+        else:
+            out.append([r['k'], r['k'], r['period']])
+    return out
+print("\nPeriod windows along K (cpu engine; period 0 = non-synchronous):\n")
+for lo, hi, p in runs(a):
+    print(f"- K {lo} .. {hi}: {'P' + p if p != '0' else 'non-synchronous'}")
+d = [(x['k'], x['period'], y['period']) for x, y in zip(a, b) if x['period'] != y['period']]
+print(f"\ngpu vs cpu: {len(a) - len(d)} of {len(a)} points have the same class; differing (K, cpu, gpu): {d}")
+PY
+exec 3>&-
+mv "$out.partial" "$out"
+rm -rf "$tmp"
+echo "wrote $out"

@@ -1,0 +1,225 @@
+//! Commands over a finished (or damaged) `hits.mcap`: `info` and `reclassify`.
+//!
+//! Both read the file once, in order, with every CRC checked ([`crate::sink::mcap::scan_file`]),
+//! holding one batch of points in memory at a time.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::classify::Class;
+use crate::model::State;
+use crate::plan::Plan;
+use crate::scan::{prepare_out_dir, ClassCounts};
+use crate::section::PointRun;
+use crate::sink::csv::{summary_header, summary_row};
+use crate::sink::mcap::{
+    decode_hits, decode_points, read_batches, recover, scan_file, FileScan, HITS_TOPIC,
+    HIT_SCHEMA_F64, POINTS_TOPIC,
+};
+
+fn read_file(path: &Path) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(path)
+        .map_err(|e| crate::InputError::new(format!("{}: {e}", path.display())).into())
+}
+
+/// `rotorsweep info FILE [--recover OUT]`.
+pub fn info(path: &Path, recover_to: Option<&Path>) -> anyhow::Result<()> {
+    let bytes = read_file(path)?;
+    let mut hits = 0u64;
+    let mut points = 0u64;
+    let mut counts = ClassCounts::default();
+    let fs = read_batches(
+        &bytes,
+        |b| {
+            hits += b.states.len() as u64;
+            Ok(())
+        },
+        |_, codes| {
+            points += codes.len() as u64;
+            codes.iter().for_each(|&c| counts.add(Class::from_code(c)));
+            Ok(())
+        },
+    );
+    print_info(path, bytes.len() as u64, &fs, hits, points, &counts);
+    if let Some(out) = recover_to {
+        let (_, kept) = recover(&bytes, out)?;
+        println!(
+            "recovered:   {kept} hit messages from complete chunks into {}",
+            out.display()
+        );
+        return Ok(());
+    }
+    if let Some(e) = &fs.error {
+        anyhow::bail!(
+            "{}: {e}; run `rotorsweep info {} --recover OUT.mcap` to salvage the complete chunks",
+            path.display(),
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+fn print_info(path: &Path, size: u64, fs: &FileScan, hits: u64, points: u64, counts: &ClassCounts) {
+    println!("file:        {} ({size} bytes)", path.display());
+    match &fs.plan {
+        Some(p) => {
+            let axes: Vec<String> = p
+                .axes
+                .iter()
+                .map(|a| format!("{}={}:{}:{}", a.name, a.start, a.stop, a.count))
+                .collect();
+            println!(
+                "plan:        {} points, axes {}, {:?} start, transient {}, record {}",
+                p.n_points(),
+                axes.join(" "),
+                p.start,
+                p.numerics.transient,
+                p.numerics.record
+            );
+        }
+        None => println!("plan:        (missing)"),
+    }
+    for (k, v) in &fs.run {
+        println!("run.{k:<8} {v}");
+    }
+    for (topic, (schema, enc, n)) in &fs.channels {
+        println!("channel:     {topic}  {schema} ({enc}), {n} messages");
+    }
+    println!(
+        "hits:        {hits} in {} messages, {} bytes of state each",
+        fs.hit_messages,
+        if fs.f64_states { 64 } else { 32 }
+    );
+    println!("classified:  {points} points ({counts})");
+    if fs.compressed_bytes > 0 {
+        println!(
+            "chunks:      {} ({}), {} -> {} bytes, ratio {:.2}",
+            fs.chunks,
+            fs.compression,
+            fs.uncompressed_bytes,
+            fs.compressed_bytes,
+            fs.uncompressed_bytes as f64 / fs.compressed_bytes as f64
+        );
+    }
+    println!(
+        "integrity:   {}",
+        match &fs.error {
+            None => "complete; chunk, data and summary CRCs valid".to_string(),
+            Some(e) => format!("DAMAGED: {e}"),
+        }
+    );
+}
+
+/// Classify the hits of one batch and append its rows.
+fn flush_batch(
+    plan: &Plan,
+    batch: &mut BTreeMap<u64, Vec<State<f64>>>,
+    csv: &mut ::csv::Writer<std::fs::File>,
+    counts: &mut ClassCounts,
+) -> anyhow::Result<()> {
+    for (idx, hits) in std::mem::take(batch) {
+        let diverged = (hits.len() as u32) < plan.numerics.record;
+        let run = PointRun {
+            final_state: hits.last().copied().unwrap_or(plan.initial),
+            diverged_at: diverged.then_some(0),
+            hits,
+        };
+        let class = run.classify(&plan.numerics);
+        counts.add(class);
+        csv.write_record(summary_row(plan, idx, class, &run))?;
+    }
+    Ok(())
+}
+
+/// `rotorsweep reclassify FILE [--tol] [--max-period] --out DIR`: a new `summary.csv` from the
+/// stored hits, without integrating again.
+pub fn reclassify(
+    path: &Path,
+    tol: Option<f64>,
+    max_period: Option<u32>,
+    out: &Path,
+    force: bool,
+) -> anyhow::Result<ClassCounts> {
+    let bytes = read_file(path)?;
+    let probe = scan_file(&bytes, |_, _, _| Ok(()));
+    let mut plan = probe
+        .plan
+        .clone()
+        .with_context(|| format!("{}: no rotorsweep.plan metadata", path.display()))?;
+    if let Some(t) = tol {
+        plan.numerics.tol = t;
+    }
+    if let Some(m) = max_period {
+        plan.numerics.max_period = m;
+    }
+    plan.numerics.validate()?;
+    prepare_out_dir(out, force)?;
+    let partial = out.join("summary.csv.partial");
+    let mut csv = ::csv::Writer::from_path(&partial)?;
+    csv.write_record(summary_header(&plan))?;
+    let mut counts = ClassCounts::default();
+    let mut batch: BTreeMap<u64, Vec<State<f64>>> = BTreeMap::new();
+    let mut batch_first: Option<u64> = None;
+    let mut complete_points = 0u64;
+    let mut err: Option<anyhow::Error> = None;
+    let fs = scan_file(&bytes, |topic, schema, data| {
+        if topic == HITS_TOPIC {
+            let b = decode_hits(data, schema == HIT_SCHEMA_F64)?;
+            if batch_first != Some(b.first_point) {
+                batch.clear();
+                batch_first = Some(b.first_point);
+                for j in 0..b.count as u64 {
+                    batch.insert(b.first_point + j, Vec::new());
+                }
+            }
+            for (idx, s) in b.hits() {
+                batch
+                    .get_mut(&idx)
+                    .context("hit outside its batch")?
+                    .push(*s);
+            }
+        } else if topic == POINTS_TOPIC {
+            // A batch's /points message comes after all its hits: the batch is complete.
+            let (first, codes) = decode_points(data)?;
+            if batch_first == Some(first) {
+                complete_points += codes.len() as u64;
+                if let Err(e) = flush_batch(&plan, &mut batch, &mut csv, &mut counts) {
+                    err.get_or_insert(e);
+                }
+            }
+        }
+        Ok(())
+    });
+    if let Some(e) = err {
+        return Err(e);
+    }
+    csv.flush()?;
+    drop(csv);
+    if let Some(e) = &fs.error {
+        anyhow::bail!(
+            "{}: {e}; {complete_points} points were complete (rows left in {}). Salvage the file \
+             with `rotorsweep info --recover` and reclassify the recovered file",
+            path.display(),
+            partial.display()
+        );
+    }
+    let name = if complete_points == plan.n_points() {
+        "summary.csv"
+    } else {
+        "summary.incomplete.csv"
+    };
+    std::fs::rename(&partial, out.join(name))?;
+    std::fs::write(
+        out.join("reclassify.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "source": path.display().to_string(),
+            "plan": plan,
+            "points": complete_points,
+            "complete": complete_points == plan.n_points(),
+            "counts": counts,
+        }))? + "\n",
+    )?;
+    Ok(counts)
+}

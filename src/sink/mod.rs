@@ -1,0 +1,6 @@
+//! Where a scan's results go: `summary.csv` ([`csv`]) and every section hit in
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]).
+
+pub mod cdr;
+pub mod csv;
+pub mod mcap;
