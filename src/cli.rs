@@ -11,6 +11,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::engine::{self, EngineKind};
 use crate::plan::{parse_initial, parse_set, Axis, Numerics, Plan, StartMode};
 use crate::sink::mcap::Compression;
+use crate::sink::png;
 use crate::{hitfile, scan, validate, InputError};
 
 #[derive(Debug, Parser)]
@@ -38,6 +39,18 @@ pub enum Command {
         /// Salvage the complete chunks of a damaged or truncated file into this new file.
         #[arg(long, value_name = "OUT.mcap")]
         recover: Option<PathBuf>,
+    },
+    /// One point in detail: orbits, Poincare map, spectrum (inspect.png) and timeseries.csv.
+    Inspect(InspectArgs),
+    /// Re-make a scan directory's figures from its files (no integration).
+    Plot {
+        dir: PathBuf,
+        /// State coordinate of the bifurcation diagram: xd yd xj yj vxd vyd vxj vyj.
+        #[arg(long, default_value = "xj")]
+        coord: String,
+        /// Enlargement of the swept axis, START:STOP.
+        #[arg(long, value_name = "START:STOP")]
+        range: Option<String>,
     },
     /// Rebuild summary.csv from a hits.mcap without integrating again.
     Reclassify {
@@ -167,6 +180,43 @@ pub struct ScanArgs {
     /// Do not write hits.mcap (summary.csv and scan.json only).
     #[arg(long)]
     pub no_hits: bool,
+    /// Do not draw figures.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// State coordinate of the bifurcation diagram.
+    #[arg(long, default_value = "xj")]
+    pub coord: String,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Parameter values NAME=VALUE (repeatable); seed values otherwise.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub sets: Vec<String>,
+    /// Initial state, 8 comma-separated numbers.
+    #[arg(long, value_name = "S", default_value = "0,0,0.01,0,0,0,0,0")]
+    pub initial: String,
+    /// Forcing periods discarded first.
+    #[arg(long, default_value_t = Numerics::default().transient)]
+    pub transient: u32,
+    /// Forcing periods recorded (every step) after the transient.
+    #[arg(long, default_value_t = 256)]
+    pub periods: u32,
+    /// Largest RK4 step.
+    #[arg(long, default_value_t = Numerics::default().max_step)]
+    pub max_step: f64,
+    /// Period tolerance.
+    #[arg(long, default_value_t = Numerics::default().tol)]
+    pub tol: f64,
+    /// Largest period looked for.
+    #[arg(long, default_value_t = Numerics::default().max_period)]
+    pub max_period: u32,
+    /// Output directory.
+    #[arg(long, default_value = "out/inspect")]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Args)]
@@ -196,6 +246,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Scan(a) => run_scan(a),
         Command::Validate(a) => validate::run_cli(a),
+        Command::Inspect(a) => run_inspect(a),
+        Command::Plot { dir, coord, range } => {
+            let range = range.as_deref().map(parse_range).transpose()?;
+            for f in png::plot_dir(&dir, &coord, range)? {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
         Command::Info { file, recover } => hitfile::info(&file, recover.as_deref()),
         Command::Reclassify {
             file,
@@ -220,6 +278,72 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+fn run_inspect(a: InspectArgs) -> anyhow::Result<()> {
+    // Reuse the plan checks: one point, the given values.
+    let plan_args = PlanArgs {
+        axes: vec!["omega=1:1:1".into()],
+        sets: Vec::new(),
+        initial: a.initial.clone(),
+        continuation: false,
+        transient: a.transient,
+        record: a.periods.max(a.max_period + 1),
+        max_step: a.max_step,
+        tol: a.tol,
+        max_period: a.max_period,
+        rtol: 1e-10,
+        atol: 1e-12,
+    };
+    let mut plan = plan_args.to_plan()?;
+    for s in &a.sets {
+        let (idx, v) = parse_set(s)?;
+        plan.params.set(idx, v);
+    }
+    if a.periods < 2 {
+        return Err(InputError::new("--periods: allowed >= 2").into());
+    }
+    plan.params.validate()?;
+    scan::prepare_out_dir(&a.out, a.force)?;
+    let p = plan.params;
+    let ins = crate::inspect::inspect_point(
+        &p,
+        plan.initial,
+        a.transient,
+        a.periods,
+        a.max_step,
+        a.tol,
+        a.max_period,
+    );
+    crate::inspect::write_outputs(&p, &ins, a.transient, &a.out)?;
+    println!("point:    omega={} mu={} k={}", p.omega, p.mu, p.k);
+    println!(
+        "class:    {:?} ({} hits after {} transient periods)",
+        ins.class,
+        ins.hits.len(),
+        a.transient
+    );
+    println!("figure:   {}", a.out.join("inspect.png").display());
+    println!("series:   {}", a.out.join("timeseries.csv").display());
+    Ok(())
+}
+
+/// `START:STOP` for `--range`.
+pub fn parse_range(text: &str) -> anyhow::Result<(f64, f64)> {
+    let bad = || {
+        InputError::new(format!(
+            "--range '{text}': expected START:STOP with START < STOP"
+        ))
+    };
+    let (a, b) = text.split_once(':').ok_or_else(bad)?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a.partial_cmp(&b) != Some(std::cmp::Ordering::Less) {
+        return Err(bad().into());
+    }
+    Ok((a, b))
 }
 
 fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
@@ -282,6 +406,12 @@ fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
         );
     }
     println!("plan:     {}", a.out.join("scan.json").display());
+    let can_plot = !(a.no_hits && plan.axes.len() == 1);
+    if !a.no_plots && can_plot {
+        for f in png::plot_dir(&a.out, &a.coord, None)? {
+            println!("figure:   {}", f.display());
+        }
+    }
     if report.counts.total() != report.points {
         return Err(InputError::new("internal: class counts do not add up").into());
     }

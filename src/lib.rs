@@ -18,6 +18,7 @@ pub mod classify;
 pub mod cli;
 pub mod engine;
 pub mod hitfile;
+pub mod inspect;
 pub mod integrate;
 pub mod model;
 pub mod plan;

@@ -1,6 +1,7 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]).
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]).
 
 pub mod cdr;
 pub mod csv;
 pub mod mcap;
+pub mod png;

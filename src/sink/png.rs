@@ -1,0 +1,442 @@
+//! Figures: bifurcation diagrams (1-axis scans) and period maps (2- and 3-axis scans), as PNG
+//! (and SVG for the bifurcation diagram), drawn with plotters.
+//!
+//! Plots are always made from a scan directory's files (`scan.json`, `summary.csv`,
+//! `hits.mcap`), never from engine memory, so `rotorsweep plot DIR` re-makes exactly what
+//! `scan` made. The DejaVu Sans font is compiled in (crate `dejavu`) and registered with
+//! plotters' ab_glyph backend: no system fontconfig, same pixels everywhere.
+//!
+//! Class colours are a fixed colour-blind-safe palette (Okabe & Ito, "Color Universal
+//! Design", 2008, plus greys), one per class bucket of [`CLASS_LABELS`].
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::Context;
+use plotters::prelude::*;
+
+use crate::model::{PARAM_NAMES, STATE_NAMES};
+use crate::plan::{Plan, StartMode};
+
+/// Class buckets of the period map legend, in legend order.
+pub const CLASS_LABELS: [&str; 10] = [
+    "P1",
+    "P2",
+    "P3",
+    "P4",
+    "P5-P7",
+    "P8",
+    "P16",
+    "other periodic",
+    "non-synchronous",
+    "diverged",
+];
+
+/// Colours of [`CLASS_LABELS`].
+pub const CLASS_COLORS: [RGBColor; 10] = [
+    RGBColor(0x56, 0xB4, 0xE9), // sky blue
+    RGBColor(0xE6, 0x9F, 0x00), // orange
+    RGBColor(0x00, 0x9E, 0x73), // bluish green
+    RGBColor(0xF0, 0xE4, 0x42), // yellow
+    RGBColor(0x00, 0x72, 0xB2), // blue
+    RGBColor(0xD5, 0x5E, 0x00), // vermillion
+    RGBColor(0xCC, 0x79, 0xA7), // reddish purple
+    RGBColor(0xBB, 0xBB, 0xBB), // light grey
+    RGBColor(0x00, 0x00, 0x00), // black
+    RGBColor(0x7F, 0x00, 0x00), // dark red
+];
+
+/// The legend bucket of a period code (p, 0 non-synchronous, -1 diverged).
+pub fn class_bucket(code: i32) -> usize {
+    match code {
+        1 => 0,
+        2 => 1,
+        3 => 2,
+        4 => 3,
+        5..=7 => 4,
+        8 => 5,
+        16 => 6,
+        c if c > 0 => 7,
+        0 => 8,
+        _ => 9,
+    }
+}
+
+static FONTS: Once = Once::new();
+
+/// Register the embedded font as plotters' "sans-serif" (once per process).
+pub fn init_fonts() {
+    FONTS.call_once(|| {
+        for (style, bytes) in [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+            (FontStyle::Oblique, dejavu::sans::oblique()),
+            (FontStyle::Italic, dejavu::sans::oblique()),
+        ] {
+            // The font is compiled in: failing to parse it is a build defect.
+            plotters::style::register_font("sans-serif", style, bytes)
+                .unwrap_or_else(|_| panic!("embedded DejaVu font does not parse"));
+        }
+    });
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing: {e:?}")
+}
+
+/// The fixed parameters, for titles: every parameter not on an axis.
+pub fn fixed_params_caption(plan: &Plan) -> String {
+    let mut parts: Vec<String> = PARAM_NAMES
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| !plan.axes.iter().any(|a| a.name == **n))
+        .map(|(i, n)| format!("{n}={}", plan.params.get(i)))
+        .collect();
+    parts.push(match plan.start {
+        StartMode::Fresh => "fresh starts".into(),
+        StartMode::Continuation => format!("continuation along {}", plan.axes[0].name),
+    });
+    parts.join("  ")
+}
+
+/// A bifurcation diagram: `hits` are (swept value, coordinate value) pairs, `band` the
+/// (swept value, period code) of each point for the class strip under the plot.
+pub fn bifurcation(
+    plan: &Plan,
+    coord: usize,
+    hits: &[(f64, f64)],
+    band: &[(f64, i32)],
+    range: Option<(f64, f64)>,
+    path: &Path,
+) -> anyhow::Result<()> {
+    init_fonts();
+    let axis = &plan.axes[0];
+    let (x0, x1) = range.unwrap_or((axis.start.min(axis.stop), axis.start.max(axis.stop)));
+    let pad_x = if x1 > x0 { 0.0 } else { 0.5 };
+    let (x0, x1) = (x0 - pad_x, x1 + pad_x);
+    let inside = |x: f64| x >= x0 && x <= x1;
+    let ys: Vec<f64> = hits
+        .iter()
+        .filter(|(x, _)| inside(*x))
+        .map(|h| h.1)
+        .collect();
+    let (mut y0, mut y1) = ys
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
+            (a.min(y), b.max(y))
+        });
+    if !y0.is_finite() {
+        (y0, y1) = (-1.0, 1.0);
+    }
+    let pad = ((y1 - y0) * 0.04).max(1e-3);
+    let (y0, y1) = (y0 - pad, y1 + pad);
+    let dx = if axis.count > 1 {
+        (axis.stop - axis.start).abs() / (axis.count - 1) as f64
+    } else {
+        1.0
+    };
+
+    let frame = Frame {
+        plan,
+        coord,
+        hits,
+        band,
+        x0,
+        x1,
+        y0,
+        y1,
+        dx,
+    };
+    let size = (1400, 800);
+    draw_bifurcation(&frame, BitMapBackend::new(path, size).into_drawing_area())
+        .with_context(|| format!("writing {}", path.display()))?;
+    let svg = path.with_extension("svg");
+    draw_bifurcation(&frame, SVGBackend::new(&svg, size).into_drawing_area())
+        .with_context(|| format!("writing {}", svg.display()))?;
+    Ok(())
+}
+
+/// What a bifurcation diagram shows, resolved.
+struct Frame<'a> {
+    plan: &'a Plan,
+    coord: usize,
+    hits: &'a [(f64, f64)],
+    band: &'a [(f64, i32)],
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    dx: f64,
+}
+
+fn draw_bifurcation<DB: DrawingBackend>(
+    f: &Frame,
+    root: DrawingArea<DB, plotters::coord::Shift>,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let Frame {
+        plan,
+        coord,
+        hits,
+        band,
+        x0,
+        x1,
+        y0,
+        y1,
+        dx,
+    } = *f;
+    let axis = &plan.axes[0];
+    let inside = |x: f64| x >= x0 && x <= x1;
+    {
+        root.fill(&WHITE).map_err(err)?;
+        let (main, strip) = root.split_vertically(root.dim_in_pixel().1 - 70);
+        let mut chart = ChartBuilder::on(&main)
+            .caption(
+                format!(
+                    "Bifurcation diagram: {} at the section vs {}",
+                    STATE_NAMES[coord], axis.name
+                ),
+                ("sans-serif", 22),
+            )
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(64)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(axis.name.as_str())
+            .y_desc(STATE_NAMES[coord])
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(err)?;
+        chart
+            .draw_series(
+                hits.iter()
+                    .filter(|(x, _)| inside(*x))
+                    .map(|&(x, y)| Circle::new((x, y), 1, BLACK.mix(0.6).filled())),
+            )
+            .map_err(err)?;
+        // The class strip: one coloured bar per point, on the same x scale.
+        let mut band_chart = ChartBuilder::on(&strip)
+            .margin_left(12 + 64)
+            .margin_right(12)
+            .margin_bottom(20)
+            .build_cartesian_2d(x0..x1, 0.0..1.0)
+            .map_err(err)?;
+        band_chart
+            .draw_series(band.iter().filter(|(x, _)| inside(*x)).map(|&(x, c)| {
+                Rectangle::new(
+                    [(x - dx / 2.0, 0.0), (x + dx / 2.0, 1.0)],
+                    CLASS_COLORS[class_bucket(c)].filled(),
+                )
+            }))
+            .map_err(err)?;
+        strip
+            .draw(&Text::new(
+                fixed_params_caption(plan),
+                (12, 52),
+                ("sans-serif", 12).into_font().color(&BLACK),
+            ))
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(())
+}
+
+/// A period map of a 2-axis grid (or one slice of a 3-axis grid at third-axis index
+/// `slice`): one cell per point, coloured by class, with a legend of class counts.
+pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow::Result<()> {
+    init_fonts();
+    anyhow::ensure!(plan.axes.len() >= 2, "a period map needs 2 or 3 axes");
+    let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
+    let (nx, ny) = (ax.count as u64, ay.count as u64);
+    let half = |a: &crate::plan::Axis| {
+        if a.count > 1 {
+            (a.stop - a.start) / (a.count - 1) as f64 / 2.0
+        } else {
+            0.5
+        }
+    };
+    let (hx, hy) = (half(ax), half(ay));
+    let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
+    let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
+    let base = slice as u64 * nx * ny;
+    let mut counts = [0u64; 10];
+    for k in 0..nx * ny {
+        counts[class_bucket(codes[(base + k) as usize])] += 1;
+    }
+    let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
+    let (w, h) = (cell * nx as u32 + 340, (cell * ny as u32 + 150).max(520));
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (main, legend) = root.split_horizontally(w - 230);
+    let mut title = format!("Period map: {} x {}", ax.name, ay.name);
+    if plan.axes.len() == 3 {
+        let az = &plan.axes[2];
+        title += &format!(" at {} = {}", az.name, az.value(slice));
+    }
+    let mut chart = ChartBuilder::on(&main)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xr, yr)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(ax.name.as_str())
+        .y_desc(ay.name.as_str())
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series((0..ny).flat_map(|j| {
+            (0..nx).map(move |i| {
+                let (x, y) = (ax.value(i as u32), ay.value(j as u32));
+                let c = codes[(base + j * nx + i) as usize];
+                Rectangle::new(
+                    [(x - hx, y - hy), (x + hx, y + hy)],
+                    CLASS_COLORS[class_bucket(c)].filled(),
+                )
+            })
+        }))
+        .map_err(err)?;
+    for (k, label) in CLASS_LABELS.iter().enumerate() {
+        let y = 60 + 28 * k as i32;
+        legend
+            .draw(&Rectangle::new(
+                [(10, y), (30, y + 18)],
+                CLASS_COLORS[k].filled(),
+            ))
+            .map_err(err)?;
+        legend
+            .draw(&Rectangle::new(
+                [(10, y), (30, y + 18)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+        legend
+            .draw(&Text::new(
+                format!("{label} ({})", counts[k]),
+                (38, y + 2),
+                ("sans-serif", 15),
+            ))
+            .map_err(err)?;
+    }
+    // The fixed parameters, wrapped, under the legend.
+    let caption = fixed_params_caption(plan);
+    let mut line = String::new();
+    let mut y = 60 + 28 * 10 + 20;
+    for word in caption.split("  ") {
+        if line.len() + word.len() > 26 && !line.is_empty() {
+            legend
+                .draw(&Text::new(line.clone(), (10, y), ("sans-serif", 12)))
+                .map_err(err)?;
+            y += 16;
+            line.clear();
+        }
+        if !line.is_empty() {
+            line.push_str("  ");
+        }
+        line.push_str(word);
+    }
+    legend
+        .draw(&Text::new(line, (10, y), ("sans-serif", 12)))
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// The plan stored in a scan directory's `scan.json`.
+pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
+    let p = dir.join("scan.json");
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
+    serde_json::from_value(v["plan"].clone())
+        .with_context(|| format!("{}: no valid plan", p.display()))
+}
+
+/// Make every figure a scan directory supports; returns the files written.
+/// `coord` is a state name (`xj` by default), `range` an enlargement of the first axis.
+pub fn plot_dir(
+    dir: &Path,
+    coord: &str,
+    range: Option<(f64, f64)>,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let coord_i = STATE_NAMES
+        .iter()
+        .position(|n| *n == coord)
+        .ok_or_else(|| {
+            crate::InputError::new(format!(
+                "--coord '{coord}': allowed {}",
+                STATE_NAMES.join(", ")
+            ))
+        })?;
+    let plan = read_plan(dir)?;
+    let periods = crate::sink::csv::read_summary_periods(&dir.join("summary.csv"))?;
+    let mut codes = vec![-1i32; plan.n_points() as usize];
+    for (i, c) in periods {
+        if let Some(slot) = codes.get_mut(i as usize) {
+            *slot = c;
+        }
+    }
+    let mut written = Vec::new();
+    match plan.axes.len() {
+        1 => {
+            let mcap = dir.join("hits.mcap");
+            let bytes = std::fs::read(&mcap).with_context(|| {
+                format!(
+                    "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
+                    mcap.display()
+                )
+            })?;
+            let axis = plan.axes[0].clone();
+            let mut hits: Vec<(f64, f64)> = Vec::new();
+            let fs = crate::sink::mcap::read_batches(
+                &bytes,
+                |b| {
+                    for (i, s) in b.hits() {
+                        hits.push((axis.value(plan.coords(i)[0]), s[coord_i]));
+                    }
+                    Ok(())
+                },
+                |_, _| Ok(()),
+            );
+            if let Some(e) = fs.error {
+                anyhow::bail!("{}: {e}", mcap.display());
+            }
+            let band: Vec<(f64, i32)> = (0..plan.n_points())
+                .map(|i| (axis.value(i as u32), codes[i as usize]))
+                .collect();
+            let name = match range {
+                Some((a, b)) => format!("bifurcation_{coord}_{a}_{b}.png"),
+                None => format!("bifurcation_{coord}.png"),
+            };
+            let path = dir.join(name);
+            bifurcation(&plan, coord_i, &hits, &band, range, &path)?;
+            written.push(path.with_extension("svg"));
+            written.push(path);
+        }
+        2 => {
+            let path = dir.join("period_map.png");
+            period_map(&plan, &codes, 0, &path)?;
+            written.push(path);
+        }
+        _ => {
+            for s in 0..plan.axes[2].count {
+                let path = dir.join(format!("period_map_{}_{s}.png", plan.axes[2].name));
+                period_map(&plan, &codes, s, &path)?;
+                written.push(path);
+            }
+        }
+    }
+    Ok(written)
+}
