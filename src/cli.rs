@@ -10,6 +10,17 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::engine::{self, EngineKind};
 use crate::plan::{parse_initial, parse_set, Axis, Numerics, Plan, StartMode};
+use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use clap::parser::ValueSource;
+use clap::ArgMatches;
+
+use crate::checkpoint::{Manifest, Shard};
+use crate::config::ScanConfig;
+use crate::progress::ProgressMode;
+use crate::scan::ScanOutcome;
 use crate::sink::mcap::Compression;
 use crate::sink::png;
 use crate::{hitfile, scan, validate, InputError};
@@ -42,6 +53,17 @@ pub enum Command {
     },
     /// One point in detail: orbits, Poincare map, spectrum (inspect.png) and timeseries.csv.
     Inspect(InspectArgs),
+    /// Merge finished shard directories of one plan into one scan directory.
+    Merge {
+        /// The shard directories (all N of them).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        #[arg(long)]
+        out: PathBuf,
+        /// Overwrite a non-empty output directory.
+        #[arg(long)]
+        force: bool,
+    },
     /// Re-make a scan directory's figures from its files (no integration).
     Plot {
         dir: PathBuf,
@@ -186,6 +208,29 @@ pub struct ScanArgs {
     /// State coordinate of the bifurcation diagram.
     #[arg(long, default_value = "xj")]
     pub coord: String,
+    /// Read flags from a TOML file (flags given here override it).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Print the resolved configuration as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Continue the interrupted scan in DIR (its plan and engine come from DIR/manifest.json).
+    #[arg(long, value_name = "DIR", conflicts_with = "force")]
+    pub resume: Option<PathBuf>,
+    /// Run shard I of N (0-based) of the grid: contiguous, continuation chains kept whole.
+    /// Default: from SLURM_ARRAY_TASK_ID/COUNT/MIN, or JOB_COMPLETION_INDEX with --shard-count.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Number of shards, with Kubernetes' JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u32>,
+    /// Chains (points, when starting fresh) per tile, the checkpoint unit (default: the
+    /// engine's preference).
+    #[arg(long, value_name = "N")]
+    pub tile: Option<u64>,
+    /// Without a terminal: seconds between progress lines.
+    #[arg(long, default_value_t = 30.0)]
+    pub log_every: f64,
 }
 
 #[derive(Debug, Args)]
@@ -241,12 +286,19 @@ pub struct ValidateArgs {
     pub allowed_outliers: Option<u64>,
 }
 
-/// Run a parsed command line.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+/// Run a parsed command line. `matches` (when given) tells which flags were typed, so a
+/// `--config` file can fill in the others.
+pub fn run(cli: Cli, matches: Option<&ArgMatches>) -> anyhow::Result<()> {
     match cli.command {
-        Command::Scan(a) => run_scan(a),
+        Command::Scan(a) => run_scan(a, matches.and_then(|m| m.subcommand_matches("scan"))),
         Command::Validate(a) => validate::run_cli(a),
         Command::Inspect(a) => run_inspect(a),
+        Command::Merge { dirs, out, force } => {
+            for f in crate::merge::merge(&dirs, &out, force)? {
+                println!("wrote {}", f.display());
+            }
+            Ok(())
+        }
         Command::Plot { dir, coord, range } => {
             let range = range.as_deref().map(parse_range).transpose()?;
             for f in png::plot_dir(&dir, &coord, range)? {
@@ -346,35 +398,254 @@ pub fn parse_range(text: &str) -> anyhow::Result<(f64, f64)> {
     Ok((a, b))
 }
 
-fn run_scan(a: ScanArgs) -> anyhow::Result<()> {
-    let plan = a.plan.to_plan()?;
-    let mut engine = engine::make_engine(a.engine.engine, a.engine.adapter.as_deref())?;
-    scan::prepare_out_dir(&a.out, a.force)?;
+/// Was this flag of `scan` given on the command line (not defaulted)?
+fn explicit(m: Option<&ArgMatches>, id: &str) -> bool {
+    m.is_some_and(|m| m.value_source(id) == Some(ValueSource::CommandLine))
+}
+
+/// The scan's arguments with a config file merged in: the file's values, then every flag
+/// given on the command line on top.
+fn merge_config(a: &mut ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
+    let Some(path) = a.config.clone() else {
+        return Ok(());
+    };
+    let c = ScanConfig::load(&path)?;
+    let p = &mut a.plan;
+    macro_rules! take {
+        ($field:expr, $id:literal, $val:expr) => {
+            if let Some(v) = $val {
+                if !explicit(m, $id) {
+                    $field = v;
+                }
+            }
+        };
+    }
+    if !c.axis.is_empty() && !explicit(m, "axes") {
+        p.axes = c.axis.clone();
+    }
+    // File sets first, command-line sets after them (a later --set wins).
+    let mut sets: Vec<String> = c.set.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    sets.append(&mut p.sets);
+    p.sets = sets;
+    take!(
+        p.initial,
+        "initial",
+        c.initial.as_ref().map(|v| v
+            .iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(","))
+    );
+    take!(p.continuation, "continuation", c.continuation);
+    take!(p.transient, "transient", c.transient);
+    take!(p.record, "record", c.record);
+    take!(p.max_step, "max_step", c.max_step);
+    take!(p.tol, "tol", c.tol);
+    take!(p.max_period, "max_period", c.max_period);
+    take!(p.rtol, "rtol", c.rtol);
+    take!(p.atol, "atol", c.atol);
+    take!(a.engine.engine, "engine", c.engine);
+    if c.adapter.is_some() && !explicit(m, "adapter") {
+        a.engine.adapter = c.adapter.clone();
+    }
+    take!(a.out, "out", c.out.clone());
+    take!(a.compression, "compression", c.compression);
+    take!(a.no_hits, "no_hits", c.no_hits);
+    if c.tile.is_some() && !explicit(m, "tile") {
+        a.tile = c.tile;
+    }
+    Ok(())
+}
+
+/// The resolved configuration of a scan, for `--print-config`.
+fn resolved_config(a: &ScanArgs, plan: &crate::plan::Plan) -> ScanConfig {
+    let mut set = BTreeMap::new();
+    for (i, n) in crate::model::PARAM_NAMES.iter().enumerate() {
+        if !plan.axes.iter().any(|x| x.name == *n) {
+            set.insert(n.to_string(), plan.params.get(i));
+        }
+    }
+    let n = plan.numerics;
+    ScanConfig {
+        axis: plan
+            .axes
+            .iter()
+            .map(|x| format!("{}={}:{}:{}", x.name, x.start, x.stop, x.count))
+            .collect(),
+        set,
+        initial: Some(plan.initial.to_vec()),
+        continuation: Some(plan.start == crate::plan::StartMode::Continuation),
+        transient: Some(n.transient),
+        record: Some(n.record),
+        max_step: Some(n.max_step),
+        tol: Some(n.tol),
+        max_period: Some(n.max_period),
+        rtol: Some(n.rtol),
+        atol: Some(n.atol),
+        engine: Some(a.engine.engine),
+        adapter: a.engine.adapter.clone(),
+        out: Some(a.out.clone()),
+        compression: Some(a.compression),
+        no_hits: Some(a.no_hits),
+        tile: a.tile,
+    }
+}
+
+/// The shard to run: `--shard`, else Slurm's array variables, else Kubernetes'
+/// `JOB_COMPLETION_INDEX` with `--shard-count`.
+pub fn resolve_shard(
+    flag: Option<&str>,
+    shard_count: Option<u32>,
+    env: impl Fn(&str) -> Option<String>,
+) -> anyhow::Result<Shard> {
+    if let Some(s) = flag {
+        return Ok(Shard::parse(s)?);
+    }
+    let num = |name: &str| -> anyhow::Result<Option<u32>> {
+        match env(name) {
+            None => Ok(None),
+            Some(v) => v.trim().parse().map(Some).map_err(|_| {
+                InputError::new(format!("{name}='{v}': not a non-negative integer")).into()
+            }),
+        }
+    };
+    if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+        let count = num("SLURM_ARRAY_TASK_COUNT")?.ok_or_else(|| {
+            InputError::new("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")
+        })?;
+        let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let index = id.checked_sub(min).ok_or_else(|| {
+            InputError::new(format!(
+                "SLURM_ARRAY_TASK_ID {id} < SLURM_ARRAY_TASK_MIN {min}"
+            ))
+        })?;
+        return Ok(Shard::new(index, count)?);
+    }
+    if let Some(index) = num("JOB_COMPLETION_INDEX")? {
+        let count = shard_count.ok_or_else(|| {
+            InputError::new("JOB_COMPLETION_INDEX is set: give the number of shards with --shard-count (the Job's completions)")
+        })?;
+        return Ok(Shard::new(index, count)?);
+    }
+    if let Some(c) = shard_count {
+        if c != 1 {
+            return Err(InputError::new(
+                "--shard-count without --shard or a job-array index: which shard is this?",
+            )
+            .into());
+        }
+    }
+    Ok(Shard::WHOLE)
+}
+
+fn run_scan(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
+    merge_config(&mut a, m)?;
+    if let Some(dir) = a.resume.clone() {
+        a.out = dir;
+    }
+    let resume = a.resume.is_some();
+    let (plan, shard, kind) = if resume {
+        let man = Manifest::load(&a.out)?;
+        let given_plan = explicit(m, "axes") || a.config.is_some();
+        if given_plan && a.plan.to_plan()? != man.plan {
+            return Err(InputError::new(format!(
+                "--resume {}: the plan given differs from the one in its manifest.json (omit the plan flags to resume it as it was)",
+                a.out.display()
+            ))
+            .into());
+        }
+        let kind =
+            EngineKind::from_name(&man.engine).context("manifest names an unknown engine")?;
+        if explicit(m, "engine") && a.engine.engine != kind {
+            return Err(InputError::new(format!(
+                "--resume {}: the scan ran on engine {}; resume it with the same engine",
+                a.out.display(),
+                man.engine
+            ))
+            .into());
+        }
+        (man.plan.clone(), man.shard, kind)
+    } else {
+        let plan = a.plan.to_plan()?;
+        let shard = resolve_shard(a.shard.as_deref(), a.shard_count, |k| std::env::var(k).ok())?;
+        (plan, shard, a.engine.engine)
+    };
+    if a.print_config {
+        print!("{}", resolved_config(&a, &plan).to_toml());
+        return Ok(());
+    }
+    if !resume && shard.count > 1 {
+        // Shards of one job array share --out: each writes its own sub-directory.
+        a.out = a
+            .out
+            .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
+    }
+    if let Some(t) = a.tile {
+        if t == 0 {
+            return Err(InputError::new("--tile: allowed >= 1 chains per tile").into());
+        }
+    }
+    let mut engine = engine::make_engine(kind, a.engine.adapter.as_deref())?;
+    if !resume {
+        scan::prepare_out_dir(&a.out, a.force)?;
+    }
     let info = engine.info();
     eprintln!(
-        "rotorsweep: {} points, engine {} ({}{})",
+        "rotorsweep: {} points{}, engine {} ({}{}){}",
         plan.n_points(),
+        if shard.count > 1 {
+            format!(" (shard {}/{})", shard.index, shard.count)
+        } else {
+            String::new()
+        },
         info.name,
         info.precision,
         info.adapter
             .as_ref()
             .map(|s| format!(", adapter {s}"))
-            .unwrap_or_default()
+            .unwrap_or_default(),
+        if resume { ", resuming" } else { "" }
     );
-    let quiet = a.quiet;
-    let t0 = std::time::Instant::now();
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        // A second signal while the first is pending exits at once (the directory stays
+        // resumable: only durable tiles are in the manifest).
+        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&stop))?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
     let opts = scan::ScanOptions {
         mcap: (!a.no_hits).then_some(a.compression),
+        lanes: a.tile,
+        shard,
+        resume,
+        progress: if a.quiet {
+            ProgressMode::Quiet
+        } else {
+            ProgressMode::Auto {
+                log_every: a.log_every,
+            }
+        },
+        stop: Some(stop),
     };
-    let report = scan::run_scan(&plan, engine.as_mut(), &a.out, opts, |done, total| {
-        if !quiet {
-            eprintln!(
-                "rotorsweep: {done}/{total} points ({:.1} s)",
-                t0.elapsed().as_secs_f64()
-            );
+    let report = match scan::run_scan(&plan, engine.as_mut(), &a.out, &opts)
+        .with_context(|| format!("scan into {}", a.out.display()))?
+    {
+        ScanOutcome::Finished(r) => r,
+        ScanOutcome::Interrupted { complete, tiles } => {
+            return Err(crate::Interrupted {
+                complete,
+                tiles,
+                dir: a.out.display().to_string(),
+            }
+            .into());
         }
-    })
-    .with_context(|| format!("scan into {}", a.out.display()))?;
+    };
+    if resume {
+        println!(
+            "resumed:  computed {} of {} tiles",
+            report.tiles_run, report.tiles
+        );
+    }
     println!("points:   {}", report.points);
     println!(
         "engine:   {} ({}{})",

@@ -182,7 +182,7 @@ pub fn reclassify(
             }
         } else if topic == POINTS_TOPIC {
             // A batch's /points message comes after all its hits: the batch is complete.
-            let (first, codes) = decode_points(data)?;
+            let (first, _, codes) = decode_points(data)?;
             if batch_first == Some(first) {
                 complete_points += codes.len() as u64;
                 if let Err(e) = flush_batch(&plan, &mut batch, &mut csv, &mut counts) {

@@ -14,14 +14,18 @@
 //!   ([`sink`]).
 //! - [`cli`]: command-line arguments to a validated plan.
 
+pub mod checkpoint;
 pub mod classify;
 pub mod cli;
+pub mod config;
 pub mod engine;
 pub mod hitfile;
 pub mod inspect;
 pub mod integrate;
+pub mod merge;
 pub mod model;
 pub mod plan;
+pub mod progress;
 pub mod scan;
 pub mod section;
 pub mod sink;
@@ -38,9 +42,23 @@ impl InputError {
     }
 }
 
+/// A scan stopped by SIGINT/SIGTERM at a tile boundary; its directory is resumable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "interrupted after {complete} of {tiles} tiles; resume with: rotorsweep scan --resume {dir}"
+)]
+pub struct Interrupted {
+    pub complete: u32,
+    pub tiles: u32,
+    pub dir: String,
+}
+
 /// Exit code for an error: 2 for bad input (anything the user can fix by changing the
-/// command), 1 otherwise.
+/// command), 130 for an interrupted scan, 1 otherwise.
 pub fn exit_code(err: &anyhow::Error) -> i32 {
+    if err.downcast_ref::<Interrupted>().is_some() {
+        return 130;
+    }
     if err.downcast_ref::<InputError>().is_some()
         || err.downcast_ref::<plan::PlanError>().is_some()
         || err.downcast_ref::<model::ParamError>().is_some()

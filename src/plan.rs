@@ -161,6 +161,20 @@ pub fn parse_initial(text: &str) -> Result<State<f64>, PlanError> {
     Ok(s)
 }
 
+/// A unit of work: a block of chains and a segment of positions along them (the first axis).
+/// Under fresh starts a chain is one point and the segment is `0..1`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Tile {
+    pub chains: Range<u64>,
+    pub positions: Range<u32>,
+}
+
+impl Tile {
+    pub fn n_points(&self) -> u64 {
+        (self.chains.end - self.chains.start) * (self.positions.end - self.positions.start) as u64
+    }
+}
+
 /// How each point's integration starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -350,6 +364,31 @@ impl Plan {
             "point range {points:?} is not aligned to chains of {len}"
         );
         (points.start / len..points.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)
+    }
+
+    /// Number of chains (points when starting fresh).
+    pub fn n_chains(&self) -> u64 {
+        self.n_points() / self.chain_len()
+    }
+
+    /// Point index of position `pos` along chain `chain`.
+    pub fn point_of(&self, chain: u64, pos: u32) -> u64 {
+        chain * self.chain_len() + pos as u64
+    }
+
+    /// The tile covering whole chains `chains` (all positions).
+    pub fn whole_chains(&self, chains: Range<u64>) -> Tile {
+        Tile {
+            chains,
+            positions: 0..self.chain_len() as u32,
+        }
+    }
+
+    /// A tile's points, chain by chain, positions in order (the order engines return runs).
+    pub fn tile_points<'a>(&'a self, t: &'a Tile) -> impl Iterator<Item = u64> + 'a {
+        t.chains
+            .clone()
+            .flat_map(move |c| t.positions.clone().map(move |p| self.point_of(c, p)))
     }
 
     /// Names of the parameters that vary, in axis order.

@@ -1,4 +1,5 @@
-//! Running a plan: tiles through an engine, classification, `summary.csv` and `scan.json`.
+//! Running a plan: tiles through an engine, classification, `summary.csv` and `scan.json`,
+//! with checkpoints ([`crate::checkpoint`]) so an interrupted scan resumes where it stopped.
 //!
 //! The output directory is checked before any work starts (an existing non-empty directory
 //! needs `--force`). Rows are appended to `summary.csv.partial` tile by tile and the file is
@@ -15,11 +16,19 @@ use std::time::Instant;
 use anyhow::Context;
 use serde::Serialize;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use crate::checkpoint::{
+    decode_states, encode_states, tile_csv, tile_state, write_durable, Manifest, Shard,
+};
 use crate::classify::Class;
-use crate::engine::{Engine, EngineInfo};
-use crate::plan::Plan;
+use crate::engine::{next_start, Engine, EngineInfo};
+use crate::model::State;
+use crate::plan::{Plan, Tile};
+use crate::progress::{Progress, ProgressMode};
 use crate::section::PointRun;
-use crate::sink::csv::{summary_header, summary_row};
+use crate::sink::csv::{read_summary_periods, summary_header, summary_row};
 use crate::sink::mcap::{Compression, McapSink, McapStats};
 use crate::InputError;
 
@@ -72,6 +81,9 @@ pub struct ScanReport {
     pub mcap: Option<McapStats>,
     pub engine: EngineInfo,
     pub out: PathBuf,
+    /// Tiles this invocation computed, of all the scan's tiles.
+    pub tiles_run: u32,
+    pub tiles: u32,
 }
 
 /// The resolved plan and run facts, as written to `scan.json`.
@@ -81,6 +93,7 @@ struct ScanJson<'a> {
     git_revision: &'static str,
     plan: &'a Plan,
     engine: &'a EngineInfo,
+    shard: Shard,
     points: u64,
     elapsed_s: f64,
     lane_steps: u64,
@@ -103,10 +116,15 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
             .is_some();
         if non_empty && !force {
             return Err(InputError::new(format!(
-                "--out {}: directory exists and is not empty (pass --force to overwrite)",
+                "--out {}: directory exists and is not empty (pass --force to overwrite, or \
+                 --resume {} to continue an interrupted scan)",
+                out.display(),
                 out.display()
             ))
             .into());
+        }
+        if non_empty {
+            clear_outputs(out)?;
         }
     }
     fs::create_dir_all(out).map_err(|e| {
@@ -123,6 +141,39 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Remove what an earlier scan left in `out` (for `--force`), nothing else.
+fn clear_outputs(out: &Path) -> anyhow::Result<()> {
+    let _ = fs::remove_dir_all(out.join("tiles"));
+    for e in fs::read_dir(out)? {
+        let p = e?.path();
+        let name = p
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
+        let ours = matches!(
+            name.as_str(),
+            "manifest.json"
+                | "manifest.json.tmp"
+                | "summary.csv"
+                | "summary.csv.partial"
+                | "scan.json"
+                | "hits.mcap"
+                | "hits.mcap.partial"
+                | "reclassify.json"
+                | "summary.incomplete.csv"
+                | "timeseries.csv"
+                | "inspect.png"
+        ) || name.ends_with(".png")
+            && (name.starts_with("bifurcation_") || name.starts_with("period_map"))
+            || name.ends_with(".svg") && name.starts_with("bifurcation_");
+        if ours && p.is_file() {
+            fs::remove_file(&p)?;
+        }
+    }
+    Ok(())
+}
+
 /// Fixed-step RK4 lane-steps of one point's run: completed periods times N.
 pub fn run_lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
     let params = plan.point_params(index);
@@ -134,108 +185,284 @@ pub fn run_lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
     periods * n as u64
 }
 
-/// Tile size in points for an engine, rounded to whole chains.
-pub fn tile_points(plan: &Plan, engine: &dyn Engine) -> u64 {
-    let chain = plan.chain_len();
-    let want = engine.preferred_tile(plan).max(1);
-    want.div_ceil(chain) * chain
-}
-
-/// What besides `summary.csv` a scan writes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How a scan runs besides its plan.
+#[derive(Debug, Clone)]
 pub struct ScanOptions {
     /// Stream every hit to `hits.mcap`; `None` writes no MCAP file.
     pub mcap: Option<Compression>,
+    /// Chains per tile (default: the engine's preference).
+    pub lanes: Option<u64>,
+    pub shard: Shard,
+    /// Continue the scan in the output directory from its manifest.
+    pub resume: bool,
+    /// Progress display.
+    pub progress: ProgressMode,
+    /// Set by a signal handler: stop at the next tile boundary.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 impl Default for ScanOptions {
     fn default() -> Self {
         ScanOptions {
             mcap: Some(Compression::Zstd),
+            lanes: None,
+            shard: Shard::WHOLE,
+            resume: false,
+            progress: ProgressMode::Quiet,
+            stop: None,
         }
     }
 }
 
-/// Run a validated plan through an engine into `out` (which [`prepare_out_dir`] prepared).
-/// `on_tile(done, total)` is called after every tile.
+/// How a scan ended.
+#[derive(Debug)]
+pub enum ScanOutcome {
+    Finished(Box<ScanReport>),
+    /// Stopped by a signal at a tile boundary; the directory is resumable.
+    Interrupted {
+        complete: u32,
+        tiles: u32,
+    },
+}
+
+/// Classify and serialise one tile's runs: its `summary.csv` rows.
+fn tile_rows(
+    plan: &Plan,
+    tile: &Tile,
+    runs: &[PointRun],
+    classes: &[Class],
+) -> anyhow::Result<Vec<u8>> {
+    let mut w = ::csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    for ((idx, run), &class) in plan.tile_points(tile).zip(runs).zip(classes) {
+        w.write_record(summary_row(plan, idx, class, run))?;
+    }
+    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Write `summary.csv` from the tile files, rows in point order.
+fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
+    let partial = dir.join("summary.csv.partial");
+    let mut out = std::io::BufWriter::new(fs::File::create(&partial)?);
+    let mut header = ::csv::Writer::from_writer(Vec::new());
+    header.write_record(summary_header(&m.plan))?;
+    out.write_all(&header.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)?;
+    let segs = m.segments();
+    for block in 0..m.tiles / segs {
+        // A block's tiles hold its chains' points; segments interleave them, so sort.
+        let mut rows: Vec<(u64, Vec<u8>)> = Vec::new();
+        for s in 0..segs {
+            let t = block * segs + s;
+            let bytes = fs::read(tile_csv(dir, t)).with_context(|| format!("reading tile {t}"))?;
+            for line in bytes.split_inclusive(|&b| b == b'\n') {
+                let idx = line.split(|&b| b == b',').next().unwrap_or_default();
+                let idx: u64 = std::str::from_utf8(idx)?
+                    .parse()
+                    .with_context(|| format!("tile {t}: bad row"))?;
+                rows.push((idx, line.to_vec()));
+            }
+        }
+        if segs > 1 {
+            rows.sort_by_key(|r| r.0);
+        }
+        for (_, line) in rows {
+            out.write_all(&line)?;
+        }
+    }
+    let f = out.into_inner().map_err(|e| e.into_error())?;
+    f.sync_all()?;
+    drop(f);
+    fs::rename(&partial, dir.join("summary.csv"))?;
+    Ok(())
+}
+
+/// Contiguous runs of a tile's points, as (offset into the tile's runs, first point, count):
+/// the batches of `hits.mcap`.
+fn batches(plan: &Plan, tile: &Tile) -> Vec<(usize, u64, usize)> {
+    let seg = (tile.positions.end - tile.positions.start) as usize;
+    if seg as u64 == plan.chain_len() {
+        vec![(
+            0,
+            plan.point_of(tile.chains.start, 0),
+            tile.n_points() as usize,
+        )]
+    } else {
+        tile.chains
+            .clone()
+            .enumerate()
+            .map(|(k, c)| (k * seg, plan.point_of(c, tile.positions.start), seg))
+            .collect()
+    }
+}
+
+/// Run (or resume) a validated plan through an engine into `out`, which
+/// [`prepare_out_dir`] prepared (or which holds the scan to resume).
 pub fn run_scan(
     plan: &Plan,
     engine: &mut dyn Engine,
     out: &Path,
-    opts: ScanOptions,
-    mut on_tile: impl FnMut(u64, u64),
-) -> anyhow::Result<ScanReport> {
+    opts: &ScanOptions,
+) -> anyhow::Result<ScanOutcome> {
     let t0 = Instant::now();
-    let n = plan.n_points();
     let engine_info = engine.info();
-    let partial = out.join("summary.csv.partial");
-    let mut csv = ::csv::Writer::from_path(&partial)
-        .with_context(|| format!("creating {}", partial.display()))?;
-    csv.write_record(summary_header(plan))?;
-    let mut mcap = match opts.mcap {
-        Some(c) => Some(McapSink::create(out, plan, &engine_info, c)?),
-        None => None,
+    let mut manifest = if opts.resume {
+        let m = Manifest::load(out)?;
+        if m.finished {
+            return Err(InputError::new(format!(
+                "--resume {}: this scan is already complete",
+                out.display()
+            ))
+            .into());
+        }
+        m
+    } else {
+        let lanes = opts.lanes.unwrap_or_else(|| engine.preferred_lanes());
+        let m = Manifest::new(
+            plan,
+            &engine_info.name,
+            &engine_info.precision,
+            opts.shard,
+            lanes,
+            opts.mcap,
+        );
+        fs::create_dir_all(out.join("tiles"))?;
+        m.save(out)?;
+        m
     };
-    let mut counts = ClassCounts::default();
+    fs::create_dir_all(out.join("tiles"))?;
+    let plan = &manifest.plan.clone();
+    let first_tile = manifest.complete;
+
+    let mut mcap = match manifest.hits {
+        None => None,
+        Some(c) => {
+            let partial = out.join("hits.mcap.partial");
+            if first_tile == 0 {
+                Some(McapSink::create(out, plan, &engine_info, c, None)?)
+            } else {
+                let bytes = fs::read(&partial).map_err(|e| {
+                    InputError::new(format!(
+                        "{}: {e}; the hits of the finished tiles are gone (start again with --force)",
+                        partial.display()
+                    ))
+                })?;
+                Some(McapSink::create(
+                    out,
+                    plan,
+                    &engine_info,
+                    c,
+                    Some((&bytes, first_tile)),
+                )?)
+            }
+        }
+    };
+
+    let len = plan.chain_len() as u32;
+    let mut progress = Progress::new(
+        opts.progress,
+        manifest.n_points(),
+        completed_points(&manifest),
+    );
     let mut lane_steps = 0u64;
     let mut sink_s = 0.0;
-    let tile = tile_points(plan, engine);
-    let mut start = 0;
-    while start < n {
-        let end = (start + tile).min(n);
+    let mut carried: Option<(u32, Vec<State<f64>>)> = None;
+    let mut tiles_run = 0u32;
+    for t in first_tile..manifest.tiles {
+        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+            progress.finish();
+            if let Some(m) = mcap {
+                m.close_partial()?;
+            }
+            return Ok(ScanOutcome::Interrupted {
+                complete: t,
+                tiles: manifest.tiles,
+            });
+        }
+        let tile = manifest.tile(t);
+        let n_chains = (tile.chains.end - tile.chains.start) as usize;
+        let starts = if tile.positions.start == 0 {
+            vec![plan.initial; n_chains]
+        } else {
+            match carried.take() {
+                Some((prev, s)) if prev + 1 == t => s,
+                _ => decode_states(
+                    &fs::read(tile_state(out, t - 1))
+                        .with_context(|| format!("carried states of tile {}", t - 1))?,
+                )?,
+            }
+        };
         let runs = engine
-            .run(plan, start..end)
-            .with_context(|| format!("engine {} on points {start}..{end}", engine_info.name))?;
+            .run_tile(plan, &tile, &starts)
+            .with_context(|| format!("engine {} on tile {t} ({:?})", engine_info.name, tile))?;
         anyhow::ensure!(
-            runs.len() as u64 == end - start,
+            runs.len() as u64 == tile.n_points(),
             "engine returned {} runs for {} points",
             runs.len(),
-            end - start
+            tile.n_points()
         );
         let ts = Instant::now();
         let classes: Vec<Class> = runs.iter().map(|r| r.classify(&plan.numerics)).collect();
-        for (k, (run, &class)) in runs.iter().zip(&classes).enumerate() {
-            lane_steps += run_lane_steps(plan, start + k as u64, run);
-            counts.add(class);
-            csv.write_record(summary_row(plan, start + k as u64, class, run))?;
+        for (idx, run) in plan.tile_points(&tile).zip(&runs) {
+            lane_steps += run_lane_steps(plan, idx, run);
         }
-        csv.flush()?;
+        write_durable(&tile_csv(out, t), &tile_rows(plan, &tile, &runs, &classes)?)?;
+        if tile.positions.end < len {
+            let seg = (tile.positions.end - tile.positions.start) as usize;
+            let next: Vec<State<f64>> = (0..n_chains)
+                .map(|c| next_start(plan, &runs[c * seg + seg - 1]))
+                .collect();
+            write_durable(&tile_state(out, t), &encode_states(&next))?;
+            carried = Some((t, next));
+        }
         if let Some(m) = mcap.as_mut() {
-            m.write_batch(start, &runs, &classes)?;
+            for (off, first, count) in batches(plan, &tile) {
+                m.write_batch(
+                    t,
+                    first,
+                    &runs[off..off + count],
+                    &classes[off..off + count],
+                )?;
+            }
+            m.sync()?;
         }
+        manifest.complete = t + 1;
+        manifest.save(out)?;
+        tiles_run += 1;
         sink_s += ts.elapsed().as_secs_f64();
-        on_tile(end, n);
-        start = end;
+        progress.advance(tile.n_points(), lane_steps);
     }
-    let mut file = csv.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-    file.flush()?;
-    file.sync_all()?;
-    drop(file);
+    progress.finish();
+
     let ts = Instant::now();
+    assemble_summary(out, &manifest)?;
     let mcap_stats = match mcap {
         Some(m) => Some(m.finish()?),
         None => None,
     };
     sink_s += ts.elapsed().as_secs_f64();
-
+    let counts = count_classes(&out.join("summary.csv"))?;
     let elapsed_s = t0.elapsed().as_secs_f64();
     let json = ScanJson {
         rotorsweep_version: env!("CARGO_PKG_VERSION"),
         git_revision: crate::sink::mcap::git_revision(),
         plan,
         engine: &engine_info,
-        points: n,
+        shard: manifest.shard,
+        points: manifest.n_points(),
         elapsed_s,
         lane_steps,
         counts: &counts,
     };
-    fs::write(
-        out.join("scan.json"),
-        serde_json::to_string_pretty(&json)? + "\n",
+    write_durable(
+        &out.join("scan.json"),
+        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
-    fs::rename(&partial, out.join("summary.csv"))?;
-    Ok(ScanReport {
-        points: n,
+    manifest.finished = true;
+    manifest.save(out)?;
+    fs::remove_dir_all(out.join("tiles")).ok();
+    Ok(ScanOutcome::Finished(Box::new(ScanReport {
+        points: manifest.n_points(),
         lane_steps,
         counts,
         elapsed_s,
@@ -243,5 +470,20 @@ pub fn run_scan(
         mcap: mcap_stats,
         engine: engine_info,
         out: out.to_path_buf(),
-    })
+        tiles_run,
+        tiles: manifest.tiles,
+    })))
+}
+
+fn completed_points(m: &Manifest) -> u64 {
+    (0..m.complete).map(|t| m.tile(t).n_points()).sum()
+}
+
+/// Class counts of a `summary.csv`.
+pub fn count_classes(path: &Path) -> anyhow::Result<ClassCounts> {
+    let mut c = ClassCounts::default();
+    for (_, code) in read_summary_periods(path)? {
+        c.add(Class::from_code(code));
+    }
+    Ok(c)
 }

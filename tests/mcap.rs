@@ -11,7 +11,7 @@ use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::Engine;
 use rotorsweep::model::State;
 use rotorsweep::plan::Plan;
-use rotorsweep::scan::{prepare_out_dir, run_scan, ScanOptions};
+use rotorsweep::scan::{prepare_out_dir, run_scan, ScanOptions, ScanOutcome};
 use rotorsweep::sink::mcap::{read_batches, Compression};
 
 /// A plan of 512 points (several CPU tiles), with diverging points among them.
@@ -30,7 +30,11 @@ fn plan() -> Plan {
 
 fn scan(engine: &mut dyn Engine, plan: &Plan, dir: &Path, c: Compression) {
     prepare_out_dir(dir, false).unwrap();
-    run_scan(plan, engine, dir, ScanOptions { mcap: Some(c) }, |_, _| {}).unwrap();
+    let opts = ScanOptions {
+        mcap: Some(c),
+        ..Default::default()
+    };
+    run_scan(plan, engine, dir, &opts).unwrap();
 }
 
 /// Hits per point as stored in the file.
@@ -105,16 +109,15 @@ fn overhead_is_small_and_info_reports_it() {
     plan.axes[1] = "k=0:5:32".parse().unwrap();
     let dir = tempfile::tempdir().unwrap();
     prepare_out_dir(dir.path(), false).unwrap();
-    let rep = run_scan(
-        &plan,
-        &mut CpuEngine::<f32>::new(),
-        dir.path(),
-        ScanOptions {
-            mcap: Some(Compression::None),
-        },
-        |_, _| {},
-    )
-    .unwrap();
+    let opts = ScanOptions {
+        mcap: Some(Compression::None),
+        ..Default::default()
+    };
+    let ScanOutcome::Finished(rep) =
+        run_scan(&plan, &mut CpuEngine::<f32>::new(), dir.path(), &opts).unwrap()
+    else {
+        panic!("interrupted")
+    };
     let m = rep.mcap.unwrap();
     let per_hit = m.hit_payload_bytes as f64 / m.hits as f64;
     assert!(per_hit <= 32.0 * 1.10, "{per_hit} B/hit for 32 B of state");

@@ -10,9 +10,10 @@ use std::ops::Range;
 use num_traits::Float;
 use rayon::prelude::*;
 
-use super::{Engine, EngineInfo};
+use super::{next_start, Engine, EngineInfo};
 use crate::integrate::rk4::RotorStepper;
-use crate::plan::{Plan, StartMode};
+use crate::model::State;
+use crate::plan::{Plan, Tile};
 use crate::section::{run_point, PointRun};
 
 /// Fixed-step RK4 over all cores in precision `T`.
@@ -27,15 +28,33 @@ impl<T> CpuEngine<T> {
     }
 }
 
-/// Integrate one chain (a single point when starting fresh).
+/// Integrate one chain (a single point when starting fresh) from its first point.
 pub fn run_chain<T: Float>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
+    let len = plan.chain_len();
+    let c = chain.start / len;
+    let first = (chain.start % len) as u32;
+    run_chain_segment::<T>(
+        plan,
+        c,
+        first..first + (chain.end - chain.start) as u32,
+        plan.initial,
+    )
+}
+
+/// Integrate positions `positions` of chain `chain`, the first from `start`.
+pub fn run_chain_segment<T: Float>(
+    plan: &Plan,
+    chain: u64,
+    positions: Range<u32>,
+    start: State<f64>,
+) -> Vec<PointRun> {
     let to_t = |s: &[f64; 8]| -> [T; 8] { std::array::from_fn(|i| T::from(s[i]).unwrap()) };
-    let mut out: Vec<PointRun> = Vec::with_capacity((chain.end - chain.start) as usize);
-    for idx in chain {
-        let params = plan.point_params(idx);
-        let start = match (plan.start, out.last()) {
-            (StartMode::Continuation, Some(prev)) if prev.diverged_at.is_none() => prev.final_state,
-            _ => plan.initial,
+    let mut out: Vec<PointRun> = Vec::with_capacity((positions.end - positions.start) as usize);
+    for pos in positions {
+        let params = plan.point_params(plan.point_of(chain, pos));
+        let start = match out.last() {
+            Some(prev) => next_start(plan, prev),
+            None => start,
         };
         let stepper = RotorStepper::<T>::new(&params, plan.numerics.max_step);
         out.push(run_point(
@@ -60,16 +79,24 @@ macro_rules! cpu_engine_impl {
                 }
             }
 
-            fn preferred_tile(&self, plan: &Plan) -> u64 {
+            fn preferred_lanes(&self) -> u64 {
                 // Enough chains for every thread several times over; memory is hits only.
-                (rayon::current_num_threads() as u64 * 64).max(plan.chain_len())
+                rayon::current_num_threads() as u64 * 64
             }
 
-            fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
-                let chains: Vec<Range<u64>> = plan.chains(points).collect();
+            fn run_tile(
+                &mut self,
+                plan: &Plan,
+                tile: &Tile,
+                starts: &[State<f64>],
+            ) -> anyhow::Result<Vec<PointRun>> {
+                let chains: Vec<u64> = tile.chains.clone().collect();
                 let runs: Vec<Vec<PointRun>> = chains
                     .into_par_iter()
-                    .map(|c| run_chain::<$t>(plan, c))
+                    .map(|c| {
+                        let start = starts[(c - tile.chains.start) as usize];
+                        run_chain_segment::<$t>(plan, c, tile.positions.clone(), start)
+                    })
                     .collect();
                 Ok(runs.into_iter().flatten().collect())
             }

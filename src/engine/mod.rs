@@ -15,7 +15,8 @@ use std::ops::Range;
 
 use serde::Serialize;
 
-use crate::plan::Plan;
+use crate::model::State;
+use crate::plan::{Plan, StartMode, Tile};
 use crate::section::PointRun;
 
 pub mod cpu;
@@ -39,16 +40,41 @@ pub struct EngineInfo {
 pub trait Engine {
     fn info(&self) -> EngineInfo;
 
-    /// How many points one call should cover to keep the engine busy while bounding memory
-    /// (rounded by the caller to whole chains).
-    fn preferred_tile(&self, plan: &Plan) -> u64;
+    /// How many chains (points, when starting fresh) one tile should hold to keep the engine
+    /// busy while bounding memory.
+    fn preferred_lanes(&self) -> u64;
 
-    /// Integrate the points `points` (chain-aligned) and return one run per point, in order.
-    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>>;
+    /// Integrate a tile. `starts` holds, per chain, the state its first position starts from
+    /// (see [`next_start`]). Returns one run per point in [`Plan::tile_points`] order.
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>>;
+
+    /// Integrate whole chains covering the chain-aligned point range `points`, from the
+    /// plan's initial state; runs in point order.
+    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
+        let len = plan.chain_len();
+        let tile = plan.whole_chains(points.start / len..points.end.div_ceil(len));
+        let starts = vec![plan.initial; (tile.chains.end - tile.chains.start) as usize];
+        self.run_tile(plan, &tile, &starts)
+    }
+}
+
+/// Where the point after `prev` along a chain starts: `prev`'s final state under
+/// continuation, the plan's initial state when starting fresh or when `prev` diverged (a
+/// diverged state cannot be continued).
+pub fn next_start(plan: &Plan, prev: &PointRun) -> State<f64> {
+    match plan.start {
+        StartMode::Continuation if prev.diverged_at.is_none() => prev.final_state,
+        _ => plan.initial,
+    }
 }
 
 /// Engine choice on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EngineKind {
     /// The GPU when an adapter exists (hardware first, then software), else `cpu`.
@@ -61,6 +87,19 @@ pub enum EngineKind {
     CpuF32,
     /// Adaptive Dormand–Prince 5(4), f64: the accuracy reference.
     Rk45,
+}
+
+impl EngineKind {
+    /// The kind that runs the engine named `name` (as in [`EngineInfo::name`]).
+    pub fn from_name(name: &str) -> Option<EngineKind> {
+        Some(match name {
+            "gpu" => EngineKind::Gpu,
+            "cpu" => EngineKind::Cpu,
+            "cpu-f32" => EngineKind::CpuF32,
+            "rk45" => EngineKind::Rk45,
+            _ => return None,
+        })
+    }
 }
 
 /// Build the engine for a choice. `auto` prefers a GPU adapter and falls back to `cpu` with

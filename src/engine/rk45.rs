@@ -10,10 +10,10 @@ use std::ops::Range;
 
 use rayon::prelude::*;
 
-use super::{Engine, EngineInfo};
+use super::{next_start, Engine, EngineInfo};
 use crate::integrate::dopri5::{Dopri5, Options};
 use crate::model::{self, Coeffs, State};
-use crate::plan::{Plan, StartMode};
+use crate::plan::{Plan, Tile};
 use crate::section::{run_point, PointRun};
 
 /// Dormand–Prince reference engine.
@@ -56,14 +56,20 @@ pub fn run_point_rk45(
     (run, solver.stats)
 }
 
-/// Integrate one chain with the reference integrator.
-pub fn run_chain_rk45(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
+/// Integrate positions `positions` of chain `chain` with the reference, the first from
+/// `start`.
+pub fn run_chain_rk45(
+    plan: &Plan,
+    chain: u64,
+    positions: Range<u32>,
+    start: State<f64>,
+) -> Vec<PointRun> {
     let mut out: Vec<PointRun> = Vec::new();
-    for idx in chain {
-        let params = plan.point_params(idx);
-        let start = match (plan.start, out.last()) {
-            (StartMode::Continuation, Some(prev)) if prev.diverged_at.is_none() => prev.final_state,
-            _ => plan.initial,
+    for pos in positions {
+        let params = plan.point_params(plan.point_of(chain, pos));
+        let start = match out.last() {
+            Some(prev) => next_start(plan, prev),
+            None => start,
         };
         out.push(run_point_rk45(plan, &params, start).0);
     }
@@ -80,15 +86,27 @@ impl Engine for Rk45Engine {
         }
     }
 
-    fn preferred_tile(&self, plan: &Plan) -> u64 {
-        (rayon::current_num_threads() as u64 * 16).max(plan.chain_len())
+    fn preferred_lanes(&self) -> u64 {
+        rayon::current_num_threads() as u64 * 16
     }
 
-    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
-        let chains: Vec<Range<u64>> = plan.chains(points).collect();
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        let chains: Vec<u64> = tile.chains.clone().collect();
         let runs: Vec<Vec<PointRun>> = chains
             .into_par_iter()
-            .map(|c| run_chain_rk45(plan, c))
+            .map(|c| {
+                run_chain_rk45(
+                    plan,
+                    c,
+                    tile.positions.clone(),
+                    starts[(c - tile.chains.start) as usize],
+                )
+            })
             .collect();
         Ok(runs.into_iter().flatten().collect())
     }

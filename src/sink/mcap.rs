@@ -21,10 +21,11 @@
 //! parameters of point `i` follow from `i`) and `rotorsweep.run` (crate version, git
 //! revision, engine, adapter, precision, start and end wall time) records.
 //!
-//! **Time.** `log_time = publish_time = first_point * P + period` nanoseconds, where
-//! `P = transient + record` periods and `period` counts from the start of integration
-//! (`/points` messages use `period = P - 1`). Deterministic, independent of the machine, and
-//! monotonic in write order because batches are written in point order.
+//! **Time.** `log_time = publish_time = batch * P + period` nanoseconds, where `batch` counts
+//! the batches of the file from 0 in write order, `P = transient + record` periods and
+//! `period` counts from the start of integration (`/points` messages use `period = P - 1`).
+//! Deterministic for a plan and its tiling (recorded in the scan's manifest), independent of
+//! the machine and of interruptions, and monotonic in write order.
 //!
 //! **Crash tolerance.** The file is written as `hits.mcap.partial`; every batch ends its chunk
 //! ([`::mcap::Writer::flush`]), so a killed scan leaves a file whose complete chunks hold every
@@ -63,6 +64,7 @@ const HIT_FIELDS: &str = "\
 uint64 first_point
 uint32 count
 uint32 period          # forcing periods from the start of integration (transient included)
+uint32 tile            # the scan tile (checkpoint unit) the batch belongs to
 uint32[] missing       # batch offsets j of points without a hit at this period
 ";
 
@@ -76,11 +78,14 @@ fn hit_schema_text(f64_states: bool) -> String {
 const POINT_SCHEMA_TEXT: &str = "\
 # Period class of each point of a batch: p >= 1 period-p, 0 non-synchronous, -1 diverged.
 uint64 first_point
+uint32 tile
 int32[] period
 ";
 
 /// Chunk compression.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize, Default,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Compression {
     None,
@@ -120,6 +125,8 @@ pub struct McapSink {
     periods: u64,
     transient: u32,
     sequence: u32,
+    /// Batches written so far (the `batch` of the time convention).
+    batches: u64,
     run_meta: BTreeMap<String, String>,
     pub stats: McapStats,
 }
@@ -156,16 +163,27 @@ pub fn now_rfc3339() -> String {
 }
 
 impl McapSink {
+    /// Start `DIR/hits.mcap.partial`. With `carry = Some((bytes, tiles))`, first copy from
+    /// `bytes` (an interrupted scan's partial file) every batch of the tiles below `tiles`:
+    /// what a resumed scan keeps. Fails if one of those tiles is not complete in `bytes`.
     pub fn create(
         dir: &Path,
         plan: &Plan,
         engine: &EngineInfo,
         compression: Compression,
+        carry: Option<(&[u8], u32)>,
     ) -> anyhow::Result<Self> {
         let path = dir.join("hits.mcap");
         let partial = dir.join("hits.mcap.partial");
+        // A resumed scan builds its new file beside the old one and swaps it in only once the
+        // kept tiles are copied: a kill during the copy leaves the old file intact.
+        let writing = if carry.is_some() {
+            dir.join("hits.mcap.resume")
+        } else {
+            partial.clone()
+        };
         let file =
-            File::create(&partial).with_context(|| format!("creating {}", partial.display()))?;
+            File::create(&writing).with_context(|| format!("creating {}", writing.display()))?;
         let opts = ::mcap::WriteOptions::new()
             .compression(compression.to_mcap())
             .profile("")
@@ -203,7 +221,7 @@ impl McapSink {
             engine.adapter.clone().unwrap_or_else(|| "none".into()),
         );
         run_meta.insert("start_time".into(), now_rfc3339());
-        Ok(McapSink {
+        let mut sink = McapSink {
             writer,
             partial,
             path,
@@ -213,9 +231,80 @@ impl McapSink {
             periods: (plan.numerics.transient + plan.numerics.record) as u64,
             transient: plan.numerics.transient,
             sequence: 0,
+            batches: 0,
             run_meta,
             stats: McapStats::default(),
-        })
+        };
+        if let Some((bytes, tiles)) = carry {
+            sink.carry_over(bytes, tiles)?;
+            // The copy is durable: swap it in (the open handle follows the rename).
+            File::open(&writing)?.sync_all()?;
+            std::fs::rename(&writing, &sink.partial)?;
+        }
+        Ok(sink)
+    }
+
+    /// Copy the complete batches of tiles `0..tiles` from an earlier partial file.
+    fn carry_over(&mut self, bytes: &[u8], tiles: u32) -> anyhow::Result<()> {
+        let mut pending: Vec<Vec<u8>> = Vec::new();
+        let mut complete_tiles = std::collections::BTreeSet::new();
+        let mut msgs: Vec<(u16, u64, Vec<u8>)> = Vec::new();
+        let f64_states = self.f64_states;
+        let periods = self.periods;
+        let mut batch = 0u64;
+        let fs = scan_file(bytes, |topic, schema, data| {
+            if topic == HITS_TOPIC {
+                anyhow::ensure!(
+                    (schema == HIT_SCHEMA_F64) == f64_states,
+                    "precision differs from this run"
+                );
+                let b = decode_hits(data, f64_states)?;
+                if b.tile < tiles {
+                    pending.push(data.to_vec());
+                    msgs.push((0, b.period as u64, Vec::new()));
+                }
+            } else if topic == POINTS_TOPIC {
+                let (_, tile, _) = decode_points(data)?;
+                if tile < tiles {
+                    // The batch is complete: its hits are final.
+                    let hits = std::mem::take(&mut pending);
+                    let n = hits.len();
+                    let first = msgs.len() - n;
+                    for (k, h) in hits.into_iter().enumerate() {
+                        msgs[first + k].2 = h;
+                        msgs[first + k].1 += batch * periods;
+                    }
+                    msgs.push((1, batch * periods + periods - 1, data.to_vec()));
+                    batch += 1;
+                    complete_tiles.insert(tile);
+                }
+            }
+            Ok(())
+        });
+        if let Some(e) = &fs.error {
+            // Truncation after the kept tiles is expected; anything before them is checked below.
+            eprintln!("rotorsweep: notice: earlier hits.mcap.partial ends with: {e}");
+        }
+        if let Some(t) = (0..tiles).find(|t| !complete_tiles.contains(t)) {
+            anyhow::bail!("the earlier hits.mcap.partial lacks complete tile {t}");
+        }
+        for (ch, t, data) in msgs.into_iter().filter(|m| !m.2.is_empty()) {
+            let channel = if ch == 0 {
+                self.hits_channel
+            } else {
+                self.points_channel
+            };
+            if ch == 0 {
+                let b = decode_hits(&data, f64_states)?;
+                self.stats.hits += b.states.len() as u64;
+                self.stats.hit_messages += 1;
+                self.stats.hit_payload_bytes += data.len() as u64;
+            }
+            self.write(channel, t, &data)?;
+        }
+        self.batches = batch;
+        self.writer.flush()?;
+        Ok(())
     }
 
     fn write(&mut self, channel: u16, log_time: u64, data: &[u8]) -> anyhow::Result<()> {
@@ -232,9 +321,10 @@ impl McapSink {
         Ok(())
     }
 
-    /// Write one batch (the contiguous points from `first`) and end its chunk.
+    /// Write one batch (the contiguous points from `first`, part of tile `tile`).
     pub fn write_batch(
         &mut self,
+        tile: u32,
         first: u64,
         runs: &[PointRun],
         classes: &[Class],
@@ -253,6 +343,7 @@ impl McapSink {
             w.u32(runs.len() as u32);
             let period = self.transient + k as u32;
             w.u32(period);
+            w.u32(tile);
             w.seq_u32(&missing);
             let states = runs
                 .iter()
@@ -268,21 +359,73 @@ impl McapSink {
             self.stats.hit_payload_bytes += w.buf.len() as u64;
             self.write(
                 self.hits_channel,
-                first * self.periods + period as u64,
+                self.batches * self.periods + period as u64,
                 &w.buf,
             )?;
         }
         let mut w = cdr::Writer::with_capacity(16 + 4 * classes.len());
         w.u64(first);
+        w.u32(tile);
         w.seq_i32(&classes.iter().map(|c| c.code()).collect::<Vec<_>>());
         self.write(
             self.points_channel,
-            first * self.periods + self.periods - 1,
+            self.batches * self.periods + self.periods - 1,
             &w.buf,
         )?;
-        // End the chunk: everything of this batch is now complete on disk.
-        self.writer.flush()?;
+        self.batches += 1;
         Ok(())
+    }
+
+    /// Append an already encoded `/hits` (`hits = true`) or `/points` message of another
+    /// file, giving it this file's batch time (a `/points` message ends a batch).
+    pub fn copy_message(&mut self, hits: bool, data: &[u8]) -> anyhow::Result<()> {
+        if hits {
+            let b = decode_hits(data, self.f64_states)?;
+            self.stats.hits += b.states.len() as u64;
+            self.stats.hit_messages += 1;
+            self.stats.hit_payload_bytes += data.len() as u64;
+            self.write(
+                self.hits_channel,
+                self.batches * self.periods + b.period as u64,
+                data,
+            )
+        } else {
+            decode_points(data)?;
+            self.write(
+                self.points_channel,
+                self.batches * self.periods + self.periods - 1,
+                data,
+            )?;
+            self.batches += 1;
+            Ok(())
+        }
+    }
+
+    /// End the current chunk and make everything written so far durable (fsync): called
+    /// once per tile, before the tile is recorded as complete.
+    pub fn sync(&mut self) -> anyhow::Result<()> {
+        self.writer.flush()?;
+        // fsync through a second handle: it flushes the same file's data.
+        File::open(&self.partial)?.sync_all()?;
+        Ok(())
+    }
+
+    /// Close the file as a valid MCAP but keep the `.partial` name: what a scan stopped by a
+    /// signal leaves (`rotorsweep info` validates it; `--resume` continues from it).
+    pub fn close_partial(mut self) -> anyhow::Result<PathBuf> {
+        self.run_meta.insert("end_time".into(), now_rfc3339());
+        self.run_meta.insert("interrupted".into(), "true".into());
+        self.writer.write_metadata(&::mcap::records::Metadata {
+            name: RUN_METADATA.into(),
+            metadata: std::mem::take(&mut self.run_meta),
+        })?;
+        self.writer.finish().context("closing hits.mcap.partial")?;
+        self.writer
+            .into_inner()
+            .into_inner()
+            .map_err(|e| e.into_error())?
+            .sync_all()?;
+        Ok(self.partial)
     }
 
     /// Finish the file (summary, footer), check every error, and rename it into place.
@@ -345,6 +488,7 @@ pub struct HitBatch {
     pub first_point: u64,
     pub count: u32,
     pub period: u32,
+    pub tile: u32,
     pub missing: Vec<u32>,
     /// States of the present points, in point order (f32 values widened exactly).
     pub states: Vec<State<f64>>,
@@ -373,6 +517,7 @@ pub fn decode_hits(data: &[u8], f64_states: bool) -> anyhow::Result<HitBatch> {
     let first_point = r.u64()?;
     let count = r.u32()?;
     let period = r.u32()?;
+    let tile = r.u32()?;
     let missing = r.seq_u32()?;
     let flat: Vec<f64> = if f64_states {
         r.seq_f64()?
@@ -398,14 +543,16 @@ pub fn decode_hits(data: &[u8], f64_states: bool) -> anyhow::Result<HitBatch> {
         first_point,
         count,
         period,
+        tile,
         missing,
         states,
     })
 }
 
-pub fn decode_points(data: &[u8]) -> anyhow::Result<(u64, Vec<i32>)> {
+/// Decode a `/points` message: (first point, tile, period codes).
+pub fn decode_points(data: &[u8]) -> anyhow::Result<(u64, u32, Vec<i32>)> {
     let mut r = cdr::Reader::new(data)?;
-    Ok((r.u64()?, r.seq_i32()?))
+    Ok((r.u64()?, r.u32()?, r.seq_i32()?))
 }
 
 /// What a pass over a file found.
@@ -554,7 +701,7 @@ pub fn read_batches(
         if topic == HITS_TOPIC {
             on_hits(decode_hits(data, schema == HIT_SCHEMA_F64)?)
         } else if topic == POINTS_TOPIC {
-            let (first, periods) = decode_points(data)?;
+            let (first, _, periods) = decode_points(data)?;
             on_points(first, periods)
         } else {
             Ok(())
@@ -601,14 +748,16 @@ pub fn recover(bytes: &[u8], out: &Path) -> anyhow::Result<(FileScan, u64)> {
         .as_ref()
         .map(|p| (p.numerics.transient + p.numerics.record) as u64)
         .unwrap_or(1);
+    let mut batch = 0u64;
     let scan = scan_file(bytes, |topic, _, data| {
         let (ch, t) = if topic == HITS_TOPIC {
             let b = decode_hits(data, f64_states)?;
             kept += 1;
-            (hc, b.first_point * periods + b.period as u64)
+            (hc, batch * periods + b.period as u64)
         } else if topic == POINTS_TOPIC {
-            let (f, _) = decode_points(data)?;
-            (pc, f * periods + periods - 1)
+            decode_points(data)?;
+            batch += 1;
+            (pc, (batch - 1) * periods + periods - 1)
         } else {
             return Ok(());
         };

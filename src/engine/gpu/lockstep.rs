@@ -18,16 +18,16 @@
 //! come from the device's limits (`max_storage_buffer_binding_size`, `max_buffer_size`,
 //! `max_compute_workgroups_per_dimension`), not from assumptions.
 
-use std::ops::Range;
 use std::sync::mpsc;
 
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::{GpuContext, SHADER_SOURCE};
+use crate::engine::next_start;
 use crate::integrate::rk4::{steps_per_period, ForcingTable};
 use crate::model::{Coeffs, Params, State, DIM};
-use crate::plan::{Numerics, Plan, StartMode};
+use crate::plan::{Numerics, Plan, Tile};
 use crate::section::PointRun;
 
 /// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
@@ -444,27 +444,34 @@ impl Lockstep {
         Ok(out)
     }
 
-    /// Integrate the chain-aligned point range `points` of `plan`.
-    pub fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
+    /// Integrate a tile: lanes are its chains, stepping along its positions with the state
+    /// carried ([`crate::engine::Engine::run_tile`]).
+    pub fn run(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
-        let chains: Vec<Range<u64>> = plan.chains(points.clone()).collect();
-        let len = plan.chain_len();
-        let mut results: Vec<Option<PointRun>> = (points.start..points.end).map(|_| None).collect();
+        let n_chains = (tile.chains.end - tile.chains.start) as usize;
+        let len = (tile.positions.end - tile.positions.start) as usize;
+        // results[chain offset * len + position offset]
+        let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
         let max_lanes = self.max_lanes() as usize;
-        for i in 0..len {
-            let mut jobs: Vec<Job> = chains
-                .iter()
+        for (k, pos) in tile.positions.clone().enumerate() {
+            let mut jobs: Vec<Job> = (0..n_chains)
                 .map(|c| {
-                    let idx = c.start + i;
-                    let slot = (idx - points.start) as usize;
-                    let start = match (plan.start, i) {
-                        (StartMode::Continuation, i) if i > 0 => match &results[slot - 1] {
-                            Some(prev) if prev.diverged_at.is_none() => prev.final_state,
-                            _ => plan.initial,
-                        },
-                        _ => plan.initial,
+                    let slot = c * len + k;
+                    let start = if k == 0 {
+                        starts[c]
+                    } else {
+                        next_start(
+                            plan,
+                            results[slot - 1].as_ref().expect("previous position ran"),
+                        )
                     };
-                    let params = plan.point_params(idx);
+                    let params =
+                        plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
                     let n = steps_per_period(params.period(), plan.numerics.max_step);
                     Job {
                         slot,
@@ -475,21 +482,21 @@ impl Lockstep {
                 })
                 .collect();
             jobs.sort_by_key(|j| j.n);
-            let mut k = 0;
-            while k < jobs.len() {
-                let n_min = jobs[k].n as f64;
-                let mut e = k + 1;
+            let mut i = 0;
+            while i < jobs.len() {
+                let n_min = jobs[i].n as f64;
+                let mut e = i + 1;
                 while e < jobs.len()
-                    && e - k < max_lanes
+                    && e - i < max_lanes
                     && jobs[e].n as f64 <= n_min * BUCKET_SPREAD
                 {
                     e += 1;
                 }
-                let runs = self.run_bucket(&plan.numerics, &jobs[k..e])?;
-                for (job, run) in jobs[k..e].iter().zip(runs) {
+                let runs = self.run_bucket(&plan.numerics, &jobs[i..e])?;
+                for (job, run) in jobs[i..e].iter().zip(runs) {
                     results[job.slot] = Some(run);
                 }
-                k = e;
+                i = e;
             }
         }
         Ok(results

@@ -10,12 +10,11 @@
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`); the CPU engine `cpu-f32` runs the
 //! same arithmetic in the same order.
 
-use std::ops::Range;
-
 use serde::Serialize;
 
 use super::{Engine, EngineInfo};
-use crate::plan::Plan;
+use crate::model::State;
+use crate::plan::{Plan, Tile};
 use crate::section::PointRun;
 
 pub mod lockstep;
@@ -209,17 +208,20 @@ impl Engine for GpuEngine {
         }
     }
 
-    fn preferred_tile(&self, plan: &Plan) -> u64 {
-        let lanes = if self.adapter().is_software() {
+    fn preferred_lanes(&self) -> u64 {
+        if self.adapter().is_software() {
             1 << 16
         } else {
             1 << 18
-        };
-        // Under continuation the lanes are chains: a tile of `lanes` chains.
-        lanes * plan.chain_len()
+        }
     }
 
-    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
-        self.runner.run(plan, points)
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        self.runner.run(plan, tile, starts)
     }
 }

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Regenerates every study under results/ and results/SUMMARY.md (period ranges, timings).
+# Each study folder gets COMMAND (the exact command lines), scan.json (engine, adapter,
+# time), summary.csv and the figures. Run from anywhere:  bash results/regenerate.sh [STUDY...]
+# (hits.mcap and SVG files are left out of git: they are large and regenerated here.)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+cargo build --release -q
+bin=$PWD/target/release/rotorsweep
+
+run() { # study, then one command line per argument (each a quoted string)
+  local study=$1; shift
+  rm -rf "results/$study"
+  mkdir -p "results/$study"
+  : > "results/$study/COMMAND"
+  for cmd in "$@"; do
+    echo "rotorsweep $cmd" >> "results/$study/COMMAND"
+    echo "== $study: rotorsweep $cmd" >&2
+    # shellcheck disable=SC2086
+    eval "$bin $cmd" > "results/$study/stdout.txt.part" 2> >(grep -v XDG_RUNTIME >&2)
+    cat "results/$study/stdout.txt.part" >> "results/$study/stdout.txt"
+    rm "results/$study/stdout.txt.part"
+  done
+}
+
+want() { [ ${#STUDIES[@]} -eq 0 ] || [[ " ${STUDIES[*]} " == *" $1 "* ]]; }
+STUDIES=("$@")
+
+O=results
+want fig3a && run fig3a \
+  "scan --axis omega=0.05:5:496 --set mu=0 --set k=0 --continuation --engine cpu --out $O/fig3a --force --quiet"
+want fig3b && run fig3b \
+  "scan --axis omega=0.05:5:496 --set mu=0.2 --set k=2.5 --continuation --engine cpu --out $O/fig3b --force --quiet"
+want fig4a && run fig4a \
+  "scan --axis mu=0:0.4:401 --set k=2.5 --set omega=0.75 --continuation --engine cpu --out $O/fig4a --force --quiet"
+want fig4b && run fig4b \
+  "scan --axis k=0:5:501 --set mu=0.2 --set omega=0.75 --continuation --engine cpu --out $O/fig4b --force --quiet" \
+  "plot $O/fig4b --range 0:2.5" \
+  "plot $O/fig4b --range 2.5:5"
+want inspect-k1.75 && run inspect-k1.75 \
+  "inspect --set omega=0.75 --set mu=0.2 --set k=1.75 --out $O/inspect-k1.75 --force"
+want inspect-k2.75 && run inspect-k2.75 \
+  "inspect --set omega=0.75 --set mu=0.2 --set k=2.75 --out $O/inspect-k2.75 --force"
+want map-omega-k && run map-omega-k \
+  "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --engine gpu --no-hits --out $O/map-omega-k --force --quiet"
+want map-omega-mu && run map-omega-mu \
+  "scan --axis omega=0.1:5:256 --axis mu=0:0.4:256 --set k=2.5 --engine gpu --no-hits --out $O/map-omega-mu --force --quiet"
+want map-mu-k && run map-mu-k \
+  "scan --axis mu=0:0.4:256 --axis k=0:5:256 --set omega=0.75 --engine gpu --no-hits --out $O/map-mu-k --force --quiet"
+
+python3 results/summarize.py > results/SUMMARY.md
+echo "wrote results/SUMMARY.md" >&2

@@ -1,0 +1,286 @@
+//! Tiles, shards and the manifest that makes a scan resumable.
+//!
+//! A scan (or one shard of it) is cut into **tiles**: a block of continuation chains times a
+//! segment of positions along them (under fresh starts a chain is a point and the segment
+//! is the whole chain). Tiles run in order, block by block, segment by segment. A tile is
+//! counted only once it is durable: its summary rows are in `tiles/NNNNNN.csv`, its carried
+//! states (continuation) in `tiles/NNNNNN.state`, its hits in `hits.mcap.partial`, all
+//! fsync'd; then `manifest.json` is rewritten atomically (temp file, fsync, rename) with
+//! `complete` advanced. A process killed at any moment therefore leaves a directory whose
+//! manifest names only tiles whose files are whole, and `--resume` redoes exactly the rest.
+//!
+//! Shards are contiguous ranges of chains (chains are never split): shard `i` of `n` holds
+//! chains `i*C/n .. (i+1)*C/n` of the `C` in the plan.
+
+use std::fs;
+use std::io::Write;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::State;
+use crate::plan::{Plan, StartMode, Tile};
+use crate::sink::mcap::Compression;
+use crate::InputError;
+
+pub const MANIFEST: &str = "manifest.json";
+pub const FORMAT: u32 = 1;
+
+/// Continuation chains are cut into segments of this many positions (so a long chain
+/// checkpoints its carried state) when a shard has at most [`FEW_CHAINS`] chains; with more
+/// chains a tile takes whole chains, which keeps hit batches large.
+pub const SEGMENT: u32 = 32;
+pub const FEW_CHAINS: u64 = 16;
+
+/// Which part of the plan a run covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shard {
+    /// 0-based.
+    pub index: u32,
+    pub count: u32,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// The shard's chains among `n_chains`.
+    pub fn chains(&self, n_chains: u64) -> Range<u64> {
+        let (i, n) = (self.index as u128, self.count as u128);
+        let c = n_chains as u128;
+        ((i * c / n) as u64)..(((i + 1) * c / n) as u64)
+    }
+
+    /// Parse `I/N` (0-based I).
+    pub fn parse(text: &str) -> Result<Shard, InputError> {
+        let bad = || {
+            InputError::new(format!(
+                "--shard '{text}': expected I/N with 0 <= I < N, e.g. 0/4"
+            ))
+        };
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let (i, n): (u32, u32) = (
+            i.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        Shard::new(i, n).map_err(|_| bad())
+    }
+
+    pub fn new(index: u32, count: u32) -> Result<Shard, InputError> {
+        if count == 0 || index >= count {
+            return Err(InputError::new(format!(
+                "shard index {index} out of range: allowed 0 ..= {} for {count} shards",
+                count.saturating_sub(1)
+            )));
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// The resumable state of a scan directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub format: u32,
+    pub rotorsweep_version: String,
+    pub plan: Plan,
+    /// Engine name and precision: a resume must use the same arithmetic.
+    pub engine: String,
+    pub precision: String,
+    pub shard: Shard,
+    pub chains: Range<u64>,
+    pub chains_per_tile: u64,
+    pub segment: u32,
+    pub tiles: u32,
+    /// Tiles `0..complete` are durable.
+    pub complete: u32,
+    /// Chunk compression of hits.mcap; `None` when the scan writes none.
+    pub hits: Option<Compression>,
+    /// Everything is assembled (summary.csv, hits.mcap, scan.json).
+    pub finished: bool,
+}
+
+impl Manifest {
+    /// Lay out the tiles of `shard` of `plan` for an engine preferring `lanes` chains a tile.
+    pub fn new(
+        plan: &Plan,
+        engine: &str,
+        precision: &str,
+        shard: Shard,
+        lanes: u64,
+        hits: Option<Compression>,
+    ) -> Manifest {
+        let chains = shard.chains(plan.n_chains());
+        let n = chains.end - chains.start;
+        let cpt = lanes.clamp(1, n.max(1));
+        let len = plan.chain_len() as u32;
+        let segment = if plan.start == StartMode::Continuation && n <= FEW_CHAINS {
+            SEGMENT.min(len)
+        } else {
+            len
+        };
+        let blocks = n.div_ceil(cpt);
+        let tiles = (blocks * len.div_ceil(segment) as u64) as u32;
+        Manifest {
+            format: FORMAT,
+            rotorsweep_version: env!("CARGO_PKG_VERSION").into(),
+            plan: plan.clone(),
+            engine: engine.into(),
+            precision: precision.into(),
+            shard,
+            chains,
+            chains_per_tile: cpt,
+            segment,
+            tiles,
+            complete: 0,
+            hits,
+            finished: false,
+        }
+    }
+
+    pub fn segments(&self) -> u32 {
+        (self.plan.chain_len() as u32).div_ceil(self.segment)
+    }
+
+    /// Tile `t`: block `t / segments`, segment `t % segments`.
+    pub fn tile(&self, t: u32) -> Tile {
+        let (b, s) = ((t / self.segments()) as u64, t % self.segments());
+        let c0 = self.chains.start + b * self.chains_per_tile;
+        let len = self.plan.chain_len() as u32;
+        Tile {
+            chains: c0..(c0 + self.chains_per_tile).min(self.chains.end),
+            positions: s * self.segment..((s + 1) * self.segment).min(len),
+        }
+    }
+
+    /// Points of this manifest's shard.
+    pub fn n_points(&self) -> u64 {
+        (self.chains.end - self.chains.start) * self.plan.chain_len()
+    }
+
+    /// Write atomically: temp file, fsync, rename, fsync the directory.
+    pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        let tmp = dir.join(format!("{MANIFEST}.tmp"));
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all((serde_json::to_string_pretty(self)? + "\n").as_bytes())?;
+        f.sync_all()?;
+        drop(f);
+        fs::rename(&tmp, dir.join(MANIFEST))?;
+        fs::File::open(dir)?.sync_all()?;
+        Ok(())
+    }
+
+    /// Read `DIR/manifest.json`; a damaged one is an input error naming the file.
+    pub fn load(dir: &Path) -> Result<Manifest, InputError> {
+        let p = dir.join(MANIFEST);
+        let text = fs::read_to_string(&p).map_err(|e| {
+            InputError::new(format!(
+                "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
+                dir.display()
+            ))
+        })?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+            InputError::new(format!(
+                "{}: corrupt manifest ({e}); start the scan again with --force",
+                p.display()
+            ))
+        })?;
+        if m.format != FORMAT || m.complete > m.tiles || m.chains.end > m.plan.n_chains() {
+            return Err(InputError::new(format!(
+                "{}: corrupt manifest (inconsistent fields)",
+                p.display()
+            )));
+        }
+        Ok(m)
+    }
+}
+
+/// Paths of a tile's files.
+pub fn tile_csv(dir: &Path, t: u32) -> PathBuf {
+    dir.join("tiles").join(format!("{t:06}.csv"))
+}
+
+pub fn tile_state(dir: &Path, t: u32) -> PathBuf {
+    dir.join("tiles").join(format!("{t:06}.state"))
+}
+
+/// Write a file and fsync it.
+pub fn write_durable(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut f = fs::File::create(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    Ok(())
+}
+
+pub fn encode_states(states: &[State<f64>]) -> Vec<u8> {
+    states
+        .iter()
+        .flat_map(|s| s.iter().flat_map(|x| x.to_le_bytes()))
+        .collect()
+}
+
+pub fn decode_states(bytes: &[u8]) -> anyhow::Result<Vec<State<f64>>> {
+    anyhow::ensure!(
+        bytes.len().is_multiple_of(64),
+        "state file of {} bytes",
+        bytes.len()
+    );
+    Ok(bytes
+        .chunks_exact(64)
+        .map(|c| {
+            std::array::from_fn(|i| f64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap()))
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_partition_chains() {
+        for n in 1..7 {
+            let mut next = 0;
+            for i in 0..n {
+                let r = Shard::new(i, n).unwrap().chains(101);
+                assert_eq!(r.start, next);
+                next = r.end;
+            }
+            assert_eq!(next, 101);
+        }
+        assert!(Shard::parse("4/4").is_err());
+        assert!(Shard::parse("1/0").is_err());
+        assert!(Shard::parse("x").is_err());
+        assert_eq!(Shard::parse("2/5").unwrap(), Shard { index: 2, count: 5 });
+    }
+
+    #[test]
+    fn tiles_cover_the_shard_once() {
+        let mut plan = Plan::new(vec![
+            "k=0:5:70".parse().unwrap(),
+            "mu=0:0.4:3".parse().unwrap(),
+        ]);
+        plan.start = StartMode::Continuation;
+        let m = Manifest::new(&plan, "cpu", "f64", Shard::WHOLE, 2, None);
+        assert_eq!(m.segment, 32);
+        let mut seen = vec![0u32; plan.n_points() as usize];
+        for t in 0..m.tiles {
+            for p in plan.tile_points(&m.tile(t)) {
+                seen[p as usize] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        plan.start = StartMode::Fresh;
+        let m = Manifest::new(&plan, "cpu", "f64", Shard::new(1, 2).unwrap(), 50, None);
+        assert_eq!(m.chains, 105..210);
+        assert_eq!(m.tiles, 3);
+        assert_eq!(m.tile(2).chains, 205..210);
+    }
+
+    #[test]
+    fn states_round_trip() {
+        let s = vec![[1.5, -2.0, 0.25, 1e-300, f64::MAX, 0.0, -0.0, 3.0]; 3];
+        assert_eq!(decode_states(&encode_states(&s)).unwrap(), s);
+    }
+}

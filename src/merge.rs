@@ -1,0 +1,218 @@
+//! `rotorsweep merge DIR... --out DIR`: shards of one plan into one scan directory.
+//!
+//! Checks that every shard directory is a finished scan of the same plan with the same engine
+//! and precision, that the shard indices are exactly `0..N` once each, then writes the merged
+//! `summary.csv` (shards are contiguous chain ranges, so their rows concatenate in point
+//! order), one `hits.mcap` (every shard's messages in shard order, batch times and tile
+//! numbers renumbered as one scan's), `scan.json`, a finished `manifest.json` and the figures.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::checkpoint::{write_durable, Manifest, Shard, MANIFEST};
+use crate::scan::{count_classes, prepare_out_dir};
+use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
+use crate::InputError;
+
+/// Byte offsets of the `tile` field in the CDR messages (after the 4-byte header).
+const HIT_TILE_OFFSET: usize = 4 + 8 + 4 + 4;
+const POINT_TILE_OFFSET: usize = 4 + 8;
+
+pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<PathBuf>> {
+    if dirs.is_empty() {
+        return Err(InputError::new("merge: give the shard directories").into());
+    }
+    let mut shards: Vec<(Manifest, &PathBuf)> = Vec::new();
+    for d in dirs {
+        let m = Manifest::load(d)?;
+        if !m.finished {
+            return Err(InputError::new(format!(
+                "{}: shard {}/{} is not finished (resume it first)",
+                d.display(),
+                m.shard.index,
+                m.shard.count
+            ))
+            .into());
+        }
+        shards.push((m, d));
+    }
+    let first = shards[0].0.clone();
+    for (m, d) in &shards {
+        if m.plan != first.plan {
+            return Err(InputError::new(format!(
+                "{}: a different plan from {}",
+                d.display(),
+                shards[0].1.display()
+            ))
+            .into());
+        }
+        if (m.engine.as_str(), m.precision.as_str())
+            != (first.engine.as_str(), first.precision.as_str())
+        {
+            return Err(InputError::new(format!(
+                "{}: engine {} ({}) differs from {} ({})",
+                d.display(),
+                m.engine,
+                m.precision,
+                first.engine,
+                first.precision
+            ))
+            .into());
+        }
+        if m.shard.count != first.shard.count {
+            return Err(InputError::new(format!(
+                "{}: one of {} shards, not {}",
+                d.display(),
+                m.shard.count,
+                first.shard.count
+            ))
+            .into());
+        }
+    }
+    let n = first.shard.count;
+    let mut by_index: BTreeMap<u32, (Manifest, &PathBuf)> = BTreeMap::new();
+    for (m, d) in shards {
+        if let Some((_, other)) = by_index.get(&m.shard.index) {
+            return Err(InputError::new(format!(
+                "shard {} given twice: {} and {}",
+                m.shard.index,
+                other.display(),
+                d.display()
+            ))
+            .into());
+        }
+        by_index.insert(m.shard.index, (m, d));
+    }
+    let missing: Vec<u32> = (0..n).filter(|i| !by_index.contains_key(i)).collect();
+    if !missing.is_empty() {
+        return Err(InputError::new(format!("shards missing: {missing:?} of 0..{n}")).into());
+    }
+    prepare_out_dir(out, force)?;
+
+    // summary.csv: header once, rows in shard order.
+    let partial = out.join("summary.csv.partial");
+    let mut w = std::io::BufWriter::new(fs::File::create(&partial)?);
+    for (k, (_, d)) in by_index.values().enumerate() {
+        let text = fs::read_to_string(d.join("summary.csv"))
+            .with_context(|| format!("{}/summary.csv", d.display()))?;
+        let body = match text.split_once('\n') {
+            Some((h, b)) if k == 0 => {
+                writeln!(w, "{h}")?;
+                b
+            }
+            Some((_, b)) => b,
+            None => "",
+        };
+        w.write_all(body.as_bytes())?;
+    }
+    w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+    fs::rename(&partial, out.join("summary.csv"))?;
+
+    // hits.mcap: when every shard has one.
+    let has_hits = by_index
+        .values()
+        .all(|(m, d)| m.hits.is_some() && d.join("hits.mcap").exists());
+    if has_hits {
+        merge_hits(&by_index, &first, out)?;
+    }
+
+    let counts = count_classes(&out.join("summary.csv"))?;
+    let elapsed: f64 = by_index
+        .values()
+        .filter_map(|(_, d)| fs::read_to_string(d.join("scan.json")).ok())
+        .filter_map(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .filter_map(|v| v["elapsed_s"].as_f64())
+        .sum();
+    let json = serde_json::json!({
+        "rotorsweep_version": env!("CARGO_PKG_VERSION"),
+        "git_revision": crate::sink::mcap::git_revision(),
+        "plan": first.plan,
+        "engine": { "name": first.engine, "precision": first.precision },
+        "merged_from": by_index.values().map(|(_, d)| d.display().to_string()).collect::<Vec<_>>(),
+        "points": first.plan.n_points(),
+        "elapsed_s": elapsed,
+        "counts": counts,
+    });
+    write_durable(
+        &out.join("scan.json"),
+        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+    )?;
+    let tiles: u32 = by_index.values().map(|(m, _)| m.tiles).sum();
+    let mut man = first.clone();
+    man.shard = Shard::WHOLE;
+    man.chains = 0..first.plan.n_chains();
+    man.tiles = tiles;
+    man.complete = tiles;
+    man.finished = true;
+    man.hits = if has_hits { first.hits } else { None };
+    man.save(out)?;
+    debug_assert!(out.join(MANIFEST).exists());
+    let mut written = vec![out.join("summary.csv")];
+    if has_hits || first.plan.axes.len() > 1 {
+        written.extend(crate::sink::png::plot_dir(out, "xj", None)?);
+    }
+    Ok(written)
+}
+
+fn merge_hits(
+    by_index: &BTreeMap<u32, (Manifest, &PathBuf)>,
+    first: &Manifest,
+    out: &Path,
+) -> anyhow::Result<()> {
+    use crate::engine::EngineInfo;
+    let info = EngineInfo {
+        name: first.engine.clone(),
+        precision: first.precision.clone(),
+        adapter: None,
+        threads: None,
+    };
+    let plan = &first.plan;
+    let compression = first.hits.unwrap_or_default();
+    let mut sink = crate::sink::mcap::McapSink::create(out, plan, &info, compression, None)?;
+    let mut tile_base = 0u32;
+    for (m, d) in by_index.values() {
+        let bytes = fs::read(d.join("hits.mcap"))?;
+        let mut err: Option<anyhow::Error> = None;
+        let fs_ = scan_file(&bytes, |topic, schema, data| {
+            if topic == HITS_TOPIC {
+                anyhow::ensure!(
+                    (schema == HIT_SCHEMA_F64) == (first.precision == "f64"),
+                    "precision differs"
+                );
+                let mut v = data.to_vec();
+                shift_tile(&mut v, HIT_TILE_OFFSET, tile_base)?;
+                if let Err(e) = sink.copy_message(true, &v) {
+                    err.get_or_insert(e);
+                }
+            } else if topic == POINTS_TOPIC {
+                let mut v = data.to_vec();
+                shift_tile(&mut v, POINT_TILE_OFFSET, tile_base)?;
+                if let Err(e) = sink.copy_message(false, &v) {
+                    err.get_or_insert(e);
+                }
+            }
+            Ok(())
+        });
+        if let Some(e) = err {
+            return Err(e);
+        }
+        if let Some(e) = fs_.error {
+            anyhow::bail!("{}/hits.mcap: {e}", d.display());
+        }
+        tile_base += m.tiles;
+        sink.sync()?;
+    }
+    sink.finish()?;
+    Ok(())
+}
+
+fn shift_tile(v: &mut [u8], off: usize, base: u32) -> anyhow::Result<()> {
+    let b = v.get_mut(off..off + 4).context("message too short")?;
+    let t = u32::from_le_bytes(b.try_into().unwrap()) + base;
+    b.copy_from_slice(&t.to_le_bytes());
+    Ok(())
+}

@@ -1,0 +1,184 @@
+//! Every figure type renders from a small scan: the PNG decodes, has the expected size, is not
+//! blank, and the period map's colours are exactly the classes of the summary.
+
+use std::collections::HashMap;
+use std::path::Path;
+use std::process::Command;
+
+use rotorsweep::sink::png::{class_bucket, CLASS_COLORS};
+
+fn rotorsweep(args: &[&str]) {
+    let o = Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// (width, height, pixel -> count) of an RGB(A) PNG.
+fn decode(path: &Path) -> (u32, u32, HashMap<[u8; 3], u64>) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).unwrap();
+    let ch = info.color_type.samples();
+    assert!(ch >= 3, "{:?}", info.color_type);
+    let mut hist = HashMap::new();
+    for px in buf[..info.buffer_size()].chunks_exact(ch) {
+        *hist.entry([px[0], px[1], px[2]]).or_insert(0) += 1;
+    }
+    (info.width, info.height, hist)
+}
+
+fn codes(dir: &Path) -> Vec<i32> {
+    rotorsweep::sink::csv::read_summary_periods(&dir.join("summary.csv"))
+        .unwrap()
+        .into_iter()
+        .map(|(_, c)| c)
+        .collect()
+}
+
+#[test]
+fn bifurcation_diagram_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b");
+    let o = out.to_str().unwrap();
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "k=0:5:40",
+        "--set",
+        "omega=0.75",
+        "--continuation",
+        "--transient",
+        "150",
+        "--record",
+        "48",
+        "--engine",
+        "cpu",
+        "--out",
+        o,
+        "--quiet",
+    ]);
+    let (w, h, hist) = decode(&out.join("bifurcation_xj.png"));
+    assert_eq!((w, h), (1400, 800));
+    let white = hist.get(&[255, 255, 255]).copied().unwrap_or(0);
+    assert!(white < (w * h) as u64 * 97 / 100, "the diagram is blank");
+    // The class strip shows every class of the summary.
+    for c in codes(&out) {
+        let color = CLASS_COLORS[class_bucket(c)];
+        assert!(
+            hist.contains_key(&[color.0, color.1, color.2]),
+            "class {c} missing from the strip"
+        );
+    }
+    assert!(out.join("bifurcation_xj.svg").exists());
+    // Re-made from the files, with an enlargement and another coordinate.
+    rotorsweep(&["plot", o, "--coord", "yd", "--range", "1:2.5"]);
+    let (w2, _, _) = decode(&out.join("bifurcation_yd_1_2.5.png"));
+    assert_eq!(w2, 1400);
+}
+
+#[test]
+fn period_map_colours_are_the_summary_classes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let o = out.to_str().unwrap();
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "omega=0.3:3:24",
+        "--axis",
+        "k=0:5:20",
+        "--transient",
+        "150",
+        "--record",
+        "48",
+        "--engine",
+        "cpu",
+        "--out",
+        o,
+        "--quiet",
+    ]);
+    let (w, h, hist) = decode(&out.join("period_map.png"));
+    assert!(w > 400 && h > 400);
+    let mut per_bucket = [0u64; 10];
+    for c in codes(&out) {
+        per_bucket[class_bucket(c)] += 1;
+    }
+    assert!(
+        per_bucket.iter().filter(|&&n| n > 0).count() >= 3,
+        "want several classes: {per_bucket:?}"
+    );
+    // Cells are 900 / 24 = 37 -> clamped to 24 px square; the legend's swatch is under 400 px.
+    for (k, n) in per_bucket.iter().enumerate() {
+        let c = CLASS_COLORS[k];
+        let px = hist.get(&[c.0, c.1, c.2]).copied().unwrap_or(0);
+        if *n > 0 {
+            assert!(
+                px >= n * 24 * 24 * 9 / 10,
+                "bucket {k}: {n} cells but {px} px"
+            );
+        } else {
+            assert!(px <= 400, "bucket {k}: no cells but {px} px");
+        }
+    }
+}
+
+#[test]
+fn period_maps_for_each_slice_of_a_3_axis_scan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m3");
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "omega=0.5:2:6",
+        "--axis",
+        "k=0:4:5",
+        "--axis",
+        "mu=0:0.4:2",
+        "--transient",
+        "50",
+        "--record",
+        "40",
+        "--engine",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    for s in 0..2 {
+        let (w, _, _) = decode(&out.join(format!("period_map_mu_{s}.png")));
+        assert!(w > 300);
+    }
+}
+
+#[test]
+fn inspect_renders_and_writes_the_series() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("i");
+    rotorsweep(&[
+        "inspect",
+        "--set",
+        "omega=0.75",
+        "--set",
+        "k=1.75",
+        "--transient",
+        "200",
+        "--periods",
+        "64",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let (w, h, hist) = decode(&out.join("inspect.png"));
+    assert_eq!((w, h), (1400, 1100));
+    assert!(hist.len() > 20, "too few colours: blank?");
+    let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    // 419 steps per period at Omega = 0.75: 64 periods plus the start state, plus the header.
+    assert_eq!(series.lines().count(), 64 * 419 + 2);
+    assert!(series.starts_with("tau,xd,yd,xj,yj,vxd,vyd,vxj,vyj"));
+}
