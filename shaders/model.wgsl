@@ -36,8 +36,10 @@ fn magnet_pair(c: Coeffs, x: f32, v: f32) -> vec2<f32> {
     let num_m = 1.0 + ctrl;
     let den_p = 1.0 - x;
     let den_m = 1.0 + x;
-    let qp = num_p / den_p;
-    let qm = num_m / den_m;
+    // One shared reciprocal instead of two divisions, as in the Rust twin.
+    let inv = 1.0 / (den_p * den_m);
+    let qp = num_p * den_m * inv;
+    let qm = num_m * den_p * inv;
     return vec2<f32>(c.c_mag * qp * qp, c.c_mag * qm * qm);
 }
 
@@ -58,19 +60,16 @@ fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
     let fy = fypm.x - fypm.y + c.alpha * yj * (fxpm.x + fxpm.y);
 
     // Auxiliary bearing contact; direction cosines from x/rho, y/rho (never atan(y/x)).
+    // Branch-free as in the Rust twin: penetration clamped at zero, rho kept off zero.
     let rho = sqrt(xj * xj + yj * yj);
-    let eps = rho - c.clearance;
-    var fax = 0.0;
-    var fay = 0.0;
-    if (eps > 0.0) {
-        let inv_rho = 1.0 / rho;
-        let cos_psi = xj * inv_rho;
-        let sin_psi = yj * inv_rho;
-        let fn_ = c.k * eps;
-        let ft = c.mu_k * eps;
-        fax = -fn_ * cos_psi + ft * sin_psi;
-        fay = -fn_ * sin_psi - ft * cos_psi;
-    }
+    let pen = max(rho - c.clearance, 0.0);
+    let inv_rho = 1.0 / max(rho, 1e-30);
+    let cos_psi = xj * inv_rho;
+    let sin_psi = yj * inv_rho;
+    let fn_ = c.k * pen;
+    let ft = c.mu_k * pen;
+    let fax = -fn_ * cos_psi + ft * sin_psi;
+    let fay = -fn_ * sin_psi - ft * cos_psi;
 
     let dx = xd - xj;
     let dy = yd - yj;

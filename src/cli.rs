@@ -44,6 +44,21 @@ pub enum Command {
     Validate(ValidateArgs),
     /// List the wgpu adapters this machine offers.
     Adapters,
+    /// Time every engine on the same fixed workload (fresh Omega x K scan).
+    Bench {
+        /// Points (rounded to a square grid).
+        #[arg(long, default_value_t = 16384)]
+        points: u64,
+        /// Forcing periods per point (half transient, half recorded).
+        #[arg(long, default_value_t = 64)]
+        periods: u32,
+        /// Leave out the rk45 row.
+        #[arg(long)]
+        no_rk45: bool,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Summarise a hits.mcap file and check its integrity (CRCs); exit 1 if damaged.
     Info {
         file: PathBuf,
@@ -293,6 +308,23 @@ pub fn run(cli: Cli, matches: Option<&ArgMatches>) -> anyhow::Result<()> {
         Command::Scan(a) => run_scan(a, matches.and_then(|m| m.subcommand_matches("scan"))),
         Command::Validate(a) => validate::run_cli(a),
         Command::Inspect(a) => run_inspect(a),
+        Command::Bench {
+            points,
+            periods,
+            no_rk45,
+            json,
+        } => {
+            if points < 4 || periods < 4 {
+                return Err(InputError::new("bench: --points >= 4 and --periods >= 4").into());
+            }
+            let rows = crate::bench::run(points, periods, no_rk45)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows)?);
+            } else {
+                print!("{}", crate::bench::markdown(&rows));
+            }
+            Ok(())
+        }
         Command::Merge { dirs, out, force } => {
             for f in crate::merge::merge(&dirs, &out, force)? {
                 println!("wrote {}", f.display());

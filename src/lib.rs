@@ -14,6 +14,7 @@
 //!   ([`sink`]).
 //! - [`cli`]: command-line arguments to a validated plan.
 
+pub mod bench;
 pub mod checkpoint;
 pub mod classify;
 pub mod cli;

@@ -12,8 +12,63 @@
 //! right-hand side needs (`r^2`, `c = 1/(4(P-1))`, ...), so the inner loop does no divisions
 //! that depend only on parameters.
 
-use num_traits::Float;
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
 use serde::{Deserialize, Serialize};
+
+/// The arithmetic the right-hand side needs: f32, f64, and the SIMD lane bundles of
+/// `engine::simd` (element-wise, so every lane computes exactly what the scalar code does).
+pub trait Real:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    fn splat(x: f64) -> Self;
+    fn sqrt(self) -> Self;
+    /// IEEE maxNum for non-NaN inputs.
+    fn max(self, other: Self) -> Self;
+}
+
+impl Real for f64 {
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
+}
+
+impl Real for f32 {
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        x as f32
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
+}
 
 /// Number of state components: `[xD, yD, xJ, yJ, xD', yD', xJ', yJ']`.
 pub const DIM: usize = 8;
@@ -233,13 +288,13 @@ pub struct Coeffs<T> {
 unsafe impl bytemuck::Zeroable for Coeffs<f32> {}
 unsafe impl bytemuck::Pod for Coeffs<f32> {}
 
-impl<T: Float> Coeffs<T> {
+impl<T: Real> Coeffs<T> {
     /// Derive in f64 and round once to `T`, so f32 and f64 engines see the same parameters
     /// up to one rounding.
     pub fn new(p: &Params) -> Self {
         let r = 1.0 / p.freq_ratio;
         let r2 = r * r;
-        let c = |x: f64| T::from(x).expect("finite parameter");
+        let c = |x: f64| T::splat(x);
         Coeffs {
             two_zeta_r: c(2.0 * p.zeta * r),
             r2: c(r2),
@@ -261,15 +316,17 @@ impl<T: Float> Coeffs<T> {
 /// velocity `v` (MODEL.md: `F+ = c (1 - P x - D v)^2 / (1 - x)^2`, `F- = c (1 + P x + D v)^2 /
 /// (1 + x)^2`).
 #[inline(always)]
-fn magnet_pair<T: Float>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
-    let one = T::one();
+fn magnet_pair<T: Real>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
+    let one = T::splat(1.0);
     let ctrl = c.p * x + c.d * v;
     let num_p = one - ctrl;
     let num_m = one + ctrl;
     let den_p = one - x;
     let den_m = one + x;
-    let qp = num_p / den_p;
-    let qm = num_m / den_m;
+    // One shared reciprocal instead of two divisions (divisions dominate the step's cost).
+    let inv = one / (den_p * den_m);
+    let qp = num_p * den_m * inv;
+    let qm = num_m * den_p * inv;
     (c.c_mag * qp * qp, c.c_mag * qm * qm)
 }
 
@@ -277,7 +334,7 @@ fn magnet_pair<T: Float>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
 ///
 /// Signs exactly as in MODEL.md (including `+ alpha` coupling and the friction direction).
 #[inline(always)]
-pub fn rhs<T: Float>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<T> {
+pub fn rhs<T: Real>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<T> {
     let [xd, yd, xj, yj, vxd, vyd, vxj, vyj] = *s;
 
     let (fxp, fxm) = magnet_pair(c, xj, vxj);
@@ -286,19 +343,19 @@ pub fn rhs<T: Float>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State
     let fy = fyp - fym + c.alpha * yj * (fxp + fxm);
 
     // Auxiliary bearing: piecewise-linear contact with Coulomb friction. Direction cosines
-    // come from x/rho and y/rho (never atan(y/x), which loses the quadrant).
+    // come from x/rho and y/rho (never atan(y/x), which loses the quadrant). Written without
+    // a branch so SIMD lanes and GPU invocations run it alike: the penetration is clamped at
+    // zero, which zeroes both forces out of contact (exactly, as the branch would), and rho
+    // is kept off zero so the cosines stay finite there.
     let rho = (xj * xj + yj * yj).sqrt();
-    let eps = rho - c.clearance;
-    let (fax, fay) = if eps > T::zero() {
-        let inv_rho = T::one() / rho;
-        let cos_psi = xj * inv_rho;
-        let sin_psi = yj * inv_rho;
-        let fn_ = c.k * eps;
-        let ft = c.mu_k * eps;
-        (-fn_ * cos_psi + ft * sin_psi, -fn_ * sin_psi - ft * cos_psi)
-    } else {
-        (T::zero(), T::zero())
-    };
+    let pen = (rho - c.clearance).max(T::splat(0.0));
+    let inv_rho = T::splat(1.0) / rho.max(T::splat(1e-30));
+    let cos_psi = xj * inv_rho;
+    let sin_psi = yj * inv_rho;
+    let fn_ = c.k * pen;
+    let ft = c.mu_k * pen;
+    let fax = -fn_ * cos_psi + ft * sin_psi;
+    let fay = -fn_ * sin_psi - ft * cos_psi;
 
     let dx = xd - xj;
     let dy = yd - yj;
@@ -313,7 +370,7 @@ pub fn rhs<T: Float>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State
 /// Has the point diverged? The journal at a magnet pole (|xJ| >= 1 or |yJ| >= 1) or a
 /// non-finite state (MODEL.md, "Validity and failure").
 #[inline(always)]
-pub fn is_diverged<T: Float>(s: &State<T>) -> bool {
+pub fn is_diverged<T: num_traits::Float>(s: &State<T>) -> bool {
     let one = T::one();
     !(s[2].abs() < one && s[3].abs() < one) || s.iter().any(|x| !x.is_finite())
 }

@@ -30,8 +30,10 @@ fn plan() -> Plan {
 
 fn scan(engine: &mut dyn Engine, plan: &Plan, dir: &Path, c: Compression) {
     prepare_out_dir(dir, false).unwrap();
+    // Tiles of 128 points: several batches and chunks in the file.
     let opts = ScanOptions {
         mcap: Some(c),
+        lanes: Some(128),
         ..Default::default()
     };
     run_scan(plan, engine, dir, &opts).unwrap();

@@ -170,3 +170,35 @@ fn continuation_chains_are_independent_across_other_axes() {
     let second = run_chain::<f64>(&plan, 3..6);
     assert_eq!(&both[3..], &second[..]);
 }
+
+#[test]
+fn simd_engines_match_scalar_bit_for_bit() {
+    // A grid with diverging points (large unbalance, no auxiliary bearing) and group sizes
+    // that do not fill the lanes, fresh and by continuation.
+    use rotorsweep::engine::cpu::ScalarEngine;
+    let mut plan = Plan::new(vec![
+        "omega=0.5:2:7".parse().unwrap(),
+        "u=0.05:0.45:5".parse().unwrap(),
+    ]);
+    plan.params.k = 0.0;
+    plan.params.mu = 0.0;
+    plan.numerics.transient = 60;
+    plan.numerics.record = 30;
+    for start in [StartMode::Fresh, StartMode::Continuation] {
+        plan.start = start;
+        let n = plan.n_points();
+        let a = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
+        let b = ScalarEngine.run(&plan, 0..n).unwrap();
+        assert!(
+            a.iter().any(|r| r.diverged_at.is_some()) && a.iter().any(|r| r.diverged_at.is_none())
+        );
+        assert_eq!(a, b, "{start:?}: SIMD f64 differs from scalar");
+        // f32 lanes against the scalar f32 path.
+        let c = CpuEngine::<f32>::new().run(&plan, 0..n).unwrap();
+        let d: Vec<_> = plan
+            .chains(0..n)
+            .flat_map(|ch| run_chain::<f32>(&plan, ch))
+            .collect();
+        assert_eq!(c, d, "{start:?}: SIMD f32 differs from scalar f32");
+    }
+}

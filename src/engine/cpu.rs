@@ -1,8 +1,10 @@
-//! The fixed-step RK4 engine on the CPU, threaded over chains with rayon.
+//! The fixed-step RK4 engines on the CPU.
 //!
-//! Generic over the float type: f64 is the `cpu` engine; f32 is `cpu-f32`, the CPU twin of
-//! `shaders/rk4.wgsl` (same coefficients, same forcing table, same stage order), used to
-//! check the GPU tightly over short horizons independently of f32-vs-f64 effects.
+//! - `cpu` (f64) and `cpu-f32`: SIMD lane groups ([`super::simd`]) threaded with rayon. The
+//!   f32 one is the CPU twin of `shaders/rk4.wgsl` (same coefficients, forcing table and
+//!   stage order), used to check the GPU tightly, independently of f32-vs-f64 effects.
+//! - `cpu-scalar` ([`ScalarEngine`]): one point at a time, f64; the baseline of the
+//!   benchmarks and the reference the SIMD engines match bit for bit.
 
 use std::marker::PhantomData;
 use std::ops::Range;
@@ -10,9 +12,10 @@ use std::ops::Range;
 use num_traits::Float;
 use rayon::prelude::*;
 
+use super::simd::{run_group, LaneFloat, LaneJob};
 use super::{next_start, Engine, EngineInfo};
-use crate::integrate::rk4::RotorStepper;
-use crate::model::State;
+use crate::integrate::rk4::{steps_per_period, RotorStepper};
+use crate::model::{Real, State};
 use crate::plan::{Plan, Tile};
 use crate::section::{run_point, PointRun};
 
@@ -29,7 +32,7 @@ impl<T> CpuEngine<T> {
 }
 
 /// Integrate one chain (a single point when starting fresh) from its first point.
-pub fn run_chain<T: Float>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
+pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
     let len = plan.chain_len();
     let c = chain.start / len;
     let first = (chain.start % len) as u32;
@@ -42,7 +45,7 @@ pub fn run_chain<T: Float>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
 }
 
 /// Integrate positions `positions` of chain `chain`, the first from `start`.
-pub fn run_chain_segment<T: Float>(
+pub fn run_chain_segment<T: Float + Real>(
     plan: &Plan,
     chain: u64,
     positions: Range<u32>,
@@ -67,42 +70,147 @@ pub fn run_chain_segment<T: Float>(
     out
 }
 
-macro_rules! cpu_engine_impl {
-    ($t:ty, $name:expr, $prec:expr) => {
-        impl Engine for CpuEngine<$t> {
-            fn info(&self) -> EngineInfo {
-                EngineInfo {
-                    name: $name.into(),
-                    precision: $prec.into(),
-                    adapter: None,
-                    threads: Some(rayon::current_num_threads()),
-                }
+/// Integrate a tile with SIMD lane groups: at each position along the chains, the points
+/// are sorted by N and cut into groups of `L` equal-N points, groups run in parallel.
+fn run_tile_simd<T: LaneFloat, const L: usize>(
+    plan: &Plan,
+    tile: &Tile,
+    starts: &[State<f64>],
+) -> Vec<PointRun> {
+    let n_chains = (tile.chains.end - tile.chains.start) as usize;
+    let len = (tile.positions.end - tile.positions.start) as usize;
+    let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
+    for (k, pos) in tile.positions.clone().enumerate() {
+        let mut jobs: Vec<(usize, u32, LaneJob)> = (0..n_chains)
+            .map(|c| {
+                let slot = c * len + k;
+                let start = if k == 0 {
+                    starts[c]
+                } else {
+                    next_start(
+                        plan,
+                        results[slot - 1].as_ref().expect("previous position ran"),
+                    )
+                };
+                let params = plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
+                let n = steps_per_period(params.period(), plan.numerics.max_step);
+                (slot, n, LaneJob { params, start })
+            })
+            .collect();
+        jobs.sort_by_key(|j| j.1);
+        let mut groups: Vec<&[(usize, u32, LaneJob)]> = Vec::new();
+        let mut i = 0;
+        while i < jobs.len() {
+            let mut e = i + 1;
+            while e < jobs.len() && e - i < L && jobs[e].1 == jobs[i].1 {
+                e += 1;
             }
-
-            fn preferred_lanes(&self) -> u64 {
-                // Enough chains for every thread several times over; memory is hits only.
-                rayon::current_num_threads() as u64 * 64
-            }
-
-            fn run_tile(
-                &mut self,
-                plan: &Plan,
-                tile: &Tile,
-                starts: &[State<f64>],
-            ) -> anyhow::Result<Vec<PointRun>> {
-                let chains: Vec<u64> = tile.chains.clone().collect();
-                let runs: Vec<Vec<PointRun>> = chains
-                    .into_par_iter()
-                    .map(|c| {
-                        let start = starts[(c - tile.chains.start) as usize];
-                        run_chain_segment::<$t>(plan, c, tile.positions.clone(), start)
-                    })
-                    .collect();
-                Ok(runs.into_iter().flatten().collect())
+            groups.push(&jobs[i..e]);
+            i = e;
+        }
+        let runs: Vec<Vec<PointRun>> = groups
+            .par_iter()
+            .map(|g| {
+                let lj: Vec<LaneJob> = g.iter().map(|j| j.2).collect();
+                run_group::<T, L>(&plan.numerics, g[0].1, &lj)
+            })
+            .collect();
+        for (g, rs) in groups.iter().zip(runs) {
+            for (j, r) in g.iter().zip(rs) {
+                results[j.0] = Some(r);
             }
         }
-    };
+    }
+    results
+        .into_iter()
+        .map(|r| r.expect("every point ran"))
+        .collect()
 }
 
-cpu_engine_impl!(f64, "cpu", "f64");
-cpu_engine_impl!(f32, "cpu-f32", "f32");
+/// SIMD lanes per group: one AVX2 register of f32, two of f64 (more work in flight per
+/// step than one register; measured in `results/bench`).
+pub const LANES_F32: usize = 8;
+pub const LANES_F64: usize = 8;
+
+impl Engine for CpuEngine<f64> {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            name: "cpu".into(),
+            precision: "f64".into(),
+            adapter: None,
+            threads: Some(rayon::current_num_threads()),
+        }
+    }
+    fn preferred_lanes(&self) -> u64 {
+        (rayon::current_num_threads() * LANES_F64 * 256) as u64
+    }
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        Ok(run_tile_simd::<f64, LANES_F64>(plan, tile, starts))
+    }
+}
+
+impl Engine for CpuEngine<f32> {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            name: "cpu-f32".into(),
+            precision: "f32".into(),
+            adapter: None,
+            threads: Some(rayon::current_num_threads()),
+        }
+    }
+    fn preferred_lanes(&self) -> u64 {
+        (rayon::current_num_threads() * LANES_F32 * 256) as u64
+    }
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        Ok(run_tile_simd::<f32, LANES_F32>(plan, tile, starts))
+    }
+}
+
+/// The straightforward engine: one point at a time per thread, scalar f64 (`cpu-scalar`).
+/// The baseline the SIMD engines are measured against, and their bit-for-bit reference.
+#[derive(Debug, Default)]
+pub struct ScalarEngine;
+
+impl Engine for ScalarEngine {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            name: "cpu-scalar".into(),
+            precision: "f64".into(),
+            adapter: None,
+            threads: Some(rayon::current_num_threads()),
+        }
+    }
+    fn preferred_lanes(&self) -> u64 {
+        rayon::current_num_threads() as u64 * 64
+    }
+    fn run_tile(
+        &mut self,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        let chains: Vec<u64> = tile.chains.clone().collect();
+        let runs: Vec<Vec<PointRun>> = chains
+            .into_par_iter()
+            .map(|c| {
+                run_chain_segment::<f64>(
+                    plan,
+                    c,
+                    tile.positions.clone(),
+                    starts[(c - tile.chains.start) as usize],
+                )
+            })
+            .collect();
+        Ok(runs.into_iter().flatten().collect())
+    }
+}

@@ -22,6 +22,7 @@ use crate::section::PointRun;
 pub mod cpu;
 pub mod gpu;
 pub mod rk45;
+pub mod simd;
 
 /// What ran a scan, for `scan.json` and the human summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -85,6 +86,8 @@ pub enum EngineKind {
     Cpu,
     /// Fixed-step RK4 on all CPU cores, f32: the CPU twin of the shader.
     CpuF32,
+    /// Fixed-step RK4, one scalar f64 point per thread: the benchmarks' baseline.
+    CpuScalar,
     /// Adaptive Dormand–Prince 5(4), f64: the accuracy reference.
     Rk45,
 }
@@ -96,6 +99,7 @@ impl EngineKind {
             "gpu" => EngineKind::Gpu,
             "cpu" => EngineKind::Cpu,
             "cpu-f32" => EngineKind::CpuF32,
+            "cpu-scalar" => EngineKind::CpuScalar,
             "rk45" => EngineKind::Rk45,
             _ => return None,
         })
@@ -109,6 +113,7 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
     Ok(match kind {
         EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),
         EngineKind::CpuF32 => Box::new(cpu::CpuEngine::<f32>::new()),
+        EngineKind::CpuScalar => Box::new(cpu::ScalarEngine),
         EngineKind::Rk45 => Box::new(rk45::Rk45Engine),
         EngineKind::Gpu => Box::new(
             gpu::GpuEngine::open(adapter)

@@ -9,7 +9,7 @@
 
 use num_traits::Float;
 
-use crate::model::{self, Coeffs, State};
+use crate::model::{self, Coeffs, Real, State};
 
 /// Where within a step a stage is evaluated: the three time points of classical RK4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,22 +34,36 @@ pub fn steps_per_period(period: f64, max_step: f64) -> u32 {
 /// The update is written `y + h/6 (k1 + 2 k2 + 2 k3 + k4)` in that order; the shader does the
 /// same so the f32 twin matches it operation for operation.
 #[inline(always)]
-pub fn step<T: Float, const N: usize>(
+pub fn step<T: Real, const N: usize>(
     mut f: impl FnMut(Stage, &[T; N]) -> [T; N],
     y: &[T; N],
     h: T,
 ) -> [T; N] {
-    let two = T::one() + T::one();
+    let two = T::splat(2.0);
     let half_h = h / two;
-    let sixth_h = h / (two * (two + T::one()));
+    let sixth_h = h / T::splat(6.0);
     let k1 = f(Stage::Start, y);
-    let y2: [T; N] = std::array::from_fn(|i| y[i] + half_h * k1[i]);
+    // Plain loops, not array::from_fn: they inline into the SIMD engine's AVX2 code.
+    let mut y2 = *y;
+    for i in 0..N {
+        y2[i] = y[i] + half_h * k1[i];
+    }
     let k2 = f(Stage::Mid, &y2);
-    let y3: [T; N] = std::array::from_fn(|i| y[i] + half_h * k2[i]);
+    let mut y3 = *y;
+    for i in 0..N {
+        y3[i] = y[i] + half_h * k2[i];
+    }
     let k3 = f(Stage::Mid, &y3);
-    let y4: [T; N] = std::array::from_fn(|i| y[i] + h * k3[i]);
+    let mut y4 = *y;
+    for i in 0..N {
+        y4[i] = y[i] + h * k3[i];
+    }
     let k4 = f(Stage::End, &y4);
-    std::array::from_fn(|i| y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]))
+    let mut out = *y;
+    for i in 0..N {
+        out[i] = y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
+    }
+    out
 }
 
 /// `cos`/`sin` of the forcing phase at every half step of one period.
@@ -61,12 +75,12 @@ pub struct ForcingTable<T> {
     pub cos_sin: Vec<(T, T)>,
 }
 
-impl<T: Float> ForcingTable<T> {
+impl<T: Real> ForcingTable<T> {
     pub fn new(n: u32) -> Self {
         let cos_sin = (0..=2 * n as u64)
             .map(|m| {
                 let ph = std::f64::consts::PI * m as f64 / n as f64;
-                (T::from(ph.cos()).unwrap(), T::from(ph.sin()).unwrap())
+                (T::splat(ph.cos()), T::splat(ph.sin()))
             })
             .collect();
         ForcingTable { n, cos_sin }
@@ -93,13 +107,13 @@ pub struct RotorStepper<T> {
     pub table: ForcingTable<T>,
 }
 
-impl<T: Float> RotorStepper<T> {
+impl<T: Real + Float> RotorStepper<T> {
     pub fn new(params: &model::Params, max_step: f64) -> Self {
         let period = params.period();
         let n = steps_per_period(period, max_step);
         RotorStepper {
             coeffs: Coeffs::new(params),
-            h: T::from(period / n as f64).unwrap(),
+            h: <T as Real>::splat(period / n as f64),
             table: ForcingTable::new(n),
         }
     }

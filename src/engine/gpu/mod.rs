@@ -123,6 +123,15 @@ pub fn list_adapters() -> Vec<AdapterSummary> {
 }
 
 impl GpuContext {
+    /// Open the `index`-th adapter of [`list_adapters`].
+    pub fn open_index(index: usize) -> Result<GpuContext, GpuError> {
+        let adapter = enumerate()
+            .into_iter()
+            .nth(index)
+            .ok_or(GpuError::NoAdapter)?;
+        Self::open_adapter(adapter)
+    }
+
     /// Open the best adapter, or the first whose name contains `filter` (case-insensitive).
     pub fn open(filter: Option<&str>) -> Result<GpuContext, GpuError> {
         let adapters = enumerate();
@@ -146,6 +155,10 @@ impl GpuContext {
                     })?
             }
         };
+        Self::open_adapter(chosen)
+    }
+
+    fn open_adapter(chosen: wgpu::Adapter) -> Result<GpuContext, GpuError> {
         let summary = AdapterSummary::from_info(&chosen.get_info());
         // Ask for everything the adapter offers: batch sizes are derived from these limits.
         let limits = chosen.limits();

@@ -1,0 +1,71 @@
+//! `cargo bench`: the engines on the `rotorsweep bench` workload, and one RK4 step.
+//!
+//! `ROTORSWEEP_BENCH_CI=1` shrinks the workload to a CI-sized run (seconds). The figures for
+//! `results/` come from `rotorsweep bench` (`results/bench/run.sh`), which times one long run
+//! per engine; these are criterion's repeated short runs of the same code.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use rotorsweep::bench::workload;
+use rotorsweep::engine::cpu::{CpuEngine, ScalarEngine};
+use rotorsweep::engine::gpu::GpuEngine;
+use rotorsweep::engine::Engine;
+use rotorsweep::integrate::rk4::RotorStepper;
+use rotorsweep::model::{Params, DEFAULT_INITIAL};
+
+fn sizes() -> (u64, u32) {
+    if std::env::var("ROTORSWEEP_BENCH_CI").as_deref() == Ok("1") {
+        (64, 4)
+    } else {
+        (1024, 16)
+    }
+}
+
+fn engines(c: &mut Criterion) {
+    let (points, periods) = sizes();
+    let plan = workload(points, periods);
+    let n = plan.n_points();
+    let lane_steps: u64 = {
+        let runs = ScalarEngine.run(&plan, 0..n).unwrap();
+        runs.iter()
+            .enumerate()
+            .map(|(i, r)| rotorsweep::scan::run_lane_steps(&plan, i as u64, r))
+            .sum()
+    };
+    let mut g = c.benchmark_group("engines");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(lane_steps));
+    g.bench_function("cpu-scalar", |b| {
+        b.iter(|| ScalarEngine.run(&plan, 0..n).unwrap())
+    });
+    g.bench_function("cpu", |b| {
+        b.iter(|| CpuEngine::<f64>::new().run(&plan, 0..n).unwrap())
+    });
+    g.bench_function("cpu-f32", |b| {
+        b.iter(|| CpuEngine::<f32>::new().run(&plan, 0..n).unwrap())
+    });
+    match GpuEngine::open(None) {
+        Ok(mut gpu) => {
+            let name = format!("gpu ({})", gpu.adapter().label());
+            g.bench_function(name, |b| b.iter(|| gpu.run(&plan, 0..n).unwrap()));
+        }
+        Err(e) => eprintln!("SKIPPED gpu bench: {e}"),
+    }
+    g.finish();
+}
+
+fn one_step(c: &mut Criterion) {
+    let st = RotorStepper::<f64>::new(&Params::SEED, 0.02);
+    let mut g = c.benchmark_group("rk4");
+    g.throughput(Throughput::Elements(st.n() as u64));
+    g.bench_function("one forcing period, scalar f64", |b| {
+        b.iter(|| {
+            let mut s = DEFAULT_INITIAL;
+            st.period(&mut s);
+            s
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, engines, one_step);
+criterion_main!(benches);

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Records one dated benchmark of every engine under results/bench/ (and refreshes LATEST.md,
+# which the README quotes). Run from the repository root:  bash results/bench/run.sh
+# POINTS / PERIODS override the workload.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+cargo build --release -q
+bin=target/release/rotorsweep
+POINTS=${POINTS:-65536}
+PERIODS=${PERIODS:-32}
+stamp=$(date -u +%Y-%m-%dT%H%MZ)
+rec=results/bench/$stamp.md
+cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
+{
+  echo "# Benchmark $stamp"
+  echo
+  echo "- command: \`$cmd\` (regenerate: \`bash results/bench/run.sh\`)"
+  echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+  echo "- machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores, $(grep -m1 'cpu MHz' /proc/cpuinfo | cut -d: -f2 | xargs) MHz, $(grep -o -w 'avx512f' /proc/cpuinfo | head -1 || echo 'no avx512f')"
+  echo "- adapters: $($bin adapters 2>/dev/null | tr '\n' ' ')"
+  echo "- GPU device tool: no real GPU was lent to this session (the device status said not drawn)"
+  echo "- workload: fresh Omega x K scan, Omega 0.5..3 x K 0..5, seed parameters, $PERIODS periods per point; rk45 on 1/16 of the points"
+  echo
+  $bin bench --points "$POINTS" --periods "$PERIODS" 2>/dev/null
+} > "$rec.partial"
+mv "$rec.partial" "$rec"
+cp "$rec" results/bench/LATEST.md
+echo "wrote $rec"

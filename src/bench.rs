@@ -1,0 +1,198 @@
+//! `rotorsweep bench`: the same fixed workload on every engine, timed, in one table.
+//!
+//! Workload: a fresh Omega x K scan (Omega 0.5..3, K 0..5, the seed's other parameters),
+//! `--points` points, `--periods` forcing periods each (half transient, half recorded), hits
+//! kept in memory and classified but not written, so the figure is the engine's. Engines:
+//! every wgpu adapter present, `cpu` and `cpu-f32` (SIMD lanes) on 1 thread and all threads,
+//! `cpu-scalar` (one scalar f64 point per thread: the straightforward baseline) on all
+//! threads, and `rk45` on a 1/16 subset (it is that much slower).
+//!
+//! A lane-step is one RK4 step of one point. By hand from `model::rhs` and `rk4::step` (see
+//! `docs/performance.md`) one lane-step is [`FLOPS_PER_LANE_STEP`] floating-point operations
+//! (divisions and square roots counted as one); GFLOP/s = lane-steps/s x that / 1e9.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::engine::cpu::{CpuEngine, ScalarEngine};
+use crate::engine::gpu::{GpuContext, GpuEngine};
+use crate::engine::rk45::Rk45Engine;
+use crate::engine::Engine;
+use crate::plan::{Axis, Plan};
+use crate::scan::run_lane_steps;
+
+/// Floating-point operations of one RK4 step of the rotor (450; derivation in
+/// `docs/performance.md`).
+pub const FLOPS_PER_LANE_STEP: f64 = 450.0;
+
+/// One row of the table.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub engine: String,
+    pub precision: String,
+    pub device: String,
+    pub points: u64,
+    pub wall_s: f64,
+    pub lane_steps: u64,
+    pub lane_steps_per_s: f64,
+    pub points_per_s: f64,
+    pub gflops: f64,
+    pub speedup_vs_rk45: Option<f64>,
+    pub speedup_vs_cpu: Option<f64>,
+}
+
+/// The bench workload for `points` points (rounded to a square grid) and `periods` periods.
+pub fn workload(points: u64, periods: u32) -> Plan {
+    let side = ((points as f64).sqrt().round() as u32).max(2);
+    let mut plan = Plan::new(vec![
+        Axis {
+            name: "omega".into(),
+            start: 0.5,
+            stop: 3.0,
+            count: side,
+        },
+        Axis {
+            name: "k".into(),
+            start: 0.0,
+            stop: 5.0,
+            count: side,
+        },
+    ]);
+    plan.numerics.transient = periods / 2;
+    plan.numerics.record = (periods - periods / 2).max(2);
+    plan.numerics.max_period = plan.numerics.max_period.min(plan.numerics.record - 1);
+    plan
+}
+
+/// Time one engine on the first `n` points of `plan`.
+pub fn time_engine(
+    engine: &mut dyn Engine,
+    plan: &Plan,
+    n: u64,
+    device: &str,
+) -> anyhow::Result<BenchRow> {
+    let t0 = Instant::now();
+    let runs = engine.run(plan, 0..n)?;
+    let classes: usize = runs
+        .iter()
+        .filter(|r| r.classify(&plan.numerics).code() != 0)
+        .count();
+    let wall_s = t0.elapsed().as_secs_f64();
+    std::hint::black_box(classes);
+    let lane_steps: u64 = runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| run_lane_steps(plan, i as u64, r))
+        .sum();
+    let info = engine.info();
+    Ok(BenchRow {
+        engine: info.name,
+        precision: info.precision,
+        device: device.into(),
+        points: n,
+        wall_s,
+        lane_steps,
+        lane_steps_per_s: lane_steps as f64 / wall_s,
+        points_per_s: n as f64 / wall_s,
+        gflops: lane_steps as f64 / wall_s * FLOPS_PER_LANE_STEP / 1e9,
+        speedup_vs_rk45: None,
+        speedup_vs_cpu: None,
+    })
+}
+
+/// Run the whole table.
+pub fn run(points: u64, periods: u32, skip_rk45: bool) -> anyhow::Result<Vec<BenchRow>> {
+    let plan = workload(points, periods);
+    let n = plan.n_points();
+    let threads = rayon::current_num_threads();
+    let cpu_name = cpu_model();
+    let mut rows = Vec::new();
+    for (i, a) in crate::engine::gpu::list_adapters().iter().enumerate() {
+        let ctx = GpuContext::open_index(i)?;
+        let mut g = GpuEngine::new(ctx);
+        // Warm-up: pipeline compilation and first allocations are not the steady state.
+        let mut small = plan.clone();
+        small.numerics.transient = 1;
+        small.numerics.record = 2;
+        small.numerics.max_period = 1;
+        g.run(&small, 0..n.min(1024))?;
+        rows.push(time_engine(&mut g, &plan, n, &a.label())?);
+    }
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    for (label, t) in [
+        (format!("{cpu_name}, 1 thread"), 1),
+        (format!("{cpu_name}, {threads} threads"), threads),
+    ] {
+        let run_in = |e: &mut (dyn Engine + Send)| -> anyhow::Result<BenchRow> {
+            if t == 1 {
+                one.install(|| time_engine(e, &plan, n, &label))
+            } else {
+                time_engine(e, &plan, n, &label)
+            }
+        };
+        rows.push(run_in(&mut CpuEngine::<f64>::new())?);
+        rows.push(run_in(&mut CpuEngine::<f32>::new())?);
+        if t == threads {
+            rows.push(run_in(&mut ScalarEngine)?);
+        }
+    }
+    if !skip_rk45 {
+        let sub = (n / 16).max(1);
+        rows.push(time_engine(
+            &mut Rk45Engine,
+            &plan,
+            sub,
+            &format!("{cpu_name}, {threads} threads"),
+        )?);
+    }
+    let rk45 = rows
+        .iter()
+        .find(|r| r.engine == "rk45")
+        .map(|r| r.points_per_s);
+    let cpu = rows
+        .iter()
+        .find(|r| r.engine == "cpu" && r.device.ends_with(&format!("{threads} threads")))
+        .map(|r| r.points_per_s);
+    for r in rows.iter_mut() {
+        r.speedup_vs_rk45 = rk45.map(|b| r.points_per_s / b);
+        r.speedup_vs_cpu = cpu.map(|b| r.points_per_s / b);
+    }
+    Ok(rows)
+}
+
+/// The processor's model name (Linux), for the table.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "CPU".into())
+}
+
+/// The table as Markdown.
+pub fn markdown(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "| engine | precision | device | points | wall s | lane-steps/s | points/s | GFLOP/s | vs rk45 | vs cpu |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let x = |v: Option<f64>| v.map(|v| format!("{v:.1}x")).unwrap_or_else(|| "-".into());
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {:.2} | {:.3e} | {:.1} | {:.1} | {} | {} |\n",
+            r.engine,
+            r.precision,
+            r.device,
+            r.points,
+            r.wall_s,
+            r.lane_steps_per_s,
+            r.points_per_s,
+            r.gflops,
+            x(r.speedup_vs_rk45),
+            x(r.speedup_vs_cpu)
+        );
+    }
+    s
+}
