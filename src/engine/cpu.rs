@@ -111,8 +111,19 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
         let runs: Vec<Vec<PointRun>> = groups
             .par_iter()
             .map(|g| {
-                let lj: Vec<LaneJob> = g.iter().map(|j| j.2).collect();
-                run_group::<T, L>(&plan.numerics, g[0].1, &lj)
+                if g.len() * 3 < L {
+                    // Too few points to fill the lanes (a lone continuation chain): the scalar
+                    // path is faster and gives the same bits.
+                    g.iter()
+                        .flat_map(|j| {
+                            let (c, pos) = ((j.0 / len) as u64 + tile.chains.start, tile.positions.start + (j.0 % len) as u32);
+                            run_chain_segment::<T>(plan, c, pos..pos + 1, j.2.start)
+                        })
+                        .collect()
+                } else {
+                    let lj: Vec<LaneJob> = g.iter().map(|j| j.2).collect();
+                    run_group::<T, L>(&plan.numerics, g[0].1, &lj)
+                }
             })
             .collect();
         for (g, rs) in groups.iter().zip(runs) {
