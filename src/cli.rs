@@ -145,6 +145,12 @@ pub struct PlanArgs {
     /// Absolute tolerance of the rk45 engine.
     #[arg(long, default_value_t = Numerics::default().atol)]
     pub atol: f64,
+    /// Also compute each point's largest Lyapunov exponent (cpu, cpu-scalar, rk45 engines).
+    #[arg(long)]
+    pub lyapunov: bool,
+    /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
+    #[arg(long, default_value_t = crate::plan::default_chaos_threshold())]
+    pub chaos_threshold: f64,
 }
 
 impl PlanArgs {
@@ -180,6 +186,8 @@ impl PlanArgs {
             max_period: self.max_period,
             rtol: self.rtol,
             atol: self.atol,
+            lyapunov: self.lyapunov,
+            chaos_threshold: self.chaos_threshold,
         };
         plan.validate()?;
         Ok(plan)
@@ -378,6 +386,8 @@ fn run_inspect(a: InspectArgs) -> anyhow::Result<()> {
         max_period: a.max_period,
         rtol: 1e-10,
         atol: 1e-12,
+        lyapunov: false,
+        chaos_threshold: crate::plan::default_chaos_threshold(),
     };
     let mut plan = plan_args.to_plan()?;
     for s in &a.sets {
@@ -606,6 +616,16 @@ fn run_scan(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
         print!("{}", resolved_config(&a, &plan).to_toml());
         return Ok(());
     }
+    let kind = match (plan.numerics.lyapunov, kind) {
+        (true, EngineKind::Auto) => EngineKind::Cpu,
+        (true, EngineKind::Gpu) => {
+            return Err(InputError::new(
+                "--lyapunov is not implemented in the gpu engine yet: use --engine cpu (or rk45)",
+            )
+            .into());
+        }
+        (_, k) => k,
+    };
     if !resume && shard.count > 1 {
         // Shards of one job array share --out: each writes its own sub-directory.
         a.out = a

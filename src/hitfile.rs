@@ -125,6 +125,7 @@ fn flush_batch(
             final_state: hits.last().copied().unwrap_or(plan.initial),
             diverged_at: diverged.then_some(0),
             hits,
+            lyapunov: None,
         };
         let class = run.classify(&plan.numerics);
         counts.add(class);

@@ -203,6 +203,18 @@ pub struct Numerics {
     pub rtol: f64,
     /// Absolute tolerance of the rk45 reference.
     pub atol: f64,
+    /// Also compute each point's largest Lyapunov exponent (tangent equations).
+    #[serde(default)]
+    pub lyapunov: bool,
+    /// Non-synchronous points with an exponent above this are `chaotic`, the others
+    /// `quasiperiodic` (units of 1/tau).
+    #[serde(default = "default_chaos_threshold")]
+    pub chaos_threshold: f64,
+}
+
+/// Default `--chaos-threshold` (see `docs/lyapunov.md` for the measured distribution).
+pub fn default_chaos_threshold() -> f64 {
+    0.002
 }
 
 impl Default for Numerics {
@@ -215,6 +227,8 @@ impl Default for Numerics {
             max_period: 32,
             rtol: 1e-10,
             atol: 1e-12,
+            lyapunov: false,
+            chaos_threshold: default_chaos_threshold(),
         }
     }
 }

@@ -21,6 +21,8 @@ pub struct PointRun {
     /// State at the end of the integration (the last good state if diverged); what a
     /// continuation chain carries to its next point.
     pub final_state: State<f64>,
+    /// Largest Lyapunov exponent (1/tau) over the recorded periods, when asked for.
+    pub lyapunov: Option<f64>,
 }
 
 impl PointRun {
@@ -53,6 +55,7 @@ pub fn run_point<T: Copy>(
                 hits,
                 diverged_at: Some(n),
                 final_state: conv(&before),
+                lyapunov: None,
             };
         }
         if n >= numerics.transient {
@@ -63,5 +66,23 @@ pub fn run_point<T: Copy>(
         hits,
         diverged_at: None,
         final_state: conv(&state),
+        lyapunov: None,
+    }
+}
+
+/// The refined class of `summary.csv`'s `class` column: `periodic`, `quasiperiodic`
+/// (non-synchronous, exponent at most `threshold`), `chaotic` (above it), `diverged`.
+pub fn refined_class(
+    class: crate::classify::Class,
+    lyapunov: Option<f64>,
+    threshold: f64,
+) -> &'static str {
+    use crate::classify::Class;
+    match (class, lyapunov) {
+        (Class::Periodic(_), _) => "periodic",
+        (Class::Diverged, _) => "diverged",
+        (Class::NonSync, Some(l)) if l > threshold => "chaotic",
+        (Class::NonSync, Some(_)) => "quasiperiodic",
+        (Class::NonSync, None) => "nonsync",
     }
 }

@@ -44,6 +44,71 @@ pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRu
     )
 }
 
+/// One point with the tangent equations (dual numbers): the same hits, bit for bit, as the
+/// plain run, plus the largest Lyapunov exponent over the recorded periods.
+pub fn run_point_tangent(
+    plan: &Plan,
+    params: &crate::model::Params,
+    start: State<f64>,
+) -> PointRun {
+    use crate::integrate::rk4::step;
+    use crate::integrate::tangent::{start_vector, Benettin, Dual};
+    let st = RotorStepper::<f64>::new(params, plan.numerics.max_step);
+    let c = st.coeffs;
+    let dc = |x: f64| Dual::new(x, 0.0);
+    let cd = crate::model::Coeffs::<Dual<f64>> {
+        two_zeta_r: dc(c.two_zeta_r),
+        r2: dc(c.r2),
+        r2_over_gamma: dc(c.r2_over_gamma),
+        r2_w: dc(c.r2_w),
+        u_omega2: dc(c.u_omega2),
+        c_mag: dc(c.c_mag),
+        p: dc(c.p),
+        d: dc(c.d),
+        alpha: dc(c.alpha),
+        k: dc(c.k),
+        mu_k: dc(c.mu_k),
+        clearance: dc(c.clearance),
+    };
+    let v0 = start_vector::<8>();
+    let mut s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(start[i], v0[i]));
+    let values = |s: &[Dual<f64>; 8]| -> State<f64> { s.map(|x| x.v) };
+    let n = &plan.numerics;
+    let mut b = Benettin::default();
+    let mut hits = Vec::with_capacity(n.record as usize);
+    for period in 0..n.transient + n.record {
+        let before = values(&s);
+        for j in 0..st.n() {
+            s = step(
+                |stage, y| {
+                    let (cs, sn) = st.table.at(j, stage);
+                    crate::model::rhs(&cd, dc(cs), dc(sn), y)
+                },
+                &s,
+                dc(st.h),
+            );
+            if crate::model::is_diverged(&values(&s)) {
+                return PointRun {
+                    hits,
+                    diverged_at: Some(period),
+                    final_state: before,
+                    lyapunov: None,
+                };
+            }
+        }
+        b.renormalise(&mut s, period >= n.transient);
+        if period >= n.transient {
+            hits.push(values(&s));
+        }
+    }
+    PointRun {
+        hits,
+        diverged_at: None,
+        final_state: values(&s),
+        lyapunov: b.exponent(params.period()),
+    }
+}
+
 /// Integrate positions `positions` of chain `chain`, the first from `start`.
 pub fn run_chain_segment<T: Float + Real>(
     plan: &Plan,
@@ -59,6 +124,11 @@ pub fn run_chain_segment<T: Float + Real>(
             Some(prev) => next_start(plan, prev),
             None => start,
         };
+        if plan.numerics.lyapunov {
+            // Tangent runs are f64 and scalar: their hits are the f64 plain run's.
+            out.push(run_point_tangent(plan, &params, start));
+            continue;
+        }
         let stepper = RotorStepper::<T>::new(&params, plan.numerics.max_step);
         out.push(run_point(
             &plan.numerics,
@@ -111,12 +181,15 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
         let runs: Vec<Vec<PointRun>> = groups
             .par_iter()
             .map(|g| {
-                if g.len() * 3 < L {
+                if g.len() * 3 < L || plan.numerics.lyapunov {
                     // Too few points to fill the lanes (a lone continuation chain): the scalar
                     // path is faster and gives the same bits.
                     g.iter()
                         .flat_map(|j| {
-                            let (c, pos) = ((j.0 / len) as u64 + tile.chains.start, tile.positions.start + (j.0 % len) as u32);
+                            let (c, pos) = (
+                                (j.0 / len) as u64 + tile.chains.start,
+                                tile.positions.start + (j.0 % len) as u32,
+                            );
                             run_chain_segment::<T>(plan, c, pos..pos + 1, j.2.start)
                         })
                         .collect()

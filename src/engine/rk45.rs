@@ -20,6 +20,79 @@ use crate::section::{run_point, PointRun};
 #[derive(Debug, Default)]
 pub struct Rk45Engine;
 
+/// One point with Dormand–Prince on the state and its tangent (16 equations, the tangent's
+/// right-hand side `J(s) v` from dual numbers); the exponent as in the fixed-step engines.
+pub fn run_point_rk45_tangent(plan: &Plan, params: &model::Params, start: State<f64>) -> PointRun {
+    use crate::integrate::tangent::{start_vector, Benettin, Dual};
+    let c = Coeffs::<f64>::new(params);
+    let dc = |x: f64| Dual::new(x, 0.0);
+    let cd = Coeffs::<Dual<f64>> {
+        two_zeta_r: dc(c.two_zeta_r),
+        r2: dc(c.r2),
+        r2_over_gamma: dc(c.r2_over_gamma),
+        r2_w: dc(c.r2_w),
+        u_omega2: dc(c.u_omega2),
+        c_mag: dc(c.c_mag),
+        p: dc(c.p),
+        d: dc(c.d),
+        alpha: dc(c.alpha),
+        k: dc(c.k),
+        mu_k: dc(c.mu_k),
+        clearance: dc(c.clearance),
+    };
+    let period = params.period();
+    let omega = params.omega;
+    let mut solver = Dopri5::<16>::new(Options {
+        rtol: plan.numerics.rtol,
+        atol: plan.numerics.atol,
+        h_max: period / 16.0,
+        max_steps: 10_000_000,
+    });
+    let v0 = start_vector::<8>();
+    let mut y: [f64; 16] = std::array::from_fn(|i| if i < 8 { start[i] } else { v0[i - 8] });
+    let n = &plan.numerics;
+    let mut b = Benettin::default();
+    let mut hits = Vec::new();
+    let state = |y: &[f64; 16]| -> State<f64> { std::array::from_fn(|i| y[i]) };
+    for p in 0..n.transient + n.record {
+        let before = state(&y);
+        let res = solver.integrate_until(
+            |t, y| {
+                let ph = omega * t;
+                let s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
+                let f = model::rhs(&cd, dc(ph.cos()), dc(ph.sin()), &s);
+                std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
+            },
+            0.0,
+            period,
+            &mut y,
+            |y| model::is_diverged(&std::array::from_fn(|i| y[i])),
+        );
+        if !matches!(res, Ok(None)) {
+            return PointRun {
+                hits,
+                diverged_at: Some(p),
+                final_state: before,
+                lyapunov: None,
+            };
+        }
+        let mut d: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
+        b.renormalise(&mut d, p >= n.transient);
+        for i in 0..8 {
+            y[i + 8] = d[i].d;
+        }
+        if p >= n.transient {
+            hits.push(state(&y));
+        }
+    }
+    PointRun {
+        hits,
+        diverged_at: None,
+        final_state: state(&y),
+        lyapunov: b.exponent(period),
+    }
+}
+
 /// Integrate one point from `start` with Dormand–Prince; also returns the solver's counters.
 pub fn run_point_rk45(
     plan: &Plan,
@@ -71,7 +144,11 @@ pub fn run_chain_rk45(
             Some(prev) => next_start(plan, prev),
             None => start,
         };
-        out.push(run_point_rk45(plan, &params, start).0);
+        out.push(if plan.numerics.lyapunov {
+            run_point_rk45_tangent(plan, &params, start)
+        } else {
+            run_point_rk45(plan, &params, start).0
+        });
     }
     out
 }

@@ -140,6 +140,7 @@ fn run_group_inner<T: LaneFloat, const L: usize>(
             hits: Vec::with_capacity(numerics.record as usize),
             diverged_at: None,
             final_state: [0.0; DIM],
+            lyapunov: None,
         })
         .collect();
     let total = numerics.transient + numerics.record;

@@ -1,7 +1,9 @@
 //! `summary.csv`: one row per point, header first.
 //!
 //! Columns: `point` (index, first axis fastest), the parameters `omega, mu, k` and any other
-//! swept ones, `period` (p, 0 non-synchronous, -1 diverged), `status`, and the last recorded
+//! swept ones, `period` (p, 0 non-synchronous, -1 diverged), `status`, with `--lyapunov` the
+//! exponent `lyapunov` (1/tau) and the refined `class` (periodic, quasiperiodic, chaotic,
+//! diverged), and the last recorded
 //! section point `xd, yd, xj, yj` (empty when diverged). Numbers are written in Rust's
 //! shortest round-trip form, so equal runs give byte-identical files.
 
@@ -22,11 +24,11 @@ pub fn summary_header(plan: &Plan) -> Vec<String> {
             .iter()
             .map(|&i| PARAM_NAMES[i].to_string()),
     );
-    h.extend(
-        ["period", "status", "xd", "yd", "xj", "yj"]
-            .iter()
-            .map(|s| s.to_string()),
-    );
+    h.extend(["period", "status"].iter().map(|s| s.to_string()));
+    if plan.numerics.lyapunov {
+        h.extend(["lyapunov", "class"].iter().map(|s| s.to_string()));
+    }
+    h.extend(["xd", "yd", "xj", "yj"].iter().map(|s| s.to_string()));
     h
 }
 
@@ -41,6 +43,13 @@ pub fn summary_row(plan: &Plan, index: u64, class: Class, run: &PointRun) -> Vec
     );
     row.push(class.code().to_string());
     row.push(class.status().to_string());
+    if plan.numerics.lyapunov {
+        row.push(run.lyapunov.map(|l| l.to_string()).unwrap_or_default());
+        row.push(
+            crate::section::refined_class(class, run.lyapunov, plan.numerics.chaos_threshold)
+                .to_string(),
+        );
+    }
     match (class, run.last_hit()) {
         (Class::Diverged, _) | (_, None) => row.extend(std::iter::repeat_n(String::new(), 4)),
         (_, Some(h)) => row.extend(h[..4].iter().map(|v| v.to_string())),

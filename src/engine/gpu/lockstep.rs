@@ -439,6 +439,7 @@ impl Lockstep {
                 hits: lane_hits,
                 diverged_at,
                 final_state: std::array::from_fn(|c| st[lane * DIM + c] as f64),
+                lyapunov: None,
             });
         }
         Ok(out)

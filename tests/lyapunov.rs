@@ -1,0 +1,148 @@
+//! Largest Lyapunov exponents on the rotor: signs by class, cpu against rk45, and the
+//! summary columns. (The Lorenz check and the Jacobian-vs-finite-differences check are unit
+//! tests in `src/integrate/tangent.rs`.)
+
+use rotorsweep::classify::Class;
+use rotorsweep::engine::cpu::CpuEngine;
+use rotorsweep::engine::rk45::Rk45Engine;
+use rotorsweep::engine::Engine;
+use rotorsweep::plan::{Plan, StartMode};
+
+/// Agreement of cpu (RK4) and rk45 (DOPRI) exponents at periodic points, 1/tau. At chaotic
+/// points finite-time exponents of two diverging trajectories differ by more; only their sign
+/// and the threshold are compared there.
+const PERIODIC_TOL: f64 = 1e-3;
+
+fn plan() -> Plan {
+    let mut p = Plan::new(vec!["k=0:5:26".parse().unwrap()]);
+    p.params.omega = 0.75;
+    p.start = StartMode::Continuation;
+    p.numerics.lyapunov = true;
+    p
+}
+
+#[test]
+fn periodic_points_are_negative_and_the_chaotic_band_positive() {
+    let p = plan();
+    let runs = CpuEngine::<f64>::new().run(&p, 0..p.n_points()).unwrap();
+    let mut periodic = 0;
+    let mut chaotic = 0;
+    for (i, r) in runs.iter().enumerate() {
+        let l = r.lyapunov.expect("exponent computed");
+        let k = p.point_params(i as u64).k;
+        match r.classify(&p.numerics) {
+            Class::Periodic(_) => {
+                periodic += 1;
+                assert!(l < 0.0, "periodic point k = {k} has exponent {l}");
+            }
+            Class::NonSync if (2.0..=3.4).contains(&k) => {
+                chaotic += 1;
+                assert!(
+                    l > p.numerics.chaos_threshold,
+                    "k = {k} in the chaotic band: {l}"
+                );
+            }
+            _ => {}
+        }
+    }
+    assert!(
+        periodic >= 10 && chaotic >= 5,
+        "{periodic} periodic, {chaotic} chaotic"
+    );
+}
+
+#[test]
+fn tangent_run_keeps_the_plain_hits_bit_for_bit() {
+    let mut p = plan();
+    p.axes = vec!["k=1:2:3".parse().unwrap()];
+    p.numerics.transient = 100;
+    p.numerics.record = 40;
+    let with = CpuEngine::<f64>::new().run(&p, 0..3).unwrap();
+    p.numerics.lyapunov = false;
+    let without = CpuEngine::<f64>::new().run(&p, 0..3).unwrap();
+    for (a, b) in with.iter().zip(&without) {
+        assert_eq!(a.hits, b.hits);
+        assert!(a.lyapunov.is_some() && b.lyapunov.is_none());
+    }
+}
+
+#[test]
+fn cpu_and_rk45_exponents_agree() {
+    let mut p = Plan::new(vec!["k=0.5:4.5:5".parse().unwrap()]);
+    p.params.omega = 0.75;
+    p.numerics.lyapunov = true;
+    p.numerics.transient = 300;
+    let a = CpuEngine::<f64>::new().run(&p, 0..5).unwrap();
+    let b = Rk45Engine.run(&p, 0..5).unwrap();
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
+        let (cx, cy) = (x.classify(&p.numerics), y.classify(&p.numerics));
+        eprintln!(
+            "k {}: cpu {lx:.5} ({cx:?}), rk45 {ly:.5} ({cy:?})",
+            p.point_params(i as u64).k
+        );
+        if matches!(cx, Class::Periodic(_)) && cx == cy {
+            assert!((lx - ly).abs() < PERIODIC_TOL, "point {i}: {lx} vs {ly}");
+        } else if cx == Class::NonSync && cy == Class::NonSync {
+            assert_eq!(
+                lx > p.numerics.chaos_threshold,
+                ly > p.numerics.chaos_threshold,
+                "point {i}: {lx} vs {ly}"
+            );
+        }
+    }
+}
+
+#[test]
+fn summary_has_lyapunov_and_class_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("l");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args([
+            "scan",
+            "--axis",
+            "k=1:3:5",
+            "--set",
+            "omega=0.75",
+            "--transient",
+            "100",
+            "--record",
+            "40",
+            "--lyapunov",
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert!(
+        csv.starts_with("point,omega,mu,k,period,status,lyapunov,class,xd,yd,xj,yj"),
+        "{csv}"
+    );
+    for line in csv.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        assert!(
+            ["periodic", "quasiperiodic", "chaotic", "diverged"].contains(&f[7]),
+            "{line}"
+        );
+        assert!(f[6].parse::<f64>().is_ok(), "{line}");
+    }
+    // The GPU engine says plainly that it cannot do this yet.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args([
+            "scan",
+            "--axis",
+            "k=1:3:5",
+            "--lyapunov",
+            "--engine",
+            "gpu",
+            "--out",
+            dir.path().join("g").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not implemented in the gpu engine"));
+}
