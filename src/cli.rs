@@ -145,7 +145,7 @@ pub struct PlanArgs {
     /// Absolute tolerance of the rk45 engine.
     #[arg(long, default_value_t = Numerics::default().atol)]
     pub atol: f64,
-    /// Also compute each point's largest Lyapunov exponent (cpu, cpu-scalar, rk45 engines).
+    /// Also compute each point's largest Lyapunov exponent (tangent equations; all engines).
     #[arg(long)]
     pub lyapunov: bool,
     /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
@@ -616,16 +616,6 @@ fn run_scan(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
         print!("{}", resolved_config(&a, &plan).to_toml());
         return Ok(());
     }
-    let kind = match (plan.numerics.lyapunov, kind) {
-        (true, EngineKind::Auto) => EngineKind::Cpu,
-        (true, EngineKind::Gpu) => {
-            return Err(InputError::new(
-                "--lyapunov is not implemented in the gpu engine yet: use --engine cpu (or rk45)",
-            )
-            .into());
-        }
-        (_, k) => k,
-    };
     if !resume && shard.count > 1 {
         // Shards of one job array share --out: each writes its own sub-directory.
         a.out = a

@@ -8,6 +8,8 @@ use rotorsweep::engine::rk45::Rk45Engine;
 use rotorsweep::engine::Engine;
 use rotorsweep::plan::{Plan, StartMode};
 
+mod common;
+
 /// Agreement of cpu (RK4) and rk45 (DOPRI) exponents at periodic points, 1/tau. At chaotic
 /// points finite-time exponents of two diverging trajectories differ by more; only their sign
 /// and the threshold are compared there.
@@ -129,20 +131,44 @@ fn summary_has_lyapunov_and_class_columns() {
         );
         assert!(f[6].parse::<f64>().is_ok(), "{line}");
     }
-    // The GPU engine says plainly that it cannot do this yet.
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
-        .args([
-            "scan",
-            "--axis",
-            "k=1:3:5",
-            "--lyapunov",
-            "--engine",
-            "gpu",
-            "--out",
-            dir.path().join("g").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not implemented in the gpu engine"));
+}
+
+#[test]
+fn gpu_and_cpu_exponents_agree() {
+    // f32 tangent kernel against the f64 dual-number CPU path: periodic points within
+    // PERIODIC_TOL (measured: 2e-7 at P1, 3e-5 at P8), chaotic ones on the same side of the
+    // threshold.
+    let Some(mut g) = common::gpu("gpu_and_cpu_exponents_agree") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut p = Plan::new(vec!["k=0.5:4.5:9".parse().unwrap()]);
+    p.params.omega = 0.75;
+    p.numerics.lyapunov = true;
+    p.numerics.transient = 300;
+    let a = gpu.run(&p, 0..9).unwrap();
+    let b = CpuEngine::<f64>::new().run(&p, 0..9).unwrap();
+    let mut compared = 0;
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
+        let (cx, cy) = (x.classify(&p.numerics), y.classify(&p.numerics));
+        eprintln!(
+            "k {}: gpu {lx:.6} ({cx:?}), cpu {ly:.6} ({cy:?})",
+            p.point_params(i as u64).k
+        );
+        if matches!(cx, Class::Periodic(_)) && cx == cy {
+            assert!(
+                (lx - ly).abs() < PERIODIC_TOL,
+                "point {i}: gpu {lx} vs cpu {ly}"
+            );
+            compared += 1;
+        } else if cx == Class::NonSync && cy == Class::NonSync {
+            assert_eq!(
+                lx > p.numerics.chaos_threshold,
+                ly > p.numerics.chaos_threshold,
+                "point {i}: {lx} vs {ly}"
+            );
+        }
+    }
+    assert!(compared >= 2);
 }

@@ -3,7 +3,7 @@
 
 use std::mem::{offset_of, size_of};
 
-use rotorsweep::engine::gpu::{DispatchParams, Lane, SHADER_SOURCE};
+use rotorsweep::engine::gpu::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 use rotorsweep::model::Coeffs;
 
 fn parse_and_validate(name: &str, src: &str) -> naga::Module {
@@ -45,6 +45,13 @@ fn every_shader_validates() {
             // Kernels use the model's types: validate them the way the engine loads them.
             let full = if path.ends_with("model.wgsl") {
                 src
+            } else if path.ends_with("tangent.wgsl") {
+                format!(
+                    "{}\n{}\n{}",
+                    include_str!("../shaders/model.wgsl"),
+                    include_str!("../shaders/rk4.wgsl"),
+                    src
+                )
             } else {
                 format!("{}\n{}", include_str!("../shaders/model.wgsl"), src)
             };
@@ -52,9 +59,11 @@ fn every_shader_validates() {
             n += 1;
         }
     }
-    assert!(n >= 2, "found only {n} shaders");
+    assert!(n >= 3, "found only {n} shaders");
     let m = parse_and_validate("engine source", SHADER_SOURCE);
     assert!(m.entry_points.iter().any(|e| e.name == "rk4_lockstep"));
+    let t = parse_and_validate("tangent source", TANGENT_SHADER_SOURCE);
+    assert!(t.entry_points.iter().any(|e| e.name == "rk4_tangent"));
 }
 
 #[test]

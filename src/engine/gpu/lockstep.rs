@@ -23,7 +23,7 @@ use std::sync::mpsc;
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
-use super::{GpuContext, SHADER_SOURCE};
+use super::{GpuContext, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 use crate::engine::next_start;
 use crate::integrate::rk4::{steps_per_period, ForcingTable};
 use crate::model::{Coeffs, Params, State, DIM};
@@ -93,6 +93,8 @@ struct Buffers {
     status: wgpu::Buffer,
     hits: wgpu::Buffer,
     staging: wgpu::Buffer,
+    tangent: wgpu::Buffer,
+    lnsum: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
 
@@ -101,6 +103,7 @@ pub struct Lockstep {
     pub ctx: GpuContext,
     layout: wgpu::BindGroupLayout,
     pipeline: wgpu::ComputePipeline,
+    tangent_pipeline: wgpu::ComputePipeline,
     bufs: Option<Buffers>,
     /// Lane-steps executed by the last [`Lockstep::run`].
     pub lane_steps: u64,
@@ -149,6 +152,8 @@ impl Lockstep {
                     storage_entry(4, false),
                     storage_entry(5, false),
                     storage_entry(6, false),
+                    storage_entry(7, false),
+                    storage_entry(8, false),
                 ],
             });
         let pl = ctx
@@ -168,10 +173,27 @@ impl Lockstep {
                 compilation_options: Default::default(),
                 cache: None,
             });
+        let tmodule = ctx
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("tangent.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(TANGENT_SHADER_SOURCE.into()),
+            });
+        let tangent_pipeline =
+            ctx.device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some("rk4_tangent"),
+                    layout: Some(&pl),
+                    module: &tmodule,
+                    entry_point: Some("rk4_tangent"),
+                    compilation_options: Default::default(),
+                    cache: None,
+                });
         Lockstep {
             ctx,
             layout,
             pipeline,
+            tangent_pipeline,
             bufs: None,
             lane_steps: 0,
         }
@@ -233,8 +255,10 @@ impl Lockstep {
         let clock = storage("clock", l * 8);
         let status = storage("status", l * 4);
         let hits = storage("hits", l * slots as u64 * 32);
+        let tangent = storage("tangent", l * 32);
+        let lnsum = storage("lnsum", l * 8);
         // Staging holds either a chunk of hits plus status, or final state + clock + status.
-        let staging_size = (l * slots as u64 * 32).max(l * 40) + l * 4;
+        let staging_size = (l * slots as u64 * 32 + l * 4).max(l * 56);
         let staging = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
             size: staging_size,
@@ -258,6 +282,8 @@ impl Lockstep {
                 entry(4, &clock),
                 entry(5, &status),
                 entry(6, &hits),
+                entry(7, &tangent),
+                entry(8, &lnsum),
             ],
         });
         self.bufs = Some(Buffers {
@@ -272,18 +298,30 @@ impl Lockstep {
             status,
             hits,
             staging,
+            tangent,
+            lnsum,
             bind_group,
         });
     }
 
-    /// Encode `dispatches` dispatches of the kernel over `lanes` lanes.
-    fn encode_steps(&self, enc: &mut wgpu::CommandEncoder, lanes: u32, dispatches: u32) {
+    /// Encode `dispatches` dispatches of the kernel (the tangent one with `--lyapunov`).
+    fn encode_steps(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        lanes: u32,
+        dispatches: u32,
+        tangent: bool,
+    ) {
         let b = self.bufs.as_ref().unwrap();
         let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("rk4 steps"),
             timestamp_writes: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(if tangent {
+            &self.tangent_pipeline
+        } else {
+            &self.pipeline
+        });
         pass.set_bind_group(0, &b.bind_group, &[]);
         for _ in 0..dispatches {
             pass.dispatch_workgroups(lanes.div_ceil(WORKGROUP), 1, 1);
@@ -356,6 +394,12 @@ impl Lockstep {
         q.write_buffer(&b.state, 0, bytemuck::cast_slice(&states));
         q.write_buffer(&b.clock, 0, &vec![0u8; lanes as usize * 8]);
         q.write_buffer(&b.status, 0, &vec![0u8; lanes as usize * 4]);
+        if numerics.lyapunov {
+            let v0 = crate::integrate::tangent::start_vector::<DIM>();
+            let t: Vec<f32> = (0..lanes).flat_map(|_| v0.map(|x| x as f32)).collect();
+            q.write_buffer(&b.tangent, 0, bytemuck::cast_slice(&t));
+            q.write_buffer(&b.lnsum, 0, &vec![0u8; lanes as usize * 8]);
+        }
 
         let dispatches = |periods: u32| -> u32 {
             (periods as u64 * n_max as u64).div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32
@@ -378,7 +422,12 @@ impl Lockstep {
                 bytemuck::bytes_of(&params(numerics.transient, 0, 0)),
             );
             let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            self.encode_steps(&mut enc, lanes, dispatches(numerics.transient));
+            self.encode_steps(
+                &mut enc,
+                lanes,
+                dispatches(numerics.transient),
+                numerics.lyapunov,
+            );
             q.submit([enc.finish()]);
         }
 
@@ -392,7 +441,7 @@ impl Lockstep {
             let b = self.bufs.as_ref().unwrap();
             q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params(p1, p0, slots)));
             let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            self.encode_steps(&mut enc, lanes, dispatches(p1 - p0));
+            self.encode_steps(&mut enc, lanes, dispatches(p1 - p0), numerics.lyapunov);
             let hit_bytes = (p1 - p0) as u64 * lanes as u64 * 32;
             enc.copy_buffer_to_buffer(&b.hits, 0, &b.staging, 0, hit_bytes);
             enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, hit_bytes, lanes as u64 * 4);
@@ -423,11 +472,13 @@ impl Lockstep {
         enc.copy_buffer_to_buffer(&b.state, 0, &b.staging, 0, l * 32);
         enc.copy_buffer_to_buffer(&b.clock, 0, &b.staging, l * 32, l * 8);
         enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, l * 40, l * 4);
+        enc.copy_buffer_to_buffer(&b.lnsum, 0, &b.staging, l * 48, l * 8);
         q.submit([enc.finish()]);
-        let data = self.read_staging(l * 44)?;
+        let data = self.read_staging(l * 56)?;
         let st: &[f32] = bytemuck::cast_slice(&data[..(l * 32) as usize]);
         let clock: &[u32] = bytemuck::cast_slice(&data[(l * 32) as usize..(l * 40) as usize]);
-        let status: &[u32] = bytemuck::cast_slice(&data[(l * 40) as usize..]);
+        let status: &[u32] = bytemuck::cast_slice(&data[(l * 40) as usize..(l * 44) as usize]);
+        let lnsum: &[f32] = bytemuck::cast_slice(&data[(l * 48) as usize..(l * 56) as usize]);
 
         let mut out = Vec::with_capacity(jobs.len());
         for (lane, (job, lane_hits)) in jobs.iter().zip(hits).enumerate() {
@@ -439,7 +490,10 @@ impl Lockstep {
                 hits: lane_hits,
                 diverged_at,
                 final_state: std::array::from_fn(|c| st[lane * DIM + c] as f64),
-                lyapunov: None,
+                lyapunov: (numerics.lyapunov && diverged_at.is_none() && lnsum[2 * lane + 1] > 0.0)
+                    .then(|| {
+                        lnsum[2 * lane] as f64 / (lnsum[2 * lane + 1] as f64 * job.params.period())
+                    }),
             });
         }
         Ok(out)

@@ -28,6 +28,15 @@ pub const SHADER_SOURCE: &str = concat!(
     include_str!("../../../shaders/rk4.wgsl")
 );
 
+/// The tangent kernel (`--lyapunov`): model + stepping kernel + `shaders/tangent.wgsl`.
+pub const TANGENT_SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/tangent.wgsl")
+);
+
 /// What `rotorsweep adapters` prints about one adapter.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AdapterSummary {
