@@ -45,6 +45,8 @@ want map-omega-k && run map-omega-k \
   "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --engine gpu --no-hits --out $O/map-omega-k --force --quiet"
 want map-omega-mu && run map-omega-mu \
   "scan --axis omega=0.1:5:256 --axis mu=0:0.4:256 --set k=2.5 --engine gpu --no-hits --out $O/map-omega-mu --force --quiet"
+want lyapunov-omega-k && run lyapunov-omega-k \
+  "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --lyapunov --engine gpu --no-hits --out $O/lyapunov-omega-k --force --quiet"
 want map-mu-k && run map-mu-k \
   "scan --axis mu=0:0.4:256 --axis k=0:5:256 --set omega=0.75 --engine gpu --no-hits --out $O/map-mu-k --force --quiet"
 

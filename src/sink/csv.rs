@@ -76,3 +76,19 @@ pub fn read_summary_periods(path: &Path) -> anyhow::Result<Vec<(u64, i32)>> {
     }
     Ok(out)
 }
+
+/// One numeric column of a `summary.csv` by name, per row in file order (`None` for an empty
+/// cell); `Ok(None)` when the file has no such column.
+pub fn read_summary_column(path: &Path, name: &str) -> anyhow::Result<Option<Vec<Option<f64>>>> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let Some(col) = r.headers()?.iter().position(|h| h == name) else {
+        return Ok(None);
+    };
+    let mut out = Vec::new();
+    for rec in r.records() {
+        let rec = rec?;
+        out.push(rec[col].parse::<f64>().ok());
+    }
+    Ok(Some(out))
+}

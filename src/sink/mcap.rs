@@ -80,6 +80,7 @@ const POINT_SCHEMA_TEXT: &str = "\
 uint64 first_point
 uint32 tile
 int32[] period
+float64[] lyapunov     # largest Lyapunov exponent (1/tau) per point with --lyapunov, else empty (NaN: none)
 ";
 
 /// Chunk compression.
@@ -367,6 +368,14 @@ impl McapSink {
         w.u64(first);
         w.u32(tile);
         w.seq_i32(&classes.iter().map(|c| c.code()).collect::<Vec<_>>());
+        if runs.iter().any(|r| r.lyapunov.is_some()) {
+            w.seq_f64(ExactIter::new(
+                runs.iter().map(|r| r.lyapunov.unwrap_or(f64::NAN)),
+                runs.len(),
+            ));
+        } else {
+            w.seq_f64(std::iter::empty());
+        }
         self.write(
             self.points_channel,
             self.batches * self.periods + self.periods - 1,

@@ -106,6 +106,7 @@ pub fn bifurcation(
     coord: usize,
     hits: &[(f64, f64)],
     band: &[(f64, i32)],
+    lyapunov: Option<&[(f64, f64)]>,
     range: Option<(f64, f64)>,
     path: &Path,
 ) -> anyhow::Result<()> {
@@ -141,13 +142,14 @@ pub fn bifurcation(
         coord,
         hits,
         band,
+        lyapunov,
         x0,
         x1,
         y0,
         y1,
         dx,
     };
-    let size = (1400, 800);
+    let size = (1400, if lyapunov.is_some() { 1000 } else { 800 });
     draw_bifurcation(&frame, BitMapBackend::new(path, size).into_drawing_area())
         .with_context(|| format!("writing {}", path.display()))?;
     let svg = path.with_extension("svg");
@@ -162,6 +164,7 @@ struct Frame<'a> {
     coord: usize,
     hits: &'a [(f64, f64)],
     band: &'a [(f64, i32)],
+    lyapunov: Option<&'a [(f64, f64)]>,
     x0: f64,
     x1: f64,
     y0: f64,
@@ -181,6 +184,7 @@ where
         coord,
         hits,
         band,
+        lyapunov,
         x0,
         x1,
         y0,
@@ -191,7 +195,44 @@ where
     let inside = |x: f64| x >= x0 && x <= x1;
     {
         root.fill(&WHITE).map_err(err)?;
-        let (main, strip) = root.split_vertically(root.dim_in_pixel().1 - 70);
+        let (upper, lower) = match lyapunov {
+            Some(_) => root.split_vertically(root.dim_in_pixel().1 - 200),
+            None => root.split_vertically(root.dim_in_pixel().1),
+        };
+        if let Some(curve) = lyapunov {
+            // The exponent under the diagram, on the same x scale, with its zero line.
+            let ys: Vec<f64> = curve
+                .iter()
+                .filter(|(x, _)| inside(*x))
+                .map(|c| c.1)
+                .collect();
+            let lo = ys.iter().copied().fold(0.0f64, f64::min);
+            let hi = ys.iter().copied().fold(0.0f64, f64::max);
+            let pad = ((hi - lo) * 0.08).max(1e-4);
+            let mut lc = ChartBuilder::on(&lower)
+                .margin_left(12)
+                .margin_right(12)
+                .margin_bottom(8)
+                .x_label_area_size(30)
+                .y_label_area_size(64)
+                .build_cartesian_2d(x0..x1, (lo - pad)..(hi + pad))
+                .map_err(err)?;
+            lc.configure_mesh()
+                .disable_mesh()
+                .y_desc("LLE (1/tau)")
+                .label_style(("sans-serif", 12))
+                .axis_desc_style(("sans-serif", 14))
+                .draw()
+                .map_err(err)?;
+            lc.draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.mix(0.4)))
+                .map_err(err)?;
+            lc.draw_series(LineSeries::new(
+                curve.iter().copied().filter(|(x, _)| inside(*x)),
+                RGBColor(0xB2, 0x18, 0x2B).stroke_width(2),
+            ))
+            .map_err(err)?;
+        }
+        let (main, strip) = upper.split_vertically(upper.dim_in_pixel().1 - 70);
         let mut chart = ChartBuilder::on(&main)
             .caption(
                 format!(
@@ -354,6 +395,136 @@ pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow
     Ok(())
 }
 
+/// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
+/// magnitude of full saturation.
+pub fn lyapunov_color(l: Option<f64>, lim: f64) -> RGBColor {
+    let Some(l) = l.filter(|l| l.is_finite()) else {
+        return RGBColor(0x99, 0x99, 0x99);
+    };
+    let t = (l / lim).clamp(-1.0, 1.0);
+    let mix = |a: u8, b: u8, f: f64| (a as f64 + (b as f64 - a as f64) * f).round() as u8;
+    if t < 0.0 {
+        let f = -t;
+        RGBColor(mix(255, 0x21, f), mix(255, 0x66, f), mix(255, 0xAC, f))
+    } else {
+        RGBColor(mix(255, 0xB2, t), mix(255, 0x18, t), mix(255, 0x2B, t))
+    }
+}
+
+/// Symmetric colour limit: the 98th percentile of |exponent| (robust to a few outliers).
+pub fn lyapunov_limit(values: &[Option<f64>]) -> f64 {
+    let mut a: Vec<f64> = values
+        .iter()
+        .flatten()
+        .filter(|x| x.is_finite())
+        .map(|x| x.abs())
+        .collect();
+    if a.is_empty() {
+        return 1.0;
+    }
+    a.sort_by(f64::total_cmp);
+    a[(a.len() * 98 / 100).min(a.len() - 1)].max(1e-6)
+}
+
+/// A Lyapunov map of a 2-axis grid (slice `slice` of a 3-axis one), with a colour bar.
+pub fn lyapunov_map(
+    plan: &Plan,
+    lle: &[Option<f64>],
+    slice: u32,
+    path: &Path,
+) -> anyhow::Result<()> {
+    init_fonts();
+    let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
+    let (nx, ny) = (ax.count as u64, ay.count as u64);
+    let half = |a: &crate::plan::Axis| {
+        if a.count > 1 {
+            (a.stop - a.start) / (a.count - 1) as f64 / 2.0
+        } else {
+            0.5
+        }
+    };
+    let (hx, hy) = (half(ax), half(ay));
+    let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
+    let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
+    let base = slice as u64 * nx * ny;
+    let lim = lyapunov_limit(&lle[base as usize..(base + nx * ny) as usize]);
+    let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
+    let (w, h) = (cell * nx as u32 + 300, (cell * ny as u32 + 150).max(520));
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (main, bar) = root.split_horizontally(w - 190);
+    let mut title = format!("Largest Lyapunov exponent: {} x {}", ax.name, ay.name);
+    if plan.axes.len() == 3 {
+        title += &format!(" at {} = {}", plan.axes[2].name, plan.axes[2].value(slice));
+    }
+    let mut chart = ChartBuilder::on(&main)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(xr, yr)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(ax.name.as_str())
+        .y_desc(ay.name.as_str())
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(err)?;
+    chart
+        .draw_series((0..ny).flat_map(|j| {
+            (0..nx).map(move |i| {
+                let (x, y) = (ax.value(i as u32), ay.value(j as u32));
+                let l = lle[(base + j * nx + i) as usize];
+                Rectangle::new(
+                    [(x - hx, y - hy), (x + hx, y + hy)],
+                    lyapunov_color(l, lim).filled(),
+                )
+            })
+        }))
+        .map_err(err)?;
+    // Colour bar: +lim at the top, 0 in the middle, -lim at the bottom.
+    let (top, height) = (60i32, 360i32);
+    for k in 0..height {
+        let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
+        bar.draw(&Rectangle::new(
+            [(20, top + k), (50, top + k + 1)],
+            lyapunov_color(Some(v), lim).filled(),
+        ))
+        .map_err(err)?;
+    }
+    bar.draw(&Rectangle::new(
+        [(20, top), (50, top + height)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(err)?;
+    for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
+        let y = top + (frac * (height - 1) as f64) as i32;
+        bar.draw(&Text::new(
+            format!("{v:+.4}"),
+            (56, y - 7),
+            ("sans-serif", 14),
+        ))
+        .map_err(err)?;
+    }
+    bar.draw(&Text::new(
+        "LLE (1/tau)",
+        (14, top - 30),
+        ("sans-serif", 15),
+    ))
+    .map_err(err)?;
+    bar.draw(&Text::new(
+        "grey: diverged",
+        (14, top + height + 16),
+        ("sans-serif", 13),
+    ))
+    .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
 /// The plan stored in a scan directory's `scan.json`.
 pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
     let p = dir.join("scan.json");
@@ -388,6 +559,7 @@ pub fn plot_dir(
             *slot = c;
         }
     }
+    let lle = crate::sink::csv::read_summary_column(&dir.join("summary.csv"), "lyapunov")?;
     let mut written = Vec::new();
     match plan.axes.len() {
         1 => {
@@ -421,7 +593,12 @@ pub fn plot_dir(
                 None => format!("bifurcation_{coord}.png"),
             };
             let path = dir.join(name);
-            bifurcation(&plan, coord_i, &hits, &band, range, &path)?;
+            let curve: Option<Vec<(f64, f64)>> = lle.as_ref().map(|l| {
+                (0..plan.n_points())
+                    .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
+                    .collect()
+            });
+            bifurcation(&plan, coord_i, &hits, &band, curve.as_deref(), range, &path)?;
             written.push(path.with_extension("svg"));
             written.push(path);
         }
@@ -429,12 +606,22 @@ pub fn plot_dir(
             let path = dir.join("period_map.png");
             period_map(&plan, &codes, 0, &path)?;
             written.push(path);
+            if let Some(l) = &lle {
+                let path = dir.join("lyapunov_map.png");
+                lyapunov_map(&plan, l, 0, &path)?;
+                written.push(path);
+            }
         }
         _ => {
             for s in 0..plan.axes[2].count {
                 let path = dir.join(format!("period_map_{}_{s}.png", plan.axes[2].name));
                 period_map(&plan, &codes, s, &path)?;
                 written.push(path);
+                if let Some(l) = &lle {
+                    let path = dir.join(format!("lyapunov_map_{}_{s}.png", plan.axes[2].name));
+                    lyapunov_map(&plan, l, s, &path)?;
+                    written.push(path);
+                }
             }
         }
     }
