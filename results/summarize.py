@@ -32,6 +32,19 @@ for d in sorted(glob.glob(os.path.join(root, "*", "scan.json"))):
     counts = j["counts"]
     per = ", ".join(f"P{k}: {v}" for k, v in sorted(counts["periodic"].items(), key=lambda kv: int(kv[0])))
     print(f"- classes: {per}, non-synchronous: {counts['nonsync']}, diverged: {counts['diverged']}")
+    rows_all = list(csv.DictReader(open(os.path.join(os.path.dirname(d), "summary.csv"))))
+    if rows_all and "class" in rows_all[0]:
+        from collections import Counter
+        c = Counter(r["class"] for r in rows_all)
+        ns = c["chaotic"] + c["quasiperiodic"]
+        print(f"- refined classes (--lyapunov, threshold {plan['numerics'].get('chaos_threshold')}): "
+              + ", ".join(f"{k}: {v}" for k, v in sorted(c.items())))
+        if ns:
+            print(f"- of the {ns} non-synchronous points: {100 * c['chaotic'] / ns:.1f}% chaotic, "
+                  f"{100 * c['quasiperiodic'] / ns:.1f}% quasi-periodic")
+        per = [float(r["lyapunov"]) for r in rows_all if r["class"] == "periodic" and r["lyapunov"]]
+        if per:
+            print(f"- periodic points' exponents: max {max(per):.5f}, {sum(x < 0 for x in per)} of {len(per)} negative")
     if len(axes) == 1:
         name = axes[0]["name"]
         rows = list(csv.DictReader(open(os.path.join(os.path.dirname(d), "summary.csv"))))

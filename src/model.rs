@@ -312,6 +312,26 @@ impl<T: Real> Coeffs<T> {
     }
 }
 
+impl<T: Copy> Coeffs<T> {
+    /// The same constants in another arithmetic (dual numbers, SIMD lanes, ...).
+    pub fn map<U>(&self, f: impl Fn(T) -> U) -> Coeffs<U> {
+        Coeffs {
+            two_zeta_r: f(self.two_zeta_r),
+            r2: f(self.r2),
+            r2_over_gamma: f(self.r2_over_gamma),
+            r2_w: f(self.r2_w),
+            u_omega2: f(self.u_omega2),
+            c_mag: f(self.c_mag),
+            p: f(self.p),
+            d: f(self.d),
+            alpha: f(self.alpha),
+            k: f(self.k),
+            mu_k: f(self.mu_k),
+            clearance: f(self.clearance),
+        }
+    }
+}
+
 /// Magnetic bearing force pair along one axis: returns `(F+, F-)` for displacement `x` and
 /// velocity `v` (MODEL.md: `F+ = c (1 - P x - D v)^2 / (1 - x)^2`, `F- = c (1 + P x + D v)^2 /
 /// (1 + x)^2`).

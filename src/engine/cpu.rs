@@ -56,20 +56,7 @@ pub fn run_point_tangent(
     let st = RotorStepper::<f64>::new(params, plan.numerics.max_step);
     let c = st.coeffs;
     let dc = |x: f64| Dual::new(x, 0.0);
-    let cd = crate::model::Coeffs::<Dual<f64>> {
-        two_zeta_r: dc(c.two_zeta_r),
-        r2: dc(c.r2),
-        r2_over_gamma: dc(c.r2_over_gamma),
-        r2_w: dc(c.r2_w),
-        u_omega2: dc(c.u_omega2),
-        c_mag: dc(c.c_mag),
-        p: dc(c.p),
-        d: dc(c.d),
-        alpha: dc(c.alpha),
-        k: dc(c.k),
-        mu_k: dc(c.mu_k),
-        clearance: dc(c.clearance),
-    };
+    let cd = c.map(dc);
     let v0 = start_vector::<8>();
     let mut s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(start[i], v0[i]));
     let values = |s: &[Dual<f64>; 8]| -> State<f64> { s.map(|x| x.v) };

@@ -26,20 +26,7 @@ pub fn run_point_rk45_tangent(plan: &Plan, params: &model::Params, start: State<
     use crate::integrate::tangent::{start_vector, Benettin, Dual};
     let c = Coeffs::<f64>::new(params);
     let dc = |x: f64| Dual::new(x, 0.0);
-    let cd = Coeffs::<Dual<f64>> {
-        two_zeta_r: dc(c.two_zeta_r),
-        r2: dc(c.r2),
-        r2_over_gamma: dc(c.r2_over_gamma),
-        r2_w: dc(c.r2_w),
-        u_omega2: dc(c.u_omega2),
-        c_mag: dc(c.c_mag),
-        p: dc(c.p),
-        d: dc(c.d),
-        alpha: dc(c.alpha),
-        k: dc(c.k),
-        mu_k: dc(c.mu_k),
-        clearance: dc(c.clearance),
-    };
+    let cd = c.map(dc);
     let period = params.period();
     let omega = params.omega;
     let mut solver = Dopri5::<16>::new(Options {

@@ -181,20 +181,7 @@ mod tests {
     }
 
     fn jvp(c: &Coeffs<f64>, s: &[f64; 8], v: &[f64; 8]) -> ([f64; 8], [f64; 8]) {
-        let cd = Coeffs::<Dual<f64>> {
-            two_zeta_r: Dual::splat(c.two_zeta_r),
-            r2: Dual::splat(c.r2),
-            r2_over_gamma: Dual::splat(c.r2_over_gamma),
-            r2_w: Dual::splat(c.r2_w),
-            u_omega2: Dual::splat(c.u_omega2),
-            c_mag: Dual::splat(c.c_mag),
-            p: Dual::splat(c.p),
-            d: Dual::splat(c.d),
-            alpha: Dual::splat(c.alpha),
-            k: Dual::splat(c.k),
-            mu_k: Dual::splat(c.mu_k),
-            clearance: Dual::splat(c.clearance),
-        };
+        let cd: Coeffs<Dual<f64>> = c.map(Dual::splat);
         let sd: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(s[i], v[i]));
         let out = rhs(
             &cd,
