@@ -189,24 +189,58 @@ fn lyapunov_map_and_curve_render() {
     let out = dir.path().join("l");
     let o = out.to_str().unwrap();
     rotorsweep(&[
-        "scan", "--axis", "omega=0.6:2.2:8", "--axis", "k=0:5:6", "--transient", "150", "--record",
-        "48", "--lyapunov", "--engine", "cpu", "--out", o, "--quiet",
+        "scan",
+        "--axis",
+        "omega=0.6:2.2:8",
+        "--axis",
+        "k=0:5:6",
+        "--transient",
+        "150",
+        "--record",
+        "48",
+        "--lyapunov",
+        "--engine",
+        "cpu",
+        "--out",
+        o,
+        "--quiet",
     ]);
-    let lle = rotorsweep::sink::csv::read_summary_column(&out.join("summary.csv"), "lyapunov").unwrap().unwrap();
+    let lle = rotorsweep::sink::csv::read_summary_column(&out.join("summary.csv"), "lyapunov")
+        .unwrap()
+        .unwrap();
     let (w, _, hist) = decode(&out.join("lyapunov_map.png"));
     assert!(w > 300);
     let lim = rotorsweep::sink::png::lyapunov_limit(&lle);
     // Every cell's colour is in the picture.
     for l in &lle {
         let c = rotorsweep::sink::png::lyapunov_color(*l, lim);
-        assert!(hist.contains_key(&[c.0, c.1, c.2]), "colour of exponent {l:?} missing");
+        assert!(
+            hist.contains_key(&[c.0, c.1, c.2]),
+            "colour of exponent {l:?} missing"
+        );
     }
-    assert!(lle.iter().flatten().any(|&l| l < 0.0) && lle.iter().flatten().any(|&l| l > 0.0), "{lle:?}");
+    assert!(
+        lle.iter().flatten().any(|&l| l < 0.0) && lle.iter().flatten().any(|&l| l > 0.0),
+        "{lle:?}"
+    );
     // A 1-axis scan with exponents draws the curve panel under the diagram.
     let b = dir.path().join("b");
     rotorsweep(&[
-        "scan", "--axis", "k=0:5:12", "--set", "omega=0.75", "--transient", "100", "--record", "40",
-        "--lyapunov", "--engine", "cpu", "--out", b.to_str().unwrap(), "--quiet",
+        "scan",
+        "--axis",
+        "k=0:5:12",
+        "--set",
+        "omega=0.75",
+        "--transient",
+        "100",
+        "--record",
+        "40",
+        "--lyapunov",
+        "--engine",
+        "cpu",
+        "--out",
+        b.to_str().unwrap(),
+        "--quiet",
     ]);
     let (w, h, _) = decode(&b.join("bifurcation_xj.png"));
     assert_eq!((w, h), (1400, 1000));
