@@ -177,6 +177,7 @@ mod tests {
             b.renormalise(&mut y, k >= 2000);
         }
         let lle = b.exponent(steps_per as f64 * h).unwrap();
+        eprintln!("Lorenz LLE {lle:.4}");
         assert!((lle - 0.9056).abs() < 0.02 * 0.9056, "Lorenz LLE {lle}");
     }
 
