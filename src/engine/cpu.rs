@@ -13,8 +13,8 @@ use num_traits::Float;
 use rayon::prelude::*;
 
 use super::simd::{run_group, LaneFloat, LaneJob};
-use super::{next_start, Engine, EngineInfo};
-use crate::integrate::rk4::{steps_per_period, RotorStepper};
+use super::{group_by_n, next_start, par_chains, run_by_position, Engine, EngineInfo};
+use crate::integrate::rk4::RotorStepper;
 use crate::model::{Real, State};
 use crate::plan::{Plan, Tile};
 use crate::section::{run_point, PointRun};
@@ -133,69 +133,38 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     plan: &Plan,
     tile: &Tile,
     starts: &[State<f64>],
-) -> Vec<PointRun> {
-    let n_chains = (tile.chains.end - tile.chains.start) as usize;
+) -> anyhow::Result<Vec<PointRun>> {
     let len = (tile.positions.end - tile.positions.start) as usize;
-    let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
-    for (k, pos) in tile.positions.clone().enumerate() {
-        let mut jobs: Vec<(usize, u32, LaneJob)> = (0..n_chains)
-            .map(|c| {
-                let slot = c * len + k;
-                let start = if k == 0 {
-                    starts[c]
-                } else {
-                    next_start(
-                        plan,
-                        results[slot - 1].as_ref().expect("previous position ran"),
-                    )
-                };
-                let params = plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
-                let n = steps_per_period(params.period(), plan.numerics.max_step);
-                (slot, n, LaneJob { params, start })
-            })
-            .collect();
-        jobs.sort_by_key(|j| j.1);
-        let mut groups: Vec<&[(usize, u32, LaneJob)]> = Vec::new();
-        let mut i = 0;
-        while i < jobs.len() {
-            let mut e = i + 1;
-            while e < jobs.len() && e - i < L && jobs[e].1 == jobs[i].1 {
-                e += 1;
-            }
-            groups.push(&jobs[i..e]);
-            i = e;
-        }
+    run_by_position(plan, tile, starts, |jobs| {
+        let groups = group_by_n(jobs, L, |a, b| a == b);
         let runs: Vec<Vec<PointRun>> = groups
             .par_iter()
-            .map(|g| {
+            .map(|r| {
+                let g = &jobs[r.clone()];
                 if g.len() * 3 < L || plan.numerics.lyapunov {
-                    // Too few points to fill the lanes (a lone continuation chain): the scalar
-                    // path is faster and gives the same bits.
+                    // Too few points to fill the lanes (a lone continuation chain), or a
+                    // tangent run: the scalar path, which gives the same bits.
                     g.iter()
                         .flat_map(|j| {
-                            let (c, pos) = (
-                                (j.0 / len) as u64 + tile.chains.start,
-                                tile.positions.start + (j.0 % len) as u32,
-                            );
-                            run_chain_segment::<T>(plan, c, pos..pos + 1, j.2.start)
+                            let c = (j.slot / len) as u64 + tile.chains.start;
+                            let pos = tile.positions.start + (j.slot % len) as u32;
+                            run_chain_segment::<T>(plan, c, pos..pos + 1, j.start)
                         })
                         .collect()
                 } else {
-                    let lj: Vec<LaneJob> = g.iter().map(|j| j.2).collect();
-                    run_group::<T, L>(&plan.numerics, g[0].1, &lj)
+                    let lj: Vec<LaneJob> = g
+                        .iter()
+                        .map(|j| LaneJob {
+                            params: j.params,
+                            start: j.start,
+                        })
+                        .collect();
+                    run_group::<T, L>(&plan.numerics, g[0].n, &lj)
                 }
             })
             .collect();
-        for (g, rs) in groups.iter().zip(runs) {
-            for (j, r) in g.iter().zip(rs) {
-                results[j.0] = Some(r);
-            }
-        }
-    }
-    results
-        .into_iter()
-        .map(|r| r.expect("every point ran"))
-        .collect()
+        Ok(runs.into_iter().flatten().collect())
+    })
 }
 
 /// SIMD lanes per group: one AVX2 register of f32, two of f64 (more work in flight per
@@ -203,49 +172,29 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
 pub const LANES_F32: usize = 8;
 pub const LANES_F64: usize = 8;
 
-impl Engine for CpuEngine<f64> {
-    fn info(&self) -> EngineInfo {
-        EngineInfo {
-            name: "cpu".into(),
-            precision: "f64".into(),
-            adapter: None,
-            threads: Some(rayon::current_num_threads()),
+macro_rules! simd_engine {
+    ($t:ty, $name:literal, $prec:literal, $lanes:ident) => {
+        impl Engine for CpuEngine<$t> {
+            fn info(&self) -> EngineInfo {
+                EngineInfo::cpu($name, $prec)
+            }
+            fn preferred_lanes(&self) -> u64 {
+                (rayon::current_num_threads() * $lanes * 256) as u64
+            }
+            fn run_tile(
+                &mut self,
+                plan: &Plan,
+                tile: &Tile,
+                starts: &[State<f64>],
+            ) -> anyhow::Result<Vec<PointRun>> {
+                run_tile_simd::<$t, $lanes>(plan, tile, starts)
+            }
         }
-    }
-    fn preferred_lanes(&self) -> u64 {
-        (rayon::current_num_threads() * LANES_F64 * 256) as u64
-    }
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>> {
-        Ok(run_tile_simd::<f64, LANES_F64>(plan, tile, starts))
-    }
+    };
 }
 
-impl Engine for CpuEngine<f32> {
-    fn info(&self) -> EngineInfo {
-        EngineInfo {
-            name: "cpu-f32".into(),
-            precision: "f32".into(),
-            adapter: None,
-            threads: Some(rayon::current_num_threads()),
-        }
-    }
-    fn preferred_lanes(&self) -> u64 {
-        (rayon::current_num_threads() * LANES_F32 * 256) as u64
-    }
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>> {
-        Ok(run_tile_simd::<f32, LANES_F32>(plan, tile, starts))
-    }
-}
+simd_engine!(f64, "cpu", "f64", LANES_F64);
+simd_engine!(f32, "cpu-f32", "f32", LANES_F32);
 
 /// The straightforward engine: one point at a time per thread, scalar f64 (`cpu-scalar`).
 /// The baseline the SIMD engines are measured against, and their bit-for-bit reference.
@@ -254,12 +203,7 @@ pub struct ScalarEngine;
 
 impl Engine for ScalarEngine {
     fn info(&self) -> EngineInfo {
-        EngineInfo {
-            name: "cpu-scalar".into(),
-            precision: "f64".into(),
-            adapter: None,
-            threads: Some(rayon::current_num_threads()),
-        }
+        EngineInfo::cpu("cpu-scalar", "f64")
     }
     fn preferred_lanes(&self) -> u64 {
         rayon::current_num_threads() as u64 * 64
@@ -270,18 +214,8 @@ impl Engine for ScalarEngine {
         tile: &Tile,
         starts: &[State<f64>],
     ) -> anyhow::Result<Vec<PointRun>> {
-        let chains: Vec<u64> = tile.chains.clone().collect();
-        let runs: Vec<Vec<PointRun>> = chains
-            .into_par_iter()
-            .map(|c| {
-                run_chain_segment::<f64>(
-                    plan,
-                    c,
-                    tile.positions.clone(),
-                    starts[(c - tile.chains.start) as usize],
-                )
-            })
-            .collect();
-        Ok(runs.into_iter().flatten().collect())
+        Ok(par_chains(tile, starts, |c, positions, start| {
+            run_chain_segment::<f64>(plan, c, positions, start)
+        }))
     }
 }

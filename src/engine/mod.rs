@@ -64,6 +64,124 @@ pub trait Engine {
     }
 }
 
+/// One point of a tile position: where its run goes (offset in [`Plan::tile_points`] order),
+/// its parameters, steps per period and start state.
+#[derive(Debug, Clone, Copy)]
+pub struct PositionJob {
+    pub slot: usize,
+    pub params: crate::model::Params,
+    pub n: u32,
+    pub start: State<f64>,
+}
+
+/// Walk a tile position by position along its chains (one position when starting fresh). At
+/// each, the jobs of all its chains, sorted by N, go to `run`, which returns one run per job
+/// in the same order; a chain's next position starts from its previous run ([`next_start`]).
+/// The lockstep engines (SIMD lanes, GPU) share this.
+pub fn run_by_position(
+    plan: &Plan,
+    tile: &Tile,
+    starts: &[State<f64>],
+    mut run: impl FnMut(&[PositionJob]) -> anyhow::Result<Vec<PointRun>>,
+) -> anyhow::Result<Vec<PointRun>> {
+    let n_chains = (tile.chains.end - tile.chains.start) as usize;
+    let len = (tile.positions.end - tile.positions.start) as usize;
+    let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
+    for (k, pos) in tile.positions.clone().enumerate() {
+        let mut jobs: Vec<PositionJob> = (0..n_chains)
+            .map(|c| {
+                let slot = c * len + k;
+                let start = match k {
+                    0 => starts[c],
+                    _ => next_start(
+                        plan,
+                        results[slot - 1].as_ref().expect("previous position ran"),
+                    ),
+                };
+                let params = plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
+                let n = crate::integrate::rk4::steps_per_period(
+                    params.period(),
+                    plan.numerics.max_step,
+                );
+                PositionJob {
+                    slot,
+                    params,
+                    n,
+                    start,
+                }
+            })
+            .collect();
+        jobs.sort_by_key(|j| j.n);
+        let runs = run(&jobs)?;
+        anyhow::ensure!(
+            runs.len() == jobs.len(),
+            "engine returned {} runs for {} jobs",
+            runs.len(),
+            jobs.len()
+        );
+        for (j, r) in jobs.iter().zip(runs) {
+            results[j.slot] = Some(r);
+        }
+    }
+    Ok(results
+        .into_iter()
+        .map(|r| r.expect("every point ran"))
+        .collect())
+}
+
+/// Cut N-sorted jobs into groups of at most `max` whose N `fits` the group's first.
+pub fn group_by_n(
+    jobs: &[PositionJob],
+    max: usize,
+    fits: impl Fn(u32, u32) -> bool,
+) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < jobs.len() {
+        let mut e = i + 1;
+        while e < jobs.len() && e - i < max && fits(jobs[i].n, jobs[e].n) {
+            e += 1;
+        }
+        out.push(i..e);
+        i = e;
+    }
+    out
+}
+
+/// Run a tile chain by chain on rayon's threads: `chain(c, positions, start)` integrates one
+/// chain's segment (the scalar engines).
+pub fn par_chains(
+    tile: &Tile,
+    starts: &[State<f64>],
+    chain: impl Fn(u64, std::ops::Range<u32>, State<f64>) -> Vec<PointRun> + Sync,
+) -> Vec<PointRun> {
+    use rayon::prelude::*;
+    let chains: Vec<u64> = tile.chains.clone().collect();
+    let runs: Vec<Vec<PointRun>> = chains
+        .into_par_iter()
+        .map(|c| {
+            chain(
+                c,
+                tile.positions.clone(),
+                starts[(c - tile.chains.start) as usize],
+            )
+        })
+        .collect();
+    runs.into_iter().flatten().collect()
+}
+
+impl EngineInfo {
+    /// The info of a CPU engine on rayon's threads.
+    pub fn cpu(name: &str, precision: &str) -> Self {
+        EngineInfo {
+            name: name.into(),
+            precision: precision.into(),
+            adapter: None,
+            threads: Some(rayon::current_num_threads()),
+        }
+    }
+}
+
 /// Where the point after `prev` along a chain starts: `prev`'s final state under
 /// continuation, the plan's initial state when starting fresh or when `prev` diverged (a
 /// diverged state cannot be continued).

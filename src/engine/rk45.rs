@@ -8,9 +8,7 @@
 
 use std::ops::Range;
 
-use rayon::prelude::*;
-
-use super::{next_start, Engine, EngineInfo};
+use super::{next_start, par_chains, Engine, EngineInfo};
 use crate::integrate::dopri5::{Dopri5, Options};
 use crate::model::{self, Coeffs, State};
 use crate::plan::{Plan, Tile};
@@ -142,12 +140,7 @@ pub fn run_chain_rk45(
 
 impl Engine for Rk45Engine {
     fn info(&self) -> EngineInfo {
-        EngineInfo {
-            name: "rk45".into(),
-            precision: "f64".into(),
-            adapter: None,
-            threads: Some(rayon::current_num_threads()),
-        }
+        EngineInfo::cpu("rk45", "f64")
     }
 
     fn preferred_lanes(&self) -> u64 {
@@ -160,18 +153,8 @@ impl Engine for Rk45Engine {
         tile: &Tile,
         starts: &[State<f64>],
     ) -> anyhow::Result<Vec<PointRun>> {
-        let chains: Vec<u64> = tile.chains.clone().collect();
-        let runs: Vec<Vec<PointRun>> = chains
-            .into_par_iter()
-            .map(|c| {
-                run_chain_rk45(
-                    plan,
-                    c,
-                    tile.positions.clone(),
-                    starts[(c - tile.chains.start) as usize],
-                )
-            })
-            .collect();
-        Ok(runs.into_iter().flatten().collect())
+        Ok(par_chains(tile, starts, |c, positions, start| {
+            run_chain_rk45(plan, c, positions, start)
+        }))
     }
 }

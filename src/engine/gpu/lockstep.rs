@@ -24,9 +24,9 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::{GpuContext, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
-use crate::engine::next_start;
-use crate::integrate::rk4::{steps_per_period, ForcingTable};
-use crate::model::{Coeffs, Params, State, DIM};
+use crate::engine::{group_by_n, run_by_position, PositionJob};
+use crate::integrate::rk4::ForcingTable;
+use crate::model::{Coeffs, State, DIM};
 use crate::plan::{Numerics, Plan, Tile};
 use crate::section::PointRun;
 
@@ -71,14 +71,6 @@ pub struct DispatchParams {
     pub hit_slots: u32,
     pub _pad0: u32,
     pub _pad1: u32,
-}
-
-/// One point to integrate: where its result goes, its parameters and start state.
-struct Job {
-    slot: usize,
-    params: Params,
-    n: u32,
-    start: State<f64>,
 }
 
 struct Buffers {
@@ -351,7 +343,11 @@ impl Lockstep {
     }
 
     /// Integrate one bucket of jobs (N values within [`BUCKET_SPREAD`]).
-    fn run_bucket(&mut self, numerics: &Numerics, jobs: &[Job]) -> anyhow::Result<Vec<PointRun>> {
+    fn run_bucket(
+        &mut self,
+        numerics: &Numerics,
+        jobs: &[PositionJob],
+    ) -> anyhow::Result<Vec<PointRun>> {
         let lanes = jobs.len() as u32;
         // One forcing table per distinct N, concatenated.
         let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
@@ -508,55 +504,15 @@ impl Lockstep {
         starts: &[State<f64>],
     ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
-        let n_chains = (tile.chains.end - tile.chains.start) as usize;
-        let len = (tile.positions.end - tile.positions.start) as usize;
-        // results[chain offset * len + position offset]
-        let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
         let max_lanes = self.max_lanes() as usize;
-        for (k, pos) in tile.positions.clone().enumerate() {
-            let mut jobs: Vec<Job> = (0..n_chains)
-                .map(|c| {
-                    let slot = c * len + k;
-                    let start = if k == 0 {
-                        starts[c]
-                    } else {
-                        next_start(
-                            plan,
-                            results[slot - 1].as_ref().expect("previous position ran"),
-                        )
-                    };
-                    let params =
-                        plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
-                    let n = steps_per_period(params.period(), plan.numerics.max_step);
-                    Job {
-                        slot,
-                        params,
-                        n,
-                        start,
-                    }
-                })
-                .collect();
-            jobs.sort_by_key(|j| j.n);
-            let mut i = 0;
-            while i < jobs.len() {
-                let n_min = jobs[i].n as f64;
-                let mut e = i + 1;
-                while e < jobs.len()
-                    && e - i < max_lanes
-                    && jobs[e].n as f64 <= n_min * BUCKET_SPREAD
-                {
-                    e += 1;
-                }
-                let runs = self.run_bucket(&plan.numerics, &jobs[i..e])?;
-                for (job, run) in jobs[i..e].iter().zip(runs) {
-                    results[job.slot] = Some(run);
-                }
-                i = e;
+        run_by_position(plan, tile, starts, |jobs| {
+            let mut out = Vec::with_capacity(jobs.len());
+            for r in group_by_n(jobs, max_lanes, |first, n| {
+                n as f64 <= first as f64 * BUCKET_SPREAD
+            }) {
+                out.extend(self.run_bucket(&plan.numerics, &jobs[r])?);
             }
-        }
-        Ok(results
-            .into_iter()
-            .map(|r| r.expect("every point run"))
-            .collect())
+            Ok(out)
+        })
     }
 }
