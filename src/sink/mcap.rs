@@ -10,7 +10,8 @@
 //! - `/hits`, schema `rotorsweep/msg/HitBatch32` (f32 engines: `gpu`, `cpu-f32`) or
 //!   `rotorsweep/msg/HitBatch64` (f64 engines: `cpu`, `rk45`): one message per (batch of
 //!   points x forcing period), not per hit, so headers and index entries cost a few bytes per
-//!   batch. A batch is a tile: the contiguous points `first_point .. first_point + count`.
+//!   batch. A batch is a contiguous run of points `first_point .. first_point + count` of one
+//!   tile: the whole tile when starting fresh, one chain segment under segmented continuation.
 //!   Points that diverged before the period are listed in `missing`; the others' states
 //!   follow in point order, 8 numbers each in state order. f32 states are stored as the
 //!   engine computed them (bit for bit).

@@ -289,11 +289,22 @@ where
     Ok(())
 }
 
-/// A period map of a 2-axis grid (or one slice of a 3-axis grid at third-axis index
-/// `slice`): one cell per point, coloured by class, with a legend of class counts.
-pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow::Result<()> {
+type Side<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// A figure of a 2-axis grid (slice `slice` of a 3-axis one): one cell per point coloured by
+/// `color(point index)`, axes at the real parameter values, and a side panel `side_width`
+/// pixels wide that `side` draws (legend, colour bar).
+fn grid_figure(
+    plan: &Plan,
+    slice: u32,
+    title: &str,
+    side_width: u32,
+    color: impl Fn(u64) -> RGBColor,
+    path: &Path,
+    side: impl FnOnce(&Side) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     init_fonts();
-    anyhow::ensure!(plan.axes.len() >= 2, "a period map needs 2 or 3 axes");
+    anyhow::ensure!(plan.axes.len() >= 2, "a map needs 2 or 3 axes");
     let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
     let (nx, ny) = (ax.count as u64, ay.count as u64);
     let half = |a: &crate::plan::Axis| {
@@ -307,16 +318,15 @@ pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow
     let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
     let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
     let base = slice as u64 * nx * ny;
-    let mut counts = [0u64; 10];
-    for k in 0..nx * ny {
-        counts[class_bucket(codes[(base + k) as usize])] += 1;
-    }
     let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
-    let (w, h) = (cell * nx as u32 + 340, (cell * ny as u32 + 150).max(520));
+    let (w, h) = (
+        cell * nx as u32 + side_width + 110,
+        (cell * ny as u32 + 150).max(520),
+    );
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
-    let (main, legend) = root.split_horizontally(w - 230);
-    let mut title = format!("Period map: {} x {}", ax.name, ay.name);
+    let (main, panel) = root.split_horizontally(w - side_width);
+    let mut title = format!("{title}: {} x {}", ax.name, ay.name);
     if plan.axes.len() == 3 {
         let az = &plan.axes[2];
         title += &format!(" at {} = {}", az.name, az.value(slice));
@@ -337,62 +347,78 @@ pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow
         .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(err)?;
+    let color = &color;
     chart
         .draw_series((0..ny).flat_map(|j| {
             (0..nx).map(move |i| {
                 let (x, y) = (ax.value(i as u32), ay.value(j as u32));
-                let c = codes[(base + j * nx + i) as usize];
                 Rectangle::new(
                     [(x - hx, y - hy), (x + hx, y + hy)],
-                    CLASS_COLORS[class_bucket(c)].filled(),
+                    color(base + j * nx + i).filled(),
                 )
             })
         }))
         .map_err(err)?;
-    for (k, label) in CLASS_LABELS.iter().enumerate() {
-        let y = 60 + 28 * k as i32;
-        legend
-            .draw(&Rectangle::new(
-                [(10, y), (30, y + 18)],
-                CLASS_COLORS[k].filled(),
-            ))
-            .map_err(err)?;
-        legend
-            .draw(&Rectangle::new(
-                [(10, y), (30, y + 18)],
-                BLACK.stroke_width(1),
-            ))
-            .map_err(err)?;
-        legend
-            .draw(&Text::new(
-                format!("{label} ({})", counts[k]),
-                (38, y + 2),
-                ("sans-serif", 15),
-            ))
-            .map_err(err)?;
-    }
-    // The fixed parameters, wrapped, under the legend.
-    let caption = fixed_params_caption(plan);
-    let mut line = String::new();
-    let mut y = 60 + 28 * 10 + 20;
-    for word in caption.split("  ") {
-        if line.len() + word.len() > 26 && !line.is_empty() {
-            legend
-                .draw(&Text::new(line.clone(), (10, y), ("sans-serif", 12)))
-                .map_err(err)?;
-            y += 16;
-            line.clear();
-        }
-        if !line.is_empty() {
-            line.push_str("  ");
-        }
-        line.push_str(word);
-    }
-    legend
-        .draw(&Text::new(line, (10, y), ("sans-serif", 12)))
-        .map_err(err)?;
+    side(&panel)?;
     root.present().map_err(err)?;
     Ok(())
+}
+
+/// A period map of a 2-axis grid (or one slice of a 3-axis grid at third-axis index
+/// `slice`): one cell per point, coloured by class, with a legend of class counts.
+pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow::Result<()> {
+    let n = plan.axes[0].count as u64 * plan.axes.get(1).map_or(1, |a| a.count as u64);
+    let base = slice as u64 * n;
+    let mut counts = [0u64; 10];
+    for k in base..base + n {
+        counts[class_bucket(codes[k as usize])] += 1;
+    }
+    let color = |i: u64| CLASS_COLORS[class_bucket(codes[i as usize])];
+    grid_figure(plan, slice, "Period map", 230, color, path, |legend| {
+        for (k, label) in CLASS_LABELS.iter().enumerate() {
+            let y = 60 + 28 * k as i32;
+            legend
+                .draw(&Rectangle::new(
+                    [(10, y), (30, y + 18)],
+                    CLASS_COLORS[k].filled(),
+                ))
+                .map_err(err)?;
+            legend
+                .draw(&Rectangle::new(
+                    [(10, y), (30, y + 18)],
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(err)?;
+            legend
+                .draw(&Text::new(
+                    format!("{label} ({})", counts[k]),
+                    (38, y + 2),
+                    ("sans-serif", 15),
+                ))
+                .map_err(err)?;
+        }
+        // The fixed parameters, wrapped, under the legend.
+        let caption = fixed_params_caption(plan);
+        let mut line = String::new();
+        let mut y = 60 + 28 * 10 + 20;
+        for word in caption.split("  ") {
+            if line.len() + word.len() > 26 && !line.is_empty() {
+                legend
+                    .draw(&Text::new(line.clone(), (10, y), ("sans-serif", 12)))
+                    .map_err(err)?;
+                y += 16;
+                line.clear();
+            }
+            if !line.is_empty() {
+                line.push_str("  ");
+            }
+            line.push_str(word);
+        }
+        legend
+            .draw(&Text::new(line, (10, y), ("sans-serif", 12)))
+            .map_err(err)?;
+        Ok(())
+    })
 }
 
 /// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
@@ -433,96 +459,57 @@ pub fn lyapunov_map(
     slice: u32,
     path: &Path,
 ) -> anyhow::Result<()> {
-    init_fonts();
-    let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
-    let (nx, ny) = (ax.count as u64, ay.count as u64);
-    let half = |a: &crate::plan::Axis| {
-        if a.count > 1 {
-            (a.stop - a.start) / (a.count - 1) as f64 / 2.0
-        } else {
-            0.5
-        }
-    };
-    let (hx, hy) = (half(ax), half(ay));
-    let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
-    let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
-    let base = slice as u64 * nx * ny;
-    let lim = lyapunov_limit(&lle[base as usize..(base + nx * ny) as usize]);
-    let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
-    let (w, h) = (cell * nx as u32 + 300, (cell * ny as u32 + 150).max(520));
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    root.fill(&WHITE).map_err(err)?;
-    let (main, bar) = root.split_horizontally(w - 190);
-    let mut title = format!("Largest Lyapunov exponent: {} x {}", ax.name, ay.name);
-    if plan.axes.len() == 3 {
-        title += &format!(" at {} = {}", plan.axes[2].name, plan.axes[2].value(slice));
-    }
-    let mut chart = ChartBuilder::on(&main)
-        .caption(title, ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(64)
-        .build_cartesian_2d(xr, yr)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc(ax.name.as_str())
-        .y_desc(ay.name.as_str())
-        .label_style(("sans-serif", 14))
-        .axis_desc_style(("sans-serif", 16))
-        .draw()
-        .map_err(err)?;
-    chart
-        .draw_series((0..ny).flat_map(|j| {
-            (0..nx).map(move |i| {
-                let (x, y) = (ax.value(i as u32), ay.value(j as u32));
-                let l = lle[(base + j * nx + i) as usize];
-                Rectangle::new(
-                    [(x - hx, y - hy), (x + hx, y + hy)],
-                    lyapunov_color(l, lim).filled(),
-                )
-            })
-        }))
-        .map_err(err)?;
-    // Colour bar: +lim at the top, 0 in the middle, -lim at the bottom.
-    let (top, height) = (60i32, 360i32);
-    for k in 0..height {
-        let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
-        bar.draw(&Rectangle::new(
-            [(20, top + k), (50, top + k + 1)],
-            lyapunov_color(Some(v), lim).filled(),
-        ))
-        .map_err(err)?;
-    }
-    bar.draw(&Rectangle::new(
-        [(20, top), (50, top + height)],
-        BLACK.stroke_width(1),
-    ))
-    .map_err(err)?;
-    for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
-        let y = top + (frac * (height - 1) as f64) as i32;
-        bar.draw(&Text::new(
-            format!("{v:+.4}"),
-            (56, y - 7),
-            ("sans-serif", 14),
-        ))
-        .map_err(err)?;
-    }
-    bar.draw(&Text::new(
-        "LLE (1/tau)",
-        (14, top - 30),
-        ("sans-serif", 15),
-    ))
-    .map_err(err)?;
-    bar.draw(&Text::new(
-        "grey: diverged",
-        (14, top + height + 16),
-        ("sans-serif", 13),
-    ))
-    .map_err(err)?;
-    root.present().map_err(err)?;
-    Ok(())
+    let n = plan.axes[0].count as usize * plan.axes.get(1).map_or(1, |a| a.count as usize);
+    let base = slice as usize * n;
+    let lim = lyapunov_limit(&lle[base..base + n]);
+    let color = |i: u64| lyapunov_color(lle[i as usize], lim);
+    grid_figure(
+        plan,
+        slice,
+        "Largest Lyapunov exponent",
+        190,
+        color,
+        path,
+        |bar| {
+            // Colour bar: +lim at the top, 0 in the middle, -lim at the bottom.
+            let (top, height) = (60i32, 360i32);
+            for k in 0..height {
+                let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
+                bar.draw(&Rectangle::new(
+                    [(20, top + k), (50, top + k + 1)],
+                    lyapunov_color(Some(v), lim).filled(),
+                ))
+                .map_err(err)?;
+            }
+            bar.draw(&Rectangle::new(
+                [(20, top), (50, top + height)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(err)?;
+            for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
+                let y = top + (frac * (height - 1) as f64) as i32;
+                bar.draw(&Text::new(
+                    format!("{v:+.4}"),
+                    (56, y - 7),
+                    ("sans-serif", 14),
+                ))
+                .map_err(err)?;
+            }
+            bar.draw(&Text::new(
+                "LLE (1/tau)",
+                (14, top - 30),
+                ("sans-serif", 15),
+            ))
+            .map_err(err)?;
+            bar.draw(&Text::new(
+                "grey: diverged",
+                (14, top + height + 16),
+                ("sans-serif", 13),
+            ))
+            .map_err(err)?;
+            Ok(())
+        },
+    )
 }
 
 /// The plan stored in a scan directory's `scan.json`.
