@@ -279,6 +279,9 @@ pub struct InspectArgs {
     /// Largest period looked for.
     #[arg(long, default_value_t = Numerics::default().max_period)]
     pub max_period: u32,
+    /// Also compute the largest Lyapunov exponent over the recorded periods.
+    #[arg(long)]
+    pub lyapunov: bool,
     /// Output directory.
     #[arg(long, default_value = "out/inspect")]
     pub out: PathBuf,
@@ -417,6 +420,20 @@ fn run_inspect(a: InspectArgs) -> anyhow::Result<()> {
         ins.hits.len(),
         a.transient
     );
+    if a.lyapunov {
+        // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
+        let mut lp = plan.clone();
+        lp.numerics.record = a.periods;
+        lp.numerics.lyapunov = true;
+        let run = crate::engine::cpu::run_point_tangent(&lp, &p, plan.initial);
+        match run.lyapunov {
+            Some(l) => println!(
+                "lyapunov: {l:.6} per unit tau ({})",
+                crate::section::refined_class(ins.class, Some(l), lp.numerics.chaos_threshold)
+            ),
+            None => println!("lyapunov: none (diverged)"),
+        }
+    }
     println!("figure:   {}", a.out.join("inspect.png").display());
     println!("series:   {}", a.out.join("timeseries.csv").display());
     Ok(())

@@ -172,3 +172,32 @@ fn gpu_and_cpu_exponents_agree() {
     }
     assert!(compared >= 2);
 }
+
+#[test]
+fn inspect_reports_the_exponent() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args([
+            "inspect",
+            "--set",
+            "omega=0.75",
+            "--set",
+            "k=0.5",
+            "--transient",
+            "200",
+            "--periods",
+            "64",
+            "--lyapunov",
+        ])
+        .args(["--out", dir.path().join("i").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("lyapunov:"))
+        .expect("an exponent line");
+    let l: f64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(l < 0.0 && line.contains("(periodic)"), "{line}");
+}
