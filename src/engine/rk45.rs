@@ -18,6 +18,16 @@ use crate::section::{run_point, PointRun};
 #[derive(Debug, Default)]
 pub struct Rk45Engine;
 
+/// The reference solver for one point: the plan's tolerances, steps of at most `T / 16`.
+fn solver<const N: usize>(plan: &Plan, period: f64) -> Dopri5<N> {
+    Dopri5::new(Options {
+        rtol: plan.numerics.rtol,
+        atol: plan.numerics.atol,
+        h_max: period / 16.0,
+        max_steps: 10_000_000,
+    })
+}
+
 /// One point with Dormand–Prince on the state and its tangent (16 equations, the tangent's
 /// right-hand side `J(s) v` from dual numbers); the exponent as in the fixed-step engines.
 pub fn run_point_rk45_tangent(plan: &Plan, params: &model::Params, start: State<f64>) -> PointRun {
@@ -27,12 +37,7 @@ pub fn run_point_rk45_tangent(plan: &Plan, params: &model::Params, start: State<
     let cd = c.map(dc);
     let period = params.period();
     let omega = params.omega;
-    let mut solver = Dopri5::<16>::new(Options {
-        rtol: plan.numerics.rtol,
-        atol: plan.numerics.atol,
-        h_max: period / 16.0,
-        max_steps: 10_000_000,
-    });
+    let mut solver = solver::<16>(plan, period);
     let v0 = start_vector::<8>();
     let mut y: [f64; 16] = std::array::from_fn(|i| if i < 8 { start[i] } else { v0[i - 8] });
     let n = &plan.numerics;
@@ -87,12 +92,7 @@ pub fn run_point_rk45(
     let c = Coeffs::<f64>::new(params);
     let period = params.period();
     let omega = params.omega;
-    let mut solver = Dopri5::<8>::new(Options {
-        rtol: plan.numerics.rtol,
-        atol: plan.numerics.atol,
-        h_max: period / 16.0,
-        max_steps: 10_000_000,
-    });
+    let mut solver = solver::<8>(plan, period);
     let run = run_point(
         &plan.numerics,
         start,
