@@ -28,7 +28,7 @@ fn engines(c: &mut Criterion) {
         let runs = ScalarEngine.run(&plan, 0..n).unwrap();
         runs.iter()
             .enumerate()
-            .map(|(i, r)| rotorsweep::scan::run_lane_steps(&plan, i as u64, r))
+            .map(|(i, r)| rotorsweep::engine::run::lane_steps(&plan, i as u64, r))
             .sum()
     };
     let mut g = c.benchmark_group("engines");

@@ -21,6 +21,9 @@
 //
 // A lane that diverges stops at that step with status = 1 + the period it diverged in; later
 // dispatches skip it. No other lane is affected.
+//
+// `lane_active`, `load_state`, `store_hit` and `save_lane` are shared with the tangent
+// kernel (`tangent.wgsl`, appended to this file).
 
 // Rust twin: `engine::gpu::Lane`.
 struct Lane {
@@ -55,22 +58,61 @@ fn axpy(a: f32, x: State, y: State) -> State {
     return State(y.pos + a * x.pos, y.vel + a * x.vel);
 }
 
+// Does this invocation's lane have work in this dispatch? Lanes past the count, diverged
+// lanes (status != 0) and lanes already at the chunk's end (`period_end`) do not.
+fn lane_active(lane: u32) -> bool {
+    return lane < params.lanes && status[lane] == 0u && clock[lane].y < params.period_end;
+}
+
+// The lane's state as the host uploaded it or the last dispatch left it.
+fn load_state(lane: u32) -> State {
+    return State(state[2u * lane], state[2u * lane + 1u]);
+}
+
+// Store the section hit of `period` if it is recorded and in this chunk: slot =
+// period - hit_base, laid out [slot][component][lane].
+fn store_hit(lane: u32, period: u32, s: State) {
+    if (period < params.record_from) {
+        return;
+    }
+    let slot = period - params.hit_base;
+    if (slot < params.hit_slots) {
+        let stride = params.lanes;
+        let base = slot * 8u * stride + lane;
+        hits[base] = s.pos.x;
+        hits[base + stride] = s.pos.y;
+        hits[base + 2u * stride] = s.pos.z;
+        hits[base + 3u * stride] = s.pos.w;
+        hits[base + 4u * stride] = s.vel.x;
+        hits[base + 5u * stride] = s.vel.y;
+        hits[base + 6u * stride] = s.vel.z;
+        hits[base + 7u * stride] = s.vel.w;
+    }
+}
+
+// Save where the lane stopped: state, clock, and status when it diverged (st != 0).
+fn save_lane(lane: u32, s: State, j: u32, period: u32, st: u32) {
+    state[2u * lane] = s.pos;
+    state[2u * lane + 1u] = s.vel;
+    clock[lane] = vec2<u32>(j, period);
+    if (st != 0u) {
+        status[lane] = st;
+    }
+}
+
 @compute @workgroup_size(64)
 fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
     let lane = gid.x;
-    if (lane >= params.lanes || status[lane] != 0u) {
+    if (!lane_active(lane)) {
         return;
     }
-    var clk = clock[lane];
-    if (clk.y >= params.period_end) {
-        return;
-    }
+    let clk = clock[lane];
     let ln = lanes[lane];
     let c = ln.c;
     let h = ln.h;
     let half_h = h / 2.0;
     let sixth_h = h / 6.0;
-    var s = State(state[2u * lane], state[2u * lane + 1u]);
+    var s = load_state(lane);
     var j = clk.x;
     var period = clk.y;
     var st = 0u;
@@ -91,21 +133,7 @@ fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         j = j + 1u;
         if (j == ln.n) {
-            if (period >= params.record_from) {
-                let slot = period - params.hit_base;
-                if (slot < params.hit_slots) {
-                    let stride = params.lanes;
-                    let base = slot * 8u * stride + lane;
-                    hits[base] = s.pos.x;
-                    hits[base + stride] = s.pos.y;
-                    hits[base + 2u * stride] = s.pos.z;
-                    hits[base + 3u * stride] = s.pos.w;
-                    hits[base + 4u * stride] = s.vel.x;
-                    hits[base + 5u * stride] = s.vel.y;
-                    hits[base + 6u * stride] = s.vel.z;
-                    hits[base + 7u * stride] = s.vel.w;
-                }
-            }
+            store_hit(lane, period, s);
             j = 0u;
             period = period + 1u;
             if (period >= params.period_end) {
@@ -113,10 +141,5 @@ fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
-    state[2u * lane] = s.pos;
-    state[2u * lane + 1u] = s.vel;
-    clock[lane] = vec2<u32>(j, period);
-    if (st != 0u) {
-        status[lane] = st;
-    }
+    save_lane(lane, s, j, period, st);
 }

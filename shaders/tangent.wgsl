@@ -1,10 +1,13 @@
 // Lockstep RK4 of the state and its tangent vector (variational equations), f32, with
 // Benettin renormalisation at every period end: the GPU half of `--lyapunov`.
 //
-// Rust twin: `src/integrate/tangent.rs` (`Dual`, `Benettin`) applied to `src/model.rs::rhs`
-// as `engine::cpu::run_point_tangent` does. A dual number is a vec2: x = value, y = derivative
-// along the tangent. `drhs` is `rhs` of model.wgsl evaluated on duals, operation for
-// operation; `max` takes the derivative of the branch it takes, as `Dual::max` does.
+// Rust twins: `src/integrate/tangent.rs` (`Dual`, `Benettin`) and `engine::cpu::TangentRk4`,
+// which evaluate `src/model.rs::rhs` (and its `magnet_pair`) on dual numbers. Here a dual
+// number is a vec2: x = value, y = derivative along the tangent. `drhs` and `dmagnet` are
+// `rhs` and `magnet_pair` of model.wgsl written out on duals, operation for operation: the third
+// copy of the physics, pinned to `model.rs` by `tests/gpu.rs`
+// (`drhs_matches_the_dual_rhs_of_model_rs`), which evaluates them on the GPU. `dmax` takes
+// the derivative of the branch it takes, as `Dual::max` does.
 //
 // Uses the bindings and `Lane`/`DispatchParams` of rk4.wgsl (this file is appended to
 // model.wgsl + rk4.wgsl), plus the tangent vectors and the per-lane sum of ln |v|.
@@ -88,6 +91,14 @@ fn drhs(c: Coeffs, cs: vec2<f32>, st: DState) -> DState {
     return DState(array<vec2<f32>, 8>(vxd, vyd, vxj, vyj, axd, ayd, axj, ayj));
 }
 
+// The values of a dual state (its derivatives dropped).
+fn values(d: DState) -> State {
+    return State(
+        vec4<f32>(d.s[0].x, d.s[1].x, d.s[2].x, d.s[3].x),
+        vec4<f32>(d.s[4].x, d.s[5].x, d.s[6].x, d.s[7].x),
+    );
+}
+
 // Unrolled on purpose: Mesa's software drivers count every loop iteration against one
 // 65535 cap per invocation, so the kernel keeps a single loop (over steps).
 fn daxpy(a: f32, x: DState, y: DState) -> DState {
@@ -99,25 +110,21 @@ fn daxpy(a: f32, x: DState, y: DState) -> DState {
 @compute @workgroup_size(64)
 fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
     let lane = gid.x;
-    if (lane >= params.lanes || status[lane] != 0u) {
+    if (!lane_active(lane)) {
         return;
     }
-    var clk = clock[lane];
-    if (clk.y >= params.period_end) {
-        return;
-    }
+    let clk = clock[lane];
     let ln = lanes[lane];
     let c = ln.c;
     let h = ln.h;
     let half_h = h / 2.0;
     let sixth_h = h / 6.0;
-    let p0 = state[2u * lane];
-    let v0 = state[2u * lane + 1u];
+    let p0 = load_state(lane);
     let tp = tangent[2u * lane];
     let tv = tangent[2u * lane + 1u];
     var s = DState(array<vec2<f32>, 8>(
-        vec2<f32>(p0.x, tp.x), vec2<f32>(p0.y, tp.y), vec2<f32>(p0.z, tp.z), vec2<f32>(p0.w, tp.w),
-        vec2<f32>(v0.x, tv.x), vec2<f32>(v0.y, tv.y), vec2<f32>(v0.z, tv.z), vec2<f32>(v0.w, tv.w)));
+        vec2<f32>(p0.pos.x, tp.x), vec2<f32>(p0.pos.y, tp.y), vec2<f32>(p0.pos.z, tp.z), vec2<f32>(p0.pos.w, tp.w),
+        vec2<f32>(p0.vel.x, tv.x), vec2<f32>(p0.vel.y, tv.y), vec2<f32>(p0.vel.z, tv.z), vec2<f32>(p0.vel.w, tv.w)));
     var acc = lnsum[lane];
     var j = clk.x;
     var period = clk.y;
@@ -140,9 +147,7 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
         n.s[6] = s.s[6] + sixth_h * (k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6]);
         n.s[7] = s.s[7] + sixth_h * (k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7]);
         s = n;
-        let pos = vec4<f32>(s.s[0].x, s.s[1].x, s.s[2].x, s.s[3].x);
-        let vel = vec4<f32>(s.s[4].x, s.s[5].x, s.s[6].x, s.s[7].x);
-        if (is_diverged(State(pos, vel))) {
+        if (is_diverged(values(s))) {
             st = period + 1u;
             break;
         }
@@ -166,21 +171,7 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
                     acc = acc + vec2<f32>(log(norm), 1.0);
                 }
             }
-            if (period >= params.record_from) {
-                let slot = period - params.hit_base;
-                if (slot < params.hit_slots) {
-                    let stride = params.lanes;
-                    let base = slot * 8u * stride + lane;
-                    hits[base] = s.s[0].x;
-                    hits[base + stride] = s.s[1].x;
-                    hits[base + 2u * stride] = s.s[2].x;
-                    hits[base + 3u * stride] = s.s[3].x;
-                    hits[base + 4u * stride] = s.s[4].x;
-                    hits[base + 5u * stride] = s.s[5].x;
-                    hits[base + 6u * stride] = s.s[6].x;
-                    hits[base + 7u * stride] = s.s[7].x;
-                }
-            }
+            store_hit(lane, period, values(s));
             j = 0u;
             period = period + 1u;
             if (period >= params.period_end) {
@@ -188,13 +179,8 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
-    state[2u * lane] = vec4<f32>(s.s[0].x, s.s[1].x, s.s[2].x, s.s[3].x);
-    state[2u * lane + 1u] = vec4<f32>(s.s[4].x, s.s[5].x, s.s[6].x, s.s[7].x);
     tangent[2u * lane] = vec4<f32>(s.s[0].y, s.s[1].y, s.s[2].y, s.s[3].y);
     tangent[2u * lane + 1u] = vec4<f32>(s.s[4].y, s.s[5].y, s.s[6].y, s.s[7].y);
     lnsum[lane] = acc;
-    clock[lane] = vec2<u32>(j, period);
-    if (st != 0u) {
-        status[lane] = st;
-    }
+    save_lane(lane, values(s), j, period, st);
 }

@@ -15,12 +15,13 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::classify::run_class;
 use crate::engine::cpu::{CpuEngine, ScalarEngine};
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::rk45::Rk45Engine;
+use crate::engine::run::lane_steps;
 use crate::engine::Engine;
 use crate::plan::{Axis, Plan};
-use crate::scan::run_lane_steps;
 
 /// Floating-point operations of one RK4 step of the rotor (450; derivation in
 /// `docs/performance.md`).
@@ -76,14 +77,14 @@ pub fn time_engine(
     let runs = engine.run(plan, 0..n)?;
     let classes: usize = runs
         .iter()
-        .filter(|r| r.classify(&plan.numerics).code() != 0)
+        .filter(|r| run_class(&r, &plan.numerics).code() != 0)
         .count();
     let wall_s = t0.elapsed().as_secs_f64();
     std::hint::black_box(classes);
     let lane_steps: u64 = runs
         .iter()
         .enumerate()
-        .map(|(i, r)| run_lane_steps(plan, i as u64, r))
+        .map(|(i, r)| lane_steps(plan, i as u64, r))
         .sum();
     let info = engine.info();
     Ok(BenchRow {

@@ -20,11 +20,10 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::model::State;
+use crate::outputs::{self, Compression, MANIFEST, TILES};
 use crate::plan::{Plan, StartMode, Tile};
-use crate::sink::mcap::Compression;
 use crate::InputError;
 
-pub const MANIFEST: &str = "manifest.json";
 pub const FORMAT: u32 = 1;
 
 /// Continuation chains are cut into segments of this many positions (so a long chain
@@ -78,6 +77,53 @@ impl Shard {
     }
 }
 
+impl Shard {
+    /// The shard to run: `flag` (`--shard I/N`), else Slurm's array variables, else
+    /// Kubernetes' `JOB_COMPLETION_INDEX` with `shard_count` (`--shard-count`); `env` reads
+    /// the environment.
+    pub fn resolve(
+        flag: Option<&str>,
+        shard_count: Option<u32>,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> Result<Shard, InputError> {
+        if let Some(s) = flag {
+            return Shard::parse(s);
+        }
+        let num = |name: &str| -> Result<Option<u32>, InputError> {
+            match env(name) {
+                None => Ok(None),
+                Some(v) => v.trim().parse().map(Some).map_err(|_| {
+                    InputError::new(format!("{name}='{v}': not a non-negative integer"))
+                }),
+            }
+        };
+        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
+            let count = num("SLURM_ARRAY_TASK_COUNT")?.ok_or_else(|| {
+                InputError::new("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")
+            })?;
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let index = id.checked_sub(min).ok_or_else(|| {
+                InputError::new(format!(
+                    "SLURM_ARRAY_TASK_ID {id} < SLURM_ARRAY_TASK_MIN {min}"
+                ))
+            })?;
+            return Shard::new(index, count);
+        }
+        if let Some(index) = num("JOB_COMPLETION_INDEX")? {
+            let count = shard_count.ok_or_else(|| {
+                InputError::new("JOB_COMPLETION_INDEX is set: give the number of shards with --shard-count (the Job's completions)")
+            })?;
+            return Shard::new(index, count);
+        }
+        match shard_count {
+            Some(c) if c != 1 => Err(InputError::new(
+                "--shard-count without --shard or a job-array index: which shard is this?",
+            )),
+            _ => Ok(Shard::WHOLE),
+        }
+    }
+}
+
 /// The resumable state of a scan directory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -124,7 +170,7 @@ impl Manifest {
         let tiles = (blocks * len.div_ceil(segment) as u64) as u32;
         Manifest {
             format: FORMAT,
-            rotorsweep_version: env!("CARGO_PKG_VERSION").into(),
+            rotorsweep_version: crate::meta::VERSION.into(),
             plan: plan.clone(),
             engine: engine.into(),
             precision: precision.into(),
@@ -161,7 +207,7 @@ impl Manifest {
 
     /// Write atomically: temp file, fsync, rename, fsync the directory.
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
-        let tmp = dir.join(format!("{MANIFEST}.tmp"));
+        let tmp = dir.join(outputs::tmp(MANIFEST));
         let mut f = fs::File::create(&tmp)?;
         f.write_all((serde_json::to_string_pretty(self)? + "\n").as_bytes())?;
         f.sync_all()?;
@@ -198,11 +244,11 @@ impl Manifest {
 
 /// Paths of a tile's files.
 pub fn tile_csv(dir: &Path, t: u32) -> PathBuf {
-    dir.join("tiles").join(format!("{t:06}.csv"))
+    dir.join(TILES).join(format!("{t:06}.csv"))
 }
 
 pub fn tile_state(dir: &Path, t: u32) -> PathBuf {
-    dir.join("tiles").join(format!("{t:06}.state"))
+    dir.join(TILES).join(format!("{t:06}.state"))
 }
 
 /// Write a file and fsync it.
@@ -253,6 +299,40 @@ mod tests {
         assert!(Shard::parse("1/0").is_err());
         assert!(Shard::parse("x").is_err());
         assert_eq!(Shard::parse("2/5").unwrap(), Shard { index: 2, count: 5 });
+    }
+
+    #[test]
+    fn shard_from_the_environment() {
+        let env = |vars: &'static [(&'static str, &'static str)]| {
+            move |k: &str| {
+                vars.iter()
+                    .find(|(n, _)| *n == k)
+                    .map(|(_, v)| v.to_string())
+            }
+        };
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "5"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "3"),
+        ]);
+        assert_eq!(
+            Shard::resolve(None, None, &slurm).unwrap(),
+            Shard::new(2, 4).unwrap()
+        );
+        assert_eq!(
+            Shard::resolve(Some("1/2"), None, &slurm).unwrap(),
+            Shard::new(1, 2).unwrap()
+        );
+        let k8s = env(&[("JOB_COMPLETION_INDEX", "3")]);
+        assert!(Shard::resolve(None, None, &k8s).is_err());
+        assert_eq!(
+            Shard::resolve(None, Some(8), &k8s).unwrap(),
+            Shard::new(3, 8).unwrap()
+        );
+        let none = env(&[]);
+        assert_eq!(Shard::resolve(None, None, &none).unwrap(), Shard::WHOLE);
+        assert!(Shard::resolve(None, Some(3), &none).is_err());
+        assert!(Shard::resolve(None, None, env(&[("SLURM_ARRAY_TASK_ID", "x")])).is_err());
     }
 
     #[test]

@@ -2,26 +2,22 @@
 //! section and period").
 //!
 //! A point is period-p when `max_i |X_{i+p} - X_i| <= tol` over the recorded hits, for the
-//! smallest such `p <= max_period`, where `X` is the position part `[xD, yD, xJ, yJ]` and
-//! `|.|` is the largest absolute component difference (the max norm, so `tol` reads directly
-//! as a distance in units of the air gap on any one coordinate). No such `p`: non-synchronous.
-//! A point that diverged, or whose hits are not finite, is diverged whatever its hits say.
+//! smallest such `p <= max_period`, where `|X - Y|` is [`position_distance`] (the max norm
+//! of the positions, in units of the air gap). No such `p`: non-synchronous. A point that
+//! diverged, or whose hits are not finite, is diverged whatever its hits say. The default
+//! `tol` and why: [`crate::plan::DEFAULT_TOL`].
 //!
 //! Every engine's hits go through this one function, so engines differ only in their hits.
+//! Also here: the refined class of `--lyapunov` scans and the class counts of a scan.
+
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::engine::PointRun;
 use crate::model::{is_diverged, State};
-
-/// The default `tol`: 1e-4 of the air gap.
-///
-/// Why: an f32 RK4 orbit at the default step agrees with the f64 reference to ~1e-5 on
-/// periodic attractors (see `tests/gpu.rs` and the `validate` command), so 1e-4 leaves a
-/// factor of 10 for rounding; and the transient of 500 periods decays far below it at periodic
-/// points away from bifurcations, while chaotic and quasi-periodic orbits spread over 1e-2 and
-/// more. Near a period-doubling point the splitting of the orbit is below any tolerance, so
-/// the boundary moves by a small amount that shrinks with `tol`.
-pub const DEFAULT_TOL: f64 = 1e-4;
+use crate::plan::Numerics;
+use crate::section::position_distance;
 
 /// A point's response class.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -63,12 +59,6 @@ impl Class {
     }
 }
 
-/// Largest absolute difference of the position parts of two states.
-#[inline]
-pub fn position_distance(a: &State<f64>, b: &State<f64>) -> f64 {
-    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
-}
-
 /// Classify recorded hits. `diverged` is the engine's own verdict (it stops a point at the
 /// first diverged step, so `hits` may then be short).
 pub fn classify(hits: &[State<f64>], diverged: bool, tol: f64, max_period: u32) -> Class {
@@ -83,6 +73,59 @@ pub fn classify(hits: &[State<f64>], diverged: bool, tol: f64, max_period: u32) 
         }
     }
     Class::NonSync
+}
+
+/// Classify an engine's run with the plan's numerics.
+pub fn run_class(run: &PointRun, n: &Numerics) -> Class {
+    classify(&run.hits, run.diverged_at.is_some(), n.tol, n.max_period)
+}
+
+/// The refined class of `summary.csv`'s `class` column: `periodic`, `quasiperiodic`
+/// (non-synchronous, exponent at most `threshold`), `chaotic` (above it), `diverged`.
+pub fn refined_class(class: Class, lyapunov: Option<f64>, threshold: f64) -> &'static str {
+    match (class, lyapunov) {
+        (Class::Periodic(_), _) => "periodic",
+        (Class::Diverged, _) => "diverged",
+        (Class::NonSync, Some(l)) if l > threshold => "chaotic",
+        (Class::NonSync, Some(_)) => "quasiperiodic",
+        (Class::NonSync, None) => "nonsync",
+    }
+}
+
+/// Counts of points per class, keyed for display in a stable order.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ClassCounts {
+    /// period -> count, for periodic points.
+    pub periodic: BTreeMap<u32, u64>,
+    pub nonsync: u64,
+    pub diverged: u64,
+}
+
+impl ClassCounts {
+    pub fn add(&mut self, c: Class) {
+        match c {
+            Class::Periodic(p) => *self.periodic.entry(p).or_default() += 1,
+            Class::NonSync => self.nonsync += 1,
+            Class::Diverged => self.diverged += 1,
+        }
+    }
+
+    pub fn total(&self) -> u64 {
+        self.periodic.values().sum::<u64>() + self.nonsync + self.diverged
+    }
+}
+
+impl std::fmt::Display for ClassCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut parts: Vec<String> = self
+            .periodic
+            .iter()
+            .map(|(p, n)| format!("P{p}: {n}"))
+            .collect();
+        parts.push(format!("non-synchronous: {}", self.nonsync));
+        parts.push(format!("diverged: {}", self.diverged));
+        write!(f, "{}", parts.join(", "))
+    }
 }
 
 #[cfg(test)]

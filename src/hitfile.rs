@@ -1,4 +1,5 @@
-//! Commands over a finished (or damaged) `hits.mcap`: `info` and `reclassify`.
+//! Reading a finished (or damaged) `hits.mcap` back: the `info` report, salvage of its
+//! complete chunks, and `reclassify`.
 //!
 //! Both read the file once, in order, with every CRC checked ([`crate::sink::mcap::scan_file`]),
 //! holding one batch of points in memory at a time.
@@ -8,11 +9,12 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::classify::Class;
+use crate::classify::{run_class, Class, ClassCounts};
+use crate::engine::PointRun;
 use crate::model::State;
+use crate::outputs::{RECLASSIFY_JSON, SUMMARY, SUMMARY_INCOMPLETE};
 use crate::plan::Plan;
-use crate::scan::{prepare_out_dir, ClassCounts};
-use crate::section::PointRun;
+use crate::scan::prepare_out_dir;
 use crate::sink::csv::{summary_header, summary_row};
 use crate::sink::mcap::{
     decode_hits, decode_points, read_batches, recover, scan_file, FileScan, HITS_TOPIC,
@@ -24,13 +26,27 @@ fn read_file(path: &Path) -> anyhow::Result<Vec<u8>> {
         .map_err(|e| crate::InputError::new(format!("{}: {e}", path.display())).into())
 }
 
-/// `rotorsweep info FILE [--recover OUT]`.
-pub fn info(path: &Path, recover_to: Option<&Path>) -> anyhow::Result<()> {
+/// What `rotorsweep info` reports about a hits file; [`std::fmt::Display`] is the report.
+#[derive(Debug, Clone)]
+pub struct FileInfo {
+    pub path: std::path::PathBuf,
+    pub size: u64,
+    pub scan: FileScan,
+    /// Section hits in the complete chunks.
+    pub hits: u64,
+    /// Points with a class (`/points` messages).
+    pub points: u64,
+    pub counts: ClassCounts,
+}
+
+/// Read a hits file once, every CRC checked. Returns its report and its bytes (for
+/// [`recover`]); a damaged file is a report with [`FileScan::error`] set, not an error.
+pub fn file_info(path: &Path) -> anyhow::Result<(FileInfo, Vec<u8>)> {
     let bytes = read_file(path)?;
     let mut hits = 0u64;
     let mut points = 0u64;
     let mut counts = ClassCounts::default();
-    let fs = read_batches(
+    let scan = read_batches(
         &bytes,
         |b| {
             hits += b.states.len() as u64;
@@ -42,74 +58,84 @@ pub fn info(path: &Path, recover_to: Option<&Path>) -> anyhow::Result<()> {
             Ok(())
         },
     );
-    print_info(path, bytes.len() as u64, &fs, hits, points, &counts);
-    if let Some(out) = recover_to {
-        let (_, kept) = recover(&bytes, out)?;
-        println!(
-            "recovered:   {kept} hit messages from complete chunks into {}",
-            out.display()
-        );
-        return Ok(());
-    }
-    if let Some(e) = &fs.error {
-        anyhow::bail!(
-            "{}: {e}; run `rotorsweep info {} --recover OUT.mcap` to salvage the complete chunks",
-            path.display(),
-            path.display()
-        );
-    }
-    Ok(())
+    let info = FileInfo {
+        path: path.to_path_buf(),
+        size: bytes.len() as u64,
+        scan,
+        hits,
+        points,
+        counts,
+    };
+    Ok((info, bytes))
 }
 
-fn print_info(path: &Path, size: u64, fs: &FileScan, hits: u64, points: u64, counts: &ClassCounts) {
-    println!("file:        {} ({size} bytes)", path.display());
-    match &fs.plan {
-        Some(p) => {
-            let axes: Vec<String> = p
-                .axes
-                .iter()
-                .map(|a| format!("{}={}:{}:{}", a.name, a.start, a.stop, a.count))
-                .collect();
-            println!(
-                "plan:        {} points, axes {}, {:?} start, transient {}, record {}",
-                p.n_points(),
-                axes.join(" "),
-                p.start,
-                p.numerics.transient,
-                p.numerics.record
-            );
+/// Salvage the complete chunks of `bytes` into a new file `out`; returns the hit messages
+/// kept.
+pub fn recover_into(bytes: &[u8], out: &Path) -> anyhow::Result<u64> {
+    Ok(recover(bytes, out)?.1)
+}
+
+impl std::fmt::Display for FileInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let fs = &self.scan;
+        writeln!(
+            f,
+            "file:        {} ({} bytes)",
+            self.path.display(),
+            self.size
+        )?;
+        match &fs.plan {
+            Some(p) => {
+                let axes: Vec<String> = p
+                    .axes
+                    .iter()
+                    .map(|a| format!("{}={}:{}:{}", a.name, a.start, a.stop, a.count))
+                    .collect();
+                writeln!(
+                    f,
+                    "plan:        {} points, axes {}, {:?} start, transient {}, record {}",
+                    p.n_points(),
+                    axes.join(" "),
+                    p.start,
+                    p.numerics.transient,
+                    p.numerics.record
+                )?;
+            }
+            None => writeln!(f, "plan:        (missing)")?,
         }
-        None => println!("plan:        (missing)"),
-    }
-    for (k, v) in &fs.run {
-        println!("run.{k:<8} {v}");
-    }
-    for (topic, (schema, enc, n)) in &fs.channels {
-        println!("channel:     {topic}  {schema} ({enc}), {n} messages");
-    }
-    println!(
-        "hits:        {hits} in {} messages, {} bytes of state each",
-        fs.hit_messages,
-        if fs.f64_states { 64 } else { 32 }
-    );
-    println!("classified:  {points} points ({counts})");
-    if fs.compressed_bytes > 0 {
-        println!(
-            "chunks:      {} ({}), {} -> {} bytes, ratio {:.2}",
-            fs.chunks,
-            fs.compression,
-            fs.uncompressed_bytes,
-            fs.compressed_bytes,
-            fs.uncompressed_bytes as f64 / fs.compressed_bytes as f64
-        );
-    }
-    println!(
-        "integrity:   {}",
+        for (k, v) in &fs.run {
+            writeln!(f, "run.{k:<8} {v}")?;
+        }
+        for (topic, (schema, enc, n)) in &fs.channels {
+            writeln!(f, "channel:     {topic}  {schema} ({enc}), {n} messages")?;
+        }
+        writeln!(
+            f,
+            "hits:        {} in {} messages, {} bytes of state each",
+            self.hits,
+            fs.hit_messages,
+            if fs.f64_states { 64 } else { 32 }
+        )?;
+        writeln!(f, "classified:  {} points ({})", self.points, self.counts)?;
+        if fs.compressed_bytes > 0 {
+            writeln!(
+                f,
+                "chunks:      {} ({}), {} -> {} bytes, ratio {:.2}",
+                fs.chunks,
+                fs.compression,
+                fs.uncompressed_bytes,
+                fs.compressed_bytes,
+                fs.uncompressed_bytes as f64 / fs.compressed_bytes as f64
+            )?;
+        }
         match &fs.error {
-            None => "complete; chunk, data and summary CRCs valid".to_string(),
-            Some(e) => format!("DAMAGED: {e}"),
+            None => writeln!(
+                f,
+                "integrity:   complete; chunk, data and summary CRCs valid"
+            ),
+            Some(e) => writeln!(f, "integrity:   DAMAGED: {e}"),
         }
-    );
+    }
 }
 
 /// Classify the hits of one batch and append its rows.
@@ -127,7 +153,7 @@ fn flush_batch(
             hits,
             lyapunov: None,
         };
-        let class = run.classify(&plan.numerics);
+        let class = run_class(&run, &plan.numerics);
         counts.add(class);
         csv.write_record(summary_row(plan, idx, class, &run))?;
     }
@@ -157,7 +183,7 @@ pub fn reclassify(
     }
     plan.numerics.validate()?;
     prepare_out_dir(out, force)?;
-    let partial = out.join("summary.csv.partial");
+    let partial = out.join(crate::outputs::partial(SUMMARY));
     let mut csv = ::csv::Writer::from_path(&partial)?;
     csv.write_record(summary_header(&plan))?;
     let mut counts = ClassCounts::default();
@@ -207,13 +233,13 @@ pub fn reclassify(
         );
     }
     let name = if complete_points == plan.n_points() {
-        "summary.csv"
+        SUMMARY
     } else {
-        "summary.incomplete.csv"
+        SUMMARY_INCOMPLETE
     };
     std::fs::rename(&partial, out.join(name))?;
     std::fs::write(
-        out.join("reclassify.json"),
+        out.join(RECLASSIFY_JSON),
         serde_json::to_string_pretty(&serde_json::json!({
             "source": path.display().to_string(),
             "plan": plan,

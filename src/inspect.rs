@@ -4,8 +4,9 @@
 //! and the power spectrum of xJ (Hann window, frequency in units of the forcing frequency,
 //! log amplitude). The time series goes to `timeseries.csv`.
 //!
-//! Integration is the `cpu` engine's fixed-step RK4 in f64, so the section hits are the
-//! ones a scan of the same point records.
+//! Integration is the `cpu` engine's fixed-step RK4 in f64 through the one point driver
+//! ([`crate::engine::run`]), so the section hits are the ones a scan of the same point
+//! records.
 
 use std::io::Write;
 use std::path::Path;
@@ -14,9 +15,12 @@ use anyhow::Context;
 use plotters::prelude::*;
 use rustfft::{num_complex::Complex, FftPlanner};
 
-use crate::classify::{classify, Class};
-use crate::integrate::rk4::{step, RotorStepper};
+use crate::classify::{run_class, Class};
+use crate::engine::cpu::ScalarRk4;
+use crate::engine::run::{drive_observed, StepObserver};
 use crate::model::{self, Params, State};
+use crate::outputs::{INSPECT_PNG, TIMESERIES};
+use crate::plan::Numerics;
 use crate::sink::png::init_fonts;
 
 /// What an inspection found.
@@ -27,7 +31,7 @@ pub struct Inspection {
     pub n: u32,
     /// Section hits after the transient.
     pub hits: Vec<State<f64>>,
-    /// Every step after the transient (`n * periods + 1` states).
+    /// Every step after the transient (`n * periods + 1` states, fewer if diverged).
     pub series: Vec<State<f64>>,
     /// (frequency / forcing frequency, amplitude) of xJ.
     pub spectrum: Vec<(f64, f64)>,
@@ -36,62 +40,43 @@ pub struct Inspection {
     pub diverged: bool,
 }
 
-/// Integrate one point: `transient` periods unrecorded, then `periods` periods recorded at
-/// every step.
-pub fn inspect_point(
-    params: &Params,
-    initial: State<f64>,
-    transient: u32,
-    periods: u32,
-    max_step: f64,
-    tol: f64,
-    max_period: u32,
-) -> Inspection {
-    let st = RotorStepper::<f64>::new(params, max_step);
-    let mut s = initial;
-    let mut diverged = false;
-    for _ in 0..transient {
-        if !st.period(&mut s) {
-            diverged = true;
-            break;
+/// The time series of the recorded periods: their first state, then every step's.
+struct Series(Vec<State<f64>>);
+
+impl StepObserver for Series {
+    fn period_start(&mut self, _lane: usize, s: &State<f64>) {
+        if self.0.is_empty() {
+            self.0.push(*s);
         }
     }
-    let mut series = vec![s];
-    let mut hits = Vec::new();
-    'outer: for _ in 0..periods {
-        if diverged {
-            break;
-        }
-        for j in 0..st.n() {
-            s = step(
-                |stage, y| {
-                    let (c, sn) = st.table.at(j, stage);
-                    model::rhs(&st.coeffs, c, sn, y)
-                },
-                &s,
-                st.h,
-            );
-            if model::is_diverged(&s) {
-                diverged = true;
-                break 'outer;
-            }
-            series.push(s);
-        }
-        hits.push(s);
+    fn step(&mut self, _lane: usize, s: &State<f64>) {
+        self.0.push(*s);
     }
-    let class = classify(&hits, diverged, tol, max_period);
+}
+
+/// Integrate one point through the point driver: `numerics.transient` periods unrecorded,
+/// then `numerics.record` periods recorded at every step; classified with `numerics`.
+pub fn inspect_point(params: &Params, initial: State<f64>, numerics: &Numerics) -> Inspection {
+    let mut stepper = ScalarRk4::<f64>::new(params, numerics.max_step, initial);
+    let (n, h) = (stepper.n(), stepper.h());
+    let mut series = Series(Vec::new());
+    let run = drive_observed(numerics, &mut stepper, &mut series)
+        .pop()
+        .expect("one lane");
+    let diverged = run.diverged_at.is_some();
+    let series = series.0;
     let spectrum = if diverged {
         Vec::new()
     } else {
-        spectrum_xj(&series[..series.len() - 1], periods)
+        spectrum_xj(&series[..series.len() - 1], numerics.record)
     };
     Inspection {
-        class,
-        n: st.n(),
-        hits,
+        class: run_class(&run, numerics),
+        n,
+        hits: run.hits,
         series,
         spectrum,
-        h: st.h,
+        h,
         diverged,
     }
 }
@@ -130,10 +115,19 @@ pub fn write_outputs(
     transient: u32,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let csv_path = out.join("timeseries.csv");
+    write_timeseries(params, ins, transient, &out.join(TIMESERIES))?;
+    draw_figure(params, ins, transient, &out.join(INSPECT_PNG))
+}
+
+/// `timeseries.csv`: time and state of every recorded step.
+fn write_timeseries(
+    params: &Params,
+    ins: &Inspection,
+    transient: u32,
+    path: &Path,
+) -> anyhow::Result<()> {
     let mut w = std::io::BufWriter::new(
-        std::fs::File::create(&csv_path)
-            .with_context(|| format!("creating {}", csv_path.display()))?,
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
     );
     writeln!(w, "tau,{}", model::STATE_NAMES.join(","))?;
     let t0 = transient as f64 * params.period();
@@ -145,10 +139,20 @@ pub fn write_outputs(
         writeln!(w)?;
     }
     w.flush()?;
+    Ok(())
+}
 
+type Area<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+
+/// `inspect.png`: title, parameters, and the four panels.
+fn draw_figure(
+    params: &Params,
+    ins: &Inspection,
+    transient: u32,
+    path: &Path,
+) -> anyhow::Result<()> {
     init_fonts();
-    let path = out.join("inspect.png");
-    let root = BitMapBackend::new(&path, (1400, 1100)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1400, 1100)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let (top, bottom) = root.split_vertically(60);
     top.draw(&Text::new(
@@ -178,87 +182,89 @@ pub fn write_outputs(
     .map_err(err)?;
     let panels = bottom.split_evenly((2, 2));
     let c = params.clearance;
+    let journal = "Journal orbit (xJ, yJ)";
+    orbit_panel(&panels[0], journal, (2, 3), &ins.series, false, c)?;
+    orbit_panel(
+        &panels[1],
+        "Disk orbit (xD, yD)",
+        (0, 1),
+        &ins.series,
+        false,
+        c,
+    )?;
+    let poincare = "Poincare map: section hits (xJ, yJ)";
+    orbit_panel(&panels[2], poincare, (2, 3), &ins.hits, true, c)?;
+    spectrum_panel(&panels[3], &ins.spectrum)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// An orbit (a line through `pts`, or dots) in state coordinates `(ix, iy)`, with the
+/// auxiliary bearing's clearance circle of radius `c`.
+fn orbit_panel(
+    area: &Area,
+    title: &str,
+    (ix, iy): (usize, usize),
+    pts: &[State<f64>],
+    dots: bool,
+    c: f64,
+) -> anyhow::Result<()> {
     let circle: Vec<(f64, f64)> = (0..=360)
         .map(|d| {
             let a = (d as f64).to_radians();
             (c * a.cos(), c * a.sin())
         })
         .collect();
-    let orbit = |area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
-                 title: &str,
-                 ix: usize,
-                 iy: usize,
-                 pts: &[State<f64>],
-                 dots: bool|
-     -> anyhow::Result<()> {
-        let lim = pts
-            .iter()
-            .flat_map(|s| [s[ix].abs(), s[iy].abs()])
-            .fold(c * 1.1, f64::max)
-            * 1.05;
-        let mut ch = ChartBuilder::on(area)
-            .caption(title, ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d(-lim..lim, -lim..lim)
-            .map_err(err)?;
-        ch.configure_mesh()
-            .disable_mesh()
-            .x_desc(model::STATE_NAMES[ix])
-            .y_desc(model::STATE_NAMES[iy])
-            .label_style(("sans-serif", 13))
-            .draw()
-            .map_err(err)?;
-        ch.draw_series(LineSeries::new(
-            circle.iter().copied(),
-            RGBColor(0xD5, 0x5E, 0x00).stroke_width(2),
-        ))
+    let lim = pts
+        .iter()
+        .flat_map(|s| [s[ix].abs(), s[iy].abs()])
+        .fold(c * 1.1, f64::max)
+        * 1.05;
+    let mut ch = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(-lim..lim, -lim..lim)
+        .map_err(err)?;
+    ch.configure_mesh()
+        .disable_mesh()
+        .x_desc(model::STATE_NAMES[ix])
+        .y_desc(model::STATE_NAMES[iy])
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(err)?;
+    let orange = RGBColor(0xD5, 0x5E, 0x00);
+    ch.draw_series(LineSeries::new(circle, orange.stroke_width(2)))
         .map_err(err)?
         .label(format!("auxiliary bearing clearance {c}"))
-        .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], RGBColor(0xD5, 0x5E, 0x00)));
-        if dots {
-            ch.draw_series(
-                pts.iter()
-                    .map(|s| Circle::new((s[ix], s[iy]), 2, BLACK.filled())),
-            )
-            .map_err(err)?;
-        } else {
-            ch.draw_series(LineSeries::new(
-                pts.iter().map(|s| (s[ix], s[iy])),
-                BLACK.mix(0.5),
-            ))
-            .map_err(err)?;
-        }
-        ch.configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(err)?;
-        Ok(())
-    };
-    orbit(
-        &panels[0],
-        "Journal orbit (xJ, yJ)",
-        2,
-        3,
-        &ins.series,
-        false,
-    )?;
-    orbit(&panels[1], "Disk orbit (xD, yD)", 0, 1, &ins.series, false)?;
-    orbit(
-        &panels[2],
-        "Poincare map: section hits (xJ, yJ)",
-        2,
-        3,
-        &ins.hits,
-        true,
-    )?;
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], orange));
+    if dots {
+        ch.draw_series(
+            pts.iter()
+                .map(|s| Circle::new((s[ix], s[iy]), 2, BLACK.filled())),
+        )
+        .map_err(err)?;
+    } else {
+        ch.draw_series(LineSeries::new(
+            pts.iter().map(|s| (s[ix], s[iy])),
+            BLACK.mix(0.5),
+        ))
+        .map_err(err)?;
+    }
+    ch.configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
 
+/// The spectrum of xJ up to 3 times the forcing frequency, log amplitude.
+fn spectrum_panel(area: &Area, spectrum: &[(f64, f64)]) -> anyhow::Result<()> {
     let fmax = 3.0;
-    let spec: Vec<(f64, f64)> = ins
-        .spectrum
+    let spec: Vec<(f64, f64)> = spectrum
         .iter()
         .filter(|(f, _)| *f <= fmax)
         .map(|&(f, a)| (f, a.max(1e-12).log10()))
@@ -273,7 +279,7 @@ pub fn write_outputs(
     } else {
         (-12.0, 0.0)
     };
-    let mut ch = ChartBuilder::on(&panels[3])
+    let mut ch = ChartBuilder::on(area)
         .caption("Spectrum of xJ (Hann window)", ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(36)
@@ -289,7 +295,6 @@ pub fn write_outputs(
         .map_err(err)?;
     ch.draw_series(LineSeries::new(spec.iter().copied(), BLUE))
         .map_err(err)?;
-    root.present().map_err(err)?;
     Ok(())
 }
 

@@ -1,30 +1,44 @@
 //! rotorsweep: parameter sweeps of a magnetically supported flexible rotor with an auxiliary
 //! (catcher) bearing, on the GPU and the CPU.
 //!
-//! The pieces, in the order data flows through them:
+//! The pipeline, in the order data flows through it. Each stage owns the types it produces,
+//! and a module imports only from stages above it in this list (`tests/layering.rs` checks
+//! the `use crate::` lines against it):
 //!
-//! - [`model`]: the parameters, their validity and the right-hand side (`shared/MODEL.md`);
-//!   the one CPU copy of the physics.
-//! - [`integrate`]: fixed-step RK4 (integer clock) and Dormand–Prince 5(4) (reference).
-//! - [`plan`]: grids of 1 to 3 axes, fresh or continuation starts, numerics.
-//! - [`engine`]: CPU, reference and GPU engines behind one trait; [`engine::gpu`] is the only
-//!   module that touches wgpu.
-//! - [`section`] and [`classify`]: section hits per point and their period class.
-//! - [`scan`]: tiles through an engine into `summary.csv`, `scan.json` and `hits.mcap`
-//!   ([`sink`]).
-//! - [`cli`]: command-line arguments to a validated plan.
+//! 1. Foundations: [`model`] (parameters, validity, the right-hand side of
+//!    `shared/MODEL.md`: the one CPU copy of the physics), [`integrate`] (fixed-step RK4
+//!    with an integer clock, Dormand–Prince 5(4), dual-number tangents), [`meta`] (version,
+//!    git revision, time) and [`outputs`] (the names of every file written).
+//! 2. [`plan`]: what to run. Grids of 1 to 3 axes, fresh or continuation starts, numerics;
+//!    validated before anything is created.
+//! 3. [`engine`]: integrate. `cpu`/`cpu-f32` (SIMD), `cpu-scalar`, `rk45` and `gpu` behind
+//!    one trait; every CPU path runs a point through the one driver [`engine::run`], which
+//!    owns [`engine::PointRun`]. [`engine::gpu`] is the only module that touches wgpu.
+//! 4. [`section`]: distances between Poincaré section hits and between cycles of them.
+//! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts.
+//! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures.
+//! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
+//!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
+//!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
+//!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed).
+//!
+//! On top, in the `rotorsweep` binary and not in this library (which knows nothing of
+//! clap): `src/cli/` (the clap types and the config file, from one settings struct) and
+//! `src/commands/`, one file per subcommand — `scan`, `validate`, `inspect`, `bench`,
+//! `info`, `merge`, `plot`, `reclassify`, `adapters` — each turning validated settings into
+//! calls of this library and printing its report.
 
 pub mod bench;
 pub mod checkpoint;
 pub mod classify;
-pub mod cli;
-pub mod config;
 pub mod engine;
 pub mod hitfile;
 pub mod inspect;
 pub mod integrate;
 pub mod merge;
+pub mod meta;
 pub mod model;
+pub mod outputs;
 pub mod plan;
 pub mod progress;
 pub mod scan;

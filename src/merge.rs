@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::checkpoint::{write_durable, Manifest, Shard, MANIFEST};
+use crate::checkpoint::{write_durable, Manifest, Shard};
+use crate::outputs::{self, HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use crate::scan::{count_classes, prepare_out_dir};
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
@@ -94,10 +95,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     prepare_out_dir(out, force)?;
 
     // summary.csv: header once, rows in shard order.
-    let partial = out.join("summary.csv.partial");
+    let partial = out.join(outputs::partial(SUMMARY));
     let mut w = std::io::BufWriter::new(fs::File::create(&partial)?);
     for (k, (_, d)) in by_index.values().enumerate() {
-        let text = fs::read_to_string(d.join("summary.csv"))
+        let text = fs::read_to_string(d.join(SUMMARY))
             .with_context(|| format!("{}/summary.csv", d.display()))?;
         let body = match text.split_once('\n') {
             Some((h, b)) if k == 0 => {
@@ -110,26 +111,26 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         w.write_all(body.as_bytes())?;
     }
     w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-    fs::rename(&partial, out.join("summary.csv"))?;
+    fs::rename(&partial, out.join(SUMMARY))?;
 
     // hits.mcap: when every shard has one.
     let has_hits = by_index
         .values()
-        .all(|(m, d)| m.hits.is_some() && d.join("hits.mcap").exists());
+        .all(|(m, d)| m.hits.is_some() && d.join(HITS).exists());
     if has_hits {
         merge_hits(&by_index, &first, out)?;
     }
 
-    let counts = count_classes(&out.join("summary.csv"))?;
+    let counts = count_classes(&out.join(SUMMARY))?;
     let elapsed: f64 = by_index
         .values()
-        .filter_map(|(_, d)| fs::read_to_string(d.join("scan.json")).ok())
+        .filter_map(|(_, d)| fs::read_to_string(d.join(SCAN_JSON)).ok())
         .filter_map(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .filter_map(|v| v["elapsed_s"].as_f64())
         .sum();
     let json = serde_json::json!({
-        "rotorsweep_version": env!("CARGO_PKG_VERSION"),
-        "git_revision": crate::sink::mcap::git_revision(),
+        "rotorsweep_version": crate::meta::VERSION,
+        "git_revision": crate::meta::git_revision(),
         "plan": first.plan,
         "engine": { "name": first.engine, "precision": first.precision },
         "merged_from": by_index.values().map(|(_, d)| d.display().to_string()).collect::<Vec<_>>(),
@@ -138,7 +139,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         "counts": counts,
     });
     write_durable(
-        &out.join("scan.json"),
+        &out.join(SCAN_JSON),
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
     let tiles: u32 = by_index.values().map(|(m, _)| m.tiles).sum();
@@ -151,7 +152,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     man.hits = if has_hits { first.hits } else { None };
     man.save(out)?;
     debug_assert!(out.join(MANIFEST).exists());
-    let mut written = vec![out.join("summary.csv")];
+    let mut written = vec![out.join(SUMMARY)];
     if has_hits || first.plan.axes.len() > 1 {
         written.extend(crate::sink::png::plot_dir(out, "xj", None)?);
     }
@@ -175,7 +176,7 @@ fn merge_hits(
     let mut sink = crate::sink::mcap::McapSink::create(out, plan, &info, compression, None)?;
     let mut tile_base = 0u32;
     for (m, d) in by_index.values() {
-        let bytes = fs::read(d.join("hits.mcap"))?;
+        let bytes = fs::read(d.join(HITS))?;
         let mut err: Option<anyhow::Error> = None;
         let fs_ = scan_file(&bytes, |topic, schema, data| {
             if topic == HITS_TOPIC {

@@ -10,8 +10,18 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::classify::DEFAULT_TOL;
 use crate::model::{ParamError, Params, State, DEFAULT_INITIAL, PARAM_NAMES};
+
+/// The default `--tol`: 1e-4 of the air gap (max norm of the positions, see
+/// [`crate::section::position_distance`]).
+///
+/// Why: an f32 RK4 orbit at the default step agrees with the f64 reference to ~1e-5 on
+/// periodic attractors (see `tests/gpu.rs` and the `validate` command), so 1e-4 leaves a
+/// factor of 10 for rounding; and the default transient of 1000 periods decays far below it
+/// at periodic points away from bifurcations, while chaotic and quasi-periodic orbits spread
+/// over 1e-2 and more. Near a period-doubling point the splitting of the orbit is below any
+/// tolerance, so the boundary moves by a small amount that shrinks with `tol`.
+pub const DEFAULT_TOL: f64 = 1e-4;
 
 /// Largest grid a plan accepts (point indices stay below 2^32 on the GPU with room to spare).
 pub const MAX_POINTS: u64 = 1 << 30;
@@ -159,6 +169,17 @@ pub fn parse_initial(text: &str) -> Result<State<f64>, PlanError> {
         return Err(PlanError::Initial(text.into()));
     }
     Ok(s)
+}
+
+/// Check an initial state: finite, and the journal inside the magnet gap.
+pub fn check_initial(s: &State<f64>) -> Result<(), PlanError> {
+    if s.iter().any(|x| !x.is_finite()) {
+        return Err(PlanError::Initial(format!("{s:?}")));
+    }
+    if s[2].abs() >= 1.0 || s[3].abs() >= 1.0 {
+        return Err(PlanError::InitialOutside);
+    }
+    Ok(())
 }
 
 /// A unit of work: a block of chains and a segment of positions along them (the first axis).
@@ -325,12 +346,7 @@ impl Plan {
         if total > MAX_POINTS as u128 {
             return Err(PlanError::TooLarge(total));
         }
-        if self.initial.iter().any(|x| !x.is_finite()) {
-            return Err(PlanError::Initial(format!("{:?}", self.initial)));
-        }
-        if self.initial[2].abs() >= 1.0 || self.initial[3].abs() >= 1.0 {
-            return Err(PlanError::InitialOutside);
-        }
+        check_initial(&self.initial)?;
         self.numerics.validate()
     }
 
@@ -403,11 +419,6 @@ impl Plan {
         t.chains
             .clone()
             .flat_map(move |c| t.positions.clone().map(move |p| self.point_of(c, p)))
-    }
-
-    /// Names of the parameters that vary, in axis order.
-    pub fn axis_names(&self) -> Vec<&str> {
-        self.axes.iter().map(|a| a.name.as_str()).collect()
     }
 
     /// The parameter columns of `summary.csv`: `omega, mu, k` always, then any other axis

@@ -2,12 +2,12 @@
 //! with checkpoints ([`crate::checkpoint`]) so an interrupted scan resumes where it stopped.
 //!
 //! The output directory is checked before any work starts (an existing non-empty directory
-//! needs `--force`). Rows are appended to `summary.csv.partial` tile by tile and the file is
-//! renamed to `summary.csv` only when the whole plan is done, together with `scan.json`; so a
-//! directory holding `summary.csv` always holds a finished scan. Every tile's hits also go to
-//! `hits.mcap` ([`crate::sink::mcap`]), renamed from `hits.mcap.partial` the same way.
+//! needs `--force`). Each tile's rows are written durably to its own file under `tiles/`;
+//! when the whole plan is done they are assembled into `summary.csv.partial`, which is
+//! fsync'd and renamed to `summary.csv`, and then `scan.json` is written; so a directory
+//! holding `summary.csv` holds a finished scan. Every tile's hits also go to `hits.mcap`
+//! ([`crate::sink::mcap`]), renamed from `hits.mcap.partial` the same way.
 
-use std::collections::BTreeMap;
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -22,51 +22,16 @@ use std::sync::Arc;
 use crate::checkpoint::{
     decode_states, encode_states, tile_csv, tile_state, write_durable, Manifest, Shard,
 };
-use crate::classify::Class;
-use crate::engine::{next_start, Engine, EngineInfo};
+use crate::classify::{run_class, Class, ClassCounts};
+use crate::engine::run::lane_steps;
+use crate::engine::{next_start, Engine, EngineInfo, PointRun};
 use crate::model::State;
+use crate::outputs::{self, Compression, HITS, SCAN_JSON, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
 use crate::progress::{Progress, ProgressMode};
-use crate::section::PointRun;
 use crate::sink::csv::{read_summary_periods, summary_header, summary_row};
-use crate::sink::mcap::{Compression, McapSink, McapStats};
+use crate::sink::mcap::{McapSink, McapStats};
 use crate::InputError;
-
-/// Counts of points per class, keyed for display in a stable order.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct ClassCounts {
-    /// period -> count, for periodic points.
-    pub periodic: BTreeMap<u32, u64>,
-    pub nonsync: u64,
-    pub diverged: u64,
-}
-
-impl ClassCounts {
-    pub fn add(&mut self, c: Class) {
-        match c {
-            Class::Periodic(p) => *self.periodic.entry(p).or_default() += 1,
-            Class::NonSync => self.nonsync += 1,
-            Class::Diverged => self.diverged += 1,
-        }
-    }
-
-    pub fn total(&self) -> u64 {
-        self.periodic.values().sum::<u64>() + self.nonsync + self.diverged
-    }
-}
-
-impl std::fmt::Display for ClassCounts {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let mut parts: Vec<String> = self
-            .periodic
-            .iter()
-            .map(|(p, n)| format!("P{p}: {n}"))
-            .collect();
-        parts.push(format!("non-synchronous: {}", self.nonsync));
-        parts.push(format!("diverged: {}", self.diverged));
-        write!(f, "{}", parts.join(", "))
-    }
-}
 
 /// What a finished scan reports.
 #[derive(Debug, Clone, Serialize)]
@@ -141,48 +106,21 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Remove what an earlier scan left in `out` (for `--force`), nothing else.
+/// Remove what an earlier run left in `out` (for `--force`): the files
+/// [`outputs::is_ours`] names and the tile directory, nothing else.
 fn clear_outputs(out: &Path) -> anyhow::Result<()> {
-    let _ = fs::remove_dir_all(out.join("tiles"));
+    let _ = fs::remove_dir_all(out.join(TILES));
     for e in fs::read_dir(out)? {
         let p = e?.path();
-        let name = p
+        let ours = p
             .file_name()
             .and_then(|n| n.to_str())
-            .unwrap_or_default()
-            .to_string();
-        let ours = matches!(
-            name.as_str(),
-            "manifest.json"
-                | "manifest.json.tmp"
-                | "summary.csv"
-                | "summary.csv.partial"
-                | "scan.json"
-                | "hits.mcap"
-                | "hits.mcap.partial"
-                | "reclassify.json"
-                | "summary.incomplete.csv"
-                | "timeseries.csv"
-                | "inspect.png"
-        ) || name.ends_with(".png")
-            && (name.starts_with("bifurcation_") || name.starts_with("period_map"))
-            || name.ends_with(".svg") && name.starts_with("bifurcation_");
+            .is_some_and(outputs::is_ours);
         if ours && p.is_file() {
             fs::remove_file(&p)?;
         }
     }
     Ok(())
-}
-
-/// Fixed-step RK4 lane-steps of one point's run: completed periods times N.
-pub fn run_lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
-    let params = plan.point_params(index);
-    let n = crate::integrate::rk4::steps_per_period(params.period(), plan.numerics.max_step);
-    let periods = match run.diverged_at {
-        Some(p) => p as u64,
-        None => (plan.numerics.transient + plan.numerics.record) as u64,
-    };
-    periods * n as u64
 }
 
 /// How a scan runs besides its plan.
@@ -243,7 +181,7 @@ fn tile_rows(
 
 /// Write `summary.csv` from the tile files, rows in point order.
 fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
-    let partial = dir.join("summary.csv.partial");
+    let partial = dir.join(outputs::partial(SUMMARY));
     let mut out = std::io::BufWriter::new(fs::File::create(&partial)?);
     let mut header = ::csv::Writer::from_writer(Vec::new());
     header.write_record(summary_header(&m.plan))?;
@@ -273,7 +211,7 @@ fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
     let f = out.into_inner().map_err(|e| e.into_error())?;
     f.sync_all()?;
     drop(f);
-    fs::rename(&partial, dir.join("summary.csv"))?;
+    fs::rename(&partial, dir.join(SUMMARY))?;
     Ok(())
 }
 
@@ -306,68 +244,23 @@ pub fn run_scan(
 ) -> anyhow::Result<ScanOutcome> {
     let t0 = Instant::now();
     let engine_info = engine.info();
-    let mut manifest = if opts.resume {
-        let m = Manifest::load(out)?;
-        if m.finished {
-            return Err(InputError::new(format!(
-                "--resume {}: this scan is already complete",
-                out.display()
-            ))
-            .into());
-        }
-        m
-    } else {
-        let lanes = opts.lanes.unwrap_or_else(|| engine.preferred_lanes());
-        let m = Manifest::new(
-            plan,
-            &engine_info.name,
-            &engine_info.precision,
-            opts.shard,
-            lanes,
-            opts.mcap,
-        );
-        fs::create_dir_all(out.join("tiles"))?;
-        m.save(out)?;
-        m
-    };
-    fs::create_dir_all(out.join("tiles"))?;
+    let mut manifest = open_manifest(plan, engine, out, opts)?;
     let plan = &manifest.plan.clone();
-    let first_tile = manifest.complete;
-
-    let mut mcap = match manifest.hits {
-        None => None,
-        Some(c) => {
-            let partial = out.join("hits.mcap.partial");
-            if first_tile == 0 {
-                Some(McapSink::create(out, plan, &engine_info, c, None)?)
-            } else {
-                let bytes = fs::read(&partial).map_err(|e| {
-                    InputError::new(format!(
-                        "{}: {e}; the hits of the finished tiles are gone (start again with --force)",
-                        partial.display()
-                    ))
-                })?;
-                Some(McapSink::create(
-                    out,
-                    plan,
-                    &engine_info,
-                    c,
-                    Some((&bytes, first_tile)),
-                )?)
-            }
-        }
-    };
-
-    let len = plan.chain_len() as u32;
+    let mut mcap = open_hits(out, plan, &engine_info, &manifest)?;
     let mut progress = Progress::new(
         opts.progress,
         manifest.n_points(),
         completed_points(&manifest),
     );
-    let mut lane_steps = 0u64;
-    let mut sink_s = 0.0;
-    let mut carried: Option<(u32, Vec<State<f64>>)> = None;
-    let mut tiles_run = 0u32;
+    let mut run = TileRun {
+        out,
+        plan,
+        engine_info: &engine_info,
+        lane_steps: 0,
+        sink_s: 0.0,
+        carried: None,
+    };
+    let first_tile = manifest.complete;
     for t in first_tile..manifest.tiles {
         if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
             progress.finish();
@@ -380,21 +273,127 @@ pub fn run_scan(
             });
         }
         let tile = manifest.tile(t);
-        let n_chains = (tile.chains.end - tile.chains.start) as usize;
-        let starts = if tile.positions.start == 0 {
-            vec![plan.initial; n_chains]
-        } else {
-            match carried.take() {
-                Some((prev, s)) if prev + 1 == t => s,
-                _ => decode_states(
-                    &fs::read(tile_state(out, t - 1))
-                        .with_context(|| format!("carried states of tile {}", t - 1))?,
-                )?,
-            }
-        };
-        let runs = engine
-            .run_tile(plan, &tile, &starts)
-            .with_context(|| format!("engine {} on tile {t} ({:?})", engine_info.name, tile))?;
+        run.tile(engine, t, &tile, mcap.as_mut())?;
+        manifest.complete = t + 1;
+        manifest.save(out)?;
+        progress.advance(tile.n_points(), run.lane_steps);
+    }
+    progress.finish();
+    let ts = Instant::now();
+    assemble_summary(out, &manifest)?;
+    let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
+    let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
+    let counts = count_classes(&out.join(SUMMARY))?;
+    let report = ScanReport {
+        points: manifest.n_points(),
+        lane_steps: run.lane_steps,
+        counts,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+        sink_s,
+        mcap: mcap_stats,
+        engine: engine_info,
+        out: out.to_path_buf(),
+        tiles_run: manifest.tiles - first_tile,
+        tiles: manifest.tiles,
+    };
+    finish(out, plan, &mut manifest, &report)?;
+    Ok(ScanOutcome::Finished(Box::new(report)))
+}
+
+/// The manifest to run under: the directory's own on resume (refused when already
+/// complete), else a new one laid out for the engine and saved.
+fn open_manifest(
+    plan: &Plan,
+    engine: &dyn Engine,
+    out: &Path,
+    opts: &ScanOptions,
+) -> anyhow::Result<Manifest> {
+    let m = if opts.resume {
+        let m = Manifest::load(out)?;
+        if m.finished {
+            return Err(InputError::new(format!(
+                "--resume {}: this scan is already complete",
+                out.display()
+            ))
+            .into());
+        }
+        m
+    } else {
+        let info = engine.info();
+        let lanes = opts.lanes.unwrap_or_else(|| engine.preferred_lanes());
+        let m = Manifest::new(
+            plan,
+            &info.name,
+            &info.precision,
+            opts.shard,
+            lanes,
+            opts.mcap,
+        );
+        fs::create_dir_all(out.join(TILES))?;
+        m.save(out)?;
+        m
+    };
+    fs::create_dir_all(out.join(TILES))?;
+    Ok(m)
+}
+
+/// The hits sink, when the scan writes one: a new file, or on resume a new file that
+/// carries the complete tiles' batches of the interrupted one.
+fn open_hits(
+    out: &Path,
+    plan: &Plan,
+    engine_info: &EngineInfo,
+    manifest: &Manifest,
+) -> anyhow::Result<Option<McapSink>> {
+    let Some(c) = manifest.hits else {
+        return Ok(None);
+    };
+    let first_tile = manifest.complete;
+    if first_tile == 0 {
+        return Ok(Some(McapSink::create(out, plan, engine_info, c, None)?));
+    }
+    let partial = out.join(outputs::partial(HITS));
+    let bytes = fs::read(&partial).map_err(|e| {
+        InputError::new(format!(
+            "{}: {e}; the hits of the finished tiles are gone (start again with --force)",
+            partial.display()
+        ))
+    })?;
+    Ok(Some(McapSink::create(
+        out,
+        plan,
+        engine_info,
+        c,
+        Some((&bytes, first_tile)),
+    )?))
+}
+
+/// What runs the tiles of one invocation carry from tile to tile.
+struct TileRun<'a> {
+    out: &'a Path,
+    plan: &'a Plan,
+    engine_info: &'a EngineInfo,
+    lane_steps: u64,
+    /// Seconds spent classifying and writing outputs.
+    sink_s: f64,
+    /// The last tile's carried continuation states, to spare a read of its state file.
+    carried: Option<(u32, Vec<State<f64>>)>,
+}
+
+impl TileRun<'_> {
+    /// Integrate tile `t` and make it durable: its rows, its carried states and its hits.
+    fn tile(
+        &mut self,
+        engine: &mut dyn Engine,
+        t: u32,
+        tile: &Tile,
+        mcap: Option<&mut McapSink>,
+    ) -> anyhow::Result<()> {
+        let (plan, out) = (self.plan, self.out);
+        let starts = self.starts(t, tile)?;
+        let runs = engine.run_tile(plan, tile, &starts).with_context(|| {
+            format!("engine {} on tile {t} ({:?})", self.engine_info.name, tile)
+        })?;
         anyhow::ensure!(
             runs.len() as u64 == tile.n_points(),
             "engine returned {} runs for {} points",
@@ -402,77 +401,74 @@ pub fn run_scan(
             tile.n_points()
         );
         let ts = Instant::now();
-        let classes: Vec<Class> = runs.iter().map(|r| r.classify(&plan.numerics)).collect();
-        for (idx, run) in plan.tile_points(&tile).zip(&runs) {
-            lane_steps += run_lane_steps(plan, idx, run);
+        let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
+        for (idx, run) in plan.tile_points(tile).zip(&runs) {
+            self.lane_steps += lane_steps(plan, idx, run);
         }
-        write_durable(&tile_csv(out, t), &tile_rows(plan, &tile, &runs, &classes)?)?;
-        if tile.positions.end < len {
+        write_durable(&tile_csv(out, t), &tile_rows(plan, tile, &runs, &classes)?)?;
+        if tile.positions.end < plan.chain_len() as u32 {
             let seg = (tile.positions.end - tile.positions.start) as usize;
+            let n_chains = (tile.chains.end - tile.chains.start) as usize;
             let next: Vec<State<f64>> = (0..n_chains)
                 .map(|c| next_start(plan, &runs[c * seg + seg - 1]))
                 .collect();
             write_durable(&tile_state(out, t), &encode_states(&next))?;
-            carried = Some((t, next));
+            self.carried = Some((t, next));
         }
-        if let Some(m) = mcap.as_mut() {
-            for (off, first, count) in batches(plan, &tile) {
-                m.write_batch(
-                    t,
-                    first,
-                    &runs[off..off + count],
-                    &classes[off..off + count],
-                )?;
+        if let Some(m) = mcap {
+            for (off, first, count) in batches(plan, tile) {
+                let r = off..off + count;
+                m.write_batch(t, first, &runs[r.clone()], &classes[r])?;
             }
             m.sync()?;
         }
-        manifest.complete = t + 1;
-        manifest.save(out)?;
-        tiles_run += 1;
-        sink_s += ts.elapsed().as_secs_f64();
-        progress.advance(tile.n_points(), lane_steps);
+        self.sink_s += ts.elapsed().as_secs_f64();
+        Ok(())
     }
-    progress.finish();
 
-    let ts = Instant::now();
-    assemble_summary(out, &manifest)?;
-    let mcap_stats = match mcap {
-        Some(m) => Some(m.finish()?),
-        None => None,
-    };
-    sink_s += ts.elapsed().as_secs_f64();
-    let counts = count_classes(&out.join("summary.csv"))?;
-    let elapsed_s = t0.elapsed().as_secs_f64();
+    /// Where each chain of tile `t` starts: the plan's initial state at a chain's first
+    /// position, else the state the previous segment carried.
+    fn starts(&mut self, t: u32, tile: &Tile) -> anyhow::Result<Vec<State<f64>>> {
+        let n_chains = (tile.chains.end - tile.chains.start) as usize;
+        if tile.positions.start == 0 {
+            return Ok(vec![self.plan.initial; n_chains]);
+        }
+        match self.carried.take() {
+            Some((prev, s)) if prev + 1 == t => Ok(s),
+            _ => decode_states(
+                &fs::read(tile_state(self.out, t - 1))
+                    .with_context(|| format!("carried states of tile {}", t - 1))?,
+            ),
+        }
+    }
+}
+
+/// The last steps of a finished scan: `scan.json`, the finished manifest, no tile files.
+fn finish(
+    out: &Path,
+    plan: &Plan,
+    manifest: &mut Manifest,
+    report: &ScanReport,
+) -> anyhow::Result<()> {
     let json = ScanJson {
-        rotorsweep_version: env!("CARGO_PKG_VERSION"),
-        git_revision: crate::sink::mcap::git_revision(),
+        rotorsweep_version: crate::meta::VERSION,
+        git_revision: crate::meta::git_revision(),
         plan,
-        engine: &engine_info,
+        engine: &report.engine,
         shard: manifest.shard,
         points: manifest.n_points(),
-        elapsed_s,
-        lane_steps,
-        counts: &counts,
+        elapsed_s: report.elapsed_s,
+        lane_steps: report.lane_steps,
+        counts: &report.counts,
     };
     write_durable(
-        &out.join("scan.json"),
+        &out.join(SCAN_JSON),
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
     manifest.finished = true;
     manifest.save(out)?;
-    fs::remove_dir_all(out.join("tiles")).ok();
-    Ok(ScanOutcome::Finished(Box::new(ScanReport {
-        points: manifest.n_points(),
-        lane_steps,
-        counts,
-        elapsed_s,
-        sink_s,
-        mcap: mcap_stats,
-        engine: engine_info,
-        out: out.to_path_buf(),
-        tiles_run,
-        tiles: manifest.tiles,
-    })))
+    fs::remove_dir_all(out.join(TILES)).ok();
+    Ok(())
 }
 
 fn completed_points(m: &Manifest) -> u64 {

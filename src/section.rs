@@ -1,88 +1,49 @@
-//! The stroboscopic Poincaré section (MODEL.md: the state at `tau_n = n T`) and what an
-//! engine hands back for each point.
+//! The stroboscopic Poincaré section (MODEL.md: the state at `tau_n = n T`): the distances
+//! between section hits that classification and engine comparisons measure with.
 //!
-//! Engines integrate `transient` periods unrecorded, then record the state at the end of each
-//! of `record` further periods. They return a [`PointRun`] per point; classification
-//! ([`crate::classify`]) and every sink work from these, so all engines share them.
+//! Engines record the hits ([`crate::engine::PointRun::hits`]); this module says how far
+//! apart two hits, or two cycles of hits, are. Distances use the position part
+//! `[xD, yD, xJ, yJ]` and the max norm, so a tolerance reads directly as a distance in units
+//! of the air gap on any one coordinate.
 
-use crate::classify::{classify, Class};
 use crate::model::State;
-use crate::plan::Numerics;
 
-/// The raw result of integrating one point.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PointRun {
-    /// Recorded section hits, in period order (fewer than `record` if the point diverged).
-    /// Stored as f64 whatever the engine's precision; f32 engines' values convert exactly.
-    pub hits: Vec<State<f64>>,
-    /// Set when the point diverged; the period (counted from the start, 0-based) in which
-    /// it happened.
-    pub diverged_at: Option<u32>,
-    /// State at the end of the integration (the last good state if diverged); what a
-    /// continuation chain carries to its next point.
-    pub final_state: State<f64>,
-    /// Largest Lyapunov exponent (1/tau) over the recorded periods, when asked for.
-    pub lyapunov: Option<f64>,
+/// Largest absolute difference of the position parts of two states.
+#[inline]
+pub fn position_distance(a: &State<f64>, b: &State<f64>) -> f64 {
+    (0..4).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max)
 }
 
-impl PointRun {
-    /// Classify with the plan's numerics.
-    pub fn classify(&self, n: &Numerics) -> Class {
-        classify(&self.hits, self.diverged_at.is_some(), n.tol, n.max_period)
-    }
-
-    /// The last recorded section point, if any.
-    pub fn last_hit(&self) -> Option<&State<f64>> {
-        self.hits.last()
-    }
+/// Distance between the period-p cycles at the end of two hit sequences: for each of `a`'s
+/// last `p` hits the nearest of `b`'s last `p`, the largest of those. Independent of which
+/// point of the cycle each sequence happens to end on.
+pub fn cycle_distance(a: &[State<f64>], b: &[State<f64>], p: usize) -> f64 {
+    let ta = &a[a.len().saturating_sub(p)..];
+    let tb = &b[b.len().saturating_sub(p)..];
+    ta.iter()
+        .map(|x| {
+            tb.iter()
+                .map(|y| position_distance(x, y))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max)
 }
 
-/// Drive one point through transient and record phases with a per-period stepping
-/// function `period(&mut state) -> bool` (false = diverged). Shared by the CPU engines.
-pub fn run_point<T: Copy>(
-    numerics: &Numerics,
-    mut state: State<T>,
-    to_f64: impl Fn(T) -> f64,
-    mut period: impl FnMut(&mut State<T>) -> bool,
-) -> PointRun {
-    let mut hits = Vec::with_capacity(numerics.record as usize);
-    let total = numerics.transient + numerics.record;
-    let conv = |s: &State<T>| -> State<f64> { std::array::from_fn(|i| to_f64(s[i])) };
-    for n in 0..total {
-        let before = state;
-        if !period(&mut state) {
-            return PointRun {
-                hits,
-                diverged_at: Some(n),
-                final_state: conv(&before),
-                lyapunov: None,
-            };
-        }
-        if n >= numerics.transient {
-            hits.push(conv(&state));
-        }
-    }
-    PointRun {
-        hits,
-        diverged_at: None,
-        final_state: conv(&state),
-        lyapunov: None,
-    }
-}
+#[cfg(test)]
+mod tests {
+    use super::*;
 
-/// The refined class of `summary.csv`'s `class` column: `periodic`, `quasiperiodic`
-/// (non-synchronous, exponent at most `threshold`), `chaotic` (above it), `diverged`.
-pub fn refined_class(
-    class: crate::classify::Class,
-    lyapunov: Option<f64>,
-    threshold: f64,
-) -> &'static str {
-    use crate::classify::Class;
-    match (class, lyapunov) {
-        (Class::Periodic(_), _) => "periodic",
-        (Class::Diverged, _) => "diverged",
-        (Class::NonSync, Some(l)) if l > threshold => "chaotic",
-        (Class::NonSync, Some(_)) => "quasiperiodic",
-        (Class::NonSync, None) => "nonsync",
+    #[test]
+    fn cycle_distance_ignores_the_phase() {
+        let h = |x: f64| [0.0, 0.0, x, 0.0, 9.0, 9.0, 9.0, 9.0];
+        let a = [h(0.1), h(0.2), h(0.1), h(0.2)];
+        let b = [h(0.2), h(0.1), h(0.2), h(0.1 + 1e-7)];
+        assert!(cycle_distance(&a, &b, 2) <= 1e-7 + 1e-15);
+        assert!((cycle_distance(&a, &b, 1) - 0.1).abs() < 1e-6);
+        // Velocities do not count.
+        assert_eq!(
+            position_distance(&h(0.3), &[0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0]),
+            0.0
+        );
     }
 }

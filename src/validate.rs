@@ -16,11 +16,10 @@
 //! the f64 system and the mismatch is counted as `coexisting`, not as an error. Raw figures
 //! are always printed too.
 
-use crate::classify::{position_distance, Class};
-use crate::cli::ValidateArgs;
-use crate::engine::{self, rk45::Rk45Engine, Engine};
+use crate::classify::{run_class, Class};
+use crate::engine::{rk45::Rk45Engine, Engine, EngineInfo, PointRun};
 use crate::plan::{Axis, Plan, StartMode};
-use crate::section::PointRun;
+use crate::section::cycle_distance;
 
 /// The outcome of comparing two engines' runs of the same plan.
 #[derive(Debug, Clone, Default)]
@@ -95,7 +94,7 @@ pub fn mismatches(
         .zip(reference)
         .enumerate()
         .filter(|(_, (a, r))| {
-            let (ca, cr) = (a.classify(&plan.numerics), r.classify(&plan.numerics));
+            let (ca, cr) = (run_class(&a, &plan.numerics), run_class(&r, &plan.numerics));
             match (ca, cr) {
                 (Class::Periodic(p), Class::Periodic(q)) if p == q => {
                     cycle_distance(&a.hits, &r.hits, p as usize) > max_distance
@@ -111,7 +110,7 @@ pub fn mismatches(
 /// True when it gives the engine's class and (for periodic points) cycles within
 /// `max_distance`. Diverged engine runs are never confirmed this way.
 pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_distance: f64) -> bool {
-    let class = run.classify(&plan.numerics);
+    let class = run_class(&run, &plan.numerics);
     if class == Class::Diverged {
         return false;
     }
@@ -120,7 +119,7 @@ pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_dista
     p.numerics.transient = 200;
     let params = plan.point_params(index);
     let (r, _) = crate::engine::rk45::run_point_rk45(&p, &params, run.final_state);
-    let rc = r.classify(&p.numerics);
+    let rc = run_class(&r, &p.numerics);
     match (class, rc) {
         (Class::Periodic(a), Class::Periodic(b)) if a == b => {
             cycle_distance(&run.hits, &r.hits, a as usize) <= max_distance
@@ -129,28 +128,11 @@ pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_dista
     }
 }
 
-/// Distance between the period-p cycles at the end of two hit sequences.
-pub fn cycle_distance(
-    a: &[crate::model::State<f64>],
-    b: &[crate::model::State<f64>],
-    p: usize,
-) -> f64 {
-    let ta = &a[a.len().saturating_sub(p)..];
-    let tb = &b[b.len().saturating_sub(p)..];
-    ta.iter()
-        .map(|x| {
-            tb.iter()
-                .map(|y| position_distance(x, y))
-                .fold(f64::INFINITY, f64::min)
-        })
-        .fold(0.0, f64::max)
-}
-
 /// Compare runs of the same points (`first` is the index of the first).
 pub fn compare(plan: &Plan, first: u64, runs: &[PointRun], reference: &[PointRun]) -> Comparison {
     let mut c = Comparison::default();
     for (k, (a, r)) in runs.iter().zip(reference).enumerate() {
-        let (ca, cr) = (a.classify(&plan.numerics), r.classify(&plan.numerics));
+        let (ca, cr) = (run_class(&a, &plan.numerics), run_class(&r, &plan.numerics));
         c.points += 1;
         if ca == cr {
             c.agree += 1;
@@ -184,90 +166,151 @@ pub fn thin_plan(plan: &Plan, sample: u64) -> Plan {
     p
 }
 
-pub fn run_cli(a: ValidateArgs) -> anyhow::Result<()> {
-    let plan = a.plan.to_plan()?;
-    if !(0.0..=1.0).contains(&a.min_agreement) {
-        return Err(crate::InputError::new("--min-agreement: allowed 0 ..= 1").into());
+/// The thresholds a validation must meet (`validate`'s flags).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thresholds {
+    /// Points sampled evenly from the plan (all when the plan is smaller).
+    pub sample: u64,
+    /// Least fraction of points whose period class must agree.
+    pub min_agreement: f64,
+    /// Largest cycle distance at points both call period-p.
+    pub max_distance: f64,
+    /// Points allowed above `max_distance`; `None`: 2% of the periodic points.
+    pub allowed_outliers: Option<u64>,
+}
+
+/// What a validation found; [`std::fmt::Display`] is the report `validate` prints.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub engine: EngineInfo,
+    /// The thinned plan both engines ran.
+    pub plan: Plan,
+    pub thresholds: Thresholds,
+    pub comparison: Comparison,
+    pub engine_s: f64,
+    pub reference_s: f64,
+    /// Points above `max_distance`, and how many are allowed.
+    pub outliers: u64,
+    pub allowed: u64,
+    /// Mismatched points (class or distance).
+    pub mismatches: Vec<u64>,
+    /// Mismatches the reference does not confirm as coexisting attractors.
+    pub unconfirmed: Vec<u64>,
+}
+
+impl Report {
+    /// Did the engine meet every threshold?
+    pub fn passed(&self) -> bool {
+        self.comparison.agreement() >= self.thresholds.min_agreement
+            && self.outliers <= self.allowed
+            && self.unconfirmed.len() as u64 <= self.allowed
     }
-    if plan.start == StartMode::Continuation {
-        eprintln!("rotorsweep: notice: validate compares fresh starts; --continuation ignored");
-    }
-    let thin = thin_plan(&plan, a.sample.max(1));
-    let mut eng = engine::make_engine(a.engine.engine, a.engine.adapter.as_deref())?;
-    let info = eng.info();
+}
+
+/// Validate `engine` against the rk45 reference on `plan` thinned to `t.sample` points,
+/// started fresh. The caller checks `t` and says what it ignores (continuation).
+pub fn validate(plan: &Plan, engine: &mut dyn Engine, t: Thresholds) -> anyhow::Result<Report> {
+    let thin = thin_plan(plan, t.sample.max(1));
     let n = thin.n_points();
-    eprintln!(
-        "rotorsweep: validating {} ({}) against rk45 on {n} points",
-        info.name, info.precision
-    );
     let t0 = std::time::Instant::now();
-    let runs = eng.run(&thin, 0..n)?;
-    let t_eng = t0.elapsed().as_secs_f64();
+    let runs = engine.run(&thin, 0..n)?;
+    let engine_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let reference = Rk45Engine.run(&thin, 0..n)?;
-    let t_ref = t1.elapsed().as_secs_f64();
-    let c = compare(&thin, 0, &runs, &reference);
-    let allowed = a
+    let reference_s = t1.elapsed().as_secs_f64();
+    let comparison = compare(&thin, 0, &runs, &reference);
+    let allowed = t
         .allowed_outliers
-        .unwrap_or(((c.distances.len() as f64) * 0.02).ceil() as u64);
-    let outliers = c.outliers(a.max_distance);
-    let bad = mismatches(&thin, 0, &runs, &reference, a.max_distance);
+        .unwrap_or(((comparison.distances.len() as f64) * 0.02).ceil() as u64);
+    let outliers = comparison.outliers(t.max_distance);
+    let bad = mismatches(&thin, 0, &runs, &reference, t.max_distance);
     let unconfirmed: Vec<u64> = {
         use rayon::prelude::*;
         bad.par_iter()
             .copied()
-            .filter(|&i| !confirmed_by_reference(&thin, i, &runs[i as usize], a.max_distance))
+            .filter(|&i| !confirmed_by_reference(&thin, i, &runs[i as usize], t.max_distance))
             .collect()
     };
-    let h = c.histogram();
-    println!(
-        "engine:            {} ({}{})",
-        info.name,
-        info.precision,
-        info.adapter.map(|s| format!(", {s}")).unwrap_or_default()
-    );
-    println!("points:            {n} (engine {t_eng:.2} s, rk45 {t_ref:.2} s)");
-    println!(
-        "class agreement:   {}/{} = {:.4} (min {})",
-        c.agree,
-        c.points,
-        c.agreement(),
-        a.min_agreement
-    );
-    println!("periodic compared: {}", c.distances.len());
-    println!(
-        "cycle distance:    median {:.3e}, max {:.3e}",
-        c.median_distance(),
-        c.max_distance()
-    );
-    println!(
-        "distance counts:   <=1e-6 {}, <=1e-5 {}, <=1e-4 {}, <=1e-2 {}, >1e-2 {}",
-        h[0], h[1], h[2], h[3], h[4]
-    );
-    println!(
-        "above {:.1e}:      {outliers} (allowed {allowed})",
-        a.max_distance
-    );
-    println!(
-        "mismatches:        {} ({} coexisting: rk45 from the engine's final state stays on \
-         the engine's orbit; {} unconfirmed, allowed {allowed})",
-        bad.len(),
-        bad.len() - unconfirmed.len(),
-        unconfirmed.len()
-    );
-    for (i, ca, cr) in c.disagreements.iter().take(20) {
-        let p = thin.point_params(*i);
-        println!(
-            "  differs at point {i} (omega {}, mu {}, k {}): engine {:?}, rk45 {:?}",
-            p.omega, p.mu, p.k, ca, cr
-        );
+    Ok(Report {
+        engine: engine.info(),
+        plan: thin,
+        thresholds: t,
+        comparison,
+        engine_s,
+        reference_s,
+        outliers,
+        allowed,
+        mismatches: bad,
+        unconfirmed,
+    })
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (c, t, info) = (&self.comparison, &self.thresholds, &self.engine);
+        let h = c.histogram();
+        writeln!(
+            f,
+            "engine:            {} ({}{})",
+            info.name,
+            info.precision,
+            info.adapter
+                .as_ref()
+                .map(|s| format!(", {s}"))
+                .unwrap_or_default()
+        )?;
+        writeln!(
+            f,
+            "points:            {} (engine {:.2} s, rk45 {:.2} s)",
+            self.plan.n_points(),
+            self.engine_s,
+            self.reference_s
+        )?;
+        writeln!(
+            f,
+            "class agreement:   {}/{} = {:.4} (min {})",
+            c.agree,
+            c.points,
+            c.agreement(),
+            t.min_agreement
+        )?;
+        writeln!(f, "periodic compared: {}", c.distances.len())?;
+        writeln!(
+            f,
+            "cycle distance:    median {:.3e}, max {:.3e}",
+            c.median_distance(),
+            c.max_distance()
+        )?;
+        writeln!(
+            f,
+            "distance counts:   <=1e-6 {}, <=1e-5 {}, <=1e-4 {}, <=1e-2 {}, >1e-2 {}",
+            h[0], h[1], h[2], h[3], h[4]
+        )?;
+        writeln!(
+            f,
+            "above {:.1e}:      {} (allowed {})",
+            t.max_distance, self.outliers, self.allowed
+        )?;
+        writeln!(
+            f,
+            "mismatches:        {} ({} coexisting: rk45 from the engine's final state stays on \
+             the engine's orbit; {} unconfirmed, allowed {})",
+            self.mismatches.len(),
+            self.mismatches.len() - self.unconfirmed.len(),
+            self.unconfirmed.len(),
+            self.allowed
+        )?;
+        for (i, ca, cr) in c.disagreements.iter().take(20) {
+            let p = self.plan.point_params(*i);
+            writeln!(
+                f,
+                "  differs at point {i} (omega {}, mu {}, k {}): engine {:?}, rk45 {:?}",
+                p.omega, p.mu, p.k, ca, cr
+            )?;
+        }
+        for i in &self.unconfirmed {
+            writeln!(f, "  unconfirmed: point {i}")?;
+        }
+        Ok(())
     }
-    for i in &unconfirmed {
-        println!("  unconfirmed: point {i}");
-    }
-    if c.agreement() < a.min_agreement || outliers > allowed || unconfirmed.len() as u64 > allowed {
-        anyhow::bail!("validation failed: below the thresholds above");
-    }
-    println!("validation passed");
-    Ok(())
 }

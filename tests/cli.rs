@@ -4,15 +4,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use clap::Parser;
-use rotorsweep::cli::{Cli, Command as Sub};
-
-fn rotorsweep(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
-        .args(args)
-        .output()
-        .expect("run rotorsweep")
-}
+mod common;
+use common::{rotorsweep, BIN};
 
 /// Run a scan that must be rejected; check exit 2, the message, and that `--out` was not made.
 fn rejected(extra: &[&str], needle: &str) {
@@ -84,7 +77,7 @@ fn gpu_engine_without_adapter_exits_2_with_help() {
     // Asking wgpu for a backend this platform lacks leaves it with no adapter.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+    let o = Command::new(BIN)
         .args([
             "scan",
             "--axis",
@@ -122,62 +115,6 @@ fn existing_out_needs_force() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
     assert!(!dir.path().join("summary.csv").exists());
-}
-
-#[test]
-fn parse_scan_flags() {
-    let cli = Cli::try_parse_from([
-        "rotorsweep",
-        "scan",
-        "--axis",
-        "omega=0.1:2:5",
-        "--axis",
-        "k=0:5:3",
-        "--set",
-        "mu=0.3",
-        "--continuation",
-        "--transient",
-        "50",
-        "--record",
-        "64",
-        "--max-step",
-        "0.01",
-        "--tol",
-        "1e-5",
-        "--max-period",
-        "16",
-        "--engine",
-        "cpu-f32",
-        "--out",
-        "x",
-    ])
-    .unwrap();
-    let Sub::Scan(a) = cli.command else {
-        panic!("not scan")
-    };
-    let plan = a.plan.to_plan().unwrap();
-    assert_eq!(plan.axes.len(), 2);
-    assert_eq!(plan.n_points(), 15);
-    assert_eq!(plan.params.mu, 0.3);
-    assert_eq!(plan.start, rotorsweep::plan::StartMode::Continuation);
-    assert_eq!(plan.numerics.transient, 50);
-    assert_eq!(plan.numerics.record, 64);
-    assert_eq!(plan.numerics.max_step, 0.01);
-    assert_eq!(plan.numerics.tol, 1e-5);
-    assert_eq!(plan.numerics.max_period, 16);
-    assert_eq!(a.engine.engine, rotorsweep::engine::EngineKind::CpuF32);
-    assert!(Cli::try_parse_from(["rotorsweep", "scan", "--engine", "warp"]).is_err());
-    assert!(Cli::try_parse_from(["rotorsweep", "scan", "--record", "-3"]).is_err());
-
-    // No axis: the seed's Figure 3(a) sweep.
-    let Sub::Scan(a) = Cli::try_parse_from(["rotorsweep", "scan"]).unwrap().command else {
-        panic!()
-    };
-    let plan = a.plan.to_plan().unwrap();
-    assert_eq!(
-        (plan.axes[0].name.as_str(), plan.params.mu, plan.params.k),
-        ("omega", 0.0, 0.0)
-    );
 }
 
 fn read(p: &Path) -> String {

@@ -4,7 +4,7 @@
 
 mod common;
 
-use rotorsweep::classify::Class;
+use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::Engine;
@@ -56,7 +56,7 @@ fn gpu_matches_cpu_f32_twin_over_50_periods() {
             d < TWIN_TOL,
             "omega {omega} mu {mu} k {k}: GPU vs cpu-f32 {d:e}"
         );
-        let class = a[0].classify(&plan.numerics);
+        let class = run_class(&a[0], &plan.numerics);
         assert!(
             matches!(class, Class::Periodic(_)),
             "omega {omega} k {k}: {class:?} is not a periodic point"
@@ -110,8 +110,8 @@ fn diverged_lanes_do_not_disturb_others() {
     plan.numerics.record = 40;
     let all = gpu.run(&plan, 0..10).unwrap();
     let cpu = CpuEngine::<f64>::new().run(&plan, 0..10).unwrap();
-    let classes: Vec<Class> = all.iter().map(|r| r.classify(&plan.numerics)).collect();
-    let cpu_classes: Vec<Class> = cpu.iter().map(|r| r.classify(&plan.numerics)).collect();
+    let classes: Vec<Class> = all.iter().map(|r| run_class(&r, &plan.numerics)).collect();
+    let cpu_classes: Vec<Class> = cpu.iter().map(|r| run_class(&r, &plan.numerics)).collect();
     assert_eq!(classes, cpu_classes);
     let diverged = classes.iter().filter(|c| **c == Class::Diverged).count();
     assert!((2..=8).contains(&diverged), "want a mix, got {classes:?}");
@@ -200,7 +200,10 @@ fn continuation_on_gpu_matches_cpu() {
     let b = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
     let mut differ = Vec::new();
     for i in 0..n as usize {
-        let (ca, cb) = (a[i].classify(&plan.numerics), b[i].classify(&plan.numerics));
+        let (ca, cb) = (
+            run_class(&a[i], &plan.numerics),
+            run_class(&b[i], &plan.numerics),
+        );
         if ca != cb {
             differ.push((plan.point_params(i as u64).k, ca, cb));
         }
@@ -220,5 +223,172 @@ fn continuation_on_gpu_matches_cpu() {
         )
         .unwrap()[0]
             .hits
+    );
+}
+
+/// Relative agreement of the shader's `drhs` with `model::rhs` on f32 dual numbers: both are
+/// the same f32 operations; the GPU may round a division or contract a*b+c differently.
+const DRHS_TOL: f32 = 1e-5;
+
+/// A probe kernel appended to the tangent shader: `drhs` of lane i's coefficients at phase
+/// `forcing[i]` and dual state (state, tangent) i, values then derivatives into `hits`.
+const DRHS_PROBE: &str = "
+@compute @workgroup_size(1)
+fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    let s = load_state(i);
+    let tp = tangent[2u * i];
+    let tv = tangent[2u * i + 1u];
+    let d = DState(array<vec2<f32>, 8>(
+        vec2<f32>(s.pos.x, tp.x), vec2<f32>(s.pos.y, tp.y), vec2<f32>(s.pos.z, tp.z), vec2<f32>(s.pos.w, tp.w),
+        vec2<f32>(s.vel.x, tv.x), vec2<f32>(s.vel.y, tv.y), vec2<f32>(s.vel.z, tv.z), vec2<f32>(s.vel.w, tv.w)));
+    let f = drhs(lanes[i].c, forcing[i], d);
+    for (var k = 0u; k < 8u; k = k + 1u) {
+        hits[16u * i + k] = f.s[k].x;
+        hits[16u * i + 8u + k] = f.s[k].y;
+    }
+}
+";
+
+/// Probe inputs: states inside and outside the auxiliary clearance (contact on), in all four
+/// quadrants, with tangents that excite every component, at several phases and parameters.
+fn drhs_cases() -> Vec<(Params, [f32; 2], [f32; 8], [f32; 8])> {
+    let mut out = Vec::new();
+    for i in 0..24u32 {
+        let f = i as f32;
+        let ang = 0.7 + 1.3 * f;
+        let rho = if i % 2 == 0 { 0.3 } else { 0.62 + 0.01 * f }; // clearance 0.5
+        let params = Params {
+            mu: 0.05 * (i % 5) as f64,
+            k: 0.5 + 0.25 * (i % 7) as f64,
+            d: 0.03 + 0.01 * (i % 3) as f64,
+            ..Params::SEED
+        };
+        let s = [
+            0.1 * (f * 0.9).sin(),
+            -0.05 * (f * 1.7).cos(),
+            rho * ang.cos(),
+            rho * ang.sin(),
+            0.2 * (f * 0.3).cos(),
+            -0.1 * (f * 0.5).sin(),
+            0.3 * (f * 1.1).sin(),
+            0.25 * (f * 0.7).cos(),
+        ];
+        let v: [f32; 8] = std::array::from_fn(|k| ((k as f32 + 1.0) * (f + 0.5)).sin());
+        let ph = 0.4 * f;
+        out.push((params, [ph.cos(), ph.sin()], s, v));
+    }
+    out
+}
+
+#[test]
+fn drhs_matches_the_dual_rhs_of_model_rs() {
+    use rotorsweep::engine::gpu::{Lane, TANGENT_SHADER_SOURCE};
+    use rotorsweep::integrate::tangent::Dual;
+    use rotorsweep::model::{rhs, Coeffs};
+    use wgpu::util::DeviceExt;
+
+    let Some(g) = common::gpu("drhs_matches_the_dual_rhs_of_model_rs") else {
+        return;
+    };
+    let ctx = g.as_ref().unwrap().context();
+    let (dev, queue) = (&ctx.device, &ctx.queue);
+    let cases = drhs_cases();
+    let n = cases.len();
+    let lanes: Vec<Lane> = cases
+        .iter()
+        .map(|(p, ..)| Lane {
+            c: Coeffs::<f32>::new(p),
+            h: 0.0,
+            n: 1,
+            table: 0,
+            _pad: 0,
+        })
+        .collect();
+    let forcing: Vec<[f32; 2]> = cases.iter().map(|c| c.1).collect();
+    let states: Vec<f32> = cases.iter().flat_map(|c| c.2).collect();
+    let tangents: Vec<f32> = cases.iter().flat_map(|c| c.3).collect();
+    let storage = |contents: &[u8]| {
+        dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        })
+    };
+    let bufs = [
+        (1, storage(bytemuck::cast_slice(&lanes))),
+        (2, storage(bytemuck::cast_slice(&forcing))),
+        (3, storage(bytemuck::cast_slice(&states))),
+        (6, storage(&vec![0u8; n * 16 * 4])),
+        (7, storage(bytemuck::cast_slice(&tangents))),
+    ];
+    let src = format!("{TANGENT_SHADER_SOURCE}\n{DRHS_PROBE}");
+    let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("drhs probe"),
+        source: wgpu::ShaderSource::Wgsl(src.into()),
+    });
+    let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("drhs_probe"),
+        layout: None,
+        module: &module,
+        entry_point: Some("drhs_probe"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let entries: Vec<wgpu::BindGroupEntry> = bufs
+        .iter()
+        .map(|(b, buf)| wgpu::BindGroupEntry {
+            binding: *b,
+            resource: buf.as_entire_binding(),
+        })
+        .collect();
+    let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
+    });
+    let out_bytes = (n * 16 * 4) as u64;
+    let staging = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: out_bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = dev.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(n as u32, 1, 1);
+    }
+    enc.copy_buffer_to_buffer(&bufs[3].1, 0, &staging, 0, out_bytes);
+    queue.submit([enc.finish()]);
+    staging
+        .slice(..)
+        .map_async(wgpu::MapMode::Read, |r| r.unwrap());
+    dev.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let got: Vec<f32> =
+        bytemuck::cast_slice(&staging.slice(..).get_mapped_range().unwrap()).to_vec();
+
+    let mut contact = 0;
+    for (i, (p, cs, s, v)) in cases.iter().enumerate() {
+        let c = Coeffs::<f32>::new(p).map(|x| Dual::new(x, 0.0));
+        let y: [Dual<f32>; 8] = std::array::from_fn(|k| Dual::new(s[k], v[k]));
+        let want = rhs(&c, Dual::new(cs[0], 0.0), Dual::new(cs[1], 0.0), &y);
+        contact += usize::from(s[2].hypot(s[3]) > p.clearance as f32);
+        for k in 0..8 {
+            let (gv, gd) = (got[16 * i + k], got[16 * i + 8 + k]);
+            for (what, g, w) in [("value", gv, want[k].v), ("derivative", gd, want[k].d)] {
+                let err = (g - w).abs() / w.abs().max(1e-3);
+                assert!(
+                    err <= DRHS_TOL,
+                    "case {i} component {k} {what}: shader {g}, model.rs {w} (rel {err:e})"
+                );
+            }
+        }
+    }
+    assert!(
+        contact >= 8 && contact <= 16,
+        "{contact} of {n} cases in contact"
     );
 }

@@ -2,7 +2,7 @@
 //! summary columns. (The Lorenz check and the Jacobian-vs-finite-differences check are unit
 //! tests in `src/integrate/tangent.rs`.)
 
-use rotorsweep::classify::Class;
+use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::rk45::Rk45Engine;
 use rotorsweep::engine::Engine;
@@ -32,7 +32,7 @@ fn periodic_points_are_negative_and_the_chaotic_band_positive() {
     for (i, r) in runs.iter().enumerate() {
         let l = r.lyapunov.expect("exponent computed");
         let k = p.point_params(i as u64).k;
-        match r.classify(&p.numerics) {
+        match run_class(&r, &p.numerics) {
             Class::Periodic(_) => {
                 periodic += 1;
                 assert!(l < 0.0, "periodic point k = {k} has exponent {l}");
@@ -78,7 +78,7 @@ fn cpu_and_rk45_exponents_agree() {
     let b = Rk45Engine.run(&p, 0..5).unwrap();
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
-        let (cx, cy) = (x.classify(&p.numerics), y.classify(&p.numerics));
+        let (cx, cy) = (run_class(&x, &p.numerics), run_class(&y, &p.numerics));
         eprintln!(
             "k {}: cpu {lx:.5} ({cx:?}), rk45 {ly:.5} ({cy:?})",
             p.point_params(i as u64).k
@@ -99,7 +99,7 @@ fn cpu_and_rk45_exponents_agree() {
 fn summary_has_lyapunov_and_class_columns() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("l");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+    let o = std::process::Command::new(common::BIN)
         .args([
             "scan",
             "--axis",
@@ -151,7 +151,7 @@ fn gpu_and_cpu_exponents_agree() {
     let mut compared = 0;
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
-        let (cx, cy) = (x.classify(&p.numerics), y.classify(&p.numerics));
+        let (cx, cy) = (run_class(&x, &p.numerics), run_class(&y, &p.numerics));
         eprintln!(
             "k {}: gpu {lx:.6} ({cx:?}), cpu {ly:.6} ({cy:?})",
             p.point_params(i as u64).k
@@ -176,7 +176,7 @@ fn gpu_and_cpu_exponents_agree() {
 #[test]
 fn inspect_reports_the_exponent() {
     let dir = tempfile::tempdir().unwrap();
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+    let o = std::process::Command::new(common::BIN)
         .args([
             "inspect",
             "--set",

@@ -10,9 +10,10 @@ use std::process::Command;
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::Engine;
 use rotorsweep::model::State;
+use rotorsweep::outputs::Compression;
 use rotorsweep::plan::Plan;
 use rotorsweep::scan::{prepare_out_dir, run_scan, ScanOptions, ScanOutcome};
-use rotorsweep::sink::mcap::{read_batches, Compression};
+use rotorsweep::sink::mcap::read_batches;
 
 /// A plan of 512 points (several CPU tiles), with diverging points among them.
 fn plan() -> Plan {
@@ -97,12 +98,7 @@ fn round_trip_gpu_uncompressed() {
     round_trip(g.as_mut().unwrap(), Compression::None);
 }
 
-fn rotorsweep(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use common::rotorsweep;
 
 #[test]
 fn overhead_is_small_and_info_reports_it() {

@@ -7,16 +7,11 @@ use std::process::Command;
 
 use rotorsweep::sink::png::{class_bucket, CLASS_COLORS};
 
+mod common;
+
+/// Run the binary; it must succeed.
 fn rotorsweep(args: &[&str]) {
-    let o = Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    common::rotorsweep_ok(args);
 }
 
 /// (width, height, pixel -> count) of an RGB(A) PNG.

@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 use rotorsweep::checkpoint::Manifest;
 use rotorsweep::sink::mcap::read_batches;
 
-const BIN: &str = env!("CARGO_BIN_EXE_rotorsweep");
+mod common;
+use common::{rotorsweep as run, BIN};
 
 /// 30 tiles of 20 points on the cpu engine, a few seconds in all.
 const PLAN: &[&str] = &[
@@ -27,10 +28,6 @@ const PLAN: &[&str] = &[
     "20",
     "--quiet",
 ];
-
-fn run(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().unwrap()
-}
 
 fn spawn(args: &[&str]) -> Child {
     Command::new(BIN)

@@ -2,14 +2,12 @@
 
 mod common;
 
-use rotorsweep::classify::Class;
-use rotorsweep::engine::cpu::run_chain;
+use rotorsweep::classify::{run_class, Class};
+use rotorsweep::engine::cpu::{run_chain, run_point};
 use rotorsweep::engine::rk45::run_point_rk45;
 use rotorsweep::engine::{cpu::CpuEngine, Engine};
-use rotorsweep::integrate::rk4::RotorStepper;
 use rotorsweep::model::Params;
 use rotorsweep::plan::{Plan, StartMode};
-use rotorsweep::section::run_point;
 
 /// A state on the attractor of `params`: 1000 periods of the reference from the default start.
 fn on_attractor(plan: &Plan, params: &Params) -> [f64; 8] {
@@ -33,13 +31,13 @@ fn rk4_vs_dopri(omega: f64, mu: f64, k: f64, max_step: f64) -> f64 {
     plan.numerics.record = 64;
     let (reference, stats) = run_point_rk45(&plan, &params, s0);
     assert_eq!(
-        reference.classify(&plan.numerics),
+        run_class(&reference, &plan.numerics),
         Class::Periodic(1),
         "omega {omega} k {k}"
     );
     assert!(stats.rejected < stats.accepted / 5, "{stats:?}");
-    let stepper = RotorStepper::<f64>::new(&params, max_step);
-    let rk4 = run_point(&plan.numerics, s0, |x| x, |s| stepper.period(s));
+    plan.numerics.max_step = max_step;
+    let rk4 = run_point::<f64>(&plan, &params, s0);
     common::max_position_diff(&rk4.hits, &reference.hits)
 }
 
@@ -79,7 +77,7 @@ fn fresh_class(omega: f64) -> Class {
     };
     plan.validate().unwrap();
     let run = &CpuEngine::<f64>::new().run(&plan, 0..1).unwrap()[0];
-    run.classify(&plan.numerics)
+    run_class(&run, &plan.numerics)
 }
 
 #[test]
@@ -135,13 +133,7 @@ fn continuation_carries_the_state() {
     // Later points start from the previous point's final state, not from the initial one.
     for i in 1..3 {
         let params = plan.point_params(i as u64);
-        let stepper = RotorStepper::<f64>::new(&params, plan.numerics.max_step);
-        let from_prev = run_point(
-            &plan.numerics,
-            cont[i - 1].final_state,
-            |x| x,
-            |s| stepper.period(s),
-        );
+        let from_prev = run_point::<f64>(&plan, &params, cont[i - 1].final_state);
         assert_eq!(
             cont[i],
             from_prev,

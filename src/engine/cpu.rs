@@ -12,12 +12,13 @@ use std::ops::Range;
 use num_traits::Float;
 use rayon::prelude::*;
 
+use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
 use super::simd::{run_group, LaneFloat, LaneJob};
-use super::{group_by_n, next_start, par_chains, run_by_position, Engine, EngineInfo};
-use crate::integrate::rk4::RotorStepper;
-use crate::model::{Real, State};
+use super::{group_by_n, par_chains, run_by_position, run_chain_with, Engine, EngineInfo};
+use crate::integrate::rk4::{period_steps, RotorStepper};
+use crate::integrate::tangent::{start_vector, Benettin, Dual};
+use crate::model::{self, Coeffs, Params, Real, State};
 use crate::plan::{Plan, Tile};
-use crate::section::{run_point, PointRun};
 
 /// Fixed-step RK4 over all cores in precision `T`.
 #[derive(Debug, Default)]
@@ -28,6 +29,114 @@ pub struct CpuEngine<T> {
 impl<T> CpuEngine<T> {
     pub fn new() -> Self {
         CpuEngine { _t: PhantomData }
+    }
+}
+
+/// One point's fixed-step RK4 in precision `T`: the scalar [`PeriodStepper`].
+pub struct ScalarRk4<T> {
+    rotor: RotorStepper<T>,
+    s: State<T>,
+}
+
+impl<T: Float + Real> ScalarRk4<T> {
+    pub fn new(params: &Params, max_step: f64, start: State<f64>) -> Self {
+        ScalarRk4 {
+            rotor: RotorStepper::new(params, max_step),
+            s: start.map(|x| T::from(x).expect("f64 converts")),
+        }
+    }
+
+    /// Steps per forcing period.
+    pub fn n(&self) -> u32 {
+        self.rotor.n()
+    }
+
+    /// The step size.
+    pub fn h(&self) -> f64 {
+        self.rotor.h.to_f64().expect("converts")
+    }
+}
+
+impl<T: Float + Real> PeriodStepper for ScalarRk4<T> {
+    fn lanes(&self) -> usize {
+        1
+    }
+    #[inline]
+    fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
+        let to_f64 = |s: &State<T>| s.map(|x| x.to_f64().expect("converts"));
+        alive[0] = self.rotor.period_observed(&mut self.s, |s| {
+            if O::ACTIVE {
+                observer.step(0, &to_f64(s));
+            }
+        });
+    }
+    fn state(&self, _lane: usize) -> State<f64> {
+        self.s.map(|x| x.to_f64().expect("converts"))
+    }
+}
+
+/// One point's fixed-step RK4 of the state and its tangent (dual numbers, f64), with
+/// Benettin's renormalisation every period: the same hits, bit for bit, as [`ScalarRk4`]
+/// in f64, plus the largest Lyapunov exponent over the recorded periods.
+pub struct TangentRk4 {
+    rotor: RotorStepper<f64>,
+    coeffs: Coeffs<Dual<f64>>,
+    s: [Dual<f64>; 8],
+    benettin: Benettin,
+    period: f64,
+}
+
+impl TangentRk4 {
+    pub fn new(params: &Params, max_step: f64, start: State<f64>) -> Self {
+        let rotor = RotorStepper::<f64>::new(params, max_step);
+        let v0 = start_vector::<8>();
+        TangentRk4 {
+            coeffs: rotor.coeffs.map(constant),
+            rotor,
+            s: std::array::from_fn(|i| Dual::new(start[i], v0[i])),
+            benettin: Benettin::default(),
+            period: params.period(),
+        }
+    }
+}
+
+/// A dual number with zero derivative.
+fn constant(x: f64) -> Dual<f64> {
+    Dual::new(x, 0.0)
+}
+
+impl PeriodStepper for TangentRk4 {
+    fn lanes(&self) -> usize {
+        1
+    }
+    fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
+        let h = constant(self.rotor.h);
+        alive[0] = period_steps(
+            &self.rotor.table,
+            &self.coeffs,
+            h,
+            constant,
+            &mut self.s,
+            |s| {
+                let v = s.map(|x| x.v);
+                if model::is_diverged(&v) {
+                    return false;
+                }
+                if O::ACTIVE {
+                    observer.step(0, &v);
+                }
+                true
+            },
+        );
+    }
+    fn state(&self, _lane: usize) -> State<f64> {
+        self.s.map(|x| x.v)
+    }
+    fn end_period(&mut self, recorded: bool) {
+        self.benettin.renormalise(&mut self.s, recorded);
+    }
+    fn exponent(&self, _lane: usize) -> Option<f64> {
+        self.benettin.exponent(self.period)
     }
 }
 
@@ -44,55 +153,25 @@ pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRu
     )
 }
 
-/// One point with the tangent equations (dual numbers): the same hits, bit for bit, as the
-/// plain run, plus the largest Lyapunov exponent over the recorded periods.
-pub fn run_point_tangent(
-    plan: &Plan,
-    params: &crate::model::Params,
-    start: State<f64>,
-) -> PointRun {
-    use crate::integrate::rk4::step;
-    use crate::integrate::tangent::{start_vector, Benettin, Dual};
-    let st = RotorStepper::<f64>::new(params, plan.numerics.max_step);
-    let c = st.coeffs;
-    let dc = |x: f64| Dual::new(x, 0.0);
-    let cd = c.map(dc);
-    let v0 = start_vector::<8>();
-    let mut s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(start[i], v0[i]));
-    let values = |s: &[Dual<f64>; 8]| -> State<f64> { s.map(|x| x.v) };
-    let n = &plan.numerics;
-    let mut b = Benettin::default();
-    let mut hits = Vec::with_capacity(n.record as usize);
-    for period in 0..n.transient + n.record {
-        let before = values(&s);
-        for j in 0..st.n() {
-            s = step(
-                |stage, y| {
-                    let (cs, sn) = st.table.at(j, stage);
-                    crate::model::rhs(&cd, dc(cs), dc(sn), y)
-                },
-                &s,
-                dc(st.h),
-            );
-            if crate::model::is_diverged(&values(&s)) {
-                return PointRun {
-                    hits,
-                    diverged_at: Some(period),
-                    final_state: before,
-                    lyapunov: None,
-                };
-            }
-        }
-        b.renormalise(&mut s, period >= n.transient);
-        if period >= n.transient {
-            hits.push(values(&s));
-        }
-    }
-    PointRun {
-        hits,
-        diverged_at: None,
-        final_state: values(&s),
-        lyapunov: b.exponent(params.period()),
+/// One point with the tangent equations ([`TangentRk4`]).
+pub fn run_point_tangent(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+    let mut t = TangentRk4::new(params, plan.numerics.max_step, start);
+    drive_one(&plan.numerics, &mut t)
+}
+
+/// One point with plain RK4 in precision `T` ([`ScalarRk4`]).
+pub fn run_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+    let mut s = ScalarRk4::<T>::new(params, plan.numerics.max_step, start);
+    drive_one(&plan.numerics, &mut s)
+}
+
+/// One point on the scalar path: the tangent run with `--lyapunov` (f64 whatever `T`: its
+/// hits are the f64 plain run's), else plain RK4 in `T`.
+pub fn scalar_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+    if plan.numerics.lyapunov {
+        run_point_tangent(plan, params, start)
+    } else {
+        run_point::<T>(plan, params, start)
     }
 }
 
@@ -103,28 +182,9 @@ pub fn run_chain_segment<T: Float + Real>(
     positions: Range<u32>,
     start: State<f64>,
 ) -> Vec<PointRun> {
-    let to_t = |s: &[f64; 8]| -> [T; 8] { std::array::from_fn(|i| T::from(s[i]).unwrap()) };
-    let mut out: Vec<PointRun> = Vec::with_capacity((positions.end - positions.start) as usize);
-    for pos in positions {
-        let params = plan.point_params(plan.point_of(chain, pos));
-        let start = match out.last() {
-            Some(prev) => next_start(plan, prev),
-            None => start,
-        };
-        if plan.numerics.lyapunov {
-            // Tangent runs are f64 and scalar: their hits are the f64 plain run's.
-            out.push(run_point_tangent(plan, &params, start));
-            continue;
-        }
-        let stepper = RotorStepper::<T>::new(&params, plan.numerics.max_step);
-        out.push(run_point(
-            &plan.numerics,
-            to_t(&start),
-            |x: T| x.to_f64().unwrap(),
-            |s| stepper.period(s),
-        ));
-    }
-    out
+    run_chain_with(plan, chain, positions, start, |params, start| {
+        scalar_point::<T>(plan, params, start)
+    })
 }
 
 /// Integrate a tile with SIMD lane groups: at each position along the chains, the points
@@ -134,7 +194,6 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     tile: &Tile,
     starts: &[State<f64>],
 ) -> anyhow::Result<Vec<PointRun>> {
-    let len = (tile.positions.end - tile.positions.start) as usize;
     run_by_position(plan, tile, starts, |jobs| {
         let groups = group_by_n(jobs, L, |a, b| a == b);
         let runs: Vec<Vec<PointRun>> = groups
@@ -145,11 +204,7 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
                     // Too few points to fill the lanes (a lone continuation chain), or a
                     // tangent run: the scalar path, which gives the same bits.
                     g.iter()
-                        .flat_map(|j| {
-                            let c = (j.slot / len) as u64 + tile.chains.start;
-                            let pos = tile.positions.start + (j.slot % len) as u32;
-                            run_chain_segment::<T>(plan, c, pos..pos + 1, j.start)
-                        })
+                        .map(|j| scalar_point::<T>(plan, &j.params, j.start))
                         .collect()
                 } else {
                     let lj: Vec<LaneJob> = g
@@ -167,8 +222,9 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     })
 }
 
-/// SIMD lanes per group: one AVX2 register of f32, two of f64 (more work in flight per
-/// step than one register; measured in `results/bench`).
+/// SIMD lanes per group: 8 f32 or 8 f64 (one AVX2 register of f32; one AVX-512 register of
+/// f64, two AVX2 ones), which keeps more work in flight per step than a narrower group
+/// (measured in `results/bench`).
 pub const LANES_F32: usize = 8;
 pub const LANES_F64: usize = 8;
 

@@ -1,7 +1,8 @@
 //! Engines: the things that turn a range of plan points into [`PointRun`]s.
 //!
 //! All engines implement [`Engine`] over the same [`Plan`] and hand back raw section hits;
-//! classification and output are shared ([`crate::scan`]). A call covers whole continuation
+//! classification ([`crate::classify`]) and output ([`crate::sink`]) are shared. Every CPU
+//! path integrates a point through the one driver in [`run`]. A call covers whole continuation
 //! chains (see [`Plan::chains`]); under continuation each chain's points run in order, each
 //! starting from the previous point's final state, or from the plan's initial state when the
 //! previous point diverged (a diverged state cannot be continued).
@@ -15,14 +16,16 @@ use std::ops::Range;
 
 use serde::Serialize;
 
-use crate::model::State;
+use crate::model::{Params, State};
 use crate::plan::{Plan, StartMode, Tile};
-use crate::section::PointRun;
 
 pub mod cpu;
 pub mod gpu;
 pub mod rk45;
+pub mod run;
 pub mod simd;
+
+pub use run::PointRun;
 
 /// What ran a scan, for `scan.json` and the human summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -170,6 +173,28 @@ pub fn par_chains(
     runs.into_iter().flatten().collect()
 }
 
+/// Integrate positions `positions` of chain `chain` one point after another with
+/// `point(params, start)`, the first from `start`, each next one from [`next_start`] of the
+/// previous (the scalar engines' chain walk).
+pub fn run_chain_with(
+    plan: &Plan,
+    chain: u64,
+    positions: std::ops::Range<u32>,
+    start: State<f64>,
+    point: impl Fn(&Params, State<f64>) -> PointRun,
+) -> Vec<PointRun> {
+    let mut out: Vec<PointRun> = Vec::with_capacity((positions.end - positions.start) as usize);
+    for pos in positions {
+        let params = plan.point_params(plan.point_of(chain, pos));
+        let start = match out.last() {
+            Some(prev) => next_start(plan, prev),
+            None => start,
+        };
+        out.push(point(&params, start));
+    }
+    out
+}
+
 impl EngineInfo {
     /// The info of a CPU engine on rayon's threads.
     pub fn cpu(name: &str, precision: &str) -> Self {
@@ -192,8 +217,8 @@ pub fn next_start(plan: &Plan, prev: &PointRun) -> State<f64> {
     }
 }
 
-/// Engine choice on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize)]
+/// Engine choice (`--engine`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EngineKind {
     /// The GPU when an adapter exists (hardware first, then software), else `cpu`.
@@ -211,16 +236,52 @@ pub enum EngineKind {
 }
 
 impl EngineKind {
+    /// Every kind, in the order `--help` lists them.
+    pub const ALL: [EngineKind; 6] = [
+        EngineKind::Auto,
+        EngineKind::Gpu,
+        EngineKind::Cpu,
+        EngineKind::CpuF32,
+        EngineKind::CpuScalar,
+        EngineKind::Rk45,
+    ];
+
+    /// The name `--engine` takes (and [`EngineInfo::name`] reports, except for `auto`).
+    pub fn name(self) -> &'static str {
+        match self {
+            EngineKind::Auto => "auto",
+            EngineKind::Gpu => "gpu",
+            EngineKind::Cpu => "cpu",
+            EngineKind::CpuF32 => "cpu-f32",
+            EngineKind::CpuScalar => "cpu-scalar",
+            EngineKind::Rk45 => "rk45",
+        }
+    }
+
     /// The kind that runs the engine named `name` (as in [`EngineInfo::name`]).
     pub fn from_name(name: &str) -> Option<EngineKind> {
-        Some(match name {
-            "gpu" => EngineKind::Gpu,
-            "cpu" => EngineKind::Cpu,
-            "cpu-f32" => EngineKind::CpuF32,
-            "cpu-scalar" => EngineKind::CpuScalar,
-            "rk45" => EngineKind::Rk45,
-            _ => return None,
-        })
+        EngineKind::ALL
+            .into_iter()
+            .find(|k| *k != EngineKind::Auto && k.name() == name)
+    }
+}
+
+impl std::fmt::Display for EngineKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for EngineKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        EngineKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = EngineKind::ALL.iter().map(|k| k.name()).collect();
+                format!("'{s}': allowed {}", names.join(", "))
+            })
     }
 }
 

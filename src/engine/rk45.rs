@@ -8,11 +8,12 @@
 
 use std::ops::Range;
 
-use super::{next_start, par_chains, Engine, EngineInfo};
-use crate::integrate::dopri5::{Dopri5, Options};
-use crate::model::{self, Coeffs, State};
+use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
+use super::{par_chains, run_chain_with, Engine, EngineInfo};
+use crate::integrate::dopri5::{Dopri5, Options, Stats};
+use crate::integrate::tangent::{start_vector, Benettin, Dual};
+use crate::model::{self, Coeffs, Params, State};
 use crate::plan::{Plan, Tile};
-use crate::section::{run_point, PointRun};
 
 /// Dormand–Prince reference engine.
 #[derive(Debug, Default)]
@@ -28,90 +29,106 @@ fn solver<const N: usize>(plan: &Plan, period: f64) -> Dopri5<N> {
     })
 }
 
-/// One point with Dormand–Prince on the state and its tangent (16 equations, the tangent's
-/// right-hand side `J(s) v` from dual numbers); the exponent as in the fixed-step engines.
-pub fn run_point_rk45_tangent(plan: &Plan, params: &model::Params, start: State<f64>) -> PointRun {
-    use crate::integrate::tangent::{start_vector, Benettin, Dual};
-    let c = Coeffs::<f64>::new(params);
-    let dc = |x: f64| Dual::new(x, 0.0);
-    let cd = c.map(dc);
-    let period = params.period();
-    let omega = params.omega;
-    let mut solver = solver::<16>(plan, period);
-    let v0 = start_vector::<8>();
-    let mut y: [f64; 16] = std::array::from_fn(|i| if i < 8 { start[i] } else { v0[i - 8] });
-    let n = &plan.numerics;
-    let mut b = Benettin::default();
-    let mut hits = Vec::new();
-    let state = |y: &[f64; 16]| -> State<f64> { std::array::from_fn(|i| y[i]) };
-    for p in 0..n.transient + n.record {
-        let before = state(&y);
-        let res = solver.integrate_until(
-            |t, y| {
-                let ph = omega * t;
-                let s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
-                let f = model::rhs(&cd, dc(ph.cos()), dc(ph.sin()), &s);
-                std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
-            },
-            0.0,
+/// One point's Dormand–Prince run, plain (`N = 8`) or with the tangent (`N = 16`: the
+/// tangent's right-hand side `J(s) v` from dual numbers, renormalised every period as in
+/// the fixed-step engines). The driver's observer is not called: adaptive steps are not
+/// the fixed-step series `inspect` shows.
+pub struct Rk45Point<const N: usize> {
+    coeffs: Coeffs<f64>,
+    omega: f64,
+    period: f64,
+    solver: Dopri5<N>,
+    y: [f64; N],
+    benettin: Benettin,
+}
+
+impl<const N: usize> Rk45Point<N> {
+    pub fn new(plan: &Plan, params: &Params, start: State<f64>) -> Self {
+        let period = params.period();
+        let v0 = start_vector::<8>();
+        Rk45Point {
+            coeffs: Coeffs::new(params),
+            omega: params.omega,
             period,
-            &mut y,
-            |y| model::is_diverged(&std::array::from_fn(|i| y[i])),
-        );
-        if !matches!(res, Ok(None)) {
-            return PointRun {
-                hits,
-                diverged_at: Some(p),
-                final_state: before,
-                lyapunov: None,
-            };
-        }
-        let mut d: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
-        b.renormalise(&mut d, p >= n.transient);
-        for i in 0..8 {
-            y[i + 8] = d[i].d;
-        }
-        if p >= n.transient {
-            hits.push(state(&y));
+            solver: solver::<N>(plan, period),
+            y: std::array::from_fn(|i| if i < 8 { start[i] } else { v0[i - 8] }),
+            benettin: Benettin::default(),
         }
     }
-    PointRun {
-        hits,
-        diverged_at: None,
-        final_state: state(&y),
-        lyapunov: b.exponent(period),
+
+    /// The solver's counters so far.
+    pub fn stats(&self) -> Stats {
+        self.solver.stats
+    }
+
+    fn duals(&self) -> [Dual<f64>; 8] {
+        std::array::from_fn(|i| Dual::new(self.y[i], self.y[i + 8]))
     }
 }
 
-/// Integrate one point from `start` with Dormand–Prince; also returns the solver's counters.
-pub fn run_point_rk45(
-    plan: &Plan,
-    params: &model::Params,
-    start: State<f64>,
-) -> (PointRun, crate::integrate::dopri5::Stats) {
-    let c = Coeffs::<f64>::new(params);
-    let period = params.period();
-    let omega = params.omega;
-    let mut solver = solver::<8>(plan, period);
-    let run = run_point(
+impl<const N: usize> PeriodStepper for Rk45Point<N> {
+    fn lanes(&self) -> usize {
+        1
+    }
+    fn advance<O: StepObserver>(&mut self, alive: &mut [bool], _observer: &mut O) {
+        let (c, omega) = (self.coeffs, self.omega);
+        let cd = c.map(|x| Dual::new(x, 0.0));
+        let res = self.solver.integrate_until(
+            |t, y: &[f64; N]| {
+                let (cs, sn) = ((omega * t).cos(), (omega * t).sin());
+                if N == 8 {
+                    let s: State<f64> = std::array::from_fn(|i| y[i]);
+                    let f = model::rhs(&c, cs, sn, &s);
+                    std::array::from_fn(|i| f[i])
+                } else {
+                    let s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
+                    let dc = |x: f64| Dual::new(x, 0.0);
+                    let f = model::rhs(&cd, dc(cs), dc(sn), &s);
+                    std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
+                }
+            },
+            0.0,
+            self.period,
+            &mut self.y,
+            |y| model::is_diverged(&std::array::from_fn(|i| y[i])),
+        );
+        alive[0] = matches!(res, Ok(None));
+    }
+    fn state(&self, _lane: usize) -> State<f64> {
+        std::array::from_fn(|i| self.y[i])
+    }
+    fn end_period(&mut self, recorded: bool) {
+        if N == 16 {
+            let mut d = self.duals();
+            self.benettin.renormalise(&mut d, recorded);
+            for (i, x) in d.iter().enumerate() {
+                self.y[i + 8] = x.d;
+            }
+        }
+    }
+    fn exponent(&self, _lane: usize) -> Option<f64> {
+        if N == 16 {
+            self.benettin.exponent(self.period)
+        } else {
+            None
+        }
+    }
+}
+
+/// One point with Dormand–Prince on the state and its tangent: the largest Lyapunov exponent
+/// as in the fixed-step engines.
+pub fn run_point_rk45_tangent(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+    drive_one(
         &plan.numerics,
-        start,
-        |x| x,
-        |s| {
-            let res = solver.integrate_until(
-                |t, y| {
-                    let ph = omega * t;
-                    model::rhs(&c, ph.cos(), ph.sin(), y)
-                },
-                0.0,
-                period,
-                s,
-                model::is_diverged,
-            );
-            matches!(res, Ok(None))
-        },
-    );
-    (run, solver.stats)
+        &mut Rk45Point::<16>::new(plan, params, start),
+    )
+}
+
+/// Integrate one point from `start` with Dormand–Prince; also returns the solver's counters.
+pub fn run_point_rk45(plan: &Plan, params: &Params, start: State<f64>) -> (PointRun, Stats) {
+    let mut p = Rk45Point::<8>::new(plan, params, start);
+    let run = drive_one(&plan.numerics, &mut p);
+    (run, p.stats())
 }
 
 /// Integrate positions `positions` of chain `chain` with the reference, the first from
@@ -122,20 +139,13 @@ pub fn run_chain_rk45(
     positions: Range<u32>,
     start: State<f64>,
 ) -> Vec<PointRun> {
-    let mut out: Vec<PointRun> = Vec::new();
-    for pos in positions {
-        let params = plan.point_params(plan.point_of(chain, pos));
-        let start = match out.last() {
-            Some(prev) => next_start(plan, prev),
-            None => start,
-        };
-        out.push(if plan.numerics.lyapunov {
-            run_point_rk45_tangent(plan, &params, start)
+    run_chain_with(plan, chain, positions, start, |params, start| {
+        if plan.numerics.lyapunov {
+            run_point_rk45_tangent(plan, params, start)
         } else {
-            run_point_rk45(plan, &params, start).0
-        });
-    }
-    out
+            run_point_rk45(plan, params, start).0
+        }
+    })
 }
 
 impl Engine for Rk45Engine {

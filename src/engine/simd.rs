@@ -1,23 +1,25 @@
 //! SIMD lanes for the CPU engines: `L` parameter points integrated in lockstep, one per lane
 //! of a [`Lanes`] bundle, with element-wise arithmetic that LLVM turns into vector
-//! instructions (AVX2 when the processor has it, chosen at run time; SSE2 otherwise).
+//! instructions (AVX-512F or AVX2 when the processor has it, chosen at run time; SSE2
+//! otherwise). The group is a [`PeriodStepper`] of the one point driver.
 //!
 //! Every lane computes exactly the scalar operations of [`crate::model::rhs`] and
 //! [`crate::integrate::rk4::step`] in the same order — Rust never fuses a multiply and an add
 //! on its own — so the results are bit-for-bit those of the scalar code (tested). Lanes of a
 //! group share N (steps per period), hence the forcing table; each has its own coefficients
 //! and step. A lane that diverges is frozen (its slot reset to a benign state so it cannot
-//! slow the others with infinities) and reported as the scalar engine would.
+//! slow the others with infinities) and reported as the scalar engine would. Divergence is
+//! `model::is_diverged` lane by lane, written so the all-fine case vectorises.
 #![allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
 use num_traits::Float;
 
-use crate::integrate::rk4::{step, ForcingTable};
+use super::run::{drive, PeriodStepper, PointRun, StepObserver};
+use crate::integrate::rk4::{period_steps, ForcingTable};
 use crate::model::{self, Coeffs, Params, Real, State, DIM};
 use crate::plan::Numerics;
-use crate::section::PointRun;
 
 /// `L` values of `T`, operated on element-wise.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,112 +111,118 @@ pub struct LaneJob {
     pub start: State<f64>,
 }
 
-/// The lane group's integration, generic; compiled twice (baseline and AVX2).
+/// Up to `L` points that share N in lockstep: the SIMD [`PeriodStepper`].
+struct LaneGroup<T, const L: usize> {
+    table: ForcingTable<T>,
+    coeffs: Coeffs<Lanes<T, L>>,
+    h: Lanes<T, L>,
+    s: [Lanes<T, L>; DIM],
+    /// Live lanes; the padding beyond the group's points starts dead.
+    alive: [bool; L],
+    points: usize,
+}
+
+impl<T: LaneFloat, const L: usize> LaneGroup<T, L> {
+    #[inline(always)]
+    fn new(n: u32, jobs: &[LaneJob]) -> Self {
+        assert!(!jobs.is_empty() && jobs.len() <= L);
+        let job = |i: usize| &jobs[i.min(jobs.len() - 1)]; // pad with the last point
+        LaneGroup {
+            table: ForcingTable::<T>::new(n),
+            coeffs: gather::<T, L>(&std::array::from_fn(|i| Coeffs::<T>::new(&job(i).params))),
+            h: Lanes(std::array::from_fn(|i| {
+                <T as Real>::splat(job(i).params.period() / n as f64)
+            })),
+            s: std::array::from_fn(|c| {
+                Lanes(std::array::from_fn(|i| <T as Real>::splat(job(i).start[c])))
+            }),
+            alive: std::array::from_fn(|i| i < jobs.len()),
+            points: jobs.len(),
+        }
+    }
+}
+
+/// After a step: the per-lane divergence test of [`model::is_diverged`]. A lane that fails
+/// it is frozen (its slot reset to a benign state so it cannot slow the others with
+/// infinities) and reported dead. Returns whether any lane is still live.
+#[inline(always)]
+fn check_lanes<T: LaneFloat, const L: usize>(
+    s: &mut [Lanes<T, L>; DIM],
+    alive: &mut [bool; L],
+) -> bool {
+    let one = T::one();
+    // Fast path first, vectorised: x - x is 0 for finite x and NaN otherwise, so the sum is
+    // 0 iff all are finite.
+    let mut fine = true;
+    #[allow(clippy::eq_op)] // x - x is the finiteness test, on purpose
+    for i in 0..L {
+        let mut t = s[0].0[i] - s[0].0[i];
+        for c in s.iter().skip(1) {
+            t = t + (c.0[i] - c.0[i]);
+        }
+        fine &= (s[2].0[i].abs() < one) & (s[3].0[i].abs() < one) & (t == T::zero());
+    }
+    if fine {
+        return true;
+    }
+    for i in 0..L {
+        if model::is_diverged(&lane(s, i)) {
+            alive[i] = false;
+            for c in s.iter_mut() {
+                c.0[i] = T::zero();
+            }
+        }
+    }
+    alive.iter().any(|a| *a)
+}
+
+impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<T, L> {
+    fn lanes(&self) -> usize {
+        self.points
+    }
+    #[inline(always)]
+    fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
+        let lane_alive = &mut self.alive;
+        let points = self.points;
+        period_steps(
+            &self.table,
+            &self.coeffs,
+            self.h,
+            Lanes::splat_t,
+            &mut self.s,
+            #[inline(always)]
+            |s| {
+                let any = check_lanes(s, lane_alive);
+                if O::ACTIVE {
+                    for i in (0..points).filter(|&i| lane_alive[i]) {
+                        observer.step(i, &lane(s, i));
+                    }
+                }
+                any
+            },
+        );
+        alive.copy_from_slice(&self.alive[..self.points]);
+    }
+    #[inline(always)]
+    fn state(&self, i: usize) -> State<f64> {
+        lane(&self.s, i)
+    }
+}
+
+/// Lane `i` of a bundle of states.
+#[inline(always)]
+fn lane<T: LaneFloat, const L: usize>(s: &[Lanes<T, L>; DIM], i: usize) -> State<f64> {
+    std::array::from_fn(|c| s[c].0[i].to_f64().unwrap())
+}
+
+/// The lane group's integration, generic; compiled three times (baseline, AVX2, AVX-512F).
 #[inline(always)]
 fn run_group_inner<T: LaneFloat, const L: usize>(
     numerics: &Numerics,
     n: u32,
     jobs: &[LaneJob],
 ) -> Vec<PointRun> {
-    assert!(!jobs.is_empty() && jobs.len() <= L);
-    let job = |i: usize| &jobs[i.min(jobs.len() - 1)]; // pad with the last point
-    let table = ForcingTable::<T>::new(n);
-    let coeffs = gather::<T, L>(&std::array::from_fn(|i| Coeffs::<T>::new(&job(i).params)));
-    let h = Lanes::<T, L>(std::array::from_fn(|i| {
-        <T as Real>::splat(job(i).params.period() / n as f64)
-    }));
-    let mut s: [Lanes<T, L>; DIM] = std::array::from_fn(|c| {
-        Lanes(std::array::from_fn(|i| <T as Real>::splat(job(i).start[c])))
-    });
-    let lane = |s: &[Lanes<T, L>; DIM], i: usize| -> State<f64> {
-        std::array::from_fn(|c| s[c].0[i].to_f64().unwrap())
-    };
-
-    let mut alive = [true; L];
-    let mut live = jobs.len();
-    for a in alive.iter_mut().skip(jobs.len()) {
-        *a = false;
-    }
-    let mut runs: Vec<PointRun> = (0..jobs.len())
-        .map(|_| PointRun {
-            hits: Vec::with_capacity(numerics.record as usize),
-            diverged_at: None,
-            final_state: [0.0; DIM],
-            lyapunov: None,
-        })
-        .collect();
-    let total = numerics.transient + numerics.record;
-    let one = T::one();
-    for period in 0..total {
-        if live == 0 {
-            break;
-        }
-        let start = s;
-        for j in 0..n {
-            s = step(
-                #[inline(always)]
-                |stage, y| {
-                    let (c, sn) = table.at(j, stage);
-                    model::rhs(&coeffs, Lanes::splat_t(c), Lanes::splat_t(sn), y)
-                },
-                &s,
-                h,
-            );
-            // Per-lane divergence test, as model::is_diverged. Fast path first, vectorised:
-            // x - x is 0 for finite x and NaN otherwise, so the sum is 0 iff all are finite.
-            let mut fine = true;
-            #[allow(clippy::eq_op)] // x - x is the finiteness test, on purpose
-            for i in 0..L {
-                let mut t = s[0].0[i] - s[0].0[i];
-                for c in s.iter().skip(1) {
-                    t = t + (c.0[i] - c.0[i]);
-                }
-                fine &= (s[2].0[i].abs() < one) & (s[3].0[i].abs() < one) & (t == T::zero());
-            }
-            if fine {
-                continue;
-            }
-            for i in 0..L {
-                if !alive[i] {
-                    continue;
-                }
-                let ok = s[2].0[i].abs() < one
-                    && s[3].0[i].abs() < one
-                    && (0..DIM).all(|c| s[c].0[i].is_finite());
-                if !ok {
-                    alive[i] = false;
-                    live -= 1;
-                    if i < jobs.len() {
-                        runs[i].diverged_at = Some(period);
-                        runs[i].final_state = lane(&start, i);
-                    }
-                }
-            }
-            if live < jobs.len() {
-                // Frozen lanes get a benign state so they cannot produce slow infinities.
-                for (i, a) in alive.iter().enumerate() {
-                    if !a {
-                        for c in s.iter_mut() {
-                            c.0[i] = T::zero();
-                        }
-                    }
-                }
-            }
-        }
-        if period >= numerics.transient {
-            for (i, run) in runs.iter_mut().enumerate() {
-                if alive[i] {
-                    run.hits.push(lane(&s, i));
-                }
-            }
-        }
-    }
-    for (i, run) in runs.iter_mut().enumerate() {
-        if alive[i] {
-            run.final_state = lane(&s, i);
-        }
-    }
-    runs
+    drive(numerics, &mut LaneGroup::<T, L>::new(n, jobs))
 }
 
 impl<T: Real, const L: usize> Lanes<T, L> {

@@ -127,21 +127,60 @@ impl<T: Real + Float> RotorStepper<T> {
     /// state diverges (MODEL.md: journal at a pole or non-finite state).
     #[inline]
     pub fn period(&self, s: &mut State<T>) -> bool {
-        for j in 0..self.table.n {
-            *s = step(
-                |stage, y| {
-                    let (c, sn) = self.table.at(j, stage);
-                    model::rhs(&self.coeffs, c, sn, y)
-                },
-                s,
-                self.h,
-            );
-            if model::is_diverged(s) {
-                return false;
-            }
-        }
-        true
+        self.period_observed(s, |_| {})
     }
+
+    /// [`RotorStepper::period`], calling `on_step` with the state after every step that did
+    /// not diverge.
+    #[inline(always)]
+    pub fn period_observed(&self, s: &mut State<T>, mut on_step: impl FnMut(&State<T>)) -> bool {
+        period_steps(
+            &self.table,
+            &self.coeffs,
+            self.h,
+            |x| x,
+            s,
+            |s| {
+                if model::is_diverged(s) {
+                    return false;
+                }
+                on_step(s);
+                true
+            },
+        )
+    }
+}
+
+/// The steps of one forcing period: `table.n` RK4 steps of `h` of the rotor's right-hand side
+/// with coefficients `coeffs`, in any arithmetic `U` that the table's entries `lift` into
+/// (f32/f64 as they are, dual numbers for tangents, SIMD lanes). After each step
+/// `after_step(&mut state)` decides whether to go on; it returns `false` to stop (diverged).
+/// Every fixed-step CPU path steps through this one loop. Returns whether it went on to the
+/// end of the period.
+#[inline(always)]
+pub fn period_steps<T: Real, U: Real>(
+    table: &ForcingTable<T>,
+    coeffs: &Coeffs<U>,
+    h: U,
+    lift: impl Fn(T) -> U,
+    s: &mut State<U>,
+    mut after_step: impl FnMut(&mut State<U>) -> bool,
+) -> bool {
+    for j in 0..table.n {
+        *s = step(
+            #[inline(always)]
+            |stage, y| {
+                let (c, sn) = table.at(j, stage);
+                model::rhs(coeffs, lift(c), lift(sn), y)
+            },
+            s,
+            h,
+        );
+        if !after_step(s) {
+            return false;
+        }
+    }
+    true
 }
 
 #[cfg(test)]

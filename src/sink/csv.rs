@@ -11,10 +11,10 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::classify::Class;
+use crate::classify::{refined_class, Class};
+use crate::engine::PointRun;
 use crate::model::PARAM_NAMES;
 use crate::plan::Plan;
-use crate::section::PointRun;
 
 /// Header of `summary.csv` for a plan.
 pub fn summary_header(plan: &Plan) -> Vec<String> {
@@ -45,10 +45,7 @@ pub fn summary_row(plan: &Plan, index: u64, class: Class, run: &PointRun) -> Vec
     row.push(class.status().to_string());
     if plan.numerics.lyapunov {
         row.push(run.lyapunov.map(|l| l.to_string()).unwrap_or_default());
-        row.push(
-            crate::section::refined_class(class, run.lyapunov, plan.numerics.chaos_threshold)
-                .to_string(),
-        );
+        row.push(refined_class(class, run.lyapunov, plan.numerics.chaos_threshold).to_string());
     }
     match (class, run.last_hit()) {
         (Class::Diverged, _) | (_, None) => row.extend(std::iter::repeat_n(String::new(), 4)),

@@ -43,10 +43,11 @@ use serde::Serialize;
 
 use super::cdr;
 use crate::classify::Class;
-use crate::engine::EngineInfo;
+use crate::engine::{EngineInfo, PointRun};
+use crate::meta::{git_revision, now_rfc3339};
 use crate::model::{State, DIM};
+use crate::outputs::{self, Compression};
 use crate::plan::Plan;
-use crate::section::PointRun;
 
 pub const HITS_TOPIC: &str = "/hits";
 pub const POINTS_TOPIC: &str = "/points";
@@ -84,25 +85,12 @@ int32[] period
 float64[] lyapunov     # largest Lyapunov exponent (1/tau) per point with --lyapunov, else empty (NaN: none)
 ";
 
-/// Chunk compression.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize, serde::Deserialize, Default,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Compression {
-    None,
-    Lz4,
-    #[default]
-    Zstd,
-}
-
-impl Compression {
-    fn to_mcap(self) -> Option<::mcap::Compression> {
-        match self {
-            Compression::None => None,
-            Compression::Lz4 => Some(::mcap::Compression::Lz4),
-            Compression::Zstd => Some(::mcap::Compression::Zstd),
-        }
+/// The MCAP library's value for a chunk compression.
+fn mcap_compression(c: Compression) -> Option<::mcap::Compression> {
+    match c {
+        Compression::None => None,
+        Compression::Lz4 => Some(::mcap::Compression::Lz4),
+        Compression::Zstd => Some(::mcap::Compression::Zstd),
     }
 }
 
@@ -133,37 +121,6 @@ pub struct McapSink {
     pub stats: McapStats,
 }
 
-/// The git revision baked in at build time, if the build had one.
-pub fn git_revision() -> &'static str {
-    option_env!("ROTORSWEEP_GIT_REV").unwrap_or("unknown")
-}
-
-/// Wall-clock time now as RFC 3339 UTC (`2026-12-12T05:05:00.123Z`).
-pub fn now_rfc3339() -> String {
-    let t = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    let secs = t.as_secs() as i64;
-    // Civil date from days since the epoch (H. Hinnant's algorithm).
-    let z = secs.div_euclid(86_400) + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    let sod = secs.rem_euclid(86_400);
-    format!(
-        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}.{:03}Z",
-        sod / 3600,
-        sod / 60 % 60,
-        sod % 60,
-        t.subsec_millis()
-    )
-}
-
 impl McapSink {
     /// Start `DIR/hits.mcap.partial`. With `carry = Some((bytes, tiles))`, first copy from
     /// `bytes` (an interrupted scan's partial file) every batch of the tiles below `tiles`:
@@ -175,21 +132,21 @@ impl McapSink {
         compression: Compression,
         carry: Option<(&[u8], u32)>,
     ) -> anyhow::Result<Self> {
-        let path = dir.join("hits.mcap");
-        let partial = dir.join("hits.mcap.partial");
+        let path = dir.join(outputs::HITS);
+        let partial = dir.join(outputs::partial(outputs::HITS));
         // A resumed scan builds its new file beside the old one and swaps it in only once the
         // kept tiles are copied: a kill during the copy leaves the old file intact.
         let writing = if carry.is_some() {
-            dir.join("hits.mcap.resume")
+            dir.join(outputs::resuming(outputs::HITS))
         } else {
             partial.clone()
         };
         let file =
             File::create(&writing).with_context(|| format!("creating {}", writing.display()))?;
         let opts = ::mcap::WriteOptions::new()
-            .compression(compression.to_mcap())
+            .compression(mcap_compression(compression))
             .profile("")
-            .library(format!("rotorsweep {}", env!("CARGO_PKG_VERSION")))
+            .library(format!("rotorsweep {}", crate::meta::VERSION))
             .chunk_size(Some(8 << 20))
             .calculate_chunk_crcs(true)
             .calculate_data_section_crc(true)
@@ -214,7 +171,7 @@ impl McapSink {
             metadata: plan_meta,
         })?;
         let mut run_meta = BTreeMap::new();
-        run_meta.insert("version".into(), env!("CARGO_PKG_VERSION").into());
+        run_meta.insert("version".into(), crate::meta::VERSION.into());
         run_meta.insert("git_revision".into(), git_revision().into());
         run_meta.insert("engine".into(), engine.name.clone());
         run_meta.insert("precision".into(), engine.precision.clone());
@@ -566,7 +523,7 @@ pub fn decode_points(data: &[u8]) -> anyhow::Result<(u64, u32, Vec<i32>)> {
 }
 
 /// What a pass over a file found.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct FileScan {
     pub plan: Option<Plan>,
     pub plan_json: Option<String>,
@@ -576,7 +533,6 @@ pub struct FileScan {
     pub f64_states: bool,
     pub hits: u64,
     pub hit_messages: u64,
-    pub point_classes: u64,
     pub chunks: u64,
     pub compressed_bytes: u64,
     pub uncompressed_bytes: u64,
@@ -590,8 +546,9 @@ pub struct FileScan {
 /// Read every record of an MCAP file in order, checking chunk CRCs (before a chunk's
 /// messages are handed out), the data section CRC and the summary CRC. Calls `on_message`
 /// for each message of a valid chunk with (topic, schema name, data). Stops at the first
-/// error and records it in [`FileScan::error`]; with `tolerate_truncation` a file that just
-/// ends early (no end magic) is read up to its last complete record.
+/// error and records it in [`FileScan::error`]; a file that just ends early (no end magic,
+/// a killed scan's partial file) is read up to its last complete record and reported as
+/// truncated there.
 pub fn scan_file(
     bytes: &[u8],
     mut on_message: impl FnMut(&str, &str, &[u8]) -> anyhow::Result<()>,

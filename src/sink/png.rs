@@ -16,6 +16,7 @@ use anyhow::Context;
 use plotters::prelude::*;
 
 use crate::model::{PARAM_NAMES, STATE_NAMES};
+use crate::outputs;
 use crate::plan::{Plan, StartMode};
 
 /// Class buckets of the period map legend, in legend order.
@@ -514,7 +515,7 @@ pub fn lyapunov_map(
 
 /// The plan stored in a scan directory's `scan.json`.
 pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
-    let p = dir.join("scan.json");
+    let p = dir.join(outputs::SCAN_JSON);
     let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
@@ -539,18 +540,18 @@ pub fn plot_dir(
             ))
         })?;
     let plan = read_plan(dir)?;
-    let periods = crate::sink::csv::read_summary_periods(&dir.join("summary.csv"))?;
+    let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
     let mut codes = vec![-1i32; plan.n_points() as usize];
     for (i, c) in periods {
         if let Some(slot) = codes.get_mut(i as usize) {
             *slot = c;
         }
     }
-    let lle = crate::sink::csv::read_summary_column(&dir.join("summary.csv"), "lyapunov")?;
+    let lle = crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?;
     let mut written = Vec::new();
     match plan.axes.len() {
         1 => {
-            let mcap = dir.join("hits.mcap");
+            let mcap = dir.join(outputs::HITS);
             let bytes = std::fs::read(&mcap).with_context(|| {
                 format!(
                     "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
@@ -575,11 +576,7 @@ pub fn plot_dir(
             let band: Vec<(f64, i32)> = (0..plan.n_points())
                 .map(|i| (axis.value(i as u32), codes[i as usize]))
                 .collect();
-            let name = match range {
-                Some((a, b)) => format!("bifurcation_{coord}_{a}_{b}.png"),
-                None => format!("bifurcation_{coord}.png"),
-            };
-            let path = dir.join(name);
+            let path = dir.join(outputs::bifurcation(coord, range) + ".png");
             let curve: Option<Vec<(f64, f64)>> = lle.as_ref().map(|l| {
                 (0..plan.n_points())
                     .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
@@ -590,22 +587,23 @@ pub fn plot_dir(
             written.push(path);
         }
         2 => {
-            let path = dir.join("period_map.png");
+            let path = dir.join(outputs::period_map(None));
             period_map(&plan, &codes, 0, &path)?;
             written.push(path);
             if let Some(l) = &lle {
-                let path = dir.join("lyapunov_map.png");
+                let path = dir.join(outputs::lyapunov_map(None));
                 lyapunov_map(&plan, l, 0, &path)?;
                 written.push(path);
             }
         }
         _ => {
             for s in 0..plan.axes[2].count {
-                let path = dir.join(format!("period_map_{}_{s}.png", plan.axes[2].name));
+                let slice = Some((plan.axes[2].name.as_str(), s));
+                let path = dir.join(outputs::period_map(slice));
                 period_map(&plan, &codes, s, &path)?;
                 written.push(path);
                 if let Some(l) = &lle {
-                    let path = dir.join(format!("lyapunov_map_{}_{s}.png", plan.axes[2].name));
+                    let path = dir.join(outputs::lyapunov_map(slice));
                     lyapunov_map(&plan, l, s, &path)?;
                     written.push(path);
                 }

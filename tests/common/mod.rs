@@ -45,6 +45,28 @@ pub fn max_position_diff(a: &[[f64; 8]], b: &[[f64; 8]]) -> f64 {
     assert_eq!(a.len(), b.len(), "hit counts differ");
     a.iter()
         .zip(b)
-        .map(|(x, y)| rotorsweep::classify::position_distance(x, y))
+        .map(|(x, y)| rotorsweep::section::position_distance(x, y))
         .fold(0.0, f64::max)
+}
+
+/// The `rotorsweep` binary under test.
+pub const BIN: &str = env!("CARGO_BIN_EXE_rotorsweep");
+
+/// Run the binary with `args` and return its output, whatever its exit code.
+pub fn rotorsweep(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("run rotorsweep")
+}
+
+/// Run the binary with `args`; it must succeed.
+pub fn rotorsweep_ok(args: &[&str]) -> std::process::Output {
+    let o = rotorsweep(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
 }

@@ -11,8 +11,9 @@
 //! 2. the transient: dispatches of at most [`MAX_STEPS_PER_DISPATCH`] steps, all in one
 //!    submission with no readback;
 //! 3. the recorded periods in chunks of `slots` periods: each chunk's dispatches, then a copy
-//!    of the chunk's hits (and the status words) to a staging buffer, one wait, one read;
-//! 4. the final states and clocks.
+//!    of the chunk's hits (and the status words) to a staging buffer, one wait, one read
+//!    ([`ChunkLayout`]);
+//! 4. the final states, clocks, status and Lyapunov sums ([`FinalLayout`]).
 //!
 //! Only section hits and final states cross to the host, never the trajectory. Buffer sizes
 //! come from the device's limits (`max_storage_buffer_binding_size`, `max_buffer_size`,
@@ -24,11 +25,11 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::{GpuContext, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+use crate::engine::PointRun;
 use crate::engine::{group_by_n, run_by_position, PositionJob};
 use crate::integrate::rk4::ForcingTable;
 use crate::model::{Coeffs, State, DIM};
 use crate::plan::{Numerics, Plan, Tile};
-use crate::section::PointRun;
 
 /// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
 /// shader's loops after 65535 iterations per invocation, so this must stay well below that
@@ -88,6 +89,81 @@ struct Buffers {
     tangent: wgpu::Buffer,
     lnsum: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+}
+
+/// Bytes per lane of the per-lane buffers, as the shader declares them.
+const STATE_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
+const CLOCK_BYTES: u64 = 8; // vec2<u32>: step within the period, period
+const STATUS_BYTES: u64 = 4; // u32: 0 live, 1 + the period it diverged in
+const TANGENT_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
+const LNSUM_BYTES: u64 = 8; // vec2<f32>: sum of ln |v|, periods counted
+/// Bytes of one lane's hit in one slot.
+const HIT_BYTES: u64 = DIM as u64 * 4;
+
+/// One bucket on the device: its lanes, largest N and hit slots per readback chunk.
+struct Bucket {
+    lanes: u32,
+    n_max: u32,
+    slots: u32,
+}
+
+/// Where a chunk read's parts lie in the staging buffer: the chunk's hits, then the
+/// status words.
+struct ChunkLayout {
+    hits: std::ops::Range<u64>,
+    status: std::ops::Range<u64>,
+}
+
+impl ChunkLayout {
+    fn new(lanes: u32, periods: u32) -> Self {
+        let l = lanes as u64;
+        let hits = 0..periods as u64 * l * HIT_BYTES;
+        let status = hits.end..hits.end + l * STATUS_BYTES;
+        ChunkLayout { hits, status }
+    }
+
+    fn total(&self) -> u64 {
+        self.status.end
+    }
+
+    /// The largest chunk read for `lanes` lanes and `slots` slots.
+    fn max_bytes(lanes: u64, slots: u32) -> u64 {
+        lanes * slots as u64 * HIT_BYTES + lanes * STATUS_BYTES
+    }
+}
+
+/// Where the final read's parts lie in the staging buffer: states, clocks, status, then
+/// the Lyapunov sums (every offset a multiple of 4, as buffer copies need).
+struct FinalLayout {
+    state: std::ops::Range<u64>,
+    clock: std::ops::Range<u64>,
+    status: std::ops::Range<u64>,
+    lnsum: std::ops::Range<u64>,
+}
+
+impl FinalLayout {
+    fn new(lanes: u32) -> Self {
+        let l = lanes as u64;
+        let state = 0..l * STATE_BYTES;
+        let clock = state.end..state.end + l * CLOCK_BYTES;
+        let status = clock.end..clock.end + l * STATUS_BYTES;
+        let lnsum = status.end..status.end + l * LNSUM_BYTES;
+        FinalLayout {
+            state,
+            clock,
+            status,
+            lnsum,
+        }
+    }
+
+    fn total(&self) -> u64 {
+        self.lnsum.end
+    }
+}
+
+/// A byte range as a slice index.
+fn range(r: &std::ops::Range<u64>) -> std::ops::Range<usize> {
+    r.start as usize..r.end as usize
 }
 
 /// The compiled kernel on a device, and reusable buffers.
@@ -208,7 +284,7 @@ impl Lockstep {
     }
 
     fn ensure_buffers(&mut self, lanes: u32, record: u32, forcing_entries: u64) {
-        let hit_bytes_per_slot = lanes as u64 * DIM as u64 * 4;
+        let hit_bytes_per_slot = lanes as u64 * HIT_BYTES;
         let slots = (self.max_binding() / hit_bytes_per_slot)
             .min(MAX_SLOTS as u64)
             .min(record as u64)
@@ -221,7 +297,7 @@ impl Lockstep {
         let dev = &self.ctx.device;
         let lanes_cap = lanes.max(self.bufs.as_ref().map_or(0, |b| b.lanes_cap));
         let forcing_cap = forcing_entries.max(self.bufs.as_ref().map_or(0, |b| b.forcing_cap));
-        let slots = (self.max_binding() / (lanes_cap as u64 * DIM as u64 * 4))
+        let slots = (self.max_binding() / (lanes_cap as u64 * HIT_BYTES))
             .min(MAX_SLOTS as u64)
             .min(record.max(slots) as u64)
             .max(1) as u32;
@@ -242,15 +318,16 @@ impl Lockstep {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let lanes_buf = storage("lanes", l * std::mem::size_of::<Lane>() as u64);
-        let forcing = storage("forcing", forcing_cap * 8);
-        let state = storage("state", l * 32);
-        let clock = storage("clock", l * 8);
-        let status = storage("status", l * 4);
-        let hits = storage("hits", l * slots as u64 * 32);
-        let tangent = storage("tangent", l * 32);
-        let lnsum = storage("lnsum", l * 8);
-        // Staging holds either a chunk of hits plus status, or final state + clock + status.
-        let staging_size = (l * slots as u64 * 32 + l * 4).max(l * 56);
+        let forcing = storage("forcing", forcing_cap * 8); // vec2<f32> per entry
+        let state = storage("state", l * STATE_BYTES);
+        let clock = storage("clock", l * CLOCK_BYTES);
+        let status = storage("status", l * STATUS_BYTES);
+        let hits = storage("hits", l * slots as u64 * HIT_BYTES);
+        let tangent = storage("tangent", l * TANGENT_BYTES);
+        let lnsum = storage("lnsum", l * LNSUM_BYTES);
+        // Staging holds either a chunk read or the final read.
+        let staging_size =
+            ChunkLayout::max_bytes(l, slots).max(FinalLayout::new(lanes_cap).total());
         let staging = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
             size: staging_size,
@@ -342,14 +419,34 @@ impl Lockstep {
         Ok(data)
     }
 
-    /// Integrate one bucket of jobs (N values within [`BUCKET_SPREAD`]).
+    /// Integrate one bucket of jobs (N values within [`BUCKET_SPREAD`]): upload, the
+    /// transient, the recorded periods chunk by chunk, the final read.
     fn run_bucket(
         &mut self,
         numerics: &Numerics,
         jobs: &[PositionJob],
     ) -> anyhow::Result<Vec<PointRun>> {
+        let bucket = self.upload(numerics, jobs);
+        if numerics.transient > 0 {
+            self.submit_steps(&bucket, numerics, 0, numerics.transient, 0, None);
+        }
+        let total = numerics.transient + numerics.record;
+        let mut hits: Vec<Vec<State<f64>>> = (0..jobs.len())
+            .map(|_| Vec::with_capacity(numerics.record as usize))
+            .collect();
+        let mut p0 = numerics.transient;
+        while p0 < total {
+            let p1 = (p0 + bucket.slots).min(total);
+            self.run_chunk(&bucket, numerics, p0, p1, &mut hits)?;
+            p0 = p1;
+        }
+        self.read_final(&bucket, numerics, jobs, hits)
+    }
+
+    /// Upload a bucket: per-lane parameters, one forcing table per distinct N (concatenated),
+    /// start states, zeroed clocks and status, and the tangents with `--lyapunov`.
+    fn upload(&mut self, numerics: &Numerics, jobs: &[PositionJob]) -> Bucket {
         let lanes = jobs.len() as u32;
-        // One forcing table per distinct N, concatenated.
         let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
         let mut forcing: Vec<[f32; 2]> = Vec::new();
         let mut lane_data = Vec::with_capacity(jobs.len());
@@ -358,12 +455,8 @@ impl Lockstep {
                 Some(&(_, off)) => off,
                 None => {
                     let off = forcing.len() as u32;
-                    forcing.extend(
-                        ForcingTable::<f32>::new(j.n)
-                            .cos_sin
-                            .iter()
-                            .map(|&(c, s)| [c, s]),
-                    );
+                    let table = ForcingTable::<f32>::new(j.n);
+                    forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
                     tables.push((j.n, off));
                     off
                 }
@@ -379,8 +472,8 @@ impl Lockstep {
         let n_max = jobs.iter().map(|j| j.n).max().unwrap_or(1);
         self.ensure_buffers(lanes, numerics.record, forcing.len() as u64);
         let b = self.bufs.as_ref().unwrap();
-        let slots = b.slots;
         let q = &self.ctx.queue;
+        let l = lanes as u64;
         q.write_buffer(&b.lanes, 0, bytemuck::cast_slice(&lane_data));
         q.write_buffer(&b.forcing, 0, bytemuck::cast_slice(&forcing));
         let states: Vec<f32> = jobs
@@ -388,108 +481,129 @@ impl Lockstep {
             .flat_map(|j| j.start.iter().map(|&x| x as f32))
             .collect();
         q.write_buffer(&b.state, 0, bytemuck::cast_slice(&states));
-        q.write_buffer(&b.clock, 0, &vec![0u8; lanes as usize * 8]);
-        q.write_buffer(&b.status, 0, &vec![0u8; lanes as usize * 4]);
+        q.write_buffer(&b.clock, 0, &vec![0u8; (l * CLOCK_BYTES) as usize]);
+        q.write_buffer(&b.status, 0, &vec![0u8; (l * STATUS_BYTES) as usize]);
         if numerics.lyapunov {
             let v0 = crate::integrate::tangent::start_vector::<DIM>();
             let t: Vec<f32> = (0..lanes).flat_map(|_| v0.map(|x| x as f32)).collect();
             q.write_buffer(&b.tangent, 0, bytemuck::cast_slice(&t));
-            q.write_buffer(&b.lnsum, 0, &vec![0u8; lanes as usize * 8]);
+            q.write_buffer(&b.lnsum, 0, &vec![0u8; (l * LNSUM_BYTES) as usize]);
         }
-
-        let dispatches = |periods: u32| -> u32 {
-            (periods as u64 * n_max as u64).div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32
-        };
-        let params = |period_end, hit_base, hit_slots| DispatchParams {
+        Bucket {
             lanes,
+            n_max,
+            slots: b.slots,
+        }
+    }
+
+    /// Submit the dispatches that take every lane of the bucket from period `from` to
+    /// `period_end`, hits from `hit_base` on; then `readback`'s copies, if any.
+    fn submit_steps(
+        &self,
+        bucket: &Bucket,
+        numerics: &Numerics,
+        from: u32,
+        period_end: u32,
+        hit_base: u32,
+        readback: Option<&dyn Fn(&mut wgpu::CommandEncoder, &Buffers)>,
+    ) {
+        let b = self.bufs.as_ref().unwrap();
+        let params = DispatchParams {
+            lanes: bucket.lanes,
             steps: MAX_STEPS_PER_DISPATCH,
             period_end,
             record_from: numerics.transient,
             hit_base,
-            hit_slots,
+            hit_slots: if readback.is_some() { bucket.slots } else { 0 },
             _pad0: 0,
             _pad1: 0,
         };
-
-        if numerics.transient > 0 {
-            q.write_buffer(
-                &b.uniform,
-                0,
-                bytemuck::bytes_of(&params(numerics.transient, 0, 0)),
-            );
-            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            self.encode_steps(
-                &mut enc,
-                lanes,
-                dispatches(numerics.transient),
-                numerics.lyapunov,
-            );
-            q.submit([enc.finish()]);
-        }
-
-        let total = numerics.transient + numerics.record;
-        let mut hits: Vec<Vec<State<f64>>> = (0..jobs.len())
-            .map(|_| Vec::with_capacity(numerics.record as usize))
-            .collect();
-        let mut p0 = numerics.transient;
-        while p0 < total {
-            let p1 = (p0 + slots).min(total);
-            let b = self.bufs.as_ref().unwrap();
-            q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params(p1, p0, slots)));
-            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            self.encode_steps(&mut enc, lanes, dispatches(p1 - p0), numerics.lyapunov);
-            let hit_bytes = (p1 - p0) as u64 * lanes as u64 * 32;
-            enc.copy_buffer_to_buffer(&b.hits, 0, &b.staging, 0, hit_bytes);
-            enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, hit_bytes, lanes as u64 * 4);
-            q.submit([enc.finish()]);
-            let data = self.read_staging(hit_bytes + lanes as u64 * 4)?;
-            let h: &[f32] = bytemuck::cast_slice(&data[..hit_bytes as usize]);
-            let status: &[u32] = bytemuck::cast_slice(&data[hit_bytes as usize..]);
-            let l = lanes as usize;
-            for (lane, lane_hits) in hits.iter_mut().enumerate() {
-                // status = 1 + the period that failed; periods before it completed.
-                let good_until = if status[lane] == 0 {
-                    p1
-                } else {
-                    (status[lane] - 1).min(p1)
-                };
-                for period in p0..good_until {
-                    let base = (period - p0) as usize * DIM * l + lane;
-                    lane_hits.push(std::array::from_fn(|c| h[base + c * l] as f64));
-                }
-            }
-            p0 = p1;
-        }
-
-        // Final states, clocks and status.
-        let b = self.bufs.as_ref().unwrap();
-        let l = lanes as u64;
+        let q = &self.ctx.queue;
+        q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params));
+        let dispatches = ((period_end - from) as u64 * bucket.n_max as u64)
+            .div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32;
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        enc.copy_buffer_to_buffer(&b.state, 0, &b.staging, 0, l * 32);
-        enc.copy_buffer_to_buffer(&b.clock, 0, &b.staging, l * 32, l * 8);
-        enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, l * 40, l * 4);
-        enc.copy_buffer_to_buffer(&b.lnsum, 0, &b.staging, l * 48, l * 8);
+        self.encode_steps(&mut enc, bucket.lanes, dispatches, numerics.lyapunov);
+        if let Some(copy) = readback {
+            copy(&mut enc, b);
+        }
         q.submit([enc.finish()]);
-        let data = self.read_staging(l * 56)?;
-        let st: &[f32] = bytemuck::cast_slice(&data[..(l * 32) as usize]);
-        let clock: &[u32] = bytemuck::cast_slice(&data[(l * 32) as usize..(l * 40) as usize]);
-        let status: &[u32] = bytemuck::cast_slice(&data[(l * 40) as usize..(l * 44) as usize]);
-        let lnsum: &[f32] = bytemuck::cast_slice(&data[(l * 48) as usize..(l * 56) as usize]);
+    }
 
+    /// Run recorded periods `p0..p1` (one readback chunk) and append each lane's hits.
+    fn run_chunk(
+        &self,
+        bucket: &Bucket,
+        numerics: &Numerics,
+        p0: u32,
+        p1: u32,
+        hits: &mut [Vec<State<f64>>],
+    ) -> anyhow::Result<()> {
+        let layout = ChunkLayout::new(bucket.lanes, p1 - p0);
+        let copy = |enc: &mut wgpu::CommandEncoder, b: &Buffers| {
+            enc.copy_buffer_to_buffer(&b.hits, 0, &b.staging, 0, layout.hits.end);
+            let st = &layout.status;
+            enc.copy_buffer_to_buffer(&b.status, 0, &b.staging, st.start, st.end - st.start);
+        };
+        self.submit_steps(bucket, numerics, p0, p1, p0, Some(&copy));
+        let data = self.read_staging(layout.total())?;
+        let h: &[f32] = bytemuck::cast_slice(&data[range(&layout.hits)]);
+        let status: &[u32] = bytemuck::cast_slice(&data[range(&layout.status)]);
+        let l = bucket.lanes as usize;
+        for (lane, lane_hits) in hits.iter_mut().enumerate() {
+            // status = 1 + the period that failed; periods before it completed.
+            let good_until = if status[lane] == 0 {
+                p1
+            } else {
+                (status[lane] - 1).min(p1)
+            };
+            for period in p0..good_until {
+                let base = (period - p0) as usize * DIM * l + lane;
+                lane_hits.push(std::array::from_fn(|c| h[base + c * l] as f64));
+            }
+        }
+        Ok(())
+    }
+
+    /// Read the final states, clocks, status and Lyapunov sums; make the runs.
+    fn read_final(
+        &mut self,
+        bucket: &Bucket,
+        numerics: &Numerics,
+        jobs: &[PositionJob],
+        hits: Vec<Vec<State<f64>>>,
+    ) -> anyhow::Result<Vec<PointRun>> {
+        let b = self.bufs.as_ref().unwrap();
+        let layout = FinalLayout::new(bucket.lanes);
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        for (buf, r) in [
+            (&b.state, &layout.state),
+            (&b.clock, &layout.clock),
+            (&b.status, &layout.status),
+            (&b.lnsum, &layout.lnsum),
+        ] {
+            enc.copy_buffer_to_buffer(buf, 0, &b.staging, r.start, r.end - r.start);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+        let data = self.read_staging(layout.total())?;
+        let st: &[f32] = bytemuck::cast_slice(&data[range(&layout.state)]);
+        let clock: &[u32] = bytemuck::cast_slice(&data[range(&layout.clock)]);
+        let status: &[u32] = bytemuck::cast_slice(&data[range(&layout.status)]);
+        let lnsum: &[f32] = bytemuck::cast_slice(&data[range(&layout.lnsum)]);
+        let total = numerics.transient + numerics.record;
         let mut out = Vec::with_capacity(jobs.len());
         for (lane, (job, lane_hits)) in jobs.iter().zip(hits).enumerate() {
             let diverged_at = (status[lane] != 0).then(|| status[lane] - 1);
             let periods_done = clock[2 * lane + 1] as u64;
             self.lane_steps += periods_done * job.n as u64 + clock[2 * lane] as u64;
             debug_assert!(diverged_at.is_some() || periods_done == total as u64);
+            let (ln, counted) = (lnsum[2 * lane] as f64, lnsum[2 * lane + 1] as f64);
             out.push(PointRun {
                 hits: lane_hits,
                 diverged_at,
                 final_state: std::array::from_fn(|c| st[lane * DIM + c] as f64),
-                lyapunov: (numerics.lyapunov && diverged_at.is_none() && lnsum[2 * lane + 1] > 0.0)
-                    .then(|| {
-                        lnsum[2 * lane] as f64 / (lnsum[2 * lane + 1] as f64 * job.params.period())
-                    }),
+                lyapunov: (numerics.lyapunov && diverged_at.is_none() && counted > 0.0)
+                    .then(|| ln / (counted * job.params.period())),
             });
         }
         Ok(out)

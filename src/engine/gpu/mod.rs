@@ -13,9 +13,9 @@
 use serde::Serialize;
 
 use super::{Engine, EngineInfo};
+use crate::engine::PointRun;
 use crate::model::State;
 use crate::plan::{Plan, Tile};
-use crate::section::PointRun;
 
 pub mod lockstep;
 
@@ -212,6 +212,11 @@ impl GpuEngine {
 
     pub fn adapter(&self) -> &AdapterSummary {
         &self.runner.ctx.adapter
+    }
+
+    /// The device the engine runs on (tests run probe kernels of their own on it).
+    pub fn context(&self) -> &GpuContext {
+        &self.runner.ctx
     }
 
     /// Lane-steps the last [`Engine::run`] executed (for throughput figures).

@@ -1,0 +1,258 @@
+//! The command line's types: the subcommands and their flags (clap), and the settings shared
+//! with the `--config` file ([`settings`]). Nothing here runs anything: `src/commands/` turns
+//! these into calls of the library.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+pub mod settings;
+
+pub use settings::{OutputSettings, RunSettings};
+
+use rotorsweep::plan::Numerics;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "rotorsweep",
+    version,
+    about = "Parameter sweeps of a magnetically supported flexible rotor with an auxiliary bearing, on the GPU and the CPU"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Scan a parameter grid and classify every point (summary.csv, scan.json).
+    Scan(ScanArgs),
+    /// Compare the GPU engine (or another) with the rk45 reference on a sample of points.
+    Validate(ValidateArgs),
+    /// List the wgpu adapters this machine offers.
+    Adapters,
+    /// Time every engine on the same fixed workload (fresh Omega x K scan).
+    Bench(BenchArgs),
+    /// Summarise a hits.mcap file and check its integrity (CRCs); exit 1 if damaged.
+    Info(InfoArgs),
+    /// One point in detail: orbits, Poincare map, spectrum (inspect.png) and timeseries.csv.
+    Inspect(InspectArgs),
+    /// Merge finished shard directories of one plan into one scan directory.
+    Merge(MergeArgs),
+    /// Re-make a scan directory's figures from its files (no integration).
+    Plot(PlotArgs),
+    /// Rebuild summary.csv from a hits.mcap without integrating again.
+    Reclassify(ReclassifyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ScanArgs {
+    #[command(flatten)]
+    pub run: RunSettings,
+    #[command(flatten)]
+    pub output: OutputSettings,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Without a terminal: seconds between progress lines.
+    #[arg(long, default_value_t = 30.0)]
+    pub log_every: f64,
+    /// Read flags from a TOML file (flags given here override it).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Print the resolved configuration as TOML and exit.
+    #[arg(long)]
+    pub print_config: bool,
+    /// Continue the interrupted scan in DIR (its plan and engine come from DIR/manifest.json).
+    #[arg(long, value_name = "DIR", conflicts_with = "force")]
+    pub resume: Option<PathBuf>,
+    /// Run shard I of N (0-based) of the grid: contiguous, continuation chains kept whole.
+    /// Default: from SLURM_ARRAY_TASK_ID/COUNT/MIN, or JOB_COMPLETION_INDEX with --shard-count.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Number of shards, with Kubernetes' JOB_COMPLETION_INDEX.
+    #[arg(long, value_name = "N")]
+    pub shard_count: Option<u32>,
+}
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    #[command(flatten)]
+    pub run: RunSettings,
+    /// Points sampled evenly from the plan (all when the plan is smaller).
+    #[arg(long, default_value_t = 256)]
+    pub sample: u64,
+    /// Least fraction of points whose period class must agree.
+    #[arg(long, default_value_t = 0.98)]
+    pub min_agreement: f64,
+    /// Largest section distance (max-norm, units of the air gap) between the engines'
+    /// cycles at points both call periodic with the same period.
+    #[arg(long, default_value_t = 1e-4)]
+    pub max_distance: f64,
+    /// Points allowed above --max-distance (bifurcation-boundary points converge slowly);
+    /// default: 2% of the periodic points.
+    #[arg(long)]
+    pub allowed_outliers: Option<u64>,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Points (rounded to a square grid).
+    #[arg(long, default_value_t = 16384)]
+    pub points: u64,
+    /// Forcing periods per point (half transient, half recorded).
+    #[arg(long, default_value_t = 64)]
+    pub periods: u32,
+    /// Leave out the rk45 row.
+    #[arg(long)]
+    pub no_rk45: bool,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    pub file: PathBuf,
+    /// Salvage the complete chunks of a damaged or truncated file into this new file.
+    #[arg(long, value_name = "OUT.mcap")]
+    pub recover: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// Parameter values NAME=VALUE (repeatable); seed values otherwise.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub sets: Vec<String>,
+    /// Initial state, 8 comma-separated numbers.
+    #[arg(long, value_name = "S", default_value = settings::DEFAULT_INITIAL)]
+    pub initial: String,
+    /// Forcing periods discarded first.
+    #[arg(long, default_value_t = Numerics::default().transient)]
+    pub transient: u32,
+    /// Forcing periods recorded (every step) after the transient.
+    #[arg(long, default_value_t = 256)]
+    pub periods: u32,
+    /// Largest RK4 step.
+    #[arg(long, default_value_t = Numerics::default().max_step)]
+    pub max_step: f64,
+    /// Period tolerance.
+    #[arg(long, default_value_t = Numerics::default().tol)]
+    pub tol: f64,
+    /// Largest period looked for.
+    #[arg(long, default_value_t = Numerics::default().max_period)]
+    pub max_period: u32,
+    /// Also compute the largest Lyapunov exponent over the recorded periods.
+    #[arg(long)]
+    pub lyapunov: bool,
+    /// Output directory.
+    #[arg(long, default_value = "out/inspect")]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The shard directories (all N of them).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    pub dir: PathBuf,
+    /// State coordinate of the bifurcation diagram: xd yd xj yj vxd vyd vxj vyj.
+    #[arg(long, default_value = "xj")]
+    pub coord: String,
+    /// Enlargement of the swept axis, START:STOP.
+    #[arg(long, value_name = "START:STOP")]
+    pub range: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ReclassifyArgs {
+    pub file: PathBuf,
+    /// Classification tolerance (default: the scan's).
+    #[arg(long)]
+    pub tol: Option<f64>,
+    /// Largest period looked for (default: the scan's).
+    #[arg(long)]
+    pub max_period: Option<u32>,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_scan_flags() {
+        let cli = Cli::try_parse_from([
+            "rotorsweep",
+            "scan",
+            "--axis",
+            "omega=0.1:2:5",
+            "--axis",
+            "k=0:5:3",
+            "--set",
+            "mu=0.3",
+            "--continuation",
+            "--transient",
+            "50",
+            "--record",
+            "64",
+            "--max-step",
+            "0.01",
+            "--tol",
+            "1e-5",
+            "--max-period",
+            "16",
+            "--engine",
+            "cpu-f32",
+            "--out",
+            "x",
+        ])
+        .unwrap();
+        let Command::Scan(a) = cli.command else {
+            panic!("not scan")
+        };
+        let plan = a.run.to_plan().unwrap();
+        assert_eq!(plan.axes.len(), 2);
+        assert_eq!(plan.n_points(), 15);
+        assert_eq!(plan.params.mu, 0.3);
+        assert_eq!(plan.start, rotorsweep::plan::StartMode::Continuation);
+        assert_eq!(plan.numerics.transient, 50);
+        assert_eq!(plan.numerics.record, 64);
+        assert_eq!(plan.numerics.max_step, 0.01);
+        assert_eq!(plan.numerics.tol, 1e-5);
+        assert_eq!(plan.numerics.max_period, 16);
+        assert_eq!(a.run.engine, rotorsweep::engine::EngineKind::CpuF32);
+        assert!(Cli::try_parse_from(["rotorsweep", "scan", "--engine", "warp"]).is_err());
+        assert!(Cli::try_parse_from(["rotorsweep", "scan", "--record", "-3"]).is_err());
+
+        // No axis: the seed's Figure 3(a) sweep.
+        let Command::Scan(a) = Cli::try_parse_from(["rotorsweep", "scan"]).unwrap().command else {
+            panic!()
+        };
+        let plan = a.run.to_plan().unwrap();
+        assert_eq!(
+            (plan.axes[0].name.as_str(), plan.params.mu, plan.params.k),
+            ("omega", 0.0, 0.0)
+        );
+    }
+}

@@ -1,0 +1,529 @@
+//! The settings of a scan, defined once: each field is a command-line flag (clap) and a key
+//! of the `--config` TOML file (serde), under the same name, with the same default.
+//!
+//! [`RunSettings`] is what a run integrates (plan, numerics, engine; `scan` and `validate`
+//! take it), [`OutputSettings`] what `scan` writes. A config file is one flat table of both
+//! structs' keys. Merging a file and the command line is generic: both are turned into TOML
+//! tables, the file's keys fill in every flag not typed on the command line (`set` is the one
+//! list that concatenates: file first, so a later `--set` wins), and the table is turned back
+//! into the structs. `--print-config` serialises the resolved structs, so a printed config
+//! reproduces the scan (tested for every flag).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args, FromArgMatches};
+use serde::{Deserialize, Serialize};
+
+use rotorsweep::engine::EngineKind;
+use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
+use rotorsweep::outputs::Compression;
+use rotorsweep::plan::{
+    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, StartMode,
+};
+use rotorsweep::InputError;
+
+/// The default initial state, as `--initial` takes it.
+pub const DEFAULT_INITIAL: &str = "0,0,0.01,0,0,0,0,0";
+
+fn engine_parser() -> impl clap::builder::TypedValueParser<Value = EngineKind> {
+    let names: Vec<&'static str> = EngineKind::ALL.iter().map(|k| k.name()).collect();
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(names).map(|s| s.parse::<EngineKind>().unwrap())
+}
+
+fn compression_parser() -> impl clap::builder::TypedValueParser<Value = Compression> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Compression::NAMES)
+        .map(|s| s.parse::<Compression>().unwrap())
+}
+
+/// What a run integrates: the plan, its numerics and the engine.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSettings {
+    /// A grid axis NAME=START:STOP:COUNT (inclusive; repeat for up to 3 axes; the first is the
+    /// continuation axis). Without any: the seed's Figure 3(a) sweep, omega=0.05:5:496 with
+    /// mu=0 and k=0 unless --set says otherwise.
+    #[arg(long = "axis", value_name = "NAME=START:STOP:COUNT")]
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub axis: Vec<String>,
+    /// Fix a parameter NAME=VALUE (repeatable); seed values otherwise.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    #[serde(with = "set_table", skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<String>,
+    /// Initial state, 8 comma-separated numbers xd,yd,xj,yj,vxd,vyd,vxj,vyj.
+    #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL)]
+    #[serde(with = "number_list")]
+    pub initial: String,
+    /// Along the first axis, start each point from the previous point's final state.
+    #[arg(long)]
+    pub continuation: bool,
+    /// Forcing periods discarded before recording.
+    #[arg(long, default_value_t = Numerics::default().transient)]
+    pub transient: u32,
+    /// Section hits recorded per point.
+    #[arg(long, default_value_t = Numerics::default().record)]
+    pub record: u32,
+    /// Largest fixed RK4 step (N = ceil(T / max-step) steps per forcing period).
+    #[arg(long, default_value_t = Numerics::default().max_step)]
+    pub max_step: f64,
+    /// Period tolerance: max-norm distance of positions, in units of the air gap.
+    #[arg(long, default_value_t = Numerics::default().tol)]
+    pub tol: f64,
+    /// Largest period looked for.
+    #[arg(long, default_value_t = Numerics::default().max_period)]
+    pub max_period: u32,
+    /// Relative tolerance of the rk45 engine.
+    #[arg(long, default_value_t = Numerics::default().rtol)]
+    pub rtol: f64,
+    /// Absolute tolerance of the rk45 engine.
+    #[arg(long, default_value_t = Numerics::default().atol)]
+    pub atol: f64,
+    /// Also compute each point's largest Lyapunov exponent (tangent equations; all engines).
+    #[arg(long)]
+    pub lyapunov: bool,
+    /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
+    #[arg(long, default_value_t = default_chaos_threshold())]
+    pub chaos_threshold: f64,
+    /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
+    /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
+    /// Dormand-Prince, the reference).
+    #[arg(long, value_parser = engine_parser(), default_value_t = EngineKind::Auto)]
+    pub engine: EngineKind,
+    /// Pick the wgpu adapter whose name contains this (see `rotorsweep adapters`).
+    #[arg(long, value_name = "SUBSTRING")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adapter: Option<String>,
+}
+
+/// What `scan` writes, and where.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputSettings {
+    /// Output directory.
+    #[arg(long, default_value = "out/scan")]
+    pub out: PathBuf,
+    /// Chunk compression of hits.mcap.
+    #[arg(long, value_parser = compression_parser(), default_value_t = Compression::Zstd)]
+    pub compression: Compression,
+    /// Do not write hits.mcap (summary.csv and scan.json only).
+    #[arg(long)]
+    pub no_hits: bool,
+    /// Do not draw figures.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// State coordinate of the bifurcation diagram.
+    #[arg(long, default_value = "xj")]
+    pub coord: String,
+    /// Chains (points, when starting fresh) per tile, the checkpoint unit (default: the
+    /// engine's preference).
+    #[arg(long, value_name = "N")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tile: Option<u64>,
+}
+
+/// The defaults of a clap-derived struct: what parsing no flags gives.
+fn clap_defaults<T: Args + FromArgMatches>() -> T {
+    let cmd = T::augment_args(clap::Command::new("defaults"));
+    T::from_arg_matches(&cmd.get_matches_from(["defaults"])).expect("defaults parse")
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        clap_defaults()
+    }
+}
+
+impl Default for OutputSettings {
+    fn default() -> Self {
+        clap_defaults()
+    }
+}
+
+/// The ids (= long flag names with `_`, = config keys) of a clap-derived struct.
+pub fn ids<T: Args>() -> Vec<String> {
+    T::augment_args(clap::Command::new("ids"))
+        .get_arguments()
+        .map(|a| a.get_id().to_string())
+        .collect()
+}
+
+impl RunSettings {
+    /// Turn the settings into a validated plan.
+    pub fn to_plan(&self) -> anyhow::Result<Plan> {
+        let mut axes: Vec<Axis> = self
+            .axis
+            .iter()
+            .map(|a| a.parse())
+            .collect::<Result<_, _>>()?;
+        let mut plan = Plan::new(Vec::new());
+        if axes.is_empty() {
+            axes.push("omega=0.05:5:496".parse()?);
+            plan.params.mu = 0.0;
+            plan.params.k = 0.0;
+        }
+        plan.axes = axes;
+        for s in &self.set {
+            let (idx, v) = parse_set(s)?;
+            plan.params.set(idx, v);
+        }
+        plan.initial = parse_initial(&self.initial)?;
+        plan.start = if self.continuation {
+            StartMode::Continuation
+        } else {
+            StartMode::Fresh
+        };
+        plan.numerics = self.numerics();
+        plan.validate()?;
+        Ok(plan)
+    }
+
+    /// The numerics these settings give (not validated).
+    pub fn numerics(&self) -> Numerics {
+        Numerics {
+            transient: self.transient,
+            record: self.record,
+            max_step: self.max_step,
+            tol: self.tol,
+            max_period: self.max_period,
+            rtol: self.rtol,
+            atol: self.atol,
+            lyapunov: self.lyapunov,
+            chaos_threshold: self.chaos_threshold,
+        }
+    }
+
+    /// Settings that give exactly `plan`: every fixed parameter spelled out (so a printed
+    /// config does not depend on the seed defaults), the engine and adapter as given.
+    pub fn resolved(plan: &Plan, engine: EngineKind, adapter: Option<String>) -> Self {
+        let set = PARAM_NAMES
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| !plan.axes.iter().any(|x| x.name == **n))
+            .map(|(i, n)| format!("{n}={}", plan.params.get(i)))
+            .collect();
+        let n = plan.numerics;
+        RunSettings {
+            axis: plan
+                .axes
+                .iter()
+                .map(|x| format!("{}={}:{}:{}", x.name, x.start, x.stop, x.count))
+                .collect(),
+            set,
+            initial: plan.initial.map(|x| x.to_string()).join(","),
+            continuation: plan.start == StartMode::Continuation,
+            transient: n.transient,
+            record: n.record,
+            max_step: n.max_step,
+            tol: n.tol,
+            max_period: n.max_period,
+            rtol: n.rtol,
+            atol: n.atol,
+            lyapunov: n.lyapunov,
+            chaos_threshold: n.chaos_threshold,
+            engine,
+            adapter,
+        }
+    }
+}
+
+impl OutputSettings {
+    /// Check what the plan does not: the coordinate name and the tile size.
+    pub fn validate(&self) -> Result<(), InputError> {
+        if !STATE_NAMES.contains(&self.coord.as_str()) {
+            return Err(InputError::new(format!(
+                "--coord '{}': allowed {}",
+                self.coord,
+                STATE_NAMES.join(", ")
+            )));
+        }
+        if self.tile == Some(0) {
+            return Err(InputError::new("--tile: allowed >= 1 chains per tile"));
+        }
+        Ok(())
+    }
+}
+
+/// `--set` values as a TOML table `{ name = value }`.
+mod set_table {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(v: &[String], s: S) -> Result<S::Ok, S::Error> {
+        let mut m = BTreeMap::new();
+        for item in v {
+            let (k, x) = item
+                .split_once('=')
+                .ok_or_else(|| serde::ser::Error::custom(format!("--set '{item}'")))?;
+            let x: f64 = x
+                .trim()
+                .parse()
+                .map_err(|_| serde::ser::Error::custom(format!("--set '{item}'")))?;
+            m.insert(k.trim().to_string(), x);
+        }
+        m.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
+        let m = BTreeMap::<String, f64>::deserialize(d)?;
+        Ok(m.into_iter().map(|(k, v)| format!("{k}={v}")).collect())
+    }
+}
+
+/// `--initial` as a TOML list of numbers.
+mod number_list {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(v: &str, s: S) -> Result<S::Ok, S::Error> {
+        let nums: Result<Vec<f64>, _> = v.split(',').map(|x| x.trim().parse::<f64>()).collect();
+        nums.map_err(|_| serde::ser::Error::custom(format!("--initial '{v}'")))?
+            .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        Ok(v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(","))
+    }
+}
+
+/// Was flag `id` typed on the command line (not defaulted)?
+pub fn explicit(m: Option<&ArgMatches>, id: &str) -> bool {
+    m.is_some_and(|m| {
+        m.try_get_raw(id).is_ok() && m.value_source(id) == Some(ValueSource::CommandLine)
+    })
+}
+
+/// The 1-based line of `text` that sets `key`, for error messages.
+fn line_of(text: &str, key: &str) -> Option<usize> {
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('=') || rest.starts_with(']'))
+                || l.starts_with('[') && l[1..].trim_start().starts_with(key)
+        })
+        .map(|i| i + 1)
+}
+
+/// A config file read and checked: its keys split between the two settings structs.
+pub struct ConfigFile {
+    path: PathBuf,
+    text: String,
+    run: toml::Table,
+    output: toml::Table,
+}
+
+impl ConfigFile {
+    /// Read and parse `path`; a syntax error, an unknown key or a value of the wrong type is
+    /// an input error naming the file and the line.
+    pub fn load(path: &Path) -> Result<ConfigFile, InputError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| InputError::new(format!("--config {}: {e}", path.display())))?;
+        Self::from_text(path, text)
+    }
+
+    /// [`ConfigFile::load`] of `text`, as read from `path`.
+    pub fn from_text(path: &Path, text: String) -> Result<ConfigFile, InputError> {
+        let bad = |e: String| InputError::new(format!("--config {}: {e}", path.display()));
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| bad(e.to_string()))?;
+        let (run_ids, out_ids) = (ids::<RunSettings>(), ids::<OutputSettings>());
+        let mut c = ConfigFile {
+            path: path.to_path_buf(),
+            text,
+            run: toml::Table::new(),
+            output: toml::Table::new(),
+        };
+        for (k, v) in table {
+            if run_ids.contains(&k) {
+                c.run.insert(k, v);
+            } else if out_ids.contains(&k) {
+                c.output.insert(k, v);
+            } else {
+                let mut known = [run_ids.clone(), out_ids.clone()].concat();
+                known.sort();
+                return Err(c.error(
+                    &k,
+                    format!("unknown key '{k}' (known: {})", known.join(", ")),
+                ));
+            }
+        }
+        // Type errors now, with the line, rather than after merging.
+        c.merge(RunSettings::default(), None, &c.run)?;
+        c.merge(OutputSettings::default(), None, &c.output)?;
+        Ok(c)
+    }
+
+    fn error(&self, key: &str, what: String) -> InputError {
+        let at = line_of(&self.text, key)
+            .map(|l| format!("line {l}: "))
+            .unwrap_or_default();
+        InputError::new(format!("--config {}: {at}{what}", self.path.display()))
+    }
+
+    /// `base` (the command line's values) with every key of `file` not typed on the command
+    /// line (per `m`) taken from the file.
+    fn merge<T: Serialize + serde::de::DeserializeOwned>(
+        &self,
+        base: T,
+        m: Option<&ArgMatches>,
+        file: &toml::Table,
+    ) -> Result<T, InputError> {
+        let mut t = toml::Table::try_from(&base).expect("settings serialise");
+        for (k, v) in file {
+            if k == "set" {
+                // File sets first, command-line sets after them (a later --set wins).
+                let mut merged = v.as_table().cloned().unwrap_or_default();
+                if let (true, Some(cli)) = (explicit(m, "set"), t.get("set")) {
+                    merged.extend(cli.as_table().cloned().unwrap_or_default());
+                }
+                t.insert(k.clone(), toml::Value::Table(merged));
+            } else if !explicit(m, k) {
+                t.insert(k.clone(), v.clone());
+            }
+        }
+        T::deserialize(toml::Value::Table(t)).map_err(|e| {
+            let key = file.keys().find(|k| e.to_string().contains(k.as_str()));
+            self.error(key.map_or("", |k| k.as_str()), e.to_string())
+        })
+    }
+
+    /// The command line's settings with this file filled in.
+    pub fn apply(
+        &self,
+        run: RunSettings,
+        output: OutputSettings,
+        m: Option<&ArgMatches>,
+    ) -> Result<(RunSettings, OutputSettings), InputError> {
+        Ok((
+            self.merge(run, m, &self.run)?,
+            self.merge(output, m, &self.output)?,
+        ))
+    }
+}
+
+/// The resolved configuration as a TOML document (`--print-config`).
+pub fn to_toml(run: &RunSettings, output: &OutputSettings) -> String {
+    let mut t = toml::Table::try_from(run).expect("settings serialise");
+    t.extend(toml::Table::try_from(output).expect("settings serialise"));
+    toml::to_string(&t).expect("a table serialises")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    /// Settings parsed from `scan` flags.
+    fn parse(flags: &[&str]) -> (RunSettings, OutputSettings, ArgMatches) {
+        use clap::CommandFactory;
+        let argv: Vec<&str> = ["rotorsweep", "scan"]
+            .iter()
+            .chain(flags)
+            .copied()
+            .collect();
+        let m = crate::cli::Cli::command().get_matches_from(&argv);
+        let crate::cli::Command::Scan(a) = crate::cli::Cli::parse_from(&argv).command else {
+            panic!("not scan")
+        };
+        let sm = m.subcommand_matches("scan").unwrap().clone();
+        (a.run, a.output, sm)
+    }
+
+    /// A non-default value for every setting; the test fails when a flag has none here.
+    const EVERY_FLAG: &[(&str, &[&str])] = &[
+        ("axis", &["--axis", "k=0:5:11", "--axis", "mu=0:0.4:3"]),
+        ("set", &["--set", "omega=0.9", "--set", "u=0.1"]),
+        ("initial", &["--initial", "0,0,0.02,-0.01,0,0,0.5,0"]),
+        ("continuation", &["--continuation"]),
+        ("transient", &["--transient", "123"]),
+        ("record", &["--record", "77"]),
+        ("max_step", &["--max-step", "0.015"]),
+        ("tol", &["--tol", "3e-5"]),
+        ("max_period", &["--max-period", "12"]),
+        ("rtol", &["--rtol", "1e-9"]),
+        ("atol", &["--atol", "1e-11"]),
+        ("lyapunov", &["--lyapunov"]),
+        ("chaos_threshold", &["--chaos-threshold", "0.01"]),
+        ("engine", &["--engine", "cpu-f32"]),
+        ("adapter", &["--adapter", "llvmpipe"]),
+        ("out", &["--out", "elsewhere/x"]),
+        ("compression", &["--compression", "lz4"]),
+        ("no_hits", &["--no-hits"]),
+        ("no_plots", &["--no-plots"]),
+        ("coord", &["--coord", "vyj"]),
+        ("tile", &["--tile", "9"]),
+    ];
+
+    #[test]
+    fn every_flag_round_trips_through_a_printed_config() {
+        let (run0, out0, _) = parse(&[]);
+        let mut all_ids = ids::<RunSettings>();
+        all_ids.extend(ids::<OutputSettings>());
+        for id in &all_ids {
+            let (_, flags) = EVERY_FLAG
+                .iter()
+                .find(|(i, _)| i == id)
+                .unwrap_or_else(|| panic!("setting '{id}' has no entry in EVERY_FLAG"));
+            let (run, out, _) = parse(flags);
+            assert!(run != run0 || out != out0, "{id}: {flags:?} is the default");
+            let text = to_toml(&run, &out);
+            let file = ConfigFile::from_text(Path::new("printed.toml"), text.clone())
+                .unwrap_or_else(|e| panic!("{id}: {e}\n{text}"));
+            let (r2, o2) = file.apply(run0.clone(), out0.clone(), None).unwrap();
+            assert_eq!(
+                (&r2, &o2),
+                (&run, &out),
+                "{id} does not round-trip:\n{text}"
+            );
+        }
+        // All at once, with the flags typed again on top of the file.
+        let flags: Vec<&str> = EVERY_FLAG
+            .iter()
+            .flat_map(|(_, f)| f.iter().copied())
+            .collect();
+        let (run, out, m) = parse(&flags);
+        let file = ConfigFile::from_text(Path::new("all.toml"), to_toml(&run, &out)).unwrap();
+        assert_eq!(
+            file.apply(run.clone(), out.clone(), Some(&m)).unwrap(),
+            (run, out)
+        );
+    }
+
+    #[test]
+    fn typed_flags_win_and_sets_concatenate() {
+        let file = ConfigFile::from_text(
+            Path::new("f.toml"),
+            "record = 40\ntransient = 120\n[set]\nomega = 0.9\nmu = 0.1\n".into(),
+        )
+        .unwrap();
+        let (run, out, m) = parse(&["--record", "48", "--set", "mu=0.3"]);
+        let (run, _) = file.apply(run, out, Some(&m)).unwrap();
+        assert_eq!((run.record, run.transient), (48, 120));
+        let plan = run.to_plan().unwrap();
+        assert_eq!((plan.params.omega, plan.params.mu), (0.9, 0.3));
+    }
+
+    #[test]
+    fn bad_files_name_the_line_and_key() {
+        let bad = |text: &str| {
+            ConfigFile::from_text(Path::new("c.toml"), text.into())
+                .err()
+                .expect("rejected")
+                .to_string()
+        };
+        let e = bad("transient = 10\nrecrod = 5\n");
+        assert!(e.contains("line 2") && e.contains("recrod"), "{e}");
+        let e = bad("transient = \"long\"\n");
+        assert!(e.contains("line 1") && e.contains("transient"), "{e}");
+        let e = bad("axis = [\"k=0:1:3\"]\nengine = \"warp\"\n");
+        assert!(e.contains("line 2") && e.contains("warp"), "{e}");
+        let e = bad("transient = 10\ntransient = 11\n");
+        assert!(e.contains("line 2"), "{e}");
+    }
+}

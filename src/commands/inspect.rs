@@ -1,0 +1,70 @@
+//! `rotorsweep inspect`: one point in detail (orbits, Poincaré map, spectrum, time series).
+
+use rotorsweep::classify::refined_class;
+use rotorsweep::outputs::{INSPECT_PNG, TIMESERIES};
+use rotorsweep::plan::{check_initial, parse_initial, parse_set, Numerics, Plan};
+use rotorsweep::{engine, inspect, scan, InputError};
+
+use crate::cli::InspectArgs;
+
+/// The numerics of an inspection: `periods` recorded, the rest as given or default.
+fn numerics(a: &InspectArgs) -> Numerics {
+    Numerics {
+        transient: a.transient,
+        record: a.periods,
+        max_step: a.max_step,
+        tol: a.tol,
+        max_period: a.max_period,
+        ..Numerics::default()
+    }
+}
+
+pub fn run(a: InspectArgs) -> anyhow::Result<()> {
+    let initial = parse_initial(&a.initial)?;
+    check_initial(&initial)?;
+    let n = numerics(&a);
+    // Periods above the recorded ones are simply not found, as a scan's would not be.
+    Numerics {
+        record: a.periods.max(a.max_period + 1),
+        ..n
+    }
+    .validate()?;
+    let mut p = Plan::new(Vec::new()).params;
+    for s in &a.sets {
+        let (idx, v) = parse_set(s)?;
+        p.set(idx, v);
+    }
+    if a.periods < 2 {
+        return Err(InputError::new("--periods: allowed >= 2").into());
+    }
+    p.validate()?;
+    scan::prepare_out_dir(&a.out, a.force)?;
+    let ins = inspect::inspect_point(&p, initial, &n);
+    inspect::write_outputs(&p, &ins, a.transient, &a.out)?;
+    println!("point:    omega={} mu={} k={}", p.omega, p.mu, p.k);
+    println!(
+        "class:    {:?} ({} hits after {} transient periods)",
+        ins.class,
+        ins.hits.len(),
+        a.transient
+    );
+    if a.lyapunov {
+        // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
+        let mut lp = Plan::new(Vec::new());
+        lp.numerics = Numerics {
+            lyapunov: true,
+            ..n
+        };
+        let run = engine::cpu::run_point_tangent(&lp, &p, initial);
+        match run.lyapunov {
+            Some(l) => println!(
+                "lyapunov: {l:.6} per unit tau ({})",
+                refined_class(ins.class, Some(l), lp.numerics.chaos_threshold)
+            ),
+            None => println!("lyapunov: none (diverged)"),
+        }
+    }
+    println!("figure:   {}", a.out.join(INSPECT_PNG).display());
+    println!("series:   {}", a.out.join(TIMESERIES).display());
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! `rotorsweep plot DIR`: a scan directory's figures again, from its files.
+
+use rotorsweep::InputError;
+
+use crate::cli::PlotArgs;
+
+pub fn run(a: PlotArgs) -> anyhow::Result<()> {
+    let range = a.range.as_deref().map(parse_range).transpose()?;
+    for f in rotorsweep::sink::png::plot_dir(&a.dir, &a.coord, range)? {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// `START:STOP` for `--range`.
+fn parse_range(text: &str) -> Result<(f64, f64), InputError> {
+    let bad = || {
+        InputError::new(format!(
+            "--range '{text}': expected START:STOP with START < STOP"
+        ))
+    };
+    let (a, b) = text.split_once(':').ok_or_else(bad)?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a.partial_cmp(&b) != Some(std::cmp::Ordering::Less) {
+        return Err(bad());
+    }
+    Ok((a, b))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn range_parses_and_rejects() {
+        assert_eq!(super::parse_range("0:2.5").unwrap(), (0.0, 2.5));
+        for bad in ["2:1", "1:1", "a:2", "1", "nan:2"] {
+            assert!(super::parse_range(bad).is_err(), "{bad}");
+        }
+    }
+}

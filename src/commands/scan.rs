@@ -1,0 +1,193 @@
+//! `rotorsweep scan`: settings (flags over a config file) to a plan, the plan through an
+//! engine into a directory, then the report and the figures.
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::ArgMatches;
+
+use rotorsweep::checkpoint::{Manifest, Shard};
+use rotorsweep::engine::{self, EngineKind};
+use rotorsweep::outputs::{HITS, SCAN_JSON, SUMMARY};
+use rotorsweep::plan::Plan;
+use rotorsweep::progress::ProgressMode;
+use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
+use rotorsweep::sink::png;
+use rotorsweep::InputError;
+
+use crate::cli::settings::{explicit, to_toml, ConfigFile};
+use crate::cli::{RunSettings, ScanArgs};
+
+pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
+    if let Some(path) = &a.config {
+        let file = ConfigFile::load(path)?;
+        (a.run, a.output) = file.apply(a.run, a.output, m)?;
+    }
+    if let Some(dir) = a.resume.clone() {
+        a.output.out = dir;
+    }
+    let resume = a.resume.is_some();
+    let (plan, shard, kind) = resolve(&a, m)?;
+    if a.print_config {
+        let run = RunSettings::resolved(&plan, kind, a.run.adapter.clone());
+        print!("{}", to_toml(&run, &a.output));
+        return Ok(());
+    }
+    a.output.validate()?;
+    if !resume && shard.count > 1 {
+        // Shards of one job array share --out: each writes its own sub-directory.
+        a.output.out = a
+            .output
+            .out
+            .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
+    }
+    let out = a.output.out.clone();
+    let mut engine = engine::make_engine(kind, a.run.adapter.as_deref())?;
+    if !resume {
+        scanning::prepare_out_dir(&out, a.force)?;
+    }
+    announce(&plan, shard, engine.info(), resume);
+    let opts = ScanOptions {
+        mcap: (!a.output.no_hits).then_some(a.output.compression),
+        lanes: a.output.tile,
+        shard,
+        resume,
+        progress: if a.quiet {
+            ProgressMode::Quiet
+        } else {
+            ProgressMode::Auto {
+                log_every: a.log_every,
+            }
+        },
+        stop: Some(stop_on_signals()?),
+    };
+    let report = match scanning::run_scan(&plan, engine.as_mut(), &out, &opts)
+        .with_context(|| format!("scan into {}", out.display()))?
+    {
+        ScanOutcome::Finished(r) => r,
+        ScanOutcome::Interrupted { complete, tiles } => {
+            return Err(rotorsweep::Interrupted {
+                complete,
+                tiles,
+                dir: out.display().to_string(),
+            }
+            .into());
+        }
+    };
+    print_report(&report, &out, resume);
+    let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
+    if !a.output.no_plots && can_plot {
+        for f in png::plot_dir(&out, &a.output.coord, None)? {
+            println!("figure:   {}", f.display());
+        }
+    }
+    if report.counts.total() != report.points {
+        return Err(InputError::new("internal: class counts do not add up").into());
+    }
+    Ok(())
+}
+
+/// The plan, shard and engine to run: from the directory's manifest on `--resume` (the
+/// flags must agree with it), else from the settings and the environment.
+fn resolve(a: &ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<(Plan, Shard, EngineKind)> {
+    let out = &a.output.out;
+    if a.resume.is_none() {
+        let plan = a.run.to_plan()?;
+        let shard = Shard::resolve(a.shard.as_deref(), a.shard_count, |k| std::env::var(k).ok())?;
+        return Ok((plan, shard, a.run.engine));
+    }
+    let man = Manifest::load(out)?;
+    let given_plan = explicit(m, "axis") || a.config.is_some();
+    if given_plan && a.run.to_plan()? != man.plan {
+        return Err(InputError::new(format!(
+            "--resume {}: the plan given differs from the one in its manifest.json (omit the plan flags to resume it as it was)",
+            out.display()
+        ))
+        .into());
+    }
+    let kind = EngineKind::from_name(&man.engine).context("manifest names an unknown engine")?;
+    if explicit(m, "engine") && a.run.engine != kind {
+        return Err(InputError::new(format!(
+            "--resume {}: the scan ran on engine {}; resume it with the same engine",
+            out.display(),
+            man.engine
+        ))
+        .into());
+    }
+    Ok((man.plan.clone(), man.shard, kind))
+}
+
+/// The one line on stderr that says what is about to run.
+fn announce(plan: &Plan, shard: Shard, info: engine::EngineInfo, resume: bool) {
+    eprintln!(
+        "rotorsweep: {} points{}, engine {} ({}{}){}",
+        plan.n_points(),
+        if shard.count > 1 {
+            format!(" (shard {}/{})", shard.index, shard.count)
+        } else {
+            String::new()
+        },
+        info.name,
+        info.precision,
+        info.adapter
+            .as_ref()
+            .map(|s| format!(", adapter {s}"))
+            .unwrap_or_default(),
+        if resume { ", resuming" } else { "" }
+    );
+}
+
+/// SIGINT/SIGTERM set the returned flag (the scan stops at the next tile boundary); a
+/// second signal while the first is pending exits at once (the directory stays resumable:
+/// only durable tiles are in the manifest).
+fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&stop))?;
+        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+    }
+    Ok(stop)
+}
+
+/// The summary on stdout.
+fn print_report(report: &ScanReport, out: &Path, resume: bool) {
+    if resume {
+        println!(
+            "resumed:  computed {} of {} tiles",
+            report.tiles_run, report.tiles
+        );
+    }
+    println!("points:   {}", report.points);
+    println!(
+        "engine:   {} ({}{})",
+        report.engine.name,
+        report.engine.precision,
+        report
+            .engine
+            .adapter
+            .as_ref()
+            .map(|s| format!(", {s}"))
+            .unwrap_or_default()
+    );
+    println!("time:     {:.2} s", report.elapsed_s);
+    println!(
+        "speed:    {:.3e} lane-steps/s ({} RK4 lane-steps)",
+        report.lane_steps as f64 / report.elapsed_s.max(1e-9),
+        report.lane_steps
+    );
+    println!("classes:  {}", report.counts);
+    println!("summary:  {}", out.join(SUMMARY).display());
+    if let Some(m) = &report.mcap {
+        println!(
+            "hits:     {} ({} hits, {:.1} B/hit uncompressed, {:.1} B/hit on disk; outputs took {:.2} s)",
+            out.join(HITS).display(),
+            m.hits,
+            m.hit_payload_bytes as f64 / m.hits.max(1) as f64,
+            m.file_bytes as f64 / m.hits.max(1) as f64,
+            report.sink_s
+        );
+    }
+    println!("plan:     {}", out.join(SCAN_JSON).display());
+}

@@ -1,0 +1,38 @@
+//! `rotorsweep validate`: an engine against the rk45 reference; fails below the thresholds.
+
+use rotorsweep::plan::StartMode;
+use rotorsweep::validate::{validate, Thresholds};
+use rotorsweep::{engine, InputError};
+
+use crate::cli::ValidateArgs;
+
+pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
+    let plan = a.run.to_plan()?;
+    if !(0.0..=1.0).contains(&a.min_agreement) {
+        return Err(InputError::new("--min-agreement: allowed 0 ..= 1").into());
+    }
+    if plan.start == StartMode::Continuation {
+        eprintln!("rotorsweep: notice: validate compares fresh starts; --continuation ignored");
+    }
+    let mut eng = engine::make_engine(a.run.engine, a.run.adapter.as_deref())?;
+    let thresholds = Thresholds {
+        sample: a.sample,
+        min_agreement: a.min_agreement,
+        max_distance: a.max_distance,
+        allowed_outliers: a.allowed_outliers,
+    };
+    let info = eng.info();
+    eprintln!(
+        "rotorsweep: validating {} ({}) against rk45 on {} points",
+        info.name,
+        info.precision,
+        rotorsweep::validate::thin_plan(&plan, a.sample.max(1)).n_points()
+    );
+    let report = validate(&plan, eng.as_mut(), thresholds)?;
+    print!("{report}");
+    if !report.passed() {
+        anyhow::bail!("validation failed: below the thresholds above");
+    }
+    println!("validation passed");
+    Ok(())
+}

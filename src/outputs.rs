@@ -1,0 +1,169 @@
+//! The files rotorsweep writes into an output directory, named in one place.
+//!
+//! Writers take their names from here, and `--force` clears exactly what [`is_ours`] says
+//! (so a rescan leaves no stale figure of an earlier one, and never touches a user's file).
+//! Also here: [`Compression`], the one output option that the manifest, the config file and
+//! the MCAP sink all need.
+
+use serde::{Deserialize, Serialize};
+
+/// One row per point (the scan's result).
+pub const SUMMARY: &str = "summary.csv";
+/// The resolved plan and run facts.
+pub const SCAN_JSON: &str = "scan.json";
+/// The resumable state of a scan directory.
+pub const MANIFEST: &str = "manifest.json";
+/// Every recorded section hit.
+pub const HITS: &str = "hits.mcap";
+/// Durable per-tile files of a running scan.
+pub const TILES: &str = "tiles";
+/// What `reclassify` did, beside its `summary.csv`.
+pub const RECLASSIFY_JSON: &str = "reclassify.json";
+/// `reclassify`'s summary of a damaged file (points missing).
+pub const SUMMARY_INCOMPLETE: &str = "summary.incomplete.csv";
+/// `inspect`'s every-step time series.
+pub const TIMESERIES: &str = "timeseries.csv";
+/// `inspect`'s figure.
+pub const INSPECT_PNG: &str = "inspect.png";
+
+/// The in-progress name of `name`: written, fsync'd, then renamed to `name`.
+pub fn partial(name: &str) -> String {
+    format!("{name}.partial")
+}
+
+/// The name a resumed scan builds its new `hits.mcap.partial` under before swapping it in.
+pub fn resuming(name: &str) -> String {
+    format!("{name}.resume")
+}
+
+/// The temporary name an atomic rewrite (the manifest) goes through.
+pub fn tmp(name: &str) -> String {
+    format!("{name}.tmp")
+}
+
+/// Base name (no extension) of a bifurcation diagram of state `coord`, optionally enlarged to
+/// `range` of the swept axis.
+pub fn bifurcation(coord: &str, range: Option<(f64, f64)>) -> String {
+    match range {
+        Some((a, b)) => format!("bifurcation_{coord}_{a}_{b}"),
+        None => format!("bifurcation_{coord}"),
+    }
+}
+
+/// File name of a period map; `slice` names the third axis and its index on 3-axis plans.
+pub fn period_map(slice: Option<(&str, u32)>) -> String {
+    map_name("period_map", slice)
+}
+
+/// File name of a Lyapunov map, like [`period_map`].
+pub fn lyapunov_map(slice: Option<(&str, u32)>) -> String {
+    map_name("lyapunov_map", slice)
+}
+
+fn map_name(stem: &str, slice: Option<(&str, u32)>) -> String {
+    match slice {
+        Some((axis, s)) => format!("{stem}_{axis}_{s}.png"),
+        None => format!("{stem}.png"),
+    }
+}
+
+/// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name.
+const FIGURE_PREFIXES: [&str; 3] = ["bifurcation_", "period_map", "lyapunov_map"];
+
+/// Is `name` a file some rotorsweep command writes into an output directory?
+pub fn is_ours(name: &str) -> bool {
+    let fixed = [
+        SUMMARY,
+        SCAN_JSON,
+        MANIFEST,
+        HITS,
+        RECLASSIFY_JSON,
+        SUMMARY_INCOMPLETE,
+        TIMESERIES,
+        INSPECT_PNG,
+    ];
+    let base = name
+        .strip_suffix(".partial")
+        .or_else(|| name.strip_suffix(".tmp"))
+        .or_else(|| name.strip_suffix(".resume"))
+        .unwrap_or(name);
+    fixed.contains(&base)
+        || (base.ends_with(".png") || base.ends_with(".svg"))
+            && FIGURE_PREFIXES.iter().any(|p| base.starts_with(p))
+}
+
+/// Chunk compression of `hits.mcap`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Compression {
+    None,
+    Lz4,
+    #[default]
+    Zstd,
+}
+
+impl Compression {
+    /// The names `--compression` takes, in the order of the variants.
+    pub const NAMES: [&'static str; 3] = ["none", "lz4", "zstd"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Compression::None => "none",
+            Compression::Lz4 => "lz4",
+            Compression::Zstd => "zstd",
+        }
+    }
+}
+
+impl std::fmt::Display for Compression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(Compression::None),
+            "lz4" => Ok(Compression::Lz4),
+            "zstd" => Ok(Compression::Zstd),
+            _ => Err(format!("'{s}': allowed {}", Compression::NAMES.join(", "))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_written_name_is_ours_and_nothing_else() {
+        for n in [
+            SUMMARY.to_string(),
+            partial(SUMMARY),
+            tmp(MANIFEST),
+            partial(HITS),
+            bifurcation("xj", None) + ".png",
+            bifurcation("xj", Some((0.0, 2.5))) + ".svg",
+            period_map(None),
+            period_map(Some(("mu", 3))),
+            lyapunov_map(None),
+            lyapunov_map(Some(("mu", 0))),
+            INSPECT_PNG.to_string(),
+        ] {
+            assert!(is_ours(&n), "{n}");
+        }
+        for n in ["keep.txt", "notes.png", "summary.csv.bak", "period_map.txt"] {
+            assert!(!is_ours(n), "{n}");
+        }
+    }
+
+    #[test]
+    fn compression_names_round_trip() {
+        for n in Compression::NAMES {
+            assert_eq!(n.parse::<Compression>().unwrap().name(), n);
+        }
+        assert!("gzip".parse::<Compression>().is_err());
+    }
+}
