@@ -67,5 +67,55 @@ fn one_step(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, engines, one_step);
+/// The integrators on the reference problem of their order tests (`integrate::reference`):
+/// one RK4 step and one Dormand–Prince integration of the forced oscillator.
+fn reference_problem(c: &mut Criterion) {
+    use rotorsweep::integrate::dopri5::{Dopri5, Options};
+    use rotorsweep::integrate::reference::ForcedOscillator;
+    use rotorsweep::integrate::rk4::{step, Stage};
+    let prob = ForcedOscillator::default();
+    let mut g = c.benchmark_group("reference problem");
+    let n = 400u32;
+    let h = prob.t_end / n as f64;
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function("rk4, 400 steps of the forced oscillator", |b| {
+        b.iter(|| {
+            let mut y = prob.y0();
+            for j in 0..n {
+                let t0 = j as f64 * h;
+                y = step(
+                    |stage, y| {
+                        let t = match stage {
+                            Stage::Start => t0,
+                            Stage::Mid => t0 + 0.5 * h,
+                            Stage::End => t0 + h,
+                        };
+                        prob.rhs(t, y)
+                    },
+                    &y,
+                    h,
+                );
+            }
+            y
+        })
+    });
+    g.bench_function("dopri5 at rtol 1e-10, the forced oscillator", |b| {
+        b.iter(|| {
+            let mut y = prob.y0();
+            let mut solver = Dopri5::<2>::new(Options {
+                rtol: 1e-10,
+                atol: 1e-12,
+                h_max: 1.0,
+                max_steps: 1_000_000,
+            });
+            solver
+                .integrate(|t, y| prob.rhs(t, y), 0.0, prob.t_end, &mut y)
+                .unwrap();
+            y
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, engines, one_step, reference_problem);
 criterion_main!(benches);

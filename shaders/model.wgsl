@@ -2,7 +2,8 @@
 //
 // Rust twin: `src/model.rs` (`Coeffs`, `magnet_pair`, `rhs`, `is_diverged`). Keep the
 // operations and their order identical to the Rust code: the CPU f32 engine (`cpu-f32`) is
-// checked against this shader to ~1e-5 (`tests/gpu.rs`). Signs are MODEL.md's: keep the
+// checked against this shader to ~1e-5 (`tests/gpu.rs`). The dual-number form of `rhs` for
+// `--lyapunov` is `drhs` in `tangent.wgsl`; change both together. Signs are MODEL.md's: keep the
 // `+ alpha` coupling and the friction direction as written.
 //
 // This file has no entry point: it is prepended to `rk4.wgsl` (and validated alone too).

@@ -1,6 +1,7 @@
 // Lockstep fixed-step RK4 over many lanes (one parameter point per lane), f32.
 //
-// Rust twin: `src/integrate/rk4.rs` (`step`, `ForcingTable`, `RotorStepper::period`), run in
+// Rust twin: `src/integrate/rk4.rs` (`step`, `ForcingTable`, `period_steps`) under the point
+// driver `src/engine/run.rs` (transient, then recorded periods, divergence), run in
 // f32 by the `cpu-f32` engine. Same stage order, same update expression
 // `y + h/6 (k1 + 2 k2 + 2 k3 + k4)`, same forcing table: the phase at half step m of a period
 // is pi m / N, read from the lane's table at `forcing[table + m]`, indexed by the lane's

@@ -77,7 +77,7 @@ pub fn time_engine(
     let runs = engine.run(plan, 0..n)?;
     let classes: usize = runs
         .iter()
-        .filter(|r| run_class(&r, &plan.numerics).code() != 0)
+        .filter(|r| run_class(r, &plan.numerics).code() != 0)
         .count();
     let wall_s = t0.elapsed().as_secs_f64();
     std::hint::black_box(classes);

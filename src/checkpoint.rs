@@ -316,22 +316,22 @@ mod tests {
             ("SLURM_ARRAY_TASK_MIN", "3"),
         ]);
         assert_eq!(
-            Shard::resolve(None, None, &slurm).unwrap(),
+            Shard::resolve(None, None, slurm).unwrap(),
             Shard::new(2, 4).unwrap()
         );
         assert_eq!(
-            Shard::resolve(Some("1/2"), None, &slurm).unwrap(),
+            Shard::resolve(Some("1/2"), None, slurm).unwrap(),
             Shard::new(1, 2).unwrap()
         );
         let k8s = env(&[("JOB_COMPLETION_INDEX", "3")]);
-        assert!(Shard::resolve(None, None, &k8s).is_err());
+        assert!(Shard::resolve(None, None, k8s).is_err());
         assert_eq!(
-            Shard::resolve(None, Some(8), &k8s).unwrap(),
+            Shard::resolve(None, Some(8), k8s).unwrap(),
             Shard::new(3, 8).unwrap()
         );
         let none = env(&[]);
-        assert_eq!(Shard::resolve(None, None, &none).unwrap(), Shard::WHOLE);
-        assert!(Shard::resolve(None, Some(3), &none).is_err());
+        assert_eq!(Shard::resolve(None, None, none).unwrap(), Shard::WHOLE);
+        assert!(Shard::resolve(None, Some(3), none).is_err());
         assert!(Shard::resolve(None, None, env(&[("SLURM_ARRAY_TASK_ID", "x")])).is_err());
     }
 

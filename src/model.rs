@@ -1,8 +1,10 @@
 //! The rotor model of `shared/MODEL.md`: parameters, their validity, and the right-hand side.
 //!
 //! This is the one CPU copy of the physics. Every CPU integrator calls [`rhs`], which is
-//! generic over the float type so the f64 reference engines and the f32 twin of the GPU
-//! shader (`shaders/rk4.wgsl`, which mirrors [`rhs`] line by line) share one formula.
+//! generic over the arithmetic, so the f64 engines, the f32 twin of the GPU, the SIMD lanes
+//! and the dual numbers of the tangent runs share one formula. Its GPU twins:
+//! `shaders/model.wgsl` (`rhs`, `magnet_pair`, `is_diverged`, line by line) and the dual form
+//! `drhs`/`dmagnet` in `shaders/tangent.wgsl`; `tests/gpu.rs` pins both to this file.
 //!
 //! The right-hand side does not take time: it takes the forcing phase as `(cos, sin)` of
 //! `Omega tau`. Integrators derive that phase from an integer step counter (fixed step) or
@@ -254,7 +256,8 @@ impl Params {
 /// Constants derived from [`Params`] once per point; what [`rhs`] and the shader consume.
 ///
 /// `#[repr(C)]` and `Pod` in its f32 form so it doubles as the GPU's per-lane parameter record
-/// (`LaneCoeffs` in `shaders/rk4.wgsl`; sizes checked by `tests/shaders.rs`).
+/// (`Coeffs` in `shaders/model.wgsl`, inside `Lane` of `shaders/rk4.wgsl`; layouts checked by
+/// `tests/shaders.rs`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Coeffs<T> {

@@ -23,8 +23,8 @@ use crate::checkpoint::{
     decode_states, encode_states, tile_csv, tile_state, write_durable, Manifest, Shard,
 };
 use crate::classify::{run_class, Class, ClassCounts};
-use crate::engine::run::lane_steps;
-use crate::engine::{next_start, Engine, EngineInfo, PointRun};
+use crate::engine::run::{lane_steps, next_start};
+use crate::engine::{Engine, EngineInfo, PointRun};
 use crate::model::State;
 use crate::outputs::{self, Compression, HITS, SCAN_JSON, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};

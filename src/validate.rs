@@ -94,7 +94,7 @@ pub fn mismatches(
         .zip(reference)
         .enumerate()
         .filter(|(_, (a, r))| {
-            let (ca, cr) = (run_class(&a, &plan.numerics), run_class(&r, &plan.numerics));
+            let (ca, cr) = (run_class(a, &plan.numerics), run_class(r, &plan.numerics));
             match (ca, cr) {
                 (Class::Periodic(p), Class::Periodic(q)) if p == q => {
                     cycle_distance(&a.hits, &r.hits, p as usize) > max_distance
@@ -110,7 +110,7 @@ pub fn mismatches(
 /// True when it gives the engine's class and (for periodic points) cycles within
 /// `max_distance`. Diverged engine runs are never confirmed this way.
 pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_distance: f64) -> bool {
-    let class = run_class(&run, &plan.numerics);
+    let class = run_class(run, &plan.numerics);
     if class == Class::Diverged {
         return false;
     }
@@ -132,7 +132,7 @@ pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_dista
 pub fn compare(plan: &Plan, first: u64, runs: &[PointRun], reference: &[PointRun]) -> Comparison {
     let mut c = Comparison::default();
     for (k, (a, r)) in runs.iter().zip(reference).enumerate() {
-        let (ca, cr) = (run_class(&a, &plan.numerics), run_class(&r, &plan.numerics));
+        let (ca, cr) = (run_class(a, &plan.numerics), run_class(r, &plan.numerics));
         c.points += 1;
         if ca == cr {
             c.agree += 1;

@@ -168,3 +168,119 @@ fn scan_writes_summary_and_plan() {
     assert_eq!(json["points"], 8);
     assert!(!out.join("summary.csv.partial").exists());
 }
+
+/// A tiny continuation plan with every kind of setting away from its default.
+const REPRODUCIBLE: &[&str] = &[
+    "scan",
+    "--axis",
+    "k=1.5:3:6",
+    "--axis",
+    "mu=0.1:0.2:2",
+    "--set",
+    "omega=0.75",
+    "--initial",
+    "0,0,0.02,0,0,0,0,0",
+    "--continuation",
+    "--transient",
+    "60",
+    "--record",
+    "24",
+    "--max-step",
+    "0.025",
+    "--tol",
+    "2e-4",
+    "--max-period",
+    "8",
+    "--lyapunov",
+    "--chaos-threshold",
+    "0.003",
+    "--engine",
+    "cpu",
+    "--compression",
+    "lz4",
+    "--tile",
+    "1",
+    "--no-plots",
+    "--quiet",
+];
+
+#[test]
+fn a_printed_config_reproduces_the_scan() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let mut args = REPRODUCIBLE.to_vec();
+    args.extend(["--out", a.to_str().unwrap()]);
+    common::rotorsweep_ok(&args);
+    args.push("--print-config");
+    let printed = common::rotorsweep_ok(&args).stdout;
+    let cfg = dir.path().join("scan.toml");
+    std::fs::write(&cfg, &printed).unwrap();
+    let cfg_text = String::from_utf8_lossy(&printed);
+    assert!(cfg_text.contains("lyapunov = true"), "{cfg_text}");
+    assert!(cfg_text.contains("chaos_threshold = 0.003"), "{cfg_text}");
+    common::rotorsweep_ok(&[
+        "scan",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert_eq!(read(&a.join("summary.csv")), read(&b.join("summary.csv")));
+    let plan = |d: &Path| {
+        let j: serde_json::Value = serde_json::from_str(&read(&d.join("scan.json"))).unwrap();
+        j["plan"].clone()
+    };
+    assert_eq!(plan(&a), plan(&b));
+    assert!(
+        read(&b.join("summary.csv")).starts_with("point,omega,mu,k,period,status,lyapunov,class")
+    );
+    let hits = |d: &Path| std::fs::read(d.join("hits.mcap")).unwrap().len();
+    assert_eq!(hits(&a), hits(&b), "same compression, same tiling");
+    // The printed config printed again is the same config.
+    let again =
+        common::rotorsweep_ok(&["scan", "--config", cfg.to_str().unwrap(), "--print-config"]);
+    assert_eq!(String::from_utf8_lossy(&again.stdout), cfg_text);
+}
+
+#[test]
+fn force_clears_every_figure_of_an_earlier_scan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let o = out.to_str().unwrap();
+    let map = [
+        "scan",
+        "--axis",
+        "omega=0.6:0.9:3",
+        "--axis",
+        "k=0:2:2",
+        "--transient",
+        "20",
+        "--record",
+        "8",
+        "--max-period",
+        "4",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--out",
+        o,
+    ];
+    let mut with = map.to_vec();
+    with.push("--lyapunov");
+    common::rotorsweep_ok(&with);
+    assert!(out.join("lyapunov_map.png").exists());
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let mut again = map.to_vec();
+    again.push("--force");
+    common::rotorsweep_ok(&again);
+    assert!(out.join("period_map.png").exists());
+    assert!(
+        !out.join("lyapunov_map.png").exists(),
+        "a stale Lyapunov map survived --force"
+    );
+    assert_eq!(
+        read(&out.join("notes.txt")),
+        "mine",
+        "--force removed a user's file"
+    );
+}

@@ -110,8 +110,8 @@ fn diverged_lanes_do_not_disturb_others() {
     plan.numerics.record = 40;
     let all = gpu.run(&plan, 0..10).unwrap();
     let cpu = CpuEngine::<f64>::new().run(&plan, 0..10).unwrap();
-    let classes: Vec<Class> = all.iter().map(|r| run_class(&r, &plan.numerics)).collect();
-    let cpu_classes: Vec<Class> = cpu.iter().map(|r| run_class(&r, &plan.numerics)).collect();
+    let classes: Vec<Class> = all.iter().map(|r| run_class(r, &plan.numerics)).collect();
+    let cpu_classes: Vec<Class> = cpu.iter().map(|r| run_class(r, &plan.numerics)).collect();
     assert_eq!(classes, cpu_classes);
     let diverged = classes.iter().filter(|c| **c == Class::Diverged).count();
     assert!((2..=8).contains(&diverged), "want a mix, got {classes:?}");
@@ -250,9 +250,12 @@ fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 ";
 
+/// Parameters, forcing phase (cos, sin), state and tangent of one probe.
+type DrhsCase = (Params, [f32; 2], [f32; 8], [f32; 8]);
+
 /// Probe inputs: states inside and outside the auxiliary clearance (contact on), in all four
 /// quadrants, with tangents that excite every component, at several phases and parameters.
-fn drhs_cases() -> Vec<(Params, [f32; 2], [f32; 8], [f32; 8])> {
+fn drhs_cases() -> Vec<DrhsCase> {
     let mut out = Vec::new();
     for i in 0..24u32 {
         let f = i as f32;
@@ -388,7 +391,7 @@ fn drhs_matches_the_dual_rhs_of_model_rs() {
         }
     }
     assert!(
-        contact >= 8 && contact <= 16,
+        (8..=16).contains(&contact),
         "{contact} of {n} cases in contact"
     );
 }

@@ -32,7 +32,7 @@ fn periodic_points_are_negative_and_the_chaotic_band_positive() {
     for (i, r) in runs.iter().enumerate() {
         let l = r.lyapunov.expect("exponent computed");
         let k = p.point_params(i as u64).k;
-        match run_class(&r, &p.numerics) {
+        match run_class(r, &p.numerics) {
             Class::Periodic(_) => {
                 periodic += 1;
                 assert!(l < 0.0, "periodic point k = {k} has exponent {l}");
@@ -78,7 +78,7 @@ fn cpu_and_rk45_exponents_agree() {
     let b = Rk45Engine.run(&p, 0..5).unwrap();
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
-        let (cx, cy) = (run_class(&x, &p.numerics), run_class(&y, &p.numerics));
+        let (cx, cy) = (run_class(x, &p.numerics), run_class(y, &p.numerics));
         eprintln!(
             "k {}: cpu {lx:.5} ({cx:?}), rk45 {ly:.5} ({cy:?})",
             p.point_params(i as u64).k
@@ -151,7 +151,7 @@ fn gpu_and_cpu_exponents_agree() {
     let mut compared = 0;
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
-        let (cx, cy) = (run_class(&x, &p.numerics), run_class(&y, &p.numerics));
+        let (cx, cy) = (run_class(x, &p.numerics), run_class(y, &p.numerics));
         eprintln!(
             "k {}: gpu {lx:.6} ({cx:?}), cpu {ly:.6} ({cy:?})",
             p.point_params(i as u64).k

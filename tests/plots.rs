@@ -3,7 +3,6 @@
 
 use std::collections::HashMap;
 use std::path::Path;
-use std::process::Command;
 
 use rotorsweep::sink::png::{class_bucket, CLASS_COLORS};
 

@@ -77,7 +77,7 @@ fn fresh_class(omega: f64) -> Class {
     };
     plan.validate().unwrap();
     let run = &CpuEngine::<f64>::new().run(&plan, 0..1).unwrap()[0];
-    run_class(&run, &plan.numerics)
+    run_class(run, &plan.numerics)
 }
 
 #[test]

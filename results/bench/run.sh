@@ -18,7 +18,11 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
   echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
   echo "- machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores, $(grep -m1 'cpu MHz' /proc/cpuinfo | cut -d: -f2 | xargs) MHz, $(grep -o -w 'avx512f' /proc/cpuinfo | head -1 || echo 'no avx512f')"
   echo "- adapters: $($bin adapters 2>/dev/null | tr '\n' ' ')"
-  echo "- GPU device tool: no real GPU was lent to this session (the device status said not drawn)"
+  if $bin adapters 2>/dev/null | grep -qE ', (DiscreteGpu|IntegratedGpu|VirtualGpu)\)'; then
+    echo "- GPU: a hardware adapter is present (see adapters above)"
+  else
+    echo "- GPU: none on this machine; the gpu rows are the software adapter (lavapipe), which shares the CPU's cores"
+  fi
   echo "- workload: fresh Omega x K scan, Omega 0.5..3 x K 0..5, seed parameters, $PERIODS periods per point; rk45 on 1/16 of the points"
   echo
   $bin bench --points "$POINTS" --periods "$PERIODS" 2>/dev/null

@@ -241,7 +241,7 @@ mod tests {
         assert_eq!(plan.numerics.max_step, 0.01);
         assert_eq!(plan.numerics.tol, 1e-5);
         assert_eq!(plan.numerics.max_period, 16);
-        assert_eq!(a.run.engine, rotorsweep::engine::EngineKind::CpuF32);
+        assert_eq!(a.run.engine, rotorsweep::engine::kind::EngineKind::CpuF32);
         assert!(Cli::try_parse_from(["rotorsweep", "scan", "--engine", "warp"]).is_err());
         assert!(Cli::try_parse_from(["rotorsweep", "scan", "--record", "-3"]).is_err());
 

@@ -16,7 +16,7 @@ use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, FromArgMatches};
 use serde::{Deserialize, Serialize};
 
-use rotorsweep::engine::EngineKind;
+use rotorsweep::engine::kind::EngineKind;
 use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{

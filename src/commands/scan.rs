@@ -9,7 +9,8 @@ use anyhow::Context;
 use clap::ArgMatches;
 
 use rotorsweep::checkpoint::{Manifest, Shard};
-use rotorsweep::engine::{self, EngineKind};
+use rotorsweep::engine::kind::{make_engine, EngineKind};
+use rotorsweep::engine::EngineInfo;
 use rotorsweep::outputs::{HITS, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::progress::ProgressMode;
@@ -44,7 +45,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
             .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
     }
     let out = a.output.out.clone();
-    let mut engine = engine::make_engine(kind, a.run.adapter.as_deref())?;
+    let mut engine = make_engine(kind, a.run.adapter.as_deref())?;
     if !resume {
         scanning::prepare_out_dir(&out, a.force)?;
     }
@@ -120,7 +121,7 @@ fn resolve(a: &ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<(Plan, Shard,
 }
 
 /// The one line on stderr that says what is about to run.
-fn announce(plan: &Plan, shard: Shard, info: engine::EngineInfo, resume: bool) {
+fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
     eprintln!(
         "rotorsweep: {} points{}, engine {} ({}{}){}",
         plan.n_points(),

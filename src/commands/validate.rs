@@ -1,8 +1,9 @@
 //! `rotorsweep validate`: an engine against the rk45 reference; fails below the thresholds.
 
+use rotorsweep::engine::kind::make_engine;
 use rotorsweep::plan::StartMode;
 use rotorsweep::validate::{validate, Thresholds};
-use rotorsweep::{engine, InputError};
+use rotorsweep::InputError;
 
 use crate::cli::ValidateArgs;
 
@@ -14,7 +15,7 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
     if plan.start == StartMode::Continuation {
         eprintln!("rotorsweep: notice: validate compares fresh starts; --continuation ignored");
     }
-    let mut eng = engine::make_engine(a.run.engine, a.run.adapter.as_deref())?;
+    let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let thresholds = Thresholds {
         sample: a.sample,
         min_agreement: a.min_agreement,

@@ -12,9 +12,12 @@ use std::ops::Range;
 use num_traits::Float;
 use rayon::prelude::*;
 
-use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
+use super::run::{
+    drive_one, group_by_n, par_chains, run_by_position, run_chain_with, PeriodStepper, PointRun,
+    StepObserver,
+};
 use super::simd::{run_group, LaneFloat, LaneJob};
-use super::{group_by_n, par_chains, run_by_position, run_chain_with, Engine, EngineInfo};
+use super::{Engine, EngineInfo};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, Real, State};

@@ -8,8 +8,8 @@
 
 use std::ops::Range;
 
-use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
-use super::{par_chains, run_chain_with, Engine, EngineInfo};
+use super::run::{drive_one, par_chains, run_chain_with, PeriodStepper, PointRun, StepObserver};
+use super::{Engine, EngineInfo};
 use crate::integrate::dopri5::{Dopri5, Options, Stats};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, State};

@@ -7,10 +7,14 @@
 //! [`PeriodStepper`] owns the arithmetic of one forcing period for one or more lanes, with a
 //! hook for Benettin's renormalisation at period ends ([`PeriodStepper::end_period`]), and a
 //! [`StepObserver`] sees every step of the recorded periods (`inspect`'s time series).
+//!
+//! Also here, shared by the engines: the walks of a tile along its chains (position by
+//! position for the lockstep engines, chain by chain for the scalar ones) and where each
+//! point of a chain starts ([`next_start`]).
 
 use crate::integrate::rk4::steps_per_period;
-use crate::model::{State, DIM};
-use crate::plan::{Numerics, Plan};
+use crate::model::{Params, State, DIM};
+use crate::plan::{Numerics, Plan, StartMode, Tile};
 
 /// The raw result of integrating one point: what every engine hands back.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,4 +170,142 @@ pub fn lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
         None => (plan.numerics.transient + plan.numerics.record) as u64,
     };
     periods * n as u64
+}
+
+/// One point of a tile position: where its run goes (offset in [`Plan::tile_points`] order),
+/// its parameters, steps per period and start state.
+#[derive(Debug, Clone, Copy)]
+pub struct PositionJob {
+    pub slot: usize,
+    pub params: Params,
+    pub n: u32,
+    pub start: State<f64>,
+}
+
+/// Walk a tile position by position along its chains (one position when starting fresh). At
+/// each, the jobs of all its chains, sorted by N, go to `run`, which returns one run per job
+/// in the same order; a chain's next position starts from its previous run ([`next_start`]).
+/// The lockstep engines (SIMD lanes, GPU) share this.
+pub fn run_by_position(
+    plan: &Plan,
+    tile: &Tile,
+    starts: &[State<f64>],
+    mut run: impl FnMut(&[PositionJob]) -> anyhow::Result<Vec<PointRun>>,
+) -> anyhow::Result<Vec<PointRun>> {
+    let n_chains = (tile.chains.end - tile.chains.start) as usize;
+    let len = (tile.positions.end - tile.positions.start) as usize;
+    let mut results: Vec<Option<PointRun>> = (0..n_chains * len).map(|_| None).collect();
+    for (k, pos) in tile.positions.clone().enumerate() {
+        let mut jobs: Vec<PositionJob> = (0..n_chains)
+            .map(|c| {
+                let slot = c * len + k;
+                let start = match k {
+                    0 => starts[c],
+                    _ => next_start(
+                        plan,
+                        results[slot - 1].as_ref().expect("previous position ran"),
+                    ),
+                };
+                let params = plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
+                let n = crate::integrate::rk4::steps_per_period(
+                    params.period(),
+                    plan.numerics.max_step,
+                );
+                PositionJob {
+                    slot,
+                    params,
+                    n,
+                    start,
+                }
+            })
+            .collect();
+        jobs.sort_by_key(|j| j.n);
+        let runs = run(&jobs)?;
+        anyhow::ensure!(
+            runs.len() == jobs.len(),
+            "engine returned {} runs for {} jobs",
+            runs.len(),
+            jobs.len()
+        );
+        for (j, r) in jobs.iter().zip(runs) {
+            results[j.slot] = Some(r);
+        }
+    }
+    Ok(results
+        .into_iter()
+        .map(|r| r.expect("every point ran"))
+        .collect())
+}
+
+/// Cut N-sorted jobs into groups of at most `max` whose N `fits` the group's first.
+pub fn group_by_n(
+    jobs: &[PositionJob],
+    max: usize,
+    fits: impl Fn(u32, u32) -> bool,
+) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < jobs.len() {
+        let mut e = i + 1;
+        while e < jobs.len() && e - i < max && fits(jobs[i].n, jobs[e].n) {
+            e += 1;
+        }
+        out.push(i..e);
+        i = e;
+    }
+    out
+}
+
+/// Run a tile chain by chain on rayon's threads: `chain(c, positions, start)` integrates one
+/// chain's segment (the scalar engines).
+pub fn par_chains(
+    tile: &Tile,
+    starts: &[State<f64>],
+    chain: impl Fn(u64, std::ops::Range<u32>, State<f64>) -> Vec<PointRun> + Sync,
+) -> Vec<PointRun> {
+    use rayon::prelude::*;
+    let chains: Vec<u64> = tile.chains.clone().collect();
+    let runs: Vec<Vec<PointRun>> = chains
+        .into_par_iter()
+        .map(|c| {
+            chain(
+                c,
+                tile.positions.clone(),
+                starts[(c - tile.chains.start) as usize],
+            )
+        })
+        .collect();
+    runs.into_iter().flatten().collect()
+}
+
+/// Integrate positions `positions` of chain `chain` one point after another with
+/// `point(params, start)`, the first from `start`, each next one from [`next_start`] of the
+/// previous (the scalar engines' chain walk).
+pub fn run_chain_with(
+    plan: &Plan,
+    chain: u64,
+    positions: std::ops::Range<u32>,
+    start: State<f64>,
+    point: impl Fn(&Params, State<f64>) -> PointRun,
+) -> Vec<PointRun> {
+    let mut out: Vec<PointRun> = Vec::with_capacity((positions.end - positions.start) as usize);
+    for pos in positions {
+        let params = plan.point_params(plan.point_of(chain, pos));
+        let start = match out.last() {
+            Some(prev) => next_start(plan, prev),
+            None => start,
+        };
+        out.push(point(&params, start));
+    }
+    out
+}
+
+/// Where the point after `prev` along a chain starts: `prev`'s final state under
+/// continuation, the plan's initial state when starting fresh or when `prev` diverged (a
+/// diverged state cannot be continued).
+pub fn next_start(plan: &Plan, prev: &PointRun) -> State<f64> {
+    match plan.start {
+        StartMode::Continuation if prev.diverged_at.is_none() => prev.final_state,
+        _ => plan.initial,
+    }
 }

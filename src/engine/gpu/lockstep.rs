@@ -24,12 +24,28 @@ use std::sync::mpsc;
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
-use super::{GpuContext, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+use super::device::GpuContext;
+use crate::engine::run::{group_by_n, run_by_position, PositionJob};
 use crate::engine::PointRun;
-use crate::engine::{group_by_n, run_by_position, PositionJob};
 use crate::integrate::rk4::ForcingTable;
 use crate::model::{Coeffs, State, DIM};
 use crate::plan::{Numerics, Plan, Tile};
+
+/// The full WGSL source of the stepping kernel (model + kernel).
+pub const SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl")
+);
+
+/// The tangent kernel (`--lyapunov`): model + stepping kernel + `shaders/tangent.wgsl`.
+pub const TANGENT_SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/tangent.wgsl")
+);
 
 /// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
 /// shader's loops after 65535 iterations per invocation, so this must stay well below that
@@ -99,6 +115,9 @@ const TANGENT_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
 const LNSUM_BYTES: u64 = 8; // vec2<f32>: sum of ln |v|, periods counted
 /// Bytes of one lane's hit in one slot.
 const HIT_BYTES: u64 = DIM as u64 * 4;
+
+/// Copies a submission ends with (into the staging buffer, for a read).
+type Readback<'a> = dyn Fn(&mut wgpu::CommandEncoder, &Buffers) + 'a;
 
 /// One bucket on the device: its lanes, largest N and hit slots per readback chunk.
 struct Bucket {
@@ -505,7 +524,7 @@ impl Lockstep {
         from: u32,
         period_end: u32,
         hit_base: u32,
-        readback: Option<&dyn Fn(&mut wgpu::CommandEncoder, &Buffers)>,
+        readback: Option<&Readback<'_>>,
     ) {
         let b = self.bufs.as_ref().unwrap();
         let params = DispatchParams {
