@@ -72,32 +72,12 @@ fn one_step(c: &mut Criterion) {
 fn reference_problem(c: &mut Criterion) {
     use rotorsweep::integrate::dopri5::{Dopri5, Options};
     use rotorsweep::integrate::reference::ForcedOscillator;
-    use rotorsweep::integrate::rk4::{step, Stage};
     let prob = ForcedOscillator::default();
     let mut g = c.benchmark_group("reference problem");
     let n = 400u32;
-    let h = prob.t_end / n as f64;
     g.throughput(Throughput::Elements(n as u64));
     g.bench_function("rk4, 400 steps of the forced oscillator", |b| {
-        b.iter(|| {
-            let mut y = prob.y0();
-            for j in 0..n {
-                let t0 = j as f64 * h;
-                y = step(
-                    |stage, y| {
-                        let t = match stage {
-                            Stage::Start => t0,
-                            Stage::Mid => t0 + 0.5 * h,
-                            Stage::End => t0 + h,
-                        };
-                        prob.rhs(t, y)
-                    },
-                    &y,
-                    h,
-                );
-            }
-            y
-        })
+        b.iter(|| prob.rk4(n))
     });
     g.bench_function("dopri5 at rtol 1e-10, the forced oscillator", |b| {
         b.iter(|| {

@@ -23,7 +23,8 @@
 // A lane that diverges stops at that step with status = 1 + the period it diverged in; later
 // dispatches skip it. No other lane is affected.
 //
-// `lane_active`, `load_state`, `store_hit` and `save_lane` are shared with the tangent
+// `lane_active`, `steps_of`, `load_state`, `tick`, `store_hit` and `save_lane` are shared with
+// the tangent
 // kernel (`tangent.wgsl`, appended to this file).
 
 // Rust twin: `engine::gpu::Lane`.
@@ -101,45 +102,65 @@ fn save_lane(lane: u32, s: State, j: u32, period: u32, st: u32) {
     }
 }
 
+// What an invocation steps with: its lane's record, the step fractions, and its clock.
+struct Steps {
+    ln: Lane,
+    half_h: f32,
+    sixth_h: f32,
+    j: u32,
+    period: u32,
+}
+
+fn steps_of(lane: u32) -> Steps {
+    let ln = lanes[lane];
+    let clk = clock[lane];
+    return Steps(ln, ln.h / 2.0, ln.h / 6.0, clk.x, clk.y);
+}
+
+// The clock after a step that did not diverge: the next step, or step 0 of the next period.
+fn tick(j: u32, period: u32, n: u32) -> vec2<u32> {
+    if (j + 1u == n) {
+        return vec2<u32>(0u, period + 1u);
+    }
+    return vec2<u32>(j + 1u, period);
+}
+
 @compute @workgroup_size(64)
 fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
     let lane = gid.x;
     if (!lane_active(lane)) {
         return;
     }
-    let clk = clock[lane];
-    let ln = lanes[lane];
+    let k = steps_of(lane);
+    let ln = k.ln;
     let c = ln.c;
-    let h = ln.h;
-    let half_h = h / 2.0;
-    let sixth_h = h / 6.0;
     var s = load_state(lane);
-    var j = clk.x;
-    var period = clk.y;
+    var j = k.j;
+    var period = k.period;
     var st = 0u;
 
     for (var i = 0u; i < params.steps; i = i + 1u) {
         let m = ln.table + 2u * j;
         let k1 = rhs(c, forcing[m], s);
-        let k2 = rhs(c, forcing[m + 1u], axpy(half_h, k1, s));
-        let k3 = rhs(c, forcing[m + 1u], axpy(half_h, k2, s));
-        let k4 = rhs(c, forcing[m + 2u], axpy(h, k3, s));
+        let k2 = rhs(c, forcing[m + 1u], axpy(k.half_h, k1, s));
+        let k3 = rhs(c, forcing[m + 1u], axpy(k.half_h, k2, s));
+        let k4 = rhs(c, forcing[m + 2u], axpy(ln.h, k3, s));
         s = State(
-            s.pos + sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
-            s.vel + sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
+            s.pos + k.sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
+            s.vel + k.sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
         );
         if (is_diverged(s)) {
             st = period + 1u;
             break;
         }
-        j = j + 1u;
-        if (j == ln.n) {
+        let t = tick(j, period, ln.n);
+        if (t.y != period) {
             store_hit(lane, period, s);
-            j = 0u;
-            period = period + 1u;
-            if (period >= params.period_end) {
-                break;
-            }
+        }
+        j = t.x;
+        period = t.y;
+        if (period >= params.period_end) {
+            break;
         }
     }
     save_lane(lane, s, j, period, st);

@@ -91,6 +91,16 @@ fn drhs(c: Coeffs, cs: vec2<f32>, st: DState) -> DState {
     return DState(array<vec2<f32>, 8>(vxd, vyd, vxj, vyj, axd, ayd, axj, ayj));
 }
 
+// The lane's state and tangent as one dual state.
+fn load_dual(lane: u32) -> DState {
+    let p = load_state(lane);
+    let tp = tangent[2u * lane];
+    let tv = tangent[2u * lane + 1u];
+    return DState(array<vec2<f32>, 8>(
+        vec2<f32>(p.pos.x, tp.x), vec2<f32>(p.pos.y, tp.y), vec2<f32>(p.pos.z, tp.z), vec2<f32>(p.pos.w, tp.w),
+        vec2<f32>(p.vel.x, tv.x), vec2<f32>(p.vel.y, tv.y), vec2<f32>(p.vel.z, tv.z), vec2<f32>(p.vel.w, tv.w)));
+}
+
 // The values of a dual state (its derivatives dropped).
 fn values(d: DState) -> State {
     return State(
@@ -107,76 +117,74 @@ fn daxpy(a: f32, x: DState, y: DState) -> DState {
         y.s[4] + a * x.s[4], y.s[5] + a * x.s[5], y.s[6] + a * x.s[6], y.s[7] + a * x.s[7]));
 }
 
+// Benettin at a period end: the tangent renormalised to unit length; `ln |v|` (and one period)
+// added to `acc` when the period is recorded.
+fn renormalise(s: ptr<function, DState>, acc: ptr<function, vec2<f32>>, period: u32) {
+    let t1 = vec4<f32>((*s).s[0].y, (*s).s[1].y, (*s).s[2].y, (*s).s[3].y);
+    let t2 = vec4<f32>((*s).s[4].y, (*s).s[5].y, (*s).s[6].y, (*s).s[7].y);
+    let norm = sqrt(dot(t1, t1) + dot(t2, t2));
+    if (norm > 0.0 && norm < 1e30) {
+        let inv_n = 1.0 / norm;
+        (*s).s[0].y = (*s).s[0].y * inv_n;
+        (*s).s[1].y = (*s).s[1].y * inv_n;
+        (*s).s[2].y = (*s).s[2].y * inv_n;
+        (*s).s[3].y = (*s).s[3].y * inv_n;
+        (*s).s[4].y = (*s).s[4].y * inv_n;
+        (*s).s[5].y = (*s).s[5].y * inv_n;
+        (*s).s[6].y = (*s).s[6].y * inv_n;
+        (*s).s[7].y = (*s).s[7].y * inv_n;
+        if (period >= params.record_from) {
+            *acc = *acc + vec2<f32>(log(norm), 1.0);
+        }
+    }
+}
+
 @compute @workgroup_size(64)
 fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
     let lane = gid.x;
     if (!lane_active(lane)) {
         return;
     }
-    let clk = clock[lane];
-    let ln = lanes[lane];
+    let k = steps_of(lane);
+    let ln = k.ln;
     let c = ln.c;
-    let h = ln.h;
-    let half_h = h / 2.0;
-    let sixth_h = h / 6.0;
-    let p0 = load_state(lane);
-    let tp = tangent[2u * lane];
-    let tv = tangent[2u * lane + 1u];
-    var s = DState(array<vec2<f32>, 8>(
-        vec2<f32>(p0.pos.x, tp.x), vec2<f32>(p0.pos.y, tp.y), vec2<f32>(p0.pos.z, tp.z), vec2<f32>(p0.pos.w, tp.w),
-        vec2<f32>(p0.vel.x, tv.x), vec2<f32>(p0.vel.y, tv.y), vec2<f32>(p0.vel.z, tv.z), vec2<f32>(p0.vel.w, tv.w)));
+    var s = load_dual(lane);
     var acc = lnsum[lane];
-    var j = clk.x;
-    var period = clk.y;
+    var j = k.j;
+    var period = k.period;
     var st = 0u;
 
     // One loop only (see daxpy): the 8-component operations inside are unrolled by hand.
     for (var i = 0u; i < params.steps; i = i + 1u) {
         let m = ln.table + 2u * j;
         let k1 = drhs(c, forcing[m], s);
-        let k2 = drhs(c, forcing[m + 1u], daxpy(half_h, k1, s));
-        let k3 = drhs(c, forcing[m + 1u], daxpy(half_h, k2, s));
-        let k4 = drhs(c, forcing[m + 2u], daxpy(h, k3, s));
+        let k2 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k1, s));
+        let k3 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k2, s));
+        let k4 = drhs(c, forcing[m + 2u], daxpy(ln.h, k3, s));
         var n: DState;
-        n.s[0] = s.s[0] + sixth_h * (k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0]);
-        n.s[1] = s.s[1] + sixth_h * (k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1]);
-        n.s[2] = s.s[2] + sixth_h * (k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2]);
-        n.s[3] = s.s[3] + sixth_h * (k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3]);
-        n.s[4] = s.s[4] + sixth_h * (k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4]);
-        n.s[5] = s.s[5] + sixth_h * (k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5]);
-        n.s[6] = s.s[6] + sixth_h * (k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6]);
-        n.s[7] = s.s[7] + sixth_h * (k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7]);
+        n.s[0] = s.s[0] + k.sixth_h * (k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0]);
+        n.s[1] = s.s[1] + k.sixth_h * (k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1]);
+        n.s[2] = s.s[2] + k.sixth_h * (k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2]);
+        n.s[3] = s.s[3] + k.sixth_h * (k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3]);
+        n.s[4] = s.s[4] + k.sixth_h * (k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4]);
+        n.s[5] = s.s[5] + k.sixth_h * (k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5]);
+        n.s[6] = s.s[6] + k.sixth_h * (k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6]);
+        n.s[7] = s.s[7] + k.sixth_h * (k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7]);
         s = n;
-        if (is_diverged(values(s))) {
+        let v = values(s);
+        if (is_diverged(v)) {
             st = period + 1u;
             break;
         }
-        j = j + 1u;
-        if (j == ln.n) {
-            // Benettin: renormalise the tangent, accumulate ln |v| over recorded periods.
-            let t1 = vec4<f32>(s.s[0].y, s.s[1].y, s.s[2].y, s.s[3].y);
-            let t2 = vec4<f32>(s.s[4].y, s.s[5].y, s.s[6].y, s.s[7].y);
-            let norm = sqrt(dot(t1, t1) + dot(t2, t2));
-            if (norm > 0.0 && norm < 1e30) {
-                let inv_n = 1.0 / norm;
-                s.s[0].y = s.s[0].y * inv_n;
-                s.s[1].y = s.s[1].y * inv_n;
-                s.s[2].y = s.s[2].y * inv_n;
-                s.s[3].y = s.s[3].y * inv_n;
-                s.s[4].y = s.s[4].y * inv_n;
-                s.s[5].y = s.s[5].y * inv_n;
-                s.s[6].y = s.s[6].y * inv_n;
-                s.s[7].y = s.s[7].y * inv_n;
-                if (period >= params.record_from) {
-                    acc = acc + vec2<f32>(log(norm), 1.0);
-                }
-            }
-            store_hit(lane, period, values(s));
-            j = 0u;
-            period = period + 1u;
-            if (period >= params.period_end) {
-                break;
-            }
+        let t = tick(j, period, ln.n);
+        if (t.y != period) {
+            renormalise(&s, &acc, period);
+            store_hit(lane, period, v);
+        }
+        j = t.x;
+        period = t.y;
+        if (period >= params.period_end) {
+            break;
         }
     }
     tangent[2u * lane] = vec4<f32>(s.s[0].y, s.s[1].y, s.s[2].y, s.s[3].y);

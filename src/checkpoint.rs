@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::State;
 use crate::outputs::{self, Compression, MANIFEST, TILES};
-use crate::plan::{Plan, StartMode, Tile};
+use crate::plan::{parse_pair, Plan, StartMode, Tile};
 use crate::InputError;
 
 pub const FORMAT: u32 = 1;
@@ -58,11 +58,7 @@ impl Shard {
                 "--shard '{text}': expected I/N with 0 <= I < N, e.g. 0/4"
             ))
         };
-        let (i, n) = text.split_once('/').ok_or_else(bad)?;
-        let (i, n): (u32, u32) = (
-            i.trim().parse().map_err(|_| bad())?,
-            n.trim().parse().map_err(|_| bad())?,
-        );
+        let (i, n) = parse_pair::<u32>(text, '/').ok_or_else(bad)?;
         Shard::new(i, n).map_err(|_| bad())
     }
 

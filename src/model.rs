@@ -34,43 +34,33 @@ pub trait Real:
     fn max(self, other: Self) -> Self;
 }
 
-impl Real for f64 {
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        x
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        f64::sqrt(self)
-    }
-    #[inline(always)]
-    fn max(self, o: Self) -> Self {
-        if self > o {
-            self
-        } else {
-            o
+/// [`Real`] for a primitive float: its own arithmetic, `max` written as a comparison (IEEE
+/// maxNum for non-NaN inputs, the same on every target and in the shader).
+macro_rules! real_float {
+    ($t:ty) => {
+        impl Real for $t {
+            #[inline(always)]
+            fn splat(x: f64) -> Self {
+                x as $t
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                if self > o {
+                    self
+                } else {
+                    o
+                }
+            }
         }
-    }
+    };
 }
 
-impl Real for f32 {
-    #[inline(always)]
-    fn splat(x: f64) -> Self {
-        x as f32
-    }
-    #[inline(always)]
-    fn sqrt(self) -> Self {
-        f32::sqrt(self)
-    }
-    #[inline(always)]
-    fn max(self, o: Self) -> Self {
-        if self > o {
-            self
-        } else {
-            o
-        }
-    }
-}
+real_float!(f64);
+real_float!(f32);
 
 /// Number of state components: `[xD, yD, xJ, yJ, xD', yD', xJ', yJ']`.
 pub const DIM: usize = 8;
@@ -315,23 +305,50 @@ impl<T: Real> Coeffs<T> {
     }
 }
 
+impl<T> Coeffs<T> {
+    /// Inverse of [`Coeffs::to_array`].
+    pub fn from_array(a: [T; 12]) -> Self {
+        let [two_zeta_r, r2, r2_over_gamma, r2_w, u_omega2, c_mag, p, d, alpha, k, mu_k, clearance] =
+            a;
+        Coeffs {
+            two_zeta_r,
+            r2,
+            r2_over_gamma,
+            r2_w,
+            u_omega2,
+            c_mag,
+            p,
+            d,
+            alpha,
+            k,
+            mu_k,
+            clearance,
+        }
+    }
+}
+
 impl<T: Copy> Coeffs<T> {
+    /// The constants in field order.
+    pub fn to_array(&self) -> [T; 12] {
+        [
+            self.two_zeta_r,
+            self.r2,
+            self.r2_over_gamma,
+            self.r2_w,
+            self.u_omega2,
+            self.c_mag,
+            self.p,
+            self.d,
+            self.alpha,
+            self.k,
+            self.mu_k,
+            self.clearance,
+        ]
+    }
+
     /// The same constants in another arithmetic (dual numbers, SIMD lanes, ...).
     pub fn map<U>(&self, f: impl Fn(T) -> U) -> Coeffs<U> {
-        Coeffs {
-            two_zeta_r: f(self.two_zeta_r),
-            r2: f(self.r2),
-            r2_over_gamma: f(self.r2_over_gamma),
-            r2_w: f(self.r2_w),
-            u_omega2: f(self.u_omega2),
-            c_mag: f(self.c_mag),
-            p: f(self.p),
-            d: f(self.d),
-            alpha: f(self.alpha),
-            k: f(self.k),
-            mu_k: f(self.mu_k),
-            clearance: f(self.clearance),
-        }
+        Coeffs::from_array(self.to_array().map(f))
     }
 }
 

@@ -7,6 +7,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::names::{display_and_parse, Named};
+
 /// One row per point (the scan's result).
 pub const SUMMARY: &str = "summary.csv";
 /// The resolved plan and run facts.
@@ -102,11 +104,10 @@ pub enum Compression {
     Zstd,
 }
 
-impl Compression {
-    /// The names `--compression` takes, in the order of the variants.
-    pub const NAMES: [&'static str; 3] = ["none", "lz4", "zstd"];
+impl Named for Compression {
+    const ALL: &'static [Compression] = &[Compression::None, Compression::Lz4, Compression::Zstd];
 
-    pub fn name(self) -> &'static str {
+    fn name(self) -> &'static str {
         match self {
             Compression::None => "none",
             Compression::Lz4 => "lz4",
@@ -115,23 +116,7 @@ impl Compression {
     }
 }
 
-impl std::fmt::Display for Compression {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Compression {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "none" => Ok(Compression::None),
-            "lz4" => Ok(Compression::Lz4),
-            "zstd" => Ok(Compression::Zstd),
-            _ => Err(format!("'{s}': allowed {}", Compression::NAMES.join(", "))),
-        }
-    }
-}
+display_and_parse!(Compression);
 
 #[cfg(test)]
 mod tests {
@@ -161,7 +146,7 @@ mod tests {
 
     #[test]
     fn compression_names_round_trip() {
-        for n in Compression::NAMES {
+        for n in Compression::names() {
             assert_eq!(n.parse::<Compression>().unwrap().name(), n);
         }
         assert!("gzip".parse::<Compression>().is_err());

@@ -157,6 +157,12 @@ pub fn parse_set(text: &str) -> Result<(usize, f64), PlanError> {
     Ok((idx, v))
 }
 
+/// Two numbers `A<sep>B` (`--shard 2/4`, `--range 0:2.5`); `None` if malformed.
+pub fn parse_pair<T: FromStr>(text: &str, sep: char) -> Option<(T, T)> {
+    let (a, b) = text.split_once(sep)?;
+    Some((a.trim().parse().ok()?, b.trim().parse().ok()?))
+}
+
 /// Parse `--initial` (8 comma-separated numbers).
 pub fn parse_initial(text: &str) -> Result<State<f64>, PlanError> {
     let v: Vec<f64> = text

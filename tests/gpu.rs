@@ -236,13 +236,7 @@ const DRHS_PROBE: &str = "
 @compute @workgroup_size(1)
 fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
-    let s = load_state(i);
-    let tp = tangent[2u * i];
-    let tv = tangent[2u * i + 1u];
-    let d = DState(array<vec2<f32>, 8>(
-        vec2<f32>(s.pos.x, tp.x), vec2<f32>(s.pos.y, tp.y), vec2<f32>(s.pos.z, tp.z), vec2<f32>(s.pos.w, tp.w),
-        vec2<f32>(s.vel.x, tv.x), vec2<f32>(s.vel.y, tv.y), vec2<f32>(s.vel.z, tv.z), vec2<f32>(s.vel.w, tv.w)));
-    let f = drhs(lanes[i].c, forcing[i], d);
+    let f = drhs(lanes[i].c, forcing[i], load_dual(i));
     for (var k = 0u; k < 8u; k = k + 1u) {
         hits[16u * i + k] = f.s[k].x;
         hits[16u * i + 8u + k] = f.s[k].y;

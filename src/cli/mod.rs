@@ -8,9 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 pub mod settings;
 
-pub use settings::{OutputSettings, RunSettings};
-
-use rotorsweep::plan::Numerics;
+pub use settings::{OutputSettings, PeriodSettings, RunSettings};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -130,21 +128,11 @@ pub struct InspectArgs {
     /// Initial state, 8 comma-separated numbers.
     #[arg(long, value_name = "S", default_value = settings::DEFAULT_INITIAL)]
     pub initial: String,
-    /// Forcing periods discarded first.
-    #[arg(long, default_value_t = Numerics::default().transient)]
-    pub transient: u32,
+    #[command(flatten)]
+    pub period: PeriodSettings,
     /// Forcing periods recorded (every step) after the transient.
     #[arg(long, default_value_t = 256)]
     pub periods: u32,
-    /// Largest RK4 step.
-    #[arg(long, default_value_t = Numerics::default().max_step)]
-    pub max_step: f64,
-    /// Period tolerance.
-    #[arg(long, default_value_t = Numerics::default().tol)]
-    pub tol: f64,
-    /// Largest period looked for.
-    #[arg(long, default_value_t = Numerics::default().max_period)]
-    pub max_period: u32,
     /// Also compute the largest Lyapunov exponent over the recorded periods.
     #[arg(long)]
     pub lyapunov: bool,

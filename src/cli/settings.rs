@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use rotorsweep::engine::kind::EngineKind;
 use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
+use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{
     default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, StartMode,
@@ -27,21 +28,55 @@ use rotorsweep::InputError;
 /// The default initial state, as `--initial` takes it.
 pub const DEFAULT_INITIAL: &str = "0,0,0.01,0,0,0,0,0";
 
-fn engine_parser() -> impl clap::builder::TypedValueParser<Value = EngineKind> {
-    let names: Vec<&'static str> = EngineKind::ALL.iter().map(|k| k.name()).collect();
+/// A clap parser for a [`Named`] enum: its names as the possible values.
+fn named_parser<T: Named + Send + Sync + Clone>() -> impl clap::builder::TypedValueParser<Value = T>
+{
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(names).map(|s| s.parse::<EngineKind>().unwrap())
+    clap::builder::PossibleValuesParser::new(T::names())
+        .map(|s| T::parse_name(&s).expect("a possible value"))
 }
 
-fn compression_parser() -> impl clap::builder::TypedValueParser<Value = Compression> {
-    use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(Compression::NAMES)
-        .map(|s| s.parse::<Compression>().unwrap())
+/// How each point is integrated and classified, for `scan`, `validate` and `inspect` alike.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PeriodSettings {
+    /// Forcing periods discarded before recording.
+    #[arg(long, default_value_t = Numerics::default().transient)]
+    pub transient: u32,
+    /// Largest fixed RK4 step (N = ceil(T / max-step) steps per forcing period).
+    #[arg(long, default_value_t = Numerics::default().max_step)]
+    pub max_step: f64,
+    /// Period tolerance: max-norm distance of positions, in units of the air gap.
+    #[arg(long, default_value_t = Numerics::default().tol)]
+    pub tol: f64,
+    /// Largest period looked for.
+    #[arg(long, default_value_t = Numerics::default().max_period)]
+    pub max_period: u32,
+}
+
+impl Default for PeriodSettings {
+    fn default() -> Self {
+        clap_defaults()
+    }
+}
+
+impl PeriodSettings {
+    /// These settings with the rest of the numerics.
+    pub fn numerics(&self, record: u32) -> Numerics {
+        Numerics {
+            transient: self.transient,
+            record,
+            max_step: self.max_step,
+            tol: self.tol,
+            max_period: self.max_period,
+            ..Numerics::default()
+        }
+    }
 }
 
 /// What a run integrates: the plan, its numerics and the engine.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)] // unknown keys: `ConfigFile` checks them against the flags
 pub struct RunSettings {
     /// A grid axis NAME=START:STOP:COUNT (inclusive; repeat for up to 3 axes; the first is the
     /// continuation axis). Without any: the seed's Figure 3(a) sweep, omega=0.05:5:496 with
@@ -60,21 +95,12 @@ pub struct RunSettings {
     /// Along the first axis, start each point from the previous point's final state.
     #[arg(long)]
     pub continuation: bool,
-    /// Forcing periods discarded before recording.
-    #[arg(long, default_value_t = Numerics::default().transient)]
-    pub transient: u32,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub period: PeriodSettings,
     /// Section hits recorded per point.
     #[arg(long, default_value_t = Numerics::default().record)]
     pub record: u32,
-    /// Largest fixed RK4 step (N = ceil(T / max-step) steps per forcing period).
-    #[arg(long, default_value_t = Numerics::default().max_step)]
-    pub max_step: f64,
-    /// Period tolerance: max-norm distance of positions, in units of the air gap.
-    #[arg(long, default_value_t = Numerics::default().tol)]
-    pub tol: f64,
-    /// Largest period looked for.
-    #[arg(long, default_value_t = Numerics::default().max_period)]
-    pub max_period: u32,
     /// Relative tolerance of the rk45 engine.
     #[arg(long, default_value_t = Numerics::default().rtol)]
     pub rtol: f64,
@@ -90,7 +116,7 @@ pub struct RunSettings {
     /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
     /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
     /// Dormand-Prince, the reference).
-    #[arg(long, value_parser = engine_parser(), default_value_t = EngineKind::Auto)]
+    #[arg(long, value_parser = named_parser::<EngineKind>(), default_value_t = EngineKind::Auto)]
     pub engine: EngineKind,
     /// Pick the wgpu adapter whose name contains this (see `rotorsweep adapters`).
     #[arg(long, value_name = "SUBSTRING")]
@@ -100,13 +126,13 @@ pub struct RunSettings {
 
 /// What `scan` writes, and where.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)] // unknown keys: `ConfigFile` checks them against the flags
 pub struct OutputSettings {
     /// Output directory.
     #[arg(long, default_value = "out/scan")]
     pub out: PathBuf,
     /// Chunk compression of hits.mcap.
-    #[arg(long, value_parser = compression_parser(), default_value_t = Compression::Zstd)]
+    #[arg(long, value_parser = named_parser::<Compression>(), default_value_t = Compression::Zstd)]
     pub compression: Compression,
     /// Do not write hits.mcap (summary.csv and scan.json only).
     #[arg(long)]
@@ -183,15 +209,11 @@ impl RunSettings {
     /// The numerics these settings give (not validated).
     pub fn numerics(&self) -> Numerics {
         Numerics {
-            transient: self.transient,
-            record: self.record,
-            max_step: self.max_step,
-            tol: self.tol,
-            max_period: self.max_period,
             rtol: self.rtol,
             atol: self.atol,
             lyapunov: self.lyapunov,
             chaos_threshold: self.chaos_threshold,
+            ..self.period.numerics(self.record)
         }
     }
 
@@ -214,11 +236,13 @@ impl RunSettings {
             set,
             initial: plan.initial.map(|x| x.to_string()).join(","),
             continuation: plan.start == StartMode::Continuation,
-            transient: n.transient,
+            period: PeriodSettings {
+                transient: n.transient,
+                max_step: n.max_step,
+                tol: n.tol,
+                max_period: n.max_period,
+            },
             record: n.record,
-            max_step: n.max_step,
-            tol: n.tol,
-            max_period: n.max_period,
             rtol: n.rtol,
             atol: n.atol,
             lyapunov: n.lyapunov,
@@ -353,9 +377,16 @@ impl ConfigFile {
                 ));
             }
         }
-        // Type errors now, with the line, rather than after merging.
-        c.merge(RunSettings::default(), None, &c.run)?;
-        c.merge(OutputSettings::default(), None, &c.output)?;
+        // Type errors now, key by key so the error names the key and its line.
+        for (k, v) in c.run.iter().chain(&c.output) {
+            let one = toml::Table::from_iter([(k.clone(), v.clone())]);
+            let typed = if c.run.contains_key(k) {
+                c.merge(RunSettings::default(), None, &one).map(drop)
+            } else {
+                c.merge(OutputSettings::default(), None, &one).map(drop)
+            };
+            typed.map_err(|e| c.error(k, format!("{k}: {e}")))?;
+        }
         Ok(c)
     }
 
@@ -378,7 +409,10 @@ impl ConfigFile {
         for (k, v) in file {
             if k == "set" {
                 // File sets first, command-line sets after them (a later --set wins).
-                let mut merged = v.as_table().cloned().unwrap_or_default();
+                let mut merged = v
+                    .as_table()
+                    .cloned()
+                    .ok_or_else(|| InputError::new("expected a table of NAME = value (`[set]`)"))?;
                 if let (true, Some(cli)) = (explicit(m, "set"), t.get("set")) {
                     merged.extend(cli.as_table().cloned().unwrap_or_default());
                 }
@@ -387,10 +421,7 @@ impl ConfigFile {
                 t.insert(k.clone(), v.clone());
             }
         }
-        T::deserialize(toml::Value::Table(t)).map_err(|e| {
-            let key = file.keys().find(|k| e.to_string().contains(k.as_str()));
-            self.error(key.map_or("", |k| k.as_str()), e.to_string())
-        })
+        T::deserialize(toml::Value::Table(t)).map_err(|e| InputError::new(e.to_string()))
     }
 
     /// The command line's settings with this file filled in.
@@ -504,7 +535,7 @@ mod tests {
         .unwrap();
         let (run, out, m) = parse(&["--record", "48", "--set", "mu=0.3"]);
         let (run, _) = file.apply(run, out, Some(&m)).unwrap();
-        assert_eq!((run.record, run.transient), (48, 120));
+        assert_eq!((run.record, run.period.transient), (48, 120));
         let plan = run.to_plan().unwrap();
         assert_eq!((plan.params.omega, plan.params.mu), (0.9, 0.3));
     }

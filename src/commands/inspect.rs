@@ -7,25 +7,13 @@ use rotorsweep::{engine, inspect, scan, InputError};
 
 use crate::cli::InspectArgs;
 
-/// The numerics of an inspection: `periods` recorded, the rest as given or default.
-fn numerics(a: &InspectArgs) -> Numerics {
-    Numerics {
-        transient: a.transient,
-        record: a.periods,
-        max_step: a.max_step,
-        tol: a.tol,
-        max_period: a.max_period,
-        ..Numerics::default()
-    }
-}
-
 pub fn run(a: InspectArgs) -> anyhow::Result<()> {
     let initial = parse_initial(&a.initial)?;
     check_initial(&initial)?;
-    let n = numerics(&a);
+    let n = a.period.numerics(a.periods);
     // Periods above the recorded ones are simply not found, as a scan's would not be.
     Numerics {
-        record: a.periods.max(a.max_period + 1),
+        record: a.periods.max(a.period.max_period + 1),
         ..n
     }
     .validate()?;
@@ -40,13 +28,13 @@ pub fn run(a: InspectArgs) -> anyhow::Result<()> {
     p.validate()?;
     scan::prepare_out_dir(&a.out, a.force)?;
     let ins = inspect::inspect_point(&p, initial, &n);
-    inspect::write_outputs(&p, &ins, a.transient, &a.out)?;
+    inspect::write_outputs(&p, &ins, n.transient, &a.out)?;
     println!("point:    omega={} mu={} k={}", p.omega, p.mu, p.k);
     println!(
         "class:    {:?} ({} hits after {} transient periods)",
         ins.class,
         ins.hits.len(),
-        a.transient
+        n.transient
     );
     if a.lyapunov {
         // The tangent run repeats the integration with dual numbers (same hits, bit for bit).

@@ -1,5 +1,6 @@
 //! `rotorsweep plot DIR`: a scan directory's figures again, from its files.
 
+use rotorsweep::plan::parse_pair;
 use rotorsweep::InputError;
 
 use crate::cli::PlotArgs;
@@ -19,11 +20,7 @@ fn parse_range(text: &str) -> Result<(f64, f64), InputError> {
             "--range '{text}': expected START:STOP with START < STOP"
         ))
     };
-    let (a, b) = text.split_once(':').ok_or_else(bad)?;
-    let (a, b): (f64, f64) = (
-        a.trim().parse().map_err(|_| bad())?,
-        b.trim().parse().map_err(|_| bad())?,
-    );
+    let (a, b) = parse_pair::<f64>(text, ':').ok_or_else(bad)?;
     if a.partial_cmp(&b) != Some(std::cmp::Ordering::Less) {
         return Err(bad());
     }

@@ -13,11 +13,10 @@ use num_traits::Float;
 use rayon::prelude::*;
 
 use super::run::{
-    drive_one, group_by_n, par_chains, run_by_position, run_chain_with, PeriodStepper, PointRun,
-    StepObserver,
+    drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, StepObserver,
 };
 use super::simd::{run_group, LaneFloat, LaneJob};
-use super::{Engine, EngineInfo};
+use super::{Engine, EngineInfo, PointEngine, Runs};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, Real, State};
@@ -143,17 +142,16 @@ impl PeriodStepper for TangentRk4 {
     }
 }
 
-/// Integrate one chain (a single point when starting fresh) from its first point.
+/// Integrate the points `chain` of one chain (a single point when starting fresh) on the
+/// scalar path, from the plan's initial state.
 pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
     let len = plan.chain_len();
     let c = chain.start / len;
     let first = (chain.start % len) as u32;
-    run_chain_segment::<T>(
-        plan,
-        c,
-        first..first + (chain.end - chain.start) as u32,
-        plan.initial,
-    )
+    let positions = first..first + (chain.end - chain.start) as u32;
+    run_chain_with(plan, c, positions, plan.initial, |params, start| {
+        scalar_point::<T>(plan, params, start)
+    })
 }
 
 /// One point with the tangent equations ([`TangentRk4`]).
@@ -178,25 +176,13 @@ pub fn scalar_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<
     }
 }
 
-/// Integrate positions `positions` of chain `chain`, the first from `start`.
-pub fn run_chain_segment<T: Float + Real>(
-    plan: &Plan,
-    chain: u64,
-    positions: Range<u32>,
-    start: State<f64>,
-) -> Vec<PointRun> {
-    run_chain_with(plan, chain, positions, start, |params, start| {
-        scalar_point::<T>(plan, params, start)
-    })
-}
-
 /// Integrate a tile with SIMD lane groups: at each position along the chains, the points
 /// are sorted by N and cut into groups of `L` equal-N points, groups run in parallel.
 fn run_tile_simd<T: LaneFloat, const L: usize>(
     plan: &Plan,
     tile: &Tile,
     starts: &[State<f64>],
-) -> anyhow::Result<Vec<PointRun>> {
+) -> Runs {
     run_by_position(plan, tile, starts, |jobs| {
         let groups = group_by_n(jobs, L, |a, b| a == b);
         let runs: Vec<Vec<PointRun>> = groups
@@ -240,12 +226,7 @@ macro_rules! simd_engine {
             fn preferred_lanes(&self) -> u64 {
                 (rayon::current_num_threads() * $lanes * 256) as u64
             }
-            fn run_tile(
-                &mut self,
-                plan: &Plan,
-                tile: &Tile,
-                starts: &[State<f64>],
-            ) -> anyhow::Result<Vec<PointRun>> {
+            fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
                 run_tile_simd::<$t, $lanes>(plan, tile, starts)
             }
         }
@@ -260,21 +241,10 @@ simd_engine!(f32, "cpu-f32", "f32", LANES_F32);
 #[derive(Debug, Default)]
 pub struct ScalarEngine;
 
-impl Engine for ScalarEngine {
-    fn info(&self) -> EngineInfo {
-        EngineInfo::cpu("cpu-scalar", "f64")
-    }
-    fn preferred_lanes(&self) -> u64 {
-        rayon::current_num_threads() as u64 * 64
-    }
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>> {
-        Ok(par_chains(tile, starts, |c, positions, start| {
-            run_chain_segment::<f64>(plan, c, positions, start)
-        }))
+impl PointEngine for ScalarEngine {
+    const NAME: &'static str = "cpu-scalar";
+    const CHAINS_PER_THREAD: u64 = 64;
+    fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+        scalar_point::<f64>(plan, params, start)
     }
 }

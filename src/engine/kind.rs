@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use super::{cpu, gpu, rk45, Engine};
+use crate::names::{display_and_parse, Named};
 
 /// Engine choice (`--engine`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -22,9 +23,8 @@ pub enum EngineKind {
     Rk45,
 }
 
-impl EngineKind {
-    /// Every kind, in the order `--help` lists them.
-    pub const ALL: [EngineKind; 6] = [
+impl Named for EngineKind {
+    const ALL: &'static [EngineKind] = &[
         EngineKind::Auto,
         EngineKind::Gpu,
         EngineKind::Cpu,
@@ -33,8 +33,8 @@ impl EngineKind {
         EngineKind::Rk45,
     ];
 
-    /// The name `--engine` takes (and [`EngineInfo::name`] reports, except for `auto`).
-    pub fn name(self) -> &'static str {
+    /// The name `--engine` takes (and [`super::EngineInfo::name`] reports, except `auto`).
+    fn name(self) -> &'static str {
         match self {
             EngineKind::Auto => "auto",
             EngineKind::Gpu => "gpu",
@@ -44,31 +44,17 @@ impl EngineKind {
             EngineKind::Rk45 => "rk45",
         }
     }
+}
 
-    /// The kind that runs the engine named `name` (as in [`EngineInfo::name`]).
+display_and_parse!(EngineKind);
+
+impl EngineKind {
+    /// The kind that runs the engine named `name` (as in [`super::EngineInfo::name`]).
     pub fn from_name(name: &str) -> Option<EngineKind> {
         EngineKind::ALL
-            .into_iter()
+            .iter()
+            .copied()
             .find(|k| *k != EngineKind::Auto && k.name() == name)
-    }
-}
-
-impl std::fmt::Display for EngineKind {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for EngineKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        EngineKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<&str> = EngineKind::ALL.iter().map(|k| k.name()).collect();
-                format!("'{s}': allowed {}", names.join(", "))
-            })
     }
 }
 

@@ -16,7 +16,7 @@ use std::ops::Range;
 
 use serde::Serialize;
 
-use crate::model::State;
+use crate::model::{Params, State};
 use crate::plan::{Plan, Tile};
 
 pub mod cpu;
@@ -41,6 +41,9 @@ pub struct EngineInfo {
     pub threads: Option<usize>,
 }
 
+/// What an engine hands back for a tile: one run per point.
+pub type Runs = anyhow::Result<Vec<PointRun>>;
+
 /// A scan engine.
 pub trait Engine {
     fn info(&self) -> EngineInfo;
@@ -51,20 +54,41 @@ pub trait Engine {
 
     /// Integrate a tile. `starts` holds, per chain, the state its first position starts from
     /// (see [`run::next_start`]). Returns one run per point in [`Plan::tile_points`] order.
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>>;
+    fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs;
 
     /// Integrate whole chains covering the chain-aligned point range `points`, from the
     /// plan's initial state; runs in point order.
-    fn run(&mut self, plan: &Plan, points: Range<u64>) -> anyhow::Result<Vec<PointRun>> {
+    fn run(&mut self, plan: &Plan, points: Range<u64>) -> Runs {
         let len = plan.chain_len();
         let tile = plan.whole_chains(points.start / len..points.end.div_ceil(len));
         let starts = vec![plan.initial; (tile.chains.end - tile.chains.start) as usize];
         self.run_tile(plan, &tile, &starts)
+    }
+}
+
+/// A scalar engine: it says how one point runs, and [`Engine`] follows: each chain one point
+/// after another ([`run::run_chain_with`]), chains in parallel on rayon's threads.
+pub trait PointEngine: Sync {
+    /// The engine's name (`cpu-scalar`, `rk45`); its arithmetic is f64.
+    const NAME: &'static str;
+    /// Chains per thread in a tile.
+    const CHAINS_PER_THREAD: u64;
+    /// Integrate one point from `start`.
+    fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun;
+}
+
+impl<E: PointEngine> Engine for E {
+    fn info(&self) -> EngineInfo {
+        EngineInfo::cpu(E::NAME, "f64")
+    }
+    fn preferred_lanes(&self) -> u64 {
+        rayon::current_num_threads() as u64 * E::CHAINS_PER_THREAD
+    }
+    fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
+        let this = &*self;
+        Ok(run::par_chains(tile, starts, |c, positions, start| {
+            run::run_chain_with(plan, c, positions, start, |p, s| this.point(plan, p, s))
+        }))
     }
 }
 

@@ -6,14 +6,12 @@
 //! controller cannot step over a whole forcing cycle. A point diverges at the first accepted
 //! state with the journal at a pole, or when the integrator gives up (step underflow).
 
-use std::ops::Range;
-
-use super::run::{drive_one, par_chains, run_chain_with, PeriodStepper, PointRun, StepObserver};
-use super::{Engine, EngineInfo};
+use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
+use super::PointEngine;
 use crate::integrate::dopri5::{Dopri5, Options, Stats};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, State};
-use crate::plan::{Plan, Tile};
+use crate::plan::Plan;
 
 /// Dormand–Prince reference engine.
 #[derive(Debug, Default)]
@@ -131,40 +129,14 @@ pub fn run_point_rk45(plan: &Plan, params: &Params, start: State<f64>) -> (Point
     (run, p.stats())
 }
 
-/// Integrate positions `positions` of chain `chain` with the reference, the first from
-/// `start`.
-pub fn run_chain_rk45(
-    plan: &Plan,
-    chain: u64,
-    positions: Range<u32>,
-    start: State<f64>,
-) -> Vec<PointRun> {
-    run_chain_with(plan, chain, positions, start, |params, start| {
+impl PointEngine for Rk45Engine {
+    const NAME: &'static str = "rk45";
+    const CHAINS_PER_THREAD: u64 = 16;
+    fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         if plan.numerics.lyapunov {
             run_point_rk45_tangent(plan, params, start)
         } else {
             run_point_rk45(plan, params, start).0
         }
-    })
-}
-
-impl Engine for Rk45Engine {
-    fn info(&self) -> EngineInfo {
-        EngineInfo::cpu("rk45", "f64")
-    }
-
-    fn preferred_lanes(&self) -> u64 {
-        rayon::current_num_threads() as u64 * 16
-    }
-
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>> {
-        Ok(par_chains(tile, starts, |c, positions, start| {
-            run_chain_rk45(plan, c, positions, start)
-        }))
     }
 }

@@ -86,22 +86,12 @@ pub trait LaneFloat: Real + Float + Send + Sync + 'static {}
 impl LaneFloat for f32 {}
 impl LaneFloat for f64 {}
 
+/// `L` points' coefficients as one bundle: lane `i` of each constant is point `i`'s.
 fn gather<T: Real, const L: usize>(cs: &[Coeffs<T>; L]) -> Coeffs<Lanes<T, L>> {
-    let f = |get: fn(&Coeffs<T>) -> T| Lanes(std::array::from_fn(|i| get(&cs[i])));
-    Coeffs {
-        two_zeta_r: f(|c| c.two_zeta_r),
-        r2: f(|c| c.r2),
-        r2_over_gamma: f(|c| c.r2_over_gamma),
-        r2_w: f(|c| c.r2_w),
-        u_omega2: f(|c| c.u_omega2),
-        c_mag: f(|c| c.c_mag),
-        p: f(|c| c.p),
-        d: f(|c| c.d),
-        alpha: f(|c| c.alpha),
-        k: f(|c| c.k),
-        mu_k: f(|c| c.mu_k),
-        clearance: f(|c| c.clearance),
-    }
+    let arrays = cs.map(|c| c.to_array());
+    Coeffs::from_array(std::array::from_fn(|k| {
+        Lanes(std::array::from_fn(|i| arrays[i][k]))
+    }))
 }
 
 /// One point of a lane group.
@@ -232,25 +222,23 @@ impl<T: Real, const L: usize> Lanes<T, L> {
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn run_group_avx512<T: LaneFloat, const L: usize>(
-    numerics: &Numerics,
-    n: u32,
-    jobs: &[LaneJob],
-) -> Vec<PointRun> {
-    run_group_inner::<T, L>(numerics, n, jobs)
+/// `run_group_inner` compiled for a target feature (the same code, vector instructions).
+macro_rules! with_feature {
+    ($f:ident, $feature:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $feature)]
+        unsafe fn $f<T: LaneFloat, const L: usize>(
+            numerics: &Numerics,
+            n: u32,
+            jobs: &[LaneJob],
+        ) -> Vec<PointRun> {
+            run_group_inner::<T, L>(numerics, n, jobs)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn run_group_avx2<T: LaneFloat, const L: usize>(
-    numerics: &Numerics,
-    n: u32,
-    jobs: &[LaneJob],
-) -> Vec<PointRun> {
-    run_group_inner::<T, L>(numerics, n, jobs)
-}
+with_feature!(run_group_avx512, "avx512f");
+with_feature!(run_group_avx2, "avx2");
 
 /// Integrate up to `L` points that share `n` steps per period, each from its own start.
 pub fn run_group<T: LaneFloat, const L: usize>(

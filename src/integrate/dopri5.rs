@@ -257,7 +257,7 @@ impl<const N: usize> Dopri5<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrate::reference::ForcedOscillator;
+    use crate::integrate::reference::{assert_order, ForcedOscillator};
 
     fn run(rtol: f64, atol: f64) -> (f64, Stats) {
         let prob = ForcedOscillator::default();
@@ -295,17 +295,10 @@ mod tests {
             });
             d.integrate(|t, y| prob.rhs(t, y), 0.0, prob.t_end, &mut y)
                 .unwrap();
-            let ex = prob.exact(prob.t_end);
-            (y[0] - ex[0]).abs().max((y[1] - ex[1]).abs())
+            prob.error_at_end(&y)
         };
         let e: Vec<f64> = [0.4, 0.2, 0.1].iter().map(|&h| err(h)).collect();
-        for w in e.windows(2) {
-            let order = (w[0] / w[1]).log2();
-            assert!(
-                (4.6..5.6).contains(&order),
-                "observed order {order}, errors {e:?}"
-            );
-        }
+        assert_order(&e, 4.6..5.6);
     }
 
     #[test]

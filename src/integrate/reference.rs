@@ -1,4 +1,7 @@
-//! Problems with known solutions, shared by the integrator tests and the benches.
+//! Problems with known solutions, shared by the integrator tests and the benches, and the
+//! observed-order arithmetic of the convergence tests.
+
+use super::rk4::{step, Stage};
 
 /// Undamped forced oscillator `x'' + w0^2 x = F cos(W t)`, state `[x, x']`.
 ///
@@ -49,5 +52,41 @@ impl ForcedOscillator {
             a * (w0 * t).cos() + b * (w0 * t).sin() + g * (w * t).cos(),
             -a * w0 * (w0 * t).sin() + b * w0 * (w0 * t).cos() - g * w * (w * t).sin(),
         ]
+    }
+}
+
+impl ForcedOscillator {
+    /// Max-norm error of `y` against the exact solution at `t_end`.
+    pub fn error_at_end(&self, y: &[f64; 2]) -> f64 {
+        let exact = self.exact(self.t_end);
+        (y[0] - exact[0]).abs().max((y[1] - exact[1]).abs())
+    }
+
+    /// Classical RK4 with `n` fixed steps over `[0, t_end]`, the clock from the step index.
+    pub fn rk4(&self, n: u32) -> [f64; 2] {
+        let h = self.t_end / n as f64;
+        let mut y = self.y0();
+        for j in 0..n {
+            let t0 = j as f64 * h;
+            let at = |stage| match stage {
+                Stage::Start => t0,
+                Stage::Mid => t0 + 0.5 * h,
+                Stage::End => t0 + h,
+            };
+            y = step(|stage, y| self.rhs(at(stage), y), &y, h);
+        }
+        y
+    }
+}
+
+/// Check that errors at step sizes halved each time fall with an observed order
+/// `log2(e_k / e_{k+1})` inside `expected`.
+pub fn assert_order(errors: &[f64], expected: std::ops::Range<f64>) {
+    for w in errors.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!(
+            expected.contains(&order),
+            "observed order {order}, errors {errors:?}"
+        );
     }
 }

@@ -43,25 +43,23 @@ pub fn step<T: Real, const N: usize>(
     let half_h = h / two;
     let sixth_h = h / T::splat(6.0);
     let k1 = f(Stage::Start, y);
-    // Plain loops, not array::from_fn: they inline into the SIMD engine's AVX2 code.
-    let mut y2 = *y;
-    for i in 0..N {
-        y2[i] = y[i] + half_h * k1[i];
-    }
-    let k2 = f(Stage::Mid, &y2);
-    let mut y3 = *y;
-    for i in 0..N {
-        y3[i] = y[i] + half_h * k2[i];
-    }
-    let k3 = f(Stage::Mid, &y3);
-    let mut y4 = *y;
-    for i in 0..N {
-        y4[i] = y[i] + h * k3[i];
-    }
-    let k4 = f(Stage::End, &y4);
+    let k2 = f(Stage::Mid, &axpy(y, half_h, &k1));
+    let k3 = f(Stage::Mid, &axpy(y, half_h, &k2));
+    let k4 = f(Stage::End, &axpy(y, h, &k3));
     let mut out = *y;
     for i in 0..N {
         out[i] = y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
+    }
+    out
+}
+
+/// `y + a k`, element by element. A plain loop, not `array::from_fn`: it inlines into the
+/// SIMD engine's vector code.
+#[inline(always)]
+fn axpy<T: Real, const N: usize>(y: &[T; N], a: T, k: &[T; N]) -> [T; N] {
+    let mut out = *y;
+    for i in 0..N {
+        out[i] = y[i] + a * k[i];
     }
     out
 }
@@ -186,45 +184,16 @@ pub fn period_steps<T: Real, U: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::integrate::reference::ForcedOscillator;
-
-    fn error_with_steps(n: u32) -> f64 {
-        let prob = ForcedOscillator::default();
-        let t_end = prob.t_end;
-        let h = t_end / n as f64;
-        let mut y = prob.y0();
-        for j in 0..n {
-            let t0 = j as f64 * h;
-            y = step(
-                |stage, y| {
-                    let t = match stage {
-                        Stage::Start => t0,
-                        Stage::Mid => t0 + 0.5 * h,
-                        Stage::End => t0 + h,
-                    };
-                    prob.rhs(t, y)
-                },
-                &y,
-                h,
-            );
-        }
-        let exact = prob.exact(t_end);
-        (y[0] - exact[0]).abs().max((y[1] - exact[1]).abs())
-    }
+    use crate::integrate::reference::{assert_order, ForcedOscillator};
 
     #[test]
     fn fourth_order_convergence() {
+        let prob = ForcedOscillator::default();
         let errs: Vec<f64> = [50, 100, 200, 400]
             .iter()
-            .map(|&n| error_with_steps(n))
+            .map(|&n| prob.error_at_end(&prob.rk4(n)))
             .collect();
-        for w in errs.windows(2) {
-            let order = (w[0] / w[1]).log2();
-            assert!(
-                (3.8..4.3).contains(&order),
-                "observed order {order}, errors {errs:?}"
-            );
-        }
+        assert_order(&errs, 3.8..4.3);
     }
 
     #[test]

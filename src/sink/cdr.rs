@@ -118,11 +118,16 @@ impl<'a> Reader<'a> {
     }
 
     pub fn seq_u32(&mut self) -> Result<Vec<u32>, DecodeError> {
+        self.seq4(u32::from_le_bytes)
+    }
+
+    /// A sequence of 4-byte little-endian numbers.
+    fn seq4<T>(&mut self, from: fn([u8; 4]) -> T) -> Result<Vec<T>, DecodeError> {
         let n = self.len(4)?;
         Ok(self
             .take(4 * n)?
             .chunks_exact(4)
-            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+            .map(|c| from(c.try_into().unwrap()))
             .collect())
     }
 
@@ -131,12 +136,7 @@ impl<'a> Reader<'a> {
     }
 
     pub fn seq_f32(&mut self) -> Result<Vec<f32>, DecodeError> {
-        let n = self.len(4)?;
-        Ok(self
-            .take(4 * n)?
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-            .collect())
+        self.seq4(f32::from_le_bytes)
     }
 
     pub fn seq_f64(&mut self) -> Result<Vec<f64>, DecodeError> {

@@ -180,18 +180,8 @@ fn draw_bifurcation<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let Frame {
-        plan,
-        coord,
-        hits,
-        band,
-        lyapunov,
-        x0,
-        x1,
-        y0,
-        y1,
-        dx,
-    } = *f;
+    let (plan, coord, hits, band, lyapunov) = (f.plan, f.coord, f.hits, f.band, f.lyapunov);
+    let (x0, x1, y0, y1, dx) = (f.x0, f.x1, f.y0, f.y1, f.dx);
     let axis = &plan.axes[0];
     let inside = |x: f64| x >= x0 && x <= x1;
     {

@@ -209,15 +209,30 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
+/// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
+fn compute_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    source: &str,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(entry),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: Some(layout),
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
 impl Lockstep {
-    /// Compile the shader and build the pipeline (once per engine).
+    /// Compile the shaders and build the pipelines (once per engine).
     pub fn new(ctx: GpuContext) -> Self {
-        let module = ctx
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("rk4.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(SHADER_SOURCE.into()),
-            });
         let layout = ctx
             .device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -250,32 +265,9 @@ impl Lockstep {
                 bind_group_layouts: &[Some(&layout)],
                 immediate_size: 0,
             });
-        let pipeline = ctx
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("rk4_lockstep"),
-                layout: Some(&pl),
-                module: &module,
-                entry_point: Some("rk4_lockstep"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-        let tmodule = ctx
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("tangent.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(TANGENT_SHADER_SOURCE.into()),
-            });
+        let pipeline = compute_pipeline(&ctx.device, &pl, SHADER_SOURCE, "rk4_lockstep");
         let tangent_pipeline =
-            ctx.device
-                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some("rk4_tangent"),
-                    layout: Some(&pl),
-                    module: &tmodule,
-                    entry_point: Some("rk4_tangent"),
-                    compilation_options: Default::default(),
-                    cache: None,
-                });
+            compute_pipeline(&ctx.device, &pl, TANGENT_SHADER_SOURCE, "rk4_tangent");
         Lockstep {
             ctx,
             layout,

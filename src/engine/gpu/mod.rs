@@ -11,8 +11,7 @@
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`); the CPU engine `cpu-f32` runs the
 //! same arithmetic in the same order.
 
-use super::{Engine, EngineInfo};
-use crate::engine::PointRun;
+use super::{Engine, EngineInfo, Runs};
 use crate::model::State;
 use crate::plan::{Plan, Tile};
 
@@ -76,12 +75,7 @@ impl Engine for GpuEngine {
         }
     }
 
-    fn run_tile(
-        &mut self,
-        plan: &Plan,
-        tile: &Tile,
-        starts: &[State<f64>],
-    ) -> anyhow::Result<Vec<PointRun>> {
+    fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
         self.runner.run(plan, tile, starts)
     }
 }
