@@ -48,6 +48,18 @@ pub mod section;
 pub mod sink;
 pub mod validate;
 
+/// Say something on stderr (`rotorsweep: ...`). A full or closed stderr is not a reason to
+/// stop a scan, so a write error is ignored rather than a panic.
+pub fn say(msg: impl std::fmt::Display) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "rotorsweep: {msg}");
+}
+
+/// A notice on stderr (`rotorsweep: notice: ...`), as [`say`].
+pub fn notice(msg: impl std::fmt::Display) {
+    say(format_args!("notice: {msg}"));
+}
+
 /// Bad input from the user: printed as is and mapped to exit code 2.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]

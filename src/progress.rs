@@ -82,13 +82,13 @@ impl Progress {
         } else if let Some(every) = self.log_every {
             if self.last_log.elapsed() >= every || self.done == self.total {
                 self.last_log = Instant::now();
-                eprintln!(
-                    "rotorsweep: progress {}/{} points ({:.1}%), {pps:.1} points/s, {lps:.3e} lane-steps/s, ETA {}",
+                crate::say(format_args!(
+                    "progress {}/{} points ({:.1}%), {pps:.1} points/s, {lps:.3e} lane-steps/s, ETA {}",
                     self.done,
                     self.total,
                     100.0 * self.done as f64 / self.total.max(1) as f64,
                     if eta.is_finite() { format!("{eta:.0} s") } else { "unknown".into() }
-                );
+                ));
             }
         }
     }

@@ -1,17 +1,20 @@
 //! `rotorsweep info FILE [--recover OUT]`: the integrity report of a hits file, and salvage
 //! of its complete chunks.
 
+use std::fmt::Write;
+
 use crate::cli::InfoArgs;
 
-pub fn run(a: InfoArgs) -> anyhow::Result<()> {
+pub fn run(a: InfoArgs, out: &mut String) -> anyhow::Result<()> {
     let (info, bytes) = rotorsweep::hitfile::file_info(&a.file)?;
-    print!("{info}");
-    if let Some(out) = &a.recover {
-        let kept = rotorsweep::hitfile::recover_into(&bytes, out)?;
-        println!(
+    write!(out, "{info}")?;
+    if let Some(to) = &a.recover {
+        let kept = rotorsweep::hitfile::recover_into(&bytes, to)?;
+        writeln!(
+            out,
             "recovered:   {kept} hit messages from complete chunks into {}",
-            out.display()
-        );
+            to.display()
+        )?;
         return Ok(());
     }
     if let Some(e) = &info.scan.error {

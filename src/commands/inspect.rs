@@ -1,5 +1,7 @@
 //! `rotorsweep inspect`: one point in detail (orbits, Poincaré map, spectrum, time series).
 
+use std::fmt::Write;
+
 use rotorsweep::classify::refined_class;
 use rotorsweep::outputs::{INSPECT_PNG, TIMESERIES};
 use rotorsweep::plan::{check_initial, parse_initial, parse_set, Numerics, Plan};
@@ -7,7 +9,7 @@ use rotorsweep::{engine, inspect, scan, InputError};
 
 use crate::cli::InspectArgs;
 
-pub fn run(a: InspectArgs) -> anyhow::Result<()> {
+pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
     let initial = parse_initial(&a.initial)?;
     check_initial(&initial)?;
     let n = a.period.numerics(a.periods);
@@ -29,13 +31,14 @@ pub fn run(a: InspectArgs) -> anyhow::Result<()> {
     scan::prepare_out_dir(&a.out, a.force)?;
     let ins = inspect::inspect_point(&p, initial, &n);
     inspect::write_outputs(&p, &ins, n.transient, &a.out)?;
-    println!("point:    omega={} mu={} k={}", p.omega, p.mu, p.k);
-    println!(
+    writeln!(out, "point:    omega={} mu={} k={}", p.omega, p.mu, p.k)?;
+    writeln!(
+        out,
         "class:    {:?} ({} hits after {} transient periods)",
         ins.class,
         ins.hits.len(),
         n.transient
-    );
+    )?;
     if a.lyapunov {
         // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
         let mut lp = Plan::new(Vec::new());
@@ -45,14 +48,15 @@ pub fn run(a: InspectArgs) -> anyhow::Result<()> {
         };
         let run = engine::cpu::run_point_tangent(&lp, &p, initial);
         match run.lyapunov {
-            Some(l) => println!(
+            Some(l) => writeln!(
+                out,
                 "lyapunov: {l:.6} per unit tau ({})",
                 refined_class(ins.class, Some(l), lp.numerics.chaos_threshold)
-            ),
-            None => println!("lyapunov: none (diverged)"),
+            )?,
+            None => writeln!(out, "lyapunov: none (diverged)")?,
         }
     }
-    println!("figure:   {}", a.out.join(INSPECT_PNG).display());
-    println!("series:   {}", a.out.join(TIMESERIES).display());
+    writeln!(out, "figure:   {}", a.out.join(INSPECT_PNG).display())?;
+    writeln!(out, "series:   {}", a.out.join(TIMESERIES).display())?;
     Ok(())
 }

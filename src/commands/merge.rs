@@ -1,10 +1,12 @@
 //! `rotorsweep merge DIR... --out DIR`: finished shards into one scan directory.
 
+use std::fmt::Write;
+
 use crate::cli::MergeArgs;
 
-pub fn run(a: MergeArgs) -> anyhow::Result<()> {
+pub fn run(a: MergeArgs, out: &mut String) -> anyhow::Result<()> {
     for f in rotorsweep::merge::merge(&a.dirs, &a.out, a.force)? {
-        println!("wrote {}", f.display());
+        writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())
 }

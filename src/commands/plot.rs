@@ -1,14 +1,16 @@
 //! `rotorsweep plot DIR`: a scan directory's figures again, from its files.
 
+use std::fmt::Write;
+
 use rotorsweep::plan::parse_pair;
 use rotorsweep::InputError;
 
 use crate::cli::PlotArgs;
 
-pub fn run(a: PlotArgs) -> anyhow::Result<()> {
+pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
     let range = a.range.as_deref().map(parse_range).transpose()?;
     for f in rotorsweep::sink::png::plot_dir(&a.dir, &a.coord, range)? {
-        println!("wrote {}", f.display());
+        writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `rotorsweep scan`: settings (flags over a config file) to a plan, the plan through an
 //! engine into a directory, then the report and the figures.
 
+use std::fmt::Write;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -21,7 +22,7 @@ use rotorsweep::InputError;
 use crate::cli::settings::{explicit, to_toml, ConfigFile};
 use crate::cli::{RunSettings, ScanArgs};
 
-pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
+pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow::Result<()> {
     if let Some(path) = &a.config {
         let file = ConfigFile::load(path)?;
         (a.run, a.output) = file.apply(a.run, a.output, m)?;
@@ -33,7 +34,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
     let (plan, shard, kind) = resolve(&a, m)?;
     if a.print_config {
         let run = RunSettings::resolved(&plan, kind, a.run.adapter.clone());
-        print!("{}", to_toml(&run, &a.output));
+        text.push_str(&to_toml(&run, &a.output));
         return Ok(());
     }
     a.output.validate()?;
@@ -44,10 +45,10 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
             .out
             .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
     }
-    let out = a.output.out.clone();
+    let dir = a.output.out.clone();
     let mut engine = make_engine(kind, a.run.adapter.as_deref())?;
     if !resume {
-        scanning::prepare_out_dir(&out, a.force)?;
+        scanning::prepare_out_dir(&dir, a.force)?;
     }
     announce(&plan, shard, engine.info(), resume);
     let opts = ScanOptions {
@@ -64,25 +65,29 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
         },
         stop: Some(stop_on_signals()?),
     };
-    let report = match scanning::run_scan(&plan, engine.as_mut(), &out, &opts)
-        .with_context(|| format!("scan into {}", out.display()))?
+    let report = match scanning::run_scan(&plan, engine.as_mut(), &dir, &opts)
+        .with_context(|| format!("scan into {}", dir.display()))?
     {
         ScanOutcome::Finished(r) => r,
         ScanOutcome::Interrupted { complete, tiles } => {
             return Err(rotorsweep::Interrupted {
                 complete,
                 tiles,
-                dir: out.display().to_string(),
+                dir: dir.display().to_string(),
             }
             .into());
         }
     };
-    print_report(&report, &out, resume);
+    // Figures first: they never depend on stdout being writable.
     let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
-    if !a.output.no_plots && can_plot {
-        for f in png::plot_dir(&out, &a.output.coord, None)? {
-            println!("figure:   {}", f.display());
-        }
+    let figures = if !a.output.no_plots && can_plot {
+        png::plot_dir(&dir, &a.output.coord, None)?
+    } else {
+        Vec::new()
+    };
+    write_report(text, &report, &dir, resume)?;
+    for f in figures {
+        writeln!(text, "figure:   {}", f.display())?;
     }
     if report.counts.total() != report.points {
         return Err(InputError::new("internal: class counts do not add up").into());
@@ -122,8 +127,8 @@ fn resolve(a: &ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<(Plan, Shard,
 
 /// The one line on stderr that says what is about to run.
 fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
-    eprintln!(
-        "rotorsweep: {} points{}, engine {} ({}{}){}",
+    rotorsweep::say(format_args!(
+        "{} points{}, engine {} ({}{}){}",
         plan.n_points(),
         if shard.count > 1 {
             format!(" (shard {}/{})", shard.index, shard.count)
@@ -137,7 +142,7 @@ fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
             .map(|s| format!(", adapter {s}"))
             .unwrap_or_default(),
         if resume { ", resuming" } else { "" }
-    );
+    ));
 }
 
 /// SIGINT/SIGTERM set the returned flag (the scan stops at the next tile boundary); a
@@ -152,43 +157,47 @@ fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// The summary on stdout.
-fn print_report(report: &ScanReport, out: &Path, resume: bool) {
+/// The summary that goes to stdout.
+fn write_report(
+    text: &mut String,
+    report: &ScanReport,
+    dir: &Path,
+    resume: bool,
+) -> std::fmt::Result {
     if resume {
-        println!(
+        writeln!(
+            text,
             "resumed:  computed {} of {} tiles",
             report.tiles_run, report.tiles
-        );
+        )?;
     }
-    println!("points:   {}", report.points);
-    println!(
-        "engine:   {} ({}{})",
-        report.engine.name,
-        report.engine.precision,
-        report
-            .engine
-            .adapter
-            .as_ref()
-            .map(|s| format!(", {s}"))
-            .unwrap_or_default()
-    );
-    println!("time:     {:.2} s", report.elapsed_s);
-    println!(
+    let e = &report.engine;
+    let adapter = e
+        .adapter
+        .as_ref()
+        .map(|s| format!(", {s}"))
+        .unwrap_or_default();
+    writeln!(text, "points:   {}", report.points)?;
+    writeln!(text, "engine:   {} ({}{adapter})", e.name, e.precision)?;
+    writeln!(text, "time:     {:.2} s", report.elapsed_s)?;
+    writeln!(
+        text,
         "speed:    {:.3e} lane-steps/s ({} RK4 lane-steps)",
         report.lane_steps as f64 / report.elapsed_s.max(1e-9),
         report.lane_steps
-    );
-    println!("classes:  {}", report.counts);
-    println!("summary:  {}", out.join(SUMMARY).display());
+    )?;
+    writeln!(text, "classes:  {}", report.counts)?;
+    writeln!(text, "summary:  {}", dir.join(SUMMARY).display())?;
     if let Some(m) = &report.mcap {
-        println!(
+        writeln!(
+            text,
             "hits:     {} ({} hits, {:.1} B/hit uncompressed, {:.1} B/hit on disk; outputs took {:.2} s)",
-            out.join(HITS).display(),
+            dir.join(HITS).display(),
             m.hits,
             m.hit_payload_bytes as f64 / m.hits.max(1) as f64,
             m.file_bytes as f64 / m.hits.max(1) as f64,
             report.sink_s
-        );
+        )?;
     }
-    println!("plan:     {}", out.join(SCAN_JSON).display());
+    writeln!(text, "plan:     {}", dir.join(SCAN_JSON).display())
 }

@@ -1,5 +1,7 @@
 //! `rotorsweep validate`: an engine against the rk45 reference; fails below the thresholds.
 
+use std::fmt::Write;
+
 use rotorsweep::engine::kind::make_engine;
 use rotorsweep::plan::StartMode;
 use rotorsweep::validate::{validate, Thresholds};
@@ -7,13 +9,13 @@ use rotorsweep::InputError;
 
 use crate::cli::ValidateArgs;
 
-pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
+pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     let plan = a.run.to_plan()?;
     if !(0.0..=1.0).contains(&a.min_agreement) {
         return Err(InputError::new("--min-agreement: allowed 0 ..= 1").into());
     }
     if plan.start == StartMode::Continuation {
-        eprintln!("rotorsweep: notice: validate compares fresh starts; --continuation ignored");
+        rotorsweep::notice("validate compares fresh starts; --continuation ignored");
     }
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let thresholds = Thresholds {
@@ -23,17 +25,17 @@ pub fn run(a: ValidateArgs) -> anyhow::Result<()> {
         allowed_outliers: a.allowed_outliers,
     };
     let info = eng.info();
-    eprintln!(
-        "rotorsweep: validating {} ({}) against rk45 on {} points",
+    rotorsweep::say(format_args!(
+        "validating {} ({}) against rk45 on {} points",
         info.name,
         info.precision,
         rotorsweep::validate::thin_plan(&plan, a.sample.max(1)).n_points()
-    );
+    ));
     let report = validate(&plan, eng.as_mut(), thresholds)?;
-    print!("{report}");
+    write!(out, "{report}")?;
     if !report.passed() {
         anyhow::bail!("validation failed: below the thresholds above");
     }
-    println!("validation passed");
+    writeln!(out, "validation passed")?;
     Ok(())
 }

@@ -74,7 +74,7 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
         EngineKind::Auto => match gpu::GpuEngine::open(adapter) {
             Ok(g) => Box::new(g),
             Err(e) => {
-                eprintln!("rotorsweep: notice: no GPU engine ({e}); using the cpu engine");
+                crate::notice(format_args!("no GPU engine ({e}); using the cpu engine"));
                 Box::new(cpu::CpuEngine::<f64>::new())
             }
         },

@@ -242,7 +242,7 @@ impl McapSink {
         });
         if let Some(e) = &fs.error {
             // Truncation after the kept tiles is expected; anything before them is checked below.
-            eprintln!("rotorsweep: notice: earlier hits.mcap.partial ends with: {e}");
+            crate::notice(format_args!("earlier hits.mcap.partial ends with: {e}"));
         }
         if let Some(t) = (0..tiles).find(|t| !complete_tiles.contains(t)) {
             anyhow::bail!("the earlier hits.mcap.partial lacks complete tile {t}");
