@@ -24,7 +24,7 @@ use crate::outputs::{self, Compression, MANIFEST, TILES};
 use crate::plan::{parse_pair, Plan, StartMode, Tile};
 use crate::InputError;
 
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 
 /// Continuation chains are cut into segments of this many positions (so a long chain
 /// checkpoints its carried state) when a shard has at most [`FEW_CHAINS`] chains; with more
@@ -141,6 +141,36 @@ pub struct Manifest {
     pub hits: Option<Compression>,
     /// Everything is assembled (summary.csv, hits.mcap, scan.json).
     pub finished: bool,
+    /// Checksum of everything above that a resume must not change (plan, engine, shard,
+    /// layout, hits compression, version): an edited manifest is refused.
+    pub fingerprint: String,
+    /// What each complete tile's files hold, checked before a resume trusts them.
+    pub tile_files: Vec<TileFiles>,
+}
+
+/// The files of one durable tile: summary rows, and carried states under continuation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TileFiles {
+    pub rows: u64,
+    pub bytes: u64,
+    pub crc32: u32,
+    /// Bytes and CRC of the carried states (0 and 0 when the tile carries none).
+    pub state_bytes: u64,
+    pub state_crc32: u32,
+}
+
+impl TileFiles {
+    /// The record of a tile's summary rows `csv` and carried states `state`.
+    pub fn of(csv: &[u8], state: Option<&[u8]>) -> TileFiles {
+        TileFiles {
+            rows: csv.iter().filter(|&&b| b == b'\n').count() as u64,
+            bytes: csv.len() as u64,
+            crc32: crc32fast::hash(csv),
+            state_bytes: state.map_or(0, |s| s.len() as u64),
+            state_crc32: state.map_or(0, crc32fast::hash),
+        }
+    }
 }
 
 impl Manifest {
@@ -178,7 +208,107 @@ impl Manifest {
             complete: 0,
             hits,
             finished: false,
+            fingerprint: String::new(),
+            tile_files: Vec::new(),
         }
+        .fingerprinted()
+    }
+
+    /// This manifest with its fingerprint computed.
+    fn fingerprinted(mut self) -> Self {
+        self.fingerprint = self.compute_fingerprint();
+        self
+    }
+
+    /// CRC-32 (hex) of the fields a resume must find unchanged.
+    fn compute_fingerprint(&self) -> String {
+        let fixed = serde_json::json!([
+            self.format,
+            self.rotorsweep_version,
+            self.plan,
+            self.engine,
+            self.precision,
+            self.shard,
+            self.chains,
+            self.chains_per_tile,
+            self.segment,
+            self.tiles,
+            self.hits,
+        ]);
+        format!("{:08x}", crc32fast::hash(fixed.to_string().as_bytes()))
+    }
+
+    /// Check what a loaded manifest claims: its format, version, plan and layout, its
+    /// fingerprint and tile records. The error says what is wrong.
+    fn check(&self) -> Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!(
+                "format {} (this rotorsweep reads format {FORMAT}; resume with version {})",
+                self.format, self.rotorsweep_version
+            ));
+        }
+        if self.rotorsweep_version != crate::meta::VERSION {
+            return Err(format!(
+                "written by rotorsweep {}, this is {} (resume with the version that wrote it)",
+                self.rotorsweep_version,
+                crate::meta::VERSION
+            ));
+        }
+        self.plan.validate().map_err(|e| format!("its plan: {e}"))?;
+        let fresh = Manifest::new(
+            &self.plan,
+            &self.engine,
+            &self.precision,
+            self.shard,
+            self.chains_per_tile,
+            self.hits,
+        );
+        let layout = |m: &Manifest| (m.chains.clone(), m.chains_per_tile, m.segment, m.tiles);
+        if layout(&fresh) != layout(self) {
+            return Err("its tile layout does not follow from its plan and shard".into());
+        }
+        if self.fingerprint != self.compute_fingerprint() {
+            return Err("its fingerprint does not match its fields (the file was edited)".into());
+        }
+        if self.complete > self.tiles || self.tile_files.len() != self.complete as usize {
+            return Err(format!(
+                "{} tiles complete of {} with {} tile records",
+                self.complete,
+                self.tiles,
+                self.tile_files.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// The first complete tile whose files do not match their record (missing, cut,
+    /// edited), with what is wrong; `None` when all match.
+    pub fn first_bad_tile(&self, dir: &Path) -> Option<(u32, String)> {
+        let len = self.plan.chain_len() as u32;
+        for (t, rec) in self.tile_files.iter().enumerate() {
+            let t = t as u32;
+            let tile = self.tile(t);
+            let csv = match fs::read(tile_csv(dir, t)) {
+                Ok(b) => b,
+                Err(e) => return Some((t, format!("{}: {e}", tile_csv(dir, t).display()))),
+            };
+            let state = if tile.positions.end < len {
+                match fs::read(tile_state(dir, t)) {
+                    Ok(b) => Some(b),
+                    Err(e) => return Some((t, format!("{}: {e}", tile_state(dir, t).display()))),
+                }
+            } else {
+                None
+            };
+            let found = TileFiles::of(&csv, state.as_deref());
+            if found != *rec || rec.rows != tile.n_points() {
+                return Some((
+                    t,
+                    format!("files differ from the record ({found:?} vs {rec:?})"),
+                ));
+            }
+        }
+        None
     }
 
     pub fn segments(&self) -> u32 {
@@ -228,12 +358,12 @@ impl Manifest {
                 p.display()
             ))
         })?;
-        if m.format != FORMAT || m.complete > m.tiles || m.chains.end > m.plan.n_chains() {
-            return Err(InputError::new(format!(
-                "{}: corrupt manifest (inconsistent fields)",
+        m.check().map_err(|e| {
+            InputError::new(format!(
+                "{}: corrupt manifest ({e}); start the scan again with --force",
                 p.display()
-            )));
-        }
+            ))
+        })?;
         Ok(m)
     }
 }
@@ -247,11 +377,29 @@ pub fn tile_state(dir: &Path, t: u32) -> PathBuf {
     dir.join(TILES).join(format!("{t:06}.state"))
 }
 
-/// Write a file and fsync it.
+/// Write a file durably: as `NAME.partial`, fsync'd, renamed to `NAME`, the directory
+/// fsync'd; a crash leaves the old file or the new one, never a part.
 pub fn write_durable(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let mut f = fs::File::create(path)?;
-    f.write_all(bytes)?;
-    f.sync_all()?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let partial = path.with_file_name(outputs::partial(name));
+    let mut f = fs::File::create(&partial)
+        .map_err(|e| anyhow::anyhow!("creating {}: {e}", partial.display()))?;
+    f.write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", partial.display()))?;
+    drop(f);
+    fs::rename(&partial, path)?;
+    sync_dir(path.parent().unwrap_or(Path::new(".")))
+}
+
+/// fsync a directory, so the renames in it are durable.
+pub fn sync_dir(dir: &Path) -> anyhow::Result<()> {
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    fs::File::open(dir)?.sync_all()?;
     Ok(())
 }
 

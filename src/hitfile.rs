@@ -182,7 +182,7 @@ pub fn reclassify(
         plan.numerics.max_period = m;
     }
     plan.numerics.validate()?;
-    prepare_out_dir(out, force)?;
+    let _lock = prepare_out_dir(out, force, "reclassify")?;
     let partial = out.join(crate::outputs::partial(SUMMARY));
     let mut csv = ::csv::Writer::from_path(&partial)?;
     csv.write_record(summary_header(&plan))?;

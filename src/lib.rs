@@ -8,8 +8,8 @@
 //! 1. Foundations: [`model`] (parameters, validity, the right-hand side of
 //!    `shared/MODEL.md`: the one CPU copy of the physics), [`integrate`] (fixed-step RK4
 //!    with an integer clock, Dormand–Prince 5(4), dual-number tangents), [`meta`] (version,
-//!    git revision, time), [`outputs`] (the names of every file written) and [`names`]
-//!    (choices made by name).
+//!    git revision, time), [`outputs`] (the names of every file written), [`names`]
+//!    (choices made by name) and [`lock`] (one owner per output directory).
 //! 2. [`plan`]: what to run. Grids of 1 to 3 axes, fresh or continuation starts, numerics;
 //!    validated before anything is created.
 //! 3. [`engine`]: integrate. `cpu`/`cpu-f32` (SIMD), `cpu-scalar`, `rk45` and `gpu` behind
@@ -36,6 +36,7 @@ pub mod engine;
 pub mod hitfile;
 pub mod inspect;
 pub mod integrate;
+pub mod lock;
 pub mod merge;
 pub mod meta;
 pub mod model;

@@ -92,7 +92,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     if !missing.is_empty() {
         return Err(InputError::new(format!("shards missing: {missing:?} of 0..{n}")).into());
     }
-    prepare_out_dir(out, force)?;
+    let _lock = prepare_out_dir(out, force, "merge")?;
 
     // summary.csv: header once, rows in shard order.
     let partial = out.join(outputs::partial(SUMMARY));

@@ -25,6 +25,14 @@ pub const DEFAULT_TOL: f64 = 1e-4;
 
 /// Largest grid a plan accepts (point indices stay below 2^32 on the GPU with room to spare).
 pub const MAX_POINTS: u64 = 1 << 30;
+/// Most section hits recorded per point (`--record`).
+pub const MAX_RECORD: u32 = 1 << 20;
+/// Most forcing periods a point integrates (`--transient` + `--record`); the GPU counts
+/// periods in 32 bits.
+pub const MAX_PERIODS: u64 = 1 << 30;
+/// Most RK4 steps per forcing period, N = ceil(T / max-step): each point's forcing table holds
+/// 2N + 1 entries.
+pub const MAX_STEPS_PER_PERIOD: u64 = 1 << 20;
 /// At most this many axes.
 pub const MAX_AXES: usize = 3;
 
@@ -66,6 +74,15 @@ pub enum PlanError {
         field: &'static str,
         value: String,
         range: &'static str,
+    },
+    #[error("{field} = {value}: {what} is {amount}; at most {limit} allowed ({hint})")]
+    Limit {
+        field: &'static str,
+        value: String,
+        what: &'static str,
+        amount: String,
+        limit: String,
+        hint: &'static str,
     },
 }
 
@@ -291,6 +308,40 @@ impl Numerics {
         if !(self.atol > 0.0 && self.atol < 1.0) {
             return bad("--atol", self.atol.to_string(), "0 < atol < 1");
         }
+        if !(self.chaos_threshold.is_finite() && self.chaos_threshold >= 0.0) {
+            let v = self.chaos_threshold.to_string();
+            return bad("--chaos-threshold", v, "a finite number >= 0 (1/tau)");
+        }
+        if self.record > MAX_RECORD {
+            return bad("--record", self.record.to_string(), "2 ..= 1048576");
+        }
+        let periods = self.transient as u64 + self.record as u64;
+        if periods > MAX_PERIODS {
+            return Err(PlanError::Limit {
+                field: "--transient",
+                value: self.transient.to_string(),
+                what: "transient + record",
+                amount: format!("{periods} periods"),
+                limit: MAX_PERIODS.to_string(),
+                hint: "lower --transient or --record",
+            });
+        }
+        Ok(())
+    }
+
+    /// Check the steps per period at the smallest forcing frequency `omega_min`.
+    pub fn check_steps(&self, omega_min: f64) -> Result<(), PlanError> {
+        let n = (std::f64::consts::TAU / omega_min / self.max_step).ceil();
+        if n > MAX_STEPS_PER_PERIOD as f64 {
+            return Err(PlanError::Limit {
+                field: "--max-step",
+                value: self.max_step.to_string(),
+                what: "the steps per forcing period at omega",
+                amount: format!("{n:.0} (omega {omega_min})"),
+                limit: MAX_STEPS_PER_PERIOD.to_string(),
+                hint: "raise --max-step or the smallest omega",
+            });
+        }
         Ok(())
     }
 }
@@ -353,7 +404,16 @@ impl Plan {
             return Err(PlanError::TooLarge(total));
         }
         check_initial(&self.initial)?;
-        self.numerics.validate()
+        self.numerics.validate()?;
+        self.numerics.check_steps(self.omega_min())
+    }
+
+    /// The smallest forcing frequency of the plan (an axis's ends, or the fixed value).
+    pub fn omega_min(&self) -> f64 {
+        match self.axes.iter().find(|a| a.name == "omega") {
+            Some(a) => a.start.min(a.stop),
+            None => self.params.omega,
+        }
     }
 
     /// Number of grid points.

@@ -20,11 +20,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::checkpoint::{
-    decode_states, encode_states, tile_csv, tile_state, write_durable, Manifest, Shard,
+    decode_states, encode_states, sync_dir, tile_csv, tile_state, write_durable, Manifest, Shard,
+    TileFiles,
 };
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::run::{lane_steps, next_start};
 use crate::engine::{Engine, EngineInfo, PointRun};
+use crate::lock::{DirLock, LOCK};
 use crate::model::State;
 use crate::outputs::{self, Compression, HITS, SCAN_JSON, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
@@ -65,9 +67,32 @@ struct ScanJson<'a> {
     counts: &'a ClassCounts,
 }
 
-/// Make sure `out` can take a new scan: absent or empty, or `force`. Creates it.
-pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
-    if out.exists() {
+/// Most bytes of section hits one tile may hold in memory.
+pub const MAX_TILE_HIT_BYTES: u64 = 4 << 30;
+
+/// Check that a tile of `lanes` chains of `plan`'s shard fits in memory: its points'
+/// recorded hits, 64 bytes each, are held until the tile is written.
+pub fn check_tile_memory(plan: &Plan, shard: Shard, lanes: u64) -> Result<(), InputError> {
+    let m = Manifest::new(plan, "", "", shard, lanes, None);
+    let points = m.tile(0).n_points();
+    let bytes = points as u128 * plan.numerics.record as u128 * 64;
+    if bytes > MAX_TILE_HIT_BYTES as u128 {
+        return Err(InputError::new(format!(
+            "--record = {}: a tile of {points} points would hold {:.1} GiB of section hits; at \
+             most {} GiB allowed (lower --record, or --tile)",
+            plan.numerics.record,
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_TILE_HIT_BYTES >> 30
+        )));
+    }
+    Ok(())
+}
+
+/// Make `out` ready for a new run of `command` and take its lock: absent or empty, or
+/// `force` (then what an earlier run wrote is removed, nothing else). Checked before
+/// anything is created; the lock is taken before anything is deleted.
+pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result<DirLock> {
+    let non_empty = if out.exists() {
         if !out.is_dir() {
             return Err(InputError::new(format!(
                 "--out {}: exists and is not a directory",
@@ -75,22 +100,18 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
             ))
             .into());
         }
-        let non_empty = fs::read_dir(out)
-            .with_context(|| format!("reading --out {}", out.display()))?
-            .next()
-            .is_some();
-        if non_empty && !force {
-            return Err(InputError::new(format!(
-                "--out {}: directory exists and is not empty (pass --force to overwrite, or \
-                 --resume {} to continue an interrupted scan)",
-                out.display(),
-                out.display()
-            ))
-            .into());
-        }
-        if non_empty {
-            clear_outputs(out)?;
-        }
+        has_files(out)?
+    } else {
+        false
+    };
+    if non_empty && !force {
+        return Err(InputError::new(format!(
+            "--out {}: directory exists and is not empty (pass --force to overwrite, or \
+             --resume {} to continue an interrupted scan)",
+            out.display(),
+            out.display()
+        ))
+        .into());
     }
     fs::create_dir_all(out).map_err(|e| {
         InputError::new(format!(
@@ -98,12 +119,26 @@ pub fn prepare_out_dir(out: &Path, force: bool) -> anyhow::Result<()> {
             out.display()
         ))
     })?;
+    let lock = DirLock::acquire(out, command)?;
+    if non_empty {
+        clear_outputs(out)?;
+    }
     // Fail now, not after hours of integration, if the directory is not writable.
     let probe = out.join(".rotorsweep-write-test");
     fs::write(&probe, b"")
         .map_err(|e| InputError::new(format!("--out {}: not writable: {e}", out.display())))?;
     fs::remove_file(&probe).ok();
-    Ok(())
+    Ok(lock)
+}
+
+/// Does `dir` hold anything besides its lock file?
+fn has_files(dir: &Path) -> anyhow::Result<bool> {
+    for e in fs::read_dir(dir).with_context(|| format!("reading --out {}", dir.display()))? {
+        if e?.file_name() != LOCK {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 /// Remove what an earlier run left in `out` (for `--force`): the files
@@ -212,7 +247,7 @@ fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
     f.sync_all()?;
     drop(f);
     fs::rename(&partial, dir.join(SUMMARY))?;
-    Ok(())
+    sync_dir(dir)
 }
 
 /// Contiguous runs of a tile's points, as (offset into the tile's runs, first point, count):
@@ -273,7 +308,8 @@ pub fn run_scan(
             });
         }
         let tile = manifest.tile(t);
-        run.tile(engine, t, &tile, mcap.as_mut())?;
+        let files = run.tile(engine, t, &tile, mcap.as_mut())?;
+        manifest.tile_files.push(files);
         manifest.complete = t + 1;
         manifest.save(out)?;
         progress.advance(tile.n_points(), run.lane_steps);
@@ -309,13 +345,23 @@ fn open_manifest(
     opts: &ScanOptions,
 ) -> anyhow::Result<Manifest> {
     let m = if opts.resume {
-        let m = Manifest::load(out)?;
+        let mut m = Manifest::load(out)?;
         if m.finished {
             return Err(InputError::new(format!(
                 "--resume {}: this scan is already complete",
                 out.display()
             ))
             .into());
+        }
+        if let Some((t, why)) = m.first_bad_tile(out) {
+            crate::notice(format_args!(
+                "tile {t} of {}: {why}; redoing tiles {t}..{}",
+                out.display(),
+                m.tiles
+            ));
+            m.complete = t;
+            m.tile_files.truncate(t as usize);
+            m.save(out)?;
         }
         m
     } else {
@@ -353,10 +399,17 @@ fn open_hits(
         return Ok(Some(McapSink::create(out, plan, engine_info, c, None)?));
     }
     let partial = out.join(outputs::partial(HITS));
-    let bytes = fs::read(&partial).map_err(|e| {
+    let finished = out.join(HITS);
+    // Every tile done but the scan not finished: the hits may already be final-named.
+    let from = if !partial.exists() && first_tile == manifest.tiles && finished.exists() {
+        finished
+    } else {
+        partial
+    };
+    let bytes = fs::read(&from).map_err(|e| {
         InputError::new(format!(
             "{}: {e}; the hits of the finished tiles are gone (start again with --force)",
-            partial.display()
+            from.display()
         ))
     })?;
     Ok(Some(McapSink::create(
@@ -382,13 +435,14 @@ struct TileRun<'a> {
 
 impl TileRun<'_> {
     /// Integrate tile `t` and make it durable: its rows, its carried states and its hits.
+    /// Returns the record of its files for the manifest.
     fn tile(
         &mut self,
         engine: &mut dyn Engine,
         t: u32,
         tile: &Tile,
         mcap: Option<&mut McapSink>,
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<TileFiles> {
         let (plan, out) = (self.plan, self.out);
         let starts = self.starts(t, tile)?;
         let runs = engine.run_tile(plan, tile, &starts).with_context(|| {
@@ -405,14 +459,18 @@ impl TileRun<'_> {
         for (idx, run) in plan.tile_points(tile).zip(&runs) {
             self.lane_steps += lane_steps(plan, idx, run);
         }
-        write_durable(&tile_csv(out, t), &tile_rows(plan, tile, &runs, &classes)?)?;
+        let rows = tile_rows(plan, tile, &runs, &classes)?;
+        write_durable(&tile_csv(out, t), &rows)?;
+        let mut state = None;
         if tile.positions.end < plan.chain_len() as u32 {
             let seg = (tile.positions.end - tile.positions.start) as usize;
             let n_chains = (tile.chains.end - tile.chains.start) as usize;
             let next: Vec<State<f64>> = (0..n_chains)
                 .map(|c| next_start(plan, &runs[c * seg + seg - 1]))
                 .collect();
-            write_durable(&tile_state(out, t), &encode_states(&next))?;
+            let bytes = encode_states(&next);
+            write_durable(&tile_state(out, t), &bytes)?;
+            state = Some(bytes);
             self.carried = Some((t, next));
         }
         if let Some(m) = mcap {
@@ -423,7 +481,7 @@ impl TileRun<'_> {
             m.sync()?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
-        Ok(())
+        Ok(TileFiles::of(&rows, state.as_deref()))
     }
 
     /// Where each chain of tile `t` starts: the plan's initial state at a chain's first

@@ -193,6 +193,13 @@ impl RunSettings {
         plan.axes = axes;
         for s in &self.set {
             let (idx, v) = parse_set(s)?;
+            if let Some(a) = plan.axes.iter().find(|a| a.name == PARAM_NAMES[idx]) {
+                return Err(InputError::new(format!(
+                    "--set '{s}': {} is also swept by --axis {}={}:{}:{}; a parameter is either an axis or fixed",
+                    a.name, a.name, a.start, a.stop, a.count
+                ))
+                .into());
+            }
             plan.params.set(idx, v);
         }
         plan.initial = parse_initial(&self.initial)?;
@@ -204,6 +211,20 @@ impl RunSettings {
         plan.numerics = self.numerics();
         plan.validate()?;
         Ok(plan)
+    }
+
+    /// Check what a plan does not hold: that `--adapter` goes with an engine that uses it.
+    pub fn check_engine(&self) -> Result<(), InputError> {
+        match (&self.adapter, self.engine) {
+            (
+                Some(a),
+                EngineKind::Cpu | EngineKind::CpuF32 | EngineKind::CpuScalar | EngineKind::Rk45,
+            ) => Err(InputError::new(format!(
+                "--adapter '{a}': applies to --engine gpu or auto, not --engine {}",
+                self.engine
+            ))),
+            _ => Ok(()),
+        }
     }
 
     /// The numerics these settings give (not validated).

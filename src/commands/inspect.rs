@@ -3,11 +3,32 @@
 use std::fmt::Write;
 
 use rotorsweep::classify::refined_class;
+use rotorsweep::integrate::rk4::steps_per_period;
+use rotorsweep::model::Params;
 use rotorsweep::outputs::{INSPECT_PNG, TIMESERIES};
 use rotorsweep::plan::{check_initial, parse_initial, parse_set, Numerics, Plan};
 use rotorsweep::{engine, inspect, scan, InputError};
 
 use crate::cli::InspectArgs;
+
+/// Most bytes of the every-step time series `inspect` holds.
+const MAX_SERIES_BYTES: u64 = 4 << 30;
+
+/// The time series holds every recorded step: N x periods states of 64 bytes.
+fn check_series_memory(p: &Params, n: &Numerics) -> Result<(), InputError> {
+    let steps = steps_per_period(p.period(), n.max_step) as u128 * n.record as u128;
+    let bytes = steps * 64;
+    if bytes > MAX_SERIES_BYTES as u128 {
+        return Err(InputError::new(format!(
+            "--periods = {}: the time series of {steps} steps would take {:.1} GiB; at most {} \
+             GiB allowed (lower --periods, or raise --max-step)",
+            n.record,
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_SERIES_BYTES >> 30
+        )));
+    }
+    Ok(())
+}
 
 pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
     let initial = parse_initial(&a.initial)?;
@@ -28,7 +49,9 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
         return Err(InputError::new("--periods: allowed >= 2").into());
     }
     p.validate()?;
-    scan::prepare_out_dir(&a.out, a.force)?;
+    n.check_steps(p.omega)?;
+    check_series_memory(&p, &n)?;
+    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect")?;
     let ins = inspect::inspect_point(&p, initial, &n);
     inspect::write_outputs(&p, &ins, n.transient, &a.out)?;
     writeln!(out, "point:    omega={} mu={} k={}", p.omega, p.mu, p.k)?;

@@ -2,6 +2,7 @@
 
 use std::fmt::Write;
 
+use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
 use rotorsweep::InputError;
 
@@ -9,6 +10,10 @@ use crate::cli::PlotArgs;
 
 pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
     let range = a.range.as_deref().map(parse_range).transpose()?;
+    if !a.dir.is_dir() {
+        return Err(InputError::new(format!("plot {}: not a directory", a.dir.display())).into());
+    }
+    let _lock = DirLock::acquire(&a.dir, "plot")?;
     for f in rotorsweep::sink::png::plot_dir(&a.dir, &a.coord, range)? {
         writeln!(out, "wrote {}", f.display())?;
     }

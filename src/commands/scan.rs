@@ -12,6 +12,7 @@ use clap::ArgMatches;
 use rotorsweep::checkpoint::{Manifest, Shard};
 use rotorsweep::engine::kind::{make_engine, EngineKind};
 use rotorsweep::engine::EngineInfo;
+use rotorsweep::lock::DirLock;
 use rotorsweep::outputs::{HITS, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::progress::ProgressMode;
@@ -31,6 +32,11 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         a.output.out = dir;
     }
     let resume = a.resume.is_some();
+    // A resumed directory is locked before its manifest is read.
+    let lock = match &a.resume {
+        Some(d) if !a.print_config && d.is_dir() => Some(DirLock::acquire(d, "scan --resume")?),
+        _ => None,
+    };
     let (plan, shard, kind) = resolve(&a, m)?;
     if a.print_config {
         let run = RunSettings::resolved(&plan, kind, a.run.adapter.clone());
@@ -47,9 +53,13 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
     }
     let dir = a.output.out.clone();
     let mut engine = make_engine(kind, a.run.adapter.as_deref())?;
-    if !resume {
-        scanning::prepare_out_dir(&dir, a.force)?;
-    }
+    let _lock = if resume {
+        lock
+    } else {
+        let lanes = a.output.tile.unwrap_or_else(|| engine.preferred_lanes());
+        scanning::check_tile_memory(&plan, shard, lanes)?;
+        Some(scanning::prepare_out_dir(&dir, a.force, "scan")?)
+    };
     announce(&plan, shard, engine.info(), resume);
     let opts = ScanOptions {
         mcap: (!a.output.no_hits).then_some(a.output.compression),
@@ -101,6 +111,7 @@ fn resolve(a: &ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<(Plan, Shard,
     let out = &a.output.out;
     if a.resume.is_none() {
         let plan = a.run.to_plan()?;
+        a.run.check_engine()?;
         let shard = Shard::resolve(a.shard.as_deref(), a.shard_count, |k| std::env::var(k).ok())?;
         return Ok((plan, shard, a.run.engine));
     }

@@ -11,6 +11,7 @@ use crate::cli::ValidateArgs;
 
 pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     let plan = a.run.to_plan()?;
+    a.run.check_engine()?;
     if !(0.0..=1.0).contains(&a.min_agreement) {
         return Err(InputError::new("--min-agreement: allowed 0 ..= 1").into());
     }
