@@ -389,19 +389,10 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("writing {}: {e}", partial.display()))?;
     drop(f);
     fs::rename(&partial, path)?;
-    sync_dir(path.parent().unwrap_or(Path::new(".")))
+    Ok(sync_dir(path.parent().unwrap_or(Path::new(".")))?)
 }
 
-/// fsync a directory, so the renames in it are durable.
-pub fn sync_dir(dir: &Path) -> anyhow::Result<()> {
-    let dir = if dir.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        dir
-    };
-    fs::File::open(dir)?.sync_all()?;
-    Ok(())
-}
+pub use crate::outputs::sync_dir;
 
 pub fn encode_states(states: &[State<f64>]) -> Vec<u8> {
     states

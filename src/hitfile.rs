@@ -21,9 +21,21 @@ use crate::sink::mcap::{
     HIT_SCHEMA_F64, POINTS_TOPIC,
 };
 
+/// The 8 bytes every MCAP file starts with.
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+/// Read a hits file; anything that does not start as MCAP is an input error.
 fn read_file(path: &Path) -> anyhow::Result<Vec<u8>> {
-    std::fs::read(path)
-        .map_err(|e| crate::InputError::new(format!("{}: {e}", path.display())).into())
+    let bytes = std::fs::read(path)
+        .map_err(|e| crate::InputError::new(format!("{}: {e}", path.display())))?;
+    if !bytes.starts_with(MCAP_MAGIC) {
+        return Err(crate::InputError::new(format!(
+            "{}: not an MCAP file (a scan's hits.mcap starts with the MCAP magic bytes)",
+            path.display()
+        ))
+        .into());
+    }
+    Ok(bytes)
 }
 
 /// What `rotorsweep info` reports about a hits file; [`std::fmt::Display`] is the report.
@@ -69,10 +81,49 @@ pub fn file_info(path: &Path) -> anyhow::Result<(FileInfo, Vec<u8>)> {
     Ok((info, bytes))
 }
 
-/// Salvage the complete chunks of `bytes` into a new file `out`; returns the hit messages
-/// kept.
-pub fn recover_into(bytes: &[u8], out: &Path) -> anyhow::Result<u64> {
-    Ok(recover(bytes, out)?.1)
+/// Salvage the complete chunks of `input`'s `bytes` into a new file `out`; returns the hit
+/// messages kept. Refuses to write onto the input, and onto an existing file unless
+/// `force`; the file appears only once complete (`.partial`, then renamed).
+pub fn recover_into(input: &Path, bytes: &[u8], out: &Path, force: bool) -> anyhow::Result<u64> {
+    let same = match (input.canonicalize(), out.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if same {
+        return Err(crate::InputError::new(format!(
+            "--recover {}: is the input file; write the salvage to a new file",
+            out.display()
+        ))
+        .into());
+    }
+    if out.exists() && !force {
+        return Err(crate::InputError::new(format!(
+            "--recover {}: exists (pass --force to replace it)",
+            out.display()
+        ))
+        .into());
+    }
+    let name = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("recovered.mcap");
+    let partial = out.with_file_name(crate::outputs::partial(name));
+    let kept = recover(bytes, &partial)?.1;
+    std::fs::rename(&partial, out)?;
+    Ok(kept)
+}
+
+impl FileInfo {
+    /// Points the file should hold: its run's (a scan's or shard's), else its plan's.
+    pub fn expected_points(&self) -> Option<u64> {
+        let run = self.scan.run.get("points").and_then(|p| p.parse().ok());
+        run.or_else(|| self.scan.plan.as_ref().map(|p| p.n_points()))
+    }
+
+    /// Undamaged and holding every point it should.
+    pub fn complete(&self) -> bool {
+        self.scan.error.is_none() && self.expected_points() == Some(self.points)
+    }
 }
 
 impl std::fmt::Display for FileInfo {
@@ -128,12 +179,24 @@ impl std::fmt::Display for FileInfo {
                 fs.uncompressed_bytes as f64 / fs.compressed_bytes as f64
             )?;
         }
+        let expected = self.expected_points();
+        let of = expected.map_or("?".to_string(), |n| n.to_string());
         match &fs.error {
+            None if expected == Some(self.points) => writeln!(
+                f,
+                "integrity:   complete: all {} points; chunk, data and summary CRCs valid",
+                self.points
+            ),
             None => writeln!(
                 f,
-                "integrity:   complete; chunk, data and summary CRCs valid"
+                "integrity:   INCOMPLETE: {} of {of} points; the CRCs of what is there are valid",
+                self.points
             ),
-            Some(e) => writeln!(f, "integrity:   DAMAGED: {e}"),
+            Some(e) => writeln!(
+                f,
+                "integrity:   DAMAGED: {} of {of} points readable; {e}",
+                self.points
+            ),
         }
     }
 }

@@ -174,6 +174,7 @@ fn merge_hits(
     let plan = &first.plan;
     let compression = first.hits.unwrap_or_default();
     let mut sink = crate::sink::mcap::McapSink::create(out, plan, &info, compression, None)?;
+    sink.set_points(plan.n_points());
     let mut tile_base = 0u32;
     for (m, d) in by_index.values() {
         let bytes = fs::read(d.join(HITS))?;

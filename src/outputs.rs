@@ -28,6 +28,16 @@ pub const TIMESERIES: &str = "timeseries.csv";
 /// `inspect`'s figure.
 pub const INSPECT_PNG: &str = "inspect.png";
 
+/// fsync a directory, so the renames in it are durable.
+pub fn sync_dir(dir: &std::path::Path) -> std::io::Result<()> {
+    let dir = if dir.as_os_str().is_empty() {
+        std::path::Path::new(".")
+    } else {
+        dir
+    };
+    std::fs::File::open(dir)?.sync_all()
+}
+
 /// The in-progress name of `name`: written, fsync'd, then renamed to `name`.
 pub fn partial(name: &str) -> String {
     format!("{name}.partial")

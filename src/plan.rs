@@ -75,15 +75,20 @@ pub enum PlanError {
         value: String,
         range: &'static str,
     },
-    #[error("{field} = {value}: {what} is {amount}; at most {limit} allowed ({hint})")]
-    Limit {
-        field: &'static str,
-        value: String,
-        what: &'static str,
-        amount: String,
-        limit: String,
-        hint: &'static str,
-    },
+    #[error("{0}")]
+    Limit(Box<Limit>),
+}
+
+/// A derived size over its limit: the flag, its value, what it makes, and the limit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field} = {value}: {what} is {amount}; at most {limit} allowed ({hint})")]
+pub struct Limit {
+    pub field: &'static str,
+    pub value: String,
+    pub what: &'static str,
+    pub amount: String,
+    pub limit: String,
+    pub hint: &'static str,
 }
 
 /// One grid axis: `count` values from `start` to `stop` inclusive, evenly spaced.
@@ -317,14 +322,14 @@ impl Numerics {
         }
         let periods = self.transient as u64 + self.record as u64;
         if periods > MAX_PERIODS {
-            return Err(PlanError::Limit {
+            return Err(PlanError::Limit(Box::new(Limit {
                 field: "--transient",
                 value: self.transient.to_string(),
                 what: "transient + record",
                 amount: format!("{periods} periods"),
                 limit: MAX_PERIODS.to_string(),
                 hint: "lower --transient or --record",
-            });
+            })));
         }
         Ok(())
     }
@@ -333,14 +338,14 @@ impl Numerics {
     pub fn check_steps(&self, omega_min: f64) -> Result<(), PlanError> {
         let n = (std::f64::consts::TAU / omega_min / self.max_step).ceil();
         if n > MAX_STEPS_PER_PERIOD as f64 {
-            return Err(PlanError::Limit {
+            return Err(PlanError::Limit(Box::new(Limit {
                 field: "--max-step",
                 value: self.max_step.to_string(),
                 what: "the steps per forcing period at omega",
                 amount: format!("{n:.0} (omega {omega_min})"),
                 limit: MAX_STEPS_PER_PERIOD.to_string(),
                 hint: "raise --max-step or the smallest omega",
-            });
+            })));
         }
         Ok(())
     }

@@ -247,7 +247,7 @@ fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
     f.sync_all()?;
     drop(f);
     fs::rename(&partial, dir.join(SUMMARY))?;
-    sync_dir(dir)
+    Ok(sync_dir(dir)?)
 }
 
 /// Contiguous runs of a tile's points, as (offset into the tile's runs, first point, count):
@@ -396,7 +396,9 @@ fn open_hits(
     };
     let first_tile = manifest.complete;
     if first_tile == 0 {
-        return Ok(Some(McapSink::create(out, plan, engine_info, c, None)?));
+        let mut sink = McapSink::create(out, plan, engine_info, c, None)?;
+        sink.set_points(manifest.n_points());
+        return Ok(Some(sink));
     }
     let partial = out.join(outputs::partial(HITS));
     let finished = out.join(HITS);
@@ -412,13 +414,9 @@ fn open_hits(
             from.display()
         ))
     })?;
-    Ok(Some(McapSink::create(
-        out,
-        plan,
-        engine_info,
-        c,
-        Some((&bytes, first_tile)),
-    )?))
+    let mut sink = McapSink::create(out, plan, engine_info, c, Some((&bytes, first_tile)))?;
+    sink.set_points(manifest.n_points());
+    Ok(Some(sink))
 }
 
 /// What runs the tiles of one invocation carry from tile to tile.

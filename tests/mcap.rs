@@ -164,11 +164,36 @@ fn corruption_and_truncation_are_detected_and_recovered() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = rotorsweep(&["info", rec.to_str().unwrap()]);
+    let report = String::from_utf8_lossy(&o.stdout);
+    // Valid, but a part: info says how much and does not call it complete.
+    assert_eq!(o.status.code(), Some(1), "{report}");
     assert!(
-        o.status.success(),
-        "recovered file is not valid: {}",
-        String::from_utf8_lossy(&o.stdout)
+        report.contains("INCOMPLETE: 128 of 512 points") && report.contains("CRCs"),
+        "recovered file: {report}"
     );
+    // Salvage never overwrites: not the input, not an existing file without --force.
+    for to in [cut.to_str().unwrap(), rec.to_str().unwrap()] {
+        let o = rotorsweep(&["info", cut.to_str().unwrap(), "--recover", to]);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let o = rotorsweep(&[
+        "info",
+        cut.to_str().unwrap(),
+        "--recover",
+        rec.to_str().unwrap(),
+        "--force",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let not_mcap = dir.path().join("summary.txt");
+    std::fs::write(&not_mcap, "point,omega\n").unwrap();
+    let o = rotorsweep(&["info", not_mcap.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
     // The recovered hits are exactly the original's first points.
     let full = stored(&out.join("hits.mcap"));
     let part = stored(&rec);

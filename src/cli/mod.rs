@@ -118,6 +118,9 @@ pub struct InfoArgs {
     /// Salvage the complete chunks of a damaged or truncated file into this new file.
     #[arg(long, value_name = "OUT.mcap")]
     pub recover: Option<PathBuf>,
+    /// With --recover: replace an existing OUT.mcap.
+    #[arg(long, requires = "recover")]
+    pub force: bool,
 }
 
 #[derive(Debug, Args)]

@@ -459,6 +459,30 @@ impl ConfigFile {
     }
 }
 
+/// `base` with flag `id` as `cli` has it (for `set`: `cli`'s values over `base`'s).
+pub fn with_flag<T: Serialize + serde::de::DeserializeOwned>(base: &T, cli: &T, id: &str) -> T {
+    let mut t = toml::Table::try_from(base).expect("settings serialise");
+    let c = toml::Table::try_from(cli).expect("settings serialise");
+    match (id, c.get(id)) {
+        ("set", Some(toml::Value::Table(sets))) => {
+            let mut merged = t
+                .get("set")
+                .and_then(|v| v.as_table())
+                .cloned()
+                .unwrap_or_default();
+            merged.extend(sets.clone());
+            t.insert(id.into(), toml::Value::Table(merged));
+        }
+        (_, Some(v)) => {
+            t.insert(id.into(), v.clone());
+        }
+        (_, None) => {
+            t.remove(id);
+        }
+    }
+    T::deserialize(toml::Value::Table(t)).expect("a flag of the same settings deserialises")
+}
+
 /// The resolved configuration as a TOML document (`--print-config`).
 pub fn to_toml(run: &RunSettings, output: &OutputSettings) -> String {
     let mut t = toml::Table::try_from(run).expect("settings serialise");

@@ -9,7 +9,7 @@ pub fn run(a: InfoArgs, out: &mut String) -> anyhow::Result<()> {
     let (info, bytes) = rotorsweep::hitfile::file_info(&a.file)?;
     write!(out, "{info}")?;
     if let Some(to) = &a.recover {
-        let kept = rotorsweep::hitfile::recover_into(&bytes, to)?;
+        let kept = rotorsweep::hitfile::recover_into(&a.file, &bytes, to, a.force)?;
         writeln!(
             out,
             "recovered:   {kept} hit messages from complete chunks into {}",
@@ -22,6 +22,14 @@ pub fn run(a: InfoArgs, out: &mut String) -> anyhow::Result<()> {
             "{}: {e}; run `rotorsweep info {} --recover OUT.mcap` to salvage the complete chunks",
             a.file.display(),
             a.file.display()
+        );
+    }
+    if !info.complete() {
+        anyhow::bail!(
+            "{}: holds {} of {} points (a part of a scan)",
+            a.file.display(),
+            info.points,
+            info.expected_points().map_or("?".into(), |n| n.to_string())
         );
     }
     Ok(())

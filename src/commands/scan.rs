@@ -20,7 +20,7 @@ use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
 use rotorsweep::sink::png;
 use rotorsweep::InputError;
 
-use crate::cli::settings::{explicit, to_toml, ConfigFile};
+use crate::cli::settings::{explicit, ids, to_toml, with_flag, ConfigFile};
 use crate::cli::{RunSettings, ScanArgs};
 
 pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow::Result<()> {
@@ -116,24 +116,84 @@ fn resolve(a: &ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<(Plan, Shard,
         return Ok((plan, shard, a.run.engine));
     }
     let man = Manifest::load(out)?;
-    let given_plan = explicit(m, "axis") || a.config.is_some();
-    if given_plan && a.run.to_plan()? != man.plan {
-        return Err(InputError::new(format!(
-            "--resume {}: the plan given differs from the one in its manifest.json (omit the plan flags to resume it as it was)",
+    let kind = EngineKind::from_name(&man.engine).context("manifest names an unknown engine")?;
+    check_resume_flags(a, m, &man, kind)?;
+    Ok((man.plan.clone(), man.shard, kind))
+}
+
+/// A resumed scan runs as its manifest says: a flag (or config file) that would change the
+/// plan, the engine, the hits or the tiles is refused, naming it. Flags that only change
+/// how it is shown (`--coord`, `--no-plots`, `--quiet`) are free.
+fn check_resume_flags(
+    a: &ScanArgs,
+    m: Option<&ArgMatches>,
+    man: &Manifest,
+    kind: EngineKind,
+) -> anyhow::Result<()> {
+    let out = &a.output.out;
+    let refuse = |flag: &str, what: String| -> anyhow::Error {
+        InputError::new(format!(
+            "--resume {}: {flag} {what} (its manifest.json); omit it to resume the scan as it was",
             out.display()
         ))
-        .into());
+        .into()
+    };
+    if a.config.is_some() && a.run.to_plan()? != man.plan {
+        return Err(refuse(
+            "--config",
+            "gives another plan than the scan's".into(),
+        ));
     }
-    let kind = EngineKind::from_name(&man.engine).context("manifest names an unknown engine")?;
+    let base = RunSettings::resolved(&man.plan, kind, a.run.adapter.clone());
+    for id in ids::<RunSettings>() {
+        if explicit(m, &id) && id != "engine" && id != "adapter" {
+            let plan = with_flag(&base, &a.run, &id).to_plan()?;
+            if plan != man.plan {
+                return Err(refuse(&flag_name(&id), "differs from the scan's".into()));
+            }
+        }
+    }
     if explicit(m, "engine") && a.run.engine != kind {
-        return Err(InputError::new(format!(
-            "--resume {}: the scan ran on engine {}; resume it with the same engine",
-            out.display(),
-            man.engine
-        ))
-        .into());
+        return Err(refuse(
+            "--engine",
+            format!("differs: the scan ran on engine {}", man.engine),
+        ));
     }
-    Ok((man.plan.clone(), man.shard, kind))
+    let hits = (!a.output.no_hits).then_some(a.output.compression);
+    let hits_given = explicit(m, "no_hits") || explicit(m, "compression");
+    if hits_given && hits != man.hits {
+        return Err(refuse(
+            "--no-hits/--compression",
+            format!("differs: the scan's hits are {:?}", man.hits),
+        ));
+    }
+    if let (true, Some(t)) = (explicit(m, "tile"), a.output.tile) {
+        let layout = Manifest::new(&man.plan, "", "", man.shard, t, None);
+        if layout.chains_per_tile != man.chains_per_tile {
+            return Err(refuse(
+                "--tile",
+                format!(
+                    "differs: the scan's tiles hold {} chains",
+                    man.chains_per_tile
+                ),
+            ));
+        }
+    }
+    if a.shard.is_some() || a.shard_count.is_some() {
+        return Err(refuse(
+            "--shard",
+            format!(
+                "is the manifest's ({}/{})",
+                man.shard.index, man.shard.count
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `--max-step` for the id `max_step`.
+fn flag_name(id: &str) -> String {
+    format!("--{}", id.replace('_', "-"))
 }
 
 /// The one line on stderr that says what is about to run.

@@ -203,6 +203,12 @@ impl McapSink {
         Ok(sink)
     }
 
+    /// Record how many points the file will hold (the scan's or shard's), so `info` can tell a
+    /// complete file from a part.
+    pub fn set_points(&mut self, points: u64) {
+        self.run_meta.insert("points".into(), points.to_string());
+    }
+
     /// Copy the complete batches of tiles `0..tiles` from an earlier partial file.
     fn carry_over(&mut self, bytes: &[u8], tiles: u32) -> anyhow::Result<()> {
         let mut pending: Vec<Vec<u8>> = Vec::new();
@@ -413,6 +419,7 @@ impl McapSink {
         file.sync_all()?;
         drop(file);
         std::fs::rename(&self.partial, &self.path)?;
+        outputs::sync_dir(self.path.parent().unwrap_or(Path::new(".")))?;
         self.stats.file_bytes = std::fs::metadata(&self.path)?.len();
         Ok(self.stats)
     }
