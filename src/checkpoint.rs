@@ -270,7 +270,8 @@ impl Manifest {
         if self.fingerprint != self.compute_fingerprint() {
             return Err("its fingerprint does not match its fields (the file was edited)".into());
         }
-        if self.complete > self.tiles || self.tile_files.len() != self.complete as usize {
+        let records_short = !self.finished && self.tile_files.len() != self.complete as usize;
+        if self.complete > self.tiles || records_short {
             return Err(format!(
                 "{} tiles complete of {} with {} tile records",
                 self.complete,
@@ -347,10 +348,21 @@ impl Manifest {
     pub fn load(dir: &Path) -> Result<Manifest, InputError> {
         let p = dir.join(MANIFEST);
         let text = fs::read_to_string(&p).map_err(|e| {
-            InputError::new(format!(
-                "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
-                dir.display()
-            ))
+            // Our lock file or manifest draft, but no manifest: a run that died at its start.
+            let started = dir.join(outputs::tmp(MANIFEST)).exists()
+                || dir.join(crate::lock::LOCK).exists();
+            InputError::new(if started {
+                format!(
+                    "--resume {}: the scan was stopped before it saved anything; run it again \
+                     (with --force)",
+                    dir.display()
+                )
+            } else {
+                format!(
+                    "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
+                    dir.display()
+                )
+            })
         })?;
         let m: Manifest = serde_json::from_str(&text).map_err(|e| {
             InputError::new(format!(

@@ -16,12 +16,53 @@ use anyhow::Context;
 use crate::checkpoint::{write_durable, Manifest, Shard};
 use crate::outputs::{self, HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use crate::scan::{count_classes, prepare_out_dir};
+use crate::sink::csv::read_summary_periods;
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
 
 /// Byte offsets of the `tile` field in the CDR messages (after the 4-byte header).
 const HIT_TILE_OFFSET: usize = 4 + 8 + 4 + 4;
 const POINT_TILE_OFFSET: usize = 4 + 8;
+
+/// Check what a finished shard directory holds against its manifest: `summary.csv` with one
+/// row per point of the shard, in order; `scan.json`; and, when the shard recorded hits, a
+/// `hits.mcap` that is undamaged and holds every point.
+fn check_shard(m: &Manifest, d: &Path) -> Result<(), InputError> {
+    let bad = |what: String| InputError::new(format!("{}: {what}", d.display()));
+    let summary = d.join(SUMMARY);
+    let rows = read_summary_periods(&summary).map_err(|e| bad(format!("{e:#}")))?;
+    let first = m.chains.start * m.plan.chain_len();
+    let expected = first..first + m.n_points();
+    let indices_ok = rows.iter().map(|r| r.0).eq(expected.clone());
+    if rows.len() as u64 != m.n_points() || !indices_ok {
+        return Err(bad(format!(
+            "summary.csv has {} rows, not the {} points {expected:?} of shard {}/{}",
+            rows.len(),
+            m.n_points(),
+            m.shard.index,
+            m.shard.count
+        )));
+    }
+    if !d.join(SCAN_JSON).is_file() {
+        return Err(bad("scan.json is missing".into()));
+    }
+    if m.hits.is_some() {
+        let (info, _) =
+            crate::hitfile::file_info(&d.join(HITS)).map_err(|e| bad(format!("{e:#}")))?;
+        if !info.complete() {
+            return Err(bad(format!(
+                "hits.mcap is not whole: {} of {} points{}",
+                info.points,
+                m.n_points(),
+                info.scan
+                    .error
+                    .map(|e| format!(" ({e})"))
+                    .unwrap_or_default()
+            )));
+        }
+    }
+    Ok(())
+}
 
 pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<PathBuf>> {
     if dirs.is_empty() {
@@ -39,6 +80,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
             ))
             .into());
         }
+        check_shard(&m, d)?;
         shards.push((m, d));
     }
     let first = shards[0].0.clone();
@@ -142,14 +184,18 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         &out.join(SCAN_JSON),
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
-    let tiles: u32 = by_index.values().map(|(m, _)| m.tiles).sum();
-    let mut man = first.clone();
-    man.shard = Shard::WHOLE;
-    man.chains = 0..first.plan.n_chains();
-    man.tiles = tiles;
-    man.complete = tiles;
+    // The merged directory reads as one finished scan of the whole plan.
+    let hits = if has_hits { first.hits } else { None };
+    let mut man = Manifest::new(
+        &first.plan,
+        &first.engine,
+        &first.precision,
+        Shard::WHOLE,
+        first.chains_per_tile,
+        hits,
+    );
+    man.complete = man.tiles;
     man.finished = true;
-    man.hits = if has_hits { first.hits } else { None };
     man.save(out)?;
     debug_assert!(out.join(MANIFEST).exists());
     let mut written = vec![out.join(SUMMARY)];

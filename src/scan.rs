@@ -347,6 +347,8 @@ fn open_manifest(
     let m = if opts.resume {
         let mut m = Manifest::load(out)?;
         if m.finished {
+            // A kill after the finished manifest, before its last step: finish that step.
+            fs::remove_dir_all(out.join(TILES)).ok();
             return Err(InputError::new(format!(
                 "--resume {}: this scan is already complete",
                 out.display()

@@ -7,7 +7,6 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use rotorsweep::checkpoint::Manifest;
-use rotorsweep::sink::mcap::read_batches;
 
 mod common;
 use common::{rotorsweep as run, BIN};
@@ -54,20 +53,7 @@ fn reference(dir: &Path) -> std::path::PathBuf {
 }
 
 fn hits(path: &Path) -> BTreeMap<(u64, u32), Vec<u64>> {
-    let bytes = std::fs::read(path).unwrap();
-    let mut m = BTreeMap::new();
-    let fs = read_batches(
-        &bytes,
-        |b| {
-            for (i, s) in b.hits() {
-                m.insert((i, b.period), s.iter().map(|x| x.to_bits()).collect());
-            }
-            Ok(())
-        },
-        |_, _| Ok(()),
-    );
-    assert!(fs.error.is_none(), "{:?}", fs.error);
-    m
+    common::stored_hits(path)
 }
 
 fn complete_tiles(dir: &Path) -> u32 {

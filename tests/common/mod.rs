@@ -70,3 +70,21 @@ pub fn rotorsweep_ok(args: &[&str]) -> std::process::Output {
     );
     o
 }
+
+/// Every hit of a hits file, bit for bit, by (point, period); the file must be undamaged.
+pub fn stored_hits(path: &std::path::Path) -> std::collections::BTreeMap<(u64, u32), Vec<u64>> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut m = std::collections::BTreeMap::new();
+    let fs = rotorsweep::sink::mcap::read_batches(
+        &bytes,
+        |b| {
+            for (i, s) in b.hits() {
+                m.insert((i, b.period), s.iter().map(|x| x.to_bits()).collect());
+            }
+            Ok(())
+        },
+        |_, _| Ok(()),
+    );
+    assert!(fs.error.is_none(), "{}: {:?}", path.display(), fs.error);
+    m
+}
