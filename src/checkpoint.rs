@@ -349,8 +349,8 @@ impl Manifest {
         let p = dir.join(MANIFEST);
         let text = fs::read_to_string(&p).map_err(|e| {
             // Our lock file or manifest draft, but no manifest: a run that died at its start.
-            let started = dir.join(outputs::tmp(MANIFEST)).exists()
-                || dir.join(crate::lock::LOCK).exists();
+            let started =
+                dir.join(outputs::tmp(MANIFEST)).exists() || dir.join(crate::lock::LOCK).exists();
             InputError::new(if started {
                 format!(
                     "--resume {}: the scan was stopped before it saved anything; run it again \

@@ -341,8 +341,8 @@ impl Numerics {
             return Err(PlanError::Limit(Box::new(Limit {
                 field: "--max-step",
                 value: self.max_step.to_string(),
-                what: "the steps per forcing period at omega",
-                amount: format!("{n:.0} (omega {omega_min})"),
+                what: "N, the steps per forcing period,",
+                amount: format!("{n:.0} at omega {omega_min}"),
                 limit: MAX_STEPS_PER_PERIOD.to_string(),
                 hint: "raise --max-step or the smallest omega",
             })));

@@ -120,7 +120,16 @@ pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result
         ))
     })?;
     let lock = DirLock::acquire(out, command)?;
-    if non_empty {
+    // Again under the lock: another run may have filled the directory since the check.
+    if !force && has_files(out)? {
+        return Err(InputError::new(format!(
+            "--out {}: another run wrote into the directory meanwhile (pass --force to \
+             overwrite)",
+            out.display()
+        ))
+        .into());
+    }
+    if non_empty || force {
         clear_outputs(out)?;
     }
     // Fail now, not after hours of integration, if the directory is not writable.
@@ -172,6 +181,8 @@ pub struct ScanOptions {
     pub progress: ProgressMode,
     /// Set by a signal handler: stop at the next tile boundary.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Stop (as if signalled) once this many tiles are complete: a failpoint for tests.
+    pub stop_after: Option<u32>,
 }
 
 impl Default for ScanOptions {
@@ -183,6 +194,7 @@ impl Default for ScanOptions {
             resume: false,
             progress: ProgressMode::Quiet,
             stop: None,
+            stop_after: None,
         }
     }
 }
@@ -297,7 +309,8 @@ pub fn run_scan(
     };
     let first_tile = manifest.complete;
     for t in first_tile..manifest.tiles {
-        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+        let signalled = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        if signalled || opts.stop_after.is_some_and(|n| t >= n) {
             progress.finish();
             if let Some(m) = mcap {
                 m.close_partial()?;

@@ -41,16 +41,16 @@ fn named_parser<T: Named + Send + Sync + Clone>() -> impl clap::builder::TypedVa
 #[serde(default)]
 pub struct PeriodSettings {
     /// Forcing periods discarded before recording.
-    #[arg(long, default_value_t = Numerics::default().transient)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().transient)]
     pub transient: u32,
     /// Largest fixed RK4 step (N = ceil(T / max-step) steps per forcing period).
-    #[arg(long, default_value_t = Numerics::default().max_step)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().max_step)]
     pub max_step: f64,
     /// Period tolerance: max-norm distance of positions, in units of the air gap.
-    #[arg(long, default_value_t = Numerics::default().tol)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().tol)]
     pub tol: f64,
     /// Largest period looked for.
-    #[arg(long, default_value_t = Numerics::default().max_period)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().max_period)]
     pub max_period: u32,
 }
 
@@ -99,19 +99,19 @@ pub struct RunSettings {
     #[serde(flatten)]
     pub period: PeriodSettings,
     /// Section hits recorded per point.
-    #[arg(long, default_value_t = Numerics::default().record)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().record)]
     pub record: u32,
     /// Relative tolerance of the rk45 engine.
-    #[arg(long, default_value_t = Numerics::default().rtol)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().rtol)]
     pub rtol: f64,
     /// Absolute tolerance of the rk45 engine.
-    #[arg(long, default_value_t = Numerics::default().atol)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().atol)]
     pub atol: f64,
     /// Also compute each point's largest Lyapunov exponent (tangent equations; all engines).
     #[arg(long)]
     pub lyapunov: bool,
     /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
-    #[arg(long, default_value_t = default_chaos_threshold())]
+    #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
     pub chaos_threshold: f64,
     /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
     /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
@@ -145,7 +145,7 @@ pub struct OutputSettings {
     pub coord: String,
     /// Chains (points, when starting fresh) per tile, the checkpoint unit (default: the
     /// engine's preference).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tile: Option<u64>,
 }

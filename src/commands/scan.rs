@@ -12,8 +12,8 @@ use clap::ArgMatches;
 use rotorsweep::checkpoint::{Manifest, Shard};
 use rotorsweep::engine::kind::{make_engine, EngineKind};
 use rotorsweep::engine::EngineInfo;
-use rotorsweep::lock::DirLock;
-use rotorsweep::outputs::{HITS, SCAN_JSON, SUMMARY};
+use rotorsweep::lock::{DirLock, LOCK};
+use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::progress::ProgressMode;
 use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
@@ -32,9 +32,12 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         a.output.out = dir;
     }
     let resume = a.resume.is_some();
-    // A resumed directory is locked before its manifest is read.
+    // A resumed directory is locked before its manifest is read (only a scan directory:
+    // anything else gets its error from the manifest, with no lock file left in it).
     let lock = match &a.resume {
-        Some(d) if !a.print_config && d.is_dir() => Some(DirLock::acquire(d, "scan --resume")?),
+        Some(d) if !a.print_config && (d.join(MANIFEST).exists() || d.join(LOCK).exists()) => {
+            Some(DirLock::acquire(d, "scan --resume")?)
+        }
         _ => None,
     };
     let (plan, shard, kind) = resolve(&a, m)?;
@@ -74,10 +77,20 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             }
         },
         stop: Some(stop_on_signals()?),
+        // Test failpoint: stop as if interrupted once this many tiles are done.
+        stop_after: std::env::var("ROTORSWEEP_TEST_STOP_AFTER_TILES")
+            .ok()
+            .and_then(|v| v.parse().ok()),
     };
-    let report = match scanning::run_scan(&plan, engine.as_mut(), &dir, &opts)
-        .with_context(|| format!("scan into {}", dir.display()))?
-    {
+    let outcome = scanning::run_scan(&plan, engine.as_mut(), &dir, &opts).map_err(|e| {
+        // Input errors name their directory already.
+        if e.is::<InputError>() {
+            e
+        } else {
+            e.context(format!("scan into {}", dir.display()))
+        }
+    })?;
+    let report = match outcome {
         ScanOutcome::Finished(r) => r,
         ScanOutcome::Interrupted { complete, tiles } => {
             return Err(rotorsweep::Interrupted {
@@ -162,9 +175,12 @@ fn check_resume_flags(
     let hits = (!a.output.no_hits).then_some(a.output.compression);
     let hits_given = explicit(m, "no_hits") || explicit(m, "compression");
     if hits_given && hits != man.hits {
+        let had = man
+            .hits
+            .map_or("not recorded".into(), |c| format!("{c}-compressed"));
         return Err(refuse(
             "--no-hits/--compression",
-            format!("differs: the scan's hits are {:?}", man.hits),
+            format!("differs: the scan's hits are {had}"),
         ));
     }
     if let (true, Some(t)) = (explicit(m, "tile"), a.output.tile) {
@@ -180,12 +196,10 @@ fn check_resume_flags(
         }
     }
     if a.shard.is_some() || a.shard_count.is_some() {
+        let (i, n) = (man.shard.index, man.shard.count);
         return Err(refuse(
             "--shard",
-            format!(
-                "is the manifest's ({}/{})",
-                man.shard.index, man.shard.count
-            ),
+            format!("is fixed by the scan's shard ({i}/{n})"),
         ));
     }
     Ok(())
