@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::checkpoint::{write_durable, Manifest, Shard};
-use crate::outputs::{self, HITS, MANIFEST, SCAN_JSON, SUMMARY};
+use crate::outputs::{self, HITS, SCAN_JSON, SUMMARY};
 use crate::scan::{count_classes, prepare_out_dir};
 use crate::sink::csv::read_summary_periods;
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
@@ -64,7 +64,36 @@ fn check_shard(m: &Manifest, d: &Path) -> Result<(), InputError> {
     Ok(())
 }
 
+/// Merge finished shard directories of one plan into `out` (see the module's checks);
+/// returns the files written.
 pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<PathBuf>> {
+    let by_index = load_shards(dirs)?;
+    let first = by_index
+        .values()
+        .next()
+        .expect("at least one shard")
+        .0
+        .clone();
+    let _lock = prepare_out_dir(out, force, "merge")?;
+    merge_summary(&by_index, out)?;
+    // hits.mcap: when every shard has one.
+    let has_hits = by_index
+        .values()
+        .all(|(m, d)| m.hits.is_some() && d.join(HITS).exists());
+    if has_hits {
+        merge_hits(&by_index, &first, out)?;
+    }
+    write_merged_meta(&by_index, &first, has_hits, out)?;
+    let mut written = vec![out.join(SUMMARY)];
+    if has_hits || first.plan.axes.len() > 1 {
+        written.extend(crate::sink::png::plot_dir(out, "xj", None)?);
+    }
+    Ok(written)
+}
+
+/// The shards by index, each checked ([`check_shard`]) and all of one plan and engine, none
+/// missing or given twice.
+fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &PathBuf)>> {
     if dirs.is_empty() {
         return Err(InputError::new("merge: give the shard directories").into());
     }
@@ -134,9 +163,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     if !missing.is_empty() {
         return Err(InputError::new(format!("shards missing: {missing:?} of 0..{n}")).into());
     }
-    let _lock = prepare_out_dir(out, force, "merge")?;
+    Ok(by_index)
+}
 
-    // summary.csv: header once, rows in shard order.
+/// `summary.csv`: the header once, the shards' rows in shard order.
+fn merge_summary(by_index: &BTreeMap<u32, (Manifest, &PathBuf)>, out: &Path) -> anyhow::Result<()> {
     let partial = out.join(outputs::partial(SUMMARY));
     let mut w = std::io::BufWriter::new(fs::File::create(&partial)?);
     for (k, (_, d)) in by_index.values().enumerate() {
@@ -154,15 +185,16 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     }
     w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
     fs::rename(&partial, out.join(SUMMARY))?;
+    Ok(())
+}
 
-    // hits.mcap: when every shard has one.
-    let has_hits = by_index
-        .values()
-        .all(|(m, d)| m.hits.is_some() && d.join(HITS).exists());
-    if has_hits {
-        merge_hits(&by_index, &first, out)?;
-    }
-
+/// `scan.json` and a manifest that reads as one finished scan of the whole plan.
+fn write_merged_meta(
+    by_index: &BTreeMap<u32, (Manifest, &PathBuf)>,
+    first: &Manifest,
+    has_hits: bool,
+    out: &Path,
+) -> anyhow::Result<()> {
     let counts = count_classes(&out.join(SUMMARY))?;
     let elapsed: f64 = by_index
         .values()
@@ -197,12 +229,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     man.complete = man.tiles;
     man.finished = true;
     man.save(out)?;
-    debug_assert!(out.join(MANIFEST).exists());
-    let mut written = vec![out.join(SUMMARY)];
-    if has_hits || first.plan.axes.len() > 1 {
-        written.extend(crate::sink::png::plot_dir(out, "xj", None)?);
-    }
-    Ok(written)
+    Ok(())
 }
 
 fn merge_hits(

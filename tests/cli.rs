@@ -284,3 +284,76 @@ fn force_clears_every_figure_of_an_earlier_scan() {
         "--force removed a user's file"
     );
 }
+
+const TINY: &[&str] = &[
+    "scan",
+    "--axis",
+    "k=0:1:3",
+    "--transient",
+    "20",
+    "--record",
+    "8",
+    "--max-period",
+    "4",
+    "--engine",
+    "cpu",
+    "--quiet",
+];
+
+#[test]
+fn a_closed_stdout_ends_quietly_after_the_outputs() {
+    use std::process::Stdio;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let mut child = Command::new(BIN)
+        .args(TINY)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away, as `| head -0` would
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked") && !err.contains("error"), "{err}");
+    assert!(
+        out.join("bifurcation_xj.png").exists(),
+        "the figure depends on stdout"
+    );
+    assert!(read(&out.join("manifest.json")).contains("\"finished\": true"));
+}
+
+#[test]
+fn a_full_stderr_is_no_reason_to_fail() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = Command::new(BIN)
+        .args(&TINY[..TINY.len() - 1]) // progress lines too
+        .arg("--out")
+        .arg(&out)
+        .stderr(full)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("summary:"));
+}
+
+#[test]
+fn mesa_gets_a_private_runtime_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(BIN)
+        .args(["adapters"])
+        .env_remove("XDG_RUNTIME_DIR")
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}

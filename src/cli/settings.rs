@@ -575,7 +575,8 @@ mod tests {
     fn typed_flags_win_and_sets_concatenate() {
         let file = ConfigFile::from_text(
             Path::new("f.toml"),
-            "record = 40\ntransient = 120\n[set]\nomega = 0.9\nmu = 0.1\n".into(),
+            "axis = [\"k=0:5:11\"]\nrecord = 40\ntransient = 120\n[set]\nomega = 0.9\nmu = 0.1\n"
+                .into(),
         )
         .unwrap();
         let (run, out, m) = parse(&["--record", "48", "--set", "mu=0.3"]);

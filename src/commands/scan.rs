@@ -64,24 +64,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         Some(scanning::prepare_out_dir(&dir, a.force, "scan")?)
     };
     announce(&plan, shard, engine.info(), resume);
-    let opts = ScanOptions {
-        mcap: (!a.output.no_hits).then_some(a.output.compression),
-        lanes: a.output.tile,
-        shard,
-        resume,
-        progress: if a.quiet {
-            ProgressMode::Quiet
-        } else {
-            ProgressMode::Auto {
-                log_every: a.log_every,
-            }
-        },
-        stop: Some(stop_on_signals()?),
-        // Test failpoint: stop as if interrupted once this many tiles are done.
-        stop_after: std::env::var("ROTORSWEEP_TEST_STOP_AFTER_TILES")
-            .ok()
-            .and_then(|v| v.parse().ok()),
-    };
+    let opts = options(&a, shard, resume)?;
     let outcome = scanning::run_scan(&plan, engine.as_mut(), &dir, &opts).map_err(|e| {
         // Input errors name their directory already.
         if e.is::<InputError>() {
@@ -116,6 +99,28 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         return Err(InputError::new("internal: class counts do not add up").into());
     }
     Ok(())
+}
+
+/// How the scan runs besides its plan: hits, tiles, progress, signals.
+fn options(a: &ScanArgs, shard: Shard, resume: bool) -> anyhow::Result<ScanOptions> {
+    Ok(ScanOptions {
+        mcap: (!a.output.no_hits).then_some(a.output.compression),
+        lanes: a.output.tile,
+        shard,
+        resume,
+        progress: if a.quiet {
+            ProgressMode::Quiet
+        } else {
+            ProgressMode::Auto {
+                log_every: a.log_every,
+            }
+        },
+        stop: Some(stop_on_signals()?),
+        // Test failpoint: stop as if interrupted once this many tiles are done.
+        stop_after: std::env::var("ROTORSWEEP_TEST_STOP_AFTER_TILES")
+            .ok()
+            .and_then(|v| v.parse().ok()),
+    })
 }
 
 /// The plan, shard and engine to run: from the directory's manifest on `--resume` (the

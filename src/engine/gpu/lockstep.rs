@@ -180,6 +180,28 @@ impl FinalLayout {
     }
 }
 
+/// Cut N-sorted jobs into runs whose distinct forcing tables (2N + 1 entries each) hold at
+/// most `max_entries` entries together (a single table always fits: `plan` bounds N).
+fn split_by_forcing(jobs: &[PositionJob], max_entries: u64) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let (mut start, mut entries, mut last_n) = (0, 0u64, None);
+    for (i, j) in jobs.iter().enumerate() {
+        if last_n != Some(j.n) {
+            let table = 2 * j.n as u64 + 1;
+            if entries + table > max_entries && i > start {
+                out.push(start..i);
+                (start, entries) = (i, 0);
+            }
+            entries += table;
+            last_n = Some(j.n);
+        }
+    }
+    if start < jobs.len() {
+        out.push(start..jobs.len());
+    }
+    out
+}
+
 /// A byte range as a slice index.
 fn range(r: &std::ops::Range<u64>) -> std::ops::Range<usize> {
     r.start as usize..r.end as usize
@@ -630,14 +652,39 @@ impl Lockstep {
     ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
         let max_lanes = self.max_lanes() as usize;
+        // Forcing tables of a bucket (2N + 1 entries of 8 bytes per distinct N) share one
+        // binding: a bucket is cut where they would overflow it.
+        let max_entries = self.max_binding() / 8;
         run_by_position(plan, tile, starts, |jobs| {
             let mut out = Vec::with_capacity(jobs.len());
             for r in group_by_n(jobs, max_lanes, |first, n| {
                 n as f64 <= first as f64 * BUCKET_SPREAD
             }) {
-                out.extend(self.run_bucket(&plan.numerics, &jobs[r])?);
+                for b in split_by_forcing(&jobs[r.clone()], max_entries) {
+                    let b = r.start + b.start..r.start + b.end;
+                    out.extend(self.run_bucket(&plan.numerics, &jobs[b])?);
+                }
             }
             Ok(out)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn forcing_split_keeps_a_bucket_within_the_binding() {
+        let job = |n| PositionJob {
+            slot: 0,
+            params: crate::model::Params::SEED,
+            n,
+            start: [0.0; DIM],
+        };
+        let jobs: Vec<PositionJob> = [10, 10, 20, 30, 30, 40].into_iter().map(job).collect();
+        // Tables of 21, 41, 61 and 81 entries.
+        assert_eq!(split_by_forcing(&jobs, 1000), vec![0..6]);
+        assert_eq!(split_by_forcing(&jobs, 70), vec![0..3, 3..5, 5..6]);
     }
 }
