@@ -854,6 +854,21 @@ fn run_case(c: &Case, k: usize) -> (Option<i32>, String) {
         c.what,
         c.needle
     );
+    // Said once: the field's message is not repeated, and no part of it follows itself.
+    let n = err.matches(c.needle).count();
+    assert!(
+        n == 1,
+        "case {k} ({}): '{}' said {n} times: {err}",
+        c.what,
+        c.needle
+    );
+    let first = err.lines().next().unwrap_or("");
+    let parts: Vec<&str> = first.split(": ").collect();
+    assert!(
+        parts.windows(2).all(|w| w[0] != w[1]),
+        "case {k} ({}): repeated: {first}",
+        c.what
+    );
     assert!(
         !out.exists() || c.on == On::Shards && !out.join("summary.csv").exists(),
         "case {k} ({}): {} was created",

@@ -159,11 +159,13 @@ fn sigterm_stops_at_a_tile_boundary_with_a_valid_mcap() {
         !out.join("summary.csv").exists() && !out.join("hits.mcap").exists(),
         "partial output named as finished"
     );
+    // The partial file is valid MCAP, and info says it is a part, not complete.
     let info = run(&["info", out.join("hits.mcap.partial").to_str().unwrap()]);
+    let report = String::from_utf8_lossy(&info.stdout);
+    assert_eq!(info.status.code(), Some(1), "{report}");
     assert!(
-        info.status.success(),
-        "{}",
-        String::from_utf8_lossy(&info.stdout)
+        report.contains("INCOMPLETE") && report.contains("of 600 points"),
+        "{report}"
     );
     let res = run(&["scan", "--resume", o, "--quiet"]);
     assert!(
@@ -400,11 +402,11 @@ fn bad_resume_shard_and_out_inputs_exit_2() {
     // Resume with a different plan, or a different engine.
     check(
         run(&["scan", "--resume", s, "--axis", "k=0:5:21"]),
-        "differs from the one in its manifest.json",
+        "--axis differs from the scan's",
     );
     check(
         run(&["scan", "--resume", s, "--engine", "cpu-f32"]),
-        "resume it with the same engine",
+        "--engine differs: the scan ran on engine cpu",
     );
     // Existing --out without --resume/--force.
     check(run(&scan_args(s, &[])), "--resume");
