@@ -13,6 +13,7 @@ static GPU: OnceLock<Mutex<Option<GpuEngine>>> = OnceLock::new();
 /// `ROTORSWEEP_REQUIRE_GPU=1` (CI sets it) a missing adapter is a test failure instead.
 pub fn gpu(test: &str) -> Option<MutexGuard<'static, Option<GpuEngine>>> {
     let cell = GPU.get_or_init(|| {
+        quiet_mesa();
         Mutex::new(match GpuEngine::open(None) {
             Ok(e) => {
                 eprintln!("GPU tests use adapter {}", e.adapter().label());
@@ -38,6 +39,20 @@ pub fn gpu(test: &str) -> Option<MutexGuard<'static, Option<GpuEngine>>> {
         return None;
     }
     Some(guard)
+}
+
+/// Mesa complains on stderr without `XDG_RUNTIME_DIR`; the binary gives itself a private one
+/// (`main.rs`), and the in-process GPU tests do the same here.
+fn quiet_mesa() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join(format!("rotorsweep-tests-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            // SAFETY: set once, while the first GPU test opens the device; no test reads it.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        }
+    }
 }
 
 /// Largest max-norm difference of the position parts of two hit sequences of equal length.
