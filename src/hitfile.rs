@@ -223,17 +223,15 @@ fn flush_batch(
     Ok(())
 }
 
-/// `rotorsweep reclassify FILE [--tol] [--max-period] --out DIR`: a new `summary.csv` from the
-/// stored hits, without integrating again.
-pub fn reclassify(
+/// The plan stored in a hits file with the new `tol` and `max_period`, validated, and the
+/// points the file should hold (its run's, else its plan's).
+fn reclassified_plan(
+    bytes: &[u8],
     path: &Path,
     tol: Option<f64>,
     max_period: Option<u32>,
-    out: &Path,
-    force: bool,
-) -> anyhow::Result<ClassCounts> {
-    let bytes = read_file(path)?;
-    let probe = scan_file(&bytes, |_, _, _| Ok(()));
+) -> anyhow::Result<(Plan, u64)> {
+    let probe = scan_file(bytes, |_, _, _| Ok(()));
     let mut plan = probe
         .plan
         .clone()
@@ -245,6 +243,21 @@ pub fn reclassify(
         plan.numerics.max_period = m;
     }
     plan.numerics.validate()?;
+    let expected = probe.run.get("points").and_then(|p| p.parse().ok());
+    Ok((plan.clone(), expected.unwrap_or_else(|| plan.n_points())))
+}
+
+/// `rotorsweep reclassify FILE [--tol] [--max-period] --out DIR`: a new `summary.csv` from the
+/// stored hits, without integrating again.
+pub fn reclassify(
+    path: &Path,
+    tol: Option<f64>,
+    max_period: Option<u32>,
+    out: &Path,
+    force: bool,
+) -> anyhow::Result<ClassCounts> {
+    let bytes = read_file(path)?;
+    let (plan, expected) = reclassified_plan(&bytes, path, tol, max_period)?;
     let _lock = prepare_out_dir(out, force, "reclassify")?;
     let partial = out.join(crate::outputs::partial(SUMMARY));
     let mut csv = ::csv::Writer::from_path(&partial)?;
@@ -286,7 +299,6 @@ pub fn reclassify(
         return Err(e);
     }
     csv.flush()?;
-    drop(csv);
     if let Some(e) = &fs.error {
         anyhow::bail!(
             "{}: {e}; {complete_points} points were complete (rows left in {}). Salvage the file \
@@ -295,21 +307,28 @@ pub fn reclassify(
             partial.display()
         );
     }
-    let name = if complete_points == plan.n_points() {
-        SUMMARY
-    } else {
-        SUMMARY_INCOMPLETE
-    };
-    std::fs::rename(&partial, out.join(name))?;
-    std::fs::write(
-        out.join(RECLASSIFY_JSON),
-        serde_json::to_string_pretty(&serde_json::json!({
-            "source": path.display().to_string(),
-            "plan": plan,
-            "points": complete_points,
-            "complete": complete_points == plan.n_points(),
-            "counts": counts,
-        }))? + "\n",
+    let complete = complete_points == expected;
+    let f = csv.into_inner().map_err(|e| e.into_error())?;
+    f.sync_all()?;
+    drop(f);
+    std::fs::rename(
+        &partial,
+        out.join(if complete {
+            SUMMARY
+        } else {
+            SUMMARY_INCOMPLETE
+        }),
+    )?;
+    let record = serde_json::json!({
+        "source": path.display().to_string(),
+        "plan": plan,
+        "points": complete_points,
+        "complete": complete,
+        "counts": counts,
+    });
+    crate::checkpoint::write_durable(
+        &out.join(RECLASSIFY_JSON),
+        (serde_json::to_string_pretty(&record)? + "\n").as_bytes(),
     )?;
     Ok(counts)
 }

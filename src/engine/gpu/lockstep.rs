@@ -231,6 +231,28 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
+/// The bind group of the kernels: buffer `i` at binding `i`, in the order the shaders declare
+/// them (`rk4.wgsl` bindings 0..=6, `tangent.wgsl` 7 and 8).
+fn bind_all(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    buffers: [&wgpu::Buffer; 9],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .enumerate()
+        .map(|(i, b)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("rk4 bind group"),
+        layout,
+        entries: &entries,
+    })
+}
+
 /// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
 fn compute_pipeline(
     device: &wgpu::Device,
@@ -367,27 +389,13 @@ impl Lockstep {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: buffer.as_entire_binding(),
-            }
-        }
-        let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("rk4 bind group"),
-            layout: &self.layout,
-            entries: &[
-                entry(0, &uniform),
-                entry(1, &lanes_buf),
-                entry(2, &forcing),
-                entry(3, &state),
-                entry(4, &clock),
-                entry(5, &status),
-                entry(6, &hits),
-                entry(7, &tangent),
-                entry(8, &lnsum),
+        let bind_group = bind_all(
+            dev,
+            &self.layout,
+            [
+                &uniform, &lanes_buf, &forcing, &state, &clock, &status, &hits, &tangent, &lnsum,
             ],
-        });
+        );
         self.bufs = Some(Buffers {
             lanes_cap,
             slots,
