@@ -91,6 +91,32 @@ pub struct Limit {
     pub hint: &'static str,
 }
 
+impl Limit {
+    /// A limit error of `field` = `value`, whose `what` is over its limit (see `is`).
+    fn error(field: &'static str, value: String, what: &'static str) -> Self {
+        Limit {
+            field,
+            value,
+            what,
+            amount: String::new(),
+            limit: String::new(),
+            hint: "",
+        }
+    }
+
+    /// What it amounts to, and the limit.
+    fn is(mut self, amount: String, limit: u64) -> Self {
+        (self.amount, self.limit) = (amount, limit.to_string());
+        self
+    }
+
+    /// How to stay within it; the finished error.
+    fn hint(mut self, hint: &'static str) -> PlanError {
+        self.hint = hint;
+        PlanError::Limit(Box::new(self))
+    }
+}
+
 /// One grid axis: `count` values from `start` to `stop` inclusive, evenly spaced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -322,14 +348,10 @@ impl Numerics {
         }
         let periods = self.transient as u64 + self.record as u64;
         if periods > MAX_PERIODS {
-            return Err(PlanError::Limit(Box::new(Limit {
-                field: "--transient",
-                value: self.transient.to_string(),
-                what: "transient + record",
-                amount: format!("{periods} periods"),
-                limit: MAX_PERIODS.to_string(),
-                hint: "lower --transient or --record",
-            })));
+            let t = self.transient.to_string();
+            return Err(Limit::error("--transient", t, "transient + record")
+                .is(format!("{periods} periods"), MAX_PERIODS)
+                .hint("lower --transient or --record"));
         }
         Ok(())
     }
@@ -338,14 +360,10 @@ impl Numerics {
     pub fn check_steps(&self, omega_min: f64) -> Result<(), PlanError> {
         let n = (std::f64::consts::TAU / omega_min / self.max_step).ceil();
         if n > MAX_STEPS_PER_PERIOD as f64 {
-            return Err(PlanError::Limit(Box::new(Limit {
-                field: "--max-step",
-                value: self.max_step.to_string(),
-                what: "N, the steps per forcing period,",
-                amount: format!("{n:.0} at omega {omega_min}"),
-                limit: MAX_STEPS_PER_PERIOD.to_string(),
-                hint: "raise --max-step or the smallest omega",
-            })));
+            let what = "N, the steps per forcing period,";
+            return Err(Limit::error("--max-step", self.max_step.to_string(), what)
+                .is(format!("{n:.0} at omega {omega_min}"), MAX_STEPS_PER_PERIOD)
+                .hint("raise --max-step or the smallest omega"));
         }
         Ok(())
     }
