@@ -538,65 +538,88 @@ pub fn plot_dir(
         }
     }
     let lle = crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?;
+    if plan.axes.len() == 1 {
+        diagram_of_dir(dir, &plan, &codes, lle.as_deref(), coord, coord_i, range)
+    } else {
+        maps_of_dir(dir, &plan, &codes, lle.as_deref())
+    }
+}
+
+/// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits.
+fn diagram_of_dir(
+    dir: &Path,
+    plan: &Plan,
+    codes: &[i32],
+    lle: Option<&[Option<f64>]>,
+    coord: &str,
+    coord_i: usize,
+    range: Option<(f64, f64)>,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
     let mut written = Vec::new();
-    match plan.axes.len() {
-        1 => {
-            let mcap = dir.join(outputs::HITS);
-            let bytes = std::fs::read(&mcap).with_context(|| {
-                format!(
-                    "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
-                    mcap.display()
-                )
-            })?;
-            let axis = plan.axes[0].clone();
-            let mut hits: Vec<(f64, f64)> = Vec::new();
-            let fs = crate::sink::mcap::read_batches(
-                &bytes,
-                |b| {
-                    for (i, s) in b.hits() {
-                        hits.push((axis.value(plan.coords(i)[0]), s[coord_i]));
-                    }
-                    Ok(())
-                },
-                |_, _| Ok(()),
-            );
-            if let Some(e) = fs.error {
-                anyhow::bail!("{}: {e}", mcap.display());
+    let mcap = dir.join(outputs::HITS);
+    let bytes = std::fs::read(&mcap).with_context(|| {
+        format!(
+            "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
+            mcap.display()
+        )
+    })?;
+    let axis = plan.axes[0].clone();
+    let mut hits: Vec<(f64, f64)> = Vec::new();
+    let fs = crate::sink::mcap::read_batches(
+        &bytes,
+        |b| {
+            for (i, s) in b.hits() {
+                hits.push((axis.value(plan.coords(i)[0]), s[coord_i]));
             }
-            let band: Vec<(f64, i32)> = (0..plan.n_points())
-                .map(|i| (axis.value(i as u32), codes[i as usize]))
-                .collect();
-            let path = dir.join(outputs::bifurcation(coord, range) + ".png");
-            let curve: Option<Vec<(f64, f64)>> = lle.as_ref().map(|l| {
-                (0..plan.n_points())
-                    .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
-                    .collect()
-            });
-            bifurcation(&plan, coord_i, &hits, &band, curve.as_deref(), range, &path)?;
-            written.push(path.with_extension("svg"));
+            Ok(())
+        },
+        |_, _| Ok(()),
+    );
+    if let Some(e) = fs.error {
+        anyhow::bail!("{}: {e}", mcap.display());
+    }
+    let band: Vec<(f64, i32)> = (0..plan.n_points())
+        .map(|i| (axis.value(i as u32), codes[i as usize]))
+        .collect();
+    let path = dir.join(outputs::bifurcation(coord, range) + ".png");
+    let curve: Option<Vec<(f64, f64)>> = lle.as_ref().map(|l| {
+        (0..plan.n_points())
+            .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
+            .collect()
+    });
+    bifurcation(plan, coord_i, &hits, &band, curve.as_deref(), range, &path)?;
+    written.push(path.with_extension("svg"));
+    written.push(path);
+    Ok(written)
+}
+
+/// The period (and Lyapunov) maps of a 2- or 3-axis scan directory.
+fn maps_of_dir(
+    dir: &Path,
+    plan: &Plan,
+    codes: &[i32],
+    lle: Option<&[Option<f64>]>,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let mut written = Vec::new();
+    if plan.axes.len() == 2 {
+        let path = dir.join(outputs::period_map(None));
+        period_map(plan, codes, 0, &path)?;
+        written.push(path);
+        if let Some(l) = &lle {
+            let path = dir.join(outputs::lyapunov_map(None));
+            lyapunov_map(plan, l, 0, &path)?;
             written.push(path);
         }
-        2 => {
-            let path = dir.join(outputs::period_map(None));
-            period_map(&plan, &codes, 0, &path)?;
+    } else {
+        for s in 0..plan.axes[2].count {
+            let slice = Some((plan.axes[2].name.as_str(), s));
+            let path = dir.join(outputs::period_map(slice));
+            period_map(plan, codes, s, &path)?;
             written.push(path);
             if let Some(l) = &lle {
-                let path = dir.join(outputs::lyapunov_map(None));
-                lyapunov_map(&plan, l, 0, &path)?;
+                let path = dir.join(outputs::lyapunov_map(slice));
+                lyapunov_map(plan, l, s, &path)?;
                 written.push(path);
-            }
-        }
-        _ => {
-            for s in 0..plan.axes[2].count {
-                let slice = Some((plan.axes[2].name.as_str(), s));
-                let path = dir.join(outputs::period_map(slice));
-                period_map(&plan, &codes, s, &path)?;
-                written.push(path);
-                if let Some(l) = &lle {
-                    let path = dir.join(outputs::lyapunov_map(slice));
-                    lyapunov_map(&plan, l, s, &path)?;
-                    written.push(path);
-                }
             }
         }
     }
