@@ -116,8 +116,7 @@ pub fn recover_into(input: &Path, bytes: &[u8], out: &Path, force: bool) -> anyh
 impl FileInfo {
     /// Points the file should hold: its run's (a scan's or shard's), else its plan's.
     pub fn expected_points(&self) -> Option<u64> {
-        let run = self.scan.run.get("points").and_then(|p| p.parse().ok());
-        run.or_else(|| self.scan.plan.as_ref().map(|p| p.n_points()))
+        self.scan.expected_points()
     }
 
     /// Undamaged and holding every point it should.
@@ -243,8 +242,8 @@ fn reclassified_plan(
         plan.numerics.max_period = m;
     }
     plan.numerics.validate()?;
-    let expected = probe.run.get("points").and_then(|p| p.parse().ok());
-    Ok((plan.clone(), expected.unwrap_or_else(|| plan.n_points())))
+    let expected = probe.expected_points().unwrap_or_else(|| plan.n_points());
+    Ok((plan, expected))
 }
 
 /// `rotorsweep reclassify FILE [--tol] [--max-period] --out DIR`: a new `summary.csv` from the

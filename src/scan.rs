@@ -129,7 +129,7 @@ pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result
         ))
         .into());
     }
-    if non_empty || force {
+    if force {
         clear_outputs(out)?;
     }
     // Fail now, not after hours of integration, if the directory is not writable.

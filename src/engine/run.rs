@@ -122,14 +122,14 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
                 }
             }
         }
-        let was = alive.clone();
         if recorded {
             stepper.advance(&mut alive, observer);
         } else {
             stepper.advance(&mut alive, &mut NoObserver);
         }
         for lane in 0..lanes {
-            if was[lane] && !alive[lane] {
+            // Newly dead: not alive, and no divergence recorded yet.
+            if !alive[lane] && runs[lane].diverged_at.is_none() {
                 live -= 1;
                 runs[lane].diverged_at = Some(period);
                 runs[lane].final_state = before[lane];

@@ -550,6 +550,15 @@ pub struct FileScan {
     pub error: Option<String>,
 }
 
+impl FileScan {
+    /// Points the file should hold: its run's (`points`, a scan's or shard's), else its
+    /// plan's.
+    pub fn expected_points(&self) -> Option<u64> {
+        let run = self.run.get("points").and_then(|p| p.parse().ok());
+        run.or_else(|| self.plan.as_ref().map(|p| p.n_points()))
+    }
+}
+
 /// Read every record of an MCAP file in order, checking chunk CRCs (before a chunk's
 /// messages are handed out), the data section CRC and the summary CRC. Calls `on_message`
 /// for each message of a valid chunk with (topic, schema name, data). Stops at the first
