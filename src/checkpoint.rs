@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::model::State;
-use crate::outputs::{self, Compression, MANIFEST, TILES};
+use crate::outputs::{self, Compression, ATTRACTORS, MANIFEST, STARTS, TILES};
 use crate::plan::{parse_pair, Plan, StartMode, Tile};
 use crate::InputError;
 
@@ -158,6 +158,28 @@ pub struct TileFiles {
     /// Bytes and CRC of the carried states (0 and 0 when the tile carries none).
     pub state_bytes: u64,
     pub state_crc32: u32,
+    /// The tile's `attractors.csv` and `starts.csv` rows (multi-start plans).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attractors: Option<FileRecord>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub starts: Option<FileRecord>,
+}
+
+/// Length and CRC-32 of one file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileRecord {
+    pub bytes: u64,
+    pub crc32: u32,
+}
+
+impl FileRecord {
+    pub fn of(b: &[u8]) -> FileRecord {
+        FileRecord {
+            bytes: b.len() as u64,
+            crc32: crc32fast::hash(b),
+        }
+    }
 }
 
 impl TileFiles {
@@ -169,7 +191,16 @@ impl TileFiles {
             crc32: crc32fast::hash(csv),
             state_bytes: state.map_or(0, |s| s.len() as u64),
             state_crc32: state.map_or(0, crc32fast::hash),
+            attractors: None,
+            starts: None,
         }
+    }
+
+    /// With the records of the tile's attractor and start rows.
+    pub fn with_tables(mut self, attractors: &[u8], starts: &[u8]) -> TileFiles {
+        self.attractors = Some(FileRecord::of(attractors));
+        self.starts = Some(FileRecord::of(starts));
+        self
     }
 }
 
@@ -183,11 +214,14 @@ impl Manifest {
         lanes: u64,
         hits: Option<Compression>,
     ) -> Manifest {
-        let chains = shard.chains(plan.n_chains());
+        // Shards and tiles hold whole blocks of a point's S start chains.
+        let s = plan.n_starts();
+        let groups = shard.chains(plan.n_grid_chains());
+        let chains = groups.start * s..groups.end * s;
         let n = chains.end - chains.start;
-        let cpt = lanes.clamp(1, n.max(1));
+        let cpt = (lanes.div_ceil(s).max(1) * s).clamp(s, n.max(s));
         let len = plan.chain_len() as u32;
-        let segment = if plan.start == StartMode::Continuation && n <= FEW_CHAINS {
+        let segment = if plan.start != StartMode::Fresh && n <= FEW_CHAINS {
             SEGMENT.min(len)
         } else {
             len
@@ -301,8 +335,18 @@ impl Manifest {
             } else {
                 None
             };
-            let found = TileFiles::of(&csv, state.as_deref());
-            if found != *rec || rec.rows != tile.n_points() {
+            let mut found = TileFiles::of(&csv, state.as_deref());
+            if self.plan.multi_start() {
+                let read = |p: PathBuf| fs::read(&p).map_err(|e| format!("{}: {e}", p.display()));
+                match (
+                    read(tile_table(dir, t, ATTRACTORS)),
+                    read(tile_table(dir, t, STARTS)),
+                ) {
+                    (Ok(a), Ok(s)) => found = found.with_tables(&a, &s),
+                    (Err(e), _) | (_, Err(e)) => return Some((t, e)),
+                }
+            }
+            if found != *rec || rec.rows != self.plan.tile_rows(&tile) {
                 return Some((
                     t,
                     format!("files differ from the record ({found:?} vs {rec:?})"),
@@ -327,9 +371,19 @@ impl Manifest {
         }
     }
 
+    /// Runs of this manifest's shard.
+    pub fn n_runs(&self) -> u64 {
+        (self.chains.end - self.chains.start) * self.plan.chain_len()
+    }
+
+    /// `summary.csv` rows of this manifest's shard (points times directions).
+    pub fn n_rows(&self) -> u64 {
+        self.n_runs() / self.plan.n_starts()
+    }
+
     /// Points of this manifest's shard.
     pub fn n_points(&self) -> u64 {
-        (self.chains.end - self.chains.start) * self.plan.chain_len()
+        self.n_rows() / self.plan.directions() as u64
     }
 
     /// Write atomically: temp file, fsync, rename, fsync the directory.
@@ -383,6 +437,11 @@ impl Manifest {
 /// Paths of a tile's files.
 pub fn tile_csv(dir: &Path, t: u32) -> PathBuf {
     dir.join(TILES).join(format!("{t:06}.csv"))
+}
+
+/// Tile `t`'s rows of the table `name` (`attractors.csv`, `starts.csv`).
+pub fn tile_table(dir: &Path, t: u32, name: &str) -> PathBuf {
+    dir.join(TILES).join(format!("{t:06}.{name}"))
 }
 
 pub fn tile_state(dir: &Path, t: u32) -> PathBuf {
@@ -493,7 +552,7 @@ mod tests {
         assert_eq!(m.segment, 32);
         let mut seen = vec![0u32; plan.n_points() as usize];
         for t in 0..m.tiles {
-            for p in plan.tile_points(&m.tile(t)) {
+            for p in plan.tile_runs(&m.tile(t)) {
                 seen[p as usize] += 1;
             }
         }

@@ -12,10 +12,12 @@ use anyhow::Context;
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::PointRun;
 use crate::model::State;
-use crate::outputs::{RECLASSIFY_JSON, SUMMARY, SUMMARY_INCOMPLETE};
+use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
 use crate::plan::Plan;
 use crate::scan::prepare_out_dir;
-use crate::sink::csv::{summary_header, summary_row};
+use crate::sink::csv::{
+    attractors_header, starts_header, summary_header, summary_row, tile_tables, Tables,
+};
 use crate::sink::mcap::{
     decode_hits, decode_points, read_batches, recover, scan_file, FileScan, HITS_TOPIC,
     HIT_SCHEMA_F64, POINTS_TOPIC,
@@ -200,6 +202,18 @@ impl std::fmt::Display for FileInfo {
     }
 }
 
+/// A run rebuilt from its stored hits (fewer than `record`: it diverged).
+fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
+    let diverged = (hits.len() as u32) < plan.numerics.record;
+    let chain = idx / plan.chain_len();
+    PointRun {
+        final_state: hits.last().copied().unwrap_or(plan.chain_initial(chain)),
+        diverged_at: diverged.then_some(0),
+        hits,
+        lyapunov: None,
+    }
+}
+
 /// Classify the hits of one batch and append its rows.
 fn flush_batch(
     plan: &Plan,
@@ -208,18 +222,37 @@ fn flush_batch(
     counts: &mut ClassCounts,
 ) -> anyhow::Result<()> {
     for (idx, hits) in std::mem::take(batch) {
-        let diverged = (hits.len() as u32) < plan.numerics.record;
-        let run = PointRun {
-            final_state: hits.last().copied().unwrap_or(plan.initial),
-            diverged_at: diverged.then_some(0),
-            hits,
-            lyapunov: None,
-        };
+        let run = stored_run(plan, idx, hits);
         let class = run_class(&run, &plan.numerics);
         counts.add(class);
-        csv.write_record(summary_row(plan, idx, class, &run))?;
+        csv.write_record(summary_row(plan, &plan.run_point(idx), class, &run))?;
     }
     Ok(())
+}
+
+/// The tables of a whole multi-start or both-way plan from all its runs' hits (run order),
+/// each table's rows by point.
+fn gathered_tables(plan: &Plan, all: BTreeMap<u64, Vec<State<f64>>>) -> anyhow::Result<Tables> {
+    let runs: Vec<PointRun> = all
+        .into_iter()
+        .map(|(idx, hits)| stored_run(plan, idx, hits))
+        .collect();
+    let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
+    let tile = plan.whole_chains(0..plan.n_chains());
+    let mut t = tile_tables(plan, &tile, &runs, &classes)?;
+    for table in [&mut t.summary, &mut t.attractors, &mut t.starts] {
+        let mut lines: Vec<&[u8]> = table.split_inclusive(|&b| b == b'\n').collect();
+        let point = |l: &[u8]| -> u64 {
+            let f = l.split(|&b| b == b',').next().unwrap_or_default();
+            std::str::from_utf8(f)
+                .ok()
+                .and_then(|x| x.parse().ok())
+                .unwrap_or(0)
+        };
+        lines.sort_by_key(|l| point(l));
+        *table = lines.concat();
+    }
+    Ok(t)
 }
 
 /// The plan stored in a hits file with the new `tol` and `max_period`, validated, and the
@@ -263,6 +296,9 @@ pub fn reclassify(
     csv.write_record(summary_header(&plan))?;
     let mut counts = ClassCounts::default();
     let mut batch: BTreeMap<u64, Vec<State<f64>>> = BTreeMap::new();
+    // Multi-start and both-way plans group runs across batches: gather them all.
+    let gather = plan.multi_start() || plan.directions() > 1;
+    let mut all: BTreeMap<u64, Vec<State<f64>>> = BTreeMap::new();
     let mut batch_first: Option<u64> = None;
     let mut complete_points = 0u64;
     let mut err: Option<anyhow::Error> = None;
@@ -287,7 +323,9 @@ pub fn reclassify(
             let (first, _, codes) = decode_points(data)?;
             if batch_first == Some(first) {
                 complete_points += codes.len() as u64;
-                if let Err(e) = flush_batch(&plan, &mut batch, &mut csv, &mut counts) {
+                if gather {
+                    all.append(&mut batch);
+                } else if let Err(e) = flush_batch(&plan, &mut batch, &mut csv, &mut counts) {
                     err.get_or_insert(e);
                 }
             }
@@ -307,7 +345,31 @@ pub fn reclassify(
         );
     }
     let complete = complete_points == expected;
-    let f = csv.into_inner().map_err(|e| e.into_error())?;
+    if gather && !complete {
+        return Err(crate::InputError::new(format!(
+            "{}: {complete_points} of {expected} runs; a multi-start or both-way scan is \
+             reclassified only from a complete file (its points group runs across the file)",
+            path.display()
+        ))
+        .into());
+    }
+    let mut f = csv.into_inner().map_err(|e| e.into_error())?;
+    if gather {
+        let t = gathered_tables(&plan, all)?;
+        std::io::Write::write_all(&mut f, &t.summary)?;
+        if plan.multi_start() {
+            for (name, header, rows) in [
+                (ATTRACTORS, attractors_header(&plan), &t.attractors),
+                (STARTS, starts_header(&plan), &t.starts),
+            ] {
+                let mut w = ::csv::Writer::from_writer(Vec::new());
+                w.write_record(header)?;
+                let mut bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+                bytes.extend_from_slice(rows);
+                crate::checkpoint::write_durable(&out.join(name), &bytes)?;
+            }
+        }
+    }
     f.sync_all()?;
     drop(f);
     std::fs::rename(
@@ -318,6 +380,9 @@ pub fn reclassify(
             SUMMARY_INCOMPLETE
         }),
     )?;
+    if gather {
+        counts = crate::scan::count_classes(&out.join(SUMMARY))?;
+    }
     let record = serde_json::json!({
         "source": path.display().to_string(),
         "plan": plan,

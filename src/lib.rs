@@ -10,13 +10,15 @@
 //!    with an integer clock, Dormand–Prince 5(4), dual-number tangents), [`meta`] (version,
 //!    git revision, time), [`outputs`] (the names of every file written), [`names`]
 //!    (choices made by name) and [`lock`] (one owner per output directory).
-//! 2. [`plan`]: what to run. Grids of 1 to 3 axes, fresh or continuation starts, numerics;
+//! 2. [`plan`]: what to run. Grids of 0 to 3 parameter axes, many starts per point
+//!    (initial-state axes, Sobol starts), fresh, continuation or both-way starts, numerics;
 //!    validated before anything is created.
 //! 3. [`engine`]: integrate. `cpu`/`cpu-f32` (SIMD), `cpu-scalar`, `rk45` and `gpu` behind
 //!    one trait; every CPU path runs a point through the one driver [`engine::run`], which
 //!    owns [`engine::PointRun`]. [`engine::gpu`] is the only module that touches wgpu.
 //! 4. [`section`]: distances between Poincaré section hits and between cycles of them.
-//! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts.
+//! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
+//!    [`attractor`]: a point's starts grouped into attractors with their basin fractions.
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures.
 //! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
 //!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
@@ -29,6 +31,7 @@
 //! `info`, `merge`, `plot`, `reclassify`, `adapters` — each turning validated settings into
 //! calls of this library and printing its report.
 
+pub mod attractor;
 pub mod bench;
 pub mod checkpoint;
 pub mod classify;

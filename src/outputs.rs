@@ -11,6 +11,16 @@ use crate::names::{display_and_parse, Named};
 
 /// One row per point (the scan's result).
 pub const SUMMARY: &str = "summary.csv";
+/// One row per (point, attractor) of a multi-start scan.
+pub const ATTRACTORS: &str = "attractors.csv";
+/// One row per (point, start) of a multi-start scan: where each start went.
+pub const STARTS: &str = "starts.csv";
+/// Attractor id of each start over two initial-state axes.
+pub const BASIN_MAP: &str = "basin_map.png";
+/// Number of attractors per cell of a 2-axis multi-start scan.
+pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
+/// Fraction of starts reaching the dominant (or a chosen) class per cell.
+pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
 /// The resolved plan and run facts.
 pub const SCAN_JSON: &str = "scan.json";
 /// The resumable state of a scan directory.
@@ -86,6 +96,11 @@ const FIGURE_PREFIXES: [&str; 3] = ["bifurcation_", "period_map", "lyapunov_map"
 pub fn is_ours(name: &str) -> bool {
     let fixed = [
         SUMMARY,
+        ATTRACTORS,
+        STARTS,
+        BASIN_MAP,
+        COEXISTENCE_MAP,
+        BASIN_STABILITY_MAP,
         SCAN_JSON,
         MANIFEST,
         HITS,
@@ -146,6 +161,11 @@ mod tests {
             lyapunov_map(None),
             lyapunov_map(Some(("mu", 0))),
             INSPECT_PNG.to_string(),
+            ATTRACTORS.to_string(),
+            partial(STARTS),
+            BASIN_MAP.to_string(),
+            COEXISTENCE_MAP.to_string(),
+            BASIN_STABILITY_MAP.to_string(),
         ] {
             assert!(is_ours(&n), "{n}");
         }

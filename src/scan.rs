@@ -20,18 +20,20 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::checkpoint::{
-    decode_states, encode_states, sync_dir, tile_csv, tile_state, write_durable, Manifest, Shard,
-    TileFiles,
+    decode_states, encode_states, sync_dir, tile_csv, tile_state, tile_table, write_durable,
+    Manifest, Shard, TileFiles,
 };
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::run::{lane_steps, next_start};
-use crate::engine::{Engine, EngineInfo, PointRun};
+use crate::engine::{Engine, EngineInfo};
 use crate::lock::{DirLock, LOCK};
 use crate::model::State;
-use crate::outputs::{self, Compression, HITS, SCAN_JSON, SUMMARY, TILES};
+use crate::outputs::{self, Compression, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
 use crate::progress::{Progress, ProgressMode};
-use crate::sink::csv::{read_summary_periods, summary_header, summary_row};
+use crate::sink::csv::{
+    attractors_header, read_summary_periods, starts_header, summary_header, tile_tables,
+};
 use crate::sink::mcap::{McapSink, McapStats};
 use crate::InputError;
 
@@ -39,6 +41,12 @@ use crate::InputError;
 #[derive(Debug, Clone, Serialize)]
 pub struct ScanReport {
     pub points: u64,
+    /// `summary.csv` rows: points times directions.
+    pub rows: u64,
+    /// Runs integrated: rows times starts.
+    pub runs: u64,
+    /// `--continuation both`: where the two directions disagree.
+    pub hysteresis: Option<Vec<Window>>,
     /// RK4 steps times lanes the plan needed (for rk45: the fixed-step equivalent).
     pub lane_steps: u64,
     pub counts: ClassCounts,
@@ -74,11 +82,11 @@ pub const MAX_TILE_HIT_BYTES: u64 = 4 << 30;
 /// recorded hits, 64 bytes each, are held until the tile is written.
 pub fn check_tile_memory(plan: &Plan, shard: Shard, lanes: u64) -> Result<(), InputError> {
     let m = Manifest::new(plan, "", "", shard, lanes, None);
-    let points = m.tile(0).n_points();
-    let bytes = points as u128 * plan.numerics.record as u128 * 64;
+    let runs = m.tile(0).n_runs();
+    let bytes = runs as u128 * plan.numerics.record as u128 * 64;
     if bytes > MAX_TILE_HIT_BYTES as u128 {
         return Err(InputError::new(format!(
-            "--record = {}: a tile of {points} points would hold {:.1} GiB of section hits; at \
+            "--record = {}: a tile of {runs} runs would hold {:.1} GiB of section hits; at \
              most {} GiB allowed (lower --record, or --tile)",
             plan.numerics.record,
             bytes as f64 / (1u64 << 30) as f64,
@@ -210,36 +218,45 @@ pub enum ScanOutcome {
     },
 }
 
-/// Classify and serialise one tile's runs: its `summary.csv` rows.
-fn tile_rows(
-    plan: &Plan,
-    tile: &Tile,
-    runs: &[PointRun],
-    classes: &[Class],
-) -> anyhow::Result<Vec<u8>> {
-    let mut w = ::csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(Vec::new());
-    for ((idx, run), &class) in plan.tile_points(tile).zip(runs).zip(classes) {
-        w.write_record(summary_row(plan, idx, class, run))?;
+/// Write `summary.csv` (and for multi-start plans `attractors.csv` and `starts.csv`) from
+/// the tile files, rows in point order.
+fn assemble_tables(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
+    assemble(dir, m, SUMMARY, summary_header(&m.plan), |t| {
+        tile_csv(dir, t)
+    })?;
+    if m.plan.multi_start() {
+        for (name, header) in [
+            (ATTRACTORS, attractors_header(&m.plan)),
+            (STARTS, starts_header(&m.plan)),
+        ] {
+            assemble(dir, m, name, header, |t| tile_table(dir, t, name))?;
+        }
     }
-    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+    Ok(())
 }
 
-/// Write `summary.csv` from the tile files, rows in point order.
-fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
-    let partial = dir.join(outputs::partial(SUMMARY));
+/// Write `name` from its tile files: the header, then each block's rows by point (stable,
+/// so a point's directions and starts keep their order).
+fn assemble(
+    dir: &Path,
+    m: &Manifest,
+    name: &str,
+    header: Vec<String>,
+    tile_file: impl Fn(u32) -> PathBuf,
+) -> anyhow::Result<()> {
+    let partial = dir.join(outputs::partial(name));
     let mut out = std::io::BufWriter::new(fs::File::create(&partial)?);
-    let mut header = ::csv::Writer::from_writer(Vec::new());
-    header.write_record(summary_header(&m.plan))?;
-    out.write_all(&header.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)?;
+    let mut h = ::csv::Writer::from_writer(Vec::new());
+    h.write_record(header)?;
+    out.write_all(&h.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)?;
     let segs = m.segments();
     for block in 0..m.tiles / segs {
-        // A block's tiles hold its chains' points; segments interleave them, so sort.
+        // A block's tiles hold its chains' points; segments and backward sweeps interleave
+        // them, so sort.
         let mut rows: Vec<(u64, Vec<u8>)> = Vec::new();
         for s in 0..segs {
             let t = block * segs + s;
-            let bytes = fs::read(tile_csv(dir, t)).with_context(|| format!("reading tile {t}"))?;
+            let bytes = fs::read(tile_file(t)).with_context(|| format!("reading tile {t}"))?;
             for line in bytes.split_inclusive(|&b| b == b'\n') {
                 let idx = line.split(|&b| b == b',').next().unwrap_or_default();
                 let idx: u64 = std::str::from_utf8(idx)?
@@ -248,7 +265,7 @@ fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
                 rows.push((idx, line.to_vec()));
             }
         }
-        if segs > 1 {
+        if segs > 1 || m.plan.directions() > 1 {
             rows.sort_by_key(|r| r.0);
         }
         for (_, line) in rows {
@@ -258,25 +275,21 @@ fn assemble_summary(dir: &Path, m: &Manifest) -> anyhow::Result<()> {
     let f = out.into_inner().map_err(|e| e.into_error())?;
     f.sync_all()?;
     drop(f);
-    fs::rename(&partial, dir.join(SUMMARY))?;
+    fs::rename(&partial, dir.join(name))?;
     Ok(sync_dir(dir)?)
 }
 
-/// Contiguous runs of a tile's points, as (offset into the tile's runs, first point, count):
-/// the batches of `hits.mcap`.
+/// Contiguous runs of a tile, as (offset into the tile's runs, first run, count): the
+/// batches of `hits.mcap`.
 fn batches(plan: &Plan, tile: &Tile) -> Vec<(usize, u64, usize)> {
     let seg = (tile.positions.end - tile.positions.start) as usize;
     if seg as u64 == plan.chain_len() {
-        vec![(
-            0,
-            plan.point_of(tile.chains.start, 0),
-            tile.n_points() as usize,
-        )]
+        vec![(0, plan.run_of(tile.chains.start, 0), tile.n_runs() as usize)]
     } else {
         tile.chains
             .clone()
             .enumerate()
-            .map(|(k, c)| (k * seg, plan.point_of(c, tile.positions.start), seg))
+            .map(|(k, c)| (k * seg, plan.run_of(c, tile.positions.start), seg))
             .collect()
     }
 }
@@ -294,11 +307,7 @@ pub fn run_scan(
     let mut manifest = open_manifest(plan, engine, out, opts)?;
     let plan = &manifest.plan.clone();
     let mut mcap = open_hits(out, plan, &engine_info, &manifest)?;
-    let mut progress = Progress::new(
-        opts.progress,
-        manifest.n_points(),
-        completed_points(&manifest),
-    );
+    let mut progress = Progress::new(opts.progress, manifest.n_runs(), completed_runs(&manifest));
     let mut run = TileRun {
         out,
         plan,
@@ -325,16 +334,22 @@ pub fn run_scan(
         manifest.tile_files.push(files);
         manifest.complete = t + 1;
         manifest.save(out)?;
-        progress.advance(tile.n_points(), run.lane_steps);
+        progress.advance(tile.n_runs(), run.lane_steps);
     }
     progress.finish();
     let ts = Instant::now();
-    assemble_summary(out, &manifest)?;
+    assemble_tables(out, &manifest)?;
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
     let counts = count_classes(&out.join(SUMMARY))?;
+    let hysteresis = (plan.directions() == 2)
+        .then(|| disagreements(plan, &out.join(SUMMARY)))
+        .transpose()?;
     let report = ScanReport {
         points: manifest.n_points(),
+        rows: manifest.n_rows(),
+        runs: manifest.n_runs(),
+        hysteresis,
         lane_steps: run.lane_steps,
         counts,
         elapsed_s: t0.elapsed().as_secs_f64(),
@@ -412,7 +427,7 @@ fn open_hits(
     let first_tile = manifest.complete;
     if first_tile == 0 {
         let mut sink = McapSink::create(out, plan, engine_info, c, None)?;
-        sink.set_points(manifest.n_points());
+        sink.set_points(manifest.n_runs());
         return Ok(Some(sink));
     }
     let partial = out.join(outputs::partial(HITS));
@@ -430,7 +445,7 @@ fn open_hits(
         ))
     })?;
     let mut sink = McapSink::create(out, plan, engine_info, c, Some((&bytes, first_tile)))?;
-    sink.set_points(manifest.n_points());
+    sink.set_points(manifest.n_runs());
     Ok(Some(sink))
 }
 
@@ -462,24 +477,28 @@ impl TileRun<'_> {
             format!("engine {} on tile {t} ({:?})", self.engine_info.name, tile)
         })?;
         anyhow::ensure!(
-            runs.len() as u64 == tile.n_points(),
-            "engine returned {} runs for {} points",
+            runs.len() as u64 == tile.n_runs(),
+            "engine returned {} runs for {} in the tile",
             runs.len(),
-            tile.n_points()
+            tile.n_runs()
         );
         let ts = Instant::now();
         let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
-        for (idx, run) in plan.tile_points(tile).zip(&runs) {
+        for (idx, run) in plan.tile_runs(tile).zip(&runs) {
             self.lane_steps += lane_steps(plan, idx, run);
         }
-        let rows = tile_rows(plan, tile, &runs, &classes)?;
-        write_durable(&tile_csv(out, t), &rows)?;
+        let tables = tile_tables(plan, tile, &runs, &classes)?;
+        write_durable(&tile_csv(out, t), &tables.summary)?;
+        if plan.multi_start() {
+            write_durable(&tile_table(out, t, ATTRACTORS), &tables.attractors)?;
+            write_durable(&tile_table(out, t, STARTS), &tables.starts)?;
+        }
         let mut state = None;
         if tile.positions.end < plan.chain_len() as u32 {
             let seg = (tile.positions.end - tile.positions.start) as usize;
             let n_chains = (tile.chains.end - tile.chains.start) as usize;
             let next: Vec<State<f64>> = (0..n_chains)
-                .map(|c| next_start(plan, &runs[c * seg + seg - 1]))
+                .map(|c| next_start(plan, tile.chains.start + c as u64, &runs[c * seg + seg - 1]))
                 .collect();
             let bytes = encode_states(&next);
             write_durable(&tile_state(out, t), &bytes)?;
@@ -489,20 +508,33 @@ impl TileRun<'_> {
         if let Some(m) = mcap {
             for (off, first, count) in batches(plan, tile) {
                 let r = off..off + count;
-                m.write_batch(t, first, &runs[r.clone()], &classes[r])?;
+                let starts: Vec<u32> = match plan.multi_start() {
+                    true => (first..first + count as u64)
+                        .map(|i| plan.run_point(i).start)
+                        .collect(),
+                    false => Vec::new(),
+                };
+                m.write_batch(t, first, &runs[r.clone()], &classes[r], &starts)?;
             }
             m.sync()?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
-        Ok(TileFiles::of(&rows, state.as_deref()))
+        let files = TileFiles::of(&tables.summary, state.as_deref());
+        Ok(match plan.multi_start() {
+            true => files.with_tables(&tables.attractors, &tables.starts),
+            false => files,
+        })
     }
 
     /// Where each chain of tile `t` starts: the plan's initial state at a chain's first
     /// position, else the state the previous segment carried.
     fn starts(&mut self, t: u32, tile: &Tile) -> anyhow::Result<Vec<State<f64>>> {
-        let n_chains = (tile.chains.end - tile.chains.start) as usize;
         if tile.positions.start == 0 {
-            return Ok(vec![self.plan.initial; n_chains]);
+            return Ok(tile
+                .chains
+                .clone()
+                .map(|c| self.plan.chain_initial(c))
+                .collect());
         }
         match self.carried.take() {
             Some((prev, s)) if prev + 1 == t => Ok(s),
@@ -542,8 +574,70 @@ fn finish(
     Ok(())
 }
 
-fn completed_points(m: &Manifest) -> u64 {
-    (0..m.complete).map(|t| m.tile(t).n_points()).sum()
+fn completed_runs(m: &Manifest) -> u64 {
+    (0..m.complete).map(|t| m.tile(t).n_runs()).sum()
+}
+
+/// A window of the first axis where the forward and backward sweeps of `--continuation
+/// both` end on different classes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Window {
+    /// First-axis values of the window's first and last point.
+    pub from: f64,
+    pub to: f64,
+    /// Points in the window.
+    pub points: u64,
+    /// The other axes' values of its chain (`mu=0.2`), empty for a 1-axis sweep.
+    pub at: String,
+}
+
+/// The windows of a both-way scan's `summary.csv` where the directions disagree, chain by
+/// chain along the first axis.
+pub fn disagreements(plan: &Plan, summary: &Path) -> anyhow::Result<Vec<Window>> {
+    let rows = read_summary_periods(summary)?;
+    anyhow::ensure!(
+        rows.len() as u64 == plan.n_rows(),
+        "{}: rows missing",
+        summary.display()
+    );
+    let axis = &plan.axes[0];
+    let n0 = axis.count as usize;
+    let mut out: Vec<Window> = Vec::new();
+    for (p, pair) in rows.chunks(2).enumerate() {
+        let i0 = (p % n0) as u32;
+        if pair[0].1 == pair[1].1 {
+            continue;
+        }
+        let at = plan.axes[1..]
+            .iter()
+            .zip(&plan.coords(p as u64)[1..])
+            .map(|(a, &c)| format!("{}={}", a.name, a.value(c)))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let x = axis.value(i0);
+        match out.last_mut() {
+            Some(w)
+                if w.at == at
+                    && i0 > 0
+                    && pair_differs(&rows, p - 1)
+                    && w.to == axis.value(i0 - 1) =>
+            {
+                w.to = x;
+                w.points += 1;
+            }
+            _ => out.push(Window {
+                from: x,
+                to: x,
+                points: 1,
+                at,
+            }),
+        }
+    }
+    Ok(out)
+}
+
+fn pair_differs(rows: &[(u64, i32)], p: usize) -> bool {
+    rows[2 * p].1 != rows[2 * p + 1].1
 }
 
 /// Class counts of a `summary.csv`.

@@ -147,10 +147,13 @@ pub fn compare(plan: &Plan, first: u64, runs: &[PointRun], reference: &[PointRun
     c
 }
 
-/// A plan of at most `sample` points spanning the same ranges, started fresh.
+/// A plan of at most `sample` points spanning the same ranges, started fresh from the
+/// plan's initial state (one start a point).
 pub fn thin_plan(plan: &Plan, sample: u64) -> Plan {
     let mut p = plan.clone();
     p.start = StartMode::Fresh;
+    p.starts = None;
+    p.state_axes.clear();
     let total = plan.n_points() as f64;
     if total > sample as f64 {
         let f = (sample as f64 / total).powf(1.0 / plan.axes.len() as f64);

@@ -168,6 +168,10 @@ pub struct PlotArgs {
     /// Enlargement of the swept axis, START:STOP.
     #[arg(long, value_name = "START:STOP")]
     pub range: Option<String>,
+    /// basin_stability_map.png: the fraction of starts reaching this class (P1, P2, ...,
+    /// nonsync) instead of the dominant attractor.
+    #[arg(long, value_name = "CLASS")]
+    pub stability_class: Option<String>,
 }
 
 #[derive(Debug, Args)]

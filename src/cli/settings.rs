@@ -21,7 +21,8 @@ use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{
-    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, StartMode,
+    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, StartMode, StartRange,
+    Starts,
 };
 use rotorsweep::InputError;
 
@@ -78,9 +79,10 @@ impl PeriodSettings {
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 #[serde(default)] // unknown keys: `ConfigFile` checks them against the flags
 pub struct RunSettings {
-    /// A grid axis NAME=START:STOP:COUNT (inclusive; repeat for up to 3 axes; the first is the
-    /// continuation axis). Without any: the seed's Figure 3(a) sweep, omega=0.05:5:496 with
-    /// mu=0 and k=0 unless --set says otherwise.
+    /// A grid axis NAME=START:STOP:COUNT (inclusive; up to 3 parameter axes, the first is the
+    /// continuation axis), or an initial-state axis (xd0 yd0 xj0 yj0 vxd0 vyd0 vxj0 vyj0): a
+    /// grid of starts at every point. Without any: the seed's Figure 3(a) sweep,
+    /// omega=0.05:5:496 with mu=0 and k=0 unless --set says otherwise.
     #[arg(long = "axis", value_name = "NAME=START:STOP:COUNT")]
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub axis: Vec<String>,
@@ -92,9 +94,29 @@ pub struct RunSettings {
     #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL)]
     #[serde(with = "number_list")]
     pub initial: String,
-    /// Along the first axis, start each point from the previous point's final state.
-    #[arg(long)]
-    pub continuation: bool,
+    /// Along the first axis, start each point from the previous point's final state;
+    /// `--continuation both` sweeps forward, then back from the forward sweep's last state.
+    #[arg(long, value_name = "both", num_args = 0..=1, default_missing_value = "forward",
+          value_parser = ["forward", "both"])]
+    #[serde(with = "continuation", skip_serializing_if = "Option::is_none")]
+    pub continuation: Option<String>,
+    /// Starts per point: a scrambled Sobol sequence in the --start-range box.
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub starts: Option<u32>,
+    /// The interval NAME=LO:HI (NAME a state component: xd yd xj yj vxd vyd vxj vyj) that
+    /// --starts draws from (repeatable); components not named take --initial.
+    #[arg(long = "start-range", value_name = "NAME=LO:HI")]
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub start_range: Vec<String>,
+    /// Scrambling seed of the --starts Sobol sequence.
+    #[arg(
+        long,
+        value_name = "SEED",
+        allow_negative_numbers = true,
+        default_value_t = 0
+    )]
+    pub start_seed: u32,
     #[command(flatten)]
     #[serde(flatten)]
     pub period: PeriodSettings,
@@ -143,6 +165,11 @@ pub struct OutputSettings {
     /// State coordinate of the bifurcation diagram.
     #[arg(long, default_value = "xj")]
     pub coord: String,
+    /// basin_stability_map.png shows the fraction of starts reaching this class (P1, P2, ...,
+    /// nonsync) instead of the dominant attractor.
+    #[arg(long, value_name = "CLASS")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stability_class: Option<String>,
     /// Chains (points, when starting fresh) per tile, the checkpoint unit (default: the
     /// engine's preference).
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
@@ -179,13 +206,16 @@ pub fn ids<T: Args>() -> Vec<String> {
 impl RunSettings {
     /// Turn the settings into a validated plan.
     pub fn to_plan(&self) -> anyhow::Result<Plan> {
-        let mut axes: Vec<Axis> = self
+        let all: Vec<Axis> = self
             .axis
             .iter()
             .map(|a| a.parse())
             .collect::<Result<_, _>>()?;
+        let (state_axes, mut axes): (Vec<Axis>, Vec<Axis>) =
+            all.into_iter().partition(Axis::is_state);
         let mut plan = Plan::new(Vec::new());
-        if axes.is_empty() {
+        plan.state_axes = state_axes;
+        if axes.is_empty() && plan.state_axes.is_empty() {
             axes.push("omega=0.05:5:496".parse()?);
             plan.params.mu = 0.0;
             plan.params.k = 0.0;
@@ -203,14 +233,37 @@ impl RunSettings {
             plan.params.set(idx, v);
         }
         plan.initial = parse_initial(&self.initial)?;
-        plan.start = if self.continuation {
-            StartMode::Continuation
-        } else {
-            StartMode::Fresh
+        plan.start = match self.continuation.as_deref() {
+            None => StartMode::Fresh,
+            Some("both") => StartMode::Both,
+            Some(_) => StartMode::Continuation,
         };
+        plan.starts = self.sobol_starts()?;
         plan.numerics = self.numerics();
         plan.validate()?;
         Ok(plan)
+    }
+
+    /// `--starts` with its boxes and seed; a box without `--starts` is an error.
+    fn sobol_starts(&self) -> anyhow::Result<Option<Starts>> {
+        let ranges: Vec<StartRange> = self
+            .start_range
+            .iter()
+            .map(|r| r.parse())
+            .collect::<Result<_, _>>()?;
+        match self.starts {
+            Some(count) => Ok(Some(Starts {
+                count,
+                ranges,
+                seed: self.start_seed,
+            })),
+            None if !ranges.is_empty() => Err(InputError::new(format!(
+                "--start-range {}: give the number of starts with --starts N",
+                self.start_range[0]
+            ))
+            .into()),
+            None => Ok(None),
+        }
     }
 
     /// Check what a plan does not hold: that `--adapter` goes with an engine that uses it.
@@ -248,15 +301,28 @@ impl RunSettings {
             .map(|(i, n)| format!("{n}={}", plan.params.get(i)))
             .collect();
         let n = plan.numerics;
+        let starts = plan.starts.as_ref();
         RunSettings {
             axis: plan
                 .axes
                 .iter()
+                .chain(&plan.state_axes)
                 .map(|x| format!("{}={}:{}:{}", x.name, x.start, x.stop, x.count))
                 .collect(),
             set,
             initial: plan.initial.map(|x| x.to_string()).join(","),
-            continuation: plan.start == StartMode::Continuation,
+            continuation: match plan.start {
+                StartMode::Fresh => None,
+                StartMode::Continuation => Some("forward".into()),
+                StartMode::Both => Some("both".into()),
+            },
+            starts: starts.map(|s| s.count),
+            start_range: starts
+                .iter()
+                .flat_map(|s| &s.ranges)
+                .map(|r| format!("{}={}:{}", r.name, r.lo, r.hi))
+                .collect(),
+            start_seed: starts.map_or(0, |s| s.seed),
             period: PeriodSettings {
                 transient: n.transient,
                 max_step: n.max_step,
@@ -287,8 +353,29 @@ impl OutputSettings {
         if self.tile == Some(0) {
             return Err(InputError::new("--tile: allowed >= 1 chains per tile"));
         }
+        self.stability_code()?;
         Ok(())
     }
+
+    /// `--stability-class` as a period code.
+    pub fn stability_code(&self) -> Result<Option<i32>, InputError> {
+        self.stability_class.as_deref().map(parse_class).transpose()
+    }
+}
+
+/// A class name (`P1` .. `P{max}`, `nonsync`) as a period code.
+pub fn parse_class(text: &str) -> Result<i32, InputError> {
+    if text == "nonsync" {
+        return Ok(0);
+    }
+    text.strip_prefix('P')
+        .and_then(|p| p.parse::<i32>().ok())
+        .filter(|p| *p >= 1)
+        .ok_or_else(|| {
+            InputError::new(format!(
+                "--stability-class '{text}': allowed P1, P2, ... (a period) or nonsync"
+            ))
+        })
 }
 
 /// `--set` values as a TOML table `{ name = value }`.
@@ -313,6 +400,32 @@ mod set_table {
     pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<String>, D::Error> {
         let m = BTreeMap::<String, f64>::deserialize(d)?;
         Ok(m.into_iter().map(|(k, v)| format!("{k}={v}")).collect())
+    }
+}
+
+/// `--continuation` in a config file: `"forward"`, `"both"`, or `true` (forward) / `false`.
+mod continuation {
+    use super::*;
+
+    pub fn serialize<S: serde::Serializer>(v: &Option<String>, s: S) -> Result<S::Ok, S::Error> {
+        v.as_deref().unwrap_or("forward").serialize(s)
+    }
+
+    pub fn deserialize<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Value {
+            Flag(bool),
+            Mode(String),
+        }
+        match Value::deserialize(d)? {
+            Value::Flag(true) => Ok(Some("forward".into())),
+            Value::Flag(false) => Ok(None),
+            Value::Mode(m) if m == "forward" || m == "both" => Ok(Some(m)),
+            Value::Mode(m) => Err(serde::de::Error::custom(format!(
+                "continuation = '{m}': allowed \"forward\", \"both\", true or false"
+            ))),
+        }
     }
 }
 

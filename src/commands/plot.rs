@@ -4,17 +4,23 @@ use std::fmt::Write;
 
 use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
+use rotorsweep::sink::png::PlotOptions;
 use rotorsweep::InputError;
 
+use crate::cli::settings::parse_class;
 use crate::cli::PlotArgs;
 
 pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
-    let range = a.range.as_deref().map(parse_range).transpose()?;
+    let opts = PlotOptions {
+        coord: a.coord.clone(),
+        range: a.range.as_deref().map(parse_range).transpose()?,
+        stability_class: a.stability_class.as_deref().map(parse_class).transpose()?,
+    };
     if !a.dir.is_dir() {
         return Err(InputError::new(format!("plot {}: not a directory", a.dir.display())).into());
     }
     let _lock = DirLock::acquire(&a.dir, "plot")?;
-    for f in rotorsweep::sink::png::plot_dir(&a.dir, &a.coord, range)? {
+    for f in rotorsweep::sink::png::plot_dir(&a.dir, &opts)? {
         writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())

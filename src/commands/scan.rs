@@ -16,7 +16,7 @@ use rotorsweep::lock::{DirLock, LOCK};
 use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::progress::ProgressMode;
-use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
+use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport, Window};
 use rotorsweep::sink::png;
 use rotorsweep::InputError;
 
@@ -87,7 +87,12 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
     // Figures first: they never depend on stdout being writable.
     let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
     let figures = if !a.output.no_plots && can_plot {
-        png::plot_dir(&dir, &a.output.coord, None)?
+        let opts = png::PlotOptions {
+            coord: a.output.coord.clone(),
+            range: None,
+            stability_class: a.output.stability_code()?,
+        };
+        png::plot_dir(&dir, &opts)?
     } else {
         Vec::new()
     };
@@ -95,7 +100,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
     for f in figures {
         writeln!(text, "figure:   {}", f.display())?;
     }
-    if report.counts.total() != report.points {
+    if report.counts.total() != report.rows {
         return Err(InputError::new("internal: class counts do not add up").into());
     }
     Ok(())
@@ -217,8 +222,18 @@ fn flag_name(id: &str) -> String {
 
 /// The one line on stderr that says what is about to run.
 fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
+    let runs = if plan.n_runs() != plan.n_points() {
+        format!(
+            " ({} runs: {} starts, {} directions)",
+            plan.n_runs(),
+            plan.n_starts(),
+            plan.directions()
+        )
+    } else {
+        String::new()
+    };
     rotorsweep::say(format_args!(
-        "{} points{}, engine {} ({}{}){}",
+        "{} points{runs}{}, engine {} ({}{}){}",
         plan.n_points(),
         if shard.count > 1 {
             format!(" (shard {}/{})", shard.index, shard.count)
@@ -247,6 +262,41 @@ fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
+/// Most disagreement windows listed on stdout (all are in summary.csv).
+const MAX_WINDOWS: usize = 20;
+
+/// Where the forward and backward sweeps disagree.
+fn write_hysteresis(text: &mut String, windows: &[Window]) -> std::fmt::Result {
+    let points: u64 = windows.iter().map(|w| w.points).sum();
+    if windows.is_empty() {
+        return writeln!(
+            text,
+            "hysteresis: forward and backward sweeps agree at every point"
+        );
+    }
+    writeln!(
+        text,
+        "hysteresis: forward and backward sweeps disagree at {points} points in {} windows:",
+        windows.len()
+    )?;
+    for w in windows.iter().take(MAX_WINDOWS) {
+        let at = if w.at.is_empty() {
+            String::new()
+        } else {
+            format!(" at {}", w.at)
+        };
+        writeln!(text, "  {} .. {} ({} points){at}", w.from, w.to, w.points)?;
+    }
+    if windows.len() > MAX_WINDOWS {
+        writeln!(
+            text,
+            "  ... {} more (compare the directions in summary.csv)",
+            windows.len() - MAX_WINDOWS
+        )?;
+    }
+    Ok(())
+}
+
 /// The summary that goes to stdout.
 fn write_report(
     text: &mut String,
@@ -267,7 +317,15 @@ fn write_report(
         .as_ref()
         .map(|s| format!(", {s}"))
         .unwrap_or_default();
-    writeln!(text, "points:   {}", report.points)?;
+    match (report.runs == report.points, report.rows == report.points) {
+        (true, _) => writeln!(text, "points:   {}", report.points)?,
+        (false, true) => writeln!(text, "points:   {} ({} runs)", report.points, report.runs)?,
+        (false, false) => writeln!(
+            text,
+            "points:   {} ({} rows forward and backward, {} runs)",
+            report.points, report.rows, report.runs
+        )?,
+    }
     writeln!(text, "engine:   {} ({}{adapter})", e.name, e.precision)?;
     writeln!(text, "time:     {:.2} s", report.elapsed_s)?;
     writeln!(
@@ -277,6 +335,9 @@ fn write_report(
         report.lane_steps
     )?;
     writeln!(text, "classes:  {}", report.counts)?;
+    if let Some(w) = &report.hysteresis {
+        write_hysteresis(text, w)?;
+    }
     writeln!(text, "summary:  {}", dir.join(SUMMARY).display())?;
     if let Some(m) = &report.mcap {
         writeln!(

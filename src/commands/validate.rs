@@ -15,8 +15,19 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&a.min_agreement) {
         return Err(InputError::new("--min-agreement: allowed 0 ..= 1").into());
     }
-    if plan.start == StartMode::Continuation {
+    if plan.axes.is_empty() {
+        return Err(InputError::new(
+            "validate needs a parameter --axis (it compares engines over parameter points)",
+        )
+        .into());
+    }
+    if plan.start != StartMode::Fresh {
         rotorsweep::notice("validate compares fresh starts; --continuation ignored");
+    }
+    if plan.multi_start() {
+        rotorsweep::notice(
+            "validate compares runs from --initial; --starts and state axes ignored",
+        );
     }
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let thresholds = Thresholds {

@@ -143,15 +143,19 @@ impl PeriodStepper for TangentRk4 {
 }
 
 /// Integrate the points `chain` of one chain (a single point when starting fresh) on the
-/// scalar path, from the plan's initial state.
+/// scalar path, from the chain's initial state.
 pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
     let len = plan.chain_len();
     let c = chain.start / len;
     let first = (chain.start % len) as u32;
     let positions = first..first + (chain.end - chain.start) as u32;
-    run_chain_with(plan, c, positions, plan.initial, |params, start| {
-        scalar_point::<T>(plan, params, start)
-    })
+    run_chain_with(
+        plan,
+        c,
+        positions,
+        plan.chain_initial(c),
+        |params, start| scalar_point::<T>(plan, params, start),
+    )
 }
 
 /// One point with the tangent equations ([`TangentRk4`]).

@@ -53,15 +53,15 @@ pub trait Engine {
     fn preferred_lanes(&self) -> u64;
 
     /// Integrate a tile. `starts` holds, per chain, the state its first position starts from
-    /// (see [`run::next_start`]). Returns one run per point in [`Plan::tile_points`] order.
+    /// (see [`run::next_start`]). Returns one run per run index in [`Plan::tile_runs`] order.
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs;
 
-    /// Integrate whole chains covering the chain-aligned point range `points`, from the
-    /// plan's initial state; runs in point order.
-    fn run(&mut self, plan: &Plan, points: Range<u64>) -> Runs {
+    /// Integrate whole chains covering the chain-aligned run range `runs`, each from its
+    /// initial state; runs in index order.
+    fn run(&mut self, plan: &Plan, runs: Range<u64>) -> Runs {
         let len = plan.chain_len();
-        let tile = plan.whole_chains(points.start / len..points.end.div_ceil(len));
-        let starts = vec![plan.initial; (tile.chains.end - tile.chains.start) as usize];
+        let tile = plan.whole_chains(runs.start / len..runs.end.div_ceil(len));
+        let starts: Vec<State<f64>> = tile.chains.clone().map(|c| plan.chain_initial(c)).collect();
         self.run_tile(plan, &tile, &starts)
     }
 }

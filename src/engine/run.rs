@@ -163,7 +163,7 @@ pub fn drive_one<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Poin
 /// Fixed-step RK4 lane-steps of point `index`'s run: its completed periods times N (for rk45,
 /// the fixed-step equivalent).
 pub fn lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
-    let params = plan.point_params(index);
+    let params = plan.run_params(index);
     let n = steps_per_period(params.period(), plan.numerics.max_step);
     let periods = match run.diverged_at {
         Some(p) => p as u64,
@@ -199,14 +199,16 @@ pub fn run_by_position(
         let mut jobs: Vec<PositionJob> = (0..n_chains)
             .map(|c| {
                 let slot = c * len + k;
+                let chain = tile.chains.start + c as u64;
                 let start = match k {
                     0 => starts[c],
                     _ => next_start(
                         plan,
+                        chain,
                         results[slot - 1].as_ref().expect("previous position ran"),
                     ),
                 };
-                let params = plan.point_params(plan.point_of(tile.chains.start + c as u64, pos));
+                let params = plan.run_params(plan.run_of(chain, pos));
                 let n = crate::integrate::rk4::steps_per_period(
                     params.period(),
                     plan.numerics.max_step,
@@ -290,9 +292,9 @@ pub fn run_chain_with(
 ) -> Vec<PointRun> {
     let mut out: Vec<PointRun> = Vec::with_capacity((positions.end - positions.start) as usize);
     for pos in positions {
-        let params = plan.point_params(plan.point_of(chain, pos));
+        let params = plan.run_params(plan.run_of(chain, pos));
         let start = match out.last() {
-            Some(prev) => next_start(plan, prev),
+            Some(prev) => next_start(plan, chain, prev),
             None => start,
         };
         out.push(point(&params, start));
@@ -300,12 +302,12 @@ pub fn run_chain_with(
     out
 }
 
-/// Where the point after `prev` along a chain starts: `prev`'s final state under
-/// continuation, the plan's initial state when starting fresh or when `prev` diverged (a
-/// diverged state cannot be continued).
-pub fn next_start(plan: &Plan, prev: &PointRun) -> State<f64> {
+/// Where the point after `prev` along chain `chain` starts: `prev`'s final state under
+/// continuation, the chain's initial state ([`Plan::chain_initial`]) when starting fresh or
+/// when `prev` diverged (a diverged state cannot be continued).
+pub fn next_start(plan: &Plan, chain: u64, prev: &PointRun) -> State<f64> {
     match plan.start {
-        StartMode::Continuation if prev.diverged_at.is_none() => prev.final_state,
-        _ => plan.initial,
+        StartMode::Continuation | StartMode::Both if prev.diverged_at.is_none() => prev.final_state,
+        _ => plan.chain_initial(chain),
     }
 }

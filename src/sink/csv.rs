@@ -1,57 +1,270 @@
-//! `summary.csv`: one row per point, header first.
+//! `summary.csv` (one row per point, and per direction with `--continuation both`), and for
+//! multi-start plans `attractors.csv` (one row per point and attractor) and `starts.csv`
+//! (one row per point and start); header first.
 //!
-//! Columns: `point` (index, first axis fastest), the parameters `omega, mu, k` and any other
+//! `summary.csv` columns: `point` (index, first axis fastest), `direction` (`forward` /
+//! `backward`, only with `--continuation both`), the parameters `omega, mu, k` and any other
 //! swept ones, `period` (p, 0 non-synchronous, -1 diverged), `status`, with `--lyapunov` the
 //! exponent `lyapunov` (1/tau) and the refined `class` (periodic, quasiperiodic, chaotic,
-//! diverged), and the last recorded
-//! section point `xd, yd, xj, yj` (empty when diverged). Numbers are written in Rust's
-//! shortest round-trip form, so equal runs give byte-identical files.
+//! diverged), for multi-start plans `attractors`, `diverged_fraction` and
+//! `dominant_fraction` (then period, status, exponent and section point are the dominant
+//! attractor's), and the last recorded section point `xd, yd, xj, yj` (empty when diverged).
+//! Numbers are written in Rust's shortest round-trip form, so equal runs give byte-identical
+//! files.
 
 use std::path::Path;
 
 use anyhow::Context;
 
+use crate::attractor::{identify, Identified, Member};
 use crate::classify::{refined_class, Class};
 use crate::engine::PointRun;
 use crate::model::PARAM_NAMES;
-use crate::plan::Plan;
+use crate::plan::starts::{state_axis_index, state_index};
+use crate::plan::{Plan, RunPoint, Tile, STATE_NAMES};
 
-/// Header of `summary.csv` for a plan.
-pub fn summary_header(plan: &Plan) -> Vec<String> {
+/// The identifying columns of a row: `point`, `direction` for `--continuation both`.
+fn key_header(plan: &Plan) -> Vec<String> {
     let mut h = vec!["point".to_string()];
-    h.extend(
-        plan.summary_params()
-            .iter()
-            .map(|&i| PARAM_NAMES[i].to_string()),
-    );
-    h.extend(["period", "status"].iter().map(|s| s.to_string()));
-    if plan.numerics.lyapunov {
-        h.extend(["lyapunov", "class"].iter().map(|s| s.to_string()));
+    if plan.directions() == 2 {
+        h.push("direction".into());
     }
-    h.extend(["xd", "yd", "xj", "yj"].iter().map(|s| s.to_string()));
     h
 }
 
-/// One row of `summary.csv`.
-pub fn summary_row(plan: &Plan, index: u64, class: Class, run: &PointRun) -> Vec<String> {
-    let params = plan.point_params(index);
-    let mut row = vec![index.to_string()];
-    row.extend(
-        plan.summary_params()
-            .iter()
-            .map(|&i| params.get(i).to_string()),
-    );
-    row.push(class.code().to_string());
-    row.push(class.status().to_string());
-    if plan.numerics.lyapunov {
-        row.push(run.lyapunov.map(|l| l.to_string()).unwrap_or_default());
-        row.push(refined_class(class, run.lyapunov, plan.numerics.chaos_threshold).to_string());
-    }
-    match (class, run.last_hit()) {
-        (Class::Diverged, _) | (_, None) => row.extend(std::iter::repeat_n(String::new(), 4)),
-        (_, Some(h)) => row.extend(h[..4].iter().map(|v| v.to_string())),
+fn key_row(plan: &Plan, rp: &RunPoint) -> Vec<String> {
+    let mut row = vec![rp.point.to_string()];
+    if plan.directions() == 2 {
+        row.push(rp.direction().into());
     }
     row
+}
+
+fn param_header(plan: &Plan) -> impl Iterator<Item = String> + '_ {
+    plan.summary_params()
+        .into_iter()
+        .map(|i| PARAM_NAMES[i].to_string())
+}
+
+fn param_row(plan: &Plan, point: u64) -> impl Iterator<Item = String> + '_ {
+    let params = plan.point_params(point);
+    plan.summary_params()
+        .into_iter()
+        .map(move |i| params.get(i).to_string())
+}
+
+fn strs(names: &'static [&'static str]) -> impl Iterator<Item = String> {
+    names.iter().map(|s| s.to_string())
+}
+
+/// Header of `summary.csv` for a plan.
+pub fn summary_header(plan: &Plan) -> Vec<String> {
+    let mut h = key_header(plan);
+    h.extend(param_header(plan));
+    h.extend(strs(&["period", "status"]));
+    if plan.numerics.lyapunov {
+        h.extend(strs(&["lyapunov", "class"]));
+    }
+    if plan.multi_start() {
+        h.extend(strs(&[
+            "attractors",
+            "diverged_fraction",
+            "dominant_fraction",
+        ]));
+    }
+    h.extend(strs(&["xd", "yd", "xj", "yj"]));
+    h
+}
+
+/// What a row says of its outcome: class, exponent and a section point.
+fn outcome_cells(plan: &Plan, class: Class, lyapunov: Option<f64>) -> Vec<String> {
+    let mut row = vec![class.code().to_string(), class.status().to_string()];
+    if plan.numerics.lyapunov {
+        row.push(lyapunov.map(|l| l.to_string()).unwrap_or_default());
+        row.push(refined_class(class, lyapunov, plan.numerics.chaos_threshold).to_string());
+    }
+    row
+}
+
+fn section_cells(class: Class, section: Option<[f64; 4]>) -> Vec<String> {
+    match (class, section) {
+        (Class::Diverged, _) | (_, None) => vec![String::new(); 4],
+        (_, Some(h)) => h.iter().map(|v| v.to_string()).collect(),
+    }
+}
+
+/// One row of `summary.csv` of a single-start plan.
+pub fn summary_row(plan: &Plan, rp: &RunPoint, class: Class, run: &PointRun) -> Vec<String> {
+    let mut row = key_row(plan, rp);
+    row.extend(param_row(plan, rp.point));
+    row.extend(outcome_cells(plan, class, run.lyapunov));
+    let last = run.last_hit().map(|h| [h[0], h[1], h[2], h[3]]);
+    row.extend(section_cells(class, last));
+    row
+}
+
+/// One row of `summary.csv` of a multi-start plan: the dominant attractor's outcome.
+pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<String> {
+    let mut row = key_row(plan, rp);
+    row.extend(param_row(plan, rp.point));
+    let dom = id.dominant();
+    let class = dom.map_or(Class::Diverged, |a| a.class);
+    row.extend(outcome_cells(plan, class, dom.and_then(|a| a.lyapunov)));
+    row.push(id.count().to_string());
+    row.push(id.diverged_fraction().to_string());
+    row.push(dom.map_or(0.0, |a| a.fraction).to_string());
+    row.extend(section_cells(class, dom.and_then(|a| a.section)));
+    row
+}
+
+/// Header of `attractors.csv`.
+pub fn attractors_header(plan: &Plan) -> Vec<String> {
+    let mut h = key_header(plan);
+    h.extend(param_header(plan));
+    h.push("attractor".into());
+    h.extend(strs(&["period", "status"]));
+    if plan.numerics.lyapunov {
+        h.extend(strs(&["lyapunov", "class"]));
+    }
+    h.extend(strs(&["starts", "fraction", "fraction_stderr"]));
+    h.extend(strs(&["xd", "yd", "xj", "yj", "rep_start"]));
+    h.extend(STATE_NAMES.iter().map(|n| format!("final_{n}")));
+    h
+}
+
+/// The rows of `attractors.csv` of one point (and direction).
+pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<String>> {
+    let mut rows = Vec::with_capacity(id.attractors.len());
+    for (k, a) in id.attractors.iter().enumerate() {
+        let mut row = key_row(plan, rp);
+        row.extend(param_row(plan, rp.point));
+        let aid = if a.class == Class::Diverged {
+            -1
+        } else {
+            k as i64
+        };
+        row.push(aid.to_string());
+        row.extend(outcome_cells(plan, a.class, a.lyapunov));
+        row.push(a.starts.to_string());
+        row.push(a.fraction.to_string());
+        row.push(a.fraction_stderr.to_string());
+        row.extend(section_cells(a.class, a.section));
+        row.push(a.rep_start.to_string());
+        row.extend(a.final_state.iter().map(|v| v.to_string()));
+        rows.push(row);
+    }
+    rows
+}
+
+/// The start-state components a plan varies (state axes, then `--start-range`s), as
+/// `(index, column name)`: `xj0` for xj.
+pub fn varied_components(plan: &Plan) -> Vec<(usize, String)> {
+    let mut out: Vec<(usize, String)> = plan
+        .state_axes
+        .iter()
+        .map(|a| {
+            (
+                state_axis_index(&a.name).expect("validated"),
+                a.name.clone(),
+            )
+        })
+        .collect();
+    for r in plan.starts.iter().flat_map(|s| &s.ranges) {
+        out.push((
+            state_index(&r.name).expect("validated"),
+            format!("{}0", r.name),
+        ));
+    }
+    out
+}
+
+/// Header of `starts.csv`.
+pub fn starts_header(plan: &Plan) -> Vec<String> {
+    let mut h = key_header(plan);
+    h.push("start".into());
+    h.extend(param_header(plan));
+    h.extend(varied_components(plan).into_iter().map(|(_, n)| n));
+    h.extend(strs(&["period", "status"]));
+    if plan.numerics.lyapunov {
+        h.extend(strs(&["lyapunov", "class"]));
+    }
+    h.push("attractor".into());
+    h
+}
+
+/// One row of `starts.csv`: start `m.start` of a point, and the attractor it reached.
+pub fn start_row(plan: &Plan, rp: &RunPoint, m: &Member, attractor: i32) -> Vec<String> {
+    let mut row = key_row(plan, rp);
+    row.push(m.start.to_string());
+    row.extend(param_row(plan, rp.point));
+    let s = plan.start_state(m.start);
+    row.extend(
+        varied_components(plan)
+            .into_iter()
+            .map(|(i, _)| s[i].to_string()),
+    );
+    row.extend(outcome_cells(plan, m.class, m.run.lyapunov));
+    row.push(attractor.to_string());
+    row
+}
+
+/// The CSV bytes of a set of runs: `summary.csv` rows, and for multi-start plans
+/// `attractors.csv` and `starts.csv` rows (no headers).
+#[derive(Debug, Default)]
+pub struct Tables {
+    pub summary: Vec<u8>,
+    pub attractors: Vec<u8>,
+    pub starts: Vec<u8>,
+}
+
+fn writer() -> ::csv::Writer<Vec<u8>> {
+    ::csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new())
+}
+
+fn bytes(w: ::csv::Writer<Vec<u8>>) -> anyhow::Result<Vec<u8>> {
+    w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Classify `runs` (in [`Plan::tile_runs`] order of `tile`), group each point's starts into
+/// attractors, and serialise the rows.
+pub fn tile_tables(
+    plan: &Plan,
+    tile: &Tile,
+    runs: &[PointRun],
+    classes: &[Class],
+) -> anyhow::Result<Tables> {
+    let (mut sw, mut aw, mut tw) = (writer(), writer(), writer());
+    for (rp, offsets) in plan.tile_groups(tile) {
+        if !plan.multi_start() {
+            let o = offsets[0];
+            sw.write_record(summary_row(plan, &rp, classes[o], &runs[o]))?;
+            continue;
+        }
+        let members: Vec<Member> = offsets
+            .iter()
+            .enumerate()
+            .map(|(s, &o)| Member {
+                start: s as u32,
+                run: &runs[o],
+                class: classes[o],
+            })
+            .collect();
+        let id = identify(&members, &plan.numerics);
+        sw.write_record(summary_row_multi(plan, &rp, &id))?;
+        for row in attractor_rows(plan, &rp, &id) {
+            aw.write_record(row)?;
+        }
+        for (m, a) in members.iter().zip(&id.of_member) {
+            tw.write_record(start_row(plan, &rp, m, *a))?;
+        }
+    }
+    Ok(Tables {
+        summary: bytes(sw)?,
+        attractors: bytes(aw)?,
+        starts: bytes(tw)?,
+    })
 }
 
 /// Read back a `summary.csv`: `(point, period code)` per row.

@@ -10,13 +10,17 @@
 //! - `/hits`, schema `rotorsweep/msg/HitBatch32` (f32 engines: `gpu`, `cpu-f32`) or
 //!   `rotorsweep/msg/HitBatch64` (f64 engines: `cpu`, `rk45`): one message per (batch of
 //!   points x forcing period), not per hit, so headers and index entries cost a few bytes per
-//!   batch. A batch is a contiguous run of points `first_point .. first_point + count` of one
-//!   tile: the whole tile when starting fresh, one chain segment under segmented continuation.
-//!   Points that diverged before the period are listed in `missing`; the others' states
-//!   follow in point order, 8 numbers each in state order. f32 states are stored as the
+//!   batch. A batch is a contiguous range of runs `first_point .. first_point + count` of
+//!   one tile: the whole tile when starting fresh, one chain segment under segmented
+//!   continuation. A run is a point with one start and one direction, so the index is the
+//!   point index; with `--starts`, initial-state axes or `--continuation both` it is the run
+//!   index of [`crate::plan`] (`Plan::run_point` maps it to point, start and direction).
+//!   Runs that diverged before the period are listed in `missing`; the others' states
+//!   follow in run order, 8 numbers each in state order. f32 states are stored as the
 //!   engine computed them (bit for bit).
-//! - `/points`, schema `rotorsweep/msg/PointBatch`: each batch's period codes, written when
-//!   the batch is classified.
+//! - `/points`, schema `rotorsweep/msg/PointBatch`: each batch's period codes per run,
+//!   written when the batch is classified, and for multi-start scans each run's start index
+//!   (`start`), so every hit's start is recorded.
 //!
 //! **Metadata.** `rotorsweep.plan` (the resolved plan, the same JSON as `scan.json`, so the
 //! parameters of point `i` follow from `i`) and `rotorsweep.run` (crate version, git
@@ -83,6 +87,7 @@ uint64 first_point
 uint32 tile
 int32[] period
 float64[] lyapunov     # largest Lyapunov exponent (1/tau) per point with --lyapunov, else empty (NaN: none)
+uint32[] start         # multi-start scans: the start index of each run of the batch, else empty
 ";
 
 /// The MCAP library's value for a chunk compression.
@@ -286,13 +291,15 @@ impl McapSink {
         Ok(())
     }
 
-    /// Write one batch (the contiguous points from `first`, part of tile `tile`).
+    /// Write one batch (the contiguous runs from `first`, part of tile `tile`); `starts` holds
+    /// each run's start index (empty for single-start plans).
     pub fn write_batch(
         &mut self,
         tile: u32,
         first: u64,
         runs: &[PointRun],
         classes: &[Class],
+        starts: &[u32],
     ) -> anyhow::Result<()> {
         let record = runs.iter().map(|r| r.hits.len()).max().unwrap_or(0);
         for k in 0..record {
@@ -340,6 +347,7 @@ impl McapSink {
         } else {
             w.seq_f64(std::iter::empty());
         }
+        w.seq_u32(starts);
         self.write(
             self.points_channel,
             self.batches * self.periods + self.periods - 1,

@@ -1,6 +1,7 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]).
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]).
 
+pub mod basins;
 pub mod cdr;
 pub mod csv;
 pub mod mcap;

@@ -17,7 +17,7 @@ use plotters::prelude::*;
 
 use crate::model::{PARAM_NAMES, STATE_NAMES};
 use crate::outputs;
-use crate::plan::{Plan, StartMode};
+use crate::plan::{Axis, Plan, StartMode};
 
 /// Class buckets of the period map legend, in legend order.
 pub const CLASS_LABELS: [&str; 10] = [
@@ -96,22 +96,37 @@ pub fn fixed_params_caption(plan: &Plan) -> String {
     parts.push(match plan.start {
         StartMode::Fresh => "fresh starts".into(),
         StartMode::Continuation => format!("continuation along {}", plan.axes[0].name),
+        StartMode::Both => format!("continuation along {} forward and back", plan.axes[0].name),
     });
+    if plan.multi_start() {
+        parts.push(format!("{} starts/point", plan.n_starts()));
+    }
     parts.join("  ")
 }
 
-/// A bifurcation diagram: `hits` are (swept value, coordinate value) pairs, `band` the
-/// (swept value, period code) of each point for the class strip under the plot.
+/// What a bifurcation diagram plots: (swept value, coordinate value) pairs of the forward
+/// (or only) sweep and of the backward sweep of `--continuation both`, the (swept value,
+/// period code) of each point for the class strip, and the exponent curve.
+pub struct Series<'a> {
+    pub forward: &'a [(f64, f64)],
+    pub backward: &'a [(f64, f64)],
+    pub band: &'a [(f64, i32)],
+    pub lyapunov: Option<&'a [(f64, f64)]>,
+}
+
+/// Colour of the backward sweep's hits (the forward ones are black).
+const BACKWARD: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
+
+/// A bifurcation diagram of `series`, optionally enlarged to `range`.
 pub fn bifurcation(
     plan: &Plan,
     coord: usize,
-    hits: &[(f64, f64)],
-    band: &[(f64, i32)],
-    lyapunov: Option<&[(f64, f64)]>,
+    series: &Series,
     range: Option<(f64, f64)>,
     path: &Path,
 ) -> anyhow::Result<()> {
     init_fonts();
+    let (hits, band, lyapunov) = (series.forward, series.band, series.lyapunov);
     let axis = &plan.axes[0];
     let (x0, x1) = range.unwrap_or((axis.start.min(axis.stop), axis.start.max(axis.stop)));
     let pad_x = if x1 > x0 { 0.0 } else { 0.5 };
@@ -119,6 +134,7 @@ pub fn bifurcation(
     let inside = |x: f64| x >= x0 && x <= x1;
     let ys: Vec<f64> = hits
         .iter()
+        .chain(series.backward)
         .filter(|(x, _)| inside(*x))
         .map(|h| h.1)
         .collect();
@@ -142,6 +158,7 @@ pub fn bifurcation(
         plan,
         coord,
         hits,
+        backward: series.backward,
         band,
         lyapunov,
         x0,
@@ -164,6 +181,7 @@ struct Frame<'a> {
     plan: &'a Plan,
     coord: usize,
     hits: &'a [(f64, f64)],
+    backward: &'a [(f64, f64)],
     band: &'a [(f64, i32)],
     lyapunov: Option<&'a [(f64, f64)]>,
     x0: f64,
@@ -246,13 +264,36 @@ where
             .axis_desc_style(("sans-serif", 16))
             .draw()
             .map_err(err)?;
-        chart
+        let forward = chart
             .draw_series(
                 hits.iter()
                     .filter(|(x, _)| inside(*x))
                     .map(|&(x, y)| Circle::new((x, y), 1, BLACK.mix(0.6).filled())),
             )
             .map_err(err)?;
+        if !f.backward.is_empty() {
+            forward
+                .label("forward sweep")
+                .legend(|(x, y)| Circle::new((x, y), 4, BLACK.filled()));
+            chart
+                .draw_series(
+                    f.backward
+                        .iter()
+                        .filter(|(x, _)| inside(*x))
+                        .map(|&(x, y)| Circle::new((x, y), 1, BACKWARD.mix(0.6).filled())),
+                )
+                .map_err(err)?
+                .label("backward sweep")
+                .legend(|(x, y)| Circle::new((x, y), 4, BACKWARD.filled()));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(err)?;
+        }
         // The class strip: one coloured bar per point, on the same x scale.
         let mut band_chart = ChartBuilder::on(&strip)
             .margin_left(12 + 64)
@@ -280,23 +321,48 @@ where
     Ok(())
 }
 
-type Side<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+pub type Side<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-/// A figure of a 2-axis grid (slice `slice` of a 3-axis one): one cell per point coloured by
-/// `color(point index)`, axes at the real parameter values, and a side panel `side_width`
-/// pixels wide that `side` draws (legend, colour bar).
-fn grid_figure(
-    plan: &Plan,
-    slice: u32,
-    title: &str,
+/// The cells of a map: two axes, the index of its first cell (cell `(i, j)` is
+/// `base + j nx + i`) and its title.
+pub struct Grid<'a> {
+    pub ax: &'a Axis,
+    pub ay: &'a Axis,
+    pub base: u64,
+    pub title: String,
+}
+
+impl<'a> Grid<'a> {
+    /// The map of a plan's first two parameter axes (slice `slice` of the third).
+    pub fn of_plan(plan: &'a Plan, slice: u32, title: &str) -> anyhow::Result<Grid<'a>> {
+        anyhow::ensure!(plan.axes.len() >= 2, "a map needs 2 or 3 axes");
+        let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
+        let mut title = format!("{title}: {} x {}", ax.name, ay.name);
+        if plan.axes.len() == 3 {
+            let az = &plan.axes[2];
+            title += &format!(" at {} = {}", az.name, az.value(slice));
+        }
+        let base = slice as u64 * ax.count as u64 * ay.count as u64;
+        Ok(Grid {
+            ax,
+            ay,
+            base,
+            title,
+        })
+    }
+}
+
+/// A figure of a grid: one cell per index coloured by `color(index)`, axes at the real
+/// values, and a side panel `side_width` pixels wide that `side` draws (legend, colour bar).
+pub fn grid_figure(
+    g: &Grid,
     side_width: u32,
     color: impl Fn(u64) -> RGBColor,
     path: &Path,
     side: impl FnOnce(&Side) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
     init_fonts();
-    anyhow::ensure!(plan.axes.len() >= 2, "a map needs 2 or 3 axes");
-    let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
+    let (ax, ay) = (g.ax, g.ay);
     let (nx, ny) = (ax.count as u64, ay.count as u64);
     let half = |a: &crate::plan::Axis| {
         if a.count > 1 {
@@ -308,7 +374,7 @@ fn grid_figure(
     let (hx, hy) = (half(ax), half(ay));
     let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
     let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
-    let base = slice as u64 * nx * ny;
+    let base = g.base;
     let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
     let (w, h) = (
         cell * nx as u32 + side_width + 110,
@@ -317,13 +383,8 @@ fn grid_figure(
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
     let (main, panel) = root.split_horizontally(w - side_width);
-    let mut title = format!("{title}: {} x {}", ax.name, ay.name);
-    if plan.axes.len() == 3 {
-        let az = &plan.axes[2];
-        title += &format!(" at {} = {}", az.name, az.value(slice));
-    }
     let mut chart = ChartBuilder::on(&main)
-        .caption(title, ("sans-serif", 22))
+        .caption(g.title.as_str(), ("sans-serif", 22))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(64)
@@ -365,7 +426,8 @@ pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow
         counts[class_bucket(codes[k as usize])] += 1;
     }
     let color = |i: u64| CLASS_COLORS[class_bucket(codes[i as usize])];
-    grid_figure(plan, slice, "Period map", 230, color, path, |legend| {
+    let grid = Grid::of_plan(plan, slice, "Period map")?;
+    grid_figure(&grid, 230, color, path, |legend| {
         for (k, label) in CLASS_LABELS.iter().enumerate() {
             let y = 60 + 28 * k as i32;
             legend
@@ -388,28 +450,31 @@ pub fn period_map(plan: &Plan, codes: &[i32], slice: u32, path: &Path) -> anyhow
                 ))
                 .map_err(err)?;
         }
-        // The fixed parameters, wrapped, under the legend.
-        let caption = fixed_params_caption(plan);
-        let mut line = String::new();
-        let mut y = 60 + 28 * 10 + 20;
-        for word in caption.split("  ") {
-            if line.len() + word.len() > 26 && !line.is_empty() {
-                legend
-                    .draw(&Text::new(line.clone(), (10, y), ("sans-serif", 12)))
-                    .map_err(err)?;
-                y += 16;
-                line.clear();
-            }
-            if !line.is_empty() {
-                line.push_str("  ");
-            }
-            line.push_str(word);
-        }
-        legend
-            .draw(&Text::new(line, (10, y), ("sans-serif", 12)))
-            .map_err(err)?;
-        Ok(())
+        draw_caption(legend, plan, 60 + 28 * 10 + 20)
     })
+}
+
+/// The fixed parameters, wrapped to a side panel's width, from height `y` down.
+pub fn draw_caption(panel: &Side, plan: &Plan, mut y: i32) -> anyhow::Result<()> {
+    let caption = fixed_params_caption(plan);
+    let mut line = String::new();
+    for word in caption.split("  ") {
+        if line.len() + word.len() > 26 && !line.is_empty() {
+            panel
+                .draw(&Text::new(line.clone(), (10, y), ("sans-serif", 12)))
+                .map_err(err)?;
+            y += 16;
+            line.clear();
+        }
+        if !line.is_empty() {
+            line.push_str("  ");
+        }
+        line.push_str(word);
+    }
+    panel
+        .draw(&Text::new(line, (10, y), ("sans-serif", 12)))
+        .map_err(err)?;
+    Ok(())
 }
 
 /// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
@@ -454,53 +519,46 @@ pub fn lyapunov_map(
     let base = slice as usize * n;
     let lim = lyapunov_limit(&lle[base..base + n]);
     let color = |i: u64| lyapunov_color(lle[i as usize], lim);
-    grid_figure(
-        plan,
-        slice,
-        "Largest Lyapunov exponent",
-        190,
-        color,
-        path,
-        |bar| {
-            // Colour bar: +lim at the top, 0 in the middle, -lim at the bottom.
-            let (top, height) = (60i32, 360i32);
-            for k in 0..height {
-                let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
-                bar.draw(&Rectangle::new(
-                    [(20, top + k), (50, top + k + 1)],
-                    lyapunov_color(Some(v), lim).filled(),
-                ))
-                .map_err(err)?;
-            }
+    let grid = Grid::of_plan(plan, slice, "Largest Lyapunov exponent")?;
+    grid_figure(&grid, 190, color, path, |bar| {
+        // Colour bar: +lim at the top, 0 in the middle, -lim at the bottom.
+        let (top, height) = (60i32, 360i32);
+        for k in 0..height {
+            let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
             bar.draw(&Rectangle::new(
-                [(20, top), (50, top + height)],
-                BLACK.stroke_width(1),
+                [(20, top + k), (50, top + k + 1)],
+                lyapunov_color(Some(v), lim).filled(),
             ))
             .map_err(err)?;
-            for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
-                let y = top + (frac * (height - 1) as f64) as i32;
-                bar.draw(&Text::new(
-                    format!("{v:+.4}"),
-                    (56, y - 7),
-                    ("sans-serif", 14),
-                ))
-                .map_err(err)?;
-            }
+        }
+        bar.draw(&Rectangle::new(
+            [(20, top), (50, top + height)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(err)?;
+        for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
+            let y = top + (frac * (height - 1) as f64) as i32;
             bar.draw(&Text::new(
-                "LLE (1/tau)",
-                (14, top - 30),
-                ("sans-serif", 15),
+                format!("{v:+.4}"),
+                (56, y - 7),
+                ("sans-serif", 14),
             ))
             .map_err(err)?;
-            bar.draw(&Text::new(
-                "grey: diverged",
-                (14, top + height + 16),
-                ("sans-serif", 13),
-            ))
-            .map_err(err)?;
-            Ok(())
-        },
-    )
+        }
+        bar.draw(&Text::new(
+            "LLE (1/tau)",
+            (14, top - 30),
+            ("sans-serif", 15),
+        ))
+        .map_err(err)?;
+        bar.draw(&Text::new(
+            "grey: diverged",
+            (14, top + height + 16),
+            ("sans-serif", 13),
+        ))
+        .map_err(err)?;
+        Ok(())
+    })
 }
 
 /// The plan stored in a scan directory's `scan.json`.
@@ -513,13 +571,31 @@ pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
         .with_context(|| format!("{}: no valid plan", p.display()))
 }
 
+/// What `plot` draws besides what the directory holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    /// State coordinate of bifurcation diagrams (`xj`).
+    pub coord: String,
+    /// An enlargement of the first axis.
+    pub range: Option<(f64, f64)>,
+    /// Period code whose basin fraction `basin_stability_map.png` shows (default: the
+    /// dominant attractor's).
+    pub stability_class: Option<i32>,
+}
+
+impl Default for PlotOptions {
+    fn default() -> Self {
+        PlotOptions {
+            coord: "xj".into(),
+            range: None,
+            stability_class: None,
+        }
+    }
+}
+
 /// Make every figure a scan directory supports; returns the files written.
-/// `coord` is a state name (`xj` by default), `range` an enlargement of the first axis.
-pub fn plot_dir(
-    dir: &Path,
-    coord: &str,
-    range: Option<(f64, f64)>,
-) -> anyhow::Result<Vec<std::path::PathBuf>> {
+pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let coord = o.coord.as_str();
     let coord_i = STATE_NAMES
         .iter()
         .position(|n| *n == coord)
@@ -530,67 +606,109 @@ pub fn plot_dir(
             ))
         })?;
     let plan = read_plan(dir)?;
+    let mut written = Vec::new();
+    if plan.multi_start() {
+        written.extend(super::basins::figures(dir, &plan, o.stability_class)?);
+    }
+    if plan.axes.is_empty() {
+        return Ok(written);
+    }
+    // Per point its forward row (rows of a point come forward first).
     let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
+    let forward: Vec<bool> = (0..periods.len())
+        .map(|r| plan.directions() == 1 || r % 2 == 0)
+        .collect();
     let mut codes = vec![-1i32; plan.n_points() as usize];
-    for (i, c) in periods {
+    for (&(i, c), _) in periods.iter().zip(&forward).filter(|(_, f)| **f) {
         if let Some(slot) = codes.get_mut(i as usize) {
             *slot = c;
         }
     }
-    let lle = crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?;
+    let lle =
+        crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?.map(|l| {
+            l.into_iter()
+                .zip(&forward)
+                .filter(|(_, f)| **f)
+                .map(|(v, _)| v)
+                .collect::<Vec<_>>()
+        });
     if plan.axes.len() == 1 {
-        diagram_of_dir(dir, &plan, &codes, lle.as_deref(), coord, coord_i, range)
+        let d = Diagram {
+            dir,
+            plan: &plan,
+            codes: &codes,
+            lle: lle.as_deref(),
+            coord_i,
+            range: o.range,
+        };
+        written.extend(d.draw(coord)?);
     } else {
-        maps_of_dir(dir, &plan, &codes, lle.as_deref())
+        written.extend(maps_of_dir(dir, &plan, &codes, lle.as_deref())?);
     }
+    Ok(written)
 }
 
-/// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits.
-fn diagram_of_dir(
-    dir: &Path,
-    plan: &Plan,
-    codes: &[i32],
-    lle: Option<&[Option<f64>]>,
-    coord: &str,
+/// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every
+/// start's hits, the backward sweep of `--continuation both` in its own colour.
+struct Diagram<'a> {
+    dir: &'a Path,
+    plan: &'a Plan,
+    codes: &'a [i32],
+    lle: Option<&'a [Option<f64>]>,
     coord_i: usize,
     range: Option<(f64, f64)>,
-) -> anyhow::Result<Vec<std::path::PathBuf>> {
-    let mut written = Vec::new();
-    let mcap = dir.join(outputs::HITS);
-    let bytes = std::fs::read(&mcap).with_context(|| {
-        format!(
-            "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
-            mcap.display()
-        )
-    })?;
-    let axis = plan.axes[0].clone();
-    let mut hits: Vec<(f64, f64)> = Vec::new();
-    let fs = crate::sink::mcap::read_batches(
-        &bytes,
-        |b| {
-            for (i, s) in b.hits() {
-                hits.push((axis.value(plan.coords(i)[0]), s[coord_i]));
-            }
-            Ok(())
-        },
-        |_, _| Ok(()),
-    );
-    if let Some(e) = fs.error {
-        anyhow::bail!("{}: {e}", mcap.display());
+}
+
+impl Diagram<'_> {
+    fn draw(&self, coord: &str) -> anyhow::Result<Vec<std::path::PathBuf>> {
+        let (plan, coord_i) = (self.plan, self.coord_i);
+        let mcap = self.dir.join(outputs::HITS);
+        let bytes = std::fs::read(&mcap).with_context(|| {
+            format!(
+                "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
+                mcap.display()
+            )
+        })?;
+        let axis = plan.axes[0].clone();
+        let (mut hits, mut back): (Vec<(f64, f64)>, Vec<(f64, f64)>) = (Vec::new(), Vec::new());
+        let fs = crate::sink::mcap::read_batches(
+            &bytes,
+            |b| {
+                for (i, s) in b.hits() {
+                    let rp = plan.run_point(i);
+                    let x = axis.value(plan.coords(rp.point)[0]);
+                    match rp.backward {
+                        false => hits.push((x, s[coord_i])),
+                        true => back.push((x, s[coord_i])),
+                    }
+                }
+                Ok(())
+            },
+            |_, _| Ok(()),
+        );
+        if let Some(e) = fs.error {
+            anyhow::bail!("{}: {e}", mcap.display());
+        }
+        let band: Vec<(f64, i32)> = (0..plan.n_points())
+            .map(|i| (axis.value(i as u32), self.codes[i as usize]))
+            .collect();
+        let path = self
+            .dir
+            .join(outputs::bifurcation(coord, self.range) + ".png");
+        let curve: Option<Vec<(f64, f64)>> = self.lle.map(|l| {
+            (0..plan.n_points())
+                .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
+                .collect()
+        });
+        let series = Series {
+            forward: &hits,
+            backward: &back,
+            band: &band,
+            lyapunov: curve.as_deref(),
+        };
+        bifurcation(plan, coord_i, &series, self.range, &path)?;
+        Ok(vec![path.with_extension("svg"), path])
     }
-    let band: Vec<(f64, i32)> = (0..plan.n_points())
-        .map(|i| (axis.value(i as u32), codes[i as usize]))
-        .collect();
-    let path = dir.join(outputs::bifurcation(coord, range) + ".png");
-    let curve: Option<Vec<(f64, f64)>> = lle.as_ref().map(|l| {
-        (0..plan.n_points())
-            .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
-            .collect()
-    });
-    bifurcation(plan, coord_i, &hits, &band, curve.as_deref(), range, &path)?;
-    written.push(path.with_extension("svg"));
-    written.push(path);
-    Ok(written)
 }
 
 /// The period (and Lyapunov) maps of a 2- or 3-axis scan directory.

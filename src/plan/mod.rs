@@ -1,9 +1,18 @@
 //! A scan plan: which parameter points, from which initial states, with which numerics.
 //!
-//! Points form a grid of 1 to 3 axes over any of the twelve parameters, the rest fixed. The
-//! point index runs with the **first axis fastest**: `index = i0 + n0 (i1 + n1 i2)`. That
-//! makes a continuation chain (all points along the first axis for fixed values of the others)
-//! a contiguous index range, so tiles and shards can be cut on chain boundaries by arithmetic.
+//! Points form a grid of 0 to 3 axes over any of the twelve parameters, the rest fixed. The
+//! point index runs with the **first axis fastest**: `index = i0 + n0 (i1 + n1 i2)`.
+//!
+//! Each point runs from one or more starts ([`starts`]: initial-state axes and `--starts`).
+//! The engines integrate **runs**: one start of one point, in one direction for
+//! `--continuation both`. Runs form chains (state carried from position to position), and the
+//! run index is `chain * chain_len + position`, where chain `c` is start `c % S` of grid chain
+//! `c / S` (S starts a point). A grid chain is one point when starting fresh, else all points
+//! along the first axis for fixed values of the others: `n0` positions forward, and for
+//! `both` `n0` more backward (position `n0 + j` is axis index `n0 - 1 - j`). So a chain is a
+//! contiguous run range and all starts of a point are S consecutive chains: tiles and shards
+//! cut on S-chain boundaries by arithmetic, and a tile holds every start of its points. With
+//! one start and one direction, run index = point index.
 
 use std::ops::Range;
 use std::str::FromStr;
@@ -11,6 +20,10 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::model::{ParamError, Params, State, DEFAULT_INITIAL, PARAM_NAMES};
+
+pub mod starts;
+
+pub use starts::{StartRange, Starts, STATE_NAMES};
 
 /// The default `--tol`: 1e-4 of the air gap (max norm of the positions, see
 /// [`crate::section::position_distance`]).
@@ -33,7 +46,7 @@ pub const MAX_PERIODS: u64 = 1 << 30;
 /// Most RK4 steps per forcing period, N = ceil(T / max-step): each point's forcing table holds
 /// 2N + 1 entries.
 pub const MAX_STEPS_PER_PERIOD: u64 = 1 << 20;
-/// At most this many axes.
+/// At most this many parameter axes.
 pub const MAX_AXES: usize = 3;
 
 /// A plan that cannot be run, with the field and what is allowed.
@@ -77,6 +90,24 @@ pub enum PlanError {
     },
     #[error("{0}")]
     Limit(Box<Limit>),
+    #[error(
+        "--axis '{0}': unknown name (parameters: {params}; initial-state axes: {states})",
+        params = PARAM_NAMES.join(", "),
+        states = starts::state_axis_names()
+    )]
+    AxisName(String),
+    #[error("'{0}': not a state component (known: {names})", names = STATE_NAMES.join(", "))]
+    StartName(String),
+    #[error("--start-range '{0}': expected NAME=LO:HI with LO < HI, e.g. xj=-0.4:0.4")]
+    StartRange(String),
+    #[error("--starts needs at least one --start-range NAME=LO:HI (the box the starts fill)")]
+    StartRangeMissing,
+    #[error("--start-range {0}: the component is already an initial-state axis or range")]
+    StartTwice(String),
+    #[error("{field} = {value}: the journal must start inside the magnet poles (|xj|, |yj| < 1)")]
+    StartOutside { field: String, value: String },
+    #[error("--continuation: the first axis must be a parameter axis ({0} is not one, or none is given)")]
+    ContinuationAxis(String),
 }
 
 /// A derived size over its limit: the flag, its value, what it makes, and the limit.
@@ -128,6 +159,11 @@ pub struct Axis {
 }
 
 impl Axis {
+    /// Is this an initial-state axis (`xj0`)?
+    pub fn is_state(&self) -> bool {
+        starts::state_axis_index(&self.name).is_some()
+    }
+
     /// Index of this axis's parameter in [`PARAM_NAMES`].
     pub fn param_index(&self) -> usize {
         Params::index_of(&self.name).expect("validated axis name")
@@ -159,7 +195,9 @@ impl FromStr for Axis {
             return Err(PlanError::AxisSyntax(text.into()));
         }
         let name = name.trim();
-        Params::index_of(name)?;
+        if Params::index_of(name).is_err() && starts::state_axis_index(name).is_none() {
+            return Err(PlanError::AxisName(name.into()));
+        }
         let num = |what, v: &str| {
             v.trim()
                 .parse::<f64>()
@@ -245,7 +283,8 @@ pub struct Tile {
 }
 
 impl Tile {
-    pub fn n_points(&self) -> u64 {
+    /// Runs of the tile (chains times positions).
+    pub fn n_runs(&self) -> u64 {
         (self.chains.end - self.chains.start) * (self.positions.end - self.positions.start) as u64
     }
 }
@@ -258,6 +297,30 @@ pub enum StartMode {
     Fresh,
     /// Along the first axis, each point from the previous point's final state.
     Continuation,
+    /// Continuation forward along the first axis, then backward from the forward sweep's
+    /// last state (hysteresis).
+    Both,
+}
+
+/// Which start and direction of which point a run is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunPoint {
+    pub point: u64,
+    /// Start index within the point.
+    pub start: u32,
+    /// The backward sweep of `--continuation both`.
+    pub backward: bool,
+}
+
+impl RunPoint {
+    /// `forward` or `backward`, the `direction` column.
+    pub fn direction(&self) -> &'static str {
+        if self.backward {
+            "backward"
+        } else {
+            "forward"
+        }
+    }
 }
 
 /// Integration and classification settings.
@@ -375,11 +438,18 @@ impl Numerics {
 pub struct Plan {
     /// Fixed parameter values (an axis overrides its parameter).
     pub params: Params,
-    /// 1 to 3 axes; the first is the continuation axis.
+    /// 0 to 3 parameter axes; the first is the continuation axis.
     pub axes: Vec<Axis>,
-    /// Initial state of every fresh point and of every chain's first point.
+    /// Initial-state axes (`xj0`): a grid of starts at every point.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state_axes: Vec<Axis>,
+    /// Initial state of every fresh point and of every chain's first point (the components
+    /// that state axes and `--starts` do not set).
     pub initial: State<f64>,
     pub start: StartMode,
+    /// `--starts N` Sobol starts per point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub starts: Option<Starts>,
     pub numerics: Numerics,
 }
 
@@ -389,8 +459,10 @@ impl Plan {
         Plan {
             params: Params::SEED,
             axes,
+            state_axes: Vec::new(),
             initial: DEFAULT_INITIAL,
             start: StartMode::Fresh,
+            starts: None,
             numerics: Numerics::default(),
         }
     }
@@ -398,8 +470,12 @@ impl Plan {
     /// Check everything a run depends on; the error names the field.
     pub fn validate(&self) -> Result<(), PlanError> {
         self.params.validate()?;
-        if self.axes.is_empty() {
+        if self.axes.is_empty() && self.state_axes.is_empty() {
             return Err(PlanError::AxisSyntax("(none given)".into()));
+        }
+        if self.start != StartMode::Fresh && self.axes.is_empty() {
+            let first = self.state_axes.first().map_or("-", |a| a.name.as_str());
+            return Err(PlanError::ContinuationAxis(first.into()));
         }
         if self.axes.len() > MAX_AXES {
             return Err(PlanError::TooManyAxes(self.axes.len()));
@@ -422,7 +498,13 @@ impl Plan {
                 })?;
             }
         }
-        let total: u128 = self.axes.iter().map(|a| a.count as u128).product();
+        if let Some(a) = self.axes.iter().find(|a| a.is_state()) {
+            return Err(PlanError::AxisName(a.name.clone()));
+        }
+        starts::validate(&self.state_axes, self.starts.as_ref())?;
+        let total: u128 = self.axes.iter().map(|a| a.count as u128).product::<u128>()
+            * self.n_starts() as u128
+            * self.directions() as u128;
         if total > MAX_POINTS as u128 {
             return Err(PlanError::TooLarge(total));
         }
@@ -440,8 +522,14 @@ impl Plan {
     }
 
     /// Number of grid points.
+    /// Number of grid points (parameter points; 1 without parameter axes).
     pub fn n_points(&self) -> u64 {
         self.axes.iter().map(|a| a.count as u64).product()
+    }
+
+    /// `summary.csv` rows of tile `t`: its points times directions.
+    pub fn tile_rows(&self, t: &Tile) -> u64 {
+        t.n_runs() / self.n_starts()
     }
 
     /// Grid coordinates of a point (unused axes are 0).
@@ -465,34 +553,118 @@ impl Plan {
         p
     }
 
-    /// Points per chain: the first axis's count under continuation, else 1.
+    /// Starts per point: the state grid's cells times `--starts` (1 without either).
+    pub fn n_starts(&self) -> u64 {
+        let grid: u64 = self.state_axes.iter().map(|a| a.count as u64).product();
+        grid * self.starts.as_ref().map_or(1, |s| s.count as u64)
+    }
+
+    /// Does every point run from several starts (state axes or `--starts`)? Then the outputs
+    /// group them into attractors.
+    pub fn multi_start(&self) -> bool {
+        !self.state_axes.is_empty() || self.starts.is_some()
+    }
+
+    /// Sweep directions: 2 for `--continuation both`, else 1.
+    pub fn directions(&self) -> u32 {
+        if self.start == StartMode::Both {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// Points along the first axis (1 without axes).
+    fn first_len(&self) -> u64 {
+        self.axes.first().map_or(1, |a| a.count as u64)
+    }
+
+    /// Positions per chain: 1 when starting fresh, the first axis's count under continuation,
+    /// twice that for `both`.
     pub fn chain_len(&self) -> u64 {
         match self.start {
-            StartMode::Continuation => self.axes[0].count as u64,
+            StartMode::Continuation => self.first_len(),
+            StartMode::Both => 2 * self.first_len(),
             StartMode::Fresh => 1,
         }
     }
 
-    /// Chains (index ranges integrated in order, state carried) within a range of points that
-    /// starts and ends on chain boundaries.
-    pub fn chains(&self, points: Range<u64>) -> impl Iterator<Item = Range<u64>> + '_ {
-        let len = self.chain_len();
-        assert!(
-            points.start.is_multiple_of(len)
-                && (points.end.is_multiple_of(len) || points.end == self.n_points()),
-            "point range {points:?} is not aligned to chains of {len}"
-        );
-        (points.start / len..points.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)
+    /// Grid chains (chains of the first start): points when starting fresh.
+    pub fn n_grid_chains(&self) -> u64 {
+        match self.start {
+            StartMode::Fresh => self.n_points(),
+            _ => self.n_points() / self.first_len(),
+        }
     }
 
-    /// Number of chains (points when starting fresh).
+    /// Number of chains: grid chains times starts.
     pub fn n_chains(&self) -> u64 {
-        self.n_points() / self.chain_len()
+        self.n_grid_chains() * self.n_starts()
     }
 
-    /// Point index of position `pos` along chain `chain`.
-    pub fn point_of(&self, chain: u64, pos: u32) -> u64 {
+    /// Number of runs (points times starts times directions).
+    pub fn n_runs(&self) -> u64 {
+        self.n_chains() * self.chain_len()
+    }
+
+    /// Rows of `summary.csv`: points times directions.
+    pub fn n_rows(&self) -> u64 {
+        self.n_points() * self.directions() as u64
+    }
+
+    /// Run index of position `pos` along chain `chain`.
+    pub fn run_of(&self, chain: u64, pos: u32) -> u64 {
         chain * self.chain_len() + pos as u64
+    }
+
+    /// The point, start and direction of run `run`.
+    pub fn run_point(&self, run: u64) -> RunPoint {
+        let len = self.chain_len();
+        let (chain, pos) = (run / len, run % len);
+        let s = self.n_starts();
+        let (g, start) = (chain / s, (chain % s) as u32);
+        let n0 = self.first_len();
+        let backward = self.start == StartMode::Both && pos >= n0;
+        let i0 = if backward { 2 * n0 - 1 - pos } else { pos };
+        let point = match self.start {
+            StartMode::Fresh => g,
+            _ => g * n0 + i0,
+        };
+        RunPoint {
+            point,
+            start,
+            backward,
+        }
+    }
+
+    /// The parameters of run `run`.
+    pub fn run_params(&self, run: u64) -> Params {
+        self.point_params(self.run_point(run).point)
+    }
+
+    /// Start state `start` of a point: state grid cell `start % G`, Sobol sample
+    /// `start / G`, the rest from `initial`.
+    pub fn start_state(&self, start: u32) -> State<f64> {
+        let mut s = self.initial;
+        let mut rest = start as u64;
+        for a in &self.state_axes {
+            let i = (rest % a.count as u64) as u32;
+            rest /= a.count as u64;
+            let c = starts::state_axis_index(&a.name).expect("validated state axis");
+            s[c] = a.value(i);
+        }
+        match &self.starts {
+            Some(st) => st.state(&s, rest as u32),
+            None => s,
+        }
+    }
+
+    /// The state chain `chain` starts from (and restarts from after a divergence).
+    pub fn chain_initial(&self, chain: u64) -> State<f64> {
+        if !self.multi_start() {
+            return self.initial;
+        }
+        self.start_state((chain % self.n_starts()) as u32)
     }
 
     /// The tile covering whole chains `chains` (all positions).
@@ -503,11 +675,35 @@ impl Plan {
         }
     }
 
-    /// A tile's points, chain by chain, positions in order (the order engines return runs).
-    pub fn tile_points<'a>(&'a self, t: &'a Tile) -> impl Iterator<Item = u64> + 'a {
+    /// A tile's runs, chain by chain, positions in order (the order engines return them).
+    pub fn tile_runs<'a>(&'a self, t: &'a Tile) -> impl Iterator<Item = u64> + 'a {
         t.chains
             .clone()
-            .flat_map(move |c| t.positions.clone().map(move |p| self.point_of(c, p)))
+            .flat_map(move |c| t.positions.clone().map(move |p| self.run_of(c, p)))
+    }
+
+    /// A tile's row groups: for each point (and direction) of the tile, the offsets of its
+    /// starts' runs in [`Plan::tile_runs`] order. Tiles hold whole S-chain blocks.
+    pub fn tile_groups(&self, t: &Tile) -> Vec<(RunPoint, Vec<usize>)> {
+        let s = self.n_starts() as usize;
+        let seg = (t.positions.end - t.positions.start) as usize;
+        let n = (t.chains.end - t.chains.start) as usize;
+        debug_assert!(
+            n.is_multiple_of(s),
+            "tile {t:?} is not aligned to {s} starts"
+        );
+        let mut out = Vec::with_capacity(n / s * seg);
+        for b in 0..n / s {
+            for k in 0..seg {
+                let offsets: Vec<usize> = (0..s).map(|j| (b * s + j) * seg + k).collect();
+                let first = self.run_of(
+                    t.chains.start + (b * s) as u64,
+                    t.positions.start + k as u32,
+                );
+                out.push((self.run_point(first), offsets));
+            }
+        }
+        out
     }
 
     /// The parameter columns of `summary.csv`: `omega, mu, k` always, then any other axis
@@ -549,7 +745,7 @@ mod tests {
         ));
         assert!(matches!(
             "bogus=0:1:3".parse::<Axis>(),
-            Err(PlanError::Param(ParamError::Unknown(_)))
+            Err(PlanError::AxisName(_))
         ));
         assert!(matches!(
             "k=a:1:3".parse::<Axis>(),

@@ -1,0 +1,285 @@
+//! Figures of multi-start scans, from `starts.csv` and `attractors.csv`:
+//!
+//! - `basin_map.png`: two initial-state axes at one parameter point; each cell is a start,
+//!   coloured by the attractor it reached, legend "A0: P1" (id and class), diverged in its
+//!   own colour;
+//! - `coexistence_map.png`: over two parameter axes, the number of distinct attractors found
+//!   at each point;
+//! - `basin_stability_map.png`: over two parameter axes, the fraction of starts reaching the
+//!   dominant attractor, or (`--stability-class P1`) an attractor of that class.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use plotters::prelude::*;
+
+use crate::outputs::{self, ATTRACTORS, BASIN_MAP, BASIN_STABILITY_MAP, COEXISTENCE_MAP, STARTS};
+use crate::plan::Plan;
+
+use super::png::{draw_caption, grid_figure, Grid, Side};
+
+/// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
+/// past the palette share its last colour, and the legend says so.
+const ATTRACTOR_COLORS: [RGBColor; 12] = [
+    RGBColor(0x00, 0x72, 0xB2),
+    RGBColor(0xE6, 0x9F, 0x00),
+    RGBColor(0x00, 0x9E, 0x73),
+    RGBColor(0xCC, 0x79, 0xA7),
+    RGBColor(0x56, 0xB4, 0xE9),
+    RGBColor(0xD5, 0x5E, 0x00),
+    RGBColor(0xF0, 0xE4, 0x42),
+    RGBColor(0x33, 0x22, 0x88),
+    RGBColor(0x88, 0xCC, 0xEE),
+    RGBColor(0x11, 0x77, 0x33),
+    RGBColor(0x99, 0x99, 0x33),
+    RGBColor(0xAA, 0x44, 0x99),
+];
+const DIVERGED: RGBColor = RGBColor(0x7F, 0x00, 0x00);
+
+/// A table's named columns, every row as strings.
+struct Table {
+    header: Vec<String>,
+    rows: Vec<csv::StringRecord>,
+}
+
+impl Table {
+    fn read(path: &Path) -> anyhow::Result<Table> {
+        let mut r =
+            csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+        let header = r.headers()?.iter().map(String::from).collect();
+        let rows = r.records().collect::<Result<_, _>>()?;
+        Ok(Table { header, rows })
+    }
+
+    fn col(&self, name: &str) -> anyhow::Result<usize> {
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .with_context(|| format!("no '{name}' column"))
+    }
+
+    /// Column `name` of every row (forward rows only for both-way plans).
+    fn numbers<T: std::str::FromStr>(&self, name: &str) -> anyhow::Result<Vec<T>> {
+        let c = self.col(name)?;
+        let dir = self.col("direction").ok();
+        self.rows
+            .iter()
+            .filter(|r| dir.is_none_or(|d| &r[d] == "forward"))
+            .map(|r| {
+                r[c].parse()
+                    .map_err(|_| anyhow::anyhow!("{name}: bad value '{}'", &r[c]))
+            })
+            .collect()
+    }
+}
+
+/// Every multi-start figure `dir`'s plan supports; `stability_class` is a period code.
+pub fn figures(
+    dir: &Path,
+    plan: &Plan,
+    stability_class: Option<i32>,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    if plan.axes.is_empty() && plan.state_axes.len() == 2 {
+        let path = dir.join(BASIN_MAP);
+        basin_map(dir, plan, &path)?;
+        out.push(path);
+    }
+    if plan.axes.len() == 2 {
+        let summary = Table::read(&dir.join(outputs::SUMMARY))?;
+        let counts: Vec<u32> = summary.numbers("attractors")?;
+        let path = dir.join(COEXISTENCE_MAP);
+        coexistence_map(plan, &counts, &path)?;
+        out.push(path);
+        let stability = match stability_class {
+            None => summary.numbers("dominant_fraction")?,
+            Some(code) => class_fractions(dir, plan, code)?,
+        };
+        let path = dir.join(BASIN_STABILITY_MAP);
+        stability_map(plan, &stability, stability_class, &path)?;
+        out.push(path);
+    }
+    Ok(out)
+}
+
+/// Per point, the fraction of starts that reached an attractor of period code `code`.
+fn class_fractions(dir: &Path, plan: &Plan, code: i32) -> anyhow::Result<Vec<f64>> {
+    let t = Table::read(&dir.join(ATTRACTORS))?;
+    let points: Vec<u64> = t.numbers("point")?;
+    let periods: Vec<i32> = t.numbers("period")?;
+    let fractions: Vec<f64> = t.numbers("fraction")?;
+    let mut out = vec![0.0; plan.n_points() as usize];
+    for ((p, c), f) in points.iter().zip(&periods).zip(&fractions) {
+        if *c == code {
+            if let Some(slot) = out.get_mut(*p as usize) {
+                *slot += f;
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The basin map of a plan of two state axes at one point.
+fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
+    let starts = Table::read(&dir.join(STARTS))?;
+    let of_start: Vec<i32> = starts.numbers("attractor")?;
+    let attractors = Table::read(&dir.join(ATTRACTORS))?;
+    let ids: Vec<i32> = attractors.numbers("attractor")?;
+    let periods: Vec<i32> = attractors.numbers("period")?;
+    let fractions: Vec<f64> = attractors.numbers("fraction")?;
+    let n_cells = (plan.state_axes[0].count * plan.state_axes[1].count) as usize;
+    anyhow::ensure!(
+        of_start.len() >= n_cells,
+        "{}: {} starts, the grid has {n_cells}",
+        STARTS,
+        of_start.len()
+    );
+    let color = |id: i32| match id {
+        i if i < 0 => DIVERGED,
+        i => ATTRACTOR_COLORS[(i as usize).min(ATTRACTOR_COLORS.len() - 1)],
+    };
+    let grid = Grid {
+        ax: &plan.state_axes[0],
+        ay: &plan.state_axes[1],
+        // Cell (i, j) is start i + nx j: the first state axis runs fastest. With --starts
+        // too, the map shows Sobol sample 0 of each cell.
+        base: 0,
+        title: format!(
+            "Basins of attraction: {} x {}",
+            plan.state_axes[0].name, plan.state_axes[1].name
+        ),
+    };
+    let legend: Vec<(RGBColor, String)> = ids
+        .iter()
+        .zip(&periods)
+        .zip(&fractions)
+        .map(|((&id, &p), &f)| {
+            let name = match id {
+                -1 => "diverged".to_string(),
+                id => format!("A{id}: {}", class_name(p)),
+            };
+            (color(id), format!("{name} ({:.1} %)", 100.0 * f))
+        })
+        .collect();
+    grid_figure(
+        &grid,
+        260,
+        |i| color(of_start[i as usize]),
+        path,
+        |side| {
+            let more = ids.len() > ATTRACTOR_COLORS.len();
+            draw_legend(
+                side,
+                plan,
+                &legend,
+                more.then_some("ids past A11 share A11's colour"),
+            )
+        },
+    )
+}
+
+/// "P1", "non-synchronous", "diverged" for a period code.
+fn class_name(code: i32) -> String {
+    match code {
+        c if c > 0 => format!("P{c}"),
+        0 => "non-synchronous".into(),
+        _ => "diverged".into(),
+    }
+}
+
+/// Swatches with labels, an optional note, then the plan's fixed parameters.
+fn draw_legend(
+    side: &Side,
+    plan: &Plan,
+    items: &[(RGBColor, String)],
+    note: Option<&str>,
+) -> anyhow::Result<()> {
+    let e = |e| anyhow::anyhow!("drawing: {e:?}");
+    let mut y = 60;
+    for (c, label) in items {
+        side.draw(&Rectangle::new([(10, y), (30, y + 18)], c.filled()))
+            .map_err(e)?;
+        side.draw(&Rectangle::new(
+            [(10, y), (30, y + 18)],
+            BLACK.stroke_width(1),
+        ))
+        .map_err(e)?;
+        side.draw(&Text::new(label.clone(), (38, y + 2), ("sans-serif", 15)))
+            .map_err(e)?;
+        y += 28;
+    }
+    if let Some(n) = note {
+        side.draw(&Text::new(n.to_string(), (10, y), ("sans-serif", 12)))
+            .map_err(e)?;
+        y += 20;
+    }
+    draw_caption(side, plan, y + 20)
+}
+
+/// Number of attractors per point over two parameter axes.
+fn coexistence_map(plan: &Plan, counts: &[u32], path: &Path) -> anyhow::Result<()> {
+    let max = counts.iter().copied().max().unwrap_or(0);
+    let shades = |n: u32| match n {
+        0 => DIVERGED,
+        1 => RGBColor(0xF7, 0xF7, 0xF7),
+        2 => RGBColor(0x92, 0xC5, 0xDE),
+        3 => RGBColor(0x43, 0x93, 0xC3),
+        4 => RGBColor(0x21, 0x66, 0xAC),
+        _ => RGBColor(0x05, 0x30, 0x61),
+    };
+    let mut per: BTreeMap<u32, u64> = BTreeMap::new();
+    for &c in counts {
+        *per.entry(c.min(5)).or_default() += 1;
+    }
+    let grid = Grid::of_plan(plan, 0, "Coexisting attractors")?;
+    let legend: Vec<(RGBColor, String)> = per
+        .iter()
+        .map(|(&n, &k)| {
+            let label = match n {
+                0 => "none (all diverged)".to_string(),
+                5 => "5 or more".to_string(),
+                n => n.to_string(),
+            };
+            (shades(n), format!("{label} ({k} points)"))
+        })
+        .collect();
+    let note = format!("most at one point: {max}");
+    grid_figure(
+        &grid,
+        260,
+        |i| shades(counts[i as usize]),
+        path,
+        |side| draw_legend(side, plan, &legend, Some(&note)),
+    )
+}
+
+/// Basin stability per point over two parameter axes: 0 white to 1 dark green.
+fn stability_map(
+    plan: &Plan,
+    fraction: &[f64],
+    class: Option<i32>,
+    path: &Path,
+) -> anyhow::Result<()> {
+    let shade = |f: f64| {
+        let t = f.clamp(0.0, 1.0);
+        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+        RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
+    };
+    let what = match class {
+        None => "starts reaching the dominant attractor".to_string(),
+        Some(c) => format!("starts reaching {}", class_name(c)),
+    };
+    let grid = Grid::of_plan(plan, 0, "Basin stability")?;
+    let legend: Vec<(RGBColor, String)> = [1.0, 0.75, 0.5, 0.25, 0.0]
+        .iter()
+        .map(|&f| (shade(f), format!("{:.0} %", 100.0 * f)))
+        .collect();
+    grid_figure(
+        &grid,
+        260,
+        |i| shade(fraction[i as usize]),
+        path,
+        |side| draw_legend(side, plan, &legend, Some(&what)),
+    )
+}
