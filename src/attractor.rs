@@ -366,7 +366,7 @@ mod tests {
         // from two starts (one cloud) and a chaotic band on another interval.
         let p2 = |x: f64| if x > 0.5 { 0.2 } else { 0.8 };
         let tent = |x: f64| if x < 0.5 { 1.99 * x } else { 1.99 * (1.0 - x) };
-        let shifted = |x: f64| 3.0 + tent(x - 3.0) * 0.5;
+        let shifted = |x: f64| 3.0 + tent(x - 3.0);
         let runs = vec![
             orbit(0.1, p2, 128),
             orbit(0.9, p2, 129),
@@ -410,7 +410,11 @@ mod tests {
         let view = |id: &Identified| {
             id.attractors
                 .iter()
-                .map(|a| (a.class, a.starts, a.section.map(|s| s[2].to_bits())))
+                // A cloud's section point is its lowest start's last hit: not order-free.
+                .map(|a| match a.class {
+                    Class::Periodic(_) => (a.class, a.starts, a.section.map(|s| s[2].to_bits())),
+                    _ => (a.class, a.starts, None),
+                })
                 .collect::<Vec<_>>()
         };
         assert_eq!(view(&a), view(&b));

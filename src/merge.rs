@@ -86,7 +86,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     write_merged_meta(&by_index, &first, has_hits, out)?;
     let mut written = vec![out.join(SUMMARY)];
     if has_hits || first.plan.axes.len() > 1 {
-        written.extend(crate::sink::png::plot_dir(out, &Default::default())?);
+        written.extend(crate::sink::plot::plot_dir(out, &Default::default())?);
     }
     Ok(written)
 }

@@ -312,6 +312,108 @@ fn cases() -> Vec<Case> {
             "--record"
         ),
         scan!(
+            "--starts 0",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--starts",
+                "0",
+                "--start-range",
+                "xj=0:0.1"
+            ],
+            "--starts = 0"
+        ),
+        scan!(
+            "--starts without a box",
+            ["--axis", "k=0:5:2", "--starts", "8"],
+            "--start-range"
+        ),
+        scan!(
+            "--start-range without --starts",
+            ["--axis", "k=0:5:2", "--start-range", "xj=0:0.1"],
+            "--starts N"
+        ),
+        scan!(
+            "--start-range at the magnet poles",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--starts",
+                "4",
+                "--start-range",
+                "xj=-1.5:0.5"
+            ],
+            "--start-range xj = -1.5:0.5"
+        ),
+        scan!(
+            "--start-range of no component",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--starts",
+                "4",
+                "--start-range",
+                "q=0:1"
+            ],
+            "'q': not a state component"
+        ),
+        scan!(
+            "--start-range LO >= HI",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--starts",
+                "4",
+                "--start-range",
+                "xj=0.2:0.1"
+            ],
+            "--start-range 'xj=0.2:0.1'"
+        ),
+        scan!(
+            "too many starts a point",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--starts",
+                "2000000",
+                "--start-range",
+                "xj=0:0.1"
+            ],
+            "at most 1048576 starts"
+        ),
+        scan!(
+            "state axis at the magnet poles",
+            ["--axis", "yj0=-0.5:1:3"],
+            "--axis yj0 = -0.5:1"
+        ),
+        scan!(
+            "state axis and start range on one component",
+            [
+                "--axis",
+                "xj0=0:0.1:3",
+                "--starts",
+                "2",
+                "--start-range",
+                "xj=0:0.1"
+            ],
+            "--start-range xj: the component is already"
+        ),
+        scan!(
+            "continuation without a parameter axis",
+            ["--axis", "xj0=0:0.1:3", "--continuation"],
+            "--continuation: the first axis must be a parameter axis"
+        ),
+        scan!(
+            "--continuation sideways",
+            ["--axis", "k=0:5:2", "--continuation", "sideways"],
+            "--continuation"
+        ),
+        scan!(
+            "--stability-class not a class",
+            ["--axis", "k=0:5:2", "--stability-class", "Q1"],
+            "--stability-class 'Q1'"
+        ),
+        scan!(
             "--config missing",
             ["--config", "/nonexistent/scan.toml"],
             "--config /nonexistent/scan.toml"

@@ -629,7 +629,13 @@ mod tests {
         ("axis", &["--axis", "k=0:5:11", "--axis", "mu=0:0.4:3"]),
         ("set", &["--set", "omega=0.9", "--set", "u=0.1"]),
         ("initial", &["--initial", "0,0,0.02,-0.01,0,0,0.5,0"]),
-        ("continuation", &["--continuation"]),
+        ("continuation", &["--continuation", "both"]),
+        ("starts", &["--starts", "8"]),
+        (
+            "start_range",
+            &["--start-range", "xj=-0.4:0.4", "--start-range", "vyj=-1:1"],
+        ),
+        ("start_seed", &["--start-seed", "5"]),
         ("transient", &["--transient", "123"]),
         ("record", &["--record", "77"]),
         ("max_step", &["--max-step", "0.015"]),
@@ -646,6 +652,7 @@ mod tests {
         ("no_hits", &["--no-hits"]),
         ("no_plots", &["--no-plots"]),
         ("coord", &["--coord", "vyj"]),
+        ("stability_class", &["--stability-class", "P2"]),
         ("tile", &["--tile", "9"]),
     ];
 

@@ -4,7 +4,7 @@ use std::fmt::Write;
 
 use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
-use rotorsweep::sink::png::PlotOptions;
+use rotorsweep::sink::plot::PlotOptions;
 use rotorsweep::InputError;
 
 use crate::cli::settings::parse_class;
@@ -20,7 +20,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         return Err(InputError::new(format!("plot {}: not a directory", a.dir.display())).into());
     }
     let _lock = DirLock::acquire(&a.dir, "plot")?;
-    for f in rotorsweep::sink::png::plot_dir(&a.dir, &opts)? {
+    for f in rotorsweep::sink::plot::plot_dir(&a.dir, &opts)? {
         writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())

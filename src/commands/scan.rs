@@ -17,7 +17,7 @@ use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::progress::ProgressMode;
 use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport, Window};
-use rotorsweep::sink::png;
+use rotorsweep::sink::plot;
 use rotorsweep::InputError;
 
 use crate::cli::settings::{explicit, ids, to_toml, with_flag, ConfigFile};
@@ -87,12 +87,12 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
     // Figures first: they never depend on stdout being writable.
     let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
     let figures = if !a.output.no_plots && can_plot {
-        let opts = png::PlotOptions {
+        let opts = plot::PlotOptions {
             coord: a.output.coord.clone(),
             range: None,
             stability_class: a.output.stability_code()?,
         };
-        png::plot_dir(&dir, &opts)?
+        plot::plot_dir(&dir, &opts)?
     } else {
         Vec::new()
     };

@@ -91,7 +91,7 @@ pub enum PlanError {
     #[error("{0}")]
     Limit(Box<Limit>),
     #[error(
-        "--axis '{0}': unknown name (parameters: {params}; initial-state axes: {states})",
+        "--axis '{0}': unknown parameter '{0}' (parameters: {params}; initial-state axes: {states})",
         params = PARAM_NAMES.join(", "),
         states = starts::state_axis_names()
     )]
@@ -477,6 +477,10 @@ impl Plan {
             let first = self.state_axes.first().map_or("-", |a| a.name.as_str());
             return Err(PlanError::ContinuationAxis(first.into()));
         }
+        if let Some(a) = self.axes.iter().find(|a| a.is_state()) {
+            // State axes live in `state_axes`; here the name is not a parameter.
+            return Err(PlanError::AxisName(a.name.clone()));
+        }
         if self.axes.len() > MAX_AXES {
             return Err(PlanError::TooManyAxes(self.axes.len()));
         }
@@ -497,9 +501,6 @@ impl Plan {
                     }
                 })?;
             }
-        }
-        if let Some(a) = self.axes.iter().find(|a| a.is_state()) {
-            return Err(PlanError::AxisName(a.name.clone()));
         }
         starts::validate(&self.state_axes, self.starts.as_ref())?;
         let total: u128 = self.axes.iter().map(|a| a.count as u128).product::<u128>()
@@ -610,6 +611,18 @@ impl Plan {
     /// Rows of `summary.csv`: points times directions.
     pub fn n_rows(&self) -> u64 {
         self.n_points() * self.directions() as u64
+    }
+
+    /// Chains (run index ranges integrated in order, state carried) within a range of runs
+    /// that starts and ends on chain boundaries.
+    pub fn chains(&self, runs: Range<u64>) -> impl Iterator<Item = Range<u64>> + '_ {
+        let len = self.chain_len();
+        assert!(
+            runs.start.is_multiple_of(len)
+                && (runs.end.is_multiple_of(len) || runs.end == self.n_runs()),
+            "run range {runs:?} is not aligned to chains of {len}"
+        );
+        (runs.start / len..runs.end.div_ceil(len)).map(move |c| c * len..(c + 1) * len)
     }
 
     /// Run index of position `pos` along chain `chain`.
@@ -779,6 +792,44 @@ mod tests {
         let c: Vec<_> = plan.chains(0..12).collect();
         assert_eq!(c, vec![0..4, 4..8, 8..12]);
         assert_eq!(plan.chains(4..8).collect::<Vec<_>>(), vec![4..8]);
+    }
+
+    #[test]
+    fn runs_map_to_points_starts_and_directions() {
+        let mut plan = Plan::new(vec![
+            "k=0:5:3".parse().unwrap(),
+            "mu=0:0.4:2".parse().unwrap(),
+        ]);
+        plan.state_axes = vec!["xj0=-0.5:0.5:2".parse().unwrap()];
+        plan.start = StartMode::Both;
+        assert_eq!(
+            (plan.n_starts(), plan.chain_len(), plan.n_chains()),
+            (2, 6, 4)
+        );
+        assert_eq!((plan.n_runs(), plan.n_rows()), (24, 12));
+        // Chain 3 = start 1 of grid chain 1 (mu = 0.4); position 4 = backward at k index 1.
+        let rp = plan.run_point(plan.run_of(3, 4));
+        assert_eq!((rp.point, rp.start, rp.backward), (4, 1, true));
+        assert_eq!(plan.run_point(plan.run_of(3, 2)).point, 5);
+        assert_eq!(plan.run_point(plan.run_of(3, 3)).point, 5);
+        assert_eq!(plan.chain_initial(3)[2], 0.5);
+        assert_eq!(plan.chain_initial(2)[2], -0.5);
+        // A tile of one grid chain groups each point's two starts, forward then backward.
+        let tile = plan.whole_chains(2..4);
+        let groups = plan.tile_groups(&tile);
+        assert_eq!(groups.len(), 6);
+        assert_eq!(groups[0].1, vec![0, 6]);
+        assert_eq!((groups[4].0.point, groups[4].0.backward), (4, true));
+        plan.validate().unwrap();
+        plan.state_axes = vec!["xj0=-1.5:0.5:2".parse().unwrap()];
+        let e = plan.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("--axis xj0") && e.contains("magnet poles"),
+            "{e}"
+        );
+        plan.state_axes.clear();
+        plan.axes = vec!["xj0=0:0.1:2".parse().unwrap()];
+        assert!(matches!(plan.validate(), Err(PlanError::AxisName(_))));
     }
 
     #[test]

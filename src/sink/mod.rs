@@ -1,8 +1,9 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]).
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]; a directory's figures in [`plot`]).
 
 pub mod basins;
 pub mod cdr;
 pub mod csv;
 pub mod mcap;
+pub mod plot;
 pub mod png;

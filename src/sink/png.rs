@@ -1,9 +1,9 @@
-//! Figures: bifurcation diagrams (1-axis scans) and period maps (2- and 3-axis scans), as PNG
-//! (and SVG for the bifurcation diagram), drawn with plotters.
+//! Drawing figures: bifurcation diagrams (1-axis scans) and period and Lyapunov maps (2- and
+//! 3-axis scans), as PNG (and SVG for the bifurcation diagram), with plotters; the map grid
+//! and its side panel are shared with [`super::basins`].
 //!
-//! Plots are always made from a scan directory's files (`scan.json`, `summary.csv`,
-//! `hits.mcap`), never from engine memory, so `rotorsweep plot DIR` re-makes exactly what
-//! `scan` made. The DejaVu Sans font is compiled in (crate `dejavu`) and registered with
+//! Plots are always made from a scan directory's files ([`super::plot`]), never from engine
+//! memory, so `rotorsweep plot DIR` re-makes exactly what `scan` made. The DejaVu Sans font is compiled in (crate `dejavu`) and registered with
 //! plotters' ab_glyph backend: no system fontconfig, same pixels everywhere.
 //!
 //! Class colours are a fixed colour-blind-safe palette (Okabe & Ito, "Color Universal
@@ -16,7 +16,6 @@ use anyhow::Context;
 use plotters::prelude::*;
 
 use crate::model::{PARAM_NAMES, STATE_NAMES};
-use crate::outputs;
 use crate::plan::{Axis, Plan, StartMode};
 
 /// Class buckets of the period map legend, in legend order.
@@ -559,187 +558,4 @@ pub fn lyapunov_map(
         .map_err(err)?;
         Ok(())
     })
-}
-
-/// The plan stored in a scan directory's `scan.json`.
-pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
-    let p = dir.join(outputs::SCAN_JSON);
-    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
-    serde_json::from_value(v["plan"].clone())
-        .with_context(|| format!("{}: no valid plan", p.display()))
-}
-
-/// What `plot` draws besides what the directory holds.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlotOptions {
-    /// State coordinate of bifurcation diagrams (`xj`).
-    pub coord: String,
-    /// An enlargement of the first axis.
-    pub range: Option<(f64, f64)>,
-    /// Period code whose basin fraction `basin_stability_map.png` shows (default: the
-    /// dominant attractor's).
-    pub stability_class: Option<i32>,
-}
-
-impl Default for PlotOptions {
-    fn default() -> Self {
-        PlotOptions {
-            coord: "xj".into(),
-            range: None,
-            stability_class: None,
-        }
-    }
-}
-
-/// Make every figure a scan directory supports; returns the files written.
-pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::PathBuf>> {
-    let coord = o.coord.as_str();
-    let coord_i = STATE_NAMES
-        .iter()
-        .position(|n| *n == coord)
-        .ok_or_else(|| {
-            crate::InputError::new(format!(
-                "--coord '{coord}': allowed {}",
-                STATE_NAMES.join(", ")
-            ))
-        })?;
-    let plan = read_plan(dir)?;
-    let mut written = Vec::new();
-    if plan.multi_start() {
-        written.extend(super::basins::figures(dir, &plan, o.stability_class)?);
-    }
-    if plan.axes.is_empty() {
-        return Ok(written);
-    }
-    // Per point its forward row (rows of a point come forward first).
-    let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
-    let forward: Vec<bool> = (0..periods.len())
-        .map(|r| plan.directions() == 1 || r % 2 == 0)
-        .collect();
-    let mut codes = vec![-1i32; plan.n_points() as usize];
-    for (&(i, c), _) in periods.iter().zip(&forward).filter(|(_, f)| **f) {
-        if let Some(slot) = codes.get_mut(i as usize) {
-            *slot = c;
-        }
-    }
-    let lle =
-        crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?.map(|l| {
-            l.into_iter()
-                .zip(&forward)
-                .filter(|(_, f)| **f)
-                .map(|(v, _)| v)
-                .collect::<Vec<_>>()
-        });
-    if plan.axes.len() == 1 {
-        let d = Diagram {
-            dir,
-            plan: &plan,
-            codes: &codes,
-            lle: lle.as_deref(),
-            coord_i,
-            range: o.range,
-        };
-        written.extend(d.draw(coord)?);
-    } else {
-        written.extend(maps_of_dir(dir, &plan, &codes, lle.as_deref())?);
-    }
-    Ok(written)
-}
-
-/// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every
-/// start's hits, the backward sweep of `--continuation both` in its own colour.
-struct Diagram<'a> {
-    dir: &'a Path,
-    plan: &'a Plan,
-    codes: &'a [i32],
-    lle: Option<&'a [Option<f64>]>,
-    coord_i: usize,
-    range: Option<(f64, f64)>,
-}
-
-impl Diagram<'_> {
-    fn draw(&self, coord: &str) -> anyhow::Result<Vec<std::path::PathBuf>> {
-        let (plan, coord_i) = (self.plan, self.coord_i);
-        let mcap = self.dir.join(outputs::HITS);
-        let bytes = std::fs::read(&mcap).with_context(|| {
-            format!(
-                "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
-                mcap.display()
-            )
-        })?;
-        let axis = plan.axes[0].clone();
-        let (mut hits, mut back): (Vec<(f64, f64)>, Vec<(f64, f64)>) = (Vec::new(), Vec::new());
-        let fs = crate::sink::mcap::read_batches(
-            &bytes,
-            |b| {
-                for (i, s) in b.hits() {
-                    let rp = plan.run_point(i);
-                    let x = axis.value(plan.coords(rp.point)[0]);
-                    match rp.backward {
-                        false => hits.push((x, s[coord_i])),
-                        true => back.push((x, s[coord_i])),
-                    }
-                }
-                Ok(())
-            },
-            |_, _| Ok(()),
-        );
-        if let Some(e) = fs.error {
-            anyhow::bail!("{}: {e}", mcap.display());
-        }
-        let band: Vec<(f64, i32)> = (0..plan.n_points())
-            .map(|i| (axis.value(i as u32), self.codes[i as usize]))
-            .collect();
-        let path = self
-            .dir
-            .join(outputs::bifurcation(coord, self.range) + ".png");
-        let curve: Option<Vec<(f64, f64)>> = self.lle.map(|l| {
-            (0..plan.n_points())
-                .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
-                .collect()
-        });
-        let series = Series {
-            forward: &hits,
-            backward: &back,
-            band: &band,
-            lyapunov: curve.as_deref(),
-        };
-        bifurcation(plan, coord_i, &series, self.range, &path)?;
-        Ok(vec![path.with_extension("svg"), path])
-    }
-}
-
-/// The period (and Lyapunov) maps of a 2- or 3-axis scan directory.
-fn maps_of_dir(
-    dir: &Path,
-    plan: &Plan,
-    codes: &[i32],
-    lle: Option<&[Option<f64>]>,
-) -> anyhow::Result<Vec<std::path::PathBuf>> {
-    let mut written = Vec::new();
-    if plan.axes.len() == 2 {
-        let path = dir.join(outputs::period_map(None));
-        period_map(plan, codes, 0, &path)?;
-        written.push(path);
-        if let Some(l) = &lle {
-            let path = dir.join(outputs::lyapunov_map(None));
-            lyapunov_map(plan, l, 0, &path)?;
-            written.push(path);
-        }
-    } else {
-        for s in 0..plan.axes[2].count {
-            let slice = Some((plan.axes[2].name.as_str(), s));
-            let path = dir.join(outputs::period_map(slice));
-            period_map(plan, codes, s, &path)?;
-            written.push(path);
-            if let Some(l) = &lle {
-                let path = dir.join(outputs::lyapunov_map(slice));
-                lyapunov_map(plan, l, s, &path)?;
-                written.push(path);
-            }
-        }
-    }
-    Ok(written)
 }
