@@ -2,8 +2,9 @@
 //!
 //! Checks that every shard directory is a finished scan of the same plan with the same engine
 //! and precision, that the shard indices are exactly `0..N` once each, then writes the merged
-//! `summary.csv` (shards are contiguous chain ranges, so their rows concatenate in point
-//! order), one `hits.mcap` (every shard's messages in shard order, batch times and tile
+//! `summary.csv`, and for multi-start plans `attractors.csv` and `starts.csv` (shards are
+//! contiguous ranges of whole points, all starts of a point in one shard, so their rows
+//! concatenate in point order), one `hits.mcap` (every shard's messages in shard order, batch times and tile
 //! numbers renumbered as one scan's), `scan.json`, a finished `manifest.json` and the figures.
 
 use std::collections::BTreeMap;
@@ -14,7 +15,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::checkpoint::{write_durable, Manifest, Shard};
-use crate::outputs::{self, HITS, SCAN_JSON, SUMMARY};
+use crate::outputs::{self, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY};
+use crate::plan::StartMode;
 use crate::scan::{count_classes, prepare_out_dir};
 use crate::sink::csv::read_summary_periods;
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
@@ -31,17 +33,35 @@ fn check_shard(m: &Manifest, d: &Path) -> Result<(), InputError> {
     let bad = |what: String| InputError::new(format!("{}: {what}", d.display()));
     let summary = d.join(SUMMARY);
     let rows = read_summary_periods(&summary).map_err(|e| bad(format!("{e:#}")))?;
-    let first = m.chains.start * m.plan.chain_len();
+    let plan = &m.plan;
+    let grid_chain = m.chains.start / plan.n_starts();
+    let first = match plan.start {
+        StartMode::Fresh => grid_chain,
+        _ => grid_chain * plan.axes[0].count as u64,
+    };
     let expected = first..first + m.n_points();
-    let indices_ok = rows.iter().map(|r| r.0).eq(expected.clone());
-    if rows.len() as u64 != m.n_points() || !indices_ok {
+    let dirs = plan.directions() as usize;
+    let indices_ok = rows
+        .iter()
+        .map(|r| r.0)
+        .eq(expected.clone().flat_map(|p| std::iter::repeat_n(p, dirs)));
+    if rows.len() as u64 != m.n_rows() || !indices_ok {
         return Err(bad(format!(
-            "summary.csv has {} rows, not the {} points {expected:?} of shard {}/{}",
+            "summary.csv has {} rows, not the {} rows of points {expected:?} of shard {}/{}",
             rows.len(),
-            m.n_points(),
+            m.n_rows(),
             m.shard.index,
             m.shard.count
         )));
+    }
+    if plan.multi_start() {
+        for name in [ATTRACTORS, STARTS] {
+            if !d.join(name).is_file() {
+                return Err(bad(format!(
+                    "{name} is missing (a multi-start scan writes it)"
+                )));
+            }
+        }
     }
     if !d.join(SCAN_JSON).is_file() {
         return Err(bad("scan.json is missing".into()));
@@ -75,7 +95,11 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         .0
         .clone();
     let _lock = prepare_out_dir(out, force, "merge")?;
-    merge_summary(&by_index, out)?;
+    merge_table(&by_index, out, SUMMARY)?;
+    if first.plan.multi_start() {
+        merge_table(&by_index, out, ATTRACTORS)?;
+        merge_table(&by_index, out, STARTS)?;
+    }
     // hits.mcap: when every shard has one.
     let has_hits = by_index
         .values()
@@ -85,7 +109,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     }
     write_merged_meta(&by_index, &first, has_hits, out)?;
     let mut written = vec![out.join(SUMMARY)];
-    if has_hits || first.plan.axes.len() > 1 {
+    if first.plan.multi_start() {
+        written.extend([out.join(ATTRACTORS), out.join(STARTS)]);
+    }
+    if has_hits || first.plan.axes.len() != 1 {
         written.extend(crate::sink::plot::plot_dir(out, &Default::default())?);
     }
     Ok(written)
@@ -166,13 +193,18 @@ fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &Pat
     Ok(by_index)
 }
 
-/// `summary.csv`: the header once, the shards' rows in shard order.
-fn merge_summary(by_index: &BTreeMap<u32, (Manifest, &PathBuf)>, out: &Path) -> anyhow::Result<()> {
-    let partial = out.join(outputs::partial(SUMMARY));
+/// A table (`summary.csv`, `attractors.csv`, `starts.csv`): the header once, the shards'
+/// rows in shard order (shards are contiguous point ranges).
+fn merge_table(
+    by_index: &BTreeMap<u32, (Manifest, &PathBuf)>,
+    out: &Path,
+    name: &str,
+) -> anyhow::Result<()> {
+    let partial = out.join(outputs::partial(name));
     let mut w = std::io::BufWriter::new(fs::File::create(&partial)?);
     for (k, (_, d)) in by_index.values().enumerate() {
-        let text = fs::read_to_string(d.join(SUMMARY))
-            .with_context(|| format!("{}/summary.csv", d.display()))?;
+        let text =
+            fs::read_to_string(d.join(name)).with_context(|| format!("{}/{name}", d.display()))?;
         let body = match text.split_once('\n') {
             Some((h, b)) if k == 0 => {
                 writeln!(w, "{h}")?;
@@ -184,8 +216,8 @@ fn merge_summary(by_index: &BTreeMap<u32, (Manifest, &PathBuf)>, out: &Path) -> 
         w.write_all(body.as_bytes())?;
     }
     w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
-    fs::rename(&partial, out.join(SUMMARY))?;
-    Ok(())
+    fs::rename(&partial, out.join(name))?;
+    Ok(crate::outputs::sync_dir(out)?)
 }
 
 /// `scan.json` and a manifest that reads as one finished scan of the whole plan.

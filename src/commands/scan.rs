@@ -274,9 +274,13 @@ fn write_hysteresis(text: &mut String, windows: &[Window]) -> std::fmt::Result {
             "hysteresis: forward and backward sweeps agree at every point"
         );
     }
+    let (pl, wl) = (
+        if points == 1 { "" } else { "s" },
+        if windows.len() == 1 { "" } else { "s" },
+    );
     writeln!(
         text,
-        "hysteresis: forward and backward sweeps disagree at {points} points in {} windows:",
+        "hysteresis: forward and backward sweeps disagree at {points} point{pl} in {} window{wl}:",
         windows.len()
     )?;
     for w in windows.iter().take(MAX_WINDOWS) {
@@ -285,7 +289,8 @@ fn write_hysteresis(text: &mut String, windows: &[Window]) -> std::fmt::Result {
         } else {
             format!(" at {}", w.at)
         };
-        writeln!(text, "  {} .. {} ({} points){at}", w.from, w.to, w.points)?;
+        let s = if w.points == 1 { "" } else { "s" };
+        writeln!(text, "  {} .. {} ({} point{s}){at}", w.from, w.to, w.points)?;
     }
     if windows.len() > MAX_WINDOWS {
         writeln!(

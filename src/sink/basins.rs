@@ -20,7 +20,7 @@ use crate::plan::Plan;
 use super::png::{draw_caption, grid_figure, Grid, Side};
 
 /// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
-/// past the palette share its last colour, and the legend says so.
+/// from the last (grey) on share it, and the legend groups them.
 const ATTRACTOR_COLORS: [RGBColor; 12] = [
     RGBColor(0x00, 0x72, 0xB2),
     RGBColor(0xE6, 0x9F, 0x00),
@@ -33,7 +33,7 @@ const ATTRACTOR_COLORS: [RGBColor; 12] = [
     RGBColor(0x88, 0xCC, 0xEE),
     RGBColor(0x11, 0x77, 0x33),
     RGBColor(0x99, 0x99, 0x33),
-    RGBColor(0xAA, 0x44, 0x99),
+    RGBColor(0xBB, 0xBB, 0xBB),
 ];
 const DIVERGED: RGBColor = RGBColor(0x7F, 0x00, 0x00);
 
@@ -57,6 +57,25 @@ impl Table {
             .iter()
             .position(|h| h == name)
             .with_context(|| format!("no '{name}' column"))
+    }
+
+    /// Column `name` per point of `plan` (forward rows for both-way plans), `missing` for
+    /// points without a row (another shard's).
+    fn by_point<T: std::str::FromStr + Clone>(
+        &self,
+        plan: &Plan,
+        name: &str,
+        missing: T,
+    ) -> anyhow::Result<Vec<T>> {
+        let points: Vec<u64> = self.numbers("point")?;
+        let values: Vec<T> = self.numbers(name)?;
+        let mut out = vec![missing; plan.n_points() as usize];
+        for (p, v) in points.into_iter().zip(values) {
+            if let Some(slot) = out.get_mut(p as usize) {
+                *slot = v;
+            }
+        }
+        Ok(out)
     }
 
     /// Column `name` of every row (forward rows only for both-way plans).
@@ -88,12 +107,12 @@ pub fn figures(
     }
     if plan.axes.len() == 2 {
         let summary = Table::read(&dir.join(outputs::SUMMARY))?;
-        let counts: Vec<u32> = summary.numbers("attractors")?;
+        let counts: Vec<u32> = summary.by_point(plan, "attractors", 0)?;
         let path = dir.join(COEXISTENCE_MAP);
         coexistence_map(plan, &counts, &path)?;
         out.push(path);
         let stability = match stability_class {
-            None => summary.numbers("dominant_fraction")?,
+            None => summary.by_point(plan, "dominant_fraction", 0.0)?,
             Some(code) => class_fractions(dir, plan, code)?,
         };
         let path = dir.join(BASIN_STABILITY_MAP);
@@ -150,32 +169,29 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
             plan.state_axes[0].name, plan.state_axes[1].name
         ),
     };
-    let legend: Vec<(RGBColor, String)> = ids
-        .iter()
-        .zip(&periods)
-        .zip(&fractions)
-        .map(|((&id, &p), &f)| {
-            let name = match id {
-                -1 => "diverged".to_string(),
-                id => format!("A{id}: {}", class_name(p)),
-            };
-            (color(id), format!("{name} ({:.1} %)", 100.0 * f))
-        })
-        .collect();
+    let last = ATTRACTOR_COLORS.len() - 1;
+    let mut legend: Vec<(RGBColor, String)> = Vec::new();
+    let (mut rest, mut rest_f) = (0, 0.0);
+    for ((&id, &p), &f) in ids.iter().zip(&periods).zip(&fractions) {
+        match id {
+            -1 => legend.push((DIVERGED, format!("diverged ({:.1} %)", 100.0 * f))),
+            id if (id as usize) < last => legend.push((
+                color(id),
+                format!("A{id}: {} ({:.1} %)", class_name(p), 100.0 * f),
+            )),
+            _ => (rest, rest_f) = (rest + 1, rest_f + f),
+        }
+    }
+    if rest > 0 {
+        let label = format!("A{last}..: {rest} more ({:.1} %)", 100.0 * rest_f);
+        legend.insert(last.min(legend.len()), (ATTRACTOR_COLORS[last], label));
+    }
     grid_figure(
         &grid,
         260,
         |i| color(of_start[i as usize]),
         path,
-        |side| {
-            let more = ids.len() > ATTRACTOR_COLORS.len();
-            draw_legend(
-                side,
-                plan,
-                &legend,
-                more.then_some("ids past A11 share A11's colour"),
-            )
-        },
+        |side| draw_legend(side, plan, &legend, None),
     )
 }
 

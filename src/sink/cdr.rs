@@ -99,6 +99,11 @@ impl<'a> Reader<'a> {
         Ok(s)
     }
 
+    /// Bytes left after the read position.
+    pub fn remaining(&self) -> usize {
+        self.buf.len().saturating_sub(self.pos)
+    }
+
     pub fn u32(&mut self) -> Result<u32, DecodeError> {
         self.align(4);
         Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))

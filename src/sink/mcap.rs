@@ -531,6 +531,22 @@ pub fn decode_hits(data: &[u8], f64_states: bool) -> anyhow::Result<HitBatch> {
     })
 }
 
+/// The start index of each run of a `/points` message: (first run, starts); empty for
+/// single-start scans and files written before starts were recorded.
+pub fn decode_point_starts(data: &[u8]) -> anyhow::Result<(u64, Vec<u32>)> {
+    let mut r = cdr::Reader::new(data)?;
+    let first = r.u64()?;
+    r.u32()?;
+    r.seq_i32()?;
+    r.seq_f64()?;
+    let starts = if r.remaining() >= 4 {
+        r.seq_u32()?
+    } else {
+        Vec::new()
+    };
+    Ok((first, starts))
+}
+
 /// Decode a `/points` message: (first point, tile, period codes).
 pub fn decode_points(data: &[u8]) -> anyhow::Result<(u64, u32, Vec<i32>)> {
     let mut r = cdr::Reader::new(data)?;

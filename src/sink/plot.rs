@@ -122,7 +122,8 @@ impl Diagram<'_> {
             )
         })?;
         let axis = plan.axes[0].clone();
-        let (mut hits, mut back): (Vec<(f64, f64)>, Vec<(f64, f64)>) = (Vec::new(), Vec::new());
+        let mut hits: Vec<(f64, f64)> = Vec::new();
+        let mut back: Vec<(f64, f64)> = Vec::new();
         let fs = crate::sink::mcap::read_batches(
             &bytes,
             |b| {
