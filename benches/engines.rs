@@ -22,7 +22,7 @@ fn sizes() -> (u64, u32) {
 
 fn engines(c: &mut Criterion) {
     let (points, periods) = sizes();
-    let plan = workload(points, periods);
+    let plan = workload(points, periods, 1);
     let n = plan.n_points();
     let lane_steps: u64 = {
         let runs = ScalarEngine.run(&plan, 0..n).unwrap();
@@ -50,6 +50,12 @@ fn engines(c: &mut Criterion) {
         }
         Err(e) => eprintln!("SKIPPED gpu bench: {e}"),
     }
+    // The same number of runs as 16 starts at each of points / 16 grid points.
+    let multi = workload(points, periods, 16);
+    let runs = multi.n_runs();
+    g.bench_function("cpu-f32, 16 starts a point", |b| {
+        b.iter(|| CpuEngine::<f32>::new().run(&multi, 0..runs).unwrap())
+    });
     g.finish();
 }
 

@@ -49,6 +49,12 @@ want lyapunov-omega-k && run lyapunov-omega-k \
   "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --lyapunov --engine gpu --no-hits --out $O/lyapunov-omega-k --force --quiet"
 want map-mu-k && run map-mu-k \
   "scan --axis mu=0:0.4:256 --axis k=0:5:256 --set omega=0.75 --engine gpu --no-hits --out $O/map-mu-k --force --quiet"
+want basin-k3.8 && run basin-k3.8 \
+  "scan --axis xj0=-0.45:0.45:64 --axis yj0=-0.45:0.45:64 --set k=3.8 --set mu=0.2 --set omega=0.75 --engine gpu --no-hits --out $O/basin-k3.8 --force --quiet"
+want coexistence-omega-k && run coexistence-omega-k \
+  "scan --axis omega=0.3:3:32 --axis k=0:5:32 --set mu=0.2 --starts 64 --start-range xj=-0.45:0.45 --start-range yj=-0.45:0.45 --engine gpu --no-hits --out $O/coexistence-omega-k --force --quiet"
+want hysteresis-k && run hysteresis-k \
+  "scan --axis k=0:5:501 --set mu=0.2 --set omega=0.75 --continuation both --engine cpu --out $O/hysteresis-k --force --quiet"
 
 python3 results/summarize.py > results/SUMMARY.md
 echo "wrote results/SUMMARY.md" >&2

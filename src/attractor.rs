@@ -15,7 +15,10 @@
 //!   the same attractor when their bounding boxes (min and max of `xd, yd, xj, yj`) agree to
 //!   [`BOX_TOL`] of the larger cloud's largest extent, and their occupancy of an
 //!   [`OCC`] x [`OCC`] grid over the `(xj, yj)` box overlaps by at least [`OCC_OVERLAP`] (of
-//!   the smaller occupied set). This is Attractors.jl's featurizing approach
+//!   the smaller occupied set); or when the smaller cloud is a partial sample of the larger:
+//!   its box inside the larger's (with the same slack) and at least [`CONTAINED`] of its hits
+//!   on cells the larger occupies (an intermittent chaotic attractor visits parts of itself
+//!   for longer than `--record` periods). This is Attractors.jl's featurizing approach
 //!   (`AttractorsViaFeaturizing`: a feature vector per trajectory, then grouping) with
 //!   features chosen so that clouds sampled with a finite `--record` of the same attractor
 //!   match: the box converges from inside as hits accumulate, so a relative tolerance on it
@@ -26,7 +29,8 @@
 //! - **diverged** runs are one outcome of their own (attractor id -1), not an attractor.
 //!
 //! Runs are matched in a canonical order of their features (period, then the position of the
-//! cycle's lowest `xj` hit; for clouds the box's centre), not in start order, so the result
+//! cycle's lowest `xj` hit; for clouds the largest first, then the box's centre), not in start
+//! order, so the result
 //! does not depend on how the starts are numbered. Attractors are numbered by basin fraction,
 //! largest first (ties in feature order).
 
@@ -45,6 +49,9 @@ pub const BOX_TOL: f64 = 0.2;
 pub const OCC: usize = 8;
 /// Least overlap of two clouds' occupied cells (fraction of the smaller set).
 pub const OCC_OVERLAP: f64 = 0.5;
+/// Least fraction of a smaller cloud's hits on cells a larger cloud occupies for the smaller
+/// to be a partial sample of the larger.
+pub const CONTAINED: f64 = 0.9;
 
 /// One start's run at a point.
 #[derive(Debug, Clone, Copy)]
@@ -112,13 +119,87 @@ impl Identified {
 enum Feature {
     /// The cycle's last p hits' positions, rotated to start at its lowest-`xj` hit.
     Cycle(Vec<[f64; 4]>),
-    /// Bounding box and occupancy grid of a cloud.
-    Cloud {
-        lo: [f64; 4],
-        hi: [f64; 4],
-        cells: Vec<bool>,
-    },
+    Cloud(Cloud),
     Diverged,
+}
+
+/// A non-synchronous run's section cloud: bounding box of the positions, occupancy of an
+/// [`OCC`] x [`OCC`] grid over its `(xj, yj)` box, and the `(xj, yj)` points.
+#[derive(Debug, Clone)]
+struct Cloud {
+    lo: [f64; 4],
+    hi: [f64; 4],
+    cells: Vec<bool>,
+    points: Vec<[f64; 2]>,
+}
+
+impl Cloud {
+    fn of(hits: &[State<f64>]) -> Cloud {
+        let mut lo = [f64::INFINITY; 4];
+        let mut hi = [f64::NEG_INFINITY; 4];
+        for h in hits {
+            for d in 0..4 {
+                lo[d] = lo[d].min(h[d]);
+                hi[d] = hi[d].max(h[d]);
+            }
+        }
+        let mut c = Cloud {
+            lo,
+            hi,
+            cells: vec![false; OCC * OCC],
+            points: hits.iter().map(|h| [h[2], h[3]]).collect(),
+        };
+        for i in 0..c.points.len() {
+            let [x, y] = c.points[i];
+            let k = c.cell(x, y);
+            c.cells[k] = true;
+        }
+        c
+    }
+
+    /// The largest extent of the box.
+    fn extent(&self) -> f64 {
+        (0..4).map(|d| self.hi[d] - self.lo[d]).fold(0.0, f64::max)
+    }
+
+    /// The grid cell of `(xj, yj)` (clamped to the box).
+    fn cell(&self, x: f64, y: f64) -> usize {
+        let bin = |v: f64, d: usize| {
+            let ext = self.hi[d] - self.lo[d];
+            if ext <= 0.0 {
+                0
+            } else {
+                ((((v - self.lo[d]) / ext) * OCC as f64).max(0.0) as usize).min(OCC - 1)
+            }
+        };
+        bin(x, 2) * OCC + bin(y, 3)
+    }
+
+    /// Same box (to [`BOX_TOL`] of the larger extent) and overlapping occupancy.
+    fn same_shape(&self, o: &Cloud, tol: f64) -> bool {
+        let ext = self.extent().max(o.extent()).max(tol);
+        let boxes = (0..4).all(|d| {
+            (self.lo[d] - o.lo[d]).abs() <= BOX_TOL * ext
+                && (self.hi[d] - o.hi[d]).abs() <= BOX_TOL * ext
+        });
+        let n1 = self.cells.iter().filter(|c| **c).count();
+        let n2 = o.cells.iter().filter(|c| **c).count();
+        let both = self.cells.iter().zip(&o.cells).filter(|(a, b)| **a && **b).count();
+        boxes && both as f64 >= OCC_OVERLAP * n1.min(n2).max(1) as f64
+    }
+
+    /// Does this (smaller) cloud lie on `big`: its box inside `big`'s (with [`BOX_TOL`]
+    /// slack), and at least [`CONTAINED`] of its points in cells `big` occupies?
+    fn inside(&self, big: &Cloud) -> bool {
+        let slack = BOX_TOL * big.extent();
+        let boxed = (0..4).all(|d| self.lo[d] >= big.lo[d] - slack && self.hi[d] <= big.hi[d] + slack);
+        let on = self
+            .points
+            .iter()
+            .filter(|[x, y]| big.cells[big.cell(*x, *y)])
+            .count();
+        boxed && on as f64 >= CONTAINED * self.points.len() as f64
+    }
 }
 
 fn positions(s: &State<f64>) -> [f64; 4] {
@@ -138,35 +219,13 @@ fn feature(m: &Member) -> Feature {
                 .collect();
             Feature::Cycle(cycle)
         }
-        Class::NonSync => cloud(&m.run.hits),
+        Class::NonSync => Feature::Cloud(Cloud::of(&m.run.hits)),
     }
 }
 
-fn cloud(hits: &[State<f64>]) -> Feature {
-    let mut lo = [f64::INFINITY; 4];
-    let mut hi = [f64::NEG_INFINITY; 4];
-    for h in hits {
-        for d in 0..4 {
-            lo[d] = lo[d].min(h[d]);
-            hi[d] = hi[d].max(h[d]);
-        }
-    }
-    let mut cells = vec![false; OCC * OCC];
-    let bin = |v: f64, d: usize| {
-        let ext = hi[d] - lo[d];
-        if ext <= 0.0 {
-            0
-        } else {
-            (((v - lo[d]) / ext * OCC as f64) as usize).min(OCC - 1)
-        }
-    };
-    for h in hits {
-        cells[bin(h[2], 2) * OCC + bin(h[3], 3)] = true;
-    }
-    Feature::Cloud { lo, hi, cells }
-}
-
-/// The sort key that makes matching independent of start order.
+/// The sort key that makes matching independent of start order: class, then for cycles
+/// the lowest-`xj` hit, for clouds the largest first (so a partial sample of an attractor
+/// meets the fuller one), then the box centre.
 fn key(class: Class, f: &Feature) -> (u32, f64, f64) {
     let rank = match class {
         Class::Periodic(p) => p,
@@ -175,7 +234,7 @@ fn key(class: Class, f: &Feature) -> (u32, f64, f64) {
     };
     match f {
         Feature::Cycle(c) => (rank, c[0][2], c[0][3]),
-        Feature::Cloud { lo, hi, .. } => (rank, (lo[2] + hi[2]) / 2.0, (lo[3] + hi[3]) / 2.0),
+        Feature::Cloud(c) => (rank, -c.extent(), (c.lo[2] + c.hi[2]) / 2.0),
         Feature::Diverged => (rank, 0.0, 0.0),
     }
 }
@@ -195,24 +254,9 @@ fn same(a: &Feature, b: &Feature, tol: f64) -> bool {
             let tol = CYCLE_TOL_FACTOR * tol;
             (0..p).any(|k| (0..p).all(|i| d(&x[i], &y[(i + k) % p]) <= tol))
         }
-        (
-            Feature::Cloud { lo, hi, cells },
-            Feature::Cloud {
-                lo: lo2,
-                hi: hi2,
-                cells: cells2,
-            },
-        ) => {
-            let ext = (0..4)
-                .map(|d| (hi[d] - lo[d]).max(hi2[d] - lo2[d]))
-                .fold(tol, f64::max);
-            let boxes = (0..4).all(|d| {
-                (lo[d] - lo2[d]).abs() <= BOX_TOL * ext && (hi[d] - hi2[d]).abs() <= BOX_TOL * ext
-            });
-            let n1 = cells.iter().filter(|c| **c).count();
-            let n2 = cells2.iter().filter(|c| **c).count();
-            let both = cells.iter().zip(cells2).filter(|(a, b)| **a && **b).count();
-            boxes && both as f64 >= OCC_OVERLAP * n1.min(n2).max(1) as f64
+        (Feature::Cloud(x), Feature::Cloud(y)) => {
+            let (small, big) = if x.extent() <= y.extent() { (x, y) } else { (y, x) };
+            x.same_shape(y, tol) || small.inside(big)
         }
         _ => false,
     }

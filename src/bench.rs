@@ -1,8 +1,11 @@
 //! `rotorsweep bench`: the same fixed workload on every engine, timed, in one table.
 //!
 //! Workload: a fresh Omega x K scan (Omega 0.5..3, K 0..5, the seed's other parameters),
-//! `--points` points, `--periods` forcing periods each (half transient, half recorded), hits
-//! kept in memory and classified but not written, so the figure is the engine's. Engines:
+//! `--points` runs, `--periods` forcing periods each (half transient, half recorded), hits
+//! kept in memory and classified but not written, so the figure is the engine's. With
+//! `--starts S` the runs are `points / S` grid points of S starts each (Sobol in
+//! xj, yj = -0.4..0.4), and the timed work includes grouping each point's starts into
+//! attractors ([`crate::attractor`]): the rate of a multi-start scan. Engines:
 //! every wgpu adapter present, `cpu` and `cpu-f32` (SIMD lanes) on 1 thread and all threads,
 //! `cpu-scalar` (one scalar f64 point per thread: the straightforward baseline) on all
 //! threads, and `rk45` on a 1/16 subset (it is that much slower).
@@ -15,13 +18,14 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::classify::run_class;
+use crate::attractor::{identify, Member};
+use crate::classify::{run_class, Class};
 use crate::engine::cpu::{CpuEngine, ScalarEngine};
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::rk45::Rk45Engine;
 use crate::engine::run::lane_steps;
-use crate::engine::Engine;
-use crate::plan::{Axis, Plan};
+use crate::engine::{Engine, PointRun};
+use crate::plan::{Axis, Plan, StartRange, Starts};
 
 /// Floating-point operations of one RK4 step of the rotor (450; derivation in
 /// `docs/performance.md`).
@@ -33,7 +37,10 @@ pub struct BenchRow {
     pub engine: String,
     pub precision: String,
     pub device: String,
+    /// Runs (points times starts).
     pub points: u64,
+    /// Starts per point.
+    pub starts: u64,
     pub wall_s: f64,
     pub lane_steps: u64,
     pub lane_steps_per_s: f64,
@@ -43,9 +50,11 @@ pub struct BenchRow {
     pub speedup_vs_cpu: Option<f64>,
 }
 
-/// The bench workload for `points` points (rounded to a square grid) and `periods` periods.
-pub fn workload(points: u64, periods: u32) -> Plan {
-    let side = ((points as f64).sqrt().round() as u32).max(2);
+/// The bench workload of about `points` runs: a square grid of `points / starts` points
+/// with `starts` starts each, `periods` periods.
+pub fn workload(points: u64, periods: u32, starts: u32) -> Plan {
+    let grid = (points / starts.max(1) as u64).max(4);
+    let side = ((grid as f64).sqrt().round() as u32).max(2);
     let mut plan = Plan::new(vec![
         Axis {
             name: "omega".into(),
@@ -63,7 +72,48 @@ pub fn workload(points: u64, periods: u32) -> Plan {
     plan.numerics.transient = periods / 2;
     plan.numerics.record = (periods - periods / 2).max(2);
     plan.numerics.max_period = plan.numerics.max_period.min(plan.numerics.record - 1);
+    if starts > 1 {
+        plan.starts = Some(Starts {
+            count: starts,
+            ranges: vec![
+                StartRange {
+                    name: "xj".into(),
+                    lo: -0.4,
+                    hi: 0.4,
+                },
+                StartRange {
+                    name: "yj".into(),
+                    lo: -0.4,
+                    hi: 0.4,
+                },
+            ],
+            seed: 0,
+        });
+    }
     plan
+}
+
+/// Group the runs of whole points into attractors (the multi-start part of a scan's work);
+/// returns the attractors found.
+fn identify_all(plan: &Plan, runs: &[PointRun]) -> usize {
+    let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
+    let chains = (runs.len() as u64 / plan.chain_len()).min(plan.n_chains());
+    let tile = plan.whole_chains(0..chains);
+    plan.tile_groups(&tile)
+        .iter()
+        .map(|(_, offsets)| {
+            let members: Vec<Member> = offsets
+                .iter()
+                .enumerate()
+                .map(|(s, &o)| Member {
+                    start: s as u32,
+                    run: &runs[o],
+                    class: classes[o],
+                })
+                .collect();
+            identify(&members, &plan.numerics).count()
+        })
+        .sum()
 }
 
 /// Time one engine on the first `n` points of `plan`.
@@ -75,12 +125,15 @@ pub fn time_engine(
 ) -> anyhow::Result<BenchRow> {
     let t0 = Instant::now();
     let runs = engine.run(plan, 0..n)?;
-    let classes: usize = runs
-        .iter()
-        .filter(|r| run_class(r, &plan.numerics).code() != 0)
-        .count();
+    let found = if plan.multi_start() {
+        identify_all(plan, &runs)
+    } else {
+        runs.iter()
+            .filter(|r| run_class(r, &plan.numerics).code() != 0)
+            .count()
+    };
     let wall_s = t0.elapsed().as_secs_f64();
-    std::hint::black_box(classes);
+    std::hint::black_box(found);
     let lane_steps: u64 = runs
         .iter()
         .enumerate()
@@ -92,6 +145,7 @@ pub fn time_engine(
         precision: info.precision,
         device: device.into(),
         points: n,
+        starts: plan.n_starts(),
         wall_s,
         lane_steps,
         lane_steps_per_s: lane_steps as f64 / wall_s,
@@ -103,9 +157,14 @@ pub fn time_engine(
 }
 
 /// Run the whole table.
-pub fn run(points: u64, periods: u32, skip_rk45: bool) -> anyhow::Result<Vec<BenchRow>> {
-    let plan = workload(points, periods);
-    let n = plan.n_points();
+pub fn run(
+    points: u64,
+    periods: u32,
+    starts: u32,
+    skip_rk45: bool,
+) -> anyhow::Result<Vec<BenchRow>> {
+    let plan = workload(points, periods, starts);
+    let n = plan.n_runs();
     let threads = rayon::current_num_threads();
     let cpu_name = cpu_model();
     let mut rows = Vec::new();
@@ -117,7 +176,7 @@ pub fn run(points: u64, periods: u32, skip_rk45: bool) -> anyhow::Result<Vec<Ben
         small.numerics.transient = 1;
         small.numerics.record = 2;
         small.numerics.max_period = 1;
-        g.run(&small, 0..n.min(1024))?;
+        g.run(&small, 0..(1024 / small.n_starts()).max(1) * small.n_starts())?;
         rows.push(time_engine(&mut g, &plan, n, &a.label())?);
     }
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
@@ -139,7 +198,9 @@ pub fn run(points: u64, periods: u32, skip_rk45: bool) -> anyhow::Result<Vec<Ben
         }
     }
     if !skip_rk45 {
-        let sub = (n / 16).max(1);
+        // Whole points: a multiple of the starts.
+        let s = plan.n_starts();
+        let sub = ((n / 16).div_ceil(s) * s).clamp(s, n);
         rows.push(time_engine(
             &mut Rk45Engine,
             &plan,
@@ -177,16 +238,17 @@ pub fn cpu_model() -> String {
 /// The table as Markdown.
 pub fn markdown(rows: &[BenchRow]) -> String {
     let mut s = String::from(
-        "| engine | precision | device | points | wall s | lane-steps/s | points/s | GFLOP/s | vs rk45 | vs cpu |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| engine | precision | device | runs | starts | wall s | lane-steps/s | runs/s | GFLOP/s | vs rk45 | vs cpu |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let x = |v: Option<f64>| v.map(|v| format!("{v:.1}x")).unwrap_or_else(|| "-".into());
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {:.2} | {:.3e} | {:.1} | {:.1} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {:.2} | {:.3e} | {:.1} | {:.1} | {} | {} |\n",
             r.engine,
             r.precision,
             r.device,
             r.points,
+            r.starts,
             r.wall_s,
             r.lane_steps_per_s,
             r.points_per_s,

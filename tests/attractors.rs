@@ -371,6 +371,11 @@ fn a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte() {
     let merged = p("merged");
     rotorsweep_ok(&["merge", &dirs[0], &dirs[1], "--out", &merged]);
     assert_eq!(tables(Path::new(&whole)), tables(Path::new(&merged)));
+    // Reclassified from the f64 hits alone: the same grouping.
+    let again = p("reclassified");
+    let hits = format!("{whole}/hits.mcap");
+    rotorsweep_ok(&["reclassify", &hits, "--out", &again]);
+    assert_eq!(tables(Path::new(&whole)), tables(Path::new(&again)));
     // The start of every run of every /points batch, against the plan's run mapping.
     let bytes = std::fs::read(Path::new(&whole).join("hits.mcap")).unwrap();
     let stored: Plan = {

@@ -1,13 +1,16 @@
 #!/usr/bin/env bash
 # Records one dated benchmark of every engine under results/bench/ (and refreshes LATEST.md,
 # which the README quotes). Run from the repository root:  bash results/bench/run.sh
-# POINTS / PERIODS override the workload.
+# POINTS / PERIODS / STARTS override the workload; the second table is the same number of runs
+# as a multi-start scan (STARTS starts at each of POINTS / STARTS points, attractor grouping
+# included in the time).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 cargo build --release -q
 bin=target/release/rotorsweep
 POINTS=${POINTS:-65536}
 PERIODS=${PERIODS:-32}
+STARTS=${STARTS:-16}
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
 rec=results/bench/$stamp.md
 cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
@@ -26,6 +29,10 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
   echo "- workload: fresh Omega x K scan, Omega 0.5..3 x K 0..5, seed parameters, $PERIODS periods per point; rk45 on 1/16 of the points"
   echo
   $bin bench --points "$POINTS" --periods "$PERIODS" 2>/dev/null
+  echo
+  echo "Multi-start: \`$cmd --starts $STARTS\` ($STARTS Sobol starts in xJ, yJ = -0.4..0.4 at each of $((POINTS / STARTS)) points; the time includes grouping each point's runs into attractors)"
+  echo
+  $bin bench --points "$POINTS" --periods "$PERIODS" --starts "$STARTS" 2>/dev/null
 } > "$rec.partial"
 mv "$rec.partial" "$rec"
 cp "$rec" results/bench/LATEST.md

@@ -98,12 +98,16 @@ pub struct ValidateArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Points (rounded to a square grid).
+    /// Runs: points times starts (the points rounded to a square grid).
     #[arg(long, default_value_t = 16384)]
     pub points: u64,
     /// Forcing periods per point (half transient, half recorded).
     #[arg(long, default_value_t = 64)]
     pub periods: u32,
+    /// Starts per point: --points runs as points/starts grid points (a multi-start scan,
+    /// attractor grouping included in the time).
+    #[arg(long, default_value_t = 1)]
+    pub starts: u32,
     /// Leave out the rk45 row.
     #[arg(long)]
     pub no_rk45: bool,

@@ -222,15 +222,16 @@ fn flag_name(id: &str) -> String {
 
 /// The one line on stderr that says what is about to run.
 fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
-    let runs = if plan.n_runs() != plan.n_points() {
-        format!(
-            " ({} runs: {} starts, {} directions)",
-            plan.n_runs(),
-            plan.n_starts(),
-            plan.directions()
-        )
-    } else {
-        String::new()
+    let mut how = Vec::new();
+    if plan.n_starts() > 1 {
+        how.push(format!("{} starts", plan.n_starts()));
+    }
+    if plan.directions() == 2 {
+        how.push("forward and backward".to_string());
+    }
+    let runs = match how.is_empty() {
+        true => String::new(),
+        false => format!(" ({} runs: {})", plan.n_runs(), how.join(", ")),
     };
     rotorsweep::say(format_args!(
         "{} points{runs}{}, engine {} ({}{}){}",

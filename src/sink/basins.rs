@@ -183,7 +183,7 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
         }
     }
     if rest > 0 {
-        let label = format!("A{last}..: {rest} more ({:.1} %)", 100.0 * rest_f);
+        let label = format!("A{last}..: {rest} more ({})", pct(rest_f));
         legend.insert(last.min(legend.len()), (ATTRACTOR_COLORS[last], label));
     }
     grid_figure(
@@ -193,6 +193,14 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
         path,
         |side| draw_legend(side, plan, &legend, None),
     )
+}
+
+/// A fraction as a percentage, with two decimals below 1 % (a basin of 3 starts in 4096).
+fn pct(f: f64) -> String {
+    match 100.0 * f {
+        p if p < 1.0 => format!("{p:.2} %"),
+        p => format!("{p:.1} %"),
+    }
 }
 
 /// "P1", "non-synchronous", "diverged" for a period code.
