@@ -174,11 +174,10 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
     let (mut rest, mut rest_f) = (0, 0.0);
     for ((&id, &p), &f) in ids.iter().zip(&periods).zip(&fractions) {
         match id {
-            -1 => legend.push((DIVERGED, format!("diverged ({:.1} %)", 100.0 * f))),
-            id if (id as usize) < last => legend.push((
-                color(id),
-                format!("A{id}: {} ({:.1} %)", class_name(p), 100.0 * f),
-            )),
+            -1 => legend.push((DIVERGED, format!("diverged ({})", pct(f)))),
+            id if (id as usize) < last => {
+                legend.push((color(id), format!("A{id}: {} ({})", class_name(p), pct(f))))
+            }
             _ => (rest, rest_f) = (rest + 1, rest_f + f),
         }
     }
