@@ -184,7 +184,12 @@ impl Cloud {
         });
         let n1 = self.cells.iter().filter(|c| **c).count();
         let n2 = o.cells.iter().filter(|c| **c).count();
-        let both = self.cells.iter().zip(&o.cells).filter(|(a, b)| **a && **b).count();
+        let both = self
+            .cells
+            .iter()
+            .zip(&o.cells)
+            .filter(|(a, b)| **a && **b)
+            .count();
         boxes && both as f64 >= OCC_OVERLAP * n1.min(n2).max(1) as f64
     }
 
@@ -192,7 +197,8 @@ impl Cloud {
     /// slack), and at least [`CONTAINED`] of its points in cells `big` occupies?
     fn inside(&self, big: &Cloud) -> bool {
         let slack = BOX_TOL * big.extent();
-        let boxed = (0..4).all(|d| self.lo[d] >= big.lo[d] - slack && self.hi[d] <= big.hi[d] + slack);
+        let boxed =
+            (0..4).all(|d| self.lo[d] >= big.lo[d] - slack && self.hi[d] <= big.hi[d] + slack);
         let on = self
             .points
             .iter()
@@ -255,7 +261,11 @@ fn same(a: &Feature, b: &Feature, tol: f64) -> bool {
             (0..p).any(|k| (0..p).all(|i| d(&x[i], &y[(i + k) % p]) <= tol))
         }
         (Feature::Cloud(x), Feature::Cloud(y)) => {
-            let (small, big) = if x.extent() <= y.extent() { (x, y) } else { (y, x) };
+            let (small, big) = if x.extent() <= y.extent() {
+                (x, y)
+            } else {
+                (y, x)
+            };
             x.same_shape(y, tol) || small.inside(big)
         }
         _ => false,

@@ -176,7 +176,10 @@ pub fn run(
         small.numerics.transient = 1;
         small.numerics.record = 2;
         small.numerics.max_period = 1;
-        g.run(&small, 0..(1024 / small.n_starts()).max(1) * small.n_starts())?;
+        g.run(
+            &small,
+            0..(1024 / small.n_starts()).max(1) * small.n_starts(),
+        )?;
         rows.push(time_engine(&mut g, &plan, n, &a.label())?);
     }
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;

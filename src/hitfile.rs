@@ -141,11 +141,16 @@ impl std::fmt::Display for FileInfo {
                 let axes: Vec<String> = p
                     .axes
                     .iter()
+                    .chain(&p.state_axes)
                     .map(|a| format!("{}={}:{}:{}", a.name, a.start, a.stop, a.count))
                     .collect();
+                let runs = match p.n_runs() == p.n_points() {
+                    true => String::new(),
+                    false => format!(" ({} runs, {} starts a point)", p.n_runs(), p.n_starts()),
+                };
                 writeln!(
                     f,
-                    "plan:        {} points, axes {}, {:?} start, transient {}, record {}",
+                    "plan:        {} points{runs}, axes {}, {:?} start, transient {}, record {}",
                     p.n_points(),
                     axes.join(" "),
                     p.start,

@@ -596,7 +596,7 @@ fn cases() -> Vec<Case> {
             args: &["merge", "{s0}", "{s1}", "--out", "{out}"],
             prep: |d| drop_last_row(&d.join("shard-0001-of-0002")),
             code: 2,
-            needle: "summary.csv has 5 rows, not the 6 points",
+            needle: "summary.csv has 5 rows, not the 6 rows of points 6..12",
         },
         Case {
             what: "merge: a shard without hits.mcap",
