@@ -24,7 +24,7 @@ use crate::checkpoint::{
     Manifest, Shard, TileFiles,
 };
 use crate::classify::{run_class, Class, ClassCounts};
-use crate::engine::run::{lane_steps, next_start};
+use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo};
 use crate::lock::{DirLock, LOCK};
 use crate::model::State;
@@ -94,6 +94,49 @@ pub fn check_tile_memory(plan: &Plan, shard: Shard, lanes: u64) -> Result<(), In
         )));
     }
     Ok(())
+}
+
+/// How long a tile should take by default: long enough to keep the engine busy and the
+/// per-tile costs (files, fsyncs, a figure of progress) small, short enough that a
+/// checkpoint and a progress line come every half minute.
+pub const TILE_SECONDS: f64 = 30.0;
+
+/// Chains per tile for `engine` on `plan` by default: [`TILE_SECONDS`] of work at the
+/// engine's [`Engine::rate_hint`], at most its [`Engine::preferred_lanes`] (its occupancy
+/// bound) and what [`MAX_TILE_HIT_BYTES`] holds, at least the starts of one point.
+pub fn default_tile_chains(plan: &Plan, engine: &dyn Engine) -> u64 {
+    let gpu = engine.info().name == "gpu";
+    let mut rate = engine.rate_hint();
+    if plan.numerics.lyapunov {
+        rate /= crate::engine::rate_factor_lyapunov(gpu);
+    }
+    let per_chain = chain_lane_steps(plan);
+    let by_time = (TILE_SECONDS * rate / per_chain.max(1.0)) as u64;
+    by_time.clamp(
+        plan.n_starts(),
+        engine.preferred_lanes().max(plan.n_starts()),
+    )
+}
+
+/// Mean RK4 lane-steps of one chain of `plan` (N over the omega axis's values, or the
+/// fixed omega).
+fn chain_lane_steps(plan: &Plan) -> f64 {
+    let n_of = |omega: f64| {
+        crate::integrate::rk4::steps_per_period(
+            std::f64::consts::TAU / omega,
+            plan.numerics.max_step,
+        ) as f64
+    };
+    let mean_n = match plan.axes.iter().find(|a| a.name == "omega") {
+        Some(a) => {
+            let k = a.count.min(64);
+            let picks = (0..k).map(|i| a.value(i * (a.count - 1) / (k - 1).max(1)));
+            picks.map(n_of).sum::<f64>() / k as f64
+        }
+        None => n_of(plan.params.omega),
+    };
+    let periods = (plan.numerics.transient + plan.numerics.record) as f64;
+    mean_n * periods * plan.chain_len() as f64
 }
 
 /// Make `out` ready for a new run of `command` and take its lock: absent or empty, or
@@ -316,6 +359,9 @@ pub fn run_scan(
         sink_s: 0.0,
         carried: None,
     };
+    if let Some(flag) = &opts.stop {
+        engine.set_stop(Stop::new(flag.clone()));
+    }
     let first_tile = manifest.complete;
     for t in first_tile..manifest.tiles {
         let signalled = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
@@ -330,7 +376,20 @@ pub fn run_scan(
             });
         }
         let tile = manifest.tile(t);
-        let files = run.tile(engine, t, &tile, mcap.as_mut())?;
+        let files = match run.tile(engine, t, &tile, mcap.as_mut()) {
+            // Stopped inside the tile: nothing of it was written; the finished tiles stand.
+            Err(e) if e.downcast_ref::<Stopped>().is_some() => {
+                progress.finish();
+                if let Some(m) = mcap {
+                    m.close_partial()?;
+                }
+                return Ok(ScanOutcome::Interrupted {
+                    complete: t,
+                    tiles: manifest.tiles,
+                });
+            }
+            r => r?,
+        };
         manifest.tile_files.push(files);
         manifest.complete = t + 1;
         manifest.save(out)?;
@@ -396,7 +455,9 @@ fn open_manifest(
         m
     } else {
         let info = engine.info();
-        let lanes = opts.lanes.unwrap_or_else(|| engine.preferred_lanes());
+        let lanes = opts
+            .lanes
+            .unwrap_or_else(|| default_tile_chains(plan, engine));
         let m = Manifest::new(
             plan,
             &info.name,
@@ -647,4 +708,55 @@ pub fn count_classes(path: &Path) -> anyhow::Result<ClassCounts> {
         c.add(Class::from_code(code));
     }
     Ok(c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::State;
+
+    /// An engine that only states its rate and lane preference.
+    struct Rated(f64, &'static str);
+
+    impl Engine for Rated {
+        fn info(&self) -> EngineInfo {
+            EngineInfo::cpu(self.1, "f32")
+        }
+        fn preferred_lanes(&self) -> u64 {
+            1 << 16
+        }
+        fn rate_hint(&self) -> f64 {
+            self.0
+        }
+        fn run_tile(&mut self, _: &Plan, _: &Tile, _: &[State<f64>]) -> crate::engine::Runs {
+            unreachable!("not run")
+        }
+    }
+
+    #[test]
+    fn tiles_are_sized_to_thirty_seconds_of_the_engines_rate() {
+        let mut plan = Plan::new(vec![
+            "omega=0.1:5:256".parse().unwrap(),
+            "k=0:5:256".parse().unwrap(),
+        ]);
+        // Mean N over the omega axis times 1128 periods a chain.
+        let per_chain = chain_lane_steps(&plan);
+        assert!((2.0e5..5.0e5).contains(&per_chain), "{per_chain}");
+        let lavapipe = default_tile_chains(&plan, &Rated(1.0e8, "gpu"));
+        let want = (30.0 * 1.0e8 / per_chain) as u64;
+        assert_eq!(lavapipe, want);
+        // A fast engine is bounded by its lane preference, a slow one by one point's starts.
+        assert_eq!(default_tile_chains(&plan, &Rated(1.0e13, "gpu")), 1 << 16);
+        plan.numerics.lyapunov = true;
+        assert_eq!(
+            default_tile_chains(&plan, &Rated(1.0e8, "gpu")),
+            (want as f64 / 1.5) as u64
+        );
+        plan.starts = Some(crate::plan::Starts {
+            count: 64,
+            ranges: vec!["xj=-0.4:0.4".parse().unwrap()],
+            seed: 0,
+        });
+        assert_eq!(default_tile_chains(&plan, &Rated(1.0, "cpu")), 64);
+    }
 }

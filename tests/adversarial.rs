@@ -263,7 +263,14 @@ fn cases() -> Vec<Case> {
         ),
         scan!(
             "tile of hits over memory",
-            ["--axis", "k=0:5:4096", "--record", "1000000"],
+            [
+                "--axis",
+                "k=0:5:4096",
+                "--record",
+                "1000000",
+                "--tile",
+                "4096"
+            ],
             "GiB of section hits"
         ),
         scan!(

@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::ArgMatches;
 
 use rotorsweep::checkpoint::{Manifest, Shard};
-use rotorsweep::engine::kind::{make_engine, EngineKind};
+use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
 use rotorsweep::lock::{DirLock, LOCK};
 use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
@@ -55,11 +55,17 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
     }
     let dir = a.output.out.clone();
-    let mut engine = make_engine(kind, a.run.adapter.as_deref())?;
+    // `auto` chooses by the parallelism of this shard: its chains in flight.
+    let groups = shard.chains(plan.n_grid_chains());
+    let chains = (groups.end - groups.start) * plan.n_starts();
+    let mut engine = make_engine_for(kind, a.run.adapter.as_deref(), chains)?;
     let _lock = if resume {
         lock
     } else {
-        let lanes = a.output.tile.unwrap_or_else(|| engine.preferred_lanes());
+        let lanes = a
+            .output
+            .tile
+            .unwrap_or_else(|| scanning::default_tile_chains(&plan, engine.as_ref()));
         scanning::check_tile_memory(&plan, shard, lanes)?;
         Some(scanning::prepare_out_dir(&dir, a.force, "scan")?)
     };

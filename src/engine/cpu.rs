@@ -16,7 +16,7 @@ use super::run::{
     drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, StepObserver,
 };
 use super::simd::{run_group, LaneFloat, LaneJob};
-use super::{Engine, EngineInfo, PointEngine, Runs};
+use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, Real, State};
@@ -25,12 +25,16 @@ use crate::plan::{Plan, Tile};
 /// Fixed-step RK4 over all cores in precision `T`.
 #[derive(Debug, Default)]
 pub struct CpuEngine<T> {
+    stop: Stop,
     _t: PhantomData<T>,
 }
 
 impl<T> CpuEngine<T> {
     pub fn new() -> Self {
-        CpuEngine { _t: PhantomData }
+        CpuEngine {
+            stop: Stop::default(),
+            _t: PhantomData,
+        }
     }
 }
 
@@ -186,6 +190,7 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     plan: &Plan,
     tile: &Tile,
     starts: &[State<f64>],
+    stop: &Stop,
 ) -> Runs {
     run_by_position(plan, tile, starts, |jobs| {
         let groups = group_by_n(jobs, L, |a, b| a == b);
@@ -193,6 +198,10 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
             .par_iter()
             .map(|r| {
                 let g = &jobs[r.clone()];
+                if stop.is_set() {
+                    // The tile is given up below; skip the rest of the work.
+                    return Vec::new();
+                }
                 if g.len() * 3 < L || plan.numerics.lyapunov {
                     // Too few points to fill the lanes (a lone continuation chain), or a
                     // tangent run: the scalar path, which gives the same bits.
@@ -211,6 +220,7 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
                 }
             })
             .collect();
+        stop.check()?;
         Ok(runs.into_iter().flatten().collect())
     })
 }
@@ -222,7 +232,7 @@ pub const LANES_F32: usize = 8;
 pub const LANES_F64: usize = 8;
 
 macro_rules! simd_engine {
-    ($t:ty, $name:literal, $prec:literal, $lanes:ident) => {
+    ($t:ty, $name:literal, $prec:literal, $lanes:ident, $rate:expr) => {
         impl Engine for CpuEngine<$t> {
             fn info(&self) -> EngineInfo {
                 EngineInfo::cpu($name, $prec)
@@ -230,15 +240,22 @@ macro_rules! simd_engine {
             fn preferred_lanes(&self) -> u64 {
                 (rayon::current_num_threads() * $lanes * 256) as u64
             }
+            fn rate_hint(&self) -> f64 {
+                rayon::current_num_threads() as f64 * $rate
+            }
+            fn set_stop(&mut self, stop: Stop) {
+                self.stop = stop;
+            }
             fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
-                run_tile_simd::<$t, $lanes>(plan, tile, starts)
+                run_tile_simd::<$t, $lanes>(plan, tile, starts, &self.stop)
             }
         }
     };
 }
 
-simd_engine!(f64, "cpu", "f64", LANES_F64);
-simd_engine!(f32, "cpu-f32", "f32", LANES_F32);
+// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured, `results/bench/LATEST.md`.
+simd_engine!(f64, "cpu", "f64", LANES_F64, 3.5e7);
+simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 7.0e7);
 
 /// The straightforward engine: one point at a time per thread, scalar f64 (`cpu-scalar`).
 /// The baseline the SIMD engines are measured against, and their bit-for-bit reference.
@@ -248,6 +265,8 @@ pub struct ScalarEngine;
 impl PointEngine for ScalarEngine {
     const NAME: &'static str = "cpu-scalar";
     const CHAINS_PER_THREAD: u64 = 64;
+    // 1.1e7 lane-steps/s per thread measured (`results/bench/LATEST.md`).
+    const RATE_PER_THREAD: f64 = 1.0e7;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         scalar_point::<f64>(plan, params, start)
     }

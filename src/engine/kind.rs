@@ -58,10 +58,50 @@ impl EngineKind {
     }
 }
 
+/// Fewest chains in flight for which `auto` takes a software GPU adapter (lavapipe) over
+/// `cpu`. Measured on this project's 2-core machine, Omega 0.05..5 x K 0..5 maps with
+/// `--transient 200` (`docs/performance.md`): `cpu` is faster up to 4096 chains (5.9 s vs
+/// 7.6 s), even at 6400 (9.9 s vs 9.7 s), and `gpu` from 9216 (11.6 s vs 14.3 s).
+pub const AUTO_MIN_LANES_SOFTWARE: u64 = 8192;
+/// The same for a hardware adapter. Not measured (no GPU was lent to this project's
+/// sessions): a discrete GPU needs thousands of lanes in flight before it beats a few CPU
+/// cores; `results/gpu-engine/run.sh` measures it where a GPU exists.
+pub const AUTO_MIN_LANES_HARDWARE: u64 = 4096;
+
 /// Build the engine for a choice. `auto` prefers a GPU adapter and falls back to `cpu` with
 /// a notice on stderr; `gpu` without an adapter is an input error (exit 2) that says how to
 /// get one.
 pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Box<dyn Engine>> {
+    make_engine_for(kind, adapter, u64::MAX)
+}
+
+/// [`make_engine`] for a scan with `chains` chains (its parallelism: points when starting
+/// fresh, one per continuation chain and start): `auto` runs fewer chains than the adapter's
+/// threshold ([`AUTO_MIN_LANES_SOFTWARE`], [`AUTO_MIN_LANES_HARDWARE`]) on `cpu`, and says
+/// why in one notice.
+pub fn make_engine_for(
+    kind: EngineKind,
+    adapter: Option<&str>,
+    chains: u64,
+) -> anyhow::Result<Box<dyn Engine>> {
+    if kind == EngineKind::Auto {
+        if let Ok(g) = gpu::GpuEngine::open(adapter) {
+            let (min, what) = match g.adapter().is_software() {
+                true => (AUTO_MIN_LANES_SOFTWARE, "the software GPU adapter"),
+                false => (AUTO_MIN_LANES_HARDWARE, "a GPU"),
+            };
+            if chains >= min {
+                return Ok(Box::new(g));
+            }
+            let s = if chains == 1 { "" } else { "s" };
+            crate::notice(format_args!(
+                "--engine auto: {chains} chain{s} in flight; below {min} the cpu engine is \
+                 faster than {what} {} (docs/performance.md): using cpu",
+                g.adapter().label()
+            ));
+            return Ok(Box::new(cpu::CpuEngine::<f64>::new()));
+        }
+    }
     Ok(match kind {
         EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),
         EngineKind::CpuF32 => Box::new(cpu::CpuEngine::<f32>::new()),

@@ -26,7 +26,17 @@ pub mod rk45;
 pub mod run;
 pub mod simd;
 
-pub use run::PointRun;
+pub use run::{PointRun, Stop};
+
+/// How much slower a `--lyapunov` (tangent) run is than a plain one: about 1.5x on the GPU,
+/// 10x on the CPU, where the tangent path is scalar f64 (measured, README).
+pub fn rate_factor_lyapunov(gpu: bool) -> f64 {
+    if gpu {
+        1.5
+    } else {
+        10.0
+    }
+}
 
 /// What ran a scan, for `scan.json` and the human summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -52,6 +62,15 @@ pub trait Engine {
     /// busy while bounding memory.
     fn preferred_lanes(&self) -> u64;
 
+    /// Lane-steps per second this engine reaches on a large scan (plain RK4; the tangent
+    /// runs of `--lyapunov` cost more, see [`rate_factor_lyapunov`]): what tiles are sized
+    /// by. Measured on this project's machine (`results/bench/LATEST.md`), rounded down.
+    fn rate_hint(&self) -> f64;
+
+    /// Check `stop` between units of work and give up a tile with [`run::Stopped`] once it
+    /// is set. Engines that do not (the scalar ones) stop at tile boundaries.
+    fn set_stop(&mut self, _stop: Stop) {}
+
     /// Integrate a tile. `starts` holds, per chain, the state its first position starts from
     /// (see [`run::next_start`]). Returns one run per run index in [`Plan::tile_runs`] order.
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs;
@@ -73,6 +92,8 @@ pub trait PointEngine: Sync {
     const NAME: &'static str;
     /// Chains per thread in a tile.
     const CHAINS_PER_THREAD: u64;
+    /// Lane-steps per second per thread (see [`Engine::rate_hint`]).
+    const RATE_PER_THREAD: f64;
     /// Integrate one point from `start`.
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun;
 }
@@ -80,6 +101,9 @@ pub trait PointEngine: Sync {
 impl<E: PointEngine> Engine for E {
     fn info(&self) -> EngineInfo {
         EngineInfo::cpu(E::NAME, "f64")
+    }
+    fn rate_hint(&self) -> f64 {
+        rayon::current_num_threads() as f64 * E::RATE_PER_THREAD
     }
     fn preferred_lanes(&self) -> u64 {
         rayon::current_num_threads() as u64 * E::CHAINS_PER_THREAD

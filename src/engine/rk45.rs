@@ -132,6 +132,8 @@ pub fn run_point_rk45(plan: &Plan, params: &Params, start: State<f64>) -> (Point
 impl PointEngine for Rk45Engine {
     const NAME: &'static str = "rk45";
     const CHAINS_PER_THREAD: u64 = 16;
+    // Fixed-step equivalent: 5e6 lane-steps/s per thread measured (`results/bench/LATEST.md`).
+    const RATE_PER_THREAD: f64 = 4.0e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         if plan.numerics.lyapunov {
             run_point_rk45_tangent(plan, params, start)

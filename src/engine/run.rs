@@ -12,9 +12,40 @@
 //! position for the lockstep engines, chain by chain for the scalar ones) and where each
 //! point of a chain starts ([`next_start`]).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
 use crate::integrate::rk4::steps_per_period;
 use crate::model::{Params, State, DIM};
 use crate::plan::{Numerics, Plan, StartMode, Tile};
+
+/// A request to stop (set by a signal handler). Engines check it between units of work of
+/// about a second and give up the tile with [`Stopped`]; the scan then discards that tile.
+#[derive(Debug, Clone, Default)]
+pub struct Stop(Option<Arc<AtomicBool>>);
+
+impl Stop {
+    pub fn new(flag: Arc<AtomicBool>) -> Self {
+        Stop(Some(flag))
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.0.as_ref().is_some_and(|f| f.load(Ordering::SeqCst))
+    }
+
+    /// `Err(Stopped)` once a stop was requested.
+    pub fn check(&self) -> Result<(), Stopped> {
+        match self.is_set() {
+            true => Err(Stopped),
+            false => Ok(()),
+        }
+    }
+}
+
+/// An engine gave up a tile because a stop was requested.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("stopped by a signal before the tile was complete")]
+pub struct Stopped;
 
 /// The raw result of integrating one point: what every engine hands back.
 #[derive(Debug, Clone, PartialEq)]

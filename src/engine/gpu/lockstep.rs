@@ -25,7 +25,7 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::device::GpuContext;
-use crate::engine::run::{group_by_n, run_by_position, PositionJob};
+use crate::engine::run::{group_by_n, run_by_position, PositionJob, Stop};
 use crate::engine::PointRun;
 use crate::integrate::rk4::ForcingTable;
 use crate::model::{Coeffs, State, DIM};
@@ -216,7 +216,13 @@ pub struct Lockstep {
     bufs: Option<Buffers>,
     /// Lane-steps executed by the last [`Lockstep::run`].
     pub lane_steps: u64,
+    /// Checked before every submission: a set flag gives up the tile.
+    pub stop: Stop,
 }
+
+/// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
+/// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
+pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -319,6 +325,7 @@ impl Lockstep {
             tangent_pipeline,
             bufs: None,
             lane_steps: 0,
+            stop: Stop::default(),
         }
     }
 
@@ -468,8 +475,19 @@ impl Lockstep {
         jobs: &[PositionJob],
     ) -> anyhow::Result<Vec<PointRun>> {
         let bucket = self.upload(numerics, jobs);
-        if numerics.transient > 0 {
-            self.submit_steps(&bucket, numerics, 0, numerics.transient, 0, None);
+        let piece = self.piece_periods(&bucket);
+        // The transient in pieces, one queued ahead of the one waited for: the device always
+        // has work, and the stop flag is seen within two pieces.
+        let mut pending: Option<wgpu::SubmissionIndex> = None;
+        let mut p = 0;
+        while p < numerics.transient {
+            self.stop.check()?;
+            let e = (p + piece).min(numerics.transient);
+            let idx = self.submit_steps(&bucket, numerics, p, e, 0, None);
+            if let Some(prev) = pending.replace(idx) {
+                self.wait(prev)?;
+            }
+            p = e;
         }
         let total = numerics.transient + numerics.record;
         let mut hits: Vec<Vec<State<f64>>> = (0..jobs.len())
@@ -477,11 +495,30 @@ impl Lockstep {
             .collect();
         let mut p0 = numerics.transient;
         while p0 < total {
-            let p1 = (p0 + bucket.slots).min(total);
+            self.stop.check()?;
+            let p1 = (p0 + bucket.slots.min(piece)).min(total);
             self.run_chunk(&bucket, numerics, p0, p1, &mut hits)?;
             p0 = p1;
         }
         self.read_final(&bucket, numerics, jobs, hits)
+    }
+
+    /// Periods of one submission: [`SUBMISSION_LANE_STEPS`] over the bucket's lanes and N.
+    fn piece_periods(&self, bucket: &Bucket) -> u32 {
+        let per_period = bucket.lanes as u64 * bucket.n_max as u64;
+        (SUBMISSION_LANE_STEPS / per_period.max(1)).clamp(1, u32::MAX as u64) as u32
+    }
+
+    /// Block until submission `idx` has run.
+    fn wait(&self, idx: wgpu::SubmissionIndex) -> anyhow::Result<()> {
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(idx),
+                timeout: None,
+            })
+            .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+        Ok(())
     }
 
     /// Upload a bucket: per-lane parameters, one forcing table per distinct N (concatenated),
@@ -547,7 +584,7 @@ impl Lockstep {
         period_end: u32,
         hit_base: u32,
         readback: Option<&Readback<'_>>,
-    ) {
+    ) -> wgpu::SubmissionIndex {
         let b = self.bufs.as_ref().unwrap();
         let params = DispatchParams {
             lanes: bucket.lanes,
@@ -568,7 +605,7 @@ impl Lockstep {
         if let Some(copy) = readback {
             copy(&mut enc, b);
         }
-        q.submit([enc.finish()]);
+        q.submit([enc.finish()])
     }
 
     /// Run recorded periods `p0..p1` (one readback chunk) and append each lane's hits.

@@ -11,7 +11,7 @@
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`); the CPU engine `cpu-f32` runs the
 //! same arithmetic in the same order.
 
-use super::{Engine, EngineInfo, Runs};
+use super::{Engine, EngineInfo, Runs, Stop};
 use crate::model::State;
 use crate::plan::{Plan, Tile};
 
@@ -73,6 +73,22 @@ impl Engine for GpuEngine {
         } else {
             1 << 18
         }
+    }
+
+    fn rate_hint(&self) -> f64 {
+        if self.adapter().is_software() {
+            // lavapipe on this project's 2 cores: 1.08e8 measured (`results/bench/LATEST.md`).
+            1.0e8
+        } else {
+            // Not measured here (no GPU lent): an estimate for a discrete GPU, about a third
+            // of an H100's f32 rate at 450 operations a lane-step. Too high only makes tiles
+            // longer; the stop check still ends a tile within seconds.
+            2.0e10
+        }
+    }
+
+    fn set_stop(&mut self, stop: Stop) {
+        self.runner.stop = stop;
     }
 
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {

@@ -1,0 +1,120 @@
+//! Stopping inside a tile: SIGINT during a long tile stops the scan within seconds on the
+//! GPU and the SIMD CPU engine (the engines check the stop flag between submissions and lane
+//! groups), the unfinished tile is discarded, and `--resume` ends with the uninterrupted
+//! run's `summary.csv` byte for byte. And `--engine auto` runs few chains on `cpu`, saying why.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+
+/// A 64 x 64 map, 500 periods of transient: one tile of about 8 s on lavapipe or the cpu
+/// engine of two cores (tiles are sized to 30 s of the engine's measured rate).
+const PLAN: [&str; 10] = [
+    "--transient",
+    "500",
+    "--axis",
+    "omega=0.1:5:64",
+    "--axis",
+    "k=0:5:64",
+    "--set",
+    "mu=0.2",
+    "--no-hits",
+    "--no-plots",
+];
+
+fn scan(engine: &str, out: &Path) -> Command {
+    let mut c = Command::new(common::BIN);
+    c.arg("scan")
+        .args(PLAN)
+        .args(["--engine", engine, "--quiet", "--out"]);
+    c.arg(out);
+    c
+}
+
+/// One timed scan at a time: two at once on two cores would double every figure.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn interrupt_and_resume(engine: &str) {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let (whole, cut) = (tmp.path().join("whole"), tmp.path().join("cut"));
+    assert!(scan(engine, &whole).status().unwrap().success());
+    let mut child = scan(engine, &cut)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "{engine}: finished within 3 s"
+    );
+    let t0 = Instant::now();
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let took = t0.elapsed();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{engine}: {err}");
+    assert!(
+        took < Duration::from_secs(5),
+        "{engine}: stopped after {took:?}"
+    );
+    assert!(
+        err.contains("resume with: rotorsweep scan --resume"),
+        "{err}"
+    );
+    assert!(!cut.join("summary.csv").exists());
+    let o = common::rotorsweep_ok(&["scan", "--resume", cut.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success());
+    let a = std::fs::read(whole.join("summary.csv")).unwrap();
+    let b = std::fs::read(cut.join("summary.csv")).unwrap();
+    assert!(a == b, "{engine}: resumed summary differs");
+    eprintln!("{engine}: SIGINT inside a tile stopped the scan in {took:?}");
+}
+
+#[test]
+fn sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte() {
+    // The shared device is not used here, but its check says whether an adapter exists.
+    if common::gpu("sigint_inside_a_gpu_tile").is_none() {
+        return;
+    }
+    interrupt_and_resume("gpu");
+}
+
+#[test]
+fn sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte() {
+    interrupt_and_resume("cpu");
+}
+
+#[test]
+fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("k");
+    let o = common::rotorsweep_ok(&[
+        "scan",
+        "--axis",
+        "k=0:5:21",
+        "--set",
+        "omega=0.75",
+        "--continuation",
+        "--transient",
+        "20",
+        "--no-plots",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let json = std::fs::read_to_string(out.join("scan.json")).unwrap();
+    assert!(json.contains("\"name\": \"cpu\""), "{json}");
+    // With an adapter the notice says why the GPU was not taken; without one, that there
+    // is none. Either way once.
+    let why = err.matches("1 chain in flight").count() + err.matches("no GPU engine").count();
+    assert_eq!(why, 1, "{err}");
+}
