@@ -55,10 +55,9 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             .join(format!("shard-{:04}-of-{:04}", shard.index, shard.count));
     }
     let dir = a.output.out.clone();
-    // `auto` chooses by the parallelism of this shard: its chains in flight.
-    let groups = shard.chains(plan.n_grid_chains());
-    let chains = (groups.end - groups.start) * plan.n_starts();
-    let mut engine = make_engine_for(kind, a.run.adapter.as_deref(), chains)?;
+    // `auto` chooses by the plan's parallelism, its chains, the same for every shard (merge
+    // needs one engine).
+    let mut engine = make_engine_for(kind, a.run.adapter.as_deref(), plan.n_chains())?;
     let _lock = if resume {
         lock
     } else {

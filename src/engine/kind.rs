@@ -75,8 +75,9 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
     make_engine_for(kind, adapter, u64::MAX)
 }
 
-/// [`make_engine`] for a scan with `chains` chains (its parallelism: points when starting
-/// fresh, one per continuation chain and start): `auto` runs fewer chains than the adapter's
+/// [`make_engine`] for a plan of `chains` chains (its parallelism: points when starting
+/// fresh, one per continuation chain and start; the whole plan's, so that every shard takes
+/// the same engine): `auto` runs fewer chains than the adapter's
 /// threshold ([`AUTO_MIN_LANES_SOFTWARE`], [`AUTO_MIN_LANES_HARDWARE`]) on `cpu`, and says
 /// why in one notice.
 pub fn make_engine_for(
