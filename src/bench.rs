@@ -48,6 +48,13 @@ pub struct BenchRow {
     pub gflops: f64,
     pub speedup_vs_rk45: Option<f64>,
     pub speedup_vs_cpu: Option<f64>,
+    /// GPU: useful lane-steps over the lane-step slots its dispatches issued.
+    pub lane_utilisation: Option<f64>,
+    /// GPU: mean lanes in flight per dispatch.
+    pub lanes_in_flight: Option<f64>,
+    /// GPU: bytes read back per useful lane-step.
+    pub readback_bytes_per_lane_step: Option<f64>,
+    pub dispatches: Option<u64>,
 }
 
 /// The bench workload of about `points` runs: a square grid of `points / starts` points
@@ -140,6 +147,7 @@ pub fn time_engine(
         .map(|(i, r)| lane_steps(plan, i as u64, r))
         .sum();
     let info = engine.info();
+    let st = engine.dispatch_stats();
     Ok(BenchRow {
         engine: info.name,
         precision: info.precision,
@@ -153,6 +161,11 @@ pub fn time_engine(
         gflops: lane_steps as f64 / wall_s * FLOPS_PER_LANE_STEP / 1e9,
         speedup_vs_rk45: None,
         speedup_vs_cpu: None,
+        lane_utilisation: st.map(|s| lane_steps as f64 / s.lane_slots.max(1) as f64),
+        lanes_in_flight: st.map(|s| s.lanes as f64 / s.dispatches.max(1) as f64),
+        readback_bytes_per_lane_step: st
+            .map(|s| s.readback_bytes as f64 / lane_steps.max(1) as f64),
+        dispatches: st.map(|s| s.dispatches),
     })
 }
 
@@ -259,6 +272,25 @@ pub fn markdown(rows: &[BenchRow]) -> String {
             x(r.speedup_vs_rk45),
             x(r.speedup_vs_cpu)
         );
+    }
+    for r in rows {
+        if let (Some(u), Some(l), Some(b), Some(d)) = (
+            r.lane_utilisation,
+            r.lanes_in_flight,
+            r.readback_bytes_per_lane_step,
+            r.dispatches,
+        ) {
+            s += &format!(
+                "\n{} on {}: lane utilisation {:.1} % (useful lane-steps / slots issued), \
+                 {:.0} lanes in flight per dispatch ({d} dispatches), {:.2e} bytes read back \
+                 per lane-step\n",
+                r.engine,
+                r.device,
+                100.0 * u,
+                l,
+                b
+            );
+        }
     }
     s
 }

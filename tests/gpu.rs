@@ -81,6 +81,14 @@ fn no_silent_loop_cap_over_many_dispatches() {
     plan.numerics.max_period = 1;
     let a = gpu.run(&plan, 0..2).unwrap();
     assert_eq!(gpu.lane_steps(), 2 * 12 * 6284);
+    // The dispatch accounting of `bench --json`: every useful step had a slot, the two
+    // lanes were in flight in every dispatch, and the hits and final states were read back.
+    let st = gpu.dispatch_stats().unwrap();
+    let steps = rotorsweep::engine::gpu::MAX_STEPS_PER_DISPATCH as u64;
+    assert_eq!(st.lanes, 2 * st.dispatches);
+    assert_eq!(st.lane_slots, st.dispatches * 2 * steps);
+    assert!(st.lane_slots >= gpu.lane_steps() && st.lane_slots < gpu.lane_steps() + 4 * 2 * steps);
+    assert!(st.readback_bytes >= 2 * 2 * 32, "{st:?}");
     let b = CpuEngine::<f32>::new().run(&plan, 0..2).unwrap();
     for (x, y) in a.iter().zip(&b) {
         assert!(common::max_position_diff(&x.hits, &y.hits) < TWIN_TOL);

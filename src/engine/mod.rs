@@ -71,6 +71,11 @@ pub trait Engine {
     /// is set. Engines that do not (the scalar ones) stop at tile boundaries.
     fn set_stop(&mut self, _stop: Stop) {}
 
+    /// What the last run's dispatches issued (lockstep GPU engine only).
+    fn dispatch_stats(&self) -> Option<gpu::DispatchStats> {
+        None
+    }
+
     /// Integrate a tile. `starts` holds, per chain, the state its first position starts from
     /// (see [`run::next_start`]). Returns one run per run index in [`Plan::tile_runs`] order.
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs;

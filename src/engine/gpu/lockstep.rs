@@ -218,6 +218,21 @@ pub struct Lockstep {
     pub lane_steps: u64,
     /// Checked before every submission: a set flag gives up the tile.
     pub stop: Stop,
+    /// What the last [`Lockstep::run`] issued.
+    pub stats: std::cell::Cell<DispatchStats>,
+}
+
+/// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
+/// were and how much was read back.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct DispatchStats {
+    pub dispatches: u64,
+    /// Lane-step slots issued: lanes x steps of every dispatch (a lane past its period end
+    /// idles through the rest of its slots).
+    pub lane_slots: u64,
+    /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
+    pub lanes: u64,
+    pub readback_bytes: u64,
 }
 
 /// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
@@ -326,6 +341,7 @@ impl Lockstep {
             bufs: None,
             lane_steps: 0,
             stop: Stop::default(),
+            stats: Default::default(),
         }
     }
 
@@ -447,6 +463,9 @@ impl Lockstep {
 
     /// Map the first `bytes` of the staging buffer, copy them out, unmap.
     fn read_staging(&self, bytes: u64) -> anyhow::Result<Vec<u8>> {
+        let mut st = self.stats.get();
+        st.readback_bytes += bytes;
+        self.stats.set(st);
         let b = self.bufs.as_ref().unwrap();
         let slice = b.staging.slice(..bytes);
         let (tx, rx) = mpsc::channel();
@@ -600,6 +619,11 @@ impl Lockstep {
         q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params));
         let dispatches = ((period_end - from) as u64 * bucket.n_max as u64)
             .div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32;
+        let mut st = self.stats.get();
+        st.dispatches += dispatches as u64;
+        st.lanes += dispatches as u64 * bucket.lanes as u64;
+        st.lane_slots += dispatches as u64 * bucket.lanes as u64 * MAX_STEPS_PER_DISPATCH as u64;
+        self.stats.set(st);
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         self.encode_steps(&mut enc, bucket.lanes, dispatches, numerics.lyapunov);
         if let Some(copy) = readback {
@@ -696,6 +720,7 @@ impl Lockstep {
         starts: &[State<f64>],
     ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
+        self.stats.set(DispatchStats::default());
         let max_lanes = self.max_lanes() as usize;
         // Forcing tables of a bucket (2N + 1 entries of 8 bytes per distinct N) share one
         // binding: a bucket is cut where they would overflow it.

@@ -20,7 +20,7 @@ pub mod lockstep;
 
 pub use device::{list_adapters, AdapterSummary, GpuContext, GpuError};
 pub use lockstep::{
-    DispatchParams, Lane, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH, SHADER_SOURCE,
+    DispatchParams, DispatchStats, Lane, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH, SHADER_SOURCE,
     TANGENT_SHADER_SOURCE,
 };
 
@@ -89,6 +89,10 @@ impl Engine for GpuEngine {
 
     fn set_stop(&mut self, stop: Stop) {
         self.runner.stop = stop;
+    }
+
+    fn dispatch_stats(&self) -> Option<DispatchStats> {
+        Some(self.runner.stats.get())
     }
 
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
