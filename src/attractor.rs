@@ -61,6 +61,21 @@ pub struct Member<'a> {
     pub class: Class,
 }
 
+impl<'a> Member<'a> {
+    /// The members of one point: the runs at `offsets` (start `s` at `offsets[s]`).
+    pub fn of_point(offsets: &[usize], runs: &'a [PointRun], classes: &[Class]) -> Vec<Self> {
+        offsets
+            .iter()
+            .enumerate()
+            .map(|(s, &o)| Member {
+                start: s as u32,
+                run: &runs[o],
+                class: classes[o],
+            })
+            .collect()
+    }
+}
+
 /// One attractor (or the diverged outcome) of a point.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Attractor {

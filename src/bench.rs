@@ -109,15 +109,7 @@ fn identify_all(plan: &Plan, runs: &[PointRun]) -> usize {
     plan.tile_groups(&tile)
         .iter()
         .map(|(_, offsets)| {
-            let members: Vec<Member> = offsets
-                .iter()
-                .enumerate()
-                .map(|(s, &o)| Member {
-                    start: s as u32,
-                    run: &runs[o],
-                    class: classes[o],
-                })
-                .collect();
+            let members = Member::of_point(offsets, runs, &classes);
             identify(&members, &plan.numerics).count()
         })
         .sum()

@@ -365,7 +365,16 @@ pub fn run_scan(
     let first_tile = manifest.complete;
     for t in first_tile..manifest.tiles {
         let signalled = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
-        if signalled || opts.stop_after.is_some_and(|n| t >= n) {
+        let tile = manifest.tile(t);
+        let files = match signalled || opts.stop_after.is_some_and(|n| t >= n) {
+            true => None,
+            // Stopped inside the tile: nothing of it was written; the finished tiles stand.
+            false => match run.tile(engine, t, &tile, mcap.as_mut()) {
+                Err(e) if e.downcast_ref::<Stopped>().is_some() => None,
+                r => Some(r?),
+            },
+        };
+        let Some(files) = files else {
             progress.finish();
             if let Some(m) = mcap {
                 m.close_partial()?;
@@ -374,21 +383,6 @@ pub fn run_scan(
                 complete: t,
                 tiles: manifest.tiles,
             });
-        }
-        let tile = manifest.tile(t);
-        let files = match run.tile(engine, t, &tile, mcap.as_mut()) {
-            // Stopped inside the tile: nothing of it was written; the finished tiles stand.
-            Err(e) if e.downcast_ref::<Stopped>().is_some() => {
-                progress.finish();
-                if let Some(m) = mcap {
-                    m.close_partial()?;
-                }
-                return Ok(ScanOutcome::Interrupted {
-                    complete: t,
-                    tiles: manifest.tiles,
-                });
-            }
-            r => r?,
         };
         manifest.tile_files.push(files);
         manifest.complete = t + 1;

@@ -242,15 +242,7 @@ pub fn tile_tables(
             sw.write_record(summary_row(plan, &rp, classes[o], &runs[o]))?;
             continue;
         }
-        let members: Vec<Member> = offsets
-            .iter()
-            .enumerate()
-            .map(|(s, &o)| Member {
-                start: s as u32,
-                run: &runs[o],
-                class: classes[o],
-            })
-            .collect();
+        let members = Member::of_point(&offsets, runs, classes);
         let id = identify(&members, &plan.numerics);
         sw.write_record(summary_row_multi(plan, &rp, &id))?;
         for row in attractor_rows(plan, &rp, &id) {
