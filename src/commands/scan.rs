@@ -90,17 +90,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         }
     };
     // Figures first: they never depend on stdout being writable.
-    let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
-    let figures = if !a.output.no_plots && can_plot {
-        let opts = plot::PlotOptions {
-            coord: a.output.coord.clone(),
-            range: None,
-            stability_class: a.output.stability_code()?,
-        };
-        plot::plot_dir(&dir, &opts)?
-    } else {
-        Vec::new()
-    };
+    let figures = figures(&a, &plan, &dir)?;
     write_report(text, &report, &dir, resume)?;
     for f in figures {
         writeln!(text, "figure:   {}", f.display())?;
@@ -109,6 +99,20 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         return Err(InputError::new("internal: class counts do not add up").into());
     }
     Ok(())
+}
+
+/// The figures of a finished scan, unless `--no-plots` (or a diagram without hits).
+fn figures(a: &ScanArgs, plan: &Plan, dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
+    if a.output.no_plots || !can_plot {
+        return Ok(Vec::new());
+    }
+    let opts = plot::PlotOptions {
+        coord: a.output.coord.clone(),
+        range: None,
+        stability_class: a.output.stability_code()?,
+    };
+    plot::plot_dir(dir, &opts)
 }
 
 /// How the scan runs besides its plan: hits, tiles, progress, signals.
