@@ -173,17 +173,28 @@ fn num(row: &BTreeMap<String, String>, k: &str) -> f64 {
         .unwrap_or_else(|_| panic!("{k} = {}", row[k]))
 }
 
+/// `rotorsweep scan --engine cpu --quiet --out OUT ARGS...`, which must succeed.
+fn cpu_scan(out: &Path, args: &[&str]) -> std::process::Output {
+    let mut a = vec![
+        "scan",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    a.extend(args);
+    rotorsweep_ok(&a)
+}
+
 #[test]
 fn basin_map_cells_rerun_alone_reach_the_same_attractor() {
     let tmp = tempfile::tempdir().unwrap();
     let map = tmp.path().join("map");
     let fixed = ["--set", "k=3.6", "--set", "omega=0.75", "--set", "mu=0.2"];
-    let mut args = vec!["scan", "--engine", "cpu", "--quiet", "--out"];
-    let map_s = map.to_str().unwrap().to_string();
-    args.push(&map_s);
-    args.extend(["--axis", "xj0=-0.4:0.4:5", "--axis", "yj0=-0.4:0.4:5"]);
+    let mut args = vec!["--axis", "xj0=-0.4:0.4:5", "--axis", "yj0=-0.4:0.4:5"];
     args.extend(fixed);
-    rotorsweep_ok(&args);
+    cpu_scan(&map, &args);
     assert!(map.join("basin_map.png").is_file());
     let starts = read_csv(&map.join("starts.csv"));
     let attractors = read_csv(&map.join("attractors.csv"));
@@ -193,20 +204,10 @@ fn basin_map_cells_rerun_alone_reach_the_same_attractor() {
         let s = &starts[cell];
         let (x, y) = (&s["xj0"], &s["yj0"]);
         let one = tmp.path().join(format!("cell{cell}"));
-        let one_s = one.to_str().unwrap().to_string();
         let (ax, ay) = (format!("xj0={x}:{x}:1"), format!("yj0={y}:{y}:1"));
-        let mut a = vec![
-            "scan",
-            "--engine",
-            "cpu",
-            "--quiet",
-            "--no-plots",
-            "--out",
-            &one_s,
-        ];
-        a.extend(["--axis", &ax, "--axis", &ay]);
+        let mut a = vec!["--no-plots", "--axis", &ax, "--axis", &ay];
         a.extend(fixed);
-        rotorsweep_ok(&a);
+        cpu_scan(&one, &a);
         let alone = &read_csv(&one.join("attractors.csv"))[0];
         let id: i64 = s["attractor"].parse().unwrap();
         assert_eq!(alone["period"], s["period"], "cell {cell}");
@@ -260,26 +261,22 @@ fn gpu_and_cpu_find_the_same_periodic_attractors() {
 fn forward_and_backward_sweeps_disagree_where_stdout_says() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("both");
-    let out_s = out.to_str().unwrap();
-    let o = rotorsweep_ok(&[
-        "scan",
-        "--engine",
-        "cpu",
-        "--quiet",
-        "--no-plots",
-        "--out",
-        out_s,
-        "--axis",
-        "k=3:5:41",
-        "--set",
-        "omega=0.75",
-        "--set",
-        "mu=0.2",
-        "--continuation",
-        "both",
-        "--transient",
-        "300",
-    ]);
+    let o = cpu_scan(
+        &out,
+        &[
+            "--no-plots",
+            "--axis",
+            "k=3:5:41",
+            "--set",
+            "omega=0.75",
+            "--set",
+            "mu=0.2",
+            "--continuation",
+            "both",
+            "--transient",
+            "300",
+        ],
+    );
     let text = String::from_utf8(o.stdout).unwrap();
     let rows = read_csv(&out.join("summary.csv"));
     assert_eq!(rows.len(), 82);
