@@ -1,7 +1,8 @@
 //! Stopping inside a tile: SIGINT during a long tile stops the scan within seconds on the
 //! GPU and the SIMD CPU engine (the engines check the stop flag between submissions and lane
 //! groups), the unfinished tile is discarded, and `--resume` ends with the uninterrupted
-//! run's `summary.csv` byte for byte. And `--engine auto` runs few chains on `cpu`, saying why.
+//! run's `summary.csv` byte for byte. And `--engine auto` runs few chains on the CPU, saying
+//! why.
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -112,7 +113,8 @@ fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     let json = std::fs::read_to_string(out.join("scan.json")).unwrap();
-    assert!(json.contains("\"name\": \"cpu\""), "{json}");
+    // cpu-f32 where an adapter exists (the shader's twin), cpu where none does.
+    assert!(json.contains("\"name\": \"cpu"), "{json}");
     // With an adapter the notice says why the GPU was not taken; without one, that there
     // is none. Either way once.
     let why = err.matches("1 chain in flight").count() + err.matches("no GPU engine").count();

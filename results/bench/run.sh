@@ -37,3 +37,8 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
 mv "$rec.partial" "$rec"
 cp "$rec" results/bench/LATEST.md
 echo "wrote $rec"
+if python3 -c 'import numba' 2>/dev/null; then
+  bash results/bench/numba.sh
+else
+  echo "numba not installed (pip install numba numpy): the numba reference was not run" >&2
+fi

@@ -77,9 +77,11 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
 
 /// [`make_engine`] for a plan of `chains` chains (its parallelism: points when starting
 /// fresh, one per continuation chain and start; the whole plan's, so that every shard takes
-/// the same engine): `auto` runs fewer chains than the adapter's
-/// threshold ([`AUTO_MIN_LANES_SOFTWARE`], [`AUTO_MIN_LANES_HARDWARE`]) on `cpu`, and says
-/// why in one notice.
+/// the same engine): `auto` runs fewer chains than the adapter's threshold
+/// ([`AUTO_MIN_LANES_SOFTWARE`], [`AUTO_MIN_LANES_HARDWARE`]) on `cpu-f32`, the shader's CPU
+/// twin (so where a GPU exists `auto` always computes in the shader's f32 arithmetic,
+/// whichever device runs it; `cpu-f32` was 1.2x to 2.1x faster than `cpu` on the seed's
+/// sweeps), and says why in one notice.
 pub fn make_engine_for(
     kind: EngineKind,
     adapter: Option<&str>,
@@ -96,11 +98,12 @@ pub fn make_engine_for(
             }
             let s = if chains == 1 { "" } else { "s" };
             crate::notice(format_args!(
-                "--engine auto: {chains} chain{s} in flight; below {min} the cpu engine is \
-                 faster than {what} {} (docs/performance.md): using cpu",
+                "--engine auto: {chains} chain{s} in flight; below {min} the CPU is faster \
+                 than {what} {} (docs/performance.md): using cpu-f32, the shader's f32 \
+                 arithmetic on the CPU",
                 g.adapter().label()
             ));
-            return Ok(Box::new(cpu::CpuEngine::<f64>::new()));
+            return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
         }
     }
     Ok(match kind {
