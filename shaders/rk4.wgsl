@@ -23,9 +23,11 @@
 // A lane that diverges stops at that step with status = 1 + the period it diverged in; later
 // dispatches skip it. No other lane is affected.
 //
-// `lane_active`, `steps_of`, `load_state`, `tick`, `store_hit` and `save_lane` are shared with
-// the tangent
-// kernel (`tangent.wgsl`, appended to this file).
+// A lane whose hits repeat during the transient (early exit, `settle_jump`) jumps its clock
+// to the first recorded period and idles until the recorded chunks begin.
+//
+// `lane_active`, `steps_of`, `load_state`, `tick`, `store_hit`, `settle_jump` and `save_lane`
+// are shared with the tangent kernel (`tangent.wgsl`, appended to this file).
 
 // Rust twin: `engine::gpu::Lane`.
 struct Lane {
@@ -44,15 +46,16 @@ struct DispatchParams {
     record_from: u32,
     hit_base: u32,
     hit_slots: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // Early exit (`engine::settle`): the tolerance, and max_period (0 = off).
+    settle_eps: f32,
+    settle_max_period: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: DispatchParams;
 @group(0) @binding(1) var<storage, read> lanes: array<Lane>;
 @group(0) @binding(2) var<storage, read> forcing: array<vec2<f32>>;
 @group(0) @binding(3) var<storage, read_write> state: array<vec4<f32>>;
-@group(0) @binding(4) var<storage, read_write> clock: array<vec2<u32>>;
+@group(0) @binding(4) var<storage, read_write> clock: array<vec4<u32>>;
 @group(0) @binding(5) var<storage, read_write> status: array<u32>;
 @group(0) @binding(6) var<storage, read_write> hits: array<f32>;
 
@@ -96,7 +99,8 @@ fn store_hit(lane: u32, period: u32, s: State) {
 fn save_lane(lane: u32, s: State, j: u32, period: u32, st: u32) {
     state[2u * lane] = s.pos;
     state[2u * lane + 1u] = s.vel;
-    clock[lane] = vec2<u32>(j, period);
+    clock[lane].x = j;
+    clock[lane].y = period;
     if (st != 0u) {
         status[lane] = st;
     }
@@ -123,6 +127,63 @@ fn tick(j: u32, period: u32, n: u32) -> vec2<u32> {
         return vec2<u32>(0u, period + 1u);
     }
     return vec2<u32>(j + 1u, period);
+}
+
+// Early exit, the twin of `engine::settle` (`SettleRule::close`, `Settle::observe`), in the
+// same f32 operations. Per lane: the reference hit at state[2 lanes + 2 lane ..], the
+// period it was taken at in clock.z, and in clock.w the candidate lag (low 16 bits) and the
+// verified span (high 16 bits).
+fn settle_close(r: State, h: State) -> bool {
+    let d = max(abs(h.pos - r.pos), abs(h.vel - r.vel));
+    let a = max(abs(r.pos), abs(r.vel));
+    let dm = max(max(d.x, d.y), max(d.z, d.w));
+    let am = max(1.0, max(max(a.x, a.y), max(a.z, a.w)));
+    return dm < params.settle_eps * am;
+}
+
+// The hit `h` after `done` completed periods; true once the lane has settled.
+fn settle_observe(lane: u32, done: u32, h: State) -> bool {
+    let pmax = params.settle_max_period;
+    let c = clock[lane];
+    let k = done - c.z;
+    var lag = c.w & 0xffffu;
+    var span = c.w >> 16u;
+    let rb = 2u * params.lanes + 2u * lane;
+    let close = settle_close(State(state[rb], state[rb + 1u]), h);
+    var moved = true;
+    if (lag == 0u) {
+        if (close) {
+            lag = k;
+            span = k;
+        } else if (k < pmax) {
+            moved = false;
+        }
+    } else if (k == lag) {
+        if (close) {
+            span = span + k;
+        } else {
+            lag = 0u;
+            span = 0u;
+        }
+    } else {
+        moved = false;
+    }
+    if (moved) {
+        state[rb] = h.pos;
+        state[rb + 1u] = h.vel;
+        clock[lane].z = done;
+    }
+    clock[lane].w = lag | (span << 16u);
+    return lag != 0u && span >= 2u * pmax;
+}
+
+// The period a lane goes on with after completing period `done - 1` with hit `h`: the
+// first recorded one if it settled during the transient, else `done`.
+fn settle_jump(lane: u32, done: u32, h: State) -> u32 {
+    if (params.settle_max_period != 0u && done < params.record_from && settle_observe(lane, done, h)) {
+        return params.record_from;
+    }
+    return done;
 }
 
 @compute @workgroup_size(64)
@@ -159,6 +220,9 @@ fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         j = t.x;
         period = t.y;
+        if (j == 0u) {
+            period = settle_jump(lane, period, s);
+        }
         if (period >= params.period_end) {
             break;
         }

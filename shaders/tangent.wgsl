@@ -183,6 +183,9 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         j = t.x;
         period = t.y;
+        if (j == 0u) {
+            period = settle_jump(lane, period, v);
+        }
         if (period >= params.period_end) {
             break;
         }

@@ -216,6 +216,7 @@ fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
         diverged_at: diverged.then_some(0),
         hits,
         lyapunov: None,
+        settled_at: None,
     }
 }
 

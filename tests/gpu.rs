@@ -79,6 +79,7 @@ fn no_silent_loop_cap_over_many_dispatches() {
     plan.numerics.transient = 10;
     plan.numerics.record = 2;
     plan.numerics.max_period = 1;
+    plan.numerics.early_exit = false; // every step is run
     let a = gpu.run(&plan, 0..2).unwrap();
     assert_eq!(gpu.lane_steps(), 2 * 12 * 6284);
     // The dispatch accounting of `bench --json`: every useful step had a slot, the two
@@ -97,6 +98,73 @@ fn no_silent_loop_cap_over_many_dispatches() {
             .fold(0.0, f64::max);
         assert!(fd < TWIN_TOL, "final states differ by {fd:e}");
     }
+}
+
+#[test]
+fn early_exit_settles_where_the_cpu_twin_does() {
+    // A patch of the seed's Omega x K map with periodic and non-synchronous points.
+    let Some(mut g) = common::gpu("early_exit_settles_where_the_cpu_twin_does") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = Plan::new(vec![
+        "omega=0.5:1.5:5".parse().unwrap(),
+        "k=0:4:5".parse().unwrap(),
+    ]);
+    plan.numerics.transient = 400;
+    plan.numerics.record = 64;
+    plan.numerics.max_period = 16;
+    let n = plan.n_points();
+    let early = gpu.run(&plan, 0..n).unwrap();
+    let early_steps = gpu.lane_steps();
+    let twin = CpuEngine::<f32>::new().run(&plan, 0..n).unwrap();
+    let mut full_plan = plan.clone();
+    full_plan.numerics.early_exit = false;
+    let full = gpu.run(&full_plan, 0..n).unwrap();
+    let full_steps = gpu.lane_steps();
+    let settled: Vec<Option<u32>> = early.iter().map(|r| r.settled_at).collect();
+    let twin_settled: Vec<Option<u32>> = twin.iter().map(|r| r.settled_at).collect();
+    eprintln!("GPU settled at {settled:?}\ncpu-f32 settled at {twin_settled:?}");
+    eprintln!("lane-steps: early exit {early_steps}, full transient {full_steps}");
+    let count = settled.iter().flatten().count();
+    assert!(count >= 5 && count < n as usize, "{count} of {n} settled");
+    // Same f32 test on the same f32 orbits: the same points settle. The period can differ:
+    // the GPU contracts a*b+c, and its hits approach within SETTLE_TOL_F32 (1e-6) a little
+    // sooner or later than the twin's (the twins agree to TWIN_TOL = 1e-5, not bitwise).
+    let differ = settled
+        .iter()
+        .zip(&twin_settled)
+        .filter(|(a, b)| a.is_some() != b.is_some())
+        .count();
+    assert!(differ <= 1, "{differ} points settle on one twin only");
+    for (i, (e, f)) in early.iter().zip(&full).enumerate() {
+        assert_eq!(e.hits.len(), f.hits.len(), "point {i}");
+        assert_eq!(
+            run_class(e, &plan.numerics),
+            run_class(f, &plan.numerics),
+            "point {i}: early exit changed the class"
+        );
+        if e.settled_at.is_none() {
+            assert_eq!(e.hits, f.hits, "point {i} did not settle: identical run");
+        }
+    }
+    let skipped: u64 = early
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let n = rotorsweep::integrate::rk4::steps_per_period(
+                plan.point_params(i as u64).period(),
+                plan.numerics.max_step,
+            ) as u64;
+            r.settled_at
+                .map_or(0, |s| (plan.numerics.transient - s) as u64 * n)
+        })
+        .sum();
+    assert_eq!(
+        early_steps + skipped,
+        full_steps,
+        "every skipped step accounted"
+    );
 }
 
 #[test]

@@ -113,8 +113,11 @@ fn struct_layouts_match_wgsl() {
         ("record_from", offset_of!(DispatchParams, record_from)),
         ("hit_base", offset_of!(DispatchParams, hit_base)),
         ("hit_slots", offset_of!(DispatchParams, hit_slots)),
-        ("_pad0", offset_of!(DispatchParams, _pad0)),
-        ("_pad1", offset_of!(DispatchParams, _pad1)),
+        ("settle_eps", offset_of!(DispatchParams, settle_eps)),
+        (
+            "settle_max_period",
+            offset_of!(DispatchParams, settle_max_period),
+        ),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

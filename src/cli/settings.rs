@@ -135,6 +135,10 @@ pub struct RunSettings {
     /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
     #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
     pub chaos_threshold: f64,
+    /// Run every point's full --transient: no early exit once its section hits repeat
+    /// (docs/performance.md, "Early exit").
+    #[arg(long)]
+    pub no_early_exit: bool,
     /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
     /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
     /// Dormand-Prince, the reference).
@@ -287,6 +291,7 @@ impl RunSettings {
             atol: self.atol,
             lyapunov: self.lyapunov,
             chaos_threshold: self.chaos_threshold,
+            early_exit: !self.no_early_exit,
             ..self.period.numerics(self.record)
         }
     }
@@ -334,6 +339,7 @@ impl RunSettings {
             atol: n.atol,
             lyapunov: n.lyapunov,
             chaos_threshold: n.chaos_threshold,
+            no_early_exit: !n.early_exit,
             engine,
             adapter,
         }
@@ -645,6 +651,7 @@ mod tests {
         ("atol", &["--atol", "1e-11"]),
         ("lyapunov", &["--lyapunov"]),
         ("chaos_threshold", &["--chaos-threshold", "0.01"]),
+        ("no_early_exit", &["--no-early-exit"]),
         ("engine", &["--engine", "cpu-f32"]),
         ("adapter", &["--adapter", "llvmpipe"]),
         ("out", &["--out", "elsewhere/x"]),

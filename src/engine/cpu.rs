@@ -79,6 +79,7 @@ impl<T: Float + Real> PeriodStepper for ScalarRk4<T> {
     fn state(&self, _lane: usize) -> State<f64> {
         self.s.map(|x| x.to_f64().expect("converts"))
     }
+    const F32: bool = std::mem::size_of::<T>() == 4;
 }
 
 /// One point's fixed-step RK4 of the state and its tangent (dual numbers, f64), with

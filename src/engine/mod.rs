@@ -11,6 +11,8 @@
 //!   in f32 (`cpu-f32`, the operation-for-operation twin of the GPU shader).
 //! - [`rk45::Rk45Engine`]: adaptive Dormand–Prince in f64, the accuracy reference.
 //! - [`gpu::GpuEngine`]: lockstep RK4 in a WGSL compute shader (f32).
+//!
+//! Every engine ends a point's transient early once its hits repeat ([`settle`]).
 
 use std::ops::Range;
 
@@ -24,6 +26,7 @@ pub mod gpu;
 pub mod kind;
 pub mod rk45;
 pub mod run;
+pub mod settle;
 pub mod simd;
 
 pub use run::{PointRun, Stop};

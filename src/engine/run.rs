@@ -15,6 +15,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use super::settle::{Settle, SettleRule};
 use crate::integrate::rk4::steps_per_period;
 use crate::model::{Params, State, DIM};
 use crate::plan::{Numerics, Plan, StartMode, Tile};
@@ -53,14 +54,17 @@ pub struct PointRun {
     /// Recorded section hits, in period order (fewer than `record` if the point diverged).
     /// Stored as f64 whatever the engine's precision; f32 engines' values convert exactly.
     pub hits: Vec<State<f64>>,
-    /// Set when the point diverged; the period (counted from the start, 0-based) in which
-    /// it happened.
+    /// Set when the point diverged; the period (counted from the start, 0-based, a skipped
+    /// transient counted as if it had run) in which it happened.
     pub diverged_at: Option<u32>,
     /// State at the end of the integration (the last good state if diverged); what a
     /// continuation chain carries to its next point.
     pub final_state: State<f64>,
     /// Largest Lyapunov exponent (1/tau) over the recorded periods, when asked for.
     pub lyapunov: Option<f64>,
+    /// With early exit: the period count at which the point settled and its transient
+    /// ended ([`super::settle`]); `None` when it ran the whole transient.
+    pub settled_at: Option<u32>,
 }
 
 impl PointRun {
@@ -71,7 +75,19 @@ impl PointRun {
             diverged_at: None,
             final_state: [0.0; DIM],
             lyapunov: None,
+            settled_at: None,
         }
+    }
+
+    /// Forcing periods actually integrated: the transient a settled point skipped is not
+    /// counted, and a diverged point stops at the period it diverged in.
+    pub fn periods(&self, numerics: &Numerics) -> u64 {
+        let skipped = self.settled_at.map_or(0, |s| numerics.transient - s);
+        let end = match self.diverged_at {
+            Some(p) => p,
+            None => numerics.transient + numerics.record,
+        };
+        (end - skipped) as u64
     }
 
     /// The last recorded section point, if any.
@@ -108,6 +124,14 @@ pub trait PeriodStepper {
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O);
     /// A lane's current state.
     fn state(&self, lane: usize) -> State<f64>;
+    /// Whether the stepper computes in f32 (the precision early exit compares in).
+    const F32: bool = false;
+    /// Put a lane back to state `s` and make it live again: how a settled lane of a group,
+    /// stepped along until its whole group settled, starts recording from where it settled.
+    /// Single-lane steppers never need it (their transient ends the period they settle).
+    fn set_state(&mut self, _lane: usize, _s: &State<f64>) {
+        unreachable!("a stepper of several lanes implements set_state")
+    }
     /// Called after each period in which some lane is still live; `recorded` says whether the
     /// period's hits are recorded. Benettin's renormalisation goes here.
     #[inline(always)]
@@ -120,10 +144,80 @@ pub trait PeriodStepper {
 
 /// Run `transient + record` periods of every lane of `stepper` and return one run per lane.
 /// A diverged lane's run ends at the period it diverged in, with the state that period
-/// started from as its final state (a diverged state cannot be continued).
+/// started from as its final state (a diverged state cannot be continued). With early exit
+/// ([`settle`](super::settle)) a lane whose hits repeat stops its transient there, and once
+/// every live lane has, recording starts, each settled lane from its settled state.
 #[inline(always)]
 pub fn drive<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Vec<PointRun> {
     drive_observed(numerics, stepper, &mut NoObserver)
+}
+
+/// Per-lane bookkeeping of [`drive_observed`].
+struct LaneBook {
+    runs: Vec<PointRun>,
+    alive: Vec<bool>,
+    before: Vec<State<f64>>,
+    live: usize,
+    /// The settling tests, with early exit.
+    settle: Option<(SettleRule, Vec<Settle>)>,
+    /// The state each settled lane settled with.
+    settled: Vec<Option<State<f64>>>,
+}
+
+impl LaneBook {
+    fn new<S: PeriodStepper>(numerics: &Numerics, stepper: &S) -> Self {
+        let lanes = stepper.lanes();
+        let settle = SettleRule::of(numerics, S::F32).map(|rule| {
+            let tests = (0..lanes).map(|l| Settle::new(stepper.state(l))).collect();
+            (rule, tests)
+        });
+        LaneBook {
+            runs: (0..lanes)
+                .map(|_| PointRun::empty(numerics.record))
+                .collect(),
+            alive: vec![true; lanes],
+            before: vec![[0.0; DIM]; lanes],
+            live: lanes,
+            settle,
+            settled: vec![None; lanes],
+        }
+    }
+
+    /// After transient period `period`: run the settling tests. True once every live lane
+    /// has settled.
+    fn all_settled<S: PeriodStepper>(&mut self, stepper: &S, period: u32) -> bool {
+        let Some((rule, tests)) = &mut self.settle else {
+            return false;
+        };
+        let mut all = true;
+        for (lane, test) in tests.iter_mut().enumerate() {
+            if !self.alive[lane] || self.settled[lane].is_some() {
+                continue;
+            }
+            let h = stepper.state(lane);
+            if test.observe(period + 1, &h, rule) {
+                self.settled[lane] = Some(h);
+                self.runs[lane].settled_at = Some(period + 1);
+            } else {
+                all = false;
+            }
+        }
+        all
+    }
+
+    /// Start recording: settled lanes go back to the state they settled with (a lane of a
+    /// group keeps being stepped until its whole group has settled).
+    fn resume_settled<S: PeriodStepper>(&mut self, stepper: &mut S) {
+        if stepper.lanes() == 1 {
+            return; // it settled in the period just run: nothing to restore
+        }
+        for (lane, s) in self.settled.iter().enumerate() {
+            if let Some(s) = s {
+                stepper.set_state(lane, s);
+                self.alive[lane] = true;
+            }
+        }
+    }
 }
 
 /// [`drive`] with an observer of every step of the recorded periods.
@@ -133,20 +227,13 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
     stepper: &mut S,
     observer: &mut O,
 ) -> Vec<PointRun> {
-    let lanes = stepper.lanes();
-    let mut runs: Vec<PointRun> = (0..lanes)
-        .map(|_| PointRun::empty(numerics.record))
-        .collect();
-    let mut alive = vec![true; lanes];
-    let mut before = vec![[0.0; DIM]; lanes];
-    let mut live = lanes;
-    for period in 0..numerics.transient + numerics.record {
-        if live == 0 {
-            break;
-        }
+    let mut l = LaneBook::new(numerics, stepper);
+    let total = numerics.transient + numerics.record;
+    let mut period = 0;
+    while period < total && l.live > 0 {
         let recorded = period >= numerics.transient;
-        for (lane, b) in before.iter_mut().enumerate() {
-            if alive[lane] {
+        for (lane, b) in l.before.iter_mut().enumerate() {
+            if l.alive[lane] {
                 *b = stepper.state(lane);
                 if recorded {
                     observer.period_start(lane, b);
@@ -154,36 +241,46 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
             }
         }
         if recorded {
-            stepper.advance(&mut alive, observer);
+            stepper.advance(&mut l.alive, observer);
         } else {
-            stepper.advance(&mut alive, &mut NoObserver);
+            stepper.advance(&mut l.alive, &mut NoObserver);
         }
-        for lane in 0..lanes {
-            // Newly dead: not alive, and no divergence recorded yet.
-            if !alive[lane] && runs[lane].diverged_at.is_none() {
-                live -= 1;
-                runs[lane].diverged_at = Some(period);
-                runs[lane].final_state = before[lane];
+        for lane in 0..l.runs.len() {
+            // Newly dead: not alive, no divergence recorded yet, and not a settled lane
+            // merely carried along by its group (it is restored when recording starts).
+            let run = &mut l.runs[lane];
+            if !l.alive[lane] && run.diverged_at.is_none() && l.settled[lane].is_none() {
+                l.live -= 1;
+                run.diverged_at = Some(period);
+                run.final_state = l.before[lane];
             }
         }
-        if live > 0 {
+        if l.live > 0 {
             stepper.end_period(recorded);
         }
         if recorded {
-            for (lane, run) in runs.iter_mut().enumerate() {
-                if alive[lane] {
+            for (lane, run) in l.runs.iter_mut().enumerate() {
+                if l.alive[lane] {
                     run.hits.push(stepper.state(lane));
                 }
             }
         }
+        period += 1;
+        if !recorded {
+            let jump = period < numerics.transient && l.all_settled(stepper, period - 1);
+            if jump || period == numerics.transient {
+                l.resume_settled(stepper);
+                period = numerics.transient;
+            }
+        }
     }
-    for (lane, run) in runs.iter_mut().enumerate() {
-        if alive[lane] {
+    for (lane, run) in l.runs.iter_mut().enumerate() {
+        if l.alive[lane] && run.diverged_at.is_none() {
             run.final_state = stepper.state(lane);
             run.lyapunov = stepper.exponent(lane);
         }
     }
-    runs
+    l.runs
 }
 
 /// Drive a single point (the scalar steppers) and return its run.
@@ -191,16 +288,12 @@ pub fn drive_one<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Poin
     drive(numerics, stepper).pop().expect("one lane")
 }
 
-/// Fixed-step RK4 lane-steps of point `index`'s run: its completed periods times N (for rk45,
-/// the fixed-step equivalent).
+/// Fixed-step RK4 lane-steps of point `index`'s run: its integrated periods times N (for
+/// rk45, the fixed-step equivalent).
 pub fn lane_steps(plan: &Plan, index: u64, run: &PointRun) -> u64 {
     let params = plan.run_params(index);
     let n = steps_per_period(params.period(), plan.numerics.max_step);
-    let periods = match run.diverged_at {
-        Some(p) => p as u64,
-        None => (plan.numerics.transient + plan.numerics.record) as u64,
-    };
-    periods * n as u64
+    run.periods(&plan.numerics) * n as u64
 }
 
 /// One point of a tile position: where its run goes (offset in [`Plan::tile_points`] order),

@@ -82,9 +82,16 @@ impl<T: Real, const L: usize> Real for Lanes<T, L> {
 }
 
 /// Lanes of a float type that can also answer per-lane questions.
-pub trait LaneFloat: Real + Float + Send + Sync + 'static {}
-impl LaneFloat for f32 {}
-impl LaneFloat for f64 {}
+pub trait LaneFloat: Real + Float + Send + Sync + 'static {
+    /// Is this f32 (the precision the early-exit test compares in)?
+    const F32: bool;
+}
+impl LaneFloat for f32 {
+    const F32: bool = true;
+}
+impl LaneFloat for f64 {
+    const F32: bool = false;
+}
 
 /// `L` points' coefficients as one bundle: lane `i` of each constant is point `i`'s.
 fn gather<T: Real, const L: usize>(cs: &[Coeffs<T>; L]) -> Coeffs<Lanes<T, L>> {
@@ -196,6 +203,13 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<T, L> {
     #[inline(always)]
     fn state(&self, i: usize) -> State<f64> {
         lane(&self.s, i)
+    }
+    const F32: bool = T::F32;
+    fn set_state(&mut self, i: usize, s: &State<f64>) {
+        for (c, x) in self.s.iter_mut().zip(s) {
+            c.0[i] = <T as Real>::splat(*x);
+        }
+        self.alive[i] = true;
     }
 }
 

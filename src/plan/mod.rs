@@ -348,7 +348,15 @@ pub struct Numerics {
     /// `quasiperiodic` (units of 1/tau).
     #[serde(default = "default_chaos_threshold")]
     pub chaos_threshold: f64,
+    /// End a point's transient early once its hits repeat (`crate::engine::settle`); off
+    /// for plans written before it existed, so they resume as they began.
+    #[serde(default)]
+    pub early_exit: bool,
 }
+
+/// Largest `--max-period` early exit works with: the GPU kernel packs the lag and the
+/// verified span (up to 3 x max-period) into 16 bits each (`crate::engine::settle`).
+pub const EARLY_EXIT_MAX_PERIOD: u32 = 16383;
 
 /// Default `--chaos-threshold` (see `docs/lyapunov.md` for the measured distribution).
 pub fn default_chaos_threshold() -> f64 {
@@ -367,6 +375,7 @@ impl Default for Numerics {
             atol: 1e-12,
             lyapunov: false,
             chaos_threshold: default_chaos_threshold(),
+            early_exit: true,
         }
     }
 }
@@ -405,6 +414,13 @@ impl Numerics {
         if !(self.chaos_threshold.is_finite() && self.chaos_threshold >= 0.0) {
             let v = self.chaos_threshold.to_string();
             return bad("--chaos-threshold", v, "a finite number >= 0 (1/tau)");
+        }
+        if self.early_exit && self.max_period > EARLY_EXIT_MAX_PERIOD {
+            return bad(
+                "--max-period",
+                self.max_period.to_string(),
+                "1 ..= 16383 with early exit (pass --no-early-exit for longer periods)",
+            );
         }
         if self.record > MAX_RECORD {
             return bad("--record", self.record.to_string(), "2 ..= 1048576");

@@ -26,6 +26,7 @@ use wgpu::util::DeviceExt;
 
 use super::device::GpuContext;
 use crate::engine::run::{group_by_n, run_by_position, PositionJob, Stop};
+use crate::engine::settle::SettleRule;
 use crate::engine::PointRun;
 use crate::integrate::rk4::ForcingTable;
 use crate::model::{Coeffs, State, DIM};
@@ -78,7 +79,7 @@ pub struct Lane {
 
 /// Uniform of one dispatch stream. WGSL twin: `DispatchParams` in `shaders/rk4.wgsl`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct DispatchParams {
     pub lanes: u32,
     pub steps: u32,
@@ -86,8 +87,10 @@ pub struct DispatchParams {
     pub record_from: u32,
     pub hit_base: u32,
     pub hit_slots: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// Early exit's tolerance ([`crate::engine::settle::SettleRule::eps_f32`]).
+    pub settle_eps: f32,
+    /// Early exit's max period; 0 turns it off.
+    pub settle_max_period: u32,
 }
 
 struct Buffers {
@@ -102,14 +105,18 @@ struct Buffers {
     status: wgpu::Buffer,
     hits: wgpu::Buffer,
     staging: wgpu::Buffer,
+    /// Two small read buffers for the clocks and status after a transient piece, used in
+    /// turn so one can be read while the next piece runs.
+    probes: [wgpu::Buffer; 2],
     tangent: wgpu::Buffer,
     lnsum: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
 }
 
 /// Bytes per lane of the per-lane buffers, as the shader declares them.
-const STATE_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
-const CLOCK_BYTES: u64 = 8; // vec2<u32>: step within the period, period
+const STATE_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>; as many again for early exit's
+                                         // reference hits, after all lanes' states
+const CLOCK_BYTES: u64 = 16; // vec4<u32>: step within the period, period, early exit's two
 const STATUS_BYTES: u64 = 4; // u32: 0 live, 1 + the period it diverged in
 const TANGENT_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
 const LNSUM_BYTES: u64 = 8; // vec2<f32>: sum of ln |v|, periods counted
@@ -397,7 +404,7 @@ impl Lockstep {
         });
         let lanes_buf = storage("lanes", l * std::mem::size_of::<Lane>() as u64);
         let forcing = storage("forcing", forcing_cap * 8); // vec2<f32> per entry
-        let state = storage("state", l * STATE_BYTES);
+        let state = storage("state", 2 * l * STATE_BYTES);
         let clock = storage("clock", l * CLOCK_BYTES);
         let status = storage("status", l * STATUS_BYTES);
         let hits = storage("hits", l * slots as u64 * HIT_BYTES);
@@ -412,6 +419,15 @@ impl Lockstep {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let probe = || {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("probe"),
+                size: l * (CLOCK_BYTES + STATUS_BYTES),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let probes = [probe(), probe()];
         let bind_group = bind_all(
             dev,
             &self.layout,
@@ -431,6 +447,7 @@ impl Lockstep {
             status,
             hits,
             staging,
+            probes,
             tangent,
             lnsum,
             bind_group,
@@ -463,11 +480,15 @@ impl Lockstep {
 
     /// Map the first `bytes` of the staging buffer, copy them out, unmap.
     fn read_staging(&self, bytes: u64) -> anyhow::Result<Vec<u8>> {
+        self.read_buffer(&self.bufs.as_ref().unwrap().staging, bytes)
+    }
+
+    /// Map the first `bytes` of a read buffer, copy them out, unmap.
+    fn read_buffer(&self, buffer: &wgpu::Buffer, bytes: u64) -> anyhow::Result<Vec<u8>> {
         let mut st = self.stats.get();
         st.readback_bytes += bytes;
         self.stats.set(st);
-        let b = self.bufs.as_ref().unwrap();
-        let slice = b.staging.slice(..bytes);
+        let slice = buffer.slice(..bytes);
         let (tx, rx) = mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -482,7 +503,7 @@ impl Lockstep {
             .get_mapped_range()
             .map_err(|e| anyhow::anyhow!("reading the staging buffer: {e:?}"))?
             .to_vec();
-        b.staging.unmap();
+        buffer.unmap();
         Ok(data)
     }
 
@@ -496,17 +517,31 @@ impl Lockstep {
         let bucket = self.upload(numerics, jobs);
         let piece = self.piece_periods(&bucket);
         // The transient in pieces, one queued ahead of the one waited for: the device always
-        // has work, and the stop flag is seen within two pieces.
-        let mut pending: Option<wgpu::SubmissionIndex> = None;
-        let mut p = 0;
+        // has work, and the stop flag is seen within two pieces. With early exit each piece
+        // ends with a copy of the clocks; once every lane has settled (or diverged) the rest
+        // of the transient is not submitted.
+        let early = numerics.early_exit;
+        let mut pending: Option<(wgpu::SubmissionIndex, usize)> = None;
+        let (mut p, mut k) = (0, 0);
         while p < numerics.transient {
             self.stop.check()?;
             let e = (p + piece).min(numerics.transient);
-            let idx = self.submit_steps(&bucket, numerics, p, e, 0, None);
-            if let Some(prev) = pending.replace(idx) {
+            let probe = k % 2;
+            let copy = |enc: &mut wgpu::CommandEncoder, b: &Buffers| {
+                let l = bucket.lanes as u64;
+                let probe = &b.probes[probe];
+                enc.copy_buffer_to_buffer(&b.clock, 0, probe, 0, l * CLOCK_BYTES);
+                enc.copy_buffer_to_buffer(&b.status, 0, probe, l * CLOCK_BYTES, l * STATUS_BYTES);
+            };
+            let copy: Option<&Readback<'_>> = if early { Some(&copy) } else { None };
+            let idx = self.submit_steps(&bucket, numerics, p, e, 0, copy);
+            if let Some((prev, probe)) = pending.replace((idx, probe)) {
                 self.wait(prev)?;
+                if early && self.transient_done(probe, bucket.lanes, numerics.transient)? {
+                    break;
+                }
             }
-            p = e;
+            (p, k) = (e, k + 1);
         }
         let total = numerics.transient + numerics.record;
         let mut hits: Vec<Vec<State<f64>>> = (0..jobs.len())
@@ -526,6 +561,17 @@ impl Lockstep {
     fn piece_periods(&self, bucket: &Bucket) -> u32 {
         let per_period = bucket.lanes as u64 * bucket.n_max as u64;
         (SUBMISSION_LANE_STEPS / per_period.max(1)).clamp(1, u32::MAX as u64) as u32
+    }
+
+    /// Has every lane of the bucket finished its transient (settled) or diverged, by the
+    /// clocks in probe buffer `probe`?
+    fn transient_done(&self, probe: usize, lanes: u32, transient: u32) -> anyhow::Result<bool> {
+        let l = lanes as u64;
+        let bytes = l * (CLOCK_BYTES + STATUS_BYTES);
+        let data = self.read_buffer(&self.bufs.as_ref().unwrap().probes[probe], bytes)?;
+        let clock: &[u32] = bytemuck::cast_slice(&data[..(l * CLOCK_BYTES) as usize]);
+        let status: &[u32] = bytemuck::cast_slice(&data[(l * CLOCK_BYTES) as usize..]);
+        Ok((0..lanes as usize).all(|i| status[i] != 0 || clock[4 * i + 1] >= transient))
     }
 
     /// Block until submission `idx` has run.
@@ -578,6 +624,8 @@ impl Lockstep {
             .flat_map(|j| j.start.iter().map(|&x| x as f32))
             .collect();
         q.write_buffer(&b.state, 0, bytemuck::cast_slice(&states));
+        // Early exit's first reference hits are the start states.
+        q.write_buffer(&b.state, l * STATE_BYTES, bytemuck::cast_slice(&states));
         q.write_buffer(&b.clock, 0, &vec![0u8; (l * CLOCK_BYTES) as usize]);
         q.write_buffer(&b.status, 0, &vec![0u8; (l * STATUS_BYTES) as usize]);
         if numerics.lyapunov {
@@ -611,9 +659,17 @@ impl Lockstep {
             period_end,
             record_from: numerics.transient,
             hit_base,
-            hit_slots: if readback.is_some() { bucket.slots } else { 0 },
-            _pad0: 0,
-            _pad1: 0,
+            hit_slots: if readback.is_some() && from >= numerics.transient {
+                bucket.slots
+            } else {
+                0
+            },
+            settle_eps: SettleRule::of(numerics, true).map_or(0.0, |r| r.eps_f32()),
+            settle_max_period: if numerics.early_exit {
+                numerics.max_period
+            } else {
+                0
+            },
         };
         let q = &self.ctx.queue;
         q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params));
@@ -696,8 +752,15 @@ impl Lockstep {
         let mut out = Vec::with_capacity(jobs.len());
         for (lane, (job, lane_hits)) in jobs.iter().zip(hits).enumerate() {
             let diverged_at = (status[lane] != 0).then(|| status[lane] - 1);
-            let periods_done = clock[2 * lane + 1] as u64;
-            self.lane_steps += periods_done * job.n as u64 + clock[2 * lane] as u64;
+            let c = &clock[4 * lane..4 * lane + 4];
+            // Settled: a verified lag whose span reached 2 max-period; the reference was last
+            // moved at the settling period (`settle_observe`).
+            let (lag, span) = (c[3] & 0xffff, c[3] >> 16);
+            let settled_at = (numerics.early_exit && lag != 0 && span >= 2 * numerics.max_period)
+                .then_some(c[2]);
+            let skipped = settled_at.map_or(0, |s| numerics.transient - s) as u64;
+            let periods_done = c[1] as u64;
+            self.lane_steps += (periods_done - skipped) * job.n as u64 + c[0] as u64;
             debug_assert!(diverged_at.is_some() || periods_done == total as u64);
             let (ln, counted) = (lnsum[2 * lane] as f64, lnsum[2 * lane + 1] as f64);
             out.push(PointRun {
@@ -706,6 +769,7 @@ impl Lockstep {
                 final_state: std::array::from_fn(|c| st[lane * DIM + c] as f64),
                 lyapunov: (numerics.lyapunov && diverged_at.is_none() && counted > 0.0)
                     .then(|| ln / (counted * job.params.period())),
+                settled_at,
             });
         }
         Ok(out)

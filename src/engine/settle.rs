@@ -1,0 +1,228 @@
+//! Early exit of settled points: during the transient, a point whose section hits already
+//! repeat with a period `p <= max_period`, to far below the classification tolerance, skips
+//! the rest of its transient and starts recording at once (`--no-early-exit` turns it off).
+//!
+//! The test ([`Settle::observe`], and `settle_observe` in `shaders/rk4.wgsl`, its twin
+//! operation for operation in f32) keeps O(1) memory per lane, so the GPU kernel can run it
+//! without a history buffer: a reference hit, the period it was taken at, a candidate lag
+//! `p` and the span of periods verified so far.
+//!
+//! 1. Searching: each hit is compared with the reference. The first within the tolerance,
+//!    `k <= max_period` periods after it, makes `k` the candidate lag (the smallest, since
+//!    earlier hits were not close). With none within `max_period` periods the reference
+//!    moves to the current hit.
+//! 2. Verifying: every `p`-th hit must again be within the tolerance of the previous
+//!    return; each success extends the verified span by `p` and moves the reference. One
+//!    failure starts the search again.
+//! 3. Settled once the span covers at least `2 max_period` periods.
+//!
+//! Closeness is the max norm over all eight state components (velocities included, which
+//! is stricter than the classifier's position norm) below `eps * max(1, |reference|)`, where
+//! `eps` is [`SETTLE_TOL_F64`] or [`SETTLE_TOL_F32`] by the engine's precision, and never
+//! above `tol / 100`. The comparison is done in the engine's own precision, so `cpu-f32`
+//! and the GPU settle at the same period.
+//!
+//! Because the Poincaré map is deterministic, a return of every `p`-th hit to within `eps`
+//! means the whole cycle repeats to that order: the skipped periods would only have
+//! contracted the remaining error further, far below `tol`. How often it changes a class,
+//! measured on the seed studies and the maps of `results/`, is in `docs/performance.md`.
+
+use crate::model::{State, DIM};
+use crate::plan::Numerics;
+
+/// Settling tolerance of the f64 engines (relative to `max(1, |state|)`): about 10^4 above
+/// the rounding noise of a settled f64 orbit, 10^5 below the default `--tol`.
+pub const SETTLE_TOL_F64: f64 = 1e-9;
+
+/// Settling tolerance of the f32 engines (`cpu-f32`, GPU): about 10 f32 ulps at 1, above the
+/// rounding noise a settled f32 orbit keeps, 100 times below the default `--tol`.
+pub const SETTLE_TOL_F32: f64 = 1e-6;
+
+/// The settling rule of a run: tolerance, precision, and the largest period looked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SettleRule {
+    pub eps: f64,
+    pub f32: bool,
+    pub max_period: u32,
+}
+
+impl SettleRule {
+    /// The rule of `numerics` for an engine of precision f32 (`f32`) or f64; `None` when
+    /// early exit is off.
+    pub fn of(numerics: &Numerics, f32: bool) -> Option<Self> {
+        numerics.early_exit.then(|| {
+            let base = if f32 { SETTLE_TOL_F32 } else { SETTLE_TOL_F64 };
+            SettleRule {
+                eps: base.min(numerics.tol * 1e-2),
+                f32,
+                max_period: numerics.max_period,
+            }
+        })
+    }
+
+    /// The tolerance as the f32 kernel sees it (`DispatchParams::settle_eps`).
+    pub fn eps_f32(&self) -> f32 {
+        self.eps as f32
+    }
+
+    /// Are hits `a` (the reference) and `b` within the tolerance?
+    pub fn close(&self, a: &State<f64>, b: &State<f64>) -> bool {
+        if self.f32 {
+            let (mut d, mut s) = (0f32, 1f32);
+            for i in 0..DIM {
+                let r = a[i] as f32;
+                s = s.max(r.abs());
+                d = d.max((b[i] as f32 - r).abs());
+            }
+            d < self.eps_f32() * s
+        } else {
+            let (mut d, mut s) = (0f64, 1f64);
+            for i in 0..DIM {
+                s = s.max(a[i].abs());
+                d = d.max((b[i] - a[i]).abs());
+            }
+            d < self.eps * s
+        }
+    }
+}
+
+/// One lane's settling test (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settle {
+    reference: State<f64>,
+    /// Completed periods when the reference was taken.
+    at: u32,
+    /// Candidate period, 0 while searching.
+    lag: u32,
+    /// Periods verified so far.
+    span: u32,
+}
+
+impl Settle {
+    /// A test whose first reference is the start state (the hit of period "0").
+    pub fn new(start: State<f64>) -> Self {
+        Settle {
+            reference: start,
+            at: 0,
+            lag: 0,
+            span: 0,
+        }
+    }
+
+    /// The hit `h` after `done` completed periods; true once the lane has settled.
+    pub fn observe(&mut self, done: u32, h: &State<f64>, rule: &SettleRule) -> bool {
+        let k = done - self.at;
+        let close = rule.close(&self.reference, h);
+        let mut moved = true;
+        if self.lag == 0 {
+            if close {
+                (self.lag, self.span) = (k, k);
+            } else if k < rule.max_period {
+                moved = false;
+            }
+        } else if k == self.lag {
+            if close {
+                self.span += k;
+            } else {
+                (self.lag, self.span) = (0, 0);
+            }
+        } else {
+            moved = false;
+        }
+        if moved {
+            (self.reference, self.at) = (*h, done);
+        }
+        self.lag != 0 && self.span >= 2 * rule.max_period
+    }
+
+    /// The candidate period (0 while searching).
+    pub fn lag(&self) -> u32 {
+        self.lag
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rule(max_period: u32) -> SettleRule {
+        SettleRule {
+            eps: SETTLE_TOL_F64,
+            f32: false,
+            max_period,
+        }
+    }
+
+    fn hit(x: f64) -> State<f64> {
+        let mut s = [0.0; DIM];
+        s[0] = x;
+        s
+    }
+
+    /// Feed hits `f(1), f(2), ...` and return the period at which the test settles.
+    fn settles_at(max_period: u32, limit: u32, f: impl Fn(u32) -> f64) -> Option<u32> {
+        let r = rule(max_period);
+        let mut s = Settle::new(hit(f(0)));
+        (1..=limit).find(|&t| s.observe(t, &hit(f(t)), &r))
+    }
+
+    #[test]
+    fn a_fixed_point_settles_after_two_max_periods() {
+        assert_eq!(settles_at(8, 100, |_| 0.5), Some(16));
+    }
+
+    #[test]
+    fn a_cycle_settles_on_its_own_period() {
+        let cycle = [0.1, 0.7, -0.3];
+        let r = rule(8);
+        let mut s = Settle::new(hit(cycle[0]));
+        let mut at = None;
+        for t in 1..100 {
+            if s.observe(t, &hit(cycle[t as usize % 3]), &r) {
+                at = Some(t);
+                break;
+            }
+        }
+        assert_eq!(s.lag(), 3);
+        // First return at 3, then verified every 3 periods until the span reaches 16.
+        assert_eq!(at, Some(18));
+    }
+
+    #[test]
+    fn a_contracting_approach_settles_once_below_the_tolerance() {
+        // Distance to the fixed point halves each period: below 1e-9 after 30 periods.
+        let t = settles_at(4, 200, |t| 0.3 + 0.5f64.powi(t as i32)).unwrap();
+        assert!((30..=45).contains(&t), "{t}");
+    }
+
+    #[test]
+    fn chaos_and_long_periods_never_settle() {
+        // The logistic map at r = 4 is chaotic; a period 9 cycle is beyond max_period 8.
+        let logistic = |t: u32| (0..t).fold(0.3, |x, _| 4.0 * x * (1.0 - x));
+        assert_eq!(settles_at(8, 2000, logistic), None);
+        assert_eq!(settles_at(8, 2000, |t| (t % 9) as f64 * 0.1), None);
+    }
+
+    #[test]
+    fn a_broken_repeat_restarts_the_search() {
+        // Constant, then a jump at 10, then constant again: settles 16 periods after the jump.
+        let t = settles_at(8, 100, |t| if t < 10 { 0.1 } else { 0.2 }).unwrap();
+        assert_eq!(t, 10 + 16);
+    }
+
+    #[test]
+    fn f32_compares_in_f32_and_the_tolerance_follows_tol() {
+        let mut n = Numerics::default();
+        let r = SettleRule::of(&n, true).unwrap();
+        assert_eq!(r.eps, SETTLE_TOL_F32);
+        assert!(r.close(&hit(1.0), &hit(1.0 + 5e-7)));
+        assert!(!r.close(&hit(1.0), &hit(1.0 + 2e-6)));
+        // Scaled by the reference's size.
+        assert!(r.close(&hit(4.0), &hit(4.0 + 3e-6)));
+        n.tol = 1e-6;
+        assert_eq!(SettleRule::of(&n, false).unwrap().eps, SETTLE_TOL_F64);
+        assert_eq!(SettleRule::of(&n, true).unwrap().eps, n.tol * 1e-2);
+        n.early_exit = false;
+        assert_eq!(SettleRule::of(&n, true), None);
+    }
+}
