@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Early exit changes nothing that matters: each study of results/ run with early exit on
+# (the default) and off (--no-early-exit) on one engine; classes compared point by point.
+# Usage: bash results/early-exit/run.sh STUDY:ENGINE...  (e.g. fig4b:cpu map-omega-k:gpu)
+# With no arguments: the seed's four studies on cpu, cpu-f32 and gpu, the three maps on gpu
+# and cpu-f32. Appends to results/early-exit/REPORT.md (rows, changed points, timings).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+cargo build --release -q
+bin=$PWD/target/release/rotorsweep
+out=results/early-exit
+work=${TMPDIR:-/tmp}/rotorsweep-early-exit
+mkdir -p "$work"
+pairs=("$@")
+if [ ${#pairs[@]} -eq 0 ]; then
+  for s in fig3a fig3b fig4a fig4b; do for e in cpu cpu-f32 gpu; do pairs+=("$s:$e"); done; done
+  for s in map-omega-k map-omega-mu map-mu-k; do for e in gpu cpu-f32; do pairs+=("$s:$e"); done; done
+fi
+rm -f "$work/times.txt" "$work/rows.md" "$work/changes.md"
+touch "$work/changes.md"
+for pair in "${pairs[@]}"; do
+  study=${pair%%:*}; engine=${pair##*:}
+  # The study's scan line, with the engine swapped and no outputs but summary.csv.
+  cmd=$(grep -m1 '^rotorsweep scan' "results/$study/COMMAND" | sed -e 's/^rotorsweep //' \
+        -e "s/--engine [a-z0-9-]*/--engine $engine/" -e 's/--out [^ ]*//' -e 's/--quiet//')
+  for mode in on off; do
+    flag=""; [ $mode = off ] && flag="--no-early-exit"
+    dir="$work/$study-$engine-$mode"
+    # shellcheck disable=SC2086
+    $bin $cmd $flag --no-plots --no-hits --quiet --out "$dir" --force > "$dir.stdout" 2>/dev/null
+    grep -E '^time:' "$dir.stdout" | sed "s/^/$study $engine $mode /" >> "$work/times.txt"
+  done
+  python3 "$out/compare.py" "$work/$study-$engine-off/summary.csv" \
+    "$work/$study-$engine-on/summary.csv" "$study / $engine" > "$work/one.md"
+  head -n 1 "$work/one.md" >> "$work/rows.md"
+  if [ "$(wc -l < "$work/one.md")" -gt 1 ]; then
+    echo "- $study / $engine:" >> "$work/changes.md"
+    tail -n +2 "$work/one.md" >> "$work/changes.md"
+  fi
+  echo "$study / $engine: $(grep -c '' "$work/$study-$engine-on/summary.csv") rows" >&2
+done
+{
+  echo
+  echo "## $(date -u +%Y-%m-%dT%H%MZ), commit $(git rev-parse --short HEAD), $(nproc) cores"
+  echo
+  echo "| study / engine | points | same class | agreement |"
+  echo "|---|---|---|---|"
+  cat "$work/rows.md"
+  echo
+  echo "Points whose class changed:"
+  echo
+  cat "$work/changes.md"
+  echo
+  echo "Times (on, off):"
+  echo
+  echo '```'
+  cat "$work/times.txt"
+  echo '```'
+} >> "$out/REPORT.md"
+rm -f "$work/times.txt" "$work/rows.md" "$work/changes.md" "$work/one.md"
