@@ -132,7 +132,7 @@ fn tick(j: u32, period: u32, n: u32) -> vec2<u32> {
 // Early exit, the twin of `engine::settle` (`SettleRule::close`, `Settle::observe`), in the
 // same f32 operations. Per lane: the reference hit at state[2 lanes + 2 lane ..], the
 // period it was taken at in clock.z, and in clock.w the candidate lag (low 16 bits) and the
-// verified span (high 16 bits).
+// verified span (bits 16..30; max-period <= 8191 keeps it below 2^15).
 fn settle_close(r: State, h: State) -> bool {
     let d = max(abs(h.pos - r.pos), abs(h.vel - r.vel));
     let a = max(abs(r.pos), abs(r.vel));
@@ -174,13 +174,17 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
         clock[lane].z = done;
     }
     clock[lane].w = lag | (span << 16u);
-    return lag != 0u && span >= 2u * pmax;
+    // Whole cycles skipped only: recording starts at the phase the full transient gives.
+    return lag != 0u && span >= 2u * pmax && (params.record_from - done) % lag == 0u;
 }
 
 // The period a lane goes on with after completing period `done - 1` with hit `h`: the
-// first recorded one if it settled during the transient, else `done`.
+// first recorded one if it settled during the transient (then clock.z keeps the period it
+// settled at and bit 31 of clock.w says so), else `done`.
 fn settle_jump(lane: u32, done: u32, h: State) -> u32 {
     if (params.settle_max_period != 0u && done < params.record_from && settle_observe(lane, done, h)) {
+        clock[lane].z = done;
+        clock[lane].w = clock[lane].w | 0x80000000u;
         return params.record_from;
     }
     return done;

@@ -63,18 +63,8 @@ pub fn workload(points: u64, periods: u32, starts: u32) -> Plan {
     let grid = (points / starts.max(1) as u64).max(4);
     let side = ((grid as f64).sqrt().round() as u32).max(2);
     let mut plan = Plan::new(vec![
-        Axis {
-            name: "omega".into(),
-            start: 0.5,
-            stop: 3.0,
-            count: side,
-        },
-        Axis {
-            name: "k".into(),
-            start: 0.0,
-            stop: 5.0,
-            count: side,
-        },
+        Axis::linear("omega", 0.5, 3.0, side),
+        Axis::linear("k", 0.0, 5.0, side),
     ]);
     plan.numerics.transient = periods / 2;
     plan.numerics.record = (periods - periods / 2).max(2);

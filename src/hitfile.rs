@@ -142,7 +142,7 @@ impl std::fmt::Display for FileInfo {
                     .axes
                     .iter()
                     .chain(&p.state_axes)
-                    .map(|a| format!("{}={}:{}:{}", a.name, a.start, a.stop, a.count))
+                    .map(|a| a.to_string())
                     .collect();
                 let runs = match p.n_runs() == p.n_points() {
                     true => String::new(),

@@ -72,19 +72,20 @@ pub fn bifurcation(coord: &str, range: Option<(f64, f64)>) -> String {
     }
 }
 
-/// File name of a period map; `slice` names the third axis and its index on 3-axis plans.
-pub fn period_map(slice: Option<(&str, u32)>) -> String {
+/// File name of a period map; on plans of more than 2 axes `slice` names the values of the
+/// others (`mu=0.2`, `mu=0.2_u=0.1`).
+pub fn period_map(slice: Option<&str>) -> String {
     map_name("period_map", slice)
 }
 
 /// File name of a Lyapunov map, like [`period_map`].
-pub fn lyapunov_map(slice: Option<(&str, u32)>) -> String {
+pub fn lyapunov_map(slice: Option<&str>) -> String {
     map_name("lyapunov_map", slice)
 }
 
-fn map_name(stem: &str, slice: Option<(&str, u32)>) -> String {
+fn map_name(stem: &str, slice: Option<&str>) -> String {
     match slice {
-        Some((axis, s)) => format!("{stem}_{axis}_{s}.png"),
+        Some(s) => format!("{stem}_{s}.png"),
         None => format!("{stem}.png"),
     }
 }
@@ -157,9 +158,9 @@ mod tests {
             bifurcation("xj", None) + ".png",
             bifurcation("xj", Some((0.0, 2.5))) + ".svg",
             period_map(None),
-            period_map(Some(("mu", 3))),
+            period_map(Some("mu=0.3")),
             lyapunov_map(None),
-            lyapunov_map(Some(("mu", 0))),
+            lyapunov_map(Some("mu=0_k=1.5")),
             INSPECT_PNG.to_string(),
             ATTRACTORS.to_string(),
             partial(STARTS),

@@ -18,7 +18,7 @@
 
 use crate::classify::{run_class, Class};
 use crate::engine::{rk45::Rk45Engine, Engine, EngineInfo, PointRun};
-use crate::plan::{Axis, Plan, StartMode};
+use crate::plan::{Plan, StartMode};
 use crate::section::cycle_distance;
 
 /// The outcome of comparing two engines' runs of the same plan.
@@ -160,10 +160,7 @@ pub fn thin_plan(plan: &Plan, sample: u64) -> Plan {
         p.axes = plan
             .axes
             .iter()
-            .map(|a| Axis {
-                count: ((a.count as f64 * f).floor() as u32).clamp(1, a.count),
-                ..a.clone()
-            })
+            .map(|a| a.subsample(((a.count as f64 * f).floor() as u32).clamp(1, a.count)))
             .collect();
     }
     p

@@ -124,9 +124,9 @@ fn period_map_colours_are_the_summary_classes() {
 }
 
 #[test]
-fn period_maps_for_each_slice_of_a_3_axis_scan() {
+fn period_maps_for_each_slice_of_a_4_axis_scan_named_by_value() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("m3");
+    let out = dir.path().join("m4");
     rotorsweep(&[
         "scan",
         "--axis",
@@ -135,6 +135,8 @@ fn period_maps_for_each_slice_of_a_3_axis_scan() {
         "k=0:4:5",
         "--axis",
         "mu=0:0.4:2",
+        "--axis",
+        "u=0.05,0.1",
         "--transient",
         "50",
         "--record",
@@ -145,10 +147,17 @@ fn period_maps_for_each_slice_of_a_3_axis_scan() {
         out.to_str().unwrap(),
         "--quiet",
     ]);
-    for s in 0..2 {
-        let (w, _, _) = decode(&out.join(format!("period_map_mu_{s}.png")));
+    for (mu, u) in [("0", "0.05"), ("0.4", "0.05"), ("0", "0.1"), ("0.4", "0.1")] {
+        let (w, _, _) = decode(&out.join(format!("period_map_mu={mu}_u={u}.png")));
         assert!(w > 300);
     }
+    let summary = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let header: Vec<&str> = summary.lines().next().unwrap().split(',').collect();
+    assert!(
+        header.contains(&"u") && header.contains(&"mu"),
+        "{header:?}"
+    );
+    assert_eq!(summary.lines().count(), 1 + 6 * 5 * 2 * 2);
 }
 
 #[test]

@@ -229,8 +229,8 @@ impl RunSettings {
             let (idx, v) = parse_set(s)?;
             if let Some(a) = plan.axes.iter().find(|a| a.name == PARAM_NAMES[idx]) {
                 return Err(InputError::new(format!(
-                    "--set '{s}': {} is also swept by --axis {}={}:{}:{}; a parameter is either an axis or fixed",
-                    a.name, a.name, a.start, a.stop, a.count
+                    "--set '{s}': {} is also swept by --axis {a}; a parameter is either an axis or fixed",
+                    a.name
                 ))
                 .into());
             }
@@ -312,7 +312,7 @@ impl RunSettings {
                 .axes
                 .iter()
                 .chain(&plan.state_axes)
-                .map(|x| format!("{}={}:{}:{}", x.name, x.start, x.stop, x.count))
+                .map(|x| x.to_string())
                 .collect(),
             set,
             initial: plan.initial.map(|x| x.to_string()).join(","),

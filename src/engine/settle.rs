@@ -14,7 +14,10 @@
 //! 2. Verifying: every `p`-th hit must again be within the tolerance of the previous
 //!    return; each success extends the verified span by `p` and moves the reference. One
 //!    failure starts the search again.
-//! 3. Settled once the span covers at least `2 max_period` periods.
+//! 3. Settled once the span covers at least `2 max_period` periods, at the first period from
+//!    which the rest of the transient is a whole number of cycles (`transient - done` a
+//!    multiple of `p`): the recorded hits then start at the same phase of the cycle as after
+//!    the full transient, and so does the final state a continuation chain carries on.
 //!
 //! Closeness is the max norm over all eight state components (velocities included, which
 //! is stricter than the classifier's position norm) below `eps * max(1, |reference|)`, where
@@ -38,12 +41,14 @@ pub const SETTLE_TOL_F64: f64 = 1e-9;
 /// rounding noise a settled f32 orbit keeps, 100 times below the default `--tol`.
 pub const SETTLE_TOL_F32: f64 = 1e-6;
 
-/// The settling rule of a run: tolerance, precision, and the largest period looked for.
+/// The settling rule of a run: tolerance, precision, the largest period looked for and the
+/// transient's length (what a settled lane's skip is aligned to).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SettleRule {
     pub eps: f64,
     pub f32: bool,
     pub max_period: u32,
+    pub transient: u32,
 }
 
 impl SettleRule {
@@ -56,6 +61,7 @@ impl SettleRule {
                 eps: base.min(numerics.tol * 1e-2),
                 f32,
                 max_period: numerics.max_period,
+                transient: numerics.transient,
             }
         })
     }
@@ -132,7 +138,10 @@ impl Settle {
         if moved {
             (self.reference, self.at) = (*h, done);
         }
-        self.lag != 0 && self.span >= 2 * rule.max_period
+        // The skip must be whole cycles, so recording starts at the phase of the cycle it
+        // would have started at after the full transient (the final state a continuation
+        // chain carries is then the same point of the cycle).
+        self.lag != 0 && self.span >= 2 * rule.max_period && (rule.transient - done) % self.lag == 0
     }
 
     /// The candidate period (0 while searching).
@@ -150,6 +159,7 @@ mod tests {
             eps: SETTLE_TOL_F64,
             f32: false,
             max_period,
+            transient: 1000,
         }
     }
 
@@ -184,8 +194,10 @@ mod tests {
             }
         }
         assert_eq!(s.lag(), 3);
-        // First return at 3, then verified every 3 periods until the span reaches 16.
-        assert_eq!(at, Some(18));
+        // First return at 3, then verified every 3 periods until the span reaches 16 (at 18);
+        // then the first period that leaves whole cycles of the transient of 1000: 19.
+        assert_eq!(at, Some(19));
+        assert_eq!((1000 - 19) % 3, 0);
     }
 
     #[test]

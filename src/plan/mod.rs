@@ -46,14 +46,16 @@ pub const MAX_PERIODS: u64 = 1 << 30;
 /// Most RK4 steps per forcing period, N = ceil(T / max-step): each point's forcing table holds
 /// 2N + 1 entries.
 pub const MAX_STEPS_PER_PERIOD: u64 = 1 << 20;
-/// At most this many parameter axes.
-pub const MAX_AXES: usize = 3;
+/// At most this many axes (parameter and initial-state axes together).
+pub const MAX_AXES: usize = 8;
 
 /// A plan that cannot be run, with the field and what is allowed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PlanError {
-    #[error("--axis '{0}': expected NAME=START:STOP:COUNT, e.g. omega=0.05:5:200")]
+    #[error("--axis '{0}': expected NAME=START:STOP:COUNT[:log] or NAME=V1,V2,..., e.g. omega=0.05:5:200, omega=0.1:10:50:log or mu=0,0.1,0.2")]
     AxisSyntax(String),
+    #[error("--axis '{0}': a log axis needs START > 0 and STOP > 0")]
+    AxisLog(String),
     #[error("--axis '{text}': {what} '{value}' is not a number")]
     AxisNumber {
         text: String,
@@ -70,7 +72,7 @@ pub enum PlanError {
     Param(#[from] ParamError),
     #[error("--axis {name}: an axis end {source}")]
     AxisParam { name: String, source: ParamError },
-    #[error("too many axes: {0} given, at most {MAX_AXES} allowed")]
+    #[error("too many axes: {0} given, at most {MAX_AXES} allowed (parameter and initial-state axes together)")]
     TooManyAxes(usize),
     #[error("parameter '{0}' is given as an axis twice")]
     DuplicateAxis(String),
@@ -148,7 +150,26 @@ impl Limit {
     }
 }
 
-/// One grid axis: `count` values from `start` to `stop` inclusive, evenly spaced.
+/// How an axis's values are spaced.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    /// Evenly spaced.
+    #[default]
+    Linear,
+    /// Evenly spaced in the logarithm (`NAME=LO:HI:COUNT:log`).
+    Log,
+}
+
+impl Scale {
+    fn is_linear(&self) -> bool {
+        *self == Scale::Linear
+    }
+}
+
+/// One grid axis: `count` values from `start` to `stop` inclusive, evenly spaced (in the
+/// logarithm for a log axis), or an explicit list of values (`start`, `stop` and `count` then
+/// are the list's first, last and length).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Axis {
@@ -156,9 +177,42 @@ pub struct Axis {
     pub start: f64,
     pub stop: f64,
     pub count: u32,
+    #[serde(default, skip_serializing_if = "Scale::is_linear")]
+    pub scale: Scale,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub values: Vec<f64>,
+}
+
+/// `x` or the shortest decimal of at most 12 significant digits within 2 ulps of it: axis
+/// values computed as `0.06` plus rounding print as `0.06`, while a value with no short
+/// decimal (1/3, sqrt 10) is kept as computed.
+pub fn snap_decimal(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let ulp = f64::EPSILON * x.abs();
+    for digits in 1..=12 {
+        let r: f64 = format!("{:.*e}", digits - 1, x).parse().expect("a number");
+        if (r - x).abs() <= 2.0 * ulp {
+            return r;
+        }
+    }
+    x
 }
 
 impl Axis {
+    /// A linear axis.
+    pub fn linear(name: &str, start: f64, stop: f64, count: u32) -> Self {
+        Axis {
+            name: name.into(),
+            start,
+            stop,
+            count,
+            scale: Scale::Linear,
+            values: Vec::new(),
+        }
+    }
+
     /// Is this an initial-state axis (`xj0`)?
     pub fn is_state(&self) -> bool {
         starts::state_axis_index(&self.name).is_some()
@@ -169,18 +223,84 @@ impl Axis {
         Params::index_of(&self.name).expect("validated axis name")
     }
 
-    /// The `i`-th value (`start` when `count` is 1). Computed from the index, not accumulated.
+    /// The `i`-th value (`start` when `count` is 1). Computed from the index, never
+    /// accumulated, and snapped to the shortest decimal within 2 ulps ([`snap_decimal`]).
     pub fn value(&self, i: u32) -> f64 {
-        if self.count <= 1 {
-            self.start
-        } else if i + 1 == self.count {
-            self.stop
-        } else {
-            // One division of the weighted ends: exact for integer-valued ends (k = 1.13, not
-            // 1.1300000000000001), and never accumulated.
-            let m = (self.count - 1) as f64;
-            (self.start * (m - i as f64) + self.stop * i as f64) / m
+        if !self.values.is_empty() {
+            return self.values[i as usize];
         }
+        if self.count <= 1 || i == 0 {
+            return self.start;
+        }
+        if i + 1 == self.count {
+            return self.stop;
+        }
+        let m = (self.count - 1) as f64;
+        let v = match self.scale {
+            // One division of the weighted ends: exact for integer-valued ends.
+            Scale::Linear => (self.start * (m - i as f64) + self.stop * i as f64) / m,
+            Scale::Log => {
+                let (a, b) = (self.start.ln(), self.stop.ln());
+                ((a * (m - i as f64) + b * i as f64) / m).exp()
+            }
+        };
+        snap_decimal(v)
+    }
+
+    /// The axis with `count` of its values: the same ends (a list: evenly spaced picks).
+    pub fn subsample(&self, count: u32) -> Axis {
+        if self.values.is_empty() {
+            return Axis {
+                count,
+                ..self.clone()
+            };
+        }
+        let m = (self.count - 1) as u64;
+        let k = (count.max(2) - 1) as u64;
+        let values: Vec<f64> = (0..count as u64)
+            .map(|i| self.values[(i * m / k) as usize])
+            .collect();
+        Axis {
+            start: values[0],
+            stop: values[values.len() - 1],
+            count,
+            values,
+            ..self.clone()
+        }
+    }
+
+    /// The smallest and largest value.
+    pub fn extent(&self) -> (f64, f64) {
+        if self.values.is_empty() {
+            (self.start.min(self.stop), self.start.max(self.stop))
+        } else {
+            let lo = self.values.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = self
+                .values
+                .iter()
+                .copied()
+                .fold(f64::NEG_INFINITY, f64::max);
+            (lo, hi)
+        }
+    }
+}
+
+impl std::fmt::Display for Axis {
+    /// The `--axis` text that parses back to this axis.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if !self.values.is_empty() {
+            let v: Vec<String> = self.values.iter().map(|x| x.to_string()).collect();
+            return write!(f, "{}={}", self.name, v.join(","));
+        }
+        write!(
+            f,
+            "{}={}:{}:{}",
+            self.name, self.start, self.stop, self.count
+        )?;
+        if self.scale == Scale::Log {
+            write!(f, ":log")?;
+        }
+        Ok(())
     }
 }
 
@@ -190,10 +310,6 @@ impl FromStr for Axis {
         let (name, range) = text
             .split_once('=')
             .ok_or_else(|| PlanError::AxisSyntax(text.into()))?;
-        let parts: Vec<&str> = range.split(':').collect();
-        if parts.len() != 3 {
-            return Err(PlanError::AxisSyntax(text.into()));
-        }
         let name = name.trim();
         if Params::index_of(name).is_err() && starts::state_axis_index(name).is_none() {
             return Err(PlanError::AxisName(name.into()));
@@ -209,6 +325,35 @@ impl FromStr for Axis {
                     value: v.into(),
                 })
         };
+        if range.contains(',') {
+            let values = range
+                .split(',')
+                .map(|v| num("VALUE", v))
+                .collect::<Result<Vec<f64>, _>>()?;
+            return Ok(Axis {
+                start: values[0],
+                stop: values[values.len() - 1],
+                count: values.len() as u32,
+                values,
+                ..Axis::linear(name, 0.0, 0.0, 0)
+            });
+        }
+        let parts: Vec<&str> = range.split(':').collect();
+        let scale = match parts.get(3).map(|s| s.trim()) {
+            None => Scale::Linear,
+            Some("log") if parts.len() == 4 => Scale::Log,
+            Some(_) => return Err(PlanError::AxisSyntax(text.into())),
+        };
+        if parts.len() < 3 {
+            // A single value is a one-point list.
+            return match parts.as_slice() {
+                [v] => Ok(Axis {
+                    values: vec![num("VALUE", v)?],
+                    ..Axis::linear(name, num("VALUE", v)?, num("VALUE", v)?, 1)
+                }),
+                _ => Err(PlanError::AxisSyntax(text.into())),
+            };
+        }
         let start = num("START", parts[0])?;
         let stop = num("STOP", parts[1])?;
         let count: u32 = parts[2]
@@ -217,11 +362,12 @@ impl FromStr for Axis {
             .ok()
             .filter(|c| *c >= 1)
             .ok_or_else(|| PlanError::AxisCount(text.into()))?;
+        if scale == Scale::Log && !(start > 0.0 && stop > 0.0) {
+            return Err(PlanError::AxisLog(text.into()));
+        }
         Ok(Axis {
-            name: name.to_string(),
-            start,
-            stop,
-            count,
+            scale,
+            ..Axis::linear(name, start, stop, count)
         })
     }
 }
@@ -354,9 +500,10 @@ pub struct Numerics {
     pub early_exit: bool,
 }
 
-/// Largest `--max-period` early exit works with: the GPU kernel packs the lag and the
-/// verified span (up to 3 x max-period) into 16 bits each (`crate::engine::settle`).
-pub const EARLY_EXIT_MAX_PERIOD: u32 = 16383;
+/// Largest `--max-period` early exit works with: the GPU kernel packs the lag (16 bits), the
+/// verified span (up to 3 x max-period, 15 bits) and a settled flag into one word
+/// (`crate::engine::settle`).
+pub const EARLY_EXIT_MAX_PERIOD: u32 = 8191;
 
 /// Default `--chaos-threshold` (see `docs/lyapunov.md` for the measured distribution).
 pub fn default_chaos_threshold() -> f64 {
@@ -419,7 +566,7 @@ impl Numerics {
             return bad(
                 "--max-period",
                 self.max_period.to_string(),
-                "1 ..= 16383 with early exit (pass --no-early-exit for longer periods)",
+                "1 ..= 8191 with early exit (pass --no-early-exit for longer periods)",
             );
         }
         if self.record > MAX_RECORD {
@@ -497,8 +644,10 @@ impl Plan {
             // State axes live in `state_axes`; here the name is not a parameter.
             return Err(PlanError::AxisName(a.name.clone()));
         }
-        if self.axes.len() > MAX_AXES {
-            return Err(PlanError::TooManyAxes(self.axes.len()));
+        if self.axes.len() + self.state_axes.len() > MAX_AXES {
+            return Err(PlanError::TooManyAxes(
+                self.axes.len() + self.state_axes.len(),
+            ));
         }
         for (i, a) in self.axes.iter().enumerate() {
             let idx = Params::index_of(&a.name)?;
@@ -508,8 +657,9 @@ impl Plan {
             if a.count == 0 {
                 return Err(PlanError::AxisCount(a.name.clone()));
             }
-            // Every validity constraint is an interval, so the two ends decide.
-            for v in [a.start, a.stop] {
+            // Every validity constraint is an interval, so the extremes decide.
+            let (lo, hi) = a.extent();
+            for v in [lo, hi] {
                 Params::check_value(PARAM_NAMES[idx], v).map_err(|source| {
                     PlanError::AxisParam {
                         name: a.name.clone(),
@@ -533,7 +683,7 @@ impl Plan {
     /// The smallest forcing frequency of the plan (an axis's ends, or the fixed value).
     pub fn omega_min(&self) -> f64 {
         match self.axes.iter().find(|a| a.name == "omega") {
-            Some(a) => a.start.min(a.stop),
+            Some(a) => a.extent().0,
             None => self.params.omega,
         }
     }
@@ -755,15 +905,7 @@ mod tests {
     #[test]
     fn axis_parse() {
         let a: Axis = "omega=0.05:5:200".parse().unwrap();
-        assert_eq!(
-            a,
-            Axis {
-                name: "omega".into(),
-                start: 0.05,
-                stop: 5.0,
-                count: 200
-            }
-        );
+        assert_eq!(a, Axis::linear("omega", 0.05, 5.0, 200));
         assert_eq!(a.value(0), 0.05);
         assert_eq!(a.value(199), 5.0);
         assert!("omega=0:1".parse::<Axis>().is_err());
@@ -785,13 +927,61 @@ mod tests {
     }
 
     #[test]
+    fn log_list_and_exact_axes() {
+        // Values print as the decimals they are meant to be.
+        let a: Axis = "mu=0:0.4:401".parse().unwrap();
+        assert_eq!(a.value(60).to_string(), "0.06");
+        let a: Axis = "k=0:5:501".parse().unwrap();
+        let shown: Vec<String> = (0..501).map(|i| a.value(i).to_string()).collect();
+        assert!(shown.iter().all(|v| v.len() <= 4), "{shown:?}");
+        let a: Axis = "omega=0:1:4".parse().unwrap();
+        // No short decimal: kept as computed.
+        assert_eq!(a.value(1), 1.0 / 3.0);
+        // Log: geometric, ends exact, round trip through Display.
+        let l: Axis = "omega=0.1:10:5:log".parse().unwrap();
+        let v: Vec<f64> = (0..5).map(|i| l.value(i)).collect();
+        assert_eq!((v[0], v[2], v[4]), (0.1, 1.0, 10.0));
+        for (i, x) in v.iter().enumerate() {
+            let want = 10f64.powf(i as f64 / 2.0 - 1.0);
+            assert!((x - want).abs() <= 4.0 * f64::EPSILON * want, "{x} vs {want}");
+        }
+        assert_eq!(l.to_string().parse::<Axis>().unwrap(), l);
+        assert!(matches!(
+            "omega=0:10:5:log".parse::<Axis>(),
+            Err(PlanError::AxisLog(_))
+        ));
+        assert!(matches!(
+            "omega=1:10:5:lin".parse::<Axis>(),
+            Err(PlanError::AxisSyntax(_))
+        ));
+        // Lists: any order, extent over all values, round trip.
+        let list: Axis = "k=2,0.5,4".parse().unwrap();
+        assert_eq!(
+            (list.count, list.value(1), list.extent()),
+            (3, 0.5, (0.5, 4.0))
+        );
+        assert_eq!(list.to_string(), "k=2,0.5,4");
+        assert_eq!(list.to_string().parse::<Axis>().unwrap(), list);
+        assert_eq!(list.subsample(2).values, [2.0, 4.0]);
+        assert!(matches!(
+            "k=1,x".parse::<Axis>(),
+            Err(PlanError::AxisNumber { .. })
+        ));
+        // A list value outside a parameter's range is caught like an end.
+        let mut plan = Plan::new(vec!["omega=1,-2,3".parse().unwrap()]);
+        assert!(matches!(plan.validate(), Err(PlanError::AxisParam { .. })));
+        plan.axes = vec!["omega=1,2,3".parse().unwrap()];
+        plan.validate().unwrap();
+    }
+
+    #[test]
     fn index_is_first_axis_fastest() {
         let plan = Plan::new(vec![
             "omega=1:2:3".parse().unwrap(),
             "k=0:1:2".parse().unwrap(),
         ]);
         assert_eq!(plan.n_points(), 6);
-        assert_eq!(plan.coords(4), [1, 1, 0]);
+        assert_eq!(plan.coords(4)[..3], [1, 1, 0]);
         let p = plan.point_params(4);
         assert_eq!((p.omega, p.k), (1.5, 1.0));
         assert_eq!(p.mu, Params::SEED.mu);
@@ -859,8 +1049,11 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("omega > 0"));
-        plan.axes = (0..4).map(|_| "k=0:1:2".parse().unwrap()).collect();
-        assert_eq!(plan.validate(), Err(PlanError::TooManyAxes(4)));
+        plan.axes = PARAM_NAMES[..9]
+            .iter()
+            .map(|n| format!("{n}=1:2:2").parse().unwrap())
+            .collect();
+        assert_eq!(plan.validate(), Err(PlanError::TooManyAxes(9)));
         plan.axes = vec!["k=0:1:2".parse().unwrap(), "k=0:1:2".parse().unwrap()];
         assert!(matches!(plan.validate(), Err(PlanError::DuplicateAxis(_))));
         plan.axes = vec!["k=0:1:2000".parse().unwrap(); 1];

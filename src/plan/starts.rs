@@ -120,7 +120,8 @@ pub fn validate(state_axes: &[Axis], starts: Option<&Starts>) -> Result<(), Plan
             return Err(PlanError::DuplicateAxis(a.name.clone()));
         }
         seen.push(name);
-        check_component(&format!("--axis {}", a.name), name, a.start, a.stop)?;
+        let (lo, hi) = a.extent();
+        check_component(&format!("--axis {}", a.name), name, lo, hi)?;
     }
     let mut n: u64 = state_axes.iter().map(|a| a.count as u64).product();
     if let Some(s) = starts {

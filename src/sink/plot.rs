@@ -182,17 +182,48 @@ fn maps_of_dir(
             written.push(path);
         }
     } else {
-        for s in 0..plan.axes[2].count {
-            let slice = Some((plan.axes[2].name.as_str(), s));
-            let path = dir.join(outputs::period_map(slice));
+        let slices = slice_count(plan);
+        if slices > MAX_SLICE_MAPS {
+            eprintln!(
+                "rotorsweep: {slices} combinations of the axes after the first two; maps drawn \
+                 for the first {MAX_SLICE_MAPS} (reduce the others with `rotorsweep reduce`)"
+            );
+        }
+        for s in 0..slices.min(MAX_SLICE_MAPS) as u32 {
+            let name = slice_name(plan, s);
+            let path = dir.join(outputs::period_map(Some(&name)));
             period_map(plan, codes, s, &path)?;
             written.push(path);
             if let Some(l) = &lle {
-                let path = dir.join(outputs::lyapunov_map(slice));
+                let path = dir.join(outputs::lyapunov_map(Some(&name)));
                 lyapunov_map(plan, l, s, &path)?;
                 written.push(path);
             }
         }
     }
     Ok(written)
+}
+
+/// Most maps one directory gets on plans of more than 2 axes (one per combination of the
+/// values of the axes after the first two).
+pub const MAX_SLICE_MAPS: u64 = 64;
+
+/// Combinations of the values of the axes after the first two.
+pub fn slice_count(plan: &Plan) -> u64 {
+    plan.axes[2..].iter().map(|a| a.count as u64).product()
+}
+
+/// The values of the axes after the first two at slice `s`, as `mu=0.2_u=0.1`.
+pub fn slice_name(plan: &Plan, s: u32) -> String {
+    let mut rest = s as u64;
+    let mut parts = Vec::new();
+    for a in &plan.axes[2..] {
+        parts.push(format!(
+            "{}={}",
+            a.name,
+            a.value((rest % a.count as u64) as u32)
+        ));
+        rest /= a.count as u64;
+    }
+    parts.join("_")
 }

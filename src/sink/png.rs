@@ -334,12 +334,14 @@ pub struct Grid<'a> {
 impl<'a> Grid<'a> {
     /// The map of a plan's first two parameter axes (slice `slice` of the third).
     pub fn of_plan(plan: &'a Plan, slice: u32, title: &str) -> anyhow::Result<Grid<'a>> {
-        anyhow::ensure!(plan.axes.len() >= 2, "a map needs 2 or 3 axes");
+        anyhow::ensure!(plan.axes.len() >= 2, "a map needs at least 2 axes");
         let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
         let mut title = format!("{title}: {} x {}", ax.name, ay.name);
-        if plan.axes.len() == 3 {
-            let az = &plan.axes[2];
-            title += &format!(" at {} = {}", az.name, az.value(slice));
+        let mut rest = slice as u64;
+        for (k, a) in plan.axes[2..].iter().enumerate() {
+            let v = a.value((rest % a.count as u64) as u32);
+            rest /= a.count as u64;
+            title += &format!("{} {} = {v}", if k == 0 { " at" } else { "," }, a.name);
         }
         let base = slice as u64 * ax.count as u64 * ay.count as u64;
         Ok(Grid {
@@ -349,6 +351,38 @@ impl<'a> Grid<'a> {
             title,
         })
     }
+}
+
+/// Where a map draws an axis's values: log10 of them on a log axis.
+fn map_coord(a: &crate::plan::Axis, v: f64) -> f64 {
+    match a.scale {
+        crate::plan::Scale::Log => v.log10(),
+        crate::plan::Scale::Linear => v,
+    }
+}
+
+/// The label of a map axis (`log10 omega` on a log axis).
+fn axis_label(a: &crate::plan::Axis) -> String {
+    match a.scale {
+        crate::plan::Scale::Log => format!("log10 {}", a.name),
+        crate::plan::Scale::Linear => a.name.clone(),
+    }
+}
+
+/// The `count + 1` cell edges of an axis in map coordinates: midway between neighbouring
+/// values (lists and log axes are not evenly spaced), half a gap beyond the ends, and a unit
+/// cell around a single value.
+fn cell_edges(a: &crate::plan::Axis) -> Vec<f64> {
+    let c: Vec<f64> = (0..a.count).map(|i| map_coord(a, a.value(i))).collect();
+    if c.len() == 1 {
+        return vec![c[0] - 0.5, c[0] + 0.5];
+    }
+    let mut e = Vec::with_capacity(c.len() + 1);
+    e.push(c[0] - (c[1] - c[0]) / 2.0);
+    e.extend(c.windows(2).map(|w| (w[0] + w[1]) / 2.0));
+    let n = c.len();
+    e.push(c[n - 1] + (c[n - 1] - c[n - 2]) / 2.0);
+    e
 }
 
 /// A figure of a grid: one cell per index coloured by `color(index)`, axes at the real
@@ -363,16 +397,15 @@ pub fn grid_figure(
     init_fonts();
     let (ax, ay) = (g.ax, g.ay);
     let (nx, ny) = (ax.count as u64, ay.count as u64);
-    let half = |a: &crate::plan::Axis| {
-        if a.count > 1 {
-            (a.stop - a.start) / (a.count - 1) as f64 / 2.0
-        } else {
-            0.5
-        }
+    let (ex, ey) = (cell_edges(ax), cell_edges(ay));
+    let span = |e: &[f64]| {
+        let (lo, hi) = (
+            e.iter().copied().fold(f64::INFINITY, f64::min),
+            e.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        );
+        lo..hi
     };
-    let (hx, hy) = (half(ax), half(ay));
-    let xr = (ax.start - hx).min(ax.stop + hx)..(ax.start - hx).max(ax.stop + hx);
-    let yr = (ay.start - hy).min(ay.stop + hy)..(ay.start - hy).max(ay.stop + hy);
+    let (xr, yr) = (span(&ex), span(&ey));
     let base = g.base;
     let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
     let (w, h) = (
@@ -392,20 +425,20 @@ pub fn grid_figure(
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc(ax.name.as_str())
-        .y_desc(ay.name.as_str())
+        .x_desc(axis_label(ax))
+        .y_desc(axis_label(ay))
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(err)?;
     let color = &color;
+    let (ex, ey) = (&ex, &ey);
     chart
-        .draw_series((0..ny).flat_map(|j| {
-            (0..nx).map(move |i| {
-                let (x, y) = (ax.value(i as u32), ay.value(j as u32));
+        .draw_series((0..ny as usize).flat_map(|j| {
+            (0..nx as usize).map(move |i| {
                 Rectangle::new(
-                    [(x - hx, y - hy), (x + hx, y + hy)],
-                    color(base + j * nx + i).filled(),
+                    [(ex[i], ey[j]), (ex[i + 1], ey[j + 1])],
+                    color(base + j as u64 * nx + i as u64).filled(),
                 )
             })
         }))

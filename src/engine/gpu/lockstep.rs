@@ -753,11 +753,8 @@ impl Lockstep {
         for (lane, (job, lane_hits)) in jobs.iter().zip(hits).enumerate() {
             let diverged_at = (status[lane] != 0).then(|| status[lane] - 1);
             let c = &clock[4 * lane..4 * lane + 4];
-            // Settled: a verified lag whose span reached 2 max-period; the reference was last
-            // moved at the settling period (`settle_observe`).
-            let (lag, span) = (c[3] & 0xffff, c[3] >> 16);
-            let settled_at = (numerics.early_exit && lag != 0 && span >= 2 * numerics.max_period)
-                .then_some(c[2]);
+            // Settled: bit 31 of clock.w, and clock.z the period it settled at (`settle_jump`).
+            let settled_at = (c[3] >> 31 == 1).then_some(c[2]);
             let skipped = settled_at.map_or(0, |s| numerics.transient - s) as u64;
             let periods_done = c[1] as u64;
             self.lane_steps += (periods_done - skipped) * job.n as u64 + c[0] as u64;
