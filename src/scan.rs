@@ -118,8 +118,8 @@ pub fn default_tile_chains(plan: &Plan, engine: &dyn Engine) -> u64 {
     )
 }
 
-/// Mean RK4 lane-steps of one chain of `plan` (N over the omega axis's values, or the
-/// fixed omega).
+/// Mean RK4 lane-steps of one chain of `plan` (N over the omega axis's values or a point
+/// list's, or the fixed omega).
 fn chain_lane_steps(plan: &Plan) -> f64 {
     let n_of = |omega: f64| {
         crate::integrate::rk4::steps_per_period(
@@ -127,7 +127,14 @@ fn chain_lane_steps(plan: &Plan) -> f64 {
             plan.numerics.max_step,
         ) as f64
     };
+    let listed = plan.points.as_ref().and_then(|p| {
+        let c = p.names.iter().position(|n| n == "omega")?;
+        let step = (p.rows.len() / 64).max(1);
+        let picks: Vec<f64> = p.rows.iter().step_by(step).map(|r| n_of(r[c])).collect();
+        Some(picks.iter().sum::<f64>() / picks.len() as f64)
+    });
     let mean_n = match plan.axes.iter().find(|a| a.name == "omega") {
+        _ if listed.is_some() => listed.unwrap_or_default(),
         Some(a) => {
             let k = a.count.min(64);
             let picks = (0..k).map(|i| a.value(i * (a.count - 1) / (k - 1).max(1)));

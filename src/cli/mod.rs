@@ -80,9 +80,10 @@ pub struct ScanArgs {
 pub struct ValidateArgs {
     #[command(flatten)]
     pub run: RunSettings,
-    /// Points sampled evenly from the plan (all when the plan is smaller).
-    #[arg(long, default_value_t = 256)]
-    pub sample: u64,
+    /// Points compared, picked evenly from the plan (all when the plan is smaller). (Was
+    /// `--sample`, which now draws a plan's points: `--sample sobol:N`.)
+    #[arg(long = "compare", value_name = "N", default_value_t = 256)]
+    pub compare: u64,
     /// Least fraction of points whose period class must agree.
     #[arg(long, default_value_t = 0.98)]
     pub min_agreement: f64,

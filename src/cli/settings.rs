@@ -21,13 +21,22 @@ use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{
-    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, StartMode, StartRange,
-    Starts,
+    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, PointSet, Sample,
+    SampleMethod, SampleRange, StartMode, StartRange, Starts,
 };
 use rotorsweep::InputError;
 
 /// The default initial state, as `--initial` takes it.
 pub const DEFAULT_INITIAL: &str = "0,0,0.01,0,0,0,0,0";
+
+/// The `--sample` spelling of a method.
+fn method_name(m: SampleMethod) -> &'static str {
+    match m {
+        SampleMethod::Sobol => "sobol",
+        SampleMethod::Lhs => "lhs",
+        SampleMethod::Random => "random",
+    }
+}
 
 /// A clap parser for a [`Named`] enum: its names as the possible values.
 fn named_parser<T: Named + Send + Sync + Clone>() -> impl clap::builder::TypedValueParser<Value = T>
@@ -117,6 +126,27 @@ pub struct RunSettings {
         default_value_t = 0
     )]
     pub start_seed: u32,
+    /// A point list instead of axes: a CSV file with a header of parameter names (and,
+    /// optionally, initial-state columns xj0 ...), one point per row.
+    #[arg(long, value_name = "FILE.csv", conflicts_with = "sample")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub points: Option<std::path::PathBuf>,
+    /// A sample instead of axes: sobol:N, lhs:N or random:N points in the --range box.
+    #[arg(long, value_name = "METHOD:N")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sample: Option<String>,
+    /// A parameter range NAME=LO:HI[:log] of --sample (repeatable).
+    #[arg(long = "range", value_name = "NAME=LO:HI[:log]")]
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub range: Vec<String>,
+    /// The seed of --sample.
+    #[arg(
+        long,
+        value_name = "SEED",
+        allow_negative_numbers = true,
+        default_value_t = 0
+    )]
+    pub seed: u32,
     #[command(flatten)]
     #[serde(flatten)]
     pub period: PeriodSettings,
@@ -219,7 +249,8 @@ impl RunSettings {
             all.into_iter().partition(Axis::is_state);
         let mut plan = Plan::new(Vec::new());
         plan.state_axes = state_axes;
-        if axes.is_empty() && plan.state_axes.is_empty() {
+        plan.points = self.point_set()?;
+        if axes.is_empty() && plan.state_axes.is_empty() && plan.points.is_none() {
             axes.push("omega=0.05:5:496".parse()?);
             plan.params.mu = 0.0;
             plan.params.k = 0.0;
@@ -231,6 +262,22 @@ impl RunSettings {
                 return Err(InputError::new(format!(
                     "--set '{s}': {} is also swept by --axis {a}; a parameter is either an axis or fixed",
                     a.name
+                ))
+                .into());
+            }
+            if let Some(ps) = plan
+                .points
+                .as_ref()
+                .filter(|p| p.param_indices().contains(&idx))
+            {
+                let from = if ps.file.is_some() {
+                    "--points"
+                } else {
+                    "--range"
+                };
+                return Err(InputError::new(format!(
+                    "--set '{s}': {} is also given by {from}; a parameter is either varied or fixed",
+                    PARAM_NAMES[idx]
                 ))
                 .into());
             }
@@ -246,6 +293,49 @@ impl RunSettings {
         plan.numerics = self.numerics();
         plan.validate()?;
         Ok(plan)
+    }
+
+    /// `--points FILE` or `--sample` with its ranges and seed; a range without `--sample`
+    /// is an error.
+    fn point_set(&self) -> anyhow::Result<Option<PointSet>> {
+        if let Some(path) = &self.points {
+            return Ok(Some(PointSet::read_csv(path)?));
+        }
+        let ranges: Vec<SampleRange> = self
+            .range
+            .iter()
+            .map(|r| r.parse())
+            .collect::<Result<_, _>>()?;
+        let Some(text) = &self.sample else {
+            if let Some(r) = self.range.first() {
+                let m = format!(
+                    "--range {r}: give the sample with --sample sobol:N (or lhs:N, random:N)"
+                );
+                return Err(InputError::new(m).into());
+            }
+            return Ok(None);
+        };
+        let (method, count) = rotorsweep::plan::points::parse_sample(text)?;
+        if ranges.is_empty() {
+            let m = format!("--sample {text}: give the box with --range NAME=LO:HI (repeatable)");
+            return Err(InputError::new(m).into());
+        }
+        if let Some(i) =
+            (1..ranges.len()).find(|&i| ranges[..i].iter().any(|r| r.name == ranges[i].name))
+        {
+            let m = format!(
+                "--range {}: {} is given twice",
+                self.range[i], ranges[i].name
+            );
+            return Err(InputError::new(m).into());
+        }
+        let sample = Sample {
+            method,
+            count,
+            ranges,
+            seed: self.seed,
+        };
+        Ok(Some(PointSet::of_sample(sample)))
     }
 
     /// `--starts` with its boxes and seed; a box without `--starts` is an error.
@@ -307,6 +397,7 @@ impl RunSettings {
             .collect();
         let n = plan.numerics;
         let starts = plan.starts.as_ref();
+        let sample = plan.points.as_ref().and_then(|p| p.sample.as_ref());
         RunSettings {
             axis: plan
                 .axes
@@ -328,6 +419,26 @@ impl RunSettings {
                 .map(|r| format!("{}={}:{}", r.name, r.lo, r.hi))
                 .collect(),
             start_seed: starts.map_or(0, |s| s.seed),
+            points: plan
+                .points
+                .as_ref()
+                .and_then(|p| p.file.as_ref())
+                .map(Into::into),
+            sample: sample.map(|s| format!("{}:{}", method_name(s.method), s.count)),
+            range: sample
+                .iter()
+                .flat_map(|s| &s.ranges)
+                .map(|r| {
+                    format!(
+                        "{}={}:{}{}",
+                        r.name,
+                        r.lo,
+                        r.hi,
+                        if r.log { ":log" } else { "" }
+                    )
+                })
+                .collect(),
+            seed: sample.map_or(0, |s| s.seed),
             period: PeriodSettings {
                 transient: n.transient,
                 max_step: n.max_step,
@@ -642,6 +753,10 @@ mod tests {
             &["--start-range", "xj=-0.4:0.4", "--start-range", "vyj=-1:1"],
         ),
         ("start_seed", &["--start-seed", "5"]),
+        ("points", &["--points", "chosen.csv"]),
+        ("sample", &["--sample", "lhs:64"]),
+        ("range", &["--range", "p=1.5:3", "--range", "d=0.1:1:log"]),
+        ("seed", &["--seed", "9"]),
         ("transient", &["--transient", "123"]),
         ("record", &["--record", "77"]),
         ("max_step", &["--max-step", "0.015"]),

@@ -31,7 +31,7 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     }
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let thresholds = Thresholds {
-        sample: a.sample,
+        sample: a.compare,
         min_agreement: a.min_agreement,
         max_distance: a.max_distance,
         allowed_outliers: a.allowed_outliers,
@@ -41,7 +41,7 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
         "validating {} ({}) against rk45 on {} points",
         info.name,
         info.precision,
-        rotorsweep::validate::thin_plan(&plan, a.sample.max(1)).n_points()
+        rotorsweep::validate::thin_plan(&plan, a.compare.max(1)).n_points()
     ));
     let report = validate(&plan, eng.as_mut(), thresholds)?;
     write!(out, "{report}")?;

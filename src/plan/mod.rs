@@ -21,8 +21,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::{ParamError, Params, State, DEFAULT_INITIAL, PARAM_NAMES};
 
+pub mod points;
 pub mod starts;
 
+pub use points::{PointSet, Sample, SampleMethod, SampleRange};
 pub use starts::{StartRange, Starts, STATE_NAMES};
 
 /// The default `--tol`: 1e-4 of the air gap (max norm of the positions, see
@@ -108,6 +110,8 @@ pub enum PlanError {
     StartTwice(String),
     #[error("{field} = {value}: the journal must start inside the magnet poles (|xj|, |yj| < 1)")]
     StartOutside { field: String, value: String },
+    #[error("{0}")]
+    Points(String),
     #[error("--continuation: the first axis must be a parameter axis ({0} is not one, or none is given)")]
     ContinuationAxis(String),
 }
@@ -601,7 +605,8 @@ impl Numerics {
 pub struct Plan {
     /// Fixed parameter values (an axis overrides its parameter).
     pub params: Params,
-    /// 0 to 3 parameter axes; the first is the continuation axis.
+    /// Parameter axes (with the state axes, at most [`MAX_AXES`]); the first is the
+    /// continuation axis.
     pub axes: Vec<Axis>,
     /// Initial-state axes (`xj0`): a grid of starts at every point.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -613,6 +618,9 @@ pub struct Plan {
     /// `--starts N` Sobol starts per point.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub starts: Option<Starts>,
+    /// A point list or sample instead of parameter axes: point `i` is its row `i`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub points: Option<PointSet>,
     pub numerics: Numerics,
 }
 
@@ -626,6 +634,7 @@ impl Plan {
             initial: DEFAULT_INITIAL,
             start: StartMode::Fresh,
             starts: None,
+            points: None,
             numerics: Numerics::default(),
         }
     }
@@ -633,7 +642,9 @@ impl Plan {
     /// Check everything a run depends on; the error names the field.
     pub fn validate(&self) -> Result<(), PlanError> {
         self.params.validate()?;
-        if self.axes.is_empty() && self.state_axes.is_empty() {
+        if let Some(ps) = &self.points {
+            self.validate_points(ps)?;
+        } else if self.axes.is_empty() && self.state_axes.is_empty() {
             return Err(PlanError::AxisSyntax("(none given)".into()));
         }
         if self.start != StartMode::Fresh && self.axes.is_empty() {
@@ -669,9 +680,8 @@ impl Plan {
             }
         }
         starts::validate(&self.state_axes, self.starts.as_ref())?;
-        let total: u128 = self.axes.iter().map(|a| a.count as u128).product::<u128>()
-            * self.n_starts() as u128
-            * self.directions() as u128;
+        let total: u128 =
+            self.n_points() as u128 * self.n_starts() as u128 * self.directions() as u128;
         if total > MAX_POINTS as u128 {
             return Err(PlanError::TooLarge(total));
         }
@@ -680,8 +690,40 @@ impl Plan {
         self.numerics.check_steps(self.omega_min())
     }
 
-    /// The smallest forcing frequency of the plan (an axis's ends, or the fixed value).
+    /// A point list or sample goes with no parameter axes, fresh starts, and initial-state
+    /// columns only without other starts.
+    fn validate_points(&self, ps: &PointSet) -> Result<(), PlanError> {
+        let field = if ps.file.is_some() {
+            "--points"
+        } else {
+            "--sample"
+        };
+        if let Some(a) = self.axes.first() {
+            return Err(PlanError::Points(format!(
+                "{field} gives the points: --axis {a} cannot be added (initial-state axes can)"
+            )));
+        }
+        if self.start != StartMode::Fresh {
+            return Err(PlanError::Points(format!(
+                "{field}: points are not a sweep, so --continuation does not apply"
+            )));
+        }
+        if ps.has_states() && self.multi_start() {
+            return Err(PlanError::Points(format!(
+                "{field}: initial-state columns give each point its start; drop the state axes and --starts, or those columns"
+            )));
+        }
+        ps.validate()
+    }
+
+    /// The smallest forcing frequency of the plan (an axis's ends, a point list's smallest,
+    /// or the fixed value).
     pub fn omega_min(&self) -> f64 {
+        if let Some(ps) = &self.points {
+            if let Some(c) = ps.names.iter().position(|n| n == "omega") {
+                return ps.rows.iter().map(|r| r[c]).fold(f64::INFINITY, f64::min);
+            }
+        }
         match self.axes.iter().find(|a| a.name == "omega") {
             Some(a) => a.extent().0,
             None => self.params.omega,
@@ -691,6 +733,9 @@ impl Plan {
     /// Number of grid points.
     /// Number of grid points (parameter points; 1 without parameter axes).
     pub fn n_points(&self) -> u64 {
+        if let Some(ps) = &self.points {
+            return ps.rows.len() as u64;
+        }
         self.axes.iter().map(|a| a.count as u64).product()
     }
 
@@ -712,6 +757,9 @@ impl Plan {
 
     /// The parameters of one point.
     pub fn point_params(&self, index: u64) -> Params {
+        if let Some(ps) = &self.points {
+            return ps.params(index, &self.params);
+        }
         let c = self.coords(index);
         let mut p = self.params;
         for (k, a) in self.axes.iter().enumerate() {
@@ -840,6 +888,9 @@ impl Plan {
 
     /// The state chain `chain` starts from (and restarts from after a divergence).
     pub fn chain_initial(&self, chain: u64) -> State<f64> {
+        if let Some(ps) = self.points.as_ref().filter(|p| p.has_states()) {
+            return ps.initial(chain, &self.initial); // one start a point: chain = point
+        }
         if !self.multi_start() {
             return self.initial;
         }
@@ -889,8 +940,13 @@ impl Plan {
     /// parameters in [`PARAM_NAMES`] order.
     pub fn summary_params(&self) -> Vec<usize> {
         let mut cols = vec![0, 1, 2];
+        let listed = self
+            .points
+            .as_ref()
+            .map(|p| p.param_indices())
+            .unwrap_or_default();
         for (i, n) in PARAM_NAMES.iter().enumerate().skip(3) {
-            if self.axes.iter().any(|a| a.name == *n) {
+            if self.axes.iter().any(|a| a.name == *n) || listed.contains(&i) {
                 cols.push(i);
             }
         }
@@ -943,7 +999,10 @@ mod tests {
         assert_eq!((v[0], v[2], v[4]), (0.1, 1.0, 10.0));
         for (i, x) in v.iter().enumerate() {
             let want = 10f64.powf(i as f64 / 2.0 - 1.0);
-            assert!((x - want).abs() <= 4.0 * f64::EPSILON * want, "{x} vs {want}");
+            assert!(
+                (x - want).abs() <= 4.0 * f64::EPSILON * want,
+                "{x} vs {want}"
+            );
         }
         assert_eq!(l.to_string().parse::<Axis>().unwrap(), l);
         assert!(matches!(
