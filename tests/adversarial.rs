@@ -104,20 +104,6 @@ fn cases() -> Vec<Case> {
             "omega > 0"
         ),
         scan!(
-            "more than 3 axes",
-            [
-                "--axis",
-                "k=0:5:2",
-                "--axis",
-                "mu=0:0.4:2",
-                "--axis",
-                "omega=1:2:2",
-                "--axis",
-                "u=0:1:2"
-            ],
-            "too many axes: 4 given, at most 3"
-        ),
-        scan!(
             "an axis twice",
             ["--axis", "k=0:5:2", "--axis", "k=0:1:2"],
             "given as an axis twice"
@@ -329,6 +315,109 @@ fn cases() -> Vec<Case> {
                 "xj=0:0.1"
             ],
             "--starts = 0"
+        ),
+        scan!(
+            "log axis from 0",
+            ["--axis", "omega=0:5:8:log"],
+            "a log axis needs START > 0"
+        ),
+        scan!(
+            "axis of an unknown spacing",
+            ["--axis", "omega=0.1:5:8:lin"],
+            "NAME=START:STOP:COUNT[:log]"
+        ),
+        scan!(
+            "list axis with a word",
+            ["--axis", "k=1,two"],
+            "VALUE 'two' is not a number"
+        ),
+        scan!(
+            "list axis with a value out of range",
+            ["--axis", "omega=1,-1"],
+            "--axis omega: parameter 'omega' = -1"
+        ),
+        scan!(
+            "nine axes",
+            [
+                "--axis",
+                "omega=1:2:2",
+                "--axis",
+                "k=0:1:2",
+                "--axis",
+                "mu=0:0.1:2",
+                "--axis",
+                "xd0=0:0.1:2",
+                "--axis",
+                "yd0=0:0.1:2",
+                "--axis",
+                "xj0=0:0.1:2",
+                "--axis",
+                "yj0=0:0.1:2",
+                "--axis",
+                "vxd0=0:0.1:2",
+                "--axis",
+                "vyd0=0:0.1:2"
+            ],
+            "too many axes: 9 given, at most 8"
+        ),
+        scan!(
+            "--sample of an unknown method",
+            ["--sample", "halton:8", "--range", "k=0:5"],
+            "--sample = 'halton:8'"
+        ),
+        scan!(
+            "--sample without a box",
+            ["--sample", "sobol:8"],
+            "--range NAME=LO:HI"
+        ),
+        scan!(
+            "--range without --sample",
+            ["--range", "k=0:5"],
+            "--sample sobol:N"
+        ),
+        scan!(
+            "--range LO >= HI",
+            ["--sample", "lhs:8", "--range", "k=5:0"],
+            "--range = 'k=5:0'"
+        ),
+        scan!(
+            "--range given twice",
+            ["--sample", "lhs:8", "--range", "k=0:5", "--range", "k=1:2"],
+            "k is given twice"
+        ),
+        scan!(
+            "--sample with a parameter axis",
+            [
+                "--sample",
+                "sobol:8",
+                "--range",
+                "k=0:5",
+                "--axis",
+                "omega=1:2:2"
+            ],
+            "cannot be added"
+        ),
+        scan!(
+            "--sample with --continuation",
+            ["--sample", "sobol:8", "--range", "k=0:5", "--continuation"],
+            "--continuation does not apply"
+        ),
+        scan!(
+            "--points file missing",
+            ["--points", "/nonexistent/points.csv"],
+            "--points /nonexistent/points.csv"
+        ),
+        scan!(
+            "--max-period too long for early exit",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--record",
+                "9000",
+                "--max-period",
+                "8500"
+            ],
+            "--max-period = 8500"
         ),
         scan!(
             "--starts without a box",

@@ -72,7 +72,7 @@ pub enum PlanError {
     SetNumber { text: String, value: String },
     #[error("{0}")]
     Param(#[from] ParamError),
-    #[error("--axis {name}: an axis end {source}")]
+    #[error("--axis {name}: {source}")]
     AxisParam { name: String, source: ParamError },
     #[error("too many axes: {0} given, at most {MAX_AXES} allowed (parameter and initial-state axes together)")]
     TooManyAxes(usize),
