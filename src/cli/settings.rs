@@ -128,7 +128,7 @@ pub struct RunSettings {
     pub start_seed: u32,
     /// A point list instead of axes: a CSV file with a header of parameter names (and,
     /// optionally, initial-state columns xj0 ...), one point per row.
-    #[arg(long, value_name = "FILE.csv", conflicts_with = "sample")]
+    #[arg(long, value_name = "FILE.csv")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub points: Option<std::path::PathBuf>,
     /// A sample instead of axes: sobol:N, lhs:N or random:N points in the --range box.
@@ -166,9 +166,14 @@ pub struct RunSettings {
     #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
     pub chaos_threshold: f64,
     /// Run every point's full --transient: no early exit once its section hits repeat
-    /// (docs/performance.md, "Early exit").
+    /// (docs/performance.md, "Early exit"). Early exit is on by default for fresh starts.
     #[arg(long)]
     pub no_early_exit: bool,
+    /// Early exit for --continuation sweeps too (off by default there: a carried state
+    /// nudged in its 9th digit moves a sweep across coexisting branches, as a 1e-12 nudge of
+    /// the start does; results/early-exit/REPORT.md).
+    #[arg(long)]
+    pub early_exit: bool,
     /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
     /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
     /// Dormand-Prince, the reference).
@@ -291,6 +296,14 @@ impl RunSettings {
         };
         plan.starts = self.sobol_starts()?;
         plan.numerics = self.numerics();
+        if self.early_exit && self.no_early_exit {
+            let m = "--early-exit and --no-early-exit: give one of them";
+            return Err(InputError::new(m.to_string()).into());
+        }
+        plan.numerics.early_exit = match plan.start {
+            StartMode::Fresh => !self.no_early_exit,
+            StartMode::Continuation | StartMode::Both => self.early_exit,
+        };
         plan.validate()?;
         Ok(plan)
     }
@@ -299,6 +312,13 @@ impl RunSettings {
     /// is an error.
     fn point_set(&self) -> anyhow::Result<Option<PointSet>> {
         if let Some(path) = &self.points {
+            if let Some(s) = &self.sample {
+                let m = format!(
+                    "--points {} and --sample {s}: give the points one way",
+                    path.display()
+                );
+                return Err(InputError::new(m).into());
+            }
             return Ok(Some(PointSet::read_csv(path)?));
         }
         let ranges: Vec<SampleRange> = self
@@ -450,7 +470,8 @@ impl RunSettings {
             atol: n.atol,
             lyapunov: n.lyapunov,
             chaos_threshold: n.chaos_threshold,
-            no_early_exit: !n.early_exit,
+            no_early_exit: plan.start == StartMode::Fresh && !n.early_exit,
+            early_exit: plan.start != StartMode::Fresh && n.early_exit,
             engine,
             adapter,
         }
@@ -767,6 +788,7 @@ mod tests {
         ("lyapunov", &["--lyapunov"]),
         ("chaos_threshold", &["--chaos-threshold", "0.01"]),
         ("no_early_exit", &["--no-early-exit"]),
+        ("early_exit", &["--early-exit"]),
         ("engine", &["--engine", "cpu-f32"]),
         ("adapter", &["--adapter", "llvmpipe"]),
         ("out", &["--out", "elsewhere/x"]),
