@@ -10,9 +10,9 @@
 //!    with an integer clock, Dormand–Prince 5(4), dual-number tangents), [`meta`] (version,
 //!    git revision, time), [`outputs`] (the names of every file written), [`names`]
 //!    (choices made by name) and [`lock`] (one owner per output directory).
-//! 2. [`plan`]: what to run. Grids of 0 to 3 parameter axes, many starts per point
-//!    (initial-state axes, Sobol starts), fresh, continuation or both-way starts, numerics;
-//!    validated before anything is created.
+//! 2. [`plan`]: what to run. Grids of up to 8 axes (linear, log or listed values), point
+//!    lists and samples, many starts per point (initial-state axes, Sobol starts), fresh,
+//!    continuation or both-way starts, numerics; validated before anything is created.
 //! 3. [`engine`]: integrate. `cpu`/`cpu-f32` (SIMD), `cpu-scalar`, `rk45` and `gpu` behind
 //!    one trait; every CPU path runs a point through the one driver [`engine::run`], which
 //!    owns [`engine::PointRun`]. [`engine::gpu`] is the only module that touches wgpu.
@@ -23,12 +23,13 @@
 //! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
 //!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
 //!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
-//!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed).
+//!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed),
+//!    [`reduce`] (a statistic of a finished scan over some of its axes).
 //!
 //! On top, in the `rotorsweep` binary and not in this library (which knows nothing of
 //! clap): `src/cli/` (the clap types and the config file, from one settings struct) and
 //! `src/commands/`, one file per subcommand — `scan`, `validate`, `inspect`, `bench`,
-//! `info`, `merge`, `plot`, `reclassify`, `adapters` — each turning validated settings into
+//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `adapters` — each turning validated settings into
 //! calls of this library and printing its report.
 
 pub mod attractor;
@@ -47,6 +48,7 @@ pub mod names;
 pub mod outputs;
 pub mod plan;
 pub mod progress;
+pub mod reduce;
 pub mod scan;
 pub mod section;
 pub mod sink;

@@ -21,6 +21,10 @@ pub const BASIN_MAP: &str = "basin_map.png";
 pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
 /// Fraction of starts reaching the dominant (or a chosen) class per cell.
 pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
+/// `reduce`'s table, what it reduced, and its map.
+pub const REDUCED: &str = "reduced.csv";
+pub const REDUCE_JSON: &str = "reduce.json";
+pub const REDUCED_MAP: &str = "reduced_map.png";
 /// The resolved plan and run facts.
 pub const SCAN_JSON: &str = "scan.json";
 /// The resumable state of a scan directory.
@@ -109,6 +113,9 @@ pub fn is_ours(name: &str) -> bool {
         SUMMARY_INCOMPLETE,
         TIMESERIES,
         INSPECT_PNG,
+        REDUCED,
+        REDUCE_JSON,
+        REDUCED_MAP,
     ];
     let base = name
         .strip_suffix(".partial")

@@ -27,9 +27,10 @@ for pair in "${pairs[@]}"; do
   modes="on off"; [[ $rest == *:perturb ]] && modes="on off perturbed"
   # The study's scan line, with the engine swapped and no outputs but summary.csv.
   cmd=$(grep -m1 '^rotorsweep scan' "results/$study/COMMAND" | sed -e 's/^rotorsweep //' \
-        -e "s/--engine [a-z0-9-]*/--engine $engine/" -e 's/--out [^ ]*//' -e 's/--quiet//' -e 's/--force//')
+        -e "s/--engine [a-z0-9-]*/--engine $engine/" -e 's/--out [^ ]*//' -e 's/--quiet//' -e 's/--force//' -e 's/--no-hits//' -e 's/--no-plots//')
   for mode in $modes; do
-    flag=""; [ $mode = off ] && flag="--no-early-exit"
+    # --early-exit: on for continuation sweeps too (the default there is off).
+    flag="--early-exit"; [ $mode = off ] && flag="--no-early-exit"
     [ $mode = perturbed ] && flag="--no-early-exit --initial 0,0,0.010000000001,0,0,0,0,0"
     dir="$work/$study-$engine-$mode"
     # shellcheck disable=SC2086

@@ -41,6 +41,8 @@ pub enum Command {
     Plot(PlotArgs),
     /// Rebuild summary.csv from a hits.mcap without integrating again.
     Reclassify(ReclassifyArgs),
+    /// A statistic of a finished scan over some of its axes: a table and a map.
+    Reduce(ReduceArgs),
 }
 
 #[derive(Debug, Args)]
@@ -177,6 +179,28 @@ pub struct PlotArgs {
     /// nonsync) instead of the dominant attractor.
     #[arg(long, value_name = "CLASS")]
     pub stability_class: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ReduceArgs {
+    /// The scan directory (scan.json, summary.csv).
+    pub dir: PathBuf,
+    /// The varied parameters to reduce over, comma-separated (omega,k).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub over: Vec<String>,
+    /// fraction:CLASS (P1, periodic, nonsync, quasiperiodic, chaotic, diverged),
+    /// window:CLASS, max:lyapunov, min:lyapunov or max:attractors.
+    #[arg(long)]
+    pub stat: String,
+    /// Bins per remaining parameter of a point list or sample.
+    #[arg(long, default_value_t = 16)]
+    pub bins: u32,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Overwrite a non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Args)]

@@ -13,6 +13,7 @@ mod inspect;
 mod merge;
 mod plot;
 mod reclassify;
+mod reduce;
 mod scan;
 mod validate;
 
@@ -30,6 +31,7 @@ pub fn run(cli: Cli, matches: Option<&ArgMatches>, out: &mut String) -> anyhow::
         Command::Plot(a) => plot::run(a, out),
         Command::Info(a) => info::run(a, out),
         Command::Reclassify(a) => reclassify::run(a, out),
+        Command::Reduce(a) => reduce::run(a, out),
         Command::Adapters => adapters::run(out),
     }
 }

@@ -277,6 +277,48 @@ fn coexistence_map(plan: &Plan, counts: &[u32], path: &Path) -> anyhow::Result<(
     )
 }
 
+/// A map of a value per cell of two axes (`reduce`'s map): `range.0` white to `range.1`
+/// dark green, grey where a cell has no value; cell `(i, j)` is `values[j nx + i]`.
+pub fn scalar_map(
+    plan: &Plan,
+    ax: &crate::plan::Axis,
+    ay: &crate::plan::Axis,
+    values: &[f64],
+    range: (f64, f64),
+    title: &str,
+    path: &Path,
+) -> anyhow::Result<()> {
+    let (lo, hi) = range;
+    let shade = |v: f64| {
+        if !v.is_finite() {
+            return RGBColor(0xB0, 0xB0, 0xB0);
+        }
+        let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
+        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+        RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
+    };
+    let grid = Grid {
+        ax,
+        ay,
+        base: 0,
+        title: title.to_string(),
+    };
+    let legend: Vec<(RGBColor, String)> = [1.0, 0.75, 0.5, 0.25, 0.0]
+        .iter()
+        .map(|&f| {
+            let v = lo + f * (hi - lo);
+            (shade(v), format!("{v:.3}"))
+        })
+        .collect();
+    grid_figure(
+        &grid,
+        260,
+        |i| shade(values[i as usize]),
+        path,
+        |side| draw_legend(side, plan, &legend, Some("grey: no points")),
+    )
+}
+
 /// Basin stability per point over two parameter axes: 0 white to 1 dark green.
 fn stability_map(
     plan: &Plan,

@@ -84,12 +84,17 @@ fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e:?}")
 }
 
-/// The fixed parameters, for titles: every parameter not on an axis.
+/// The fixed parameters, for titles: every parameter not on an axis or in a point list.
 pub fn fixed_params_caption(plan: &Plan) -> String {
+    let listed = plan
+        .points
+        .as_ref()
+        .map(|p| p.param_indices())
+        .unwrap_or_default();
     let mut parts: Vec<String> = PARAM_NAMES
         .iter()
         .enumerate()
-        .filter(|(_, n)| !plan.axes.iter().any(|a| a.name == **n))
+        .filter(|(i, n)| !plan.axes.iter().any(|a| a.name == **n) && !listed.contains(i))
         .map(|(i, n)| format!("{n}={}", plan.params.get(i)))
         .collect();
     parts.push(match plan.start {
@@ -353,6 +358,25 @@ impl<'a> Grid<'a> {
     }
 }
 
+/// A tick label: at most 4 significant digits, and never "-0".
+pub fn tick(v: f64) -> String {
+    let s = format!("{}", snap_tick(v));
+    match s.as_str() {
+        "-0" => "0".into(),
+        _ => s,
+    }
+}
+
+/// `v` rounded to 4 significant digits (ticks fall on round values; this removes the
+/// float noise of the tick arithmetic), and 0 for a value within 1e-12 of it.
+fn snap_tick(v: f64) -> f64 {
+    if v.abs() < 1e-12 {
+        return 0.0;
+    }
+    let p = 10f64.powi(3 - v.abs().log10().floor() as i32);
+    (v * p).round() / p
+}
+
 /// Where a map draws an axis's values: log10 of them on a log axis.
 fn map_coord(a: &crate::plan::Axis, v: f64) -> f64 {
     match a.scale {
@@ -408,8 +432,9 @@ pub fn grid_figure(
     let (xr, yr) = (span(&ex), span(&ey));
     let base = g.base;
     let cell = (900 / nx.max(ny)).clamp(1, 24) as u32;
+    // At least 420 pixels of map, so a title fits over a few wide cells.
     let (w, h) = (
-        cell * nx as u32 + side_width + 110,
+        (cell * nx as u32 + 110).max(420) + side_width,
         (cell * ny as u32 + 150).max(520),
     );
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
@@ -427,6 +452,8 @@ pub fn grid_figure(
         .disable_mesh()
         .x_desc(axis_label(ax))
         .y_desc(axis_label(ay))
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
         .label_style(("sans-serif", 14))
         .axis_desc_style(("sans-serif", 16))
         .draw()

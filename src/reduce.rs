@@ -1,0 +1,515 @@
+//! Reductions of a finished scan: one statistic over some of its axes, as a table over the
+//! others (`reduced.csv`) and a map when two remain (`reduced_map.png`).
+//!
+//! `rotorsweep reduce DIR --over omega,k --stat fraction:P1 --out DIR2` answers "for which
+//! (P, D) is the rotor period-1 over the whole Omega x K range": every combination of the
+//! remaining axes gets the fraction of its points in the class. Statistics ([`Stat`]):
+//! `fraction:CLASS` (`P4`, `periodic`, `nonsync`, `quasiperiodic`, `chaotic`, `diverged`),
+//! `max:lyapunov` / `min:lyapunov` (worst or best exponent, needs `--lyapunov`),
+//! `max:attractors` (needs `--starts`), and `window:CLASS`: the longest run of consecutive
+//! values of the one reduced axis where the class holds (`window_lo`, `window_hi`, its
+//! points; the map shows its share of the axis).
+//!
+//! A grid reduces over whole axes. A point list or sample has no axes: its remaining
+//! parameters are cut into `bins` equal bins (logarithmic for a sample's log ranges), and
+//! each bin is a cell. Rows of both directions of `--continuation both` count alike.
+//!
+//! The inputs are what the scan wrote (`scan.json`, `summary.csv`), read and checked here.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::model::PARAM_NAMES;
+use crate::plan::{Axis, Plan, Scale};
+
+/// A class a fraction or window counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClassSel {
+    Period(u32),
+    Periodic,
+    Nonsync,
+    Quasiperiodic,
+    Chaotic,
+    Diverged,
+}
+
+/// What `reduce` computes per cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stat {
+    Fraction(ClassSel),
+    MaxLyapunov,
+    MinLyapunov,
+    MaxAttractors,
+    Window(ClassSel),
+}
+
+/// A bad `reduce` request (exit 2), naming the flag.
+pub type ReduceError = crate::InputError;
+
+fn bad(field: &str, value: &str, allowed: &str) -> ReduceError {
+    crate::InputError::new(format!("{field} = {value}: allowed {allowed}"))
+}
+
+impl std::str::FromStr for ClassSel {
+    type Err = ReduceError;
+    fn from_str(s: &str) -> Result<Self, ReduceError> {
+        Ok(match s {
+            "periodic" => ClassSel::Periodic,
+            "nonsync" | "non-synchronous" => ClassSel::Nonsync,
+            "quasiperiodic" => ClassSel::Quasiperiodic,
+            "chaotic" => ClassSel::Chaotic,
+            "diverged" => ClassSel::Diverged,
+            p => match p.strip_prefix('P').and_then(|n| n.parse().ok()) {
+                Some(n) if n >= 1 => ClassSel::Period(n),
+                _ => {
+                    let allowed =
+                        "P1, P2, ..., periodic, nonsync, quasiperiodic, chaotic, diverged";
+                    return Err(bad("--stat class", p, allowed));
+                }
+            },
+        })
+    }
+}
+
+impl std::str::FromStr for Stat {
+    type Err = ReduceError;
+    fn from_str(s: &str) -> Result<Self, ReduceError> {
+        let allowed = "fraction:CLASS, window:CLASS, max:lyapunov, min:lyapunov or max:attractors";
+        Ok(match s.split_once(':') {
+            Some(("fraction", c)) => Stat::Fraction(c.parse()?),
+            Some(("window", c)) => Stat::Window(c.parse()?),
+            Some(("max", "lyapunov")) => Stat::MaxLyapunov,
+            Some(("min", "lyapunov")) => Stat::MinLyapunov,
+            Some(("max", "attractors")) => Stat::MaxAttractors,
+            _ => return Err(bad("--stat", s, allowed)),
+        })
+    }
+}
+
+/// One summary row as `reduce` sees it.
+#[derive(Debug, Clone)]
+struct Row {
+    point: u64,
+    params: BTreeMap<String, f64>,
+    period: u32,
+    status: String,
+    class: Option<String>,
+    lyapunov: Option<f64>,
+    attractors: Option<f64>,
+}
+
+impl Row {
+    fn is(&self, c: ClassSel) -> bool {
+        match c {
+            ClassSel::Period(p) => self.status == "periodic" && self.period == p,
+            ClassSel::Periodic => self.status == "periodic",
+            ClassSel::Nonsync => self.status == "nonsync",
+            ClassSel::Diverged => self.status == "diverged",
+            ClassSel::Quasiperiodic => self.class.as_deref() == Some("quasiperiodic"),
+            ClassSel::Chaotic => self.class.as_deref() == Some("chaotic"),
+        }
+    }
+}
+
+fn read_rows(dir: &Path) -> anyhow::Result<(Vec<String>, Vec<Row>)> {
+    let path = dir.join(crate::outputs::SUMMARY);
+    let mut r =
+        csv::Reader::from_path(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let header: Vec<String> = r.headers()?.iter().map(String::from).collect();
+    let col = |n: &str| header.iter().position(|h| h == n);
+    let need =
+        |n: &str| col(n).ok_or_else(|| anyhow::anyhow!("{}: no '{n}' column", path.display()));
+    let (ip, iper, ist) = (need("point")?, need("period")?, need("status")?);
+    let (icl, ily, iat) = (col("class"), col("lyapunov"), col("attractors"));
+    let params: Vec<(usize, String)> = header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| PARAM_NAMES.contains(&h.as_str()))
+        .map(|(i, h)| (i, h.clone()))
+        .collect();
+    let mut rows = Vec::new();
+    for (n, rec) in r.records().enumerate() {
+        let rec = rec?;
+        let num = |i: usize| -> anyhow::Result<f64> {
+            rec[i].parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{}: line {}: '{}' is not a number",
+                    path.display(),
+                    n + 2,
+                    &rec[i]
+                )
+            })
+        };
+        let opt = |i: Option<usize>| i.and_then(|i| rec[i].parse::<f64>().ok());
+        rows.push(Row {
+            point: num(ip)? as u64,
+            params: params
+                .iter()
+                .map(|(i, h)| Ok((h.clone(), num(*i)?)))
+                .collect::<anyhow::Result<_>>()?,
+            period: num(iper)? as u32,
+            status: rec[ist].to_string(),
+            class: icl.map(|i| rec[i].to_string()),
+            lyapunov: opt(ily),
+            attractors: opt(iat),
+        });
+    }
+    Ok((header, rows))
+}
+
+/// The remaining dimensions of a reduction: each with the axis its cells lie on.
+struct Kept {
+    axes: Vec<Axis>,
+    /// The cell of each row along each kept axis.
+    cell: Box<dyn Fn(&Row) -> Vec<u32>>,
+}
+
+/// What was reduced, for `reduce.json` and the report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Reduced {
+    pub source: String,
+    pub over: Vec<String>,
+    pub stat: String,
+    pub kept: Vec<String>,
+    pub cells: usize,
+    pub rows: usize,
+    pub map: Option<String>,
+}
+
+/// Reduce `dir` over `over` by `stat` into `out` (which must be absent or empty).
+/// The request of a reduction.
+#[derive(Debug, Clone)]
+pub struct Request<'a> {
+    pub over: &'a [String],
+    pub stat: &'a str,
+    pub bins: u32,
+    pub force: bool,
+}
+
+/// Reduce `dir` as `req` says into `out` (absent or empty, or `force`).
+pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> {
+    let (over, stat_text, bins, force) = (req.over, req.stat, req.bins, req.force);
+    let stat: Stat = stat_text.parse()?;
+    let plan = crate::sink::plot::read_plan(dir)?;
+    let (header, rows) = read_rows(dir)?;
+    check_stat(stat, &header)?;
+    let kept = kept_dims(&plan, over, bins, &rows)?;
+    if let Stat::Window(_) = stat {
+        if over.len() != 1 || plan.points.is_some() {
+            return Err(crate::InputError::new(
+                "--stat window:CLASS: reduce over exactly one axis of a grid (--over omega)",
+            )
+            .into());
+        }
+    }
+    let mut groups: BTreeMap<Vec<u32>, Vec<&Row>> = BTreeMap::new();
+    for r in &rows {
+        groups.entry((kept.cell)(r)).or_default().push(r);
+    }
+    let _lock = crate::scan::prepare_out_dir(out, force, "reduce")?;
+    let mut table = header_of(&kept, stat);
+    let mut values: BTreeMap<Vec<u32>, f64> = BTreeMap::new();
+    for (key, g) in &groups {
+        let (v, extra) = cell_value(stat, g, &plan, over);
+        values.insert(key.clone(), v);
+        let mut line: Vec<String> = key
+            .iter()
+            .zip(&kept.axes)
+            .map(|(&i, a)| a.value(i).to_string())
+            .collect();
+        line.push(g.len().to_string());
+        line.push(fmt(v));
+        line.extend(extra);
+        table.push('\n');
+        table.push_str(&line.join(","));
+    }
+    table.push('\n');
+    write_atomic(&out.join(crate::outputs::REDUCED), table.as_bytes())?;
+    let map = match kept.axes.len() {
+        2 => {
+            let title = format!("{stat_text} over {}", over.join(", "));
+            Some(draw_map(&plan, &kept.axes, &values, &title, out)?)
+        }
+        _ => None,
+    };
+    let reduced = Reduced {
+        source: dir.display().to_string(),
+        over: over.to_vec(),
+        stat: stat_text.into(),
+        kept: kept.axes.iter().map(|a| a.name.clone()).collect(),
+        cells: groups.len(),
+        rows: rows.len(),
+        map: map.clone(),
+    };
+    write_atomic(
+        &out.join(crate::outputs::REDUCE_JSON),
+        serde_json::to_string_pretty(&reduced)?.as_bytes(),
+    )?;
+    Ok(reduced)
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_nan() {
+        String::new()
+    } else {
+        v.to_string()
+    }
+}
+
+/// Write `bytes` to `path` through `.partial`, fsync'd and renamed.
+fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension(format!(
+        "{}.partial",
+        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    ));
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(bytes)?;
+    f.sync_all()?;
+    std::fs::rename(&tmp, path)?;
+    Ok(())
+}
+
+fn check_stat(stat: Stat, header: &[String]) -> Result<(), ReduceError> {
+    let has = |c: &str| header.iter().any(|h| h == c);
+    let needs = |col: &str, flag: &str| {
+        if has(col) {
+            Ok(())
+        } else {
+            Err(crate::InputError::new(format!(
+                "--stat needs the '{col}' column of summary.csv: scan with {flag}"
+            )))
+        }
+    };
+    match stat {
+        Stat::MaxLyapunov | Stat::MinLyapunov => needs("lyapunov", "--lyapunov"),
+        Stat::Fraction(ClassSel::Chaotic | ClassSel::Quasiperiodic)
+        | Stat::Window(ClassSel::Chaotic | ClassSel::Quasiperiodic) => needs("class", "--lyapunov"),
+        Stat::MaxAttractors => needs("attractors", "--starts"),
+        _ => Ok(()),
+    }
+}
+
+/// The dimensions left after reducing over `over`: a grid's other axes, or a point set's
+/// other parameters in `bins` bins.
+fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Kept, ReduceError> {
+    let varied: Vec<String> = match &plan.points {
+        Some(ps) => ps
+            .param_indices()
+            .iter()
+            .map(|&i| PARAM_NAMES[i].to_string())
+            .collect(),
+        None => plan.axes.iter().map(|a| a.name.clone()).collect(),
+    };
+    for o in over {
+        if !varied.contains(o) {
+            return Err(bad(
+                "--over",
+                o,
+                &format!("a varied parameter of this scan ({})", varied.join(", ")),
+            ));
+        }
+    }
+    if over.is_empty() {
+        return Err(bad(
+            "--over",
+            "(none)",
+            "one or more varied parameters, comma-separated",
+        ));
+    }
+    let Some(ps) = &plan.points else {
+        let axes: Vec<(usize, Axis)> = plan
+            .axes
+            .iter()
+            .cloned()
+            .enumerate()
+            .filter(|(_, a)| !over.contains(&a.name))
+            .collect();
+        let p2 = plan.clone();
+        let idx: Vec<usize> = axes.iter().map(|(k, _)| *k).collect();
+        return Ok(Kept {
+            axes: axes.into_iter().map(|(_, a)| a).collect(),
+            cell: Box::new(move |r: &Row| {
+                let c = p2.coords(r.point);
+                idx.iter().map(|&k| c[k]).collect()
+            }),
+        });
+    };
+    if !(1..=1024).contains(&bins) {
+        return Err(bad("--bins", &bins.to_string(), "1 ..= 1024"));
+    }
+    let mut axes = Vec::new();
+    for name in varied.iter().filter(|v| !over.contains(v)) {
+        let log = ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+            .is_some_and(|r| r.log);
+        let (lo, hi) = match ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+        {
+            Some(r) => (r.lo, r.hi),
+            None => {
+                let v = rows.iter().map(|r| r.params[name]);
+                (
+                    v.clone().fold(f64::INFINITY, f64::min),
+                    v.fold(f64::NEG_INFINITY, f64::max),
+                )
+            }
+        };
+        axes.push(bin_axis(name, lo, hi, bins, log));
+    }
+    let ax2 = axes.clone();
+    Ok(Kept {
+        axes,
+        cell: Box::new(move |r: &Row| ax2.iter().map(|a| bin_of(a, r.params[&a.name])).collect()),
+    })
+}
+
+/// An axis whose values are the centres of `bins` equal bins of `lo..hi`.
+fn bin_axis(name: &str, lo: f64, hi: f64, bins: u32, log: bool) -> Axis {
+    let t = |x: f64| if log { x.ln() } else { x };
+    let u = |x: f64| if log { x.exp() } else { x };
+    let w = (t(hi) - t(lo)) / bins as f64;
+    let values: Vec<f64> = (0..bins).map(|i| u(t(lo) + (i as f64 + 0.5) * w)).collect();
+    Axis {
+        start: values[0],
+        stop: values[values.len() - 1],
+        count: bins,
+        scale: if log { Scale::Log } else { Scale::Linear },
+        values,
+        ..Axis::linear(name, 0.0, 0.0, 0)
+    }
+}
+
+/// The bin of value `x` on a [`bin_axis`].
+fn bin_of(a: &Axis, x: f64) -> u32 {
+    let log = a.scale == Scale::Log;
+    let t = |x: f64| if log { x.ln() } else { x };
+    let n = a.count as f64;
+    let w = if a.count > 1 {
+        t(a.value(1)) - t(a.value(0))
+    } else {
+        1.0
+    };
+    let lo = t(a.value(0)) - w / 2.0;
+    (((t(x) - lo) / w).floor().clamp(0.0, n - 1.0)) as u32
+}
+
+fn header_of(kept: &Kept, stat: Stat) -> String {
+    let mut h: Vec<String> = kept.axes.iter().map(|a| a.name.clone()).collect();
+    h.push("points".into());
+    h.push("value".into());
+    if let Stat::Window(_) = stat {
+        h.extend([
+            "window_lo".into(),
+            "window_hi".into(),
+            "window_points".into(),
+        ]);
+    }
+    h.join(",")
+}
+
+/// A cell's statistic, and for a window its ends and length.
+fn cell_value(stat: Stat, g: &[&Row], plan: &Plan, over: &[String]) -> (f64, Vec<String>) {
+    let n = g.len() as f64;
+    let fold = |f: fn(f64, f64) -> f64, init: f64, get: fn(&Row) -> Option<f64>| {
+        let v = g.iter().filter_map(|r| get(r)).fold(init, f);
+        if v.is_finite() {
+            v
+        } else {
+            f64::NAN
+        }
+    };
+    match stat {
+        Stat::Fraction(c) => (g.iter().filter(|r| r.is(c)).count() as f64 / n, vec![]),
+        Stat::MaxLyapunov => (fold(f64::max, f64::NEG_INFINITY, |r| r.lyapunov), vec![]),
+        Stat::MinLyapunov => (fold(f64::min, f64::INFINITY, |r| r.lyapunov), vec![]),
+        Stat::MaxAttractors => (fold(f64::max, f64::NEG_INFINITY, |r| r.attractors), vec![]),
+        Stat::Window(c) => window(c, g, plan, &over[0]),
+    }
+}
+
+/// The longest run of consecutive values of axis `name` where class `c` holds.
+fn window(c: ClassSel, g: &[&Row], plan: &Plan, name: &str) -> (f64, Vec<String>) {
+    let k = plan
+        .axes
+        .iter()
+        .position(|a| a.name == name)
+        .expect("checked axis");
+    let axis = &plan.axes[k];
+    let mut holds = vec![false; axis.count as usize];
+    for r in g {
+        holds[plan.coords(r.point)[k] as usize] |= r.is(c);
+    }
+    let (mut best, mut start, mut run) = ((0, 0), 0, 0);
+    for (i, &h) in holds.iter().enumerate() {
+        if h {
+            if run == 0 {
+                start = i;
+            }
+            run += 1;
+            if run > best.1 - best.0 {
+                best = (start, start + run);
+            }
+        } else {
+            run = 0;
+        }
+    }
+    let len = best.1 - best.0;
+    let share = len as f64 / axis.count as f64;
+    match len {
+        0 => (0.0, vec![String::new(), String::new(), "0".into()]),
+        _ => (
+            share,
+            vec![
+                axis.value(best.0 as u32).to_string(),
+                axis.value(best.1 as u32 - 1).to_string(),
+                len.to_string(),
+            ],
+        ),
+    }
+}
+
+fn draw_map(
+    plan: &Plan,
+    axes: &[Axis],
+    values: &BTreeMap<Vec<u32>, f64>,
+    stat: &str,
+    out: &Path,
+) -> anyhow::Result<String> {
+    let (nx, ny) = (axes[0].count as usize, axes[1].count as usize);
+    let mut grid_values = vec![f64::NAN; nx * ny];
+    for (k, v) in values {
+        grid_values[k[1] as usize * nx + k[0] as usize] = *v;
+    }
+    let finite: Vec<f64> = grid_values
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = finite
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .min(0.0);
+    let hi = finite
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(lo + 1e-12);
+    let name = crate::outputs::REDUCED_MAP;
+    let path = out.join(name);
+    crate::sink::basins::scalar_map(
+        plan,
+        &axes[0],
+        &axes[1],
+        &grid_values,
+        (lo, hi),
+        stat,
+        &path,
+    )?;
+    Ok(name.to_string())
+}
