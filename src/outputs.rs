@@ -25,6 +25,8 @@ pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
 pub const REDUCED: &str = "reduced.csv";
 pub const REDUCE_JSON: &str = "reduce.json";
 pub const REDUCED_MAP: &str = "reduced_map.png";
+pub const PAIRS: &str = "pairs.png";
+pub const CLASS_FRACTIONS: &str = "class_fractions.csv";
 /// The resolved plan and run facts.
 pub const SCAN_JSON: &str = "scan.json";
 /// The resumable state of a scan directory.
@@ -116,6 +118,8 @@ pub fn is_ours(name: &str) -> bool {
         REDUCED,
         REDUCE_JSON,
         REDUCED_MAP,
+        PAIRS,
+        CLASS_FRACTIONS,
     ];
     let base = name
         .strip_suffix(".partial")

@@ -14,6 +14,10 @@
 //! parameters are cut into `bins` equal bins (logarithmic for a sample's log ranges), and
 //! each bin is a cell. Rows of both directions of `--continuation both` count alike.
 //!
+//! A point list or sample also gets `pairs.png` (every pair of its varied parameters, one
+//! dot per point coloured by class) and `class_fractions.csv` (per parameter, in bins, the
+//! fraction of points in each class of the period map's legend).
+//!
 //! The inputs are what the scan wrote (`scan.json`, `summary.csv`), read and checked here.
 
 use std::collections::BTreeMap;
@@ -174,6 +178,8 @@ pub struct Reduced {
     pub cells: usize,
     pub rows: usize,
     pub map: Option<String>,
+    /// A point set's `pairs.png` and `class_fractions.csv`.
+    pub figures: Vec<String>,
 }
 
 /// Reduce `dir` over `over` by `stat` into `out` (which must be absent or empty).
@@ -232,7 +238,9 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
         }
         _ => None,
     };
+    let figures = sample_figures(&plan, &rows, bins, out)?;
     let reduced = Reduced {
+        figures,
         source: dir.display().to_string(),
         over: over.to_vec(),
         stat: stat_text.into(),
@@ -512,4 +520,79 @@ fn draw_map(
         &path,
     )?;
     Ok(name.to_string())
+}
+
+/// A row's period code (p, 0 non-synchronous, -1 diverged), as the period map colours it.
+fn code(r: &Row) -> i32 {
+    match r.status.as_str() {
+        "periodic" => r.period as i32,
+        "diverged" => -1,
+        _ => 0,
+    }
+}
+
+/// For a point list or sample: `pairs.png` (every pair of varied parameters, a point per
+/// row coloured by class) and `class_fractions.csv` (per parameter, in `bins` bins, the
+/// fraction of points in each class bucket of the period map).
+fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::Result<Vec<String>> {
+    let Some(ps) = &plan.points else {
+        return Ok(Vec::new());
+    };
+    let names: Vec<String> = ps
+        .param_indices()
+        .iter()
+        .map(|&i| PARAM_NAMES[i].to_string())
+        .collect();
+    let mut table = String::from("parameter,bin_lo,bin_hi,points");
+    for l in crate::sink::png::CLASS_LABELS {
+        table += &format!(",{}", l.replace(' ', "_"));
+    }
+    for name in &names {
+        let log = ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+            .is_some_and(|r| r.log);
+        let v: Vec<f64> = rows.iter().map(|r| r.params[name]).collect();
+        let (lo, hi) = (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        );
+        let axis = bin_axis(name, lo, hi.max(lo * (1.0 + 1e-12) + 1e-300), bins, log);
+        let mut counts = vec![[0u64; 10]; bins as usize];
+        for r in rows {
+            counts[bin_of(&axis, r.params[name]) as usize]
+                [crate::sink::png::class_bucket(code(r))] += 1;
+        }
+        let t = |x: f64| if log { x.ln() } else { x };
+        let u = |x: f64| if log { x.exp() } else { x };
+        let w = (t(hi) - t(lo)) / bins as f64;
+        for (b, c) in counts.iter().enumerate() {
+            let n: u64 = c.iter().sum();
+            let (a, z) = (u(t(lo) + b as f64 * w), u(t(lo) + (b + 1) as f64 * w));
+            table += &format!("\n{name},{a},{z},{n}");
+            for k in c {
+                table += &format!(
+                    ",{}",
+                    if n == 0 {
+                        String::new()
+                    } else {
+                        (*k as f64 / n as f64).to_string()
+                    }
+                );
+            }
+        }
+    }
+    table.push('\n');
+    write_atomic(&out.join(crate::outputs::CLASS_FRACTIONS), table.as_bytes())?;
+    let mut written = vec![crate::outputs::CLASS_FRACTIONS.to_string()];
+    if names.len() >= 2 {
+        let points: Vec<(Vec<f64>, i32)> = rows
+            .iter()
+            .map(|r| (names.iter().map(|n| r.params[n]).collect(), code(r)))
+            .collect();
+        crate::sink::png::pairs_figure(&names, &points, &out.join(crate::outputs::PAIRS))?;
+        written.push(crate::outputs::PAIRS.to_string());
+    }
+    Ok(written)
 }

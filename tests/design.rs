@@ -223,3 +223,136 @@ fn a_listed_point_equals_the_same_point_scanned_alone() {
         assert_eq!(tail(&rows[i]), tail(a), "point {i}");
     }
 }
+
+/// Period code of a summary row (p, 0 non-synchronous, -1 diverged) and its columns.
+fn rows_of(summary: &str) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut l = summary.lines();
+    let header = l.next().unwrap().split(',').map(String::from).collect();
+    (
+        header,
+        l.map(|r| r.split(',').map(String::from).collect())
+            .collect(),
+    )
+}
+
+#[test]
+fn reduce_gives_the_fraction_of_each_cell_and_refuses_bad_requests() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan_dir = dir.path().join("grid");
+    scan(GRID, &scan_dir, &[]);
+    let out = dir.path().join("reduced");
+    rotorsweep_ok(&[
+        "reduce",
+        scan_dir.to_str().unwrap(),
+        "--over",
+        "omega,k,mu",
+        "--stat",
+        "fraction:P1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(out.join("reduced_map.png").exists());
+    // Every (d, p) cell: the share of its 3 x 3 x 2 points that are P1, from summary.csv.
+    let (h, rows) = rows_of(&read(&scan_dir.join("summary.csv")));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (ip, id, iper, ist) = (col("p"), col("d"), col("period"), col("status"));
+    let (rh, reduced) = rows_of(&read(&out.join("reduced.csv")));
+    assert_eq!(rh, ["d", "p", "points", "value"]);
+    assert_eq!(reduced.len(), 2 * 3);
+    for r in &reduced {
+        let cell: Vec<&Vec<String>> = rows
+            .iter()
+            .filter(|x| x[id] == r[0] && x[ip] == r[1])
+            .collect();
+        let p1 = cell
+            .iter()
+            .filter(|x| x[ist] == "periodic" && x[iper] == "1")
+            .count();
+        assert_eq!(r[2], "18");
+        assert_eq!(r[3].parse::<f64>().unwrap(), p1 as f64 / 18.0, "cell {r:?}");
+    }
+    // Bad requests: exit 2, the flag named, nothing written.
+    for (args, needle) in [
+        (
+            vec!["--over", "zeta", "--stat", "fraction:P1"],
+            "--over = zeta",
+        ),
+        (
+            vec!["--over", "omega", "--stat", "mean:P1"],
+            "--stat = mean:P1",
+        ),
+        (
+            vec!["--over", "omega", "--stat", "fraction:P0"],
+            "--stat class = P0",
+        ),
+        (
+            vec!["--over", "omega", "--stat", "max:lyapunov"],
+            "scan with --lyapunov",
+        ),
+        (
+            vec!["--over", "omega,k", "--stat", "window:P1"],
+            "exactly one axis",
+        ),
+    ] {
+        let bad = dir.path().join("bad");
+        let mut a = vec![
+            "reduce",
+            scan_dir.to_str().unwrap(),
+            "--out",
+            bad.to_str().unwrap(),
+        ];
+        a.extend(args);
+        let o = common::rotorsweep(&a);
+        assert_eq!(o.status.code(), Some(2), "{a:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(needle),
+            "{a:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(!bad.join("reduced.csv").exists());
+    }
+}
+
+#[test]
+fn a_sample_reduces_to_a_binned_map_with_pairs_and_class_fractions() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan_dir = dir.path().join("sample");
+    scan(SAMPLE, &scan_dir, &[]);
+    let out = dir.path().join("reduced");
+    rotorsweep_ok(&[
+        "reduce",
+        scan_dir.to_str().unwrap(),
+        "--over",
+        "omega,k",
+        "--stat",
+        "fraction:periodic",
+        "--bins",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    for f in [
+        "reduced_map.png",
+        "pairs.png",
+        "class_fractions.csv",
+        "reduce.json",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let (_, reduced) = rows_of(&read(&out.join("reduced.csv")));
+    // Every point lands in one of the 4 x 4 (p, d) bins.
+    let total: u64 = reduced.iter().map(|r| r[2].parse::<u64>().unwrap()).sum();
+    assert_eq!(total, 256);
+    assert!(reduced.len() <= 16);
+    let (h, fr) = rows_of(&read(&out.join("class_fractions.csv")));
+    assert_eq!(&h[..4], ["parameter", "bin_lo", "bin_hi", "points"]);
+    assert_eq!(fr.len(), 4 * 4);
+    for r in &fr {
+        let s: f64 = r[4..]
+            .iter()
+            .filter(|x| !x.is_empty())
+            .map(|x| x.parse::<f64>().unwrap())
+            .sum();
+        assert!(r[3] == "0" || (s - 1.0).abs() < 1e-9, "{r:?}");
+    }
+}

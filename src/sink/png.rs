@@ -619,3 +619,77 @@ pub fn lyapunov_map(
         Ok(())
     })
 }
+
+/// The pairs figure of a sample: for every pair (i < j) of `names`, a panel of the points'
+/// (value i, value j) dots coloured by period code, in the lower triangle; the class legend
+/// on the right.
+pub fn pairs_figure(
+    names: &[String],
+    points: &[(Vec<f64>, i32)],
+    path: &Path,
+) -> anyhow::Result<()> {
+    init_fonts();
+    let d = names.len();
+    let panel = 220u32;
+    let (w, h) = (panel * (d as u32 - 1) + 200, panel * (d as u32 - 1) + 40);
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (plots, legend) = root.split_horizontally(w - 200);
+    let cells = plots.margin(20, 0, 0, 0).split_evenly((d - 1, d - 1));
+    let extent = |k: usize| {
+        let v = points.iter().map(|p| p.0[k]);
+        let lo = v.clone().fold(f64::INFINITY, f64::min);
+        let hi = v.fold(f64::NEG_INFINITY, f64::max);
+        let pad = ((hi - lo) * 0.03).max(1e-9);
+        (lo - pad)..(hi + pad)
+    };
+    for row in 1..d {
+        for col in 0..d - 1 {
+            let area = &cells[(row - 1) * (d - 1) + col];
+            if col >= row {
+                continue;
+            }
+            let mut chart = ChartBuilder::on(area)
+                .margin(6)
+                .x_label_area_size(if row == d - 1 { 34 } else { 14 })
+                .y_label_area_size(if col == 0 { 48 } else { 14 })
+                .build_cartesian_2d(extent(col), extent(row))
+                .map_err(err)?;
+            let mut mesh = chart.configure_mesh();
+            mesh.disable_mesh()
+                .label_style(("sans-serif", 11))
+                .x_labels(4)
+                .y_labels(4);
+            mesh.x_label_formatter(&|v| tick(*v))
+                .y_label_formatter(&|v| tick(*v));
+            if row == d - 1 {
+                mesh.x_desc(names[col].as_str());
+            }
+            if col == 0 {
+                mesh.y_desc(names[row].as_str());
+            }
+            mesh.draw().map_err(err)?;
+            chart
+                .draw_series(points.iter().map(|(v, c)| {
+                    Circle::new((v[col], v[row]), 2, CLASS_COLORS[class_bucket(*c)].filled())
+                }))
+                .map_err(err)?;
+        }
+    }
+    let mut y = 30;
+    for (label, c) in CLASS_LABELS.iter().zip(CLASS_COLORS) {
+        legend
+            .draw(&Rectangle::new([(10, y), (28, y + 16)], c.filled()))
+            .map_err(err)?;
+        legend
+            .draw(&Text::new(
+                label.to_string(),
+                (36, y + 1),
+                ("sans-serif", 14),
+            ))
+            .map_err(err)?;
+        y += 24;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
