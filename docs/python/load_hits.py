@@ -9,21 +9,59 @@
     # file's "rotorsweep.plan" metadata record and in scan.json.
 
 Run as a script, `python3 load_hits.py DIR` loads DIR/hits.mcap and checks it against
-DIR/summary.csv (hit counts, and each point's last hit against the summary's xd, yd, xj, yj);
-the test suite does this on a file it writes.
+DIR/summary.csv (hit counts, and each point's last hit against the summary's xd, yd, xj, yj)
+and against the generic ROS 2 decoder; the test suite does this on a file it writes.
+`python3 load_hits.py --time FILE` only times the fast loader.
 """
 
 import csv
 import json
+import struct
 import sys
+import time
 
 import numpy as np
 from mcap.reader import make_reader
-from mcap_ros2.decoder import DecoderFactory
 
 
 def load_hits(path):
-    """Return (point, period, state) arrays with one row per recorded section hit."""
+    """Return (point, period, state) arrays with one row per recorded section hit.
+
+    Reads each /hits message's CDR bytes straight into numpy (`numpy.frombuffer`), without
+    one Python object per number: about 8M hits in a few seconds (see README, "Python").
+    """
+    points, periods, states = [], [], []
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for schema, _channel, message in reader.iter_messages(topics=["/hits"]):
+            point, period, state = _hit_batch(message.data, schema.name.endswith("64"))
+            points.append(point)
+            periods.append(period)
+            states.append(state)
+    return np.concatenate(points), np.concatenate(periods), np.concatenate(states)
+
+
+def _hit_batch(data, f64):
+    """Decode one HitBatch32/64 message (CDR, little endian, the schema in the file)."""
+    # 4 bytes of encapsulation header; CDR aligns each field to its size from after it.
+    first_point, count, period, _tile, n_missing = struct.unpack_from("<QIIII", data, 4)
+    at = 4 + 24
+    missing = np.frombuffer(data, dtype="<u4", count=n_missing, offset=at)
+    at += 4 * n_missing
+    (n_states,) = struct.unpack_from("<I", data, at)
+    at += 4
+    if f64 and (at - 4) % 8:
+        at += 8 - (at - 4) % 8
+    state = np.frombuffer(data, dtype="<f8" if f64 else "<f4", count=n_states, offset=at)
+    idx = np.delete(np.arange(count, dtype=np.int64), missing.astype(np.int64))
+    return idx + first_point, np.full(len(idx), period, dtype=np.uint32), state.reshape(-1, 8).astype(np.float64)
+
+
+def load_hits_decoded(path):
+    """The same arrays through the generic ROS 2 decoder (one Python object per message
+    field): slower, kept as the cross-check of `load_hits`."""
+    from mcap_ros2.decoder import DecoderFactory
+
     points, periods, states = [], [], []
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
@@ -45,7 +83,12 @@ def load_plan(path):
 
 
 def check(directory):
+    t0 = time.perf_counter()
     point, period, state = load_hits(f"{directory}/hits.mcap")
+    seconds = time.perf_counter() - t0
+    # The fast path equals the generic decoder's, number for number.
+    ref = load_hits_decoded(f"{directory}/hits.mcap")
+    assert all(np.array_equal(a, b) for a, b in zip((point, period, state), ref))
     plan = load_plan(f"{directory}/hits.mcap")
     record, transient = plan["numerics"]["record"], plan["numerics"]["transient"]
     rows = list(csv.DictReader(open(f"{directory}/summary.csv")))
@@ -66,8 +109,13 @@ def check(directory):
         want = np.array([float(row[c]) for c in ("xd", "yd", "xj", "yj")])
         assert np.array_equal(last, want), (i, last, want)
         expected += n
-    print(f"ok: {len(point)} hits of {len(rows)} points; last hits equal summary.csv")
+    print(f"ok: {len(point)} hits of {len(rows)} points in {seconds:.2f} s; last hits equal summary.csv")
 
 
 if __name__ == "__main__":
-    check(sys.argv[1])
+    if sys.argv[1] == "--time":
+        t0 = time.perf_counter()
+        p, _, _ = load_hits(sys.argv[2])
+        print(f"{len(p)} hits into numpy in {time.perf_counter() - t0:.2f} s")
+    else:
+        check(sys.argv[1])
