@@ -389,6 +389,9 @@ pub fn reclassify(
     if gather {
         counts = crate::scan::count_classes(&out.join(SUMMARY))?;
     }
+    if complete {
+        crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+    }
     let record = serde_json::json!({
         "source": path.display().to_string(),
         "plan": plan,

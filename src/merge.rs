@@ -96,6 +96,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         .clone();
     let _lock = prepare_out_dir(out, force, "merge")?;
     merge_table(&by_index, out, SUMMARY)?;
+    crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     if first.plan.multi_start() {
         merge_table(&by_index, out, ATTRACTORS)?;
         merge_table(&by_index, out, STARTS)?;

@@ -21,6 +21,8 @@ pub const BASIN_MAP: &str = "basin_map.png";
 pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
 /// Fraction of starts reaching the dominant (or a chosen) class per cell.
 pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
+/// `summary.csv`'s typed twin.
+pub const SUMMARY_PARQUET: &str = "summary.parquet";
 /// `reduce`'s table, what it reduced, and its map.
 pub const REDUCED: &str = "reduced.csv";
 pub const REDUCE_JSON: &str = "reduce.json";
@@ -115,6 +117,7 @@ pub fn is_ours(name: &str) -> bool {
         SUMMARY_INCOMPLETE,
         TIMESERIES,
         INSPECT_PNG,
+        SUMMARY_PARQUET,
         REDUCED,
         REDUCE_JSON,
         REDUCED_MAP,

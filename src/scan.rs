@@ -399,6 +399,7 @@ pub fn run_scan(
     progress.finish();
     let ts = Instant::now();
     assemble_tables(out, &manifest)?;
+    crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
     let counts = count_classes(&out.join(SUMMARY))?;

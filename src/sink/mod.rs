@@ -1,9 +1,11 @@
-//! Where a scan's results go: `summary.csv` ([`csv`]) and every section hit in
+//! Where a scan's results go: `summary.csv` ([`csv`]) and its typed twin `summary.parquet`
+//! ([`parquet`]), and every section hit in
 //! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]; a directory's figures in [`plot`]).
 
 pub mod basins;
 pub mod cdr;
 pub mod csv;
 pub mod mcap;
+pub mod parquet;
 pub mod plot;
 pub mod png;
