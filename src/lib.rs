@@ -24,12 +24,13 @@
 //!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
 //!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
 //!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed),
-//!    [`reduce`] (a statistic of a finished scan over some of its axes).
+//!    [`reduce`] (a statistic of a finished scan over some of its axes), [`export`] (a
+//!    finished scan as a NetCDF dataset).
 //!
 //! On top, in the `rotorsweep` binary and not in this library (which knows nothing of
 //! clap): `src/cli/` (the clap types and the config file, from one settings struct) and
 //! `src/commands/`, one file per subcommand — `scan`, `validate`, `inspect`, `bench`,
-//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `adapters` — each turning validated settings into
+//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `export`, `adapters` — each turning validated settings into
 //! calls of this library and printing its report.
 
 pub mod attractor;
@@ -37,6 +38,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod classify;
 pub mod engine;
+pub mod export;
 pub mod hitfile;
 pub mod inspect;
 pub mod integrate;

@@ -21,6 +21,8 @@ pub const BASIN_MAP: &str = "basin_map.png";
 pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
 /// Fraction of starts reaching the dominant (or a chosen) class per cell.
 pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
+/// `export`'s NetCDF dataset.
+pub const SCAN_NC: &str = "scan.nc";
 /// `summary.csv`'s typed twin.
 pub const SUMMARY_PARQUET: &str = "summary.parquet";
 /// `reduce`'s table, what it reduced, and its map.
@@ -118,6 +120,7 @@ pub fn is_ours(name: &str) -> bool {
         TIMESERIES,
         INSPECT_PNG,
         SUMMARY_PARQUET,
+        SCAN_NC,
         REDUCED,
         REDUCE_JSON,
         REDUCED_MAP,

@@ -43,6 +43,8 @@ pub enum Command {
     Reclassify(ReclassifyArgs),
     /// A statistic of a finished scan over some of its axes: a table and a map.
     Reduce(ReduceArgs),
+    /// A finished scan as a dataset (NetCDF: xarray.open_dataset).
+    Export(ExportArgs),
 }
 
 #[derive(Debug, Args)]
@@ -179,6 +181,21 @@ pub struct PlotArgs {
     /// nonsync) instead of the dominant attractor.
     #[arg(long, value_name = "CLASS")]
     pub stability_class: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The scan directory (scan.json, summary.csv).
+    pub dir: PathBuf,
+    /// The format: netcdf (DIR/scan.nc).
+    #[arg(long, default_value = "netcdf", value_parser = ["netcdf"])]
+    pub format: String,
+    /// Where to write it (default: DIR/scan.nc).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Overwrite an existing file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Args)]

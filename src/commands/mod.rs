@@ -8,6 +8,7 @@ use crate::cli::{Cli, Command};
 
 mod adapters;
 mod bench;
+mod export;
 mod info;
 mod inspect;
 mod merge;
@@ -32,6 +33,7 @@ pub fn run(cli: Cli, matches: Option<&ArgMatches>, out: &mut String) -> anyhow::
         Command::Info(a) => info::run(a, out),
         Command::Reclassify(a) => reclassify::run(a, out),
         Command::Reduce(a) => reduce::run(a, out),
+        Command::Export(a) => export::run(a, out),
         Command::Adapters => adapters::run(out),
     }
 }

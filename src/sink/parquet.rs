@@ -41,7 +41,8 @@ pub fn parquet_path(csv: &Path) -> PathBuf {
 
 /// Write `summary.parquet` beside `csv`.
 pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
-    let mut r = csv::Reader::from_path(csv).map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))?;
+    let mut r =
+        csv::Reader::from_path(csv).map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))?;
     let names: Vec<String> = r.headers()?.iter().map(String::from).collect();
     let mut cols: Vec<Vec<String>> = vec![Vec::new(); names.len()];
     for rec in r.records() {
@@ -62,34 +63,47 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
             format!("OPTIONAL {t} {n}{ann};")
         })
         .collect();
-    let schema = Arc::new(parse_message_type(&format!("message summary {{ {} }}", fields.join(" ")))?);
+    let schema = Arc::new(parse_message_type(&format!(
+        "message summary {{ {} }}",
+        fields.join(" ")
+    ))?);
     let out = parquet_path(csv);
     let partial = PathBuf::from(format!("{}.partial", out.display()));
     let file = std::fs::File::create(&partial)?;
-    let mut w = SerializedFileWriter::new(file, schema, Arc::new(WriterProperties::builder().build()))?;
+    let mut w =
+        SerializedFileWriter::new(file, schema, Arc::new(WriterProperties::builder().build()))?;
     let mut rg = w.next_row_group()?;
     let mut i = 0;
     while let Some(mut col) = rg.next_column()? {
         let (name, values) = (&names[i], &cols[i]);
         let def: Vec<i16> = values.iter().map(|v| (!v.is_empty()) as i16).collect();
         let present = values.iter().filter(|v| !v.is_empty());
-        let bad = |v: &str| anyhow::anyhow!("{}: column {name}: '{v}' is not a number", csv.display());
+        let bad =
+            |v: &str| anyhow::anyhow!("{}: column {name}: '{v}' is not a number", csv.display());
         match kind(name) {
             Kind::Int64 => {
-                let x = present.map(|v| v.parse::<i64>().map_err(|_| bad(v))).collect::<anyhow::Result<Vec<_>>>()?;
+                let x = present
+                    .map(|v| v.parse::<i64>().map_err(|_| bad(v)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
                 col.typed::<Int64Type>().write_batch(&x, Some(&def), None)?;
             }
             Kind::Int32 => {
-                let x = present.map(|v| v.parse::<i32>().map_err(|_| bad(v))).collect::<anyhow::Result<Vec<_>>>()?;
+                let x = present
+                    .map(|v| v.parse::<i32>().map_err(|_| bad(v)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
                 col.typed::<Int32Type>().write_batch(&x, Some(&def), None)?;
             }
             Kind::Double => {
-                let x = present.map(|v| v.parse::<f64>().map_err(|_| bad(v))).collect::<anyhow::Result<Vec<_>>>()?;
-                col.typed::<DoubleType>().write_batch(&x, Some(&def), None)?;
+                let x = present
+                    .map(|v| v.parse::<f64>().map_err(|_| bad(v)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                col.typed::<DoubleType>()
+                    .write_batch(&x, Some(&def), None)?;
             }
             Kind::Text => {
                 let x: Vec<ByteArray> = present.map(|v| ByteArray::from(v.as_str())).collect();
-                col.typed::<ByteArrayType>().write_batch(&x, Some(&def), None)?;
+                col.typed::<ByteArrayType>()
+                    .write_batch(&x, Some(&def), None)?;
             }
         }
         col.close()?;
@@ -113,13 +127,22 @@ mod tests {
     fn parquet_has_the_csv_rows_typed_with_nulls() {
         let dir = tempfile::tempdir().unwrap();
         let csv = dir.path().join("summary.csv");
-        std::fs::write(&csv, "point,omega,period,status,lyapunov\n0,0.75,1,periodic,-0.01\n1,0.8,0,diverged,\n").unwrap();
+        std::fs::write(
+            &csv,
+            "point,omega,period,status,lyapunov\n0,0.75,1,periodic,-0.01\n1,0.8,0,diverged,\n",
+        )
+        .unwrap();
         let p = write_beside(&csv).unwrap();
         let r = SerializedFileReader::new(std::fs::File::open(&p).unwrap()).unwrap();
         let rows: Vec<Vec<(String, Field)>> = r
             .get_row_iter(None)
             .unwrap()
-            .map(|row| row.unwrap().get_column_iter().map(|(n, f)| (n.clone(), f.clone())).collect())
+            .map(|row| {
+                row.unwrap()
+                    .get_column_iter()
+                    .map(|(n, f)| (n.clone(), f.clone()))
+                    .collect()
+            })
             .collect();
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[0][0], ("point".into(), Field::Long(0)));
