@@ -16,7 +16,6 @@
 //! Why NetCDF and this crate, and not Zarr: `docs/export.md`. Written to `scan.nc.partial`,
 //! fsync'd and renamed.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::model::PARAM_NAMES;
@@ -68,16 +67,55 @@ fn class_code(status: &str, class: Option<&str>) -> i8 {
     }
 }
 
-/// What was exported.
-#[derive(Debug, Clone)]
-pub struct Exported {
-    pub path: PathBuf,
+/// An in-memory dataset: what every format writes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// Dimensions, outermost first.
     pub dims: Vec<(String, usize)>,
-    pub variables: Vec<String>,
+    pub vars: Vec<Var>,
+    pub attrs: Vec<(String, Attr)>,
 }
 
-/// Write `dir`'s scan as `out` (NetCDF-4).
-pub fn export_netcdf(dir: &Path, out: &Path) -> anyhow::Result<Exported> {
+/// One variable over some of the dataset's dimensions (C order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Var {
+    pub name: String,
+    pub dims: Vec<String>,
+    pub data: Data,
+    pub attrs: Vec<(String, Attr)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Data {
+    F64(Vec<f64>),
+    I32(Vec<i32>),
+    I8(Vec<i8>),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Attr {
+    Text(String),
+    F64(f64),
+    I8s(Vec<i8>),
+}
+
+fn text(k: &str, v: impl Into<String>) -> (String, Attr) {
+    (k.to_string(), Attr::Text(v.into()))
+}
+
+impl Var {
+    fn new(name: &str, dims: &[&str], data: Data, attrs: Vec<(String, Attr)>) -> Self {
+        Var {
+            name: name.into(),
+            dims: dims.iter().map(|d| d.to_string()).collect(),
+            data,
+            attrs,
+        }
+    }
+}
+
+/// The dataset of a finished scan directory.
+pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
     let plan = crate::sink::plot::read_plan(dir)?;
     let t = Columns::read(&dir.join(crate::outputs::SUMMARY))?;
     let rows = t.cols[0].len() as u64;
@@ -88,69 +126,67 @@ pub fn export_netcdf(dir: &Path, out: &Path) -> anyhow::Result<Exported> {
         plan.n_rows()
     );
     let dims = dimensions(&plan);
-    let partial = PathBuf::from(format!("{}.partial", out.display()));
-    let _ = std::fs::remove_file(&partial);
-    let mut variables = Vec::new();
-    {
-        let mut f = netcdf::create(&partial)?;
-        for (name, len) in &dims {
-            f.add_dimension(name, *len)?;
+    let all: Vec<&str> = dims.iter().map(|(n, _)| n.as_str()).collect();
+    let mut vars = coordinates(&plan, &dims, &t);
+    let status = t.get("status").expect("summary has status");
+    let class = t.get("class");
+    let period: Vec<i32> = t
+        .numbers("period")
+        .expect("period")
+        .iter()
+        .zip(status)
+        .map(|(&p, s)| match s.as_str() {
+            "diverged" => -1,
+            _ => p as i32,
+        })
+        .collect();
+    vars.push(Var::new(
+        "period",
+        &all,
+        Data::I32(period),
+        vec![text(
+        "long_name",
+        "period of the Poincare section sequence (p >= 1 period-p, 0 non-synchronous, -1 diverged)",
+    )],
+    ));
+    let codes: Vec<i8> = (0..rows as usize)
+        .map(|i| class_code(&status[i], class.map(|c| c[i].as_str())))
+        .collect();
+    vars.push(Var::new(
+        "class",
+        &all,
+        Data::I8(codes),
+        vec![
+            text("long_name", "dynamical class"),
+            ("flag_values".into(), Attr::I8s(vec![0, 1, 2, 3, 4])),
+            text("flag_meanings", FLAG_MEANINGS),
+        ],
+    ));
+    for (name, long, units) in [
+        ("lyapunov", "largest Lyapunov exponent", "1/tau"),
+        (
+            "attractors",
+            "distinct attractors reached from the point's starts",
+            "1",
+        ),
+        ("xd", "disk x at the last section hit", "air gap"),
+        ("yd", "disk y at the last section hit", "air gap"),
+        ("xj", "journal x at the last section hit", "air gap"),
+        ("yj", "journal y at the last section hit", "air gap"),
+    ] {
+        if let Some(x) = t.numbers(name) {
+            vars.push(Var::new(
+                name,
+                &all,
+                Data::F64(x),
+                vec![text("long_name", long), text("units", units)],
+            ));
         }
-        let dim_names: Vec<&str> = dims.iter().map(|(n, _)| n.as_str()).collect();
-        coordinates(&mut f, &plan, &dims, &t)?;
-        let status = t.get("status").expect("summary has status");
-        let class = t.get("class");
-        let period: Vec<i32> = t
-            .numbers("period")
-            .expect("period")
-            .iter()
-            .zip(status)
-            .map(|(&p, s)| match s.as_str() {
-                "diverged" => -1,
-                _ => p as i32,
-            })
-            .collect();
-        let mut v = f.add_variable::<i32>("period", &dim_names)?;
-        v.put_values(&period, ..)?;
-        v.put_attribute("long_name", "period of the Poincare section sequence (p >= 1 period-p, 0 non-synchronous, -1 diverged)")?;
-        variables.push("period".to_string());
-        let codes: Vec<i8> = (0..rows as usize)
-            .map(|i| class_code(&status[i], class.map(|c| c[i].as_str())))
-            .collect();
-        let mut v = f.add_variable::<i8>("class", &dim_names)?;
-        v.put_values(&codes, ..)?;
-        v.put_attribute("long_name", "dynamical class")?;
-        v.put_attribute("flag_values", vec![0i8, 1, 2, 3, 4])?;
-        v.put_attribute("flag_meanings", FLAG_MEANINGS)?;
-        variables.push("class".to_string());
-        for (name, long, units) in [
-            ("lyapunov", "largest Lyapunov exponent", "1/tau"),
-            (
-                "attractors",
-                "distinct attractors reached from the point's starts",
-                "1",
-            ),
-            ("xd", "disk x at the last section hit", "air gap"),
-            ("yd", "disk y at the last section hit", "air gap"),
-            ("xj", "journal x at the last section hit", "air gap"),
-            ("yj", "journal y at the last section hit", "air gap"),
-        ] {
-            let Some(x) = t.numbers(name) else { continue };
-            let mut v = f.add_variable::<f64>(name, &dim_names)?;
-            v.set_fill_value(f64::NAN)?;
-            v.put_values(&x, ..)?;
-            v.put_attribute("long_name", long)?;
-            v.put_attribute("units", units)?;
-            variables.push(name.to_string());
-        }
-        global_attributes(&mut f, &plan, dir)?;
     }
-    std::fs::File::open(&partial)?.sync_all()?;
-    std::fs::rename(&partial, out)?;
-    Ok(Exported {
-        path: out.to_path_buf(),
+    Ok(Dataset {
         dims,
-        variables,
+        vars,
+        attrs: global_attributes(&plan, dir)?,
     })
 }
 
@@ -171,69 +207,74 @@ fn dimensions(plan: &Plan) -> Vec<(String, usize)> {
     d
 }
 
-fn coordinates(
-    f: &mut netcdf::FileMut,
-    plan: &Plan,
-    dims: &[(String, usize)],
-    t: &Columns,
-) -> anyhow::Result<()> {
-    let role: BTreeMap<&str, &str> = [
-        (
-            "omega",
-            "forcing (spin) frequency over the natural frequency",
-        ),
-        ("mu", "friction coefficient of the auxiliary bearing"),
-        ("k", "stiffness of the auxiliary bearing"),
-        ("p", "proportional gain of the magnetic bearing"),
-        ("d", "derivative gain of the magnetic bearing"),
-    ]
-    .into_iter()
-    .collect();
-    match &plan.points {
-        None => {
-            for a in &plan.axes {
-                let vals: Vec<f64> = (0..a.count).map(|i| a.value(i)).collect();
-                let mut v = f.add_variable::<f64>(&a.name, &[a.name.as_str()])?;
-                v.put_values(&vals, ..)?;
-                v.put_attribute(
-                    "long_name",
-                    *role.get(a.name.as_str()).unwrap_or(&a.name.as_str()),
-                )?;
-            }
+fn coordinates(plan: &Plan, dims: &[(String, usize)], t: &Columns) -> Vec<Var> {
+    let role = |n: &str| -> String {
+        match n {
+            "omega" => "forcing (spin) frequency over the natural frequency".into(),
+            "mu" => "friction coefficient of the auxiliary bearing".into(),
+            "k" => "stiffness of the auxiliary bearing".into(),
+            "p" => "proportional gain of the magnetic bearing".into(),
+            "d" => "derivative gain of the magnetic bearing".into(),
+            other => other.into(),
         }
-        Some(ps) => {
-            for name in ps.param_indices().iter().map(|&i| PARAM_NAMES[i]) {
-                let vals = t.numbers(name).expect("listed parameter column");
-                let mut v = f.add_variable::<f64>(name, &["point"])?;
-                v.put_values(&vals, ..)?;
-                v.put_attribute("long_name", *role.get(name).unwrap_or(&name))?;
-            }
-        }
-    }
+    };
+    let mut vars: Vec<Var> = match &plan.points {
+        None => plan
+            .axes
+            .iter()
+            .map(|a| {
+                let vals = (0..a.count).map(|i| a.value(i)).collect();
+                Var::new(
+                    &a.name,
+                    &[a.name.as_str()],
+                    Data::F64(vals),
+                    vec![text("long_name", role(&a.name))],
+                )
+            })
+            .collect(),
+        Some(ps) => ps
+            .param_indices()
+            .iter()
+            .map(|&i| PARAM_NAMES[i])
+            .map(|n| {
+                let vals = t.numbers(n).expect("listed parameter column");
+                Var::new(
+                    n,
+                    &["point"],
+                    Data::F64(vals),
+                    vec![text("long_name", role(n))],
+                )
+            })
+            .collect(),
+    };
     if dims.iter().any(|(n, _)| n == "direction") {
-        let mut v = f.add_variable::<i8>("direction", &["direction"])?;
-        v.put_values(&[0i8, 1], ..)?;
-        v.put_attribute("flag_values", vec![0i8, 1])?;
-        v.put_attribute("flag_meanings", "forward backward")?;
+        vars.push(Var::new(
+            "direction",
+            &["direction"],
+            Data::I8(vec![0, 1]),
+            vec![
+                ("flag_values".into(), Attr::I8s(vec![0, 1])),
+                text("flag_meanings", "forward backward"),
+            ],
+        ));
     }
-    Ok(())
+    vars
 }
 
-fn global_attributes(f: &mut netcdf::FileMut, plan: &Plan, dir: &Path) -> anyhow::Result<()> {
-    f.add_attribute("Conventions", "CF-1.8")?;
-    f.add_attribute("title", format!("rotorsweep scan {}", dir.display()))?;
-    f.add_attribute(
-        "source",
-        format!(
-            "rotorsweep {} ({})",
-            env!("CARGO_PKG_VERSION"),
-            crate::meta::git_revision()
+fn global_attributes(plan: &Plan, dir: &Path) -> anyhow::Result<Vec<(String, Attr)>> {
+    let mut a = vec![
+        text("Conventions", "CF-1.8"),
+        text("title", format!("rotorsweep scan {}", dir.display())),
+        text(
+            "source",
+            format!(
+                "rotorsweep {} ({})",
+                env!("CARGO_PKG_VERSION"),
+                crate::meta::git_revision()
+            ),
         ),
-    )?;
-    f.add_attribute(
-        "history",
-        format!("rotorsweep export {} --format netcdf", dir.display()),
-    )?;
+        text("history", format!("rotorsweep export {}", dir.display())),
+    ];
     let varied: Vec<String> = match &plan.points {
         Some(ps) => ps
             .param_indices()
@@ -244,9 +285,153 @@ fn global_attributes(f: &mut netcdf::FileMut, plan: &Plan, dir: &Path) -> anyhow
     };
     for (i, n) in PARAM_NAMES.iter().enumerate() {
         if !varied.iter().any(|v| v == n) {
-            f.add_attribute(n, plan.params.get(i))?;
+            a.push((n.to_string(), Attr::F64(plan.params.get(i))));
         }
     }
-    f.add_attribute("rotorsweep_plan", serde_json::to_string(plan)?)?;
+    a.push(text("rotorsweep_plan", serde_json::to_string(plan)?));
+    Ok(a)
+}
+
+/// Write `dir`'s scan as the NetCDF-4 file `out` (through `.partial`, fsync'd, renamed).
+#[cfg(feature = "netcdf")]
+pub fn export_netcdf(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
+    let ds = dataset(dir)?;
+    let partial = PathBuf::from(format!("{}.partial", out.display()));
+    let _ = std::fs::remove_file(&partial);
+    {
+        let mut f = netcdf::create(&partial)?;
+        for (name, len) in &ds.dims {
+            f.add_dimension(name, *len)?;
+        }
+        for v in &ds.vars {
+            let dims: Vec<&str> = v.dims.iter().map(String::as_str).collect();
+            let mut nv = match &v.data {
+                Data::F64(x) => {
+                    let mut nv = f.add_variable::<f64>(&v.name, &dims)?;
+                    nv.set_fill_value(f64::NAN)?;
+                    nv.put_values(x, ..)?;
+                    nv
+                }
+                Data::I32(x) => {
+                    let mut nv = f.add_variable::<i32>(&v.name, &dims)?;
+                    nv.put_values(x, ..)?;
+                    nv
+                }
+                Data::I8(x) => {
+                    let mut nv = f.add_variable::<i8>(&v.name, &dims)?;
+                    nv.put_values(x, ..)?;
+                    nv
+                }
+            };
+            for (k, a) in &v.attrs {
+                match a {
+                    Attr::Text(s) => nv.put_attribute(k, s.as_str())?,
+                    Attr::F64(x) => nv.put_attribute(k, *x)?,
+                    Attr::I8s(x) => nv.put_attribute(k, x.clone())?,
+                };
+            }
+        }
+        for (k, a) in &ds.attrs {
+            match a {
+                Attr::Text(s) => f.add_attribute(k, s.as_str())?,
+                Attr::F64(x) => f.add_attribute(k, *x)?,
+                Attr::I8s(x) => f.add_attribute(k, x.clone())?,
+            };
+        }
+    }
+    std::fs::File::open(&partial)?.sync_all()?;
+    std::fs::rename(&partial, out)?;
+    Ok(ds)
+}
+
+/// Without the `netcdf` feature: say how to get it.
+#[cfg(not(feature = "netcdf"))]
+pub fn export_netcdf(_dir: &Path, _out: &Path) -> anyhow::Result<Dataset> {
+    Err(crate::InputError::new(
+        "--format netcdf: this build has no NetCDF support; build with `cargo build --release --features netcdf` \
+         (needs the system libnetcdf: apt-get install libnetcdf-dev), or use --format zarr",
+    )
+    .into())
+}
+
+/// An attribute as JSON (Zarr keeps attributes as JSON).
+fn json(a: &Attr) -> serde_json::Value {
+    match a {
+        Attr::Text(s) => serde_json::Value::String(s.clone()),
+        Attr::F64(x) => serde_json::json!(x),
+        Attr::I8s(x) => serde_json::json!(x),
+    }
+}
+
+fn json_map(attrs: &[(String, Attr)]) -> serde_json::Map<String, serde_json::Value> {
+    attrs.iter().map(|(k, a)| (k.clone(), json(a))).collect()
+}
+
+/// Write `dir`'s scan as the Zarr (v3) store `out`, one uncompressed chunk per array, each
+/// array's `dimension_names` set (what `xarray.open_zarr` reads its dimensions from): into
+/// `out.partial`, every file fsync'd, then renamed.
+pub fn export_zarr(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
+    use std::sync::Arc;
+    use zarrs::array::{data_type, ArrayBuilder};
+    let ds = dataset(dir)?;
+    let partial = PathBuf::from(format!("{}.partial", out.display()));
+    if partial.exists() {
+        std::fs::remove_dir_all(&partial)?;
+    }
+    std::fs::create_dir_all(&partial)?;
+    let store = Arc::new(zarrs::filesystem::FilesystemStore::new(&partial)?);
+    let mut g = zarrs::group::GroupBuilder::new().build(store.clone(), "/")?;
+    *g.attributes_mut() = json_map(&ds.attrs);
+    g.store_metadata()?;
+    for v in &ds.vars {
+        let shape: Vec<u64> = v
+            .dims
+            .iter()
+            .map(|d| {
+                ds.dims
+                    .iter()
+                    .find(|(n, _)| n == d)
+                    .expect("a dataset dimension")
+                    .1 as u64
+            })
+            .collect();
+        let origin = vec![0u64; shape.len()];
+        let mut b = match &v.data {
+            Data::F64(_) => {
+                ArrayBuilder::new(shape.clone(), shape.clone(), data_type::float64(), f64::NAN)
+            }
+            Data::I32(_) => {
+                ArrayBuilder::new(shape.clone(), shape.clone(), data_type::int32(), 0i32)
+            }
+            Data::I8(_) => ArrayBuilder::new(shape.clone(), shape.clone(), data_type::int8(), 0i8),
+        };
+        b.dimension_names(Some(v.dims.clone()));
+        *b.attributes_mut() = json_map(&v.attrs);
+        let a = b.build(store.clone(), &format!("/{}", v.name))?;
+        a.store_metadata()?;
+        match &v.data {
+            Data::F64(x) => a.store_chunk(&origin, x.as_slice())?,
+            Data::I32(x) => a.store_chunk(&origin, x.as_slice())?,
+            Data::I8(x) => a.store_chunk(&origin, x.as_slice())?,
+        }
+    }
+    sync_tree(&partial)?;
+    if out.exists() {
+        std::fs::remove_dir_all(out)?;
+    }
+    std::fs::rename(&partial, out)?;
+    Ok(ds)
+}
+
+/// fsync every file under `dir`.
+fn sync_tree(dir: &Path) -> anyhow::Result<()> {
+    for e in std::fs::read_dir(dir)? {
+        let p = e?.path();
+        if p.is_dir() {
+            sync_tree(&p)?;
+        } else {
+            std::fs::File::open(&p)?.sync_all()?;
+        }
+    }
     Ok(())
 }

@@ -23,6 +23,7 @@ pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
 pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
 /// `export`'s NetCDF dataset.
 pub const SCAN_NC: &str = "scan.nc";
+pub const SCAN_ZARR: &str = "scan.zarr";
 /// `summary.csv`'s typed twin.
 pub const SUMMARY_PARQUET: &str = "summary.parquet";
 /// `reduce`'s table, what it reduced, and its map.

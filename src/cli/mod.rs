@@ -187,8 +187,9 @@ pub struct PlotArgs {
 pub struct ExportArgs {
     /// The scan directory (scan.json, summary.csv).
     pub dir: PathBuf,
-    /// The format: netcdf (DIR/scan.nc).
-    #[arg(long, default_value = "netcdf", value_parser = ["netcdf"])]
+    /// The format: zarr (DIR/scan.zarr, a directory; xarray.open_zarr) or netcdf
+    /// (DIR/scan.nc; xarray.open_dataset; a build with --features netcdf).
+    #[arg(long, default_value = "zarr", value_parser = ["zarr", "netcdf"])]
     pub format: String,
     /// Where to write it (default: DIR/scan.nc).
     #[arg(long)]

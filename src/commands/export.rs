@@ -1,14 +1,16 @@
-//! `rotorsweep export DIR --format netcdf [--out FILE]`: a finished scan as a dataset.
+//! `rotorsweep export DIR --format netcdf|zarr [--out PATH]`: a finished scan as a dataset.
 
 use std::fmt::Write;
 
-use rotorsweep::outputs::SCAN_NC;
+use rotorsweep::outputs::{SCAN_NC, SCAN_ZARR};
 use rotorsweep::InputError;
 
 use crate::cli::ExportArgs;
 
 pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
-    let path = a.out.clone().unwrap_or_else(|| a.dir.join(SCAN_NC));
+    let zarr = a.format == "zarr";
+    let default = if zarr { SCAN_ZARR } else { SCAN_NC };
+    let path = a.out.clone().unwrap_or_else(|| a.dir.join(default));
     if path.exists() && !a.force {
         let m = format!(
             "--out {}: exists; pass --force to overwrite it",
@@ -16,14 +18,16 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
         );
         return Err(InputError::new(m).into());
     }
-    let e = rotorsweep::export::export_netcdf(&a.dir, &path)?;
-    let dims: Vec<String> = e.dims.iter().map(|(n, l)| format!("{n} {l}")).collect();
-    writeln!(out, "dataset:  {} ({})", e.path.display(), dims.join(" x "))?;
-    writeln!(out, "vars:     {}", e.variables.join(", "))?;
-    writeln!(
-        out,
-        "open:     xarray.open_dataset(\"{}\")",
-        e.path.display()
-    )?;
+    let ds = if zarr {
+        rotorsweep::export::export_zarr(&a.dir, &path)?
+    } else {
+        rotorsweep::export::export_netcdf(&a.dir, &path)?
+    };
+    let dims: Vec<String> = ds.dims.iter().map(|(n, l)| format!("{n} {l}")).collect();
+    let vars: Vec<&str> = ds.vars.iter().map(|v| v.name.as_str()).collect();
+    let open = if zarr { "open_zarr" } else { "open_dataset" };
+    writeln!(out, "dataset:  {} ({})", path.display(), dims.join(" x "))?;
+    writeln!(out, "vars:     {}", vars.join(", "))?;
+    writeln!(out, "open:     xarray.{open}(\"{}\")", path.display())?;
     Ok(())
 }
