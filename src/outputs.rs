@@ -24,6 +24,7 @@ pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
 /// `export`'s NetCDF dataset.
 pub const SCAN_NC: &str = "scan.nc";
 pub const SCAN_ZARR: &str = "scan.zarr";
+pub const HITS_PARQUET: &str = "hits.parquet";
 /// `summary.csv`'s typed twin.
 pub const SUMMARY_PARQUET: &str = "summary.parquet";
 /// `reduce`'s table, what it reduced, and its map.
@@ -122,6 +123,8 @@ pub fn is_ours(name: &str) -> bool {
         INSPECT_PNG,
         SUMMARY_PARQUET,
         SCAN_NC,
+        SCAN_ZARR,
+        HITS_PARQUET,
         REDUCED,
         REDUCE_JSON,
         REDUCED_MAP,

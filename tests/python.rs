@@ -11,7 +11,7 @@ use common::rotorsweep_ok;
 #[test]
 fn pandas_polars_and_xarray_read_the_outputs() {
     let have = Command::new("python3")
-        .args(["-c", "import pandas, pyarrow, polars, xarray, zarr"])
+        .args(["-c", "import pandas, pyarrow, polars, xarray, zarr, mcap"])
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
@@ -43,6 +43,7 @@ fn pandas_polars_and_xarray_read_the_outputs() {
         "--quiet",
     ]);
     rotorsweep_ok(&["export", o, "--format", "zarr"]);
+    rotorsweep_ok(&["export", o, "--hits", "parquet"]);
     if cfg!(feature = "netcdf") {
         rotorsweep_ok(&["export", o, "--format", "netcdf"]);
     }
@@ -56,4 +57,5 @@ fn pandas_polars_and_xarray_read_the_outputs() {
     assert!(r.status.success(), "{text}");
     assert!(text.starts_with("ok: 108 rows"), "{text}");
     assert_eq!(text.contains("netcdf"), cfg!(feature = "netcdf"), "{text}");
+    assert!(text.contains("hits.parquet"), "{text}");
 }

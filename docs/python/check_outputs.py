@@ -1,8 +1,8 @@
 """Open a scan directory's outputs with pandas, pyarrow, polars and xarray, and check them
 against summary.csv. The README's recipes, run as a test (tests/python.rs, CI).
 
-    pip install pandas pyarrow polars xarray zarr      # netCDF4 too for scan.nc
-    python3 check_outputs.py DIR     # DIR holds summary.csv, summary.parquet, scan.zarr [, scan.nc]
+    pip install pandas pyarrow polars xarray zarr      # netCDF4 too for scan.nc, mcap for hits
+    python3 check_outputs.py DIR  # DIR: summary.csv, summary.parquet, scan.zarr [scan.nc, hits.parquet]
 """
 
 import os
@@ -47,6 +47,17 @@ def main(d):
         # The map of one class, as a user would ask for it.
         p1 = (ds["period"] == 1).mean().item()
         assert abs(p1 - (code == 1).mean()) < 1e-12, fmt
+    # export --hits parquet: the hits of hits.mcap, row for row.
+    if os.path.exists(f"{d}/hits.parquet"):
+        sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+        from load_hits import load_hits
+
+        h = pd.read_parquet(f"{d}/hits.parquet").sort_values(["point", "period"])
+        point, period, state = load_hits(f"{d}/hits.mcap")
+        order = np.lexsort((period, point))
+        assert np.array_equal(h["point"].to_numpy(), point[order])
+        assert np.array_equal(h[["xd", "yd", "xj", "yj", "vxd", "vyd", "vxj", "vyj"]].to_numpy(), state[order])
+        opened.append(("hits.parquet", None))
     print(f"ok: {len(csv)} rows; parquet (pandas, pyarrow, polars) and {', '.join(f for f, _ in opened)} agree with summary.csv")
 
 

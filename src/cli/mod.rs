@@ -191,7 +191,11 @@ pub struct ExportArgs {
     /// (DIR/scan.nc; xarray.open_dataset; a build with --features netcdf).
     #[arg(long, default_value = "zarr", value_parser = ["zarr", "netcdf"])]
     pub format: String,
-    /// Where to write it (default: DIR/scan.nc).
+    /// Export the section hits instead: `--hits parquet` writes DIR/hits.parquet (one row
+    /// per hit: run, point, start, direction, period, 8 states).
+    #[arg(long, value_parser = ["parquet"])]
+    pub hits: Option<String>,
+    /// Where to write it (default: DIR/scan.zarr, DIR/scan.nc or DIR/hits.parquet).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Overwrite an existing file.

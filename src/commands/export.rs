@@ -2,12 +2,15 @@
 
 use std::fmt::Write;
 
-use rotorsweep::outputs::{SCAN_NC, SCAN_ZARR};
+use rotorsweep::outputs::{HITS, HITS_PARQUET, SCAN_NC, SCAN_ZARR};
 use rotorsweep::InputError;
 
 use crate::cli::ExportArgs;
 
 pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
+    if a.hits.is_some() {
+        return hits(a, out);
+    }
     let zarr = a.format == "zarr";
     let default = if zarr { SCAN_ZARR } else { SCAN_NC };
     let path = a.out.clone().unwrap_or_else(|| a.dir.join(default));
@@ -29,5 +32,30 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
     writeln!(out, "dataset:  {} ({})", path.display(), dims.join(" x "))?;
     writeln!(out, "vars:     {}", vars.join(", "))?;
     writeln!(out, "open:     xarray.{open}(\"{}\")", path.display())?;
+    Ok(())
+}
+
+/// `--hits parquet`: DIR/hits.mcap as one Parquet row per hit.
+fn hits(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
+    let path = a.out.clone().unwrap_or_else(|| a.dir.join(HITS_PARQUET));
+    if path.exists() && !a.force {
+        let m = format!(
+            "--out {}: exists; pass --force to overwrite it",
+            path.display()
+        );
+        return Err(InputError::new(m).into());
+    }
+    let mcap = a.dir.join(HITS);
+    if !mcap.exists() {
+        let m = format!(
+            "--hits parquet: {} does not exist (scanned with --no-hits?)",
+            mcap.display()
+        );
+        return Err(InputError::new(m).into());
+    }
+    let plan = rotorsweep::sink::plot::read_plan(&a.dir)?;
+    let n = rotorsweep::sink::parquet::write_hits(&plan, &mcap, &path)?;
+    writeln!(out, "hits:     {} ({n} rows)", path.display())?;
+    writeln!(out, "open:     pandas.read_parquet(\"{}\")", path.display())?;
     Ok(())
 }

@@ -7,6 +7,9 @@
 //! column is OPTIONAL: an empty CSV field (an exponent a diverged point lacks) is a null.
 //! The `parquet` crate (Apache Arrow's Rust implementation), its low-level column writer,
 //! no compression codec: the file stays readable by any Parquet reader.
+//!
+//! `rotorsweep export DIR --hits parquet` writes `hits.parquet` the same way ([`write_hits`]):
+//! one row per section hit, for `pd.read_parquet` / `pl.read_parquet` with no MCAP reader.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -152,4 +155,126 @@ mod tests {
         assert_eq!(rows[1][4], ("lyapunov".into(), Field::Null));
         assert!(!dir.path().join("summary.parquet.partial").exists());
     }
+}
+
+/// Rows of a hits table buffered before a row group is written.
+const HIT_ROW_GROUP: usize = 1 << 20;
+
+/// Columns of `hits.parquet` being filled.
+#[derive(Default)]
+struct HitColumns {
+    run: Vec<i64>,
+    point: Vec<i64>,
+    start: Vec<i32>,
+    direction: Vec<i32>,
+    period: Vec<i32>,
+    states: [Vec<f64>; 8],
+}
+
+impl HitColumns {
+    fn len(&self) -> usize {
+        self.run.len()
+    }
+
+    fn write<W: std::io::Write + Send>(
+        &mut self,
+        w: &mut SerializedFileWriter<W>,
+    ) -> anyhow::Result<()> {
+        let mut rg = w.next_row_group()?;
+        let mut k = 0;
+        while let Some(mut col) = rg.next_column()? {
+            match k {
+                0 => col
+                    .typed::<Int64Type>()
+                    .write_batch(&self.run, None, None)?,
+                1 => col
+                    .typed::<Int64Type>()
+                    .write_batch(&self.point, None, None)?,
+                2 => col
+                    .typed::<Int32Type>()
+                    .write_batch(&self.start, None, None)?,
+                3 => col
+                    .typed::<Int32Type>()
+                    .write_batch(&self.direction, None, None)?,
+                4 => col
+                    .typed::<Int32Type>()
+                    .write_batch(&self.period, None, None)?,
+                c => col
+                    .typed::<DoubleType>()
+                    .write_batch(&self.states[c - 5], None, None)?,
+            };
+            col.close()?;
+            k += 1;
+        }
+        rg.close()?;
+        *self = HitColumns::default();
+        Ok(())
+    }
+}
+
+/// `hits.parquet` from a finished `hits.mcap`: one row per section hit, with its run, point,
+/// start, direction (0 forward, 1 backward), forcing period and the 8 state components
+/// (f32 engines' values widened exactly). Row groups of 2^20 hits, so memory stays bounded.
+pub fn write_hits(plan: &crate::plan::Plan, mcap: &Path, out: &Path) -> anyhow::Result<u64> {
+    let bytes = std::fs::read(mcap).map_err(|e| anyhow::anyhow!("{}: {e}", mcap.display()))?;
+    let names = crate::plan::STATE_NAMES;
+    let fields: Vec<String> = names
+        .iter()
+        .map(|n| format!("REQUIRED DOUBLE {n};"))
+        .collect();
+    let schema = format!(
+        "message hits {{ REQUIRED INT64 run; REQUIRED INT64 point; REQUIRED INT32 start; REQUIRED INT32 direction; REQUIRED INT32 period; {} }}",
+        fields.join(" ")
+    );
+    let partial = PathBuf::from(format!("{}.partial", out.display()));
+    let file = std::fs::File::create(&partial)?;
+    let props = Arc::new(WriterProperties::builder().build());
+    let mut w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
+    let mut cols = HitColumns::default();
+    let mut total = 0u64;
+    let mut failed: Option<anyhow::Error> = None;
+    let scan = crate::sink::mcap::read_batches(
+        &bytes,
+        |b| {
+            for (run, s) in b.hits() {
+                let rp = plan.run_point(run);
+                cols.run.push(run as i64);
+                cols.point.push(rp.point as i64);
+                cols.start.push(rp.start as i32);
+                cols.direction.push(rp.backward as i32);
+                cols.period.push(b.period as i32);
+                for (c, x) in cols.states.iter_mut().zip(s) {
+                    c.push(*x);
+                }
+                total += 1;
+            }
+            if cols.len() >= HIT_ROW_GROUP {
+                if let Err(e) = cols.write(&mut w) {
+                    failed = Some(e);
+                    anyhow::bail!("writing hits.parquet");
+                }
+            }
+            Ok(())
+        },
+        |_, _| Ok(()),
+    );
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if let Some(e) = &scan.error {
+        anyhow::bail!("{}: {e}; see `rotorsweep info`", mcap.display());
+    }
+    anyhow::ensure!(
+        scan.complete,
+        "{}: not a finished hits file; see `rotorsweep info`",
+        mcap.display()
+    );
+    if cols.len() > 0 {
+        cols.write(&mut w)?;
+    }
+    let file = w.into_inner()?;
+    file.sync_all()?;
+    drop(file);
+    std::fs::rename(&partial, out)?;
+    Ok(total)
 }
