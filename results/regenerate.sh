@@ -56,5 +56,12 @@ want coexistence-omega-k && run coexistence-omega-k \
 want hysteresis-k && run hysteresis-k \
   "scan --axis k=0:5:501 --set mu=0.2 --set omega=0.75 --continuation both --engine cpu --out $O/hysteresis-k --force --quiet"
 
+want design-pd && run design-pd \
+  "scan --axis omega=0.5:3:12 --axis k=0:5:12 --axis p=1.05:2:8 --axis d=0.01:0.3:8:log --set mu=0.2 --engine cpu-f32 --no-hits --no-plots --out $O/design-pd/grid --force --quiet" \
+  "reduce $O/design-pd/grid --over omega,k --stat fraction:P1 --out $O/design-pd/p1-over-omega-k --force" \
+  "reduce $O/design-pd/grid --over omega,k --stat fraction:diverged --out $O/design-pd/diverged-over-omega-k --force" \
+  "scan --sample sobol:4096 --range omega=0.5:3 --range k=0:5 --range p=1.05:2 --range d=0.01:0.3:log --seed 1 --set mu=0.2 --engine cpu-f32 --no-hits --no-plots --out $O/design-pd/sobol --force --quiet" \
+  "reduce $O/design-pd/sobol --over omega,k --stat fraction:P1 --bins 8 --out $O/design-pd/sobol-p1 --force"
+
 python3 results/summarize.py > results/SUMMARY.md
 echo "wrote results/SUMMARY.md" >&2
