@@ -161,11 +161,13 @@ fn read_rows(dir: &Path) -> anyhow::Result<(Vec<String>, Vec<Row>)> {
     Ok((header, rows))
 }
 
+/// The cell of a row along each kept axis.
+type CellOf = Box<dyn Fn(&Row) -> Vec<u32>>;
+
 /// The remaining dimensions of a reduction: each with the axis its cells lie on.
 struct Kept {
     axes: Vec<Axis>,
-    /// The cell of each row along each kept axis.
-    cell: Box<dyn Fn(&Row) -> Vec<u32>>,
+    cell: CellOf,
 }
 
 /// What was reduced, for `reduce.json` and the report.
