@@ -141,7 +141,9 @@ impl Settle {
         // The skip must be whole cycles, so recording starts at the phase of the cycle it
         // would have started at after the full transient (the final state a continuation
         // chain carries is then the same point of the cycle).
-        self.lag != 0 && self.span >= 2 * rule.max_period && (rule.transient - done).is_multiple_of(self.lag)
+        self.lag != 0
+            && self.span >= 2 * rule.max_period
+            && (rule.transient - done).is_multiple_of(self.lag)
     }
 
     /// The candidate period (0 while searching).
