@@ -39,8 +39,8 @@ scan fresh-64k cpu "${grid[@]}"
 
 echo >&3; echo "## GPU vs rk45, 32 x 32 map (Omega 0.3..3 x K 0..5, mu 0.2, fresh)" >&3; echo >&3
 echo '```' >&3
-echo "rotorsweep validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --sample 1024" >&3
-$bin validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --sample 1024 2>/dev/null >&3
+echo "rotorsweep validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --compare 1024" >&3
+$bin validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --compare 1024 2>/dev/null >&3
 echo '```' >&3
 
 kargs=(--axis k=0:5:501 --set omega=0.75 --set mu=0.2 --continuation)
