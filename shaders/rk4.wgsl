@@ -46,9 +46,14 @@ struct DispatchParams {
     record_from: u32,
     hit_base: u32,
     hit_slots: u32,
-    // Early exit (`engine::settle`): the tolerance, and max_period (0 = off).
+    // Early exit (`engine::settle`): the tolerance, and max_period (0 = off), the rounding
+    // floor and the bound on the error left.
     settle_eps: f32,
     settle_max_period: u32,
+    settle_floor: f32,
+    settle_rem: f32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: DispatchParams;
@@ -129,16 +134,27 @@ fn tick(j: u32, period: u32, n: u32) -> vec2<u32> {
     return vec2<u32>(j + 1u, period);
 }
 
-// Early exit, the twin of `engine::settle` (`SettleRule::close`, `Settle::observe`), in the
-// same f32 operations. Per lane: the reference hit at state[2 lanes + 2 lane ..], the
+// Early exit, the twin of `engine::settle` (`SettleRule::distance`, `converged`,
+// `Settle::observe`), in the same f32 operations. Per lane: the reference hit at
+// state[2 lanes + 2 lane ..], the last return's distance at state[4 lanes + lane].x, the
 // period it was taken at in clock.z, and in clock.w the candidate lag (low 16 bits) and the
 // verified span (bits 16..30; max-period <= 8191 keeps it below 2^15).
-fn settle_close(r: State, h: State) -> bool {
+// (distance, scale) of hit h from the reference r: `SettleRule::distance`.
+fn settle_distance(r: State, h: State) -> vec2<f32> {
     let d = max(abs(h.pos - r.pos), abs(h.vel - r.vel));
     let a = max(abs(r.pos), abs(r.vel));
     let dm = max(max(d.x, d.y), max(d.z, d.w));
     let am = max(1.0, max(max(a.x, a.y), max(a.z, a.w)));
-    return dm < params.settle_eps * am;
+    return vec2<f32>(dm, am);
+}
+
+// `SettleRule::converged`: at the rounding floor, or contracting with little error left.
+fn settle_converged(d: f32, prev: f32, s: f32) -> bool {
+    if (d <= params.settle_floor * s) {
+        return true;
+    }
+    let r = d / prev;
+    return prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < params.settle_rem * s;
 }
 
 // The hit `h` after `done` completed periods; true once the lane has settled.
@@ -149,21 +165,27 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
     var lag = c.w & 0xffffu;
     var span = c.w >> 16u;
     let rb = 2u * params.lanes + 2u * lane;
-    let close = settle_close(State(state[rb], state[rb + 1u]), h);
+    let pb = 4u * params.lanes + lane;
+    let ds = settle_distance(State(state[rb], state[rb + 1u]), h);
+    let close = ds.x < params.settle_eps * ds.y;
+    let prev = state[pb].x;
     var moved = true;
     if (lag == 0u) {
         if (close) {
             lag = k;
-            span = k;
+            span = select(0u, k, settle_converged(ds.x, 0.0, ds.y));
+            state[pb].x = ds.x;
         } else if (k < pmax) {
             moved = false;
         }
     } else if (k == lag) {
         if (close) {
-            span = span + k;
+            span = select(0u, span + k, settle_converged(ds.x, prev, ds.y));
+            state[pb].x = ds.x;
         } else {
             lag = 0u;
             span = 0u;
+            state[pb].x = 0.0;
         }
     } else {
         moved = false;

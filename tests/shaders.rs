@@ -118,6 +118,10 @@ fn struct_layouts_match_wgsl() {
             "settle_max_period",
             offset_of!(DispatchParams, settle_max_period),
         ),
+        ("settle_floor", offset_of!(DispatchParams, settle_floor)),
+        ("settle_rem", offset_of!(DispatchParams, settle_rem)),
+        ("_pad0", offset_of!(DispatchParams, _pad0)),
+        ("_pad1", offset_of!(DispatchParams, _pad1)),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

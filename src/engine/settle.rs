@@ -41,11 +41,23 @@ pub const SETTLE_TOL_F64: f64 = 1e-9;
 /// rounding noise a settled f32 orbit keeps, 100 times below the default `--tol`.
 pub const SETTLE_TOL_F32: f64 = 1e-6;
 
+/// Rounding floor of f64 hits (relative): a return this close counts at any rate.
+pub const SETTLE_FLOOR_F64: f64 = 1e-12;
+
+/// Rounding floor of f32 hits (relative): 2 ulps at 1.
+pub const SETTLE_FLOOR_F32: f64 = 2.4e-7;
+
 /// The settling rule of a run: tolerance, precision, the largest period looked for and the
 /// transient's length (what a settled lane's skip is aligned to).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SettleRule {
     pub eps: f64,
+    /// A return within this (times the scale) counts whatever the convergence rate: the
+    /// rounding floor of the precision.
+    pub floor: f64,
+    /// Above the floor a return counts only if the error left, estimated from the ratio of
+    /// successive return distances, is below this (times the scale).
+    pub rem: f64,
     pub f32: bool,
     pub max_period: u32,
     pub transient: u32,
@@ -59,6 +71,12 @@ impl SettleRule {
             let base = if f32 { SETTLE_TOL_F32 } else { SETTLE_TOL_F64 };
             SettleRule {
                 eps: base.min(numerics.tol * 1e-2),
+                floor: if f32 {
+                    SETTLE_FLOOR_F32
+                } else {
+                    SETTLE_FLOOR_F64
+                },
+                rem: numerics.tol * 1e-2,
                 f32,
                 max_period: numerics.max_period,
                 transient: numerics.transient,
@@ -71,8 +89,9 @@ impl SettleRule {
         self.eps as f32
     }
 
-    /// Are hits `a` (the reference) and `b` within the tolerance?
-    pub fn close(&self, a: &State<f64>, b: &State<f64>) -> bool {
+    /// The max-norm distance of hit `b` from the reference `a`, and the scale
+    /// `max(1, |a|)`, in the rule's precision (f32 values held in f64 exactly).
+    pub fn distance(&self, a: &State<f64>, b: &State<f64>) -> (f64, f64) {
         if self.f32 {
             let (mut d, mut s) = (0f32, 1f32);
             for i in 0..DIM {
@@ -80,14 +99,44 @@ impl SettleRule {
                 s = s.max(r.abs());
                 d = d.max((b[i] as f32 - r).abs());
             }
-            d < self.eps_f32() * s
+            (d as f64, s as f64)
         } else {
             let (mut d, mut s) = (0f64, 1f64);
             for i in 0..DIM {
                 s = s.max(a[i].abs());
                 d = d.max((b[i] - a[i]).abs());
             }
-            d < self.eps * s
+            (d, s)
+        }
+    }
+
+    /// Is a return at distance `d` (scale `s`) within the tolerance?
+    pub fn close(&self, d: f64, s: f64) -> bool {
+        match self.f32 {
+            true => (d as f32) < self.eps as f32 * s as f32,
+            false => d < self.eps * s,
+        }
+    }
+
+    /// Does a return at distance `d`, after one at `prev`, count as converged: at the
+    /// rounding floor, or contracting (ratio `r = d / prev < 1`) with the error left,
+    /// `d r / (1 - r)` for a geometric approach, below `rem`? A slow approach (a period
+    /// doubling's halves merging with a multiplier near 1) does not count, however small
+    /// each step.
+    pub fn converged(&self, d: f64, prev: f64, s: f64) -> bool {
+        if self.f32 {
+            let (d, prev, s) = (d as f32, prev as f32, s as f32);
+            if d <= self.floor as f32 * s {
+                return true;
+            }
+            let r = d / prev;
+            prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < self.rem as f32 * s
+        } else {
+            if d <= self.floor * s {
+                return true;
+            }
+            let r = d / prev;
+            prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < self.rem * s
         }
     }
 }
@@ -102,6 +151,8 @@ pub struct Settle {
     lag: u32,
     /// Periods verified so far.
     span: u32,
+    /// Distance of the last return.
+    prev: f64,
 }
 
 impl Settle {
@@ -112,25 +163,33 @@ impl Settle {
             at: 0,
             lag: 0,
             span: 0,
+            prev: 0.0,
         }
     }
 
     /// The hit `h` after `done` completed periods; true once the lane has settled.
     pub fn observe(&mut self, done: u32, h: &State<f64>, rule: &SettleRule) -> bool {
         let k = done - self.at;
-        let close = rule.close(&self.reference, h);
+        let (d, s) = rule.distance(&self.reference, h);
+        let close = rule.close(d, s);
         let mut moved = true;
         if self.lag == 0 {
             if close {
-                (self.lag, self.span) = (k, k);
+                // The first return: no ratio yet, so it counts only at the floor.
+                let floor = rule.converged(d, 0.0, s);
+                (self.lag, self.span, self.prev) = (k, if floor { k } else { 0 }, d);
             } else if k < rule.max_period {
                 moved = false;
             }
         } else if k == self.lag {
             if close {
-                self.span += k;
+                self.span = match rule.converged(d, self.prev, s) {
+                    true => self.span + k,
+                    false => 0,
+                };
+                self.prev = d;
             } else {
-                (self.lag, self.span) = (0, 0);
+                (self.lag, self.span, self.prev) = (0, 0, 0.0);
             }
         } else {
             moved = false;
@@ -159,6 +218,8 @@ mod tests {
     fn rule(max_period: u32) -> SettleRule {
         SettleRule {
             eps: SETTLE_TOL_F64,
+            floor: SETTLE_FLOOR_F64,
+            rem: 1e-6,
             f32: false,
             max_period,
             transient: 1000,
@@ -210,6 +271,27 @@ mod tests {
     }
 
     #[test]
+    fn a_slow_approach_does_not_settle_however_small_its_steps() {
+        // A period-2 orbit whose halves merge with multiplier 0.99995 per return, from 3e-5
+        // apart: the step per return falls below SETTLE_TOL_F64 (1e-9) after about 16,000
+        // periods, with the halves still 2e-5 apart, 5 times the default --tol: a rule on the
+        // step alone settles there, as P2, where the full transient gives P1. This one waits
+        // until the error left is below 1e-6, beyond 20,000 periods.
+        let gap = |t: u32| 3e-5 * 0.99995f64.powi(t as i32 / 2);
+        let x = |t: u32| 0.2 + if t % 2 == 0 { gap(t) } else { -gap(t) };
+        if let Some(t) = settles_at(4, 20_000, x) {
+            assert!(
+                gap(t) < 1e-6,
+                "settled at {t} with the halves {:e} apart",
+                gap(t)
+            );
+        }
+        // A fast approach settles as soon as its steps are small.
+        let fast = settles_at(4, 6000, |t| 0.2 + 1e-4 * 0.5f64.powi(t as i32));
+        assert!(fast.unwrap() < 60, "{fast:?}");
+    }
+
+    #[test]
     fn chaos_and_long_periods_never_settle() {
         // The logistic map at r = 4 is chaotic; a period 9 cycle is beyond max_period 8.
         let logistic = |t: u32| (0..t).fold(0.3, |x, _| 4.0 * x * (1.0 - x));
@@ -229,10 +311,14 @@ mod tests {
         let mut n = Numerics::default();
         let r = SettleRule::of(&n, true).unwrap();
         assert_eq!(r.eps, SETTLE_TOL_F32);
-        assert!(r.close(&hit(1.0), &hit(1.0 + 5e-7)));
-        assert!(!r.close(&hit(1.0), &hit(1.0 + 2e-6)));
+        let close = |a: f64, b: f64| {
+            let (d, s) = r.distance(&hit(a), &hit(b));
+            r.close(d, s)
+        };
+        assert!(close(1.0, 1.0 + 5e-7));
+        assert!(!close(1.0, 1.0 + 2e-6));
         // Scaled by the reference's size.
-        assert!(r.close(&hit(4.0), &hit(4.0 + 3e-6)));
+        assert!(close(4.0, 4.0 + 3e-6));
         n.tol = 1e-6;
         assert_eq!(SettleRule::of(&n, false).unwrap().eps, SETTLE_TOL_F64);
         assert_eq!(SettleRule::of(&n, true).unwrap().eps, n.tol * 1e-2);

@@ -91,6 +91,11 @@ pub struct DispatchParams {
     pub settle_eps: f32,
     /// Early exit's max period; 0 turns it off.
     pub settle_max_period: u32,
+    /// Early exit's rounding floor and bound on the error left.
+    pub settle_floor: f32,
+    pub settle_rem: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
 }
 
 struct Buffers {
@@ -116,6 +121,8 @@ struct Buffers {
 /// Bytes per lane of the per-lane buffers, as the shader declares them.
 const STATE_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>; as many again for early exit's
                                          // reference hits, after all lanes' states
+/// Early exit's per-lane vec4 after the reference hits (x: the last return's distance).
+const SETTLE_AUX_BYTES: u64 = 16;
 const CLOCK_BYTES: u64 = 16; // vec4<u32>: step within the period, period, early exit's two
 const STATUS_BYTES: u64 = 4; // u32: 0 live, 1 + the period it diverged in
 const TANGENT_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
@@ -404,7 +411,7 @@ impl Lockstep {
         });
         let lanes_buf = storage("lanes", l * std::mem::size_of::<Lane>() as u64);
         let forcing = storage("forcing", forcing_cap * 8); // vec2<f32> per entry
-        let state = storage("state", 2 * l * STATE_BYTES);
+        let state = storage("state", 2 * l * STATE_BYTES + l * SETTLE_AUX_BYTES);
         let clock = storage("clock", l * CLOCK_BYTES);
         let status = storage("status", l * STATUS_BYTES);
         let hits = storage("hits", l * slots as u64 * HIT_BYTES);
@@ -624,8 +631,10 @@ impl Lockstep {
             .flat_map(|j| j.start.iter().map(|&x| x as f32))
             .collect();
         q.write_buffer(&b.state, 0, bytemuck::cast_slice(&states));
-        // Early exit's first reference hits are the start states.
+        // Early exit's first reference hits are the start states; no return distance yet.
         q.write_buffer(&b.state, l * STATE_BYTES, bytemuck::cast_slice(&states));
+        let aux = vec![0u8; (l * SETTLE_AUX_BYTES) as usize];
+        q.write_buffer(&b.state, 2 * l * STATE_BYTES, &aux);
         q.write_buffer(&b.clock, 0, &vec![0u8; (l * CLOCK_BYTES) as usize]);
         q.write_buffer(&b.status, 0, &vec![0u8; (l * STATUS_BYTES) as usize]);
         if numerics.lyapunov {
@@ -653,6 +662,7 @@ impl Lockstep {
         readback: Option<&Readback<'_>>,
     ) -> wgpu::SubmissionIndex {
         let b = self.bufs.as_ref().unwrap();
+        let rule = SettleRule::of(numerics, true);
         let params = DispatchParams {
             lanes: bucket.lanes,
             steps: MAX_STEPS_PER_DISPATCH,
@@ -664,7 +674,11 @@ impl Lockstep {
             } else {
                 0
             },
-            settle_eps: SettleRule::of(numerics, true).map_or(0.0, |r| r.eps_f32()),
+            settle_eps: rule.map_or(0.0, |r| r.eps_f32()),
+            settle_floor: rule.map_or(0.0, |r| r.floor as f32),
+            settle_rem: rule.map_or(0.0, |r| r.rem as f32),
+            _pad0: 0,
+            _pad1: 0,
             settle_max_period: if numerics.early_exit {
                 numerics.max_period
             } else {
