@@ -275,14 +275,7 @@ fn global_attributes(plan: &Plan, dir: &Path) -> anyhow::Result<Vec<(String, Att
         ),
         text("history", format!("rotorsweep export {}", dir.display())),
     ];
-    let varied: Vec<String> = match &plan.points {
-        Some(ps) => ps
-            .param_indices()
-            .iter()
-            .map(|&i| PARAM_NAMES[i].to_string())
-            .collect(),
-        None => plan.axes.iter().map(|a| a.name.clone()).collect(),
-    };
+    let varied = plan.varied_params();
     for (i, n) in PARAM_NAMES.iter().enumerate() {
         if !varied.iter().any(|v| v == n) {
             a.push((n.to_string(), Attr::F64(plan.params.get(i))));

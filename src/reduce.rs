@@ -303,14 +303,7 @@ fn check_stat(stat: Stat, header: &[String]) -> Result<(), ReduceError> {
 /// The dimensions left after reducing over `over`: a grid's other axes, or a point set's
 /// other parameters in `bins` bins.
 fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Kept, ReduceError> {
-    let varied: Vec<String> = match &plan.points {
-        Some(ps) => ps
-            .param_indices()
-            .iter()
-            .map(|&i| PARAM_NAMES[i].to_string())
-            .collect(),
-        None => plan.axes.iter().map(|a| a.name.clone()).collect(),
-    };
+    let varied = plan.varied_params();
     for o in over {
         if !varied.contains(o) {
             return Err(bad(

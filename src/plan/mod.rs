@@ -936,6 +936,18 @@ impl Plan {
         out
     }
 
+    /// The parameters the plan varies: its parameter axes, or a point list's columns.
+    pub fn varied_params(&self) -> Vec<String> {
+        match &self.points {
+            Some(ps) => ps
+                .param_indices()
+                .iter()
+                .map(|&i| PARAM_NAMES[i].to_string())
+                .collect(),
+            None => self.axes.iter().map(|a| a.name.clone()).collect(),
+        }
+    }
+
     /// The parameter columns of `summary.csv`: `omega, mu, k` always, then any other axis
     /// parameters in [`PARAM_NAMES`] order.
     pub fn summary_params(&self) -> Vec<usize> {
