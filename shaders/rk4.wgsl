@@ -226,29 +226,42 @@ fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var period = k.period;
     var st = 0u;
 
-    for (var i = 0u; i < params.steps; i = i + 1u) {
-        let m = ln.table + 2u * j;
-        let k1 = rhs(c, forcing[m], s);
-        let k2 = rhs(c, forcing[m + 1u], axpy(k.half_h, k1, s));
-        let k3 = rhs(c, forcing[m + 1u], axpy(k.half_h, k2, s));
-        let k4 = rhs(c, forcing[m + 2u], axpy(ln.h, k3, s));
-        s = State(
-            s.pos + k.sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
-            s.vel + k.sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
-        );
-        if (is_diverged(s)) {
-            st = period + 1u;
+    // The step loop runs to a period's end; the period-end work (early exit) sits in the
+    // outer loop, out of the hot one: inside it, it made lavapipe's code 1.7x slower. Both
+    // loops' iterations count against Mesa's cap; together they stay far below it.
+    var i = 0u;
+    loop {
+        var ended = false;
+        for (; i < params.steps; i = i + 1u) {
+            let m = ln.table + 2u * j;
+            let k1 = rhs(c, forcing[m], s);
+            let k2 = rhs(c, forcing[m + 1u], axpy(k.half_h, k1, s));
+            let k3 = rhs(c, forcing[m + 1u], axpy(k.half_h, k2, s));
+            let k4 = rhs(c, forcing[m + 2u], axpy(ln.h, k3, s));
+            s = State(
+                s.pos + k.sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
+                s.vel + k.sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
+            );
+            if (is_diverged(s)) {
+                st = period + 1u;
+                break;
+            }
+            let t = tick(j, period, ln.n);
+            if (t.y != period) {
+                store_hit(lane, period, s);
+            }
+            j = t.x;
+            period = t.y;
+            if (j == 0u) {
+                i = i + 1u;
+                ended = true;
+                break;
+            }
+        }
+        if (!ended || st != 0u) {
             break;
         }
-        let t = tick(j, period, ln.n);
-        if (t.y != period) {
-            store_hit(lane, period, s);
-        }
-        j = t.x;
-        period = t.y;
-        if (j == 0u) {
-            period = settle_jump(lane, period, s);
-        }
+        period = settle_jump(lane, period, s);
         if (period >= params.period_end) {
             break;
         }

@@ -155,7 +155,12 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
     var st = 0u;
 
     // One loop only (see daxpy): the 8-component operations inside are unrolled by hand.
-    for (var i = 0u; i < params.steps; i = i + 1u) {
+    // The step loop runs to a period's end, the early-exit test in the outer loop (as in
+    // `rk4_lockstep`).
+    var i = 0u;
+    loop {
+    var ended = false;
+    for (; i < params.steps; i = i + 1u) {
         let m = ln.table + 2u * j;
         let k1 = drhs(c, forcing[m], s);
         let k2 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k1, s));
@@ -184,11 +189,18 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
         j = t.x;
         period = t.y;
         if (j == 0u) {
-            period = settle_jump(lane, period, v);
-        }
-        if (period >= params.period_end) {
+            i = i + 1u;
+            ended = true;
             break;
         }
+    }
+    if (!ended || st != 0u) {
+        break;
+    }
+    period = settle_jump(lane, period, values(s));
+    if (period >= params.period_end) {
+        break;
+    }
     }
     tangent[2u * lane] = vec4<f32>(s.s[0].y, s.s[1].y, s.s[2].y, s.s[3].y);
     tangent[2u * lane + 1u] = vec4<f32>(s.s[4].y, s.s[5].y, s.s[6].y, s.s[7].y);
