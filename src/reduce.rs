@@ -320,6 +320,9 @@ fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Ke
             "one or more varied parameters, comma-separated",
         ));
     }
+    if !(1..=1024).contains(&bins) {
+        return Err(bad("--bins", &bins.to_string(), "1 ..= 1024"));
+    }
     let Some(ps) = &plan.points else {
         let axes: Vec<(usize, Axis)> = plan
             .axes
@@ -338,9 +341,6 @@ fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Ke
             }),
         });
     };
-    if !(1..=1024).contains(&bins) {
-        return Err(bad("--bins", &bins.to_string(), "1 ..= 1024"));
-    }
     let mut axes = Vec::new();
     for name in varied.iter().filter(|v| !over.contains(v)) {
         let log = ps

@@ -35,10 +35,10 @@ const GRID: &[&str] = &[
     "p=1.5:2.5:2",
 ];
 
-/// A 4-parameter Sobol sample of 256 points.
+/// A 4-parameter Sobol sample of 4096 points (a few seconds with this transient).
 const SAMPLE: &[&str] = &[
     "--sample",
-    "sobol:256",
+    "sobol:4096",
     "--range",
     "omega=0.5:3",
     "--range",
@@ -157,7 +157,7 @@ fn a_sobol_sample_resumes_shards_and_merges() {
     let reference = dir.path().join("reference");
     scan(SAMPLE, &reference, &[]);
     let summary = read(&reference.join("summary.csv"));
-    assert_eq!(summary.lines().count(), 1 + 256);
+    assert_eq!(summary.lines().count(), 1 + 4096);
     assert!(summary.starts_with("point,omega,mu,k,p,d,"));
     // Recorded in scan.json with its rows, and repeatable from it.
     let plan: serde_json::Value =
@@ -165,7 +165,7 @@ fn a_sobol_sample_resumes_shards_and_merges() {
     let points = &plan["plan"]["points"];
     assert_eq!(points["sample"]["method"], "sobol");
     assert_eq!(points["sample"]["seed"], 11);
-    assert_eq!(points["rows"].as_array().unwrap().len(), 256);
+    assert_eq!(points["rows"].as_array().unwrap().len(), 4096);
     killed_and_resumed_equals(SAMPLE, dir.path(), &reference);
     sharded_and_merged_equals(SAMPLE, dir.path(), &reference);
 }
@@ -342,7 +342,7 @@ fn a_sample_reduces_to_a_binned_map_with_pairs_and_class_fractions() {
     let (_, reduced) = rows_of(&read(&out.join("reduced.csv")));
     // Every point lands in one of the 4 x 4 (p, d) bins.
     let total: u64 = reduced.iter().map(|r| r[2].parse::<u64>().unwrap()).sum();
-    assert_eq!(total, 256);
+    assert_eq!(total, 4096);
     assert!(reduced.len() <= 16);
     let (h, fr) = rows_of(&read(&out.join("class_fractions.csv")));
     assert_eq!(&h[..4], ["parameter", "bin_lo", "bin_hi", "points"]);
@@ -355,4 +355,65 @@ fn a_sample_reduces_to_a_binned_map_with_pairs_and_class_fractions() {
             .sum();
         assert!(r[3] == "0" || (s - 1.0).abs() < 1e-9, "{r:?}");
     }
+}
+
+#[test]
+fn bad_design_flags_exit_2_naming_the_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan_dir = dir.path().join("grid");
+    scan(GRID, &scan_dir, &["--no-hits"]);
+    let s = scan_dir.to_str().unwrap();
+    let out = dir.path().join("o");
+    let o = out.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![
+                "scan", "--sample", "lhs:8", "--range", "k=0:5", "--seed", "x", "--out", o,
+            ],
+            "--seed",
+        ),
+        (
+            vec![
+                "scan",
+                "--axis",
+                "k=0:5:2",
+                "--early-exit",
+                "--no-early-exit",
+                "--out",
+                o,
+            ],
+            "--early-exit and --no-early-exit",
+        ),
+        (
+            vec![
+                "reduce",
+                s,
+                "--over",
+                "omega",
+                "--stat",
+                "fraction:P1",
+                "--bins",
+                "0",
+                "--out",
+                o,
+            ],
+            "--bins = 0",
+        ),
+        (vec!["export", s, "--format", "hdf5"], "--format"),
+        (vec!["export", s, "--hits", "parquet"], "--hits parquet"),
+        (vec!["export", s, "--hits", "csv"], "--hits"),
+    ];
+    for (args, needle) in cases {
+        let r = common::rotorsweep(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} wrote {o}");
+    }
+    // An export over an existing file needs --force.
+    common::rotorsweep_ok(&["export", s]);
+    let r = common::rotorsweep(&["export", s]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("pass --force"));
+    common::rotorsweep_ok(&["export", s, "--force"]);
 }
