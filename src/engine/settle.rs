@@ -278,7 +278,7 @@ mod tests {
         // step alone settles there, as P2, where the full transient gives P1. This one waits
         // until the error left is below 1e-6, beyond 20,000 periods.
         let gap = |t: u32| 3e-5 * 0.99995f64.powi(t as i32 / 2);
-        let x = |t: u32| 0.2 + if t % 2 == 0 { gap(t) } else { -gap(t) };
+        let x = |t: u32| 0.2 + if t.is_multiple_of(2) { gap(t) } else { -gap(t) };
         if let Some(t) = settles_at(4, 20_000, x) {
             assert!(
                 gap(t) < 1e-6,
