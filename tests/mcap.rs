@@ -265,16 +265,8 @@ fn reclassify_reproduces_summary_and_honours_new_tolerance() {
 #[test]
 fn python_loader_reads_the_file() {
     // docs/python/load_hits.py, as documented, against a file written here.
-    let have = Command::new("python3")
-        .args(["-c", "import mcap, mcap_ros2, numpy"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !have {
-        if std::env::var("ROTORSWEEP_REQUIRE_PYTHON").as_deref() == Ok("1") {
-            panic!("ROTORSWEEP_REQUIRE_PYTHON=1 but python3 with mcap, mcap-ros2-support, numpy is missing");
-        }
-        eprintln!("\n==== SKIPPED python_loader_reads_the_file: pip install mcap mcap-ros2-support numpy ====\n");
+    let (modules, pip) = ("mcap, mcap_ros2, numpy", "mcap mcap-ros2-support numpy");
+    if !common::python_has("python_loader_reads_the_file", modules, pip) {
         return;
     }
     for precision_f32 in [false, true] {

@@ -10,16 +10,9 @@ use common::rotorsweep_ok;
 
 #[test]
 fn pandas_polars_and_xarray_read_the_outputs() {
-    let have = Command::new("python3")
-        .args(["-c", "import pandas, pyarrow, polars, xarray, zarr, mcap"])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !have {
-        if std::env::var("ROTORSWEEP_REQUIRE_PYTHON").as_deref() == Ok("1") {
-            panic!("ROTORSWEEP_REQUIRE_PYTHON=1 but python3 lacks pandas, pyarrow, polars, xarray or zarr");
-        }
-        eprintln!("\n==== SKIPPED pandas_polars_and_xarray_read_the_outputs: pip install pandas pyarrow polars xarray zarr ====\n");
+    let modules = "pandas, pyarrow, polars, xarray, zarr, mcap";
+    let pip = "pandas pyarrow polars xarray zarr mcap";
+    if !common::python_has("pandas_polars_and_xarray_read_the_outputs", modules, pip) {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -103,3 +103,20 @@ pub fn stored_hits(path: &std::path::Path) -> std::collections::BTreeMap<(u64, u
     assert!(fs.error.is_none(), "{}: {:?}", path.display(), fs.error);
     m
 }
+
+/// Can python3 import `modules` (comma-separated)? Without them a test says SKIPPED loudly,
+/// naming the pip packages; with `ROTORSWEEP_REQUIRE_PYTHON=1` (CI sets it) that fails.
+pub fn python_has(test: &str, modules: &str, pip: &str) -> bool {
+    let have = std::process::Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false);
+    if !have {
+        if std::env::var("ROTORSWEEP_REQUIRE_PYTHON").as_deref() == Ok("1") {
+            panic!("ROTORSWEEP_REQUIRE_PYTHON=1 but python3 cannot import {modules}: pip install {pip}");
+        }
+        eprintln!("\n==== SKIPPED {test}: pip install {pip} ====\n");
+    }
+    have
+}
