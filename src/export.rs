@@ -20,39 +20,7 @@ use std::path::{Path, PathBuf};
 
 use crate::model::PARAM_NAMES;
 use crate::plan::Plan;
-
-/// One `summary.csv`, column by column.
-struct Columns {
-    names: Vec<String>,
-    cols: Vec<Vec<String>>,
-}
-
-impl Columns {
-    fn read(path: &Path) -> anyhow::Result<Self> {
-        let mut r =
-            csv::Reader::from_path(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        let names: Vec<String> = r.headers()?.iter().map(String::from).collect();
-        let mut cols = vec![Vec::new(); names.len()];
-        for rec in r.records() {
-            for (c, v) in cols.iter_mut().zip(rec?.iter()) {
-                c.push(v.to_string());
-            }
-        }
-        Ok(Columns { names, cols })
-    }
-
-    fn get(&self, name: &str) -> Option<&[String]> {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .map(|i| self.cols[i].as_slice())
-    }
-
-    fn numbers(&self, name: &str) -> Option<Vec<f64>> {
-        self.get(name)
-            .map(|c| c.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
-    }
-}
+use crate::sink::csv::Columns;
 
 /// Class codes of the `class` variable, CF flags.
 const FLAG_MEANINGS: &str = "periodic nonsynchronous quasiperiodic chaotic diverged";

@@ -232,7 +232,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
         table.push_str(&line.join(","));
     }
     table.push('\n');
-    write_atomic(&out.join(crate::outputs::REDUCED), table.as_bytes())?;
+    crate::checkpoint::write_durable(&out.join(crate::outputs::REDUCED), table.as_bytes())?;
     let map = match kept.axes.len() {
         2 => {
             let title = format!("{stat_text} over {}", over.join(", "));
@@ -251,7 +251,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
         rows: rows.len(),
         map: map.clone(),
     };
-    write_atomic(
+    crate::checkpoint::write_durable(
         &out.join(crate::outputs::REDUCE_JSON),
         serde_json::to_string_pretty(&reduced)?.as_bytes(),
     )?;
@@ -264,20 +264,6 @@ fn fmt(v: f64) -> String {
     } else {
         v.to_string()
     }
-}
-
-/// Write `bytes` to `path` through `.partial`, fsync'd and renamed.
-fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    use std::io::Write;
-    let tmp = path.with_extension(format!(
-        "{}.partial",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    let mut f = std::fs::File::create(&tmp)?;
-    f.write_all(bytes)?;
-    f.sync_all()?;
-    std::fs::rename(&tmp, path)?;
-    Ok(())
 }
 
 fn check_stat(stat: Stat, header: &[String]) -> Result<(), ReduceError> {
@@ -579,7 +565,7 @@ fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::R
         }
     }
     table.push('\n');
-    write_atomic(&out.join(crate::outputs::CLASS_FRACTIONS), table.as_bytes())?;
+    crate::checkpoint::write_durable(&out.join(crate::outputs::CLASS_FRACTIONS), table.as_bytes())?;
     let mut written = vec![crate::outputs::CLASS_FRACTIONS.to_string()];
     if names.len() >= 2 {
         let points: Vec<(Vec<f64>, i32)> = rows

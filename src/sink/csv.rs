@@ -294,3 +294,37 @@ pub fn read_summary_column(path: &Path, name: &str) -> anyhow::Result<Option<Vec
     }
     Ok(Some(out))
 }
+
+/// A CSV table (a `summary.csv`), column by column, as text: what `summary.parquet` and
+/// `export` are made from.
+pub struct Columns {
+    pub names: Vec<String>,
+    pub cols: Vec<Vec<String>>,
+}
+
+impl Columns {
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let mut r =
+            csv::Reader::from_path(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let names: Vec<String> = r.headers()?.iter().map(String::from).collect();
+        let mut cols = vec![Vec::new(); names.len()];
+        for rec in r.records() {
+            for (c, v) in cols.iter_mut().zip(rec?.iter()) {
+                c.push(v.to_string());
+            }
+        }
+        Ok(Columns { names, cols })
+    }
+
+    pub fn get(&self, name: &str) -> Option<&[String]> {
+        self.names
+            .iter()
+            .position(|n| n == name)
+            .map(|i| self.cols[i].as_slice())
+    }
+
+    pub fn numbers(&self, name: &str) -> Option<Vec<f64>> {
+        self.get(name)
+            .map(|c| c.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+    }
+}

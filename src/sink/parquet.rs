@@ -44,15 +44,7 @@ pub fn parquet_path(csv: &Path) -> PathBuf {
 
 /// Write `summary.parquet` beside `csv`.
 pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
-    let mut r =
-        csv::Reader::from_path(csv).map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))?;
-    let names: Vec<String> = r.headers()?.iter().map(String::from).collect();
-    let mut cols: Vec<Vec<String>> = vec![Vec::new(); names.len()];
-    for rec in r.records() {
-        for (c, v) in cols.iter_mut().zip(rec?.iter()) {
-            c.push(v.to_string());
-        }
-    }
+    let super::csv::Columns { names, cols } = super::csv::Columns::read(csv)?;
     let fields: Vec<String> = names
         .iter()
         .map(|n| {
