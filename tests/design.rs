@@ -417,3 +417,26 @@ fn bad_design_flags_exit_2_naming_the_flag() {
     assert!(String::from_utf8_lossy(&r.stderr).contains("pass --force"));
     common::rotorsweep_ok(&["export", s, "--force"]);
 }
+
+#[test]
+fn a_printed_sample_config_runs_the_same_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let o = out.to_str().unwrap();
+    let mut args = vec!["scan"];
+    args.extend_from_slice(SAMPLE);
+    args.extend_from_slice(&["--out", o, "--print-config"]);
+    let printed = String::from_utf8(rotorsweep_ok(&args).stdout).unwrap();
+    // The sampled parameters are not also fixed in [set].
+    let set = printed.split("[set]").nth(1).unwrap_or("");
+    for p in ["omega", "k", "p", "d"] {
+        assert!(
+            !set.lines().any(|l| l.starts_with(&format!("{p} ="))),
+            "{p} fixed too:\n{printed}"
+        );
+    }
+    let cfg = dir.path().join("s.toml");
+    std::fs::write(&cfg, &printed).unwrap();
+    let again = rotorsweep_ok(&["scan", "--config", cfg.to_str().unwrap(), "--print-config"]);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), printed);
+}

@@ -409,10 +409,11 @@ impl RunSettings {
     /// Settings that give exactly `plan`: every fixed parameter spelled out (so a printed
     /// config does not depend on the seed defaults), the engine and adapter as given.
     pub fn resolved(plan: &Plan, engine: EngineKind, adapter: Option<String>) -> Self {
+        let varied = plan.varied_params();
         let set = PARAM_NAMES
             .iter()
             .enumerate()
-            .filter(|(_, n)| !plan.axes.iter().any(|x| x.name == **n))
+            .filter(|(_, n)| !varied.iter().any(|v| v == **n))
             .map(|(i, n)| format!("{n}={}", plan.params.get(i)))
             .collect();
         let n = plan.numerics;
