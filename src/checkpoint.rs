@@ -448,22 +448,7 @@ pub fn tile_state(dir: &Path, t: u32) -> PathBuf {
     dir.join(TILES).join(format!("{t:06}.state"))
 }
 
-/// Write a file durably: as `NAME.partial`, fsync'd, renamed to `NAME`, the directory
-/// fsync'd; a crash leaves the old file or the new one, never a part.
-pub fn write_durable(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-    let partial = path.with_file_name(outputs::partial(name));
-    let mut f = fs::File::create(&partial)
-        .map_err(|e| anyhow::anyhow!("creating {}: {e}", partial.display()))?;
-    f.write_all(bytes)
-        .and_then(|()| f.sync_all())
-        .map_err(|e| anyhow::anyhow!("writing {}: {e}", partial.display()))?;
-    drop(f);
-    fs::rename(&partial, path)?;
-    Ok(sync_dir(path.parent().unwrap_or(Path::new(".")))?)
-}
-
-pub use crate::outputs::sync_dir;
+pub use crate::outputs::{sync_dir, write_durable};
 
 pub fn encode_states(states: &[State<f64>]) -> Vec<u8> {
     states

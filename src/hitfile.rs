@@ -403,5 +403,38 @@ pub fn reclassify(
         &out.join(RECLASSIFY_JSON),
         (serde_json::to_string_pretty(&record)? + "\n").as_bytes(),
     )?;
+    if complete {
+        write_scan_json(path, &fs.run, &plan, &counts, out)?;
+    }
     Ok(counts)
+}
+
+/// `scan.json` of a reclassified directory, so `plot`, `view`, `inspect` and `export` read
+/// it as a finished scan: the new plan, the engine that made the hits, and where the hits
+/// are (`hits_file`: they stay in the source file).
+fn write_scan_json(
+    source: &Path,
+    run: &BTreeMap<String, String>,
+    plan: &Plan,
+    counts: &ClassCounts,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let source = std::fs::canonicalize(source).unwrap_or_else(|_| source.to_path_buf());
+    let json = serde_json::json!({
+        "rotorsweep_version": crate::meta::VERSION,
+        "git_revision": crate::meta::git_revision(),
+        "plan": plan,
+        "engine": {
+            "name": run.get("engine").cloned().unwrap_or_default(),
+            "precision": run.get("precision").cloned().unwrap_or_default(),
+        },
+        "reclassified_from": source.display().to_string(),
+        "hits_file": source.display().to_string(),
+        "points": plan.n_points(),
+        "counts": counts,
+    });
+    crate::checkpoint::write_durable(
+        &out.join(crate::outputs::SCAN_JSON),
+        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+    )
 }

@@ -19,18 +19,19 @@
 //! 4. [`section`]: distances between Poincaré section hits and between cycles of them.
 //! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
 //!    [`attractor`]: a point's starts grouped into attractors with their basin fractions.
-//! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures.
+//! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
 //! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
 //!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
 //!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
 //!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed),
 //!    [`reduce`] (a statistic of a finished scan over some of its axes), [`export`] (a
-//!    finished scan as a NetCDF dataset).
+//!    finished scan as a NetCDF dataset), [`view`] (a finished scan as one interactive
+//!    HTML page).
 //!
 //! On top, in the `rotorsweep` binary and not in this library (which knows nothing of
 //! clap): `src/cli/` (the clap types and the config file, from one settings struct) and
 //! `src/commands/`, one file per subcommand — `scan`, `validate`, `inspect`, `bench`,
-//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `export`, `adapters` — each turning validated settings into
+//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `export`, `view`, `adapters` — each turning validated settings into
 //! calls of this library and printing its report.
 
 pub mod attractor;
@@ -55,6 +56,7 @@ pub mod scan;
 pub mod section;
 pub mod sink;
 pub mod validate;
+pub mod view;
 
 /// Say something on stderr (`rotorsweep: ...`). A full or closed stderr is not a reason to
 /// stop a scan, so a write error is ignored rather than a panic.

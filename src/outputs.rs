@@ -5,6 +5,8 @@
 //! Also here: [`Compression`], the one output option that the manifest, the config file and
 //! the MCAP sink all need.
 
+use std::io::Write as _;
+
 use serde::{Deserialize, Serialize};
 
 use crate::names::{display_and_parse, Named};
@@ -49,6 +51,8 @@ pub const SUMMARY_INCOMPLETE: &str = "summary.incomplete.csv";
 pub const TIMESERIES: &str = "timeseries.csv";
 /// `inspect`'s figure.
 pub const INSPECT_PNG: &str = "inspect.png";
+/// The interactive view of a scan directory (`rotorsweep view`).
+pub const VIEW_HTML: &str = "view.html";
 
 /// fsync a directory, so the renames in it are durable.
 pub fn sync_dir(dir: &std::path::Path) -> std::io::Result<()> {
@@ -58,6 +62,23 @@ pub fn sync_dir(dir: &std::path::Path) -> std::io::Result<()> {
         dir
     };
     std::fs::File::open(dir)?.sync_all()
+}
+
+/// Write a file durably: as `NAME.partial`, fsync'd, renamed to `NAME`, the directory
+/// fsync'd; a crash leaves the old file or the new one, never a part.
+pub fn write_durable(path: &std::path::Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let partial = path.with_file_name(partial(name));
+    let mut f = std::fs::File::create(&partial)
+        .map_err(|e| anyhow::anyhow!("creating {}: {e}", partial.display()))?;
+    f.write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", partial.display()))?;
+    drop(f);
+    std::fs::rename(&partial, path)?;
+    Ok(sync_dir(
+        path.parent().unwrap_or(std::path::Path::new(".")),
+    )?)
 }
 
 /// The in-progress name of `name`: written, fsync'd, then renamed to `name`.
@@ -86,20 +107,29 @@ pub fn bifurcation(coord: &str, range: Option<(f64, f64)>) -> String {
 
 /// File name of a period map; on plans of more than 2 axes `slice` names the values of the
 /// others (`mu=0.2`, `mu=0.2_u=0.1`).
-pub fn period_map(slice: Option<&str>) -> String {
-    map_name("period_map", slice)
+pub fn period_map(slice: Option<&str>, zoom: &str) -> String {
+    map_name("period_map", slice, zoom)
 }
 
 /// File name of a Lyapunov map, like [`period_map`].
-pub fn lyapunov_map(slice: Option<&str>) -> String {
-    map_name("lyapunov_map", slice)
+pub fn lyapunov_map(slice: Option<&str>, zoom: &str) -> String {
+    map_name("lyapunov_map", slice, zoom)
 }
 
-fn map_name(stem: &str, slice: Option<&str>) -> String {
+fn map_name(stem: &str, slice: Option<&str>, zoom: &str) -> String {
     match slice {
-        Some(s) => format!("{stem}_{s}.png"),
-        None => format!("{stem}.png"),
+        Some(s) => format!("{stem}_{s}{zoom}.png"),
+        None => format!("{stem}{zoom}.png"),
     }
+}
+
+/// The part of a zoomed map's name that says its ranges: `_omega_1_2_k_0_1` (empty for
+/// none).
+pub fn zoom_suffix(ranges: &[(String, f64, f64)]) -> String {
+    ranges
+        .iter()
+        .map(|(n, a, b)| format!("_{n}_{a}_{b}"))
+        .collect()
 }
 
 /// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name.
@@ -130,13 +160,16 @@ pub fn is_ours(name: &str) -> bool {
         REDUCED_MAP,
         PAIRS,
         CLASS_FRACTIONS,
+        VIEW_HTML,
     ];
     let base = name
         .strip_suffix(".partial")
         .or_else(|| name.strip_suffix(".tmp"))
         .or_else(|| name.strip_suffix(".resume"))
         .unwrap_or(name);
+    let png_of_svg = base.strip_suffix(".svg").map(|b| format!("{b}.png"));
     fixed.contains(&base)
+        || png_of_svg.is_some_and(|p| fixed.contains(&p.as_str()))
         || (base.ends_with(".png") || base.ends_with(".svg"))
             && FIGURE_PREFIXES.iter().any(|p| base.starts_with(p))
 }
@@ -178,10 +211,12 @@ mod tests {
             partial(HITS),
             bifurcation("xj", None) + ".png",
             bifurcation("xj", Some((0.0, 2.5))) + ".svg",
-            period_map(None),
-            period_map(Some("mu=0.3")),
-            lyapunov_map(None),
-            lyapunov_map(Some("mu=0_k=1.5")),
+            period_map(None, ""),
+            period_map(Some("mu=0.3"), "_omega_1_2"),
+            lyapunov_map(None, ""),
+            lyapunov_map(Some("mu=0_k=1.5"), ""),
+            "coexistence_map.svg".to_string(),
+            VIEW_HTML.to_string(),
             INSPECT_PNG.to_string(),
             ATTRACTORS.to_string(),
             partial(STARTS),

@@ -491,13 +491,13 @@ fn draw_map(
         .max(lo + 1e-12);
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
+    let grid = crate::sink::png::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
     crate::sink::basins::scalar_map(
         plan,
-        &axes[0],
-        &axes[1],
+        &grid,
         &grid_values,
         (lo, hi),
-        stat,
+        &crate::sink::figure::Look::default(),
         &path,
     )?;
     Ok(name.to_string())
@@ -524,9 +524,11 @@ fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::R
         .iter()
         .map(|&i| PARAM_NAMES[i].to_string())
         .collect();
+    // The default palette's buckets, with ASCII column names (P5-P7, other_periodic).
+    let palette = crate::sink::figure::Palette::default();
     let mut table = String::from("parameter,bin_lo,bin_hi,points");
-    for l in crate::sink::png::CLASS_LABELS {
-        table += &format!(",{}", l.replace(' ', "_"));
+    for l in palette.labels() {
+        table += &format!(",{}", l.replace(' ', "_").replace('–', "-"));
     }
     for name in &names {
         let log = ps
@@ -540,10 +542,9 @@ fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::R
             v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         );
         let axis = bin_axis(name, lo, hi.max(lo * (1.0 + 1e-12) + 1e-300), bins, log);
-        let mut counts = vec![[0u64; 10]; bins as usize];
+        let mut counts = vec![vec![0u64; palette.len()]; bins as usize];
         for r in rows {
-            counts[bin_of(&axis, r.params[name]) as usize]
-                [crate::sink::png::class_bucket(code(r))] += 1;
+            counts[bin_of(&axis, r.params[name]) as usize][palette.bucket(code(r))] += 1;
         }
         let t = |x: f64| if log { x.ln() } else { x };
         let u = |x: f64| if log { x.exp() } else { x };
@@ -572,7 +573,8 @@ fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::R
             .iter()
             .map(|r| (names.iter().map(|n| r.params[n]).collect(), code(r)))
             .collect();
-        crate::sink::png::pairs_figure(&names, &points, &out.join(crate::outputs::PAIRS))?;
+        let look = crate::sink::figure::Look::default();
+        crate::sink::png::pairs_figure(&names, &points, &look, &out.join(crate::outputs::PAIRS))?;
         written.push(crate::outputs::PAIRS.to_string());
     }
     Ok(written)

@@ -329,6 +329,24 @@ fn assemble(
     Ok(sync_dir(dir)?)
 }
 
+/// The state each run of a tile started from, in [`Plan::tile_runs`] order: its chain's
+/// start at the segment's first position, else where the run before it left off
+/// ([`next_start`]), exactly as the engines start them.
+fn run_starts(
+    plan: &Plan,
+    tile: &Tile,
+    starts: &[State<f64>],
+    runs: &[crate::engine::PointRun],
+) -> Vec<State<f64>> {
+    let seg = (tile.positions.end - tile.positions.start) as usize;
+    (0..runs.len())
+        .map(|k| match k % seg {
+            0 => starts[k / seg],
+            _ => next_start(plan, tile.chains.start + (k / seg) as u64, &runs[k - 1]),
+        })
+        .collect()
+}
+
 /// Contiguous runs of a tile, as (offset into the tile's runs, first run, count): the
 /// batches of `hits.mcap`.
 fn batches(plan: &Plan, tile: &Tile) -> Vec<(usize, u64, usize)> {
@@ -569,6 +587,7 @@ impl TileRun<'_> {
             self.carried = Some((t, next));
         }
         if let Some(m) = mcap {
+            let begin = run_starts(plan, tile, &starts, &runs);
             for (off, first, count) in batches(plan, tile) {
                 let r = off..off + count;
                 let starts: Vec<u32> = match plan.multi_start() {
@@ -577,7 +596,8 @@ impl TileRun<'_> {
                         .collect(),
                     false => Vec::new(),
                 };
-                m.write_batch(t, first, &runs[r.clone()], &classes[r], &starts)?;
+                let states = (&starts[..], &begin[r.clone()]);
+                m.write_batch(t, first, &runs[r.clone()], &classes[r], states)?;
             }
             m.sync()?;
         }

@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use rotorsweep::sink::png::{class_bucket, CLASS_COLORS};
+use rotorsweep::sink::figure::Palette;
 
 mod common;
 
@@ -59,12 +59,12 @@ fn bifurcation_diagram_renders() {
         "--quiet",
     ]);
     let (w, h, hist) = decode(&out.join("bifurcation_xj.png"));
-    assert_eq!((w, h), (1400, 800));
+    assert_eq!((w, h), (1400, 850));
     let white = hist.get(&[255, 255, 255]).copied().unwrap_or(0);
     assert!(white < (w * h) as u64 * 97 / 100, "the diagram is blank");
     // The class strip shows every class of the summary.
     for c in codes(&out) {
-        let color = CLASS_COLORS[class_bucket(c)];
+        let color = Palette::default().color(c);
         assert!(
             hist.contains_key(&[color.0, color.1, color.2]),
             "class {c} missing from the strip"
@@ -100,9 +100,10 @@ fn period_map_colours_are_the_summary_classes() {
     ]);
     let (w, h, hist) = decode(&out.join("period_map.png"));
     assert!(w > 400 && h > 400);
-    let mut per_bucket = [0u64; 10];
+    let palette = Palette::default();
+    let mut per_bucket = vec![0u64; palette.len()];
     for c in codes(&out) {
-        per_bucket[class_bucket(c)] += 1;
+        per_bucket[palette.bucket(c)] += 1;
     }
     assert!(
         per_bucket.iter().filter(|&&n| n > 0).count() >= 3,
@@ -110,7 +111,7 @@ fn period_map_colours_are_the_summary_classes() {
     );
     // Cells are 900 / 24 = 37 -> clamped to 24 px square; the legend's swatch is under 400 px.
     for (k, n) in per_bucket.iter().enumerate() {
-        let c = CLASS_COLORS[k];
+        let c = palette.colors()[k];
         let px = hist.get(&[c.0, c.1, c.2]).copied().unwrap_or(0);
         if *n > 0 {
             assert!(
@@ -174,11 +175,13 @@ fn inspect_renders_and_writes_the_series() {
         "200",
         "--periods",
         "64",
+        "--timeseries",
         "--out",
         out.to_str().unwrap(),
     ]);
     let (w, h, hist) = decode(&out.join("inspect.png"));
-    assert_eq!((w, h), (1400, 1100));
+    assert_eq!((w, h), (1400, 1300));
+    assert!(out.join("inspect.svg").exists());
     assert!(hist.len() > 20, "too few colours: blank?");
     let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     // 419 steps per period at Omega = 0.75: 64 periods plus the start state, plus the header.
@@ -246,5 +249,5 @@ fn lyapunov_map_and_curve_render() {
         "--quiet",
     ]);
     let (w, h, _) = decode(&b.join("bifurcation_xj.png"));
-    assert_eq!((w, h), (1400, 1000));
+    assert_eq!((w, h), (1400, 1060));
 }

@@ -45,6 +45,17 @@ pub enum Command {
     Reduce(ReduceArgs),
     /// A finished scan as a dataset (NetCDF: xarray.open_dataset).
     Export(ExportArgs),
+    /// An interactive page of a finished scan: DIR/view.html (no server, no network).
+    View(ViewArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// The scan directory (scan.json, summary.csv, and hits.mcap for the hit panel).
+    pub dir: PathBuf,
+    /// Periods with a colour of their own, as for `plot --classes`.
+    #[arg(long, value_name = "LIST")]
+    pub classes: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -134,6 +145,15 @@ pub struct InfoArgs {
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
+    /// A finished scan directory: rerun one of its cells (--point or --at) exactly, from the
+    /// state its run started from, with the scan's numerics and precision.
+    pub dir: Option<PathBuf>,
+    /// With DIR: the cell's point index (summary.csv's `point` column).
+    #[arg(long, value_name = "N", requires = "dir", conflicts_with = "at")]
+    pub point: Option<u64>,
+    /// With DIR: the cell nearest to these axis values, e.g. omega=2.31,k=1.2.
+    #[arg(long, value_name = "NAME=V,...", requires = "dir")]
+    pub at: Option<String>,
     /// Parameter values NAME=VALUE (repeatable); seed values otherwise.
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub sets: Vec<String>,
@@ -142,12 +162,18 @@ pub struct InspectArgs {
     pub initial: String,
     #[command(flatten)]
     pub period: PeriodSettings,
-    /// Forcing periods recorded (every step) after the transient.
-    #[arg(long, default_value_t = 256)]
-    pub periods: u32,
+    /// Forcing periods recorded (every step) after the transient (default 256; with DIR,
+    /// the scan's --record).
+    #[arg(long)]
+    pub periods: Option<u32>,
     /// Also compute the largest Lyapunov exponent over the recorded periods.
     #[arg(long)]
     pub lyapunov: bool,
+    /// Also write timeseries.csv: every recorded step (tens of MB at the defaults).
+    #[arg(long)]
+    pub timeseries: bool,
+    #[command(flatten)]
+    pub figure: FigureArgs,
     /// Output directory.
     #[arg(long, default_value = "out/inspect")]
     pub out: PathBuf,
@@ -174,13 +200,43 @@ pub struct PlotArgs {
     /// State coordinate of the bifurcation diagram: xd yd xj yj vxd vyd vxj vyj.
     #[arg(long, default_value = "xj")]
     pub coord: String,
-    /// Enlargement of the swept axis, START:STOP.
-    #[arg(long, value_name = "START:STOP")]
-    pub range: Option<String>,
+    /// Enlargement: START:STOP of the first axis, or NAME=START:STOP of any map axis
+    /// (repeatable); zooms bifurcation diagrams and period and Lyapunov maps.
+    #[arg(long, value_name = "[NAME=]START:STOP")]
+    pub range: Vec<String>,
     /// basin_stability_map.png: the fraction of starts reaching this class (P1, P2, ...,
     /// nonsync) instead of the dominant attractor.
     #[arg(long, value_name = "CLASS")]
     pub stability_class: Option<String>,
+    #[command(flatten)]
+    pub figure: FigureArgs,
+}
+
+/// How figures look: size, resolution, which periods get their own colour.
+#[derive(Debug, Clone, Args)]
+pub struct FigureArgs {
+    /// Figure size WxH in pixels at 100 dpi (each figure has its own default).
+    #[arg(long, value_name = "WxH")]
+    pub size: Option<String>,
+    /// PNG resolution: the PNG is SIZE x DPI/100 pixels, fonts and lines scaled with it
+    /// (the SVG keeps SIZE).
+    #[arg(long, default_value_t = 100)]
+    pub dpi: u32,
+    /// Periods with a colour of their own, e.g. 1,2,4,8,16 (default 1,2,3,4,5-7,8,16); the
+    /// other periods share one grey, and the legend lists them.
+    #[arg(long, value_name = "LIST")]
+    pub classes: Option<String>,
+}
+
+impl FigureArgs {
+    /// The look these flags ask for, checked.
+    pub fn look(&self) -> Result<rotorsweep::sink::figure::Look, rotorsweep::InputError> {
+        let palette = match &self.classes {
+            Some(c) => c.parse()?,
+            None => Default::default(),
+        };
+        rotorsweep::sink::figure::Look::new(self.size.as_deref(), self.dpi, palette)
+    }
 }
 
 #[derive(Debug, Args)]

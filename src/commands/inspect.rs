@@ -1,18 +1,25 @@
-//! `rotorsweep inspect`: one point in detail (orbits, Poincaré map, spectrum, time series).
+//! `rotorsweep inspect`: one point in detail (orbits, Poincaré map, spectrum, optionally the
+//! time series), given by its parameters or as a cell of a finished scan.
 
 use std::fmt::Write;
+use std::path::Path;
 
-use rotorsweep::classify::refined_class;
+use rotorsweep::classify::{refined_class, Class};
+use rotorsweep::inspect::cell::{locate, Cell, Select};
+use rotorsweep::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::integrate::rk4::steps_per_period;
-use rotorsweep::model::Params;
-use rotorsweep::outputs::{INSPECT_PNG, TIMESERIES};
+use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{check_initial, parse_initial, parse_set, Numerics, Plan};
-use rotorsweep::{engine, inspect, scan, InputError};
+use rotorsweep::{engine, scan, InputError};
 
+use crate::cli::settings::{PeriodSettings, DEFAULT_INITIAL};
 use crate::cli::InspectArgs;
 
 /// Most bytes of the every-step time series `inspect` holds.
 const MAX_SERIES_BYTES: u64 = 4 << 30;
+
+/// Recorded periods when neither `--periods` nor a scan says.
+const DEFAULT_PERIODS: u32 = 256;
 
 /// The time series holds every recorded step: N x periods states of 64 bytes.
 fn check_series_memory(p: &Params, n: &Numerics) -> Result<(), InputError> {
@@ -30,13 +37,58 @@ fn check_series_memory(p: &Params, n: &Numerics) -> Result<(), InputError> {
     Ok(())
 }
 
+/// What to integrate: parameters, start, numerics, precision, and the scan cell if any.
+struct Target {
+    params: Params,
+    start: State<f64>,
+    numerics: Numerics,
+    cell: Option<Cell>,
+}
+
 pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
+    let look = a.figure.look()?;
+    let t = match &a.dir {
+        Some(dir) => of_cell(&a, dir)?,
+        None => of_flags(&a)?,
+    };
+    check_series_memory(&t.params, &t.numerics)?;
+    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect")?;
+    let f32 = t.cell.as_ref().is_some_and(|c| c.f32);
+    let mut ins = match f32 {
+        true => inspect::inspect_point::<f32>(&t.params, t.start, &t.numerics),
+        false => inspect::inspect_point::<f64>(&t.params, t.start, &t.numerics),
+    };
+    if a.lyapunov {
+        // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
+        let mut lp = Plan::new(Vec::new());
+        lp.numerics = Numerics {
+            lyapunov: true,
+            ..t.numerics
+        };
+        ins.lyapunov = Some(engine::cpu::run_point_tangent(&lp, &t.params, t.start).lyapunov);
+    }
+    let opts = OutputOptions {
+        timeseries: a.timeseries,
+        look: &look,
+        origin: t.cell.as_ref().map(|c| c.origin.clone()),
+    };
+    let written = inspect::write_outputs(&t.params, &ins, t.numerics.transient, &a.out, &opts)?;
+    report(out, &t, &ins)?;
+    for f in written {
+        writeln!(out, "wrote     {}", f.display())?;
+    }
+    Ok(())
+}
+
+/// The point of `--set` and `--initial`.
+fn of_flags(a: &InspectArgs) -> anyhow::Result<Target> {
     let initial = parse_initial(&a.initial)?;
     check_initial(&initial)?;
-    let n = a.period.numerics(a.periods);
+    let periods = a.periods.unwrap_or(DEFAULT_PERIODS);
+    let n = a.period.numerics(periods);
     // Periods above the recorded ones are simply not found, as a scan's would not be.
     Numerics {
-        record: a.periods.max(a.period.max_period + 1),
+        record: periods.max(a.period.max_period + 1),
         ..n
     }
     .validate()?;
@@ -45,41 +97,114 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
         let (idx, v) = parse_set(s)?;
         p.set(idx, v);
     }
-    if a.periods < 2 {
+    if periods < 2 {
         return Err(InputError::new("--periods: allowed >= 2").into());
     }
     p.validate()?;
     n.check_steps(p.omega)?;
-    check_series_memory(&p, &n)?;
-    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect")?;
-    let ins = inspect::inspect_point(&p, initial, &n);
-    inspect::write_outputs(&p, &ins, n.transient, &a.out)?;
+    Ok(Target {
+        params: p,
+        start: initial,
+        numerics: n,
+        cell: None,
+    })
+}
+
+/// A cell of scan `dir`: its parameters, start and numerics come from the scan, so the
+/// flags that would set them are refused rather than silently ignored.
+fn of_cell(a: &InspectArgs, dir: &Path) -> anyhow::Result<Target> {
+    let refused = [
+        (!a.sets.is_empty(), "--set"),
+        (a.initial != DEFAULT_INITIAL, "--initial"),
+        (
+            a.period != PeriodSettings::default(),
+            "--transient/--max-step/--tol/--max-period",
+        ),
+        (a.periods.is_some(), "--periods"),
+    ];
+    if let Some((_, flag)) = refused.iter().find(|(given, _)| *given) {
+        return Err(InputError::new(format!(
+            "{flag}: not with a scan directory (the cell's parameters, start and numerics \
+             come from {})",
+            dir.display()
+        ))
+        .into());
+    }
+    let select = match (&a.point, &a.at) {
+        (Some(p), _) => Select::Point(*p),
+        (None, Some(at)) => Select::At(parse_at(at)?),
+        (None, None) => {
+            return Err(InputError::new(format!(
+                "inspect {}: which cell? give --point N or --at NAME=V,...",
+                dir.display()
+            ))
+            .into())
+        }
+    };
+    let cell = locate(dir, &select)?;
+    Ok(Target {
+        params: cell.params,
+        start: cell.start,
+        numerics: cell.numerics,
+        cell: Some(cell),
+    })
+}
+
+/// `omega=2.31,k=1.2` for `--at`.
+fn parse_at(text: &str) -> Result<Vec<(String, f64)>, InputError> {
+    text.split(',')
+        .map(|part| {
+            let (n, v) = part.split_once('=').unwrap_or((part, ""));
+            match v.trim().parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok((n.trim().to_string(), v)),
+                _ => Err(InputError::new(format!(
+                    "--at '{text}': '{part}' is not NAME=VALUE with a finite value"
+                ))),
+            }
+        })
+        .collect()
+}
+
+/// The report on stdout: the point, its class (and the scan's, for a cell), the exponent.
+fn report(out: &mut String, t: &Target, ins: &Inspection) -> anyhow::Result<()> {
+    let p = &t.params;
     writeln!(out, "point:    omega={} mu={} k={}", p.omega, p.mu, p.k)?;
+    if let Some(c) = &t.cell {
+        writeln!(out, "cell:     {}", c.origin)?;
+    }
     writeln!(
         out,
-        "class:    {:?} ({} hits after {} transient periods)",
+        "class:    {:?} ({} hits after {} transient periods, {} RK4)",
         ins.class,
         ins.hits.len(),
-        n.transient
+        t.numerics.transient,
+        ins.precision
     )?;
-    if a.lyapunov {
-        // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
-        let mut lp = Plan::new(Vec::new());
-        lp.numerics = Numerics {
-            lyapunov: true,
-            ..n
-        };
-        let run = engine::cpu::run_point_tangent(&lp, &p, initial);
-        match run.lyapunov {
-            Some(l) => writeln!(
-                out,
-                "lyapunov: {l:.6} per unit tau ({})",
-                refined_class(ins.class, Some(l), lp.numerics.chaos_threshold)
-            )?,
-            None => writeln!(out, "lyapunov: none (diverged)")?,
+    if let Some(c) = &t.cell {
+        let same = Class::from_code(c.code) == ins.class;
+        let verdict = if same { "same" } else { "DIFFERENT" };
+        writeln!(out, "scan:     {:?} ({verdict})", Class::from_code(c.code))?;
+    }
+    match ins.lyapunov {
+        Some(Some(l)) => writeln!(
+            out,
+            "lyapunov: {l:.6} per unit tau ({})",
+            refined_class(ins.class, Some(l), t.numerics.chaos_threshold)
+        )?,
+        Some(None) => writeln!(out, "lyapunov: none (diverged)")?,
+        None => {}
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn at_parses_and_rejects() {
+        let v = super::parse_at("omega=2.5,k=1").unwrap();
+        assert_eq!(v, [("omega".to_string(), 2.5), ("k".to_string(), 1.0)]);
+        for bad in ["omega", "omega=", "k=nan", "k=1,,"] {
+            assert!(super::parse_at(bad).is_err(), "{bad}");
         }
     }
-    writeln!(out, "figure:   {}", a.out.join(INSPECT_PNG).display())?;
-    writeln!(out, "series:   {}", a.out.join(TIMESERIES).display())?;
-    Ok(())
 }

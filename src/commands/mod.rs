@@ -17,6 +17,7 @@ mod reclassify;
 mod reduce;
 mod scan;
 mod validate;
+mod view;
 
 /// Run a parsed command line; what it has to say on stdout goes to `out`, which the caller
 /// prints once the command's files are written (so a closed stdout never stops a scan or
@@ -34,6 +35,7 @@ pub fn run(cli: Cli, matches: Option<&ArgMatches>, out: &mut String) -> anyhow::
         Command::Reclassify(a) => reclassify::run(a, out),
         Command::Reduce(a) => reduce::run(a, out),
         Command::Export(a) => export::run(a, out),
+        Command::View(a) => view::run(a, out),
         Command::Adapters => adapters::run(out),
     }
 }

@@ -13,8 +13,13 @@ use crate::cli::PlotArgs;
 pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
     let opts = PlotOptions {
         coord: a.coord.clone(),
-        range: a.range.as_deref().map(parse_range).transpose()?,
+        ranges: a
+            .range
+            .iter()
+            .map(|r| parse_named_range(r))
+            .collect::<Result<_, _>>()?,
         stability_class: a.stability_class.as_deref().map(parse_class).transpose()?,
+        look: a.figure.look()?,
     };
     if !a.dir.is_dir() {
         return Err(InputError::new(format!("plot {}: not a directory", a.dir.display())).into());
@@ -24,6 +29,20 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())
+}
+
+/// `[NAME=]START:STOP` for `--range` (no name: the first axis).
+fn parse_named_range(text: &str) -> Result<(String, f64, f64), InputError> {
+    let (name, range) = match text.split_once('=') {
+        Some((n, r)) => (n.trim().to_string(), r),
+        None => (String::new(), text),
+    };
+    let (a, b) = parse_range(range).map_err(|_| {
+        InputError::new(format!(
+            "--range '{text}': expected START:STOP or NAME=START:STOP with START < STOP"
+        ))
+    })?;
+    Ok((name, a, b))
 }
 
 /// `START:STOP` for `--range`.
@@ -47,6 +66,14 @@ mod tests {
         assert_eq!(super::parse_range("0:2.5").unwrap(), (0.0, 2.5));
         for bad in ["2:1", "1:1", "a:2", "1", "nan:2"] {
             assert!(super::parse_range(bad).is_err(), "{bad}");
+            assert!(
+                super::parse_named_range(&format!("k={bad}")).is_err(),
+                "{bad}"
+            );
         }
+        assert_eq!(
+            super::parse_named_range("k=1:2").unwrap(),
+            ("k".to_string(), 1.0, 2.0)
+        );
     }
 }

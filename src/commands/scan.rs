@@ -109,8 +109,8 @@ fn figures(a: &ScanArgs, plan: &Plan, dir: &Path) -> anyhow::Result<Vec<std::pat
     }
     let opts = plot::PlotOptions {
         coord: a.output.coord.clone(),
-        range: None,
         stability_class: a.output.stability_code()?,
+        ..Default::default()
     };
     plot::plot_dir(dir, &opts)
 }

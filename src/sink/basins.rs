@@ -17,7 +17,8 @@ use plotters::prelude::*;
 use crate::outputs::{self, ATTRACTORS, BASIN_MAP, BASIN_STABILITY_MAP, COEXISTENCE_MAP, STARTS};
 use crate::plan::Plan;
 
-use super::png::{draw_caption, grid_figure, Grid, Side};
+use super::figure::{symbol, Look, Swatch};
+use super::png::{fixed_params_caption, grid_figure, Grid, SidePanel};
 
 /// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
 /// from the last (grey) on share it, and the legend groups them.
@@ -98,26 +99,30 @@ pub fn figures(
     dir: &Path,
     plan: &Plan,
     stability_class: Option<i32>,
+    look: &Look,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     if plan.axes.is_empty() && plan.state_axes.len() == 2 {
         let path = dir.join(BASIN_MAP);
-        basin_map(dir, plan, &path)?;
-        out.push(path);
+        out.extend(basin_map(dir, plan, look, &path)?);
     }
     if plan.axes.len() == 2 {
         let summary = Table::read(&dir.join(outputs::SUMMARY))?;
         let counts: Vec<u32> = summary.by_point(plan, "attractors", 0)?;
         let path = dir.join(COEXISTENCE_MAP);
-        coexistence_map(plan, &counts, &path)?;
-        out.push(path);
+        out.extend(coexistence_map(plan, &counts, look, &path)?);
         let stability = match stability_class {
             None => summary.by_point(plan, "dominant_fraction", 0.0)?,
             Some(code) => class_fractions(dir, plan, code)?,
         };
         let path = dir.join(BASIN_STABILITY_MAP);
-        stability_map(plan, &stability, stability_class, &path)?;
-        out.push(path);
+        out.extend(stability_map(
+            plan,
+            &stability,
+            stability_class,
+            look,
+            &path,
+        )?);
     }
     Ok(out)
 }
@@ -140,7 +145,7 @@ fn class_fractions(dir: &Path, plan: &Plan, code: i32) -> anyhow::Result<Vec<f64
 }
 
 /// The basin map of a plan of two state axes at one point.
-fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
+fn basin_map(dir: &Path, plan: &Plan, look: &Look, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let starts = Table::read(&dir.join(STARTS))?;
     let of_start: Vec<i32> = starts.numbers("attractor")?;
     let attractors = Table::read(&dir.join(ATTRACTORS))?;
@@ -158,19 +163,20 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
         i if i < 0 => DIVERGED,
         i => ATTRACTOR_COLORS[(i as usize).min(ATTRACTOR_COLORS.len() - 1)],
     };
-    let grid = Grid {
-        ax: &plan.state_axes[0],
-        ay: &plan.state_axes[1],
-        // Cell (i, j) is start i + nx j: the first state axis runs fastest. With --starts
-        // too, the map shows Sobol sample 0 of each cell.
-        base: 0,
-        title: format!(
-            "Basins of attraction: {} x {}",
-            plan.state_axes[0].name, plan.state_axes[1].name
+    // Cell (i, j) is start i + nx j: the first state axis runs fastest. With --starts too,
+    // the map shows Sobol sample 0 of each cell.
+    let grid = Grid::new(
+        &plan.state_axes[0],
+        &plan.state_axes[1],
+        0,
+        format!(
+            "Basins of attraction: {} × {}",
+            symbol(&plan.state_axes[0].name),
+            symbol(&plan.state_axes[1].name)
         ),
-    };
+    );
     let last = ATTRACTOR_COLORS.len() - 1;
-    let mut legend: Vec<(RGBColor, String)> = Vec::new();
+    let mut legend: Vec<Swatch> = Vec::new();
     let (mut rest, mut rest_f) = (0, 0.0);
     for ((&id, &p), &f) in ids.iter().zip(&periods).zip(&fractions) {
         match id {
@@ -185,12 +191,14 @@ fn basin_map(dir: &Path, plan: &Plan, path: &Path) -> anyhow::Result<()> {
         let label = format!("A{last}..: {rest} more ({})", pct(rest_f));
         legend.insert(last.min(legend.len()), (ATTRACTOR_COLORS[last], label));
     }
+    let side = legend_panel(plan, legend, None);
     grid_figure(
         &grid,
         260,
         |i| color(of_start[i as usize]),
+        side,
+        look,
         path,
-        |side| draw_legend(side, plan, &legend, None),
     )
 }
 
@@ -212,36 +220,22 @@ fn class_name(code: i32) -> String {
 }
 
 /// Swatches with labels, an optional note, then the plan's fixed parameters.
-fn draw_legend(
-    side: &Side,
-    plan: &Plan,
-    items: &[(RGBColor, String)],
-    note: Option<&str>,
-) -> anyhow::Result<()> {
-    let e = |e| anyhow::anyhow!("drawing: {e:?}");
-    let mut y = 60;
-    for (c, label) in items {
-        side.draw(&Rectangle::new([(10, y), (30, y + 18)], c.filled()))
-            .map_err(e)?;
-        side.draw(&Rectangle::new(
-            [(10, y), (30, y + 18)],
-            BLACK.stroke_width(1),
-        ))
-        .map_err(e)?;
-        side.draw(&Text::new(label.clone(), (38, y + 2), ("sans-serif", 15)))
-            .map_err(e)?;
-        y += 28;
+fn legend_panel(plan: &Plan, swatches: Vec<Swatch>, note: Option<&str>) -> SidePanel {
+    SidePanel {
+        swatches,
+        bar: None,
+        notes: note.map(|n| vec![n.to_string()]).unwrap_or_default(),
+        caption: fixed_params_caption(plan),
     }
-    if let Some(n) = note {
-        side.draw(&Text::new(n.to_string(), (10, y), ("sans-serif", 12)))
-            .map_err(e)?;
-        y += 20;
-    }
-    draw_caption(side, plan, y + 20)
 }
 
 /// Number of attractors per point over two parameter axes.
-fn coexistence_map(plan: &Plan, counts: &[u32], path: &Path) -> anyhow::Result<()> {
+fn coexistence_map(
+    plan: &Plan,
+    counts: &[u32],
+    look: &Look,
+    path: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
     let max = counts.iter().copied().max().unwrap_or(0);
     let shades = |n: u32| match n {
         0 => DIVERGED,
@@ -256,7 +250,7 @@ fn coexistence_map(plan: &Plan, counts: &[u32], path: &Path) -> anyhow::Result<(
         *per.entry(c.min(5)).or_default() += 1;
     }
     let grid = Grid::of_plan(plan, 0, "Coexisting attractors")?;
-    let legend: Vec<(RGBColor, String)> = per
+    let legend: Vec<Swatch> = per
         .iter()
         .map(|(&n, &k)| {
             let label = match n {
@@ -268,26 +262,20 @@ fn coexistence_map(plan: &Plan, counts: &[u32], path: &Path) -> anyhow::Result<(
         })
         .collect();
     let note = format!("most at one point: {max}");
-    grid_figure(
-        &grid,
-        260,
-        |i| shades(counts[i as usize]),
-        path,
-        |side| draw_legend(side, plan, &legend, Some(&note)),
-    )
+    let side = legend_panel(plan, legend, Some(&note));
+    grid_figure(&grid, 260, |i| shades(counts[i as usize]), side, look, path)
 }
 
 /// A map of a value per cell of two axes (`reduce`'s map): `range.0` white to `range.1`
 /// dark green, grey where a cell has no value; cell `(i, j)` is `values[j nx + i]`.
 pub fn scalar_map(
     plan: &Plan,
-    ax: &crate::plan::Axis,
-    ay: &crate::plan::Axis,
+    grid: &Grid,
     values: &[f64],
     range: (f64, f64),
-    title: &str,
+    look: &Look,
     path: &Path,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<PathBuf>> {
     let (lo, hi) = range;
     let shade = |v: f64| {
         if !v.is_finite() {
@@ -297,26 +285,15 @@ pub fn scalar_map(
         let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
         RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
     };
-    let grid = Grid {
-        ax,
-        ay,
-        base: 0,
-        title: title.to_string(),
-    };
-    let legend: Vec<(RGBColor, String)> = [1.0, 0.75, 0.5, 0.25, 0.0]
+    let legend: Vec<Swatch> = [1.0, 0.75, 0.5, 0.25, 0.0]
         .iter()
         .map(|&f| {
             let v = lo + f * (hi - lo);
             (shade(v), format!("{v:.3}"))
         })
         .collect();
-    grid_figure(
-        &grid,
-        260,
-        |i| shade(values[i as usize]),
-        path,
-        |side| draw_legend(side, plan, &legend, Some("grey: no points")),
-    )
+    let side = legend_panel(plan, legend, Some("grey: no points"));
+    grid_figure(grid, 260, |i| shade(values[i as usize]), side, look, path)
 }
 
 /// Basin stability per point over two parameter axes: 0 white to 1 dark green.
@@ -324,8 +301,9 @@ fn stability_map(
     plan: &Plan,
     fraction: &[f64],
     class: Option<i32>,
+    look: &Look,
     path: &Path,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<PathBuf>> {
     let shade = |f: f64| {
         let t = f.clamp(0.0, 1.0);
         let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
@@ -336,15 +314,17 @@ fn stability_map(
         Some(c) => format!("starts reaching {}", class_name(c)),
     };
     let grid = Grid::of_plan(plan, 0, "Basin stability")?;
-    let legend: Vec<(RGBColor, String)> = [1.0, 0.75, 0.5, 0.25, 0.0]
+    let legend: Vec<Swatch> = [1.0, 0.75, 0.5, 0.25, 0.0]
         .iter()
         .map(|&f| (shade(f), format!("{:.0} %", 100.0 * f)))
         .collect();
+    let side = legend_panel(plan, legend, Some(&what));
     grid_figure(
         &grid,
         260,
         |i| shade(fraction[i as usize]),
+        side,
+        look,
         path,
-        |side| draw_legend(side, plan, &legend, Some(&what)),
     )
 }

@@ -88,6 +88,8 @@ uint32 tile
 int32[] period
 float64[] lyapunov     # largest Lyapunov exponent (1/tau) per point with --lyapunov, else empty (NaN: none)
 uint32[] start         # multi-start scans: the start index of each run of the batch, else empty
+float64[] start_state  # the state each run started from, 8 numbers per run in state order
+float64[] final_state  # the state each run ended in (the last good one if it diverged)
 ";
 
 /// The MCAP library's value for a chunk compression.
@@ -292,14 +294,15 @@ impl McapSink {
     }
 
     /// Write one batch (the contiguous runs from `first`, part of tile `tile`); `starts` holds
-    /// each run's start index (empty for single-start plans).
+    /// each run's start index (empty for single-start plans), `begin` each run's initial
+    /// state (what `inspect --point` reruns it from).
     pub fn write_batch(
         &mut self,
         tile: u32,
         first: u64,
         runs: &[PointRun],
         classes: &[Class],
-        starts: &[u32],
+        (starts, begin): (&[u32], &[State<f64>]),
     ) -> anyhow::Result<()> {
         let record = runs.iter().map(|r| r.hits.len()).max().unwrap_or(0);
         for k in 0..record {
@@ -348,6 +351,14 @@ impl McapSink {
             w.seq_f64(std::iter::empty());
         }
         w.seq_u32(starts);
+        w.seq_f64(ExactIter::new(
+            begin.iter().flatten().copied(),
+            begin.len() * DIM,
+        ));
+        w.seq_f64(ExactIter::new(
+            runs.iter().flat_map(|r| r.final_state),
+            runs.len() * DIM,
+        ));
         self.write(
             self.points_channel,
             self.batches * self.periods + self.periods - 1,
@@ -545,6 +556,49 @@ pub fn decode_point_starts(data: &[u8]) -> anyhow::Result<(u64, Vec<u32>)> {
         Vec::new()
     };
     Ok((first, starts))
+}
+
+/// The start and final state of each run of a `/points` message, from its first run;
+/// `None` for files written before states were recorded.
+pub struct PointStates {
+    pub first: u64,
+    pub start: Vec<State<f64>>,
+    pub last: Vec<State<f64>>,
+}
+
+/// Decode the states of a `/points` message (see [`PointStates`]).
+pub fn decode_point_states(data: &[u8]) -> anyhow::Result<Option<PointStates>> {
+    let mut r = cdr::Reader::new(data)?;
+    let first = r.u64()?;
+    r.u32()?;
+    r.seq_i32()?;
+    r.seq_f64()?;
+    if r.remaining() < 4 {
+        return Ok(None);
+    }
+    r.seq_u32()?;
+    if r.remaining() < 4 {
+        return Ok(None);
+    }
+    let chunk = |v: Vec<f64>| -> anyhow::Result<Vec<State<f64>>> {
+        anyhow::ensure!(
+            v.len().is_multiple_of(DIM),
+            "/points: {} state numbers",
+            v.len()
+        );
+        Ok(v.chunks(DIM)
+            .map(|c| std::array::from_fn(|k| c[k]))
+            .collect())
+    };
+    let start = chunk(r.seq_f64()?)?;
+    let last = chunk(r.seq_f64()?)?;
+    anyhow::ensure!(
+        start.len() == last.len(),
+        "/points: {} start states, {} final states",
+        start.len(),
+        last.len()
+    );
+    Ok(Some(PointStates { first, start, last }))
 }
 
 /// Decode a `/points` message: (first point, tile, period codes).

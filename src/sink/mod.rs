@@ -5,6 +5,7 @@
 pub mod basins;
 pub mod cdr;
 pub mod csv;
+pub mod figure;
 pub mod mcap;
 pub mod parquet;
 pub mod plot;

@@ -8,6 +8,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use super::figure::Look;
 use super::png::{bifurcation, lyapunov_map, period_map, Series};
 use crate::model::STATE_NAMES;
 use crate::outputs;
@@ -23,25 +24,73 @@ pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
         .with_context(|| format!("{}: no valid plan", p.display()))
 }
 
+/// The hits file of a scan directory: its own `hits.mcap`, or for a `reclassify` output
+/// the source file `scan.json` names (`hits_file`).
+pub fn hits_path(dir: &Path) -> std::path::PathBuf {
+    let own = dir.join(outputs::HITS);
+    if own.exists() {
+        return own;
+    }
+    std::fs::read(dir.join(outputs::SCAN_JSON))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|v| v["hits_file"].as_str().map(std::path::PathBuf::from))
+        .unwrap_or(own)
+}
+
 /// What `plot` draws besides what the directory holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlotOptions {
     /// State coordinate of bifurcation diagrams (`xj`).
     pub coord: String,
-    /// An enlargement of the first axis.
-    pub range: Option<(f64, f64)>,
+    /// Enlargements: (axis name, low, high); an empty name is the first axis. They zoom the
+    /// bifurcation diagram and the period and Lyapunov maps.
+    pub ranges: Vec<(String, f64, f64)>,
     /// Period code whose basin fraction `basin_stability_map.png` shows (default: the
     /// dominant attractor's).
     pub stability_class: Option<i32>,
+    /// Size, resolution and class palette of every figure.
+    pub look: Look,
 }
 
 impl Default for PlotOptions {
     fn default() -> Self {
         PlotOptions {
             coord: "xj".into(),
-            range: None,
+            ranges: Vec::new(),
             stability_class: None,
+            look: Look::default(),
         }
+    }
+}
+
+impl PlotOptions {
+    /// The ranges with every name resolved to one of `plan`'s axes (an empty name is the
+    /// first); a name that is no axis is an error listing the axes.
+    fn ranges_of(&self, plan: &Plan) -> Result<Vec<(String, f64, f64)>, crate::InputError> {
+        let names: Vec<&str> = plan.axes.iter().map(|a| a.name.as_str()).collect();
+        self.ranges
+            .iter()
+            .map(|(n, lo, hi)| {
+                let n = if n.is_empty() {
+                    names.first().copied().unwrap_or("")
+                } else {
+                    n
+                };
+                if names.contains(&n) {
+                    Ok((n.to_string(), *lo, *hi))
+                } else {
+                    Err(crate::InputError::new(format!(
+                        "--range {n}={lo}:{hi}: '{n}' is not an axis of this scan (its axes: {})",
+                        if names.is_empty() {
+                            "none".to_string()
+                        } else {
+                            names.join(", ")
+                        }
+                    )))
+                }
+            })
+            .collect()
     }
 }
 
@@ -58,9 +107,15 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
             ))
         })?;
     let plan = read_plan(dir)?;
+    let ranges = o.ranges_of(&plan)?;
     let mut written = Vec::new();
     if plan.multi_start() {
-        written.extend(super::basins::figures(dir, &plan, o.stability_class)?);
+        written.extend(super::basins::figures(
+            dir,
+            &plan,
+            o.stability_class,
+            &o.look,
+        )?);
     }
     if plan.axes.is_empty() {
         return Ok(written);
@@ -91,11 +146,20 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
             codes: &codes,
             lle: lle.as_deref(),
             coord_i,
-            range: o.range,
+            range: ranges.first().map(|r| (r.1, r.2)),
+            look: &o.look,
         };
         written.extend(d.draw(coord)?);
     } else {
-        written.extend(maps_of_dir(dir, &plan, &codes, lle.as_deref())?);
+        let maps = Maps {
+            dir,
+            plan: &plan,
+            codes: &codes,
+            lle: lle.as_deref(),
+            ranges: &ranges,
+            look: &o.look,
+        };
+        written.extend(maps.draw()?);
     }
     Ok(written)
 }
@@ -109,12 +173,13 @@ struct Diagram<'a> {
     lle: Option<&'a [Option<f64>]>,
     coord_i: usize,
     range: Option<(f64, f64)>,
+    look: &'a Look,
 }
 
 impl Diagram<'_> {
     fn draw(&self, coord: &str) -> anyhow::Result<Vec<std::path::PathBuf>> {
         let (plan, coord_i) = (self.plan, self.coord_i);
-        let mcap = self.dir.join(outputs::HITS);
+        let mcap = hits_path(self.dir);
         let bytes = std::fs::read(&mcap).with_context(|| {
             format!(
                 "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
@@ -159,29 +224,24 @@ impl Diagram<'_> {
             band: &band,
             lyapunov: curve.as_deref(),
         };
-        bifurcation(plan, coord_i, &series, self.range, &path)?;
-        Ok(vec![path.with_extension("svg"), path])
+        bifurcation(plan, coord_i, &series, self.range, self.look, &path)
     }
 }
 
-/// The period (and Lyapunov) maps of a 2- or 3-axis scan directory.
-fn maps_of_dir(
-    dir: &Path,
-    plan: &Plan,
-    codes: &[i32],
-    lle: Option<&[Option<f64>]>,
-) -> anyhow::Result<Vec<std::path::PathBuf>> {
-    let mut written = Vec::new();
-    if plan.axes.len() == 2 {
-        let path = dir.join(outputs::period_map(None));
-        period_map(plan, codes, 0, &path)?;
-        written.push(path);
-        if let Some(l) = &lle {
-            let path = dir.join(outputs::lyapunov_map(None));
-            lyapunov_map(plan, l, 0, &path)?;
-            written.push(path);
-        }
-    } else {
+/// The period (and Lyapunov) maps of a scan directory of 2 or more axes, zoomed to
+/// `ranges`: one of each per combination of the axes after the first two.
+struct Maps<'a> {
+    dir: &'a Path,
+    plan: &'a Plan,
+    codes: &'a [i32],
+    lle: Option<&'a [Option<f64>]>,
+    ranges: &'a [(String, f64, f64)],
+    look: &'a Look,
+}
+
+impl Maps<'_> {
+    fn draw(&self) -> anyhow::Result<Vec<std::path::PathBuf>> {
+        let plan = self.plan;
         let slices = slice_count(plan);
         if slices > MAX_SLICE_MAPS {
             eprintln!(
@@ -189,19 +249,26 @@ fn maps_of_dir(
                  for the first {MAX_SLICE_MAPS} (reduce the others with `rotorsweep reduce`)"
             );
         }
+        let zoom = outputs::zoom_suffix(self.ranges);
+        let mut written = Vec::new();
         for s in 0..slices.min(MAX_SLICE_MAPS) as u32 {
-            let name = slice_name(plan, s);
-            let path = dir.join(outputs::period_map(Some(&name)));
-            period_map(plan, codes, s, &path)?;
-            written.push(path);
-            if let Some(l) = &lle {
-                let path = dir.join(outputs::lyapunov_map(Some(&name)));
-                lyapunov_map(plan, l, s, &path)?;
-                written.push(path);
+            let name = (plan.axes.len() > 2).then(|| slice_name(plan, s));
+            let path = self.dir.join(outputs::period_map(name.as_deref(), &zoom));
+            written.extend(period_map(
+                plan,
+                self.codes,
+                s,
+                self.ranges,
+                self.look,
+                &path,
+            )?);
+            if let Some(l) = self.lle {
+                let path = self.dir.join(outputs::lyapunov_map(name.as_deref(), &zoom));
+                written.extend(lyapunov_map(plan, l, s, self.ranges, self.look, &path)?);
             }
         }
+        Ok(written)
     }
-    Ok(written)
 }
 
 /// Most maps one directory gets on plans of more than 2 axes (one per combination of the

@@ -1,0 +1,513 @@
+//! What every figure shares: the look a user chooses ([`Look`]: `--size`, `--dpi`,
+//! `--classes`), the class palette ([`Palette`]), math labels ([`symbol`]), tick labels
+//! ([`tick`]), and [`save`], which draws a [`Figure`] twice, as PNG and SVG, each written
+//! durably (`.partial`, fsync, rename).
+//!
+//! Sizes are in pixels at 100 dpi. `--dpi 300` renders the PNG three times as large with
+//! every font, margin and line scaled with it (the same layout, sharper), and records the
+//! resolution in the PNG's `pHYs` chunk; the SVG keeps the 100-dpi size (it is vector).
+//!
+//! Class colours are a colour-blind-safe palette (Okabe & Ito, "Color Universal Design",
+//! 2008, then Paul Tol's wine), then light grey for the periods not listed, black for
+//! non-synchronous and dark red for diverged points.
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::outputs::write_durable;
+use crate::InputError;
+
+static FONTS: Once = Once::new();
+
+/// Register the embedded font as plotters' "sans-serif" (once per process).
+pub fn init_fonts() {
+    FONTS.call_once(|| {
+        for (style, bytes) in [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+            (FontStyle::Oblique, dejavu::sans::oblique()),
+            (FontStyle::Italic, dejavu::sans::oblique()),
+        ] {
+            // The font is compiled in: failing to parse it is a build defect.
+            plotters::style::register_font("sans-serif", style, bytes)
+                .unwrap_or_else(|_| panic!("embedded DejaVu font does not parse"));
+        }
+    });
+}
+
+/// Colours of the listed period groups, in order.
+pub const GROUP_COLORS: [RGBColor; 8] = [
+    RGBColor(0x56, 0xB4, 0xE9), // sky blue
+    RGBColor(0xE6, 0x9F, 0x00), // orange
+    RGBColor(0x00, 0x9E, 0x73), // bluish green
+    RGBColor(0xF0, 0xE4, 0x42), // yellow
+    RGBColor(0x00, 0x72, 0xB2), // blue
+    RGBColor(0xD5, 0x5E, 0x00), // vermillion
+    RGBColor(0xCC, 0x79, 0xA7), // reddish purple
+    RGBColor(0x88, 0x22, 0x55), // wine
+];
+/// Periods not listed by `--classes`.
+pub const OTHER_COLOR: RGBColor = RGBColor(0xBB, 0xBB, 0xBB);
+pub const NONSYNC_COLOR: RGBColor = RGBColor(0x00, 0x00, 0x00);
+pub const DIVERGED_COLOR: RGBColor = RGBColor(0x7F, 0x00, 0x00);
+
+/// Which periods get their own colour: groups of periods `lo..=hi`, in legend order; every
+/// other period shares one grey.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Palette {
+    groups: Vec<(u32, u32)>,
+}
+
+impl Default for Palette {
+    /// P1, P2, P3, P4, P5–P7, P8, P16: the seed paper's classes.
+    fn default() -> Self {
+        Palette {
+            groups: vec![(1, 1), (2, 2), (3, 3), (4, 4), (5, 7), (8, 8), (16, 16)],
+        }
+    }
+}
+
+impl std::str::FromStr for Palette {
+    type Err = InputError;
+
+    /// `1,2,4,8,16` or with ranges `1,2,3,4,5-7,8,16`: ascending, not overlapping, at most
+    /// as many groups as [`GROUP_COLORS`].
+    fn from_str(text: &str) -> Result<Self, InputError> {
+        let bad = |why: &str| {
+            InputError::new(format!(
+                "--classes '{text}': {why}; allowed: up to {} ascending periods or ranges \
+                 LO-HI of periods >= 1, e.g. 1,2,4,8,16 or 1,2,3-7",
+                GROUP_COLORS.len()
+            ))
+        };
+        let mut groups: Vec<(u32, u32)> = Vec::new();
+        for part in text.split(',') {
+            let part = part.trim().trim_start_matches(['P', 'p']);
+            let (lo, hi) = match part.split_once('-') {
+                Some((a, b)) => (a.trim().parse::<u32>(), b.trim().parse::<u32>()),
+                None => (part.parse::<u32>(), part.parse::<u32>()),
+            };
+            let (Ok(lo), Ok(hi)) = (lo, hi) else {
+                return Err(bad(&format!("'{part}' is not a period or range")));
+            };
+            if lo == 0 || hi < lo {
+                return Err(bad(&format!("'{part}' is not a range of periods >= 1")));
+            }
+            if groups.last().is_some_and(|g| g.1 >= lo) {
+                return Err(bad(&format!("'{part}' is not above the one before it")));
+            }
+            groups.push((lo, hi));
+        }
+        if groups.len() > GROUP_COLORS.len() {
+            return Err(bad(&format!("{} groups", groups.len())));
+        }
+        Ok(Palette { groups })
+    }
+}
+
+/// A legend entry: colour and label.
+pub type Swatch = (RGBColor, String);
+
+impl Palette {
+    /// Number of legend buckets: the groups, other periods, non-synchronous, diverged.
+    pub fn len(&self) -> usize {
+        self.groups.len() + 3
+    }
+
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// The bucket of a period code (p, 0 non-synchronous, -1 diverged).
+    pub fn bucket(&self, code: i32) -> usize {
+        let n = self.groups.len();
+        match code {
+            c if c > 0 => self
+                .groups
+                .iter()
+                .position(|&(lo, hi)| (lo..=hi).contains(&(c as u32)))
+                .unwrap_or(n),
+            0 => n + 1,
+            _ => n + 2,
+        }
+    }
+
+    pub fn color(&self, code: i32) -> RGBColor {
+        self.colors()[self.bucket(code)]
+    }
+
+    /// Colours of the buckets, in bucket order.
+    pub fn colors(&self) -> Vec<RGBColor> {
+        let mut c = GROUP_COLORS[..self.groups.len()].to_vec();
+        c.extend([OTHER_COLOR, NONSYNC_COLOR, DIVERGED_COLOR]);
+        c
+    }
+
+    /// Labels of the buckets: `P1`, `P5–P7`, `other periodic`, `non-synchronous`,
+    /// `diverged`.
+    pub fn labels(&self) -> Vec<String> {
+        let mut l: Vec<String> = self.groups.iter().map(|&g| group_label(g)).collect();
+        l.extend([
+            "other periodic".into(),
+            "non-synchronous".into(),
+            "diverged".into(),
+        ]);
+        l
+    }
+
+    /// What the grey "other periodic" bucket holds, for periods up to `max_period`: `P3,
+    /// P5–P7, P9–P32`, or `none` when the groups cover them all.
+    pub fn others(&self, max_period: u32) -> String {
+        let mut parts = Vec::new();
+        let mut next = 1;
+        for &(lo, hi) in self
+            .groups
+            .iter()
+            .chain([(max_period + 1, max_period + 1)].iter())
+        {
+            let end = lo.min(max_period + 1);
+            if next < end {
+                parts.push(group_label((next, end - 1)));
+            }
+            next = next.max(hi + 1);
+        }
+        if parts.is_empty() {
+            "none".into()
+        } else {
+            parts.join(", ")
+        }
+    }
+
+    /// The legend of a period map: each bucket's swatch and label, with its count when
+    /// `counts` is given.
+    pub fn legend(&self, counts: Option<&[u64]>) -> Vec<Swatch> {
+        self.colors()
+            .into_iter()
+            .zip(self.labels())
+            .enumerate()
+            .map(|(k, (c, l))| match counts {
+                Some(n) => (c, format!("{l} ({})", n[k])),
+                None => (c, l),
+            })
+            .collect()
+    }
+}
+
+fn group_label((lo, hi): (u32, u32)) -> String {
+    match lo == hi {
+        true => format!("P{lo}"),
+        false => format!("P{lo}–P{hi}"),
+    }
+}
+
+/// The math symbol of a parameter or state name, as a paper writes it: `omega` is `Ω`,
+/// `xj` is `x_J`, `vxj` is `x_J′` (a velocity is the derivative in tau). Unknown names
+/// come back as they are.
+pub fn symbol(name: &str) -> String {
+    let s = match name {
+        "omega" => "Ω",
+        "mu" => "μ",
+        "k" => "K",
+        "u" => "U",
+        "w" => "W",
+        "gamma" => "γ",
+        "alpha" => "α",
+        "zeta" => "ζ",
+        "freq_ratio" => "ω_n/ω_r",
+        "p" => "P",
+        "d" => "D",
+        "clearance" => "c_a",
+        "xd" => "x_D",
+        "yd" => "y_D",
+        "xj" => "x_J",
+        "yj" => "y_J",
+        "vxd" => "x_D′",
+        "vyd" => "y_D′",
+        "vxj" => "x_J′",
+        "vyj" => "y_J′",
+        other => other,
+    };
+    s.to_string()
+}
+
+/// A tick label: at most 4 significant digits, and never "-0".
+pub fn tick(v: f64) -> String {
+    let s = format!("{}", snap_tick(v));
+    match s.as_str() {
+        "-0" => "0".into(),
+        _ => s,
+    }
+}
+
+/// `v` rounded to 4 significant digits (ticks fall on round values; this removes the
+/// float noise of the tick arithmetic), and 0 for a value within 1e-12 of it.
+fn snap_tick(v: f64) -> f64 {
+    if v.abs() < 1e-12 {
+        return 0.0;
+    }
+    let p = 10f64.powi(3 - v.abs().log10().floor() as i32);
+    (v * p).round() / p
+}
+
+/// How a figure looks, as the user chose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Look {
+    /// Size in pixels at 100 dpi (each figure has its own default).
+    pub size: Option<(u32, u32)>,
+    /// Resolution of the PNG: its pixels are `size x dpi / 100`.
+    pub dpi: u32,
+    pub palette: Palette,
+}
+
+/// The allowed `--dpi` and `--size` ranges.
+pub const DPI_RANGE: (u32, u32) = (50, 600);
+pub const SIZE_RANGE: (u32, u32) = (200, 8000);
+
+impl Default for Look {
+    fn default() -> Self {
+        Look {
+            size: None,
+            dpi: 100,
+            palette: Palette::default(),
+        }
+    }
+}
+
+impl Look {
+    /// `--size WxH` and `--dpi`, checked.
+    pub fn new(size: Option<&str>, dpi: u32, palette: Palette) -> Result<Look, InputError> {
+        if !(DPI_RANGE.0..=DPI_RANGE.1).contains(&dpi) {
+            return Err(InputError::new(format!(
+                "--dpi {dpi}: allowed {}..={}",
+                DPI_RANGE.0, DPI_RANGE.1
+            )));
+        }
+        let size = size.map(parse_size).transpose()?;
+        Ok(Look { size, dpi, palette })
+    }
+}
+
+fn parse_size(text: &str) -> Result<(u32, u32), InputError> {
+    let (lo, hi) = SIZE_RANGE;
+    let bad = || {
+        InputError::new(format!(
+            "--size '{text}': expected WxH in pixels at 100 dpi, each {lo}..={hi}"
+        ))
+    };
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h) = (w.trim().parse::<u32>(), h.trim().parse::<u32>());
+    match (w, h) {
+        (Ok(w), Ok(h)) if (lo..=hi).contains(&w) && (lo..=hi).contains(&h) => Ok((w, h)),
+        _ => Err(bad()),
+    }
+}
+
+/// The scale of one rendering: every font size, margin and line width goes through it.
+#[derive(Debug, Clone, Copy)]
+pub struct Px(pub f64);
+
+impl Px {
+    /// A length of `n` pixels at 100 dpi.
+    pub fn n(&self, n: u32) -> u32 {
+        (n as f64 * self.0).round().max(1.0) as u32
+    }
+
+    /// A signed position of `n` pixels at 100 dpi.
+    pub fn i(&self, n: i32) -> i32 {
+        (n as f64 * self.0).round() as i32
+    }
+
+    /// The figure font at `size` points at 100 dpi.
+    pub fn font(&self, size: f64) -> FontDesc<'static> {
+        ("sans-serif", size * self.0).into_font()
+    }
+}
+
+/// A figure: its natural size, and how it draws itself on any backend at a scale.
+pub trait Figure {
+    /// Size in pixels at 100 dpi when the user gives no `--size`.
+    fn size(&self) -> (u32, u32);
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, px: Px) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+/// A drawing error as an `anyhow` error.
+pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing: {e:?}")
+}
+
+/// Draw `fig` as `png` and as the `.svg` beside it, each written durably; returns both
+/// paths.
+pub fn save(fig: &impl Figure, look: &Look, png: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    init_fonts();
+    let (w, h) = look.size.unwrap_or_else(|| fig.size());
+    let px = Px(look.dpi as f64 / 100.0);
+    let (pw, ph) = (px.n(w), px.n(h));
+    let mut rgb = vec![0u8; pw as usize * ph as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, (pw, ph)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        fig.draw(&root, px)?;
+        root.present().map_err(err)?;
+    }
+    write_durable(png, &encode_png(&rgb, (pw, ph), look.dpi)?)?;
+    let svg_path = png.with_extension("svg");
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        fig.draw(&root, Px(1.0))?;
+        root.present().map_err(err)?;
+    }
+    write_durable(&svg_path, svg.as_bytes())?;
+    Ok(vec![png.to_path_buf(), svg_path])
+}
+
+/// An RGB buffer as PNG bytes, with the resolution in `pHYs` (pixels per metre).
+fn encode_png(rgb: &[u8], (w, h): (u32, u32), dpi: u32) -> anyhow::Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let mut enc = png::Encoder::new(&mut bytes, w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let ppm = (dpi as f64 / 0.0254).round() as u32;
+    enc.set_pixel_dims(Some(png::PixelDimensions {
+        xppu: ppm,
+        yppu: ppm,
+        unit: png::Unit::Meter,
+    }));
+    let mut w = enc.write_header()?;
+    w.write_image_data(rgb)?;
+    w.finish()?;
+    Ok(bytes)
+}
+
+/// Swatches with labels from height `y` down, then `notes` (wrapped to `chars`), in a
+/// side panel; returns the height below the last line.
+pub fn draw_swatches<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    items: &[Swatch],
+    mut y: i32,
+) -> anyhow::Result<i32>
+where
+    DB::ErrorType: 'static,
+{
+    for (c, label) in items {
+        let r = [(px.i(10), px.i(y)), (px.i(30), px.i(y + 18))];
+        area.draw(&Rectangle::new(r, c.filled())).map_err(err)?;
+        area.draw(&Rectangle::new(r, BLACK.stroke_width(px.n(1))))
+            .map_err(err)?;
+        area.draw(&Text::new(
+            label.clone(),
+            (px.i(38), px.i(y + 2)),
+            px.font(15.0),
+        ))
+        .map_err(err)?;
+        y += 28;
+    }
+    Ok(y)
+}
+
+/// Lines of text wrapped at `chars` characters on the separator `sep`, from height `y`
+/// down at `size` points; returns the height below the last line.
+pub fn draw_wrapped<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    text: &str,
+    sep: &str,
+    (x, mut y): (i32, i32),
+    (chars, size): (usize, f64),
+) -> anyhow::Result<i32>
+where
+    DB::ErrorType: 'static,
+{
+    for line in wrap(text, sep, chars) {
+        area.draw(&Text::new(line, (px.i(x), px.i(y)), px.font(size)))
+            .map_err(err)?;
+        y += (size * 1.35).round() as i32;
+    }
+    Ok(y)
+}
+
+/// `text` split on `sep` into lines of at most `chars` characters (a longer word alone).
+pub fn wrap(text: &str, sep: &str, chars: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split(sep).filter(|w| !w.is_empty()) {
+        if !line.is_empty() && line.chars().count() + sep.len() + word.chars().count() > chars {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push_str(sep);
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn palette_parses_groups_and_names_the_rest() {
+        let p: Palette = "1,2,4,8,16".parse().unwrap();
+        assert_eq!(p.bucket(1), 0);
+        assert_eq!(p.bucket(16), 4);
+        assert_eq!(p.bucket(3), 5, "other");
+        assert_eq!(p.bucket(0), 6);
+        assert_eq!(p.bucket(-1), 7);
+        assert_eq!(p.others(32), "P3, P5–P7, P9–P15, P17–P32");
+        let d = Palette::default();
+        assert_eq!(d.bucket(6), 4);
+        assert_eq!(d.labels()[4], "P5–P7");
+        assert_eq!(d.others(32), "P9–P15, P17–P32");
+        assert_eq!("1-4".parse::<Palette>().unwrap().others(4), "none");
+        for bad in [
+            "",
+            "0",
+            "2,1",
+            "1,1",
+            "3-2",
+            "a",
+            "1,2,3,4,5,6,7,8,9",
+            "1-3,2",
+        ] {
+            let e = bad.parse::<Palette>().unwrap_err().to_string();
+            assert!(e.contains("--classes"), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn look_checks_size_and_dpi() {
+        let l = Look::new(Some("800x600"), 300, Palette::default()).unwrap();
+        assert_eq!(l.size, Some((800, 600)));
+        for (s, d) in [
+            (Some("800"), 100),
+            (Some("10x10"), 100),
+            (None, 20),
+            (None, 601),
+        ] {
+            assert!(Look::new(s, d, Palette::default()).is_err(), "{s:?} {d}");
+        }
+    }
+
+    #[test]
+    fn ticks_and_symbols() {
+        assert_eq!(tick(-0.0), "0");
+        assert_eq!(tick(-1e-17), "0");
+        assert_eq!(tick(0.30000000000000004), "0.3");
+        assert_eq!(symbol("omega"), "Ω");
+        assert_eq!(symbol("xj"), "x_J");
+        assert_eq!(symbol("vyd"), "y_D′");
+        assert_eq!(wrap("a  bb  ccc", "  ", 6), ["a  bb", "ccc"]);
+    }
+}
