@@ -220,7 +220,7 @@ impl Bifurcation<'_> {
             .draw()
             .map_err(err)?;
         let dot = px.n(1);
-        let forward = chart
+        chart
             .draw_series(
                 self.s
                     .forward
@@ -229,32 +229,17 @@ impl Bifurcation<'_> {
                     .map(|&(x, y)| Circle::new((x, y), dot, BLACK.mix(0.6).filled())),
             )
             .map_err(err)?;
-        if self.s.backward.is_empty() {
-            return Ok(());
+        if !self.s.backward.is_empty() {
+            chart
+                .draw_series(
+                    self.s
+                        .backward
+                        .iter()
+                        .filter(|(x, _)| self.inside(*x))
+                        .map(|&(x, y)| Circle::new((x, y), dot, BACKWARD.mix(0.6).filled())),
+                )
+                .map_err(err)?;
         }
-        let r = px.n(4);
-        forward
-            .label("forward sweep")
-            .legend(move |(x, y)| Circle::new((x, y), r, BLACK.filled()));
-        chart
-            .draw_series(
-                self.s
-                    .backward
-                    .iter()
-                    .filter(|(x, _)| self.inside(*x))
-                    .map(|&(x, y)| Circle::new((x, y), dot, BACKWARD.mix(0.6).filled())),
-            )
-            .map_err(err)?
-            .label("backward sweep")
-            .legend(move |(x, y)| Circle::new((x, y), r, BACKWARD.filled()));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(px.font(14.0))
-            .draw()
-            .map_err(err)?;
         Ok(())
     }
 
@@ -272,7 +257,15 @@ impl Bifurcation<'_> {
         let palette = &self.look.palette;
         let (dx, band) = (self.dx, self.s.band);
         strip
-            .draw(&Text::new("class", (px.i(14), px.i(8)), px.font(14.0)))
+            .draw(&Text::new(
+                if self.s.backward.is_empty() {
+                    "class"
+                } else {
+                    "class (fwd)"
+                },
+                (px.i(4), px.i(8)),
+                px.font(13.0),
+            ))
             .map_err(err)?;
         let mut chart = ChartBuilder::on(strip)
             .margin_left(px.n(Y_LABEL_W))
@@ -290,8 +283,7 @@ impl Bifurcation<'_> {
             }))
             .map_err(err)?;
         let mut present = vec![0u64; palette.len()];
-        for &(x, c) in band.iter().filter(|(x, _)| self.inside(*x)) {
-            let _ = x;
+        for &(_, c) in band.iter().filter(|(x, _)| self.inside(*x)) {
             present[palette.bucket(c)] += 1;
         }
         let mut x = px.i(Y_LABEL_W as i32);
@@ -322,6 +314,27 @@ impl Bifurcation<'_> {
                 ))
                 .map_err(err)?;
             x += px.i(width);
+        }
+        if !self.s.backward.is_empty() {
+            // The sweeps' dot colours, in the legend row rather than over the data.
+            for (c, label) in [(BLACK, "forward sweep"), (BACKWARD, "backward sweep")] {
+                x += px.i(12);
+                legend
+                    .draw(&Circle::new(
+                        (x + px.i(6), y + px.i(8)),
+                        px.n(5),
+                        c.filled(),
+                    ))
+                    .map_err(err)?;
+                legend
+                    .draw(&Text::new(
+                        label,
+                        (x + px.i(16), y + px.i(1)),
+                        px.font(13.0),
+                    ))
+                    .map_err(err)?;
+                x += px.i(label.len() as i32 * 8 + 24);
+            }
         }
         Ok(())
     }

@@ -1,0 +1,190 @@
+//! `inspect DIR --point N` reruns a scan's cell exactly: for a cell of every class found in
+//! a fresh map (cpu, f64), a map with diverging cells, a cpu-f32 map, and a continuation
+//! sweep (whose cells start where the previous one ended: the start state comes from
+//! hits.mcap), the inspected class is the class summary.csv gives the cell. `--at` finds the
+//! nearest cell.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+mod common;
+
+/// The first point of each period code in a scan's summary.csv.
+fn one_per_class(dir: &Path) -> BTreeMap<i32, u64> {
+    let mut m = BTreeMap::new();
+    for (p, c) in rotorsweep::sink::csv::read_summary_periods(&dir.join("summary.csv")).unwrap() {
+        m.entry(c).or_insert(p);
+    }
+    m
+}
+
+/// Inspect point `p` of `dir`; the stdout report.
+fn inspect(dir: &Path, p: u64, out: &Path) -> String {
+    let o = common::rotorsweep_ok(&[
+        "inspect",
+        dir.to_str().unwrap(),
+        "--point",
+        &p.to_string(),
+        "--out",
+        out.to_str().unwrap(),
+        "--force",
+    ]);
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Every class of `dir` inspected gives the scan's class; returns the codes seen.
+fn every_class_reproduces(dir: &Path, tmp: &Path) -> Vec<i32> {
+    let classes = one_per_class(dir);
+    for (&code, &p) in &classes {
+        let report = inspect(dir, p, &tmp.join("i"));
+        assert!(
+            report.contains("(same)"),
+            "code {code}, point {p}:\n{report}"
+        );
+    }
+    classes.into_keys().collect()
+}
+
+fn scan(args: &[&str], out: &Path) {
+    let mut a = vec!["scan"];
+    a.extend_from_slice(args);
+    a.extend(["--out", out.to_str().unwrap(), "--quiet"]);
+    common::rotorsweep_ok(&a);
+}
+
+#[test]
+fn inspect_point_reproduces_cells_of_every_class() {
+    let tmp = tempfile::tempdir().unwrap();
+    let t = tmp.path();
+    let m = t.join("m");
+    let common_flags = ["--transient", "150", "--record", "48"];
+    let mut a = vec![
+        "--axis",
+        "omega=0.3:3:24",
+        "--axis",
+        "k=0:5:20",
+        "--engine",
+        "cpu",
+    ];
+    a.extend(common_flags);
+    scan(&a, &m);
+    let mut seen = every_class_reproduces(&m, t);
+    let dv = t.join("dv");
+    let mut a = vec![
+        "--axis",
+        "u=0.05:1.2:12",
+        "--axis",
+        "omega=0.5:2:4",
+        "--engine",
+        "cpu",
+    ];
+    a.extend(common_flags);
+    scan(&a, &dv);
+    seen.extend(every_class_reproduces(&dv, t));
+    let f = t.join("f32");
+    let mut a = vec![
+        "--axis",
+        "omega=0.3:3:12",
+        "--axis",
+        "k=0:5:10",
+        "--engine",
+        "cpu-f32",
+    ];
+    a.extend(common_flags);
+    scan(&a, &f);
+    seen.extend(every_class_reproduces(&f, t));
+    let report = inspect(&f, 5, &t.join("i"));
+    assert!(report.contains("f32 RK4"), "{report}");
+    // Periodic, non-synchronous and diverged, and several periods.
+    assert!(seen.contains(&-1) && seen.contains(&0), "{seen:?}");
+    assert!(seen.iter().filter(|&&c| c > 0).count() >= 5, "{seen:?}");
+}
+
+#[test]
+fn inspect_point_reproduces_continuation_cells_from_their_recorded_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let b = tmp.path().join("b");
+    scan(
+        &[
+            "--axis",
+            "k=0:5:30",
+            "--set",
+            "omega=0.75",
+            "--continuation",
+            "--transient",
+            "150",
+            "--record",
+            "48",
+            "--engine",
+            "cpu",
+        ],
+        &b,
+    );
+    let classes = one_per_class(&b);
+    assert!(classes.len() >= 3, "{classes:?}");
+    // Every cell, not only one per class: each depends on the whole chain before it.
+    for p in 0..30 {
+        let report = inspect(&b, p, &tmp.path().join("i"));
+        assert!(report.contains("(same)"), "point {p}:\n{report}");
+    }
+    // The same cell from a fresh start is another run: the recorded start is what matters.
+    let o = common::rotorsweep_ok(&[
+        "inspect",
+        b.to_str().unwrap(),
+        "--at",
+        "k=2.9",
+        "--out",
+        tmp.path().join("at").to_str().unwrap(),
+    ]);
+    let report = String::from_utf8(o.stdout).unwrap();
+    assert!(report.contains("cell 17 of"), "{report}");
+}
+
+#[test]
+fn inspect_cell_flags_are_checked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let m = tmp.path().join("m");
+    scan(
+        &[
+            "--axis",
+            "omega=0.5:2:4",
+            "--axis",
+            "k=0:4:3",
+            "--transient",
+            "20",
+            "--record",
+            "40",
+            "--engine",
+            "cpu",
+        ],
+        &m,
+    );
+    let d = m.to_str().unwrap();
+    let out = tmp.path().join("i");
+    let o = out.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["inspect", d, "--point", "12", "--out", o],
+            "--point 12: allowed 0..=11",
+        ),
+        (
+            vec!["inspect", d, "--at", "omega=1", "--out", o],
+            "no value for axis k",
+        ),
+        (
+            vec!["inspect", d, "--at", "mu=1,k=1", "--out", o],
+            "--at mu: not an axis",
+        ),
+        (
+            vec!["inspect", d, "--point", "1", "--set", "mu=0.1", "--out", o],
+            "--set: not with",
+        ),
+        (vec!["inspect", d, "--out", o], "give --point N or --at"),
+    ] {
+        let r = common::rotorsweep(&args);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} created the output directory");
+    }
+}

@@ -1,0 +1,356 @@
+//! `rotorsweep view` in a real browser: Debian's chromium, headless, driven through the
+//! DevTools protocol by `tests/browser/view_check.mjs` (puppeteer-core). The page's hover
+//! readout is checked against summary.csv, its click panel against hits.mcap, and the
+//! command it prints for a zoomed region is run and must scan that region. Screenshots are
+//! kept under `target/tmp/view-screens/` (test artefacts).
+//!
+//! Needs node, `npm ci` in tests/browser and /usr/bin/chromium (or `CHROMIUM`); without
+//! them the test says SKIPPED loudly, and `ROTORSWEEP_REQUIRE_BROWSER=1` (CI) makes that a
+//! failure.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+mod common;
+
+const BROWSER_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/browser");
+
+/// The browser and the driver, or `None` after a loud skip notice.
+fn browser(test: &str) -> Option<PathBuf> {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let node = std::process::Command::new("node").arg("--version").output();
+    let missing = if !Path::new(&chromium).exists() {
+        Some(format!(
+            "no browser at {chromium} (apt-get install chromium)"
+        ))
+    } else if !node.is_ok_and(|o| o.status.success()) {
+        Some("no node".to_string())
+    } else if !Path::new(BROWSER_DIR)
+        .join("node_modules/puppeteer-core")
+        .exists()
+    {
+        Some("no puppeteer-core (npm ci in tests/browser)".to_string())
+    } else {
+        None
+    };
+    if let Some(why) = missing {
+        if std::env::var("ROTORSWEEP_REQUIRE_BROWSER").as_deref() == Ok("1") {
+            panic!("{test}: ROTORSWEEP_REQUIRE_BROWSER=1 but {why}");
+        }
+        eprintln!("\n==== SKIPPED {test}: {why} ====\n");
+        return None;
+    }
+    Some(Path::new(BROWSER_DIR).join("view_check.mjs"))
+}
+
+/// Drive `page` with `plan` (hover cells, click cell, zoom cell); what the page showed.
+fn drive(driver: &Path, page: &Path, shots: &Path, plan: serde_json::Value) -> serde_json::Value {
+    let o = std::process::Command::new("node")
+        .arg(driver)
+        .arg(page)
+        .arg(shots)
+        .arg(plan.to_string())
+        .current_dir(BROWSER_DIR)
+        .output()
+        .expect("node runs");
+    assert!(
+        o.status.success(),
+        "view_check.mjs: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let out: serde_json::Value = serde_json::from_slice(&o.stdout).expect("driver prints JSON");
+    assert_eq!(out["errors"], serde_json::json!([]), "page errors");
+    assert_eq!(
+        out["requests"],
+        serde_json::json!([]),
+        "the page reached out"
+    );
+    out
+}
+
+/// summary.csv as rows of column -> text.
+fn summary(dir: &Path) -> Vec<BTreeMap<String, String>> {
+    let mut r = csv::Reader::from_path(dir.join("summary.csv")).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+fn close(a: f64, b: f64, rel: f64) -> bool {
+    (a - b).abs() <= rel * b.abs() + 1e-7
+}
+
+/// The first recorded hit (x_J, y_J) of each point, from hits.mcap.
+fn first_hits(dir: &Path) -> BTreeMap<u64, (f64, f64)> {
+    let mut first = BTreeMap::new();
+    for ((p, _), s) in common::stored_hits(&dir.join("hits.mcap")) {
+        first
+            .entry(p)
+            .or_insert((f64::from_bits(s[2]), f64::from_bits(s[3])));
+    }
+    first
+}
+
+fn screens(test: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("view-screens")
+        .join(test)
+}
+
+/// The `--axis NAME=LO:HI:N` of a command: (LO, HI, N).
+fn axis_of(command: &str, name: &str) -> (f64, f64, u32) {
+    let prefix = format!("{name}=");
+    let text = command
+        .split(" --axis ")
+        .skip(1)
+        .find_map(|a| a.split(' ').next().and_then(|a| a.strip_prefix(&prefix)))
+        .unwrap_or_else(|| panic!("no --axis {name} in {command}"));
+    let v: Vec<&str> = text.split(':').collect();
+    (
+        v[0].parse().unwrap(),
+        v[1].parse().unwrap(),
+        v[2].parse().unwrap(),
+    )
+}
+
+/// Run a printed `rotorsweep scan ...` command with its `--out` replaced by `out`.
+fn run_printed(command: &str, out: &Path) {
+    let mut args: Vec<String> = command
+        .strip_prefix("rotorsweep ")
+        .expect("a rotorsweep command")
+        .split(' ')
+        .map(String::from)
+        .collect();
+    let o = args.iter().position(|a| a == "--out").expect("--out");
+    args[o + 1] = out.display().to_string();
+    args.push("--quiet".into());
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    common::rotorsweep_ok(&refs);
+}
+
+#[test]
+fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
+    let Some(driver) = browser("view_of_a_map_reads_like_its_files_in_a_real_browser") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("m");
+    let d = dir.to_str().unwrap();
+    common::rotorsweep_ok(&[
+        "scan",
+        "--axis",
+        "omega=0.3:3:24",
+        "--axis",
+        "k=0:5:20",
+        "--transient",
+        "150",
+        "--record",
+        "48",
+        "--lyapunov",
+        "--engine",
+        "cpu",
+        "--out",
+        d,
+        "--quiet",
+    ]);
+    common::rotorsweep_ok(&["view", d]);
+    let html = std::fs::read_to_string(dir.join("view.html")).unwrap();
+    assert!(!html.contains("src=\"http") && !html.contains("href=\"http"));
+    let rows = summary(&dir);
+    // Cells of every class in the map, and two corners.
+    let mut cells: BTreeMap<String, u64> = BTreeMap::new();
+    for (p, r) in rows.iter().enumerate() {
+        cells.entry(r["period"].clone()).or_insert(p as u64);
+    }
+    let mut points: Vec<u64> = cells.values().copied().collect();
+    points.extend([0, 24 * 20 - 1]);
+    assert!(cells.len() >= 4, "want several classes: {cells:?}");
+    let ij = |p: u64| serde_json::json!([p % 24, p / 24]);
+    let clicked = rows.iter().position(|r| r["period"] == "0").unwrap() as u64;
+    let zoom_at = 7 * 24 + 12;
+    let plan = serde_json::json!({
+        "hover": points.iter().map(|&p| ij(p)).collect::<Vec<_>>(),
+        "click": ij(clicked),
+        "zoom": ij(zoom_at),
+    });
+    let shots = screens("map");
+    let out = drive(&driver, &dir.join("view.html"), &shots, plan);
+    for (h, &p) in out["hover"].as_array().unwrap().iter().zip(&points) {
+        let r = &rows[p as usize];
+        assert_eq!(h["point"], p, "{h}");
+        assert_eq!(h["period"].to_string(), r["period"], "point {p}: {h}");
+        let shown = |k: &str| h["rows"][k].as_str().unwrap().parse::<f64>().unwrap();
+        assert!(close(shown("Ω"), r["omega"].parse().unwrap(), 1e-5), "{h}");
+        assert!(close(shown("K"), r["k"].parse().unwrap(), 1e-5), "{h}");
+        assert!(
+            close(shown("λ₁"), r["lyapunov"].parse().unwrap(), 1e-5),
+            "{h}"
+        );
+    }
+    // The click panel: the first 32 of 48 hits, the first one as hits.mcap has it.
+    let c = &out["click"];
+    assert_eq!(
+        (c["point"].as_u64(), c["count"].as_u64()),
+        (Some(clicked), Some(32)),
+        "{c}"
+    );
+    assert!(
+        c["head"].as_str().unwrap().contains("first 32 of 48"),
+        "{c}"
+    );
+    let line0 = c["list"].as_str().unwrap().lines().next().unwrap();
+    let xy: Vec<f64> = line0[3..].split(", ").map(|v| v.parse().unwrap()).collect();
+    let (x, y) = first_hits(&dir)[&clicked];
+    assert!(
+        close(xy[0], x, 1e-6) && close(xy[1], y, 1e-6),
+        "{line0} vs {x}, {y}"
+    );
+    // Zoomed in around a cell: a smaller region holding it, which the printed command scans.
+    let cmd = out["zoom"]["command"].as_str().unwrap();
+    let (o0, o1, no) = axis_of(cmd, "omega");
+    let (k0, k1, nk) = axis_of(cmd, "k");
+    let (zo, zk): (f64, f64) = (
+        rows[zoom_at as usize]["omega"].parse().unwrap(),
+        rows[zoom_at as usize]["k"].parse().unwrap(),
+    );
+    assert!(o0 <= zo && zo <= o1 && k0 <= zk && zk <= k1, "{cmd}");
+    assert!(no < 24 && nk < 20 && no > 1 && nk > 1, "{cmd}");
+    for flag in [
+        "--lyapunov",
+        "--engine cpu",
+        "--transient 150",
+        "--record 48",
+    ] {
+        assert!(cmd.contains(flag), "{flag} missing: {cmd}");
+    }
+    let rescan = tmp.path().join("zoom");
+    run_printed(cmd, &rescan);
+    let again = summary(&rescan);
+    assert_eq!(again.len() as u32, no * nk);
+    let first: f64 = again[0]["omega"].parse().unwrap();
+    assert!(close(first, o0, 1e-12), "{first} vs {o0}");
+    for shot in [
+        "view.png",
+        "view-click.png",
+        "view-zoom.png",
+        "view-lyapunov.png",
+    ] {
+        assert!(shots.join(shot).exists(), "{shot}");
+    }
+}
+
+#[test]
+fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
+    let test = "view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser";
+    let Some(driver) = browser(test) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("b");
+    let d = dir.to_str().unwrap();
+    common::rotorsweep_ok(&[
+        "scan",
+        "--axis",
+        "k=0:5:30",
+        "--set",
+        "omega=0.75",
+        "--continuation",
+        "--transient",
+        "150",
+        "--record",
+        "20",
+        "--max-period",
+        "8",
+        "--engine",
+        "cpu",
+        "--out",
+        d,
+        "--quiet",
+    ]);
+    common::rotorsweep_ok(&["view", d]);
+    let rows = summary(&dir);
+    let plan = serde_json::json!({ "hover": [[3, 0], [17, 0]], "click": [17, 0], "zoom": [10, 0] });
+    let out = drive(&driver, &dir.join("view.html"), &screens("sweep"), plan);
+    for (h, p) in out["hover"].as_array().unwrap().iter().zip([3usize, 17]) {
+        assert_eq!(h["point"], p);
+        assert_eq!(h["period"].to_string(), rows[p]["period"]);
+    }
+    assert_eq!(out["click"]["count"], 20);
+    let cmd = out["zoom"]["command"].as_str().unwrap();
+    // omega = 0.75 is the seed value, so no --set is needed for it.
+    assert!(
+        cmd.contains("--continuation") && cmd.contains("--max-period 8"),
+        "{cmd}"
+    );
+    let (k0, k1, n) = axis_of(cmd, "k");
+    assert!(k0 > 0.0 && k1 < 5.0 && n < 30, "{cmd}");
+    run_printed(cmd, &tmp.path().join("zoom"));
+}
+
+/// The committed 256 x 256 map of `results/map-omega-k` (scanned with --no-hits): its page
+/// opens, every hovered cell reads as summary.csv says, the click panel says there are no
+/// hits, and the zoomed command covers the zoomed cell.
+#[test]
+fn view_of_the_results_map_omega_k_in_a_real_browser() {
+    let test = "view_of_the_results_map_omega_k_in_a_real_browser";
+    let Some(driver) = browser(test) else {
+        return;
+    };
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/map-omega-k");
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("map-omega-k");
+    std::fs::create_dir(&dir).unwrap();
+    for f in ["scan.json", "summary.csv"] {
+        std::fs::copy(src.join(f), dir.join(f)).unwrap();
+    }
+    common::rotorsweep_ok(&["view", dir.to_str().unwrap()]);
+    let rows = summary(&dir);
+    assert_eq!(rows.len(), 256 * 256);
+    let mut cells: BTreeMap<String, u64> = BTreeMap::new();
+    for (p, r) in rows.iter().enumerate() {
+        cells.entry(r["period"].clone()).or_insert(p as u64);
+    }
+    let mut points: Vec<u64> = cells.values().copied().take(12).collect();
+    points.extend([0, 255, 256 * 255, 256 * 256 - 1, 128 * 256 + 77]);
+    let ij = |p: u64| serde_json::json!([p % 256, p / 256]);
+    let zoom_at = 128 * 256 + 77;
+    let plan = serde_json::json!({
+        "hover": points.iter().map(|&p| ij(p)).collect::<Vec<_>>(),
+        "click": ij(zoom_at),
+        "zoom": ij(zoom_at),
+    });
+    let out = drive(
+        &driver,
+        &dir.join("view.html"),
+        &screens("map-omega-k"),
+        plan,
+    );
+    eprintln!("results/map-omega-k view ready in {} ms", out["ready_ms"]);
+    for (h, &p) in out["hover"].as_array().unwrap().iter().zip(&points) {
+        assert_eq!(h["point"], p, "{h}");
+        assert_eq!(h["period"].to_string(), rows[p as usize]["period"], "{h}");
+        let omega: f64 = h["rows"]["Ω"].as_str().unwrap().parse().unwrap();
+        assert!(close(
+            omega,
+            rows[p as usize]["omega"].parse().unwrap(),
+            1e-5
+        ));
+    }
+    assert_eq!(out["click"]["count"], 0);
+    assert!(out["click"]["head"].as_str().unwrap().contains("--no-hits"));
+    let cmd = out["zoom"]["command"].as_str().unwrap();
+    let (o0, o1, n) = axis_of(cmd, "omega");
+    let zo: f64 = rows[zoom_at as usize]["omega"].parse().unwrap();
+    assert!(o0 <= zo && zo <= o1 && n > 1 && n < 256, "{cmd}");
+    // mu = 0.2 is the seed value: no --set for it.
+    assert!(
+        cmd.contains("--engine gpu") && !cmd.contains("--set"),
+        "{cmd}"
+    );
+}
