@@ -31,6 +31,56 @@ use crate::plan::{Axis, Plan, StartRange, Starts};
 /// `docs/performance.md`).
 pub const FLOPS_PER_LANE_STEP: f64 = 450.0;
 
+/// The plan `bench --emulate` schedules: a `grid` x `grid` Omega x K map, Omega 0.05..5
+/// (steps per period vary a hundredfold), K 0..5, the default numerics without early exit.
+pub fn emulated_plan(grid: u32) -> Plan {
+    let mut plan = Plan::new(vec![
+        Axis::linear("omega", 0.05, 5.0, grid),
+        Axis::linear("k", 0.0, 5.0, grid),
+    ]);
+    plan.numerics.early_exit = false;
+    plan
+}
+
+/// The GPU schedule of [`emulated_plan`] on `lanes` lanes in flight: the bucket engine as
+/// built (tiles of `tile_points`) and the work-queue design
+/// ([`crate::engine::gpu::schedule`]).
+pub fn emulate(
+    grid: u32,
+    lanes: u32,
+    tile_points: u64,
+) -> Vec<crate::engine::gpu::schedule::Emulated> {
+    use crate::engine::gpu::schedule::{buckets, work_queue};
+    let plan = emulated_plan(grid);
+    vec![
+        buckets(&plan, lanes, tile_points),
+        work_queue(&plan, lanes, false),
+        work_queue(&plan, lanes, true),
+    ]
+}
+
+/// The emulated schedules as a Markdown table.
+pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> String {
+    let mut s = String::from(
+        "| design | lanes cap | points | dispatches | lane utilisation | mean lanes in flight | \
+         max lanes in flight | readback B / lane-step |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {} | {} | {} | {:.1} % | {:.0} | {} | {:.2e} |\n",
+            r.design,
+            r.lanes_cap,
+            r.points,
+            r.dispatches,
+            100.0 * r.lane_utilisation,
+            r.mean_lanes_in_flight,
+            r.max_lanes_in_flight,
+            r.readback_bytes_per_lane_step
+        );
+    }
+    s
+}
+
 /// One row of the table.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {

@@ -192,6 +192,8 @@ pub struct Request<'a> {
     pub stat: &'a str,
     pub bins: u32,
     pub force: bool,
+    /// How its figures look.
+    pub look: &'a crate::sink::figure::Look,
 }
 
 /// Reduce `dir` as `req` says into `out` (absent or empty, or `force`).
@@ -236,11 +238,17 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     let map = match kept.axes.len() {
         2 => {
             let title = format!("{stat_text} over {}", over.join(", "));
-            Some(draw_map(&plan, &kept.axes, &values, &title, out)?)
+            Some(draw_map(
+                &plan,
+                &kept.axes,
+                &values,
+                (&title, req.look),
+                out,
+            )?)
         }
         _ => None,
     };
-    let figures = sample_figures(&plan, &rows, bins, out)?;
+    let figures = sample_figures(&plan, &rows, (bins, req.look), out)?;
     let reduced = Reduced {
         figures,
         source: dir.display().to_string(),
@@ -466,7 +474,7 @@ fn draw_map(
     plan: &Plan,
     axes: &[Axis],
     values: &BTreeMap<Vec<u32>, f64>,
-    stat: &str,
+    (stat, look): (&str, &crate::sink::figure::Look),
     out: &Path,
 ) -> anyhow::Result<String> {
     let (nx, ny) = (axes[0].count as usize, axes[1].count as usize);
@@ -492,14 +500,7 @@ fn draw_map(
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
     let grid = crate::sink::png::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
-    crate::sink::basins::scalar_map(
-        plan,
-        &grid,
-        &grid_values,
-        (lo, hi),
-        &crate::sink::figure::Look::default(),
-        &path,
-    )?;
+    crate::sink::basins::scalar_map(plan, &grid, &grid_values, (lo, hi), look, &path)?;
     Ok(name.to_string())
 }
 
@@ -515,7 +516,12 @@ fn code(r: &Row) -> i32 {
 /// For a point list or sample: `pairs.png` (every pair of varied parameters, a point per
 /// row coloured by class) and `class_fractions.csv` (per parameter, in `bins` bins, the
 /// fraction of points in each class bucket of the period map).
-fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::Result<Vec<String>> {
+fn sample_figures(
+    plan: &Plan,
+    rows: &[Row],
+    (bins, look): (u32, &crate::sink::figure::Look),
+    out: &Path,
+) -> anyhow::Result<Vec<String>> {
     let Some(ps) = &plan.points else {
         return Ok(Vec::new());
     };
@@ -573,8 +579,7 @@ fn sample_figures(plan: &Plan, rows: &[Row], bins: u32, out: &Path) -> anyhow::R
             .iter()
             .map(|r| (names.iter().map(|n| r.params[n]).collect(), code(r)))
             .collect();
-        let look = crate::sink::figure::Look::default();
-        crate::sink::png::pairs_figure(&names, &points, &look, &out.join(crate::outputs::PAIRS))?;
+        crate::sink::png::pairs_figure(&names, &points, look, &out.join(crate::outputs::PAIRS))?;
         written.push(crate::outputs::PAIRS.to_string());
     }
     Ok(written)

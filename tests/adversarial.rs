@@ -877,6 +877,14 @@ fn cases() -> Vec<Case> {
             needle: "--classes '0'",
         },
         Case {
+            what: "bench --emulate --lanes-in-flight 10",
+            on: On::Fresh,
+            args: &["bench", "--emulate", "--lanes-in-flight", "10"],
+            prep: nothing,
+            code: 2,
+            needle: "--lanes-in-flight 10: allowed 64..=16777216",
+        },
+        Case {
             what: "bench: --points 2",
             on: On::Fresh,
             args: &["bench", "--points", "2"],

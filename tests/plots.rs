@@ -251,3 +251,126 @@ fn lyapunov_map_and_curve_render() {
     let (w, h, _) = decode(&b.join("bifurcation_xj.png"));
     assert_eq!((w, h), (1400, 1060));
 }
+
+/// The pHYs resolution of a PNG in pixels per metre, and its size.
+fn resolution(path: &Path) -> (u32, u32, u32) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let r = dec.read_info().unwrap();
+    let info = r.info();
+    let dims = info.pixel_dims.expect("pHYs chunk");
+    (info.width, info.height, dims.xppu)
+}
+
+#[test]
+fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let o = out.to_str().unwrap();
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "omega=0.3:3:24",
+        "--axis",
+        "k=0:5:20",
+        "--transient",
+        "150",
+        "--record",
+        "48",
+        "--engine",
+        "cpu",
+        "--out",
+        o,
+        "--quiet",
+    ]);
+    // Every figure has its SVG.
+    let svg = std::fs::read_to_string(out.join("period_map.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("Ω"),
+        "{}",
+        &svg[..80]
+    );
+    // --size and --dpi: the PNG is size x dpi / 100 with the resolution recorded; the SVG
+    // keeps the size.
+    rotorsweep(&["plot", o, "--size", "800x600", "--dpi", "200"]);
+    let (w, h, ppm) = resolution(&out.join("period_map.png"));
+    assert_eq!((w, h), (1600, 1200));
+    assert_eq!(ppm, (200.0f64 / 0.0254).round() as u32);
+    let svg = std::fs::read_to_string(out.join("period_map.svg")).unwrap();
+    assert!(svg.contains("width=\"800\"") && svg.contains("height=\"600\""));
+    // --classes: listed periods keep their colours, the others are the "other" grey.
+    rotorsweep(&["plot", o, "--classes", "1,2,4,8,16"]);
+    let palette: Palette = "1,2,4,8,16".parse().unwrap();
+    let (_, _, hist) = decode(&out.join("period_map.png"));
+    let c = codes(&out);
+    let others = c
+        .iter()
+        .filter(|&&p| p > 0 && ![1, 2, 4, 8, 16].contains(&p))
+        .count();
+    assert!(others > 0, "want periods outside the list: {c:?}");
+    let grey = rotorsweep::sink::figure::OTHER_COLOR;
+    let px = hist.get(&[grey.0, grey.1, grey.2]).copied().unwrap_or(0);
+    assert!(
+        px >= others as u64 * 24 * 24 * 9 / 10,
+        "{others} other cells, {px} grey px"
+    );
+    assert_eq!(palette.bucket(6), 5);
+    // A zoomed map: its own file, fewer cells.
+    rotorsweep(&["plot", o, "--range", "omega=1:2", "--range", "k=1:3"]);
+    let (wz, _, _) = decode(&out.join("period_map_omega_1_2_k_1_3.png"));
+    assert!(wz > 300);
+    // An empty range is an error naming the data's span, and draws nothing.
+    let before = std::fs::metadata(out.join("period_map.png"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let r = common::rotorsweep(&["plot", o, "--range", "k=7:9"]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("no value of k in it (the data span 0..5)"),
+        "{err}"
+    );
+    let after = std::fs::metadata(out.join("period_map.png"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    assert_eq!(before, after);
+}
+
+#[test]
+fn plot_works_on_a_reclassify_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b");
+    let o = out.to_str().unwrap();
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "k=0:5:20",
+        "--continuation",
+        "--transient",
+        "100",
+        "--record",
+        "40",
+        "--engine",
+        "cpu",
+        "--out",
+        o,
+        "--quiet",
+    ]);
+    let again = dir.path().join("re");
+    let hits = out.join("hits.mcap");
+    rotorsweep(&[
+        "reclassify",
+        hits.to_str().unwrap(),
+        "--tol",
+        "1e-3",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(again.join("scan.json").exists());
+    rotorsweep(&["plot", again.to_str().unwrap()]);
+    let (w, _, _) = decode(&again.join("bifurcation_xj.png"));
+    assert_eq!(w, 1400);
+    rotorsweep(&["view", again.to_str().unwrap()]);
+    assert!(again.join("view.html").exists());
+}

@@ -130,6 +130,20 @@ pub struct BenchArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Integrate nothing: compute the GPU schedule of a GRID x GRID Omega x K map
+    /// (Omega 0.05..5, the default transient and record) on a device of --lanes-in-flight
+    /// lanes, as the engine builds it and as the work-queue design would.
+    #[arg(long)]
+    pub emulate: bool,
+    /// With --emulate: lanes a dispatch may hold (a discrete GPU: 2^18 and more).
+    #[arg(long, default_value_t = 1 << 18, requires = "emulate")]
+    pub lanes_in_flight: u32,
+    /// With --emulate: the map's side.
+    #[arg(long, default_value_t = 1024, requires = "emulate")]
+    pub grid: u32,
+    /// With --emulate: points per tile.
+    #[arg(long, default_value_t = 1 << 18, requires = "emulate")]
+    pub tile_points: u64,
 }
 
 #[derive(Debug, Args)]
@@ -273,6 +287,8 @@ pub struct ReduceArgs {
     /// Bins per remaining parameter of a point list or sample.
     #[arg(long, default_value_t = 16)]
     pub bins: u32,
+    #[command(flatten)]
+    pub figure: FigureArgs,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,

@@ -7,6 +7,9 @@ use rotorsweep::InputError;
 use crate::cli::BenchArgs;
 
 pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
+    if a.emulate {
+        return emulate(&a, out);
+    }
     if a.points < 4 || a.periods < 4 {
         return Err(InputError::new("bench: --points >= 4 and --periods >= 4").into());
     }
@@ -23,6 +26,29 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {
         write!(out, "{}", rotorsweep::bench::markdown(&rows))?;
+    }
+    Ok(())
+}
+
+/// `bench --emulate`: the schedule of a big map on a device of many lanes, no integration.
+fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
+    let bad = |flag: &str, v: u64, lo: u64, hi: u64| {
+        InputError::new(format!("bench {flag} {v}: allowed {lo}..={hi}"))
+    };
+    if !(64..=1 << 24).contains(&a.lanes_in_flight) {
+        return Err(bad("--lanes-in-flight", a.lanes_in_flight as u64, 64, 1 << 24).into());
+    }
+    if !(2..=4096).contains(&a.grid) {
+        return Err(bad("--grid", a.grid as u64, 2, 4096).into());
+    }
+    if !(1..=1 << 24).contains(&a.tile_points) {
+        return Err(bad("--tile-points", a.tile_points, 1, 1 << 24).into());
+    }
+    let rows = rotorsweep::bench::emulate(a.grid, a.lanes_in_flight, a.tile_points);
+    if a.json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
+    } else {
+        write!(out, "{}", rotorsweep::bench::emulated_markdown(&rows))?;
     }
     Ok(())
 }

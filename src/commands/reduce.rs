@@ -9,11 +9,13 @@ use rotorsweep::reduce::{reduce, Request};
 use crate::cli::ReduceArgs;
 
 pub fn run(a: ReduceArgs, out: &mut String) -> anyhow::Result<()> {
+    let look = a.figure.look()?;
     let req = Request {
         over: &a.over,
         stat: &a.stat,
         bins: a.bins,
         force: a.force,
+        look: &look,
     };
     let r = reduce(&a.dir, &req, &a.out)?;
     writeln!(

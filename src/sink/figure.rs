@@ -228,7 +228,15 @@ pub fn symbol(name: &str) -> String {
         "vyd" => "y_D′",
         "vxj" => "x_J′",
         "vyj" => "y_J′",
-        other => other,
+        // An initial-state axis (`xj0`): the component at τ = 0.
+        other => {
+            return match other.strip_suffix('0') {
+                Some(state) if crate::model::STATE_NAMES.contains(&state) => {
+                    format!("{}(0)", symbol(state))
+                }
+                _ => other.to_string(),
+            }
+        }
     };
     s.to_string()
 }
@@ -508,6 +516,8 @@ mod tests {
         assert_eq!(symbol("omega"), "Ω");
         assert_eq!(symbol("xj"), "x_J");
         assert_eq!(symbol("vyd"), "y_D′");
+        assert_eq!(symbol("xj0"), "x_J(0)");
+        assert_eq!(symbol("freq_ratio"), "ω_n/ω_r");
         assert_eq!(wrap("a  bb  ccc", "  ", 6), ["a  bb", "ccc"]);
     }
 }

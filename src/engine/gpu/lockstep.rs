@@ -25,6 +25,10 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::device::GpuContext;
+use super::schedule::{
+    DispatchStats, BUCKET_SPREAD, CLOCK_BYTES, HIT_BYTES, LNSUM_BYTES, MAX_SLOTS,
+    MAX_STEPS_PER_DISPATCH, STATE_BYTES, STATUS_BYTES, SUBMISSION_LANE_STEPS,
+};
 use crate::engine::run::{group_by_n, run_by_position, PositionJob, Stop};
 use crate::engine::settle::SettleRule;
 use crate::engine::PointRun;
@@ -47,19 +51,6 @@ pub const TANGENT_SHADER_SOURCE: &str = concat!(
     "\n",
     include_str!("../../../shaders/tangent.wgsl")
 );
-
-/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
-/// shader's loops after 65535 iterations per invocation, so this must stay well below that
-/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
-pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
-
-/// Lanes whose N differ by up to this factor share a bucket (the faster ones idle at most
-/// `1 - 1/BUCKET_SPREAD` of the time at chunk ends). Exact-N buckets would leave a 256-value
-/// Omega axis with 256 tiny dispatch streams.
-pub const BUCKET_SPREAD: f64 = 1.08;
-
-/// Most recorded periods per readback chunk.
-const MAX_SLOTS: u32 = 64;
 
 const WORKGROUP: u32 = 64;
 
@@ -118,17 +109,9 @@ struct Buffers {
     bind_group: wgpu::BindGroup,
 }
 
-/// Bytes per lane of the per-lane buffers, as the shader declares them.
-const STATE_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>; as many again for early exit's
-                                         // reference hits, after all lanes' states
 /// Early exit's per-lane vec4 after the reference hits (x: the last return's distance).
 const SETTLE_AUX_BYTES: u64 = 16;
-const CLOCK_BYTES: u64 = 16; // vec4<u32>: step within the period, period, early exit's two
-const STATUS_BYTES: u64 = 4; // u32: 0 live, 1 + the period it diverged in
 const TANGENT_BYTES: u64 = DIM as u64 * 4; // two vec4<f32>
-const LNSUM_BYTES: u64 = 8; // vec2<f32>: sum of ln |v|, periods counted
-/// Bytes of one lane's hit in one slot.
-const HIT_BYTES: u64 = DIM as u64 * 4;
 
 /// Copies a submission ends with (into the staging buffer, for a read).
 type Readback<'a> = dyn Fn(&mut wgpu::CommandEncoder, &Buffers) + 'a;
@@ -235,23 +218,6 @@ pub struct Lockstep {
     /// What the last [`Lockstep::run`] issued.
     pub stats: std::cell::Cell<DispatchStats>,
 }
-
-/// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
-/// were and how much was read back.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
-pub struct DispatchStats {
-    pub dispatches: u64,
-    /// Lane-step slots issued: lanes x steps of every dispatch (a lane past its period end
-    /// idles through the rest of its slots).
-    pub lane_slots: u64,
-    /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
-    pub lanes: u64,
-    pub readback_bytes: u64,
-}
-
-/// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
-/// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
-pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
 
 fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
@@ -687,12 +653,12 @@ impl Lockstep {
         };
         let q = &self.ctx.queue;
         q.write_buffer(&b.uniform, 0, bytemuck::bytes_of(&params));
-        let dispatches = ((period_end - from) as u64 * bucket.n_max as u64)
-            .div_ceil(MAX_STEPS_PER_DISPATCH as u64) as u32;
+        let sub = super::schedule::submission(bucket.lanes, bucket.n_max, period_end - from);
+        let dispatches = sub.dispatches as u32;
         let mut st = self.stats.get();
-        st.dispatches += dispatches as u64;
-        st.lanes += dispatches as u64 * bucket.lanes as u64;
-        st.lane_slots += dispatches as u64 * bucket.lanes as u64 * MAX_STEPS_PER_DISPATCH as u64;
+        st.dispatches += sub.dispatches;
+        st.lanes += sub.lanes;
+        st.lane_slots += sub.lane_slots;
         self.stats.set(st);
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         self.encode_steps(&mut enc, bucket.lanes, dispatches, numerics.lyapunov);

@@ -5,6 +5,8 @@
 //! - [`device`]: finding adapters and opening a device ([`GpuContext`]), separate from the
 //!   work so tests and benches can open one device and pass it in;
 //! - [`lockstep`]: the shaders, pipeline, buffers and the host-side schedule of dispatches;
+//! - [`schedule`]: that schedule computed without a device, for any number of lanes in
+//!   flight (`bench --emulate`), and the work-queue design's prediction;
 //! - here: [`GpuEngine`], the two behind the [`Engine`] trait.
 //!
 //! The shader is `shaders/model.wgsl` (the twin of `src/model.rs`) followed by
@@ -17,12 +19,11 @@ use crate::plan::{Plan, Tile};
 
 pub mod device;
 pub mod lockstep;
+pub mod schedule;
 
 pub use device::{list_adapters, AdapterSummary, GpuContext, GpuError};
-pub use lockstep::{
-    DispatchParams, DispatchStats, Lane, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH, SHADER_SOURCE,
-    TANGENT_SHADER_SOURCE,
-};
+pub use lockstep::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 
 /// The GPU engine: a device plus the compiled pipeline.
 pub struct GpuEngine {

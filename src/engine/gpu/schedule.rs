@@ -1,0 +1,289 @@
+//! What the GPU engine's dispatches would be on a device with a given number of lanes in
+//! flight, computed without a device: `rotorsweep bench --emulate --lanes-in-flight L`.
+//!
+//! Lavapipe fills its two cores with 64 lanes, so it cannot show how a discrete GPU (about
+//! 270,000 resident threads on an H100) would be used. The schedule of the lockstep engine
+//! is a function of the plan alone when every point runs its whole transient (early exit
+//! off): sort each tile's points by steps per period N, cut buckets within
+//! [`super::BUCKET_SPREAD`] of at most `L` lanes, and issue each bucket's periods as
+//! dispatches of [`super::MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the same accounting
+//! `lockstep.rs` keeps while it runs). [`buckets`] replays that; [`work_queue`] predicts the
+//! persistent-lane design of issue 14 item 1 (each of `L` lanes takes the next point, longest
+//! first, when its point ends), which is not built yet.
+//!
+//! Figures: lane utilisation = useful lane-steps / lane-step slots issued (a lane past the
+//! end of its work idles through the rest of a dispatch); lanes in flight per dispatch; and
+//! readback bytes per useful lane-step (hits and status words of each recorded chunk, and
+//! the final states).
+
+use serde::Serialize;
+
+use crate::integrate::rk4::steps_per_period;
+use crate::model::DIM;
+use crate::plan::Plan;
+
+/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
+/// shader's loops after 65535 iterations per invocation, so this must stay well below that
+/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
+pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
+
+/// Lanes whose N differ by up to this factor share a bucket (the faster ones idle at most
+/// `1 - 1/BUCKET_SPREAD` of the time at chunk ends). Exact-N buckets would leave a 256-value
+/// Omega axis with 256 tiny dispatch streams.
+pub const BUCKET_SPREAD: f64 = 1.08;
+
+/// Most recorded periods per readback chunk.
+pub const MAX_SLOTS: u32 = 64;
+
+/// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
+/// were and how much was read back.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct DispatchStats {
+    pub dispatches: u64,
+    /// Lane-step slots issued: lanes x steps of every dispatch (a lane past its period end
+    /// idles through the rest of its slots).
+    pub lane_slots: u64,
+    /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
+    pub lanes: u64,
+    pub readback_bytes: u64,
+}
+
+/// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
+/// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
+pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
+
+// Bytes per lane of the per-lane buffers that cross to the host, as the shader declares
+// them (`lockstep.rs` lays its buffers out with these).
+/// A lane's state: two vec4<f32> (early exit keeps as many again for its reference hits,
+/// after all lanes' states).
+pub const STATE_BYTES: u64 = DIM as u64 * 4;
+/// vec4<u32>: step within the period, period, early exit's two words.
+pub const CLOCK_BYTES: u64 = 16;
+/// u32: 0 live, 1 + the period it diverged in.
+pub const STATUS_BYTES: u64 = 4;
+/// vec2<f32>: sum of ln |v|, periods counted.
+pub const LNSUM_BYTES: u64 = 8;
+/// Bytes of one lane's hit in one slot.
+pub const HIT_BYTES: u64 = DIM as u64 * 4;
+
+/// Bytes of the final read per lane: state, clock, status and Lyapunov sums, as
+/// `lockstep.rs` lays them out.
+const FINAL_BYTES: u64 = STATE_BYTES + CLOCK_BYTES + STATUS_BYTES + LNSUM_BYTES;
+
+/// The dispatches of one submission: `periods` periods of a bucket of `lanes` lanes whose
+/// largest N is `n_max`, in dispatches of [`MAX_STEPS_PER_DISPATCH`] steps.
+pub fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
+    let dispatches = (periods as u64 * n_max as u64).div_ceil(MAX_STEPS_PER_DISPATCH as u64);
+    DispatchStats {
+        dispatches,
+        lanes: dispatches * lanes as u64,
+        lane_slots: dispatches * lanes as u64 * MAX_STEPS_PER_DISPATCH as u64,
+        readback_bytes: 0,
+    }
+}
+
+fn add(a: &mut DispatchStats, b: DispatchStats) {
+    a.dispatches += b.dispatches;
+    a.lanes += b.lanes;
+    a.lane_slots += b.lane_slots;
+    a.readback_bytes += b.readback_bytes;
+}
+
+/// An emulated schedule's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct Emulated {
+    /// `buckets` (the engine as built) or `work-queue` (the persistent-lane design).
+    pub design: &'static str,
+    pub lanes_cap: u32,
+    pub points: u64,
+    pub dispatches: u64,
+    pub useful_lane_steps: u64,
+    pub lane_slots: u64,
+    pub lane_utilisation: f64,
+    pub mean_lanes_in_flight: f64,
+    pub max_lanes_in_flight: u64,
+    pub readback_bytes_per_lane_step: f64,
+}
+
+impl Emulated {
+    fn of(
+        design: &'static str,
+        lanes_cap: u32,
+        points: u64,
+        useful: u64,
+        s: DispatchStats,
+        max_lanes: u64,
+    ) -> Self {
+        Emulated {
+            design,
+            lanes_cap,
+            points,
+            dispatches: s.dispatches,
+            useful_lane_steps: useful,
+            lane_slots: s.lane_slots,
+            lane_utilisation: useful as f64 / s.lane_slots.max(1) as f64,
+            mean_lanes_in_flight: s.lanes as f64 / s.dispatches.max(1) as f64,
+            max_lanes_in_flight: max_lanes,
+            readback_bytes_per_lane_step: s.readback_bytes as f64 / useful.max(1) as f64,
+        }
+    }
+}
+
+/// Steps per period of every point of a fresh `plan`, in point order.
+fn steps(plan: &Plan) -> Vec<u32> {
+    (0..plan.n_points())
+        .map(|i| steps_per_period(plan.point_params(i).period(), plan.numerics.max_step))
+        .collect()
+}
+
+/// The lockstep engine's schedule of `plan` (fresh starts, whole transient) in tiles of
+/// `tile_points` points on a device of `lanes_cap` lanes per bucket.
+pub fn buckets(plan: &Plan, lanes_cap: u32, tile_points: u64) -> Emulated {
+    let n_all = steps(plan);
+    let periods = plan.numerics.transient + plan.numerics.record;
+    let (mut total, mut useful, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
+    for tile in n_all.chunks(tile_points.max(1) as usize) {
+        let mut n: Vec<u32> = tile.to_vec();
+        n.sort_unstable();
+        let mut i = 0;
+        while i < n.len() {
+            let mut e = i + 1;
+            while e < n.len()
+                && e - i < lanes_cap as usize
+                && n[e] as f64 <= n[i] as f64 * BUCKET_SPREAD
+            {
+                e += 1;
+            }
+            let (lanes, n_max) = ((e - i) as u32, n[e - 1]);
+            useful += n[i..e].iter().map(|&x| x as u64).sum::<u64>() * periods as u64;
+            add(&mut total, bucket(plan, lanes, n_max));
+            max_lanes = max_lanes.max(lanes as u64);
+            i = e;
+        }
+    }
+    Emulated::of(
+        "buckets",
+        lanes_cap,
+        plan.n_points(),
+        useful,
+        total,
+        max_lanes,
+    )
+}
+
+/// One bucket's submissions: the transient in pieces, the recorded periods in chunks, each
+/// chunk read back, then the final read.
+fn bucket(plan: &Plan, lanes: u32, n_max: u32) -> DispatchStats {
+    let n = &plan.numerics;
+    let piece = (SUBMISSION_LANE_STEPS / (lanes as u64 * n_max as u64).max(1))
+        .clamp(1, u32::MAX as u64) as u32;
+    let mut s = DispatchStats::default();
+    let mut p = 0;
+    while p < n.transient {
+        let e = (p + piece).min(n.transient);
+        add(&mut s, submission(lanes, n_max, e - p));
+        p = e;
+    }
+    let total = n.transient + n.record;
+    while p < total {
+        let e = (p + MAX_SLOTS.min(piece)).min(total);
+        add(&mut s, submission(lanes, n_max, e - p));
+        s.readback_bytes += lanes as u64 * ((e - p) as u64 * HIT_BYTES + STATUS_BYTES);
+        p = e;
+    }
+    s.readback_bytes += lanes as u64 * FINAL_BYTES;
+    s
+}
+
+/// The persistent-lane design: `lanes_cap` lanes, each taking the next point (longest
+/// first) as soon as its point ends; dispatches of [`MAX_STEPS_PER_DISPATCH`] steps run
+/// until the last lane finishes, and the hits go through a ring buffer read once per
+/// dispatch. With `compact`, a dispatch is issued only for the lanes that still have work
+/// at its start (a lane whose queue ran dry costs nothing); without, every dispatch holds
+/// all lanes.
+pub fn work_queue(plan: &Plan, lanes_cap: u32, compact: bool) -> Emulated {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let periods = (plan.numerics.transient + plan.numerics.record) as u64;
+    let mut work: Vec<u64> = steps(plan).iter().map(|&n| n as u64 * periods).collect();
+    work.sort_unstable_by(|a, b| b.cmp(a));
+    let lanes = (lanes_cap as usize).min(work.len()).max(1);
+    // Each lane's finishing step; the next point goes to the lane that frees first.
+    let mut free: BinaryHeap<Reverse<u64>> = (0..lanes).map(|_| Reverse(0)).collect();
+    for w in &work {
+        let Reverse(t) = free.pop().expect("lanes");
+        free.push(Reverse(t + w));
+    }
+    let mut finish: Vec<u64> = free.into_iter().map(|r| r.0).collect();
+    finish.sort_unstable();
+    let step = MAX_STEPS_PER_DISPATCH as u64;
+    let dispatches = finish.last().copied().unwrap_or(0).div_ceil(step);
+    // Lanes live at the start of each dispatch (finish later than its first step).
+    let live_lanes: u64 = match compact {
+        false => dispatches * lanes as u64,
+        true => (0..dispatches)
+            .map(|d| (finish.len() - finish.partition_point(|&f| f <= d * step)) as u64)
+            .sum(),
+    };
+    let useful: u64 = work.iter().sum();
+    let record = plan.numerics.record as u64 * plan.n_points();
+    let s = DispatchStats {
+        dispatches,
+        lanes: live_lanes,
+        lane_slots: live_lanes * step,
+        readback_bytes: record * HIT_BYTES + plan.n_points() * FINAL_BYTES,
+    };
+    let design = if compact {
+        "work-queue, compacted"
+    } else {
+        "work-queue"
+    };
+    Emulated::of(design, lanes_cap, plan.n_points(), useful, s, lanes as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::Axis;
+
+    fn plan(n: u32) -> Plan {
+        let mut p = Plan::new(vec![
+            Axis::linear("omega", 0.05, 5.0, n),
+            Axis::linear("k", 0.0, 5.0, n),
+        ]);
+        p.numerics.transient = 100;
+        p.numerics.record = 64;
+        p
+    }
+
+    #[test]
+    fn one_bucket_of_equal_n_is_fully_used_but_for_the_last_dispatch() {
+        let s = submission(100, 1000, 64);
+        assert_eq!(s.dispatches, (64 * 1000u64).div_ceil(8192));
+        assert_eq!(s.lane_slots, s.dispatches * 100 * 8192);
+    }
+
+    #[test]
+    fn buckets_are_small_on_a_wide_omega_range_and_the_queue_keeps_lanes_full() {
+        let p = plan(128);
+        let b = buckets(&p, 1 << 18, 1 << 18);
+        // Omega spans a factor 100: ln 100 / ln 1.08 = 60 buckets for 16384 points.
+        assert!(b.mean_lanes_in_flight < 1000.0, "{b:?}");
+        assert!(
+            b.lane_utilisation > 0.8 && b.lane_utilisation < 1.0,
+            "{b:?}"
+        );
+        let q = work_queue(&p, 256, false);
+        assert_eq!(q.useful_lane_steps, b.useful_lane_steps);
+        assert_eq!(q.max_lanes_in_flight, 256);
+        assert!(q.lane_utilisation > 0.9, "{q:?}");
+        // One lane per point: nothing to balance, the longest point (Omega = 0.05, N 100
+        // times Omega = 5's) holds the dispatches while the others idle; compaction issues
+        // slots only for live lanes.
+        let one = work_queue(&p, 1 << 20, false);
+        assert!(one.lane_utilisation < 0.2, "{one:?}");
+        let c = work_queue(&p, 1 << 20, true);
+        assert!(c.lane_utilisation > 0.9, "{c:?}");
+        assert!(c.mean_lanes_in_flight < one.mean_lanes_in_flight);
+    }
+}
