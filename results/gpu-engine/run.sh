@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates results/gpu-engine/RESULTS.md: GPU engine speed on a 64k-point fresh scan (and
 # the same scan on the cpu engine), GPU-vs-rk45 validation on the 32 x 32 acceptance map, and
-# the seed's continuation K sweep on gpu vs cpu. Run from the repository root:
+# the seed's continuation K sweep on gpu vs cpu, the dispatch figures of `bench` on this
+# device and the emulated 1024 x 1024 schedule. Run from the repository root:
 #   bash results/gpu-engine/run.sh
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -64,6 +65,15 @@ for lo, hi, p in runs(a):
 d = [(x['k'], x['period'], y['period']) for x, y in zip(a, b) if x['period'] != y['period']]
 print(f"\ngpu vs cpu: {len(a) - len(d)} of {len(a)} points have the same class; differing (K, cpu, gpu): {d}")
 PY
+# What the dispatches used on this device (lane utilisation, lanes in flight, readback per
+# lane-step), and the 1024 x 1024 schedule emulated for 2^18 lanes (issue 14, item 6).
+echo >&3; echo "## Dispatch figures on this device (bench, 256k runs, 64 periods)" >&3; echo >&3
+echo '```' >&3
+echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3
+$bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
+echo '```' >&3
+echo >&3; echo "## 1024 x 1024 schedule at 2^18 lanes in flight (emulated)" >&3; echo >&3
+$bin bench --emulate --lanes-in-flight 262144 2>/dev/null >&3
 exec 3>&-
 mv "$out.partial" "$out"
 rm -rf "$tmp"

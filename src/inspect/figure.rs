@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use super::Inspection;
 use crate::classify::Class;
 use crate::model::{Params, State, PARAM_NAMES};
-use crate::sink::figure::{err, symbol, tick, Figure, Px};
+use crate::sink::figure::{draw_axes, err, symbol, Figure, Px};
 
 /// The figure of one inspection.
 pub struct InspectFigure<'a> {
@@ -197,16 +197,15 @@ where
         .y_label_area_size(px.n(Y_LABELS))
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
         .map_err(err)?;
-    ch.configure_mesh()
-        .disable_mesh()
-        .x_desc(symbol(crate::model::STATE_NAMES[ix]))
-        .y_desc(symbol(crate::model::STATE_NAMES[iy]))
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
-        .label_style(px.font(13.0))
-        .axis_desc_style(px.font(15.0))
-        .draw()
-        .map_err(err)?;
+    draw_axes(
+        &mut ch,
+        px,
+        (
+            &symbol(crate::model::STATE_NAMES[ix]),
+            &symbol(crate::model::STATE_NAMES[iy]),
+        ),
+        13.0,
+    )?;
     let circle = (0..=720).map(|d| {
         let a = (d as f64 / 2.0).to_radians();
         (c * a.cos(), c * a.sin())
@@ -272,16 +271,12 @@ where
         .y_label_area_size(px.n(Y_LABELS))
         .build_cartesian_2d(0.0..fmax, lo..hi)
         .map_err(err)?;
-    ch.configure_mesh()
-        .disable_mesh()
-        .x_desc("frequency / forcing frequency")
-        .y_desc("log₁₀ amplitude")
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
-        .label_style(px.font(13.0))
-        .axis_desc_style(px.font(15.0))
-        .draw()
-        .map_err(err)?;
+    draw_axes(
+        &mut ch,
+        px,
+        ("frequency / forcing frequency", "log₁₀ amplitude"),
+        13.0,
+    )?;
     ch.draw_series(LineSeries::new(
         spec.iter().copied(),
         RGBColor(0x00, 0x72, 0xB2).stroke_width(px.n(1)),

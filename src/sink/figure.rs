@@ -344,6 +344,40 @@ pub trait Figure {
         DB::ErrorType: 'static;
 }
 
+/// A chart's 2-D f64 coordinates.
+pub type Chart<'a, 'b, DB> = plotters::chart::ChartContext<
+    'a,
+    DB,
+    plotters::coord::cartesian::Cartesian2d<
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+    >,
+>;
+
+/// The axes of every chart: no grid, the two descriptions, [`tick`] labels, tick labels at
+/// `label` points and descriptions at `label + 2`.
+pub fn draw_axes<DB: DrawingBackend>(
+    chart: &mut Chart<'_, '_, DB>,
+    px: Px,
+    (x_desc, y_desc): (&str, &str),
+    label: f64,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .label_style(px.font(label))
+        .axis_desc_style(px.font(label + 2.0))
+        .draw()
+        .map_err(err)
+}
+
 /// A drawing error as an `anyhow` error.
 pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e:?}")

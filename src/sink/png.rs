@@ -16,7 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::figure::{
-    draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px, Swatch,
+    draw_axes, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px, Swatch,
 };
 use crate::model::{PARAM_NAMES, STATE_NAMES};
 use crate::plan::{Axis, Plan, StartMode};
@@ -208,17 +208,7 @@ impl Bifurcation<'_> {
             .y_label_area_size(px.n(Y_LABEL_W) - px.n(12))
             .build_cartesian_2d(self.x.clone(), self.y.clone())
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(symbol(&axis.name))
-            .y_desc(coord)
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .label_style(px.font(14.0))
-            .axis_desc_style(px.font(16.0))
-            .draw()
-            .map_err(err)?;
+        draw_axes(&mut chart, px, (&symbol(&axis.name), &coord), 14.0)?;
         let dot = px.n(1);
         chart
             .draw_series(
@@ -365,16 +355,12 @@ impl Bifurcation<'_> {
             .y_label_area_size(px.n(Y_LABEL_W) - px.n(12))
             .build_cartesian_2d(self.x.clone(), (lo - pad)..(hi + pad))
             .map_err(err)?;
-        lc.configure_mesh()
-            .disable_mesh()
-            .x_desc(symbol(&self.plan.axes[0].name))
-            .y_desc("λ₁ (1/τ)")
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .label_style(px.font(12.0))
-            .axis_desc_style(px.font(14.0))
-            .draw()
-            .map_err(err)?;
+        draw_axes(
+            &mut lc,
+            px,
+            (&symbol(&self.plan.axes[0].name), "λ₁ (1/τ)"),
+            12.0,
+        )?;
         let (x0, x1) = (self.x.start, self.x.end);
         lc.draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.mix(0.4)))
             .map_err(err)?;
@@ -584,17 +570,7 @@ impl Figure for MapFigure<'_> {
             .y_label_area_size(px.n(64))
             .build_cartesian_2d(span(&ex, &g.xs), span(&ey, &g.ys))
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(axis_label(g.ax))
-            .y_desc(axis_label(g.ay))
-            .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v))
-            .label_style(px.font(14.0))
-            .axis_desc_style(px.font(16.0))
-            .draw()
-            .map_err(err)?;
+        draw_axes(&mut chart, px, (&axis_label(g.ax), &axis_label(g.ay)), 14.0)?;
         let nx = g.xs.len();
         let (ex, ey) = (&ex, &ey);
         chart
