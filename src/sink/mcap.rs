@@ -19,8 +19,11 @@
 //!   follow in run order, 8 numbers each in state order. f32 states are stored as the
 //!   engine computed them (bit for bit).
 //! - `/points`, schema `rotorsweep/msg/PointBatch`: each batch's period codes per run,
-//!   written when the batch is classified, and for multi-start scans each run's start index
-//!   (`start`), so every hit's start is recorded.
+//!   written when the batch is classified, for multi-start scans each run's start index
+//!   (`start`), so every hit's start is recorded, and each run's start and final state
+//!   (`start_state`, `final_state`, f64: 128 bytes a run), so any run, a continuation
+//!   chain's included, can be rerun alone (`inspect DIR --point N`). Files written before
+//!   these two fields end after `start`; readers take their absence as "not recorded".
 //!
 //! **Metadata.** `rotorsweep.plan` (the resolved plan, the same JSON as `scan.json`, so the
 //! parameters of point `i` follow from `i`) and `rotorsweep.run` (crate version, git
