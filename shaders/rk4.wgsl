@@ -157,7 +157,16 @@ fn settle_converged(d: f32, prev: f32, s: f32) -> bool {
     return prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < params.settle_rem * s;
 }
 
-// The hit `h` after `done` completed periods; true once the lane has settled.
+// `SettleRule::still`: has the orbit stayed within the tolerance of the hit its verified
+// span started at (the drift test of the f32 rule)?
+fn settle_still(start: State, h: State) -> bool {
+    let ds = settle_distance(start, h);
+    return ds.x < params.settle_eps * ds.y;
+}
+
+// The hit `h` after `done` completed periods; true once the lane has settled. Per lane the
+// state buffer holds, after all lanes' states: the reference hit (2L + 2 lane), the last
+// return's distance (4L + lane, .x) and the hit the verified span started at (5L + 2 lane).
 fn settle_observe(lane: u32, done: u32, h: State) -> bool {
     let pmax = params.settle_max_period;
     let c = clock[lane];
@@ -166,6 +175,7 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
     var span = c.w >> 16u;
     let rb = 2u * params.lanes + 2u * lane;
     let pb = 4u * params.lanes + lane;
+    let sb = 5u * params.lanes + 2u * lane;
     let ds = settle_distance(State(state[rb], state[rb + 1u]), h);
     let close = ds.x < params.settle_eps * ds.y;
     let prev = state[pb].x;
@@ -175,12 +185,20 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
             lag = k;
             span = select(0u, k, settle_converged(ds.x, 0.0, ds.y));
             state[pb].x = ds.x;
+            state[sb] = h.pos;
+            state[sb + 1u] = h.vel;
         } else if (k < pmax) {
             moved = false;
         }
     } else if (k == lag) {
         if (close) {
-            span = select(0u, span + k, settle_converged(ds.x, prev, ds.y));
+            let counted = settle_converged(ds.x, prev, ds.y)
+                || settle_still(State(state[sb], state[sb + 1u]), h);
+            span = select(0u, span + k, counted);
+            if (!counted) {
+                state[sb] = h.pos;
+                state[sb + 1u] = h.vel;
+            }
             state[pb].x = ds.x;
         } else {
             lag = 0u;

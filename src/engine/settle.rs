@@ -13,7 +13,9 @@
 //!    moves to the current hit.
 //! 2. Verifying: every `p`-th hit must again be within the tolerance of the previous
 //!    return; each success extends the verified span by `p` and moves the reference. One
-//!    failure starts the search again.
+//!    failure starts the search again. A return counts towards the span when it is converged
+//!    ([`SettleRule::converged`]), or, in f32, when the orbit has not drifted from the hit
+//!    the span started at ([`SettleRule::still`]); otherwise the span starts again there.
 //! 3. Settled once the span covers at least `2 max_period` periods, at the first period from
 //!    which the rest of the transient is a whole number of cycles (`transient - done` a
 //!    multiple of `p`): the recorded hits then start at the same phase of the cycle as after
@@ -44,8 +46,10 @@ pub const SETTLE_TOL_F32: f64 = 1e-6;
 /// Rounding floor of f64 hits (relative): a return this close counts at any rate.
 pub const SETTLE_FLOOR_F64: f64 = 1e-12;
 
-/// Rounding floor of f32 hits (relative): 2 ulps at 1.
-pub const SETTLE_FLOOR_F32: f64 = 2.4e-7;
+/// Rounding floor of f32 hits: only an exact repeat. A floor of a few ulps also passes a
+/// slow approach whose step is that small (a period doubling's halves merging); in f32 the
+/// drift test ([`SettleRule::still`]) tells the two apart.
+pub const SETTLE_FLOOR_F32: f64 = 0.0;
 
 /// The settling rule of a run: tolerance, precision, the largest period looked for and the
 /// transient's length (what a settled lane's skip is aligned to).
@@ -118,6 +122,21 @@ impl SettleRule {
         }
     }
 
+    /// The f32 drift test: has the orbit stayed within the tolerance of the hit `from` that
+    /// its verified span started at? Rounding keeps f32 returns a few ulps apart with a
+    /// ratio that is noise, so the rate test of [`SettleRule::converged`] rarely passes; but
+    /// a settled f32 orbit does not move, while a slow approach (a period doubling's halves
+    /// merging) drifts by its step times the span: over the 2 x max-period periods a span
+    /// needs it passes only if the step is below `eps / (2 max_period)`, below f32 rounding
+    /// at the default tolerances. Always false for f64 (its rate test works).
+    pub fn still(&self, from: &State<f64>, h: &State<f64>) -> bool {
+        if !self.f32 {
+            return false;
+        }
+        let (d, s) = self.distance(from, h);
+        self.close(d, s)
+    }
+
     /// Does a return at distance `d`, after one at `prev`, count as converged: at the
     /// rounding floor, or contracting (ratio `r = d / prev < 1`) with the error left,
     /// `d r / (1 - r)` for a geometric approach, below `rem`? A slow approach (a period
@@ -153,6 +172,8 @@ pub struct Settle {
     span: u32,
     /// Distance of the last return.
     prev: f64,
+    /// The hit the verified span started from (f32 rule: the drift test).
+    span_ref: State<f64>,
 }
 
 impl Settle {
@@ -164,6 +185,7 @@ impl Settle {
             lag: 0,
             span: 0,
             prev: 0.0,
+            span_ref: start,
         }
     }
 
@@ -178,15 +200,20 @@ impl Settle {
                 // The first return: no ratio yet, so it counts only at the floor.
                 let floor = rule.converged(d, 0.0, s);
                 (self.lag, self.span, self.prev) = (k, if floor { k } else { 0 }, d);
+                self.span_ref = *h;
             } else if k < rule.max_period {
                 moved = false;
             }
         } else if k == self.lag {
             if close {
-                self.span = match rule.converged(d, self.prev, s) {
+                let counted = rule.converged(d, self.prev, s) || rule.still(&self.span_ref, h);
+                self.span = match counted {
                     true => self.span + k,
                     false => 0,
                 };
+                if !counted {
+                    self.span_ref = *h;
+                }
                 self.prev = d;
             } else {
                 (self.lag, self.span, self.prev) = (0, 0, 0.0);
@@ -304,6 +331,40 @@ mod tests {
         // Constant, then a jump at 10, then constant again: settles 16 periods after the jump.
         let t = settles_at(8, 100, |t| if t < 10 { 0.1 } else { 0.2 }).unwrap();
         assert_eq!(t, 10 + 16);
+    }
+
+    /// f32 rule with the default tolerances; hits rounded to f32.
+    fn settles_at_f32(limit: u32, f: impl Fn(u32) -> f64) -> Option<u32> {
+        let r = SettleRule::of(&Numerics::default(), true).unwrap();
+        let h = |t: u32| hit(f(t) as f32 as f64);
+        let mut s = Settle::new(h(0));
+        (1..=limit).find(|&t| s.observe(t, &h(t), &r))
+    }
+
+    #[test]
+    fn f32_noise_settles_by_the_drift_test_and_a_slow_f32_approach_does_not() {
+        // A settled f32 orbit: hits wander by a few ulps with no trend (a ratio of noise).
+        let noise = |t: u32| 0.3 + [0.0, 3e-8, -6e-8, 9e-8, -3e-8][(t * 7 % 5) as usize];
+        let t = settles_at_f32(500, noise).expect("a noisy fixed point settles");
+        assert!(t <= 2 * 32 + 32 + 2, "{t}");
+        // Period-2 orbits whose halves merge slowly: each return moves by 2e-7..4e-7 (below
+        // eps = 1e-6, at a rate of noise-free geometric decay too slow for the rate test), so
+        // only the drift of the span shows the approach. Settling before the transient's end
+        // must give the class the full transient gives: the halves on the same side of --tol
+        // (1e-4) at the settling period as at period 1000.
+        for (gap0, mult) in [(2e-4, 0.9985f64), (4e-4, 0.9995), (1.2e-4, 0.999)] {
+            let gap = move |t: u32| gap0 * mult.powi(t as i32 / 2);
+            let x = move |t: u32| 0.2 + if t.is_multiple_of(2) { gap(t) } else { -gap(t) };
+            if let Some(t) = settles_at_f32(1000, x) {
+                assert_eq!(
+                    gap(t) > 1e-4,
+                    gap(1000) > 1e-4,
+                    "{gap0} x {mult}: settled at {t} with the halves {:e} apart, {:e} at 1000",
+                    gap(t),
+                    gap(1000)
+                );
+            }
+        }
     }
 
     #[test]

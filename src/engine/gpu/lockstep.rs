@@ -377,7 +377,7 @@ impl Lockstep {
         });
         let lanes_buf = storage("lanes", l * std::mem::size_of::<Lane>() as u64);
         let forcing = storage("forcing", forcing_cap * 8); // vec2<f32> per entry
-        let state = storage("state", 2 * l * STATE_BYTES + l * SETTLE_AUX_BYTES);
+        let state = storage("state", 3 * l * STATE_BYTES + l * SETTLE_AUX_BYTES);
         let clock = storage("clock", l * CLOCK_BYTES);
         let status = storage("status", l * STATUS_BYTES);
         let hits = storage("hits", l * slots as u64 * HIT_BYTES);
@@ -601,6 +601,10 @@ impl Lockstep {
         q.write_buffer(&b.state, l * STATE_BYTES, bytemuck::cast_slice(&states));
         let aux = vec![0u8; (l * SETTLE_AUX_BYTES) as usize];
         q.write_buffer(&b.state, 2 * l * STATE_BYTES, &aux);
+        // The drift test's span start (set before it is read; the start states for
+        // determinism).
+        let spans = 2 * l * STATE_BYTES + l * SETTLE_AUX_BYTES;
+        q.write_buffer(&b.state, spans, bytemuck::cast_slice(&states));
         q.write_buffer(&b.clock, 0, &vec![0u8; (l * CLOCK_BYTES) as usize]);
         q.write_buffer(&b.status, 0, &vec![0u8; (l * STATUS_BYTES) as usize]);
         if numerics.lyapunov {

@@ -54,8 +54,8 @@ pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
 
 // Bytes per lane of the per-lane buffers that cross to the host, as the shader declares
 // them (`lockstep.rs` lays its buffers out with these).
-/// A lane's state: two vec4<f32> (early exit keeps as many again for its reference hits,
-/// after all lanes' states).
+/// A lane's state: two vec4<f32> (early exit keeps two more after all lanes' states: its
+/// reference hit and the hit its verified span started at).
 pub const STATE_BYTES: u64 = DIM as u64 * 4;
 /// vec4<u32>: step within the period, period, early exit's two words.
 pub const CLOCK_BYTES: u64 = 16;
