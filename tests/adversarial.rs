@@ -510,6 +510,11 @@ fn cases() -> Vec<Case> {
             "--stability-class 'Q1'"
         ),
         scan!(
+            "--early-exit with --lyapunov",
+            ["--axis", "k=0:1:4", "--lyapunov", "--early-exit"],
+            "--early-exit: not with --lyapunov"
+        ),
+        scan!(
             "--config missing",
             ["--config", "/nonexistent/scan.toml"],
             "--config /nonexistent/scan.toml"

@@ -166,7 +166,8 @@ pub struct RunSettings {
     #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
     pub chaos_threshold: f64,
     /// Run every point's full --transient: no early exit once its section hits repeat
-    /// (docs/performance.md, "Early exit"). Early exit is on by default for fresh starts.
+    /// (docs/performance.md, "Early exit"). Early exit is on by default for fresh starts
+    /// (never with --lyapunov: the tangent vector needs the whole transient).
     #[arg(long)]
     pub no_early_exit: bool,
     /// Early exit for --continuation sweeps too (off by default there: a carried state
@@ -300,10 +301,15 @@ impl RunSettings {
             let m = "--early-exit and --no-early-exit: give one of them";
             return Err(InputError::new(m.to_string()).into());
         }
+        if self.early_exit && self.lyapunov {
+            let m = "--early-exit: not with --lyapunov (the tangent vector needs the whole \
+                     transient to align with the leading direction)";
+            return Err(InputError::new(m.to_string()).into());
+        }
         plan.numerics.early_exit = match plan.start {
             StartMode::Fresh => !self.no_early_exit,
             StartMode::Continuation | StartMode::Both => self.early_exit,
-        };
+        } && !self.lyapunov;
         plan.validate()?;
         Ok(plan)
     }

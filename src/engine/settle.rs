@@ -71,7 +71,7 @@ impl SettleRule {
     /// The rule of `numerics` for an engine of precision f32 (`f32`) or f64; `None` when
     /// early exit is off.
     pub fn of(numerics: &Numerics, f32: bool) -> Option<Self> {
-        numerics.early_exit.then(|| {
+        numerics.settles().then(|| {
             let base = if f32 { SETTLE_TOL_F32 } else { SETTLE_TOL_F64 };
             SettleRule {
                 eps: base.min(numerics.tol * 1e-2),
@@ -383,6 +383,9 @@ mod tests {
         n.tol = 1e-6;
         assert_eq!(SettleRule::of(&n, false).unwrap().eps, SETTLE_TOL_F64);
         assert_eq!(SettleRule::of(&n, true).unwrap().eps, n.tol * 1e-2);
+        n.lyapunov = true;
+        assert_eq!(SettleRule::of(&n, true), None, "never with the tangent run");
+        n.lyapunov = false;
         n.early_exit = false;
         assert_eq!(SettleRule::of(&n, true), None);
     }

@@ -499,7 +499,8 @@ pub struct Numerics {
     #[serde(default = "default_chaos_threshold")]
     pub chaos_threshold: f64,
     /// End a point's transient early once its hits repeat (`crate::engine::settle`); off
-    /// for plans written before it existed, so they resume as they began.
+    /// for plans written before it existed, so they resume as they began. Ignored with
+    /// `lyapunov` ([`Numerics::settles`]).
     #[serde(default)]
     pub early_exit: bool,
 }
@@ -532,6 +533,13 @@ impl Default for Numerics {
 }
 
 impl Numerics {
+    /// Whether settled points end their transient early: `early_exit`, but never with
+    /// `lyapunov`, whose tangent vector needs the whole transient to turn into the leading
+    /// direction (measured: cutting it moved a P1 exponent by 5 %, `tests/lyapunov.rs`).
+    pub fn settles(&self) -> bool {
+        self.early_exit && !self.lyapunov
+    }
+
     pub fn validate(&self) -> Result<(), PlanError> {
         let bad = |field, value: String, range| {
             Err(PlanError::Numerics {

@@ -269,7 +269,7 @@ fn numerics_flags(n: &Numerics, start: StartMode) -> Vec<String> {
         }
     }
     // Early exit is on by default for fresh starts, off for continuation.
-    match (start == StartMode::Fresh, n.early_exit) {
+    match (start == StartMode::Fresh && !n.lyapunov, n.early_exit) {
         (true, false) => f.push("--no-early-exit".into()),
         (false, true) => f.push("--early-exit".into()),
         _ => {}

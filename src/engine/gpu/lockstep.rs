@@ -493,7 +493,7 @@ impl Lockstep {
         // has work, and the stop flag is seen within two pieces. With early exit each piece
         // ends with a copy of the clocks; once every lane has settled (or diverged) the rest
         // of the transient is not submitted.
-        let early = numerics.early_exit;
+        let early = numerics.settles();
         let mut pending: Option<(wgpu::SubmissionIndex, usize)> = None;
         let (mut p, mut k) = (0, 0);
         while p < numerics.transient {
@@ -649,7 +649,7 @@ impl Lockstep {
             settle_rem: rule.map_or(0.0, |r| r.rem as f32),
             _pad0: 0,
             _pad1: 0,
-            settle_max_period: if numerics.early_exit {
+            settle_max_period: if numerics.settles() {
                 numerics.max_period
             } else {
                 0
