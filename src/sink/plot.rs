@@ -14,14 +14,53 @@ use crate::model::STATE_NAMES;
 use crate::outputs;
 use crate::plan::Plan;
 
-/// The plan stored in a scan directory's `scan.json`.
-pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
+/// A scan directory's `scan.json`, parsed.
+pub fn read_scan_json(dir: &Path) -> anyhow::Result<serde_json::Value> {
     let p = dir.join(outputs::SCAN_JSON);
     let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))?;
-    serde_json::from_value(v["plan"].clone())
-        .with_context(|| format!("{}: no valid plan", p.display()))
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
+}
+
+/// The plan stored in a scan directory's `scan.json`.
+pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
+    serde_json::from_value(read_scan_json(dir)?["plan"].clone())
+        .with_context(|| format!("{}: no valid plan", dir.join(outputs::SCAN_JSON).display()))
+}
+
+/// Per point, the period code of its forward row of `summary.csv` (a point's rows come
+/// forward first under `--continuation both`); -1 for a point without a row.
+pub fn forward_codes(dir: &Path, plan: &Plan) -> anyhow::Result<Vec<i32>> {
+    let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
+    let mut codes = vec![-1i32; plan.n_points() as usize];
+    for (r, &(i, c)) in periods.iter().enumerate() {
+        if is_forward(plan, r) {
+            if let Some(slot) = codes.get_mut(i as usize) {
+                *slot = c;
+            }
+        }
+    }
+    Ok(codes)
+}
+
+/// A numeric column of `summary.csv` at each point's forward row; `None` without it.
+pub fn forward_column(
+    dir: &Path,
+    plan: &Plan,
+    name: &str,
+) -> anyhow::Result<Option<Vec<Option<f64>>>> {
+    let col = crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), name)?;
+    Ok(col.map(|v| {
+        v.into_iter()
+            .enumerate()
+            .filter(|(r, _)| is_forward(plan, *r))
+            .map(|(_, x)| x)
+            .collect()
+    }))
+}
+
+/// Is row `r` of `summary.csv` a point's forward (or only) row?
+fn is_forward(plan: &Plan, r: usize) -> bool {
+    plan.directions() == 1 || r.is_multiple_of(2)
 }
 
 /// The hits file of a scan directory: its own `hits.mcap`, or for a `reclassify` output
@@ -31,9 +70,8 @@ pub fn hits_path(dir: &Path) -> std::path::PathBuf {
     if own.exists() {
         return own;
     }
-    std::fs::read(dir.join(outputs::SCAN_JSON))
+    read_scan_json(dir)
         .ok()
-        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
         .and_then(|v| v["hits_file"].as_str().map(std::path::PathBuf::from))
         .unwrap_or(own)
 }
@@ -120,25 +158,8 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
     if plan.axes.is_empty() {
         return Ok(written);
     }
-    // Per point its forward row (rows of a point come forward first).
-    let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
-    let forward: Vec<bool> = (0..periods.len())
-        .map(|r| plan.directions() == 1 || r % 2 == 0)
-        .collect();
-    let mut codes = vec![-1i32; plan.n_points() as usize];
-    for (&(i, c), _) in periods.iter().zip(&forward).filter(|(_, f)| **f) {
-        if let Some(slot) = codes.get_mut(i as usize) {
-            *slot = c;
-        }
-    }
-    let lle =
-        crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), "lyapunov")?.map(|l| {
-            l.into_iter()
-                .zip(&forward)
-                .filter(|(_, f)| **f)
-                .map(|(v, _)| v)
-                .collect::<Vec<_>>()
-        });
+    let codes = forward_codes(dir, &plan)?;
+    let lle = forward_column(dir, &plan, "lyapunov")?;
     if plan.axes.len() == 1 {
         let d = Diagram {
             dir,

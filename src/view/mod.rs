@@ -19,9 +19,10 @@ use base64::Engine as _;
 use serde_json::{json, Value};
 
 use crate::model::{Params, PARAM_NAMES, STATE_NAMES};
-use crate::outputs::{self, write_durable, VIEW_HTML};
+use crate::outputs::{write_durable, VIEW_HTML};
 use crate::plan::{default_chaos_threshold, Numerics, Plan, StartMode};
 use crate::sink::figure::{symbol, Palette};
+use crate::sink::plot::{forward_codes, forward_column, hits_path, read_plan, read_scan_json};
 use crate::InputError;
 
 /// Most section hits embedded in one page (x_J and y_J of each, as f32).
@@ -34,7 +35,7 @@ const DATA_MARK: &str = "/*ROTORSWEEP_DATA*/";
 
 /// Write `dir/view.html` (durably) and return its path.
 pub fn write_view(dir: &Path, palette: &Palette) -> anyhow::Result<PathBuf> {
-    let plan = crate::sink::plot::read_plan(dir)?;
+    let plan = read_plan(dir)?;
     if plan.axes.is_empty() || plan.points.is_some() {
         return Err(InputError::new(format!(
             "view {}: a grid scan with 1 or more parameter axes is needed (this one is a {}); \
@@ -64,27 +65,11 @@ fn b64(bytes: &[u8]) -> String {
 /// The JSON object the page reads.
 fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value> {
     let n = plan.n_points() as usize;
-    let summary = dir.join(outputs::SUMMARY);
-    let forward = forward_rows(plan);
-    let mut codes = vec![-1i16; n];
-    for (&(i, c), _) in crate::sink::csv::read_summary_periods(&summary)?
+    let codes: Vec<i16> = forward_codes(dir, plan)?
         .iter()
-        .zip(&forward)
-        .filter(|(_, f)| **f)
-    {
-        codes[i as usize] = c as i16;
-    }
-    let column = |name: &str| -> anyhow::Result<Option<Vec<Option<f64>>>> {
-        Ok(
-            crate::sink::csv::read_summary_column(&summary, name)?.map(|v| {
-                v.into_iter()
-                    .zip(&forward)
-                    .filter(|(_, f)| **f)
-                    .map(|(x, _)| x)
-                    .collect()
-            }),
-        )
-    };
+        .map(|&c| c as i16)
+        .collect();
+    let column = |name: &str| forward_column(dir, plan, name);
     let lle = column("lyapunov")?.map(|v| {
         let f: Vec<f32> = v.iter().map(|x| x.map_or(f32::NAN, |x| x as f32)).collect();
         b64(bytemuck::cast_slice(&f))
@@ -122,14 +107,6 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
     }))
 }
 
-/// Per row of `summary.csv`, whether it is a point's forward row (rows of a point come
-/// forward first under `--continuation both`).
-fn forward_rows(plan: &Plan) -> Vec<bool> {
-    (0..plan.n_rows())
-        .map(|r| plan.directions() == 1 || r % 2 == 0)
-        .collect()
-}
-
 /// The parameters not on an axis, name -> (symbol, value).
 fn fixed_params(plan: &Plan) -> Vec<Value> {
     PARAM_NAMES
@@ -154,9 +131,8 @@ fn palette_json(p: &Palette, max_period: u32) -> Value {
 
 /// The engine that made the scan, from `scan.json`.
 fn engine_of(dir: &Path) -> String {
-    std::fs::read(dir.join(outputs::SCAN_JSON))
+    read_scan_json(dir)
         .ok()
-        .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
         .and_then(|v| v["engine"]["name"].as_str().map(str::to_string))
         .filter(|s| !s.is_empty())
         .unwrap_or_else(|| "auto".into())
@@ -165,7 +141,7 @@ fn engine_of(dir: &Path) -> String {
 /// The first `k` recorded hits (x_J, y_J) of every point's forward run from its first
 /// start, `k` = min(record, [`MAX_HITS_PER_POINT`], [`HIT_BUDGET`] / points) (at least 1).
 fn hits_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
-    let path = crate::sink::plot::hits_path(dir);
+    let path = hits_path(dir);
     let Ok(bytes) = std::fs::read(&path) else {
         return Ok(Value::Null);
     };

@@ -27,7 +27,7 @@ use wgpu::util::DeviceExt;
 use super::device::GpuContext;
 use super::schedule::{
     DispatchStats, BUCKET_SPREAD, CLOCK_BYTES, HIT_BYTES, LNSUM_BYTES, MAX_SLOTS,
-    MAX_STEPS_PER_DISPATCH, STATE_BYTES, STATUS_BYTES, SUBMISSION_LANE_STEPS,
+    MAX_STEPS_PER_DISPATCH, STATE_BYTES, STATUS_BYTES,
 };
 use crate::engine::run::{group_by_n, run_by_position, PositionJob, Stop};
 use crate::engine::settle::SettleRule;
@@ -530,10 +530,9 @@ impl Lockstep {
         self.read_final(&bucket, numerics, jobs, hits)
     }
 
-    /// Periods of one submission: [`SUBMISSION_LANE_STEPS`] over the bucket's lanes and N.
+    /// Periods of one submission ([`super::schedule::piece_periods`]).
     fn piece_periods(&self, bucket: &Bucket) -> u32 {
-        let per_period = bucket.lanes as u64 * bucket.n_max as u64;
-        (SUBMISSION_LANE_STEPS / per_period.max(1)).clamp(1, u32::MAX as u64) as u32
+        super::schedule::piece_periods(bucket.lanes, bucket.n_max)
     }
 
     /// Has every lane of the bucket finished its transient (settled) or diverged, by the

@@ -82,6 +82,13 @@ pub fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
     }
 }
 
+/// Periods of one submission of a bucket: [`SUBMISSION_LANE_STEPS`] over its lanes and
+/// largest N (at least one).
+pub fn piece_periods(lanes: u32, n_max: u32) -> u32 {
+    let per_period = lanes as u64 * n_max as u64;
+    (SUBMISSION_LANE_STEPS / per_period.max(1)).clamp(1, u32::MAX as u64) as u32
+}
+
 fn add(a: &mut DispatchStats, b: DispatchStats) {
     a.dispatches += b.dispatches;
     a.lanes += b.lanes;
@@ -175,8 +182,7 @@ pub fn buckets(plan: &Plan, lanes_cap: u32, tile_points: u64) -> Emulated {
 /// chunk read back, then the final read.
 fn bucket(plan: &Plan, lanes: u32, n_max: u32) -> DispatchStats {
     let n = &plan.numerics;
-    let piece = (SUBMISSION_LANE_STEPS / (lanes as u64 * n_max as u64).max(1))
-        .clamp(1, u32::MAX as u64) as u32;
+    let piece = piece_periods(lanes, n_max);
     let mut s = DispatchStats::default();
     let mut p = 0;
     while p < n.transient {
