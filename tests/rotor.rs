@@ -194,3 +194,39 @@ fn simd_engines_match_scalar_bit_for_bit() {
         assert_eq!(c, d, "{start:?}: SIMD f32 differs from scalar f32");
     }
 }
+
+#[test]
+fn simd_lane_queues_refill_and_match_scalar_bit_for_bit() {
+    // One N (Omega fixed) and many points, so each pool holds several points per lane and
+    // freed lanes take new points: points that diverge early (large unbalance, no auxiliary
+    // bearing), points that settle early (early exit) and points that run the whole
+    // transient, mixed in every pool. The queue must give each point the bits the scalar
+    // path gives it alone.
+    use rotorsweep::engine::cpu::ScalarEngine;
+    let mut plan = Plan::new(vec![
+        "u=0.05:0.6:20".parse().unwrap(),
+        "k=0:5:20".parse().unwrap(),
+    ]);
+    plan.params.omega = 0.75;
+    plan.params.mu = 0.0;
+    plan.numerics.transient = 200;
+    plan.numerics.record = 30;
+    plan.numerics.max_period = 4;
+    let n = plan.n_points();
+    let a = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
+    let b = ScalarEngine.run(&plan, 0..n).unwrap();
+    let diverged = a.iter().filter(|r| r.diverged_at.is_some()).count();
+    let settled = a.iter().filter(|r| r.settled_at.is_some()).count();
+    let full = a.len() - diverged - settled;
+    assert!(
+        diverged > 10 && settled > 10 && full > 10,
+        "diverged {diverged}, settled {settled}, full transient {full}"
+    );
+    assert_eq!(a, b, "SIMD f64 lane queues differ from scalar");
+    let c = CpuEngine::<f32>::new().run(&plan, 0..n).unwrap();
+    let d: Vec<_> = plan
+        .chains(0..n)
+        .flat_map(|ch| run_chain::<f32>(&plan, ch))
+        .collect();
+    assert_eq!(c, d, "SIMD f32 lane queues differ from scalar f32");
+}

@@ -3,7 +3,9 @@
 
 use std::mem::{offset_of, size_of};
 
-use rotorsweep::engine::gpu::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+use rotorsweep::engine::gpu::{
+    DispatchParams, Job, Lane, QUEUE_SHADER_SOURCE, SHADER_SOURCE, TANGENT_SHADER_SOURCE,
+};
 use rotorsweep::model::Coeffs;
 
 fn parse_and_validate(name: &str, src: &str) -> naga::Module {
@@ -45,7 +47,7 @@ fn every_shader_validates() {
             // Kernels use the model's types: validate them the way the engine loads them.
             let full = if path.ends_with("model.wgsl") {
                 src
-            } else if path.ends_with("tangent.wgsl") {
+            } else if path.ends_with("tangent.wgsl") || path.ends_with("queue.wgsl") {
                 format!(
                     "{}\n{}\n{}",
                     include_str!("../shaders/model.wgsl"),
@@ -64,6 +66,23 @@ fn every_shader_validates() {
     assert!(m.entry_points.iter().any(|e| e.name == "rk4_lockstep"));
     let t = parse_and_validate("tangent source", TANGENT_SHADER_SOURCE);
     assert!(t.entry_points.iter().any(|e| e.name == "rk4_tangent"));
+    let q = parse_and_validate("queue source", QUEUE_SHADER_SOURCE);
+    assert!(q.entry_points.iter().any(|e| e.name == "rk4_queue"));
+}
+
+#[test]
+fn queue_job_layout_matches_wgsl() {
+    let m = parse_and_validate("queue source", QUEUE_SHADER_SOURCE);
+    let (size, members) = wgsl_struct(&m, "Job");
+    assert_eq!(size as usize, size_of::<Job>());
+    let rust = [
+        ("lane", offset_of!(Job, lane)),
+        ("start", offset_of!(Job, start)),
+    ];
+    assert_eq!(members.len(), rust.len());
+    for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {
+        assert_eq!((wn.as_str(), *wo as usize), (rn, ro), "Job member");
+    }
 }
 
 #[test]
@@ -120,8 +139,8 @@ fn struct_layouts_match_wgsl() {
         ),
         ("settle_floor", offset_of!(DispatchParams, settle_floor)),
         ("settle_rem", offset_of!(DispatchParams, settle_rem)),
-        ("_pad0", offset_of!(DispatchParams, _pad0)),
-        ("_pad1", offset_of!(DispatchParams, _pad1)),
+        ("points", offset_of!(DispatchParams, points)),
+        ("limit", offset_of!(DispatchParams, limit)),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

@@ -1,6 +1,6 @@
 //! The fixed-step RK4 engines on the CPU.
 //!
-//! - `cpu` (f64) and `cpu-f32`: SIMD lane groups ([`super::simd`]) threaded with rayon. The
+//! - `cpu` (f64) and `cpu-f32`: SIMD lane queues ([`super::simd`]) threaded with rayon. The
 //!   f32 one is the CPU twin of `shaders/rk4.wgsl` (same coefficients, forcing table and
 //!   stage order), used to check the GPU tightly, independently of f32-vs-f64 effects.
 //! - `cpu-scalar` ([`ScalarEngine`]): one point at a time, f64; the baseline of the
@@ -13,14 +13,15 @@ use num_traits::Float;
 use rayon::prelude::*;
 
 use super::run::{
-    drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, StepObserver,
+    drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, PositionJob,
+    StepObserver,
 };
 use super::simd::{run_group, LaneFloat, LaneJob};
 use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, Real, State};
-use crate::plan::{Plan, Tile};
+use crate::plan::{Numerics, Plan, Tile};
 
 /// Fixed-step RK4 over all cores in precision `T`.
 #[derive(Debug, Default)]
@@ -139,7 +140,8 @@ impl PeriodStepper for TangentRk4 {
     fn state(&self, _lane: usize) -> State<f64> {
         self.s.map(|x| x.v)
     }
-    fn end_period(&mut self, recorded: bool) {
+    fn end_period(&mut self, recorded: &[bool]) {
+        let recorded = recorded[0]; // one lane
         self.benettin.renormalise(&mut self.s, recorded);
     }
     fn exponent(&self, _lane: usize) -> Option<f64> {
@@ -185,8 +187,36 @@ pub fn scalar_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<
     }
 }
 
-/// Integrate a tile with SIMD lane groups: at each position along the chains, the points
-/// are sorted by N and cut into groups of `L` equal-N points, groups run in parallel.
+/// Lane-steps one pool of a SIMD engine runs at most with every point's whole transient
+/// (about 2 s of one thread in f32): the granularity of the stop check and of the balance
+/// across threads.
+const POOL_LANE_STEPS: u64 = 1 << 27;
+
+/// Cut N-sorted jobs into pools of equal N for lane queues of `lanes` lanes: a pool runs on
+/// one thread, its points `lanes` at a time, a freed lane taking the next point. A pool
+/// holds at most [`POOL_LANE_STEPS`] of work and a quarter of a thread's share of the jobs,
+/// so the threads stay balanced, and at least `lanes` points.
+fn pools(jobs: &[PositionJob], lanes: usize, numerics: &Numerics) -> Vec<std::ops::Range<usize>> {
+    let periods = (numerics.transient + numerics.record) as u64;
+    let share = jobs.len().div_ceil(4 * rayon::current_num_threads());
+    let mut out = Vec::new();
+    for r in group_by_n(jobs, usize::MAX, |a, b| a == b) {
+        let by_work = POOL_LANE_STEPS / (jobs[r.start].n as u64 * periods).max(1);
+        let size = (by_work as usize)
+            .min(share)
+            .max(lanes)
+            .next_multiple_of(lanes);
+        let mut i = r.start;
+        while i < r.end {
+            out.push(i..(i + size).min(r.end));
+            i += size;
+        }
+    }
+    out
+}
+
+/// Integrate a tile with SIMD lane queues: at each position along the chains, the points
+/// are sorted by N and cut into pools of equal N ([`pools`]), pools run in parallel.
 fn run_tile_simd<T: LaneFloat, const L: usize>(
     plan: &Plan,
     tile: &Tile,
@@ -194,7 +224,7 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     stop: &Stop,
 ) -> Runs {
     run_by_position(plan, tile, starts, |jobs| {
-        let groups = group_by_n(jobs, L, |a, b| a == b);
+        let groups = pools(jobs, L, &plan.numerics);
         let runs: Vec<Vec<PointRun>> = groups
             .par_iter()
             .map(|r| {

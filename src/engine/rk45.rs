@@ -95,7 +95,8 @@ impl<const N: usize> PeriodStepper for Rk45Point<N> {
     fn state(&self, _lane: usize) -> State<f64> {
         std::array::from_fn(|i| self.y[i])
     }
-    fn end_period(&mut self, recorded: bool) {
+    fn end_period(&mut self, recorded: &[bool]) {
+        let recorded = recorded[0]; // one lane
         if N == 16 {
             let mut d = self.duals();
             self.benettin.renormalise(&mut d, recorded);

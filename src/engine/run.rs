@@ -115,172 +115,168 @@ impl StepObserver for NoObserver {
     fn step(&mut self, _lane: usize, _s: &State<f64>) {}
 }
 
-/// One forcing period of arithmetic for [`PeriodStepper::lanes`] points.
+/// One forcing period of arithmetic for [`PeriodStepper::lanes`] lanes, each carrying one
+/// point at a time.
 pub trait PeriodStepper {
-    /// Points this stepper carries.
+    /// Lanes this stepper carries (each starts with one point).
     fn lanes(&self) -> usize;
-    /// Advance every live lane by one forcing period. A lane that diverges stops at that step
-    /// and gets `alive[lane] = false`; the others are unaffected.
+    /// Advance every lane with `alive[lane]` by one forcing period. A lane that diverges stops
+    /// at that step and gets `alive[lane] = false`; the others are unaffected.
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O);
     /// A lane's current state.
     fn state(&self, lane: usize) -> State<f64>;
     /// Whether the stepper computes in f32 (the precision early exit compares in).
     const F32: bool = false;
-    /// Put a lane back to state `s` and make it live again: how a settled lane of a group,
-    /// stepped along until its whole group settled, starts recording from where it settled.
-    /// Single-lane steppers never need it (their transient ends the period they settle).
-    fn set_state(&mut self, _lane: usize, _s: &State<f64>) {
-        unreachable!("a stepper of several lanes implements set_state")
+    /// Points this stepper runs in all: its lanes' first points, then those
+    /// [`PeriodStepper::refill`] loads.
+    fn points(&self) -> usize {
+        self.lanes()
     }
-    /// Called after each period in which some lane is still live; `recorded` says whether the
-    /// period's hits are recorded. Benettin's renormalisation goes here.
+    /// Load the next point of the stepper's queue into `lane`, whose point has ended, and
+    /// return that point's index; `None` once the queue is empty (the lane then idles). A
+    /// lane never waits for the other lanes' points.
+    fn refill(&mut self, _lane: usize) -> Option<usize> {
+        None
+    }
+    /// Called after each period in which some lane is still live; `recorded[lane]` says
+    /// whether that lane's hit of the period is recorded. Benettin's renormalisation goes
+    /// here.
     #[inline(always)]
-    fn end_period(&mut self, _recorded: bool) {}
+    fn end_period(&mut self, _recorded: &[bool]) {}
     /// A lane's largest Lyapunov exponent at the end of the run, for tangent steppers.
     fn exponent(&self, _lane: usize) -> Option<f64> {
         None
     }
 }
 
-/// Run `transient + record` periods of every lane of `stepper` and return one run per lane.
-/// A diverged lane's run ends at the period it diverged in, with the state that period
-/// started from as its final state (a diverged state cannot be continued). With early exit
-/// ([`settle`](super::settle)) a lane whose hits repeat stops its transient there, and once
-/// every live lane has, recording starts, each settled lane from its settled state.
+/// Run `transient + record` periods of every point of `stepper` and return one run per
+/// point, in point order. A diverged point's run ends at the period it diverged in, with the
+/// state that period started from as its final state (a diverged state cannot be
+/// continued). With early exit ([`settle`](super::settle)) a point whose hits repeat ends
+/// its transient there and records at once. Each lane keeps its own clock and takes the
+/// next point as soon as its point ends ([`PeriodStepper::refill`]).
 #[inline(always)]
 pub fn drive<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Vec<PointRun> {
     drive_observed(numerics, stepper, &mut NoObserver)
 }
 
-/// Per-lane bookkeeping of [`drive_observed`].
-struct LaneBook {
-    runs: Vec<PointRun>,
-    alive: Vec<bool>,
-    before: Vec<State<f64>>,
-    live: usize,
-    /// The settling tests, with early exit.
-    settle: Option<(SettleRule, Vec<Settle>)>,
-    /// The state each settled lane settled with.
-    settled: Vec<Option<State<f64>>>,
+/// One lane's point in [`drive_observed`]: which point, its clock and its run so far.
+struct Slot {
+    point: usize,
+    /// Completed periods (a skipped transient counted as if it had run).
+    period: u32,
+    /// The state the current period started from.
+    before: State<f64>,
+    /// The settling test, with early exit.
+    settle: Option<Settle>,
+    run: PointRun,
 }
 
-impl LaneBook {
-    fn new<S: PeriodStepper>(numerics: &Numerics, stepper: &S) -> Self {
-        let lanes = stepper.lanes();
-        let settle = SettleRule::of(numerics, S::F32).map(|rule| {
-            let tests = (0..lanes).map(|l| Settle::new(stepper.state(l))).collect();
-            (rule, tests)
-        });
-        LaneBook {
-            runs: (0..lanes)
-                .map(|_| PointRun::empty(numerics.record))
-                .collect(),
-            alive: vec![true; lanes],
-            before: vec![[0.0; DIM]; lanes],
-            live: lanes,
-            settle,
-            settled: vec![None; lanes],
+impl Slot {
+    fn new(point: usize, start: State<f64>, numerics: &Numerics, settles: bool) -> Self {
+        Slot {
+            point,
+            period: 0,
+            before: start,
+            settle: settles.then(|| Settle::new(start)),
+            run: PointRun::empty(numerics.record),
         }
     }
 
-    /// After transient period `period`: run the settling tests. True once every live lane
-    /// has settled.
-    fn all_settled<S: PeriodStepper>(&mut self, stepper: &S, period: u32) -> bool {
-        let Some((rule, tests)) = &mut self.settle else {
-            return false;
-        };
-        let mut all = true;
-        for (lane, test) in tests.iter_mut().enumerate() {
-            if !self.alive[lane] || self.settled[lane].is_some() {
-                continue;
-            }
-            let h = stepper.state(lane);
-            if test.observe(period + 1, &h, rule) {
-                self.settled[lane] = Some(h);
-                self.runs[lane].settled_at = Some(period + 1);
-            } else {
-                all = false;
-            }
-        }
-        all
+    fn recording(&self, numerics: &Numerics) -> bool {
+        self.period >= numerics.transient
     }
 
-    /// Start recording: settled lanes go back to the state they settled with (a lane of a
-    /// group keeps being stepped until its whole group has settled).
-    fn resume_settled<S: PeriodStepper>(&mut self, stepper: &mut S) {
-        if stepper.lanes() == 1 {
-            return; // it settled in the period just run: nothing to restore
-        }
-        for (lane, s) in self.settled.iter().enumerate() {
-            if let Some(s) = s {
-                stepper.set_state(lane, s);
-                self.alive[lane] = true;
+    /// The period just run ended with state `h`: record it, or run the settling test during
+    /// the transient (a settled point jumps to its recorded periods). True once the point
+    /// has run all its periods.
+    fn end_period(
+        &mut self,
+        h: State<f64>,
+        numerics: &Numerics,
+        rule: Option<&SettleRule>,
+    ) -> bool {
+        let recorded = self.recording(numerics);
+        self.period += 1;
+        if recorded {
+            self.run.hits.push(h);
+        } else if let (Some(rule), Some(test)) = (rule, &mut self.settle) {
+            if self.period < numerics.transient && test.observe(self.period, &h, rule) {
+                self.run.settled_at = Some(self.period);
+                self.period = numerics.transient;
             }
         }
+        self.period >= numerics.transient + numerics.record
     }
 }
 
-/// [`drive`] with an observer of every step of the recorded periods.
+/// [`drive`] with an observer of every step of the recorded periods. The observer sees the
+/// periods in which every busy lane records: all the recorded periods of a one-lane stepper
+/// (`inspect`'s use).
 #[inline(always)]
 pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
     numerics: &Numerics,
     stepper: &mut S,
     observer: &mut O,
 ) -> Vec<PointRun> {
-    let mut l = LaneBook::new(numerics, stepper);
-    let total = numerics.transient + numerics.record;
-    let mut period = 0;
-    while period < total && l.live > 0 {
-        let recorded = period >= numerics.transient;
-        for (lane, b) in l.before.iter_mut().enumerate() {
-            if l.alive[lane] {
-                *b = stepper.state(lane);
-                if recorded {
-                    observer.period_start(lane, b);
-                }
+    let rule = SettleRule::of(numerics, S::F32);
+    let lanes = stepper.lanes();
+    let mut runs: Vec<Option<PointRun>> = (0..stepper.points()).map(|_| None).collect();
+    let mut slots: Vec<Option<Slot>> = (0..lanes)
+        .map(|l| Some(Slot::new(l, stepper.state(l), numerics, rule.is_some())))
+        .collect();
+    let mut alive = vec![true; lanes];
+    let mut recorded = vec![false; lanes];
+    while slots.iter().any(Option::is_some) {
+        let mut all_recorded = true;
+        for (lane, slot) in slots.iter_mut().enumerate() {
+            if let Some(s) = slot {
+                s.before = stepper.state(lane);
+                recorded[lane] = s.recording(numerics);
+                all_recorded &= recorded[lane];
             }
         }
-        if recorded {
-            stepper.advance(&mut l.alive, observer);
+        if all_recorded && O::ACTIVE {
+            for (lane, s) in slots.iter().enumerate() {
+                if let Some(s) = s {
+                    observer.period_start(lane, &s.before);
+                }
+            }
+            stepper.advance(&mut alive, observer);
         } else {
-            stepper.advance(&mut l.alive, &mut NoObserver);
+            stepper.advance(&mut alive, &mut NoObserver);
         }
-        for lane in 0..l.runs.len() {
-            // Newly dead: not alive, no divergence recorded yet, and not a settled lane
-            // merely carried along by its group (it is restored when recording starts).
-            let run = &mut l.runs[lane];
-            if !l.alive[lane] && run.diverged_at.is_none() && l.settled[lane].is_none() {
-                l.live -= 1;
-                run.diverged_at = Some(period);
-                run.final_state = l.before[lane];
-            }
+        if alive.iter().any(|a| *a) {
+            stepper.end_period(&recorded);
         }
-        if l.live > 0 {
-            stepper.end_period(recorded);
-        }
-        if recorded {
-            for (lane, run) in l.runs.iter_mut().enumerate() {
-                if l.alive[lane] {
-                    run.hits.push(stepper.state(lane));
+        for lane in 0..lanes {
+            let Some(s) = &mut slots[lane] else { continue };
+            let ended = match alive[lane] {
+                false => {
+                    s.run.diverged_at = Some(s.period);
+                    s.run.final_state = s.before;
+                    true
                 }
+                true => s.end_period(stepper.state(lane), numerics, rule.as_ref()),
+            };
+            if !ended {
+                continue;
             }
-        }
-        period += 1;
-        if !recorded {
-            let jump = period < numerics.transient && l.all_settled(stepper, period - 1);
-            if jump || period == numerics.transient {
-                l.resume_settled(stepper);
-                period = numerics.transient;
+            if alive[lane] {
+                s.run.final_state = stepper.state(lane);
+                s.run.lyapunov = stepper.exponent(lane);
             }
+            let s = slots[lane].take().expect("busy lane");
+            runs[s.point] = Some(s.run);
+            slots[lane] = stepper
+                .refill(lane)
+                .map(|p| Slot::new(p, stepper.state(lane), numerics, rule.is_some()));
+            alive[lane] = slots[lane].is_some();
         }
     }
-    for (lane, run) in l.runs.iter_mut().enumerate() {
-        if l.alive[lane] && run.diverged_at.is_none() {
-            run.final_state = stepper.state(lane);
-            run.lyapunov = stepper.exponent(lane);
-        }
-    }
-    l.runs
+    runs.into_iter()
+        .map(|r| r.expect("every point ran"))
+        .collect()
 }
 
 /// Drive a single point (the scalar steppers) and return its run.

@@ -1,7 +1,9 @@
 //! SIMD lanes for the CPU engines: `L` parameter points integrated in lockstep, one per lane
 //! of a [`Lanes`] bundle, with element-wise arithmetic that LLVM turns into vector
 //! instructions (AVX-512F or AVX2 when the processor has it, chosen at run time; SSE2
-//! otherwise). The group is a [`PeriodStepper`] of the one point driver.
+//! otherwise). The group is a [`PeriodStepper`] of the one point driver, over a queue of
+//! points: a lane whose point ends (all its periods run, settled early, or diverged) takes
+//! the next one of the same N, so no lane idles while a slower point of its group runs.
 //!
 //! Every lane computes exactly the scalar operations of [`crate::model::rhs`] and
 //! [`crate::integrate::rk4::step`] in the same order — Rust never fuses a multiply and an add
@@ -108,22 +110,29 @@ pub struct LaneJob {
     pub start: State<f64>,
 }
 
-/// Up to `L` points that share N in lockstep: the SIMD [`PeriodStepper`].
-struct LaneGroup<T, const L: usize> {
+/// A queue of points that share N, run `L` at a time in lockstep: the SIMD
+/// [`PeriodStepper`]. A lane whose point ends takes the next one ([`PeriodStepper::refill`]),
+/// so a settled or diverged point never leaves its lane idle while a slower one runs.
+struct LaneGroup<'a, T, const L: usize> {
     table: ForcingTable<T>,
     coeffs: Coeffs<Lanes<T, L>>,
     h: Lanes<T, L>,
     s: [Lanes<T, L>; DIM],
-    /// Live lanes; the padding beyond the group's points starts dead.
+    /// Busy lanes; the padding beyond the group's points starts idle.
     alive: [bool; L],
-    points: usize,
+    lanes: usize,
+    n: u32,
+    jobs: &'a [LaneJob],
+    /// The next point of `jobs` a freed lane takes.
+    next: usize,
 }
 
-impl<T: LaneFloat, const L: usize> LaneGroup<T, L> {
+impl<'a, T: LaneFloat, const L: usize> LaneGroup<'a, T, L> {
     #[inline(always)]
-    fn new(n: u32, jobs: &[LaneJob]) -> Self {
-        assert!(!jobs.is_empty() && jobs.len() <= L);
-        let job = |i: usize| &jobs[i.min(jobs.len() - 1)]; // pad with the last point
+    fn new(n: u32, jobs: &'a [LaneJob]) -> Self {
+        assert!(!jobs.is_empty());
+        let lanes = jobs.len().min(L);
+        let job = |i: usize| &jobs[i.min(lanes - 1)]; // pad with the last point
         LaneGroup {
             table: ForcingTable::<T>::new(n),
             coeffs: gather::<T, L>(&std::array::from_fn(|i| Coeffs::<T>::new(&job(i).params))),
@@ -133,8 +142,11 @@ impl<T: LaneFloat, const L: usize> LaneGroup<T, L> {
             s: std::array::from_fn(|c| {
                 Lanes(std::array::from_fn(|i| <T as Real>::splat(job(i).start[c])))
             }),
-            alive: std::array::from_fn(|i| i < jobs.len()),
-            points: jobs.len(),
+            alive: std::array::from_fn(|i| i < lanes),
+            lanes,
+            n,
+            jobs,
+            next: lanes,
         }
     }
 }
@@ -173,14 +185,18 @@ fn check_lanes<T: LaneFloat, const L: usize>(
     alive.iter().any(|a| *a)
 }
 
-impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<T, L> {
+impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
     fn lanes(&self) -> usize {
-        self.points
+        self.lanes
+    }
+    fn points(&self) -> usize {
+        self.jobs.len()
     }
     #[inline(always)]
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
+        self.alive[..self.lanes].copy_from_slice(alive);
         let lane_alive = &mut self.alive;
-        let points = self.points;
+        let lanes = self.lanes;
         period_steps(
             &self.table,
             &self.coeffs,
@@ -191,25 +207,38 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<T, L> {
             |s| {
                 let any = check_lanes(s, lane_alive);
                 if O::ACTIVE {
-                    for i in (0..points).filter(|&i| lane_alive[i]) {
+                    for i in (0..lanes).filter(|&i| lane_alive[i]) {
                         observer.step(i, &lane(s, i));
                     }
                 }
                 any
             },
         );
-        alive.copy_from_slice(&self.alive[..self.points]);
+        alive.copy_from_slice(&self.alive[..self.lanes]);
     }
     #[inline(always)]
     fn state(&self, i: usize) -> State<f64> {
         lane(&self.s, i)
     }
     const F32: bool = T::F32;
-    fn set_state(&mut self, i: usize, s: &State<f64>) {
-        for (c, x) in self.s.iter_mut().zip(s) {
+    fn refill(&mut self, i: usize) -> Option<usize> {
+        let job = self.jobs.get(self.next)?;
+        let mut c = self.coeffs.to_array();
+        for (k, x) in Coeffs::<T>::new(&job.params)
+            .to_array()
+            .into_iter()
+            .enumerate()
+        {
+            c[k].0[i] = x;
+        }
+        self.coeffs = Coeffs::from_array(c);
+        self.h.0[i] = <T as Real>::splat(job.params.period() / self.n as f64);
+        for (c, x) in self.s.iter_mut().zip(&job.start) {
             c.0[i] = <T as Real>::splat(*x);
         }
         self.alive[i] = true;
+        self.next += 1;
+        Some(self.next - 1)
     }
 }
 
@@ -254,7 +283,8 @@ macro_rules! with_feature {
 with_feature!(run_group_avx512, "avx512f");
 with_feature!(run_group_avx2, "avx2");
 
-/// Integrate up to `L` points that share `n` steps per period, each from its own start.
+/// Integrate points that share `n` steps per period, each from its own start, `L` at a time
+/// (a lane whose point ends takes the next); one run per point, in order.
 pub fn run_group<T: LaneFloat, const L: usize>(
     numerics: &Numerics,
     n: u32,

@@ -85,8 +85,10 @@ pub struct DispatchParams {
     /// Early exit's rounding floor and bound on the error left.
     pub settle_floor: f32,
     pub settle_rem: f32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// The queue kernel's (`queue.wgsl`): points of the run. Unused by the lockstep one.
+    pub points: u32,
+    /// The queue kernel's: the first point whose ring slot is not free yet.
+    pub limit: u32,
 }
 
 struct Buffers {
@@ -179,7 +181,10 @@ impl FinalLayout {
 
 /// Cut N-sorted jobs into runs whose distinct forcing tables (2N + 1 entries each) hold at
 /// most `max_entries` entries together (a single table always fits: `plan` bounds N).
-fn split_by_forcing(jobs: &[PositionJob], max_entries: u64) -> Vec<std::ops::Range<usize>> {
+pub(super) fn split_by_forcing(
+    jobs: &[PositionJob],
+    max_entries: u64,
+) -> Vec<std::ops::Range<usize>> {
     let mut out = Vec::new();
     let (mut start, mut entries, mut last_n) = (0, 0u64, None);
     for (i, j) in jobs.iter().enumerate() {
@@ -199,8 +204,69 @@ fn split_by_forcing(jobs: &[PositionJob], max_entries: u64) -> Vec<std::ops::Ran
     out
 }
 
+/// Each job's [`Lane`] record, and the forcing tables they index: one per distinct N
+/// (2N + 1 entries), concatenated.
+pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 2]>) {
+    let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
+    let mut forcing: Vec<[f32; 2]> = Vec::new();
+    let mut lanes = Vec::with_capacity(jobs.len());
+    for j in jobs {
+        let offset = match tables.iter().rev().find(|(n, _)| *n == j.n) {
+            Some(&(_, off)) => off,
+            None => {
+                let off = forcing.len() as u32;
+                let table = ForcingTable::<f32>::new(j.n);
+                forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
+                tables.push((j.n, off));
+                off
+            }
+        };
+        lanes.push(Lane {
+            c: Coeffs::<f32>::new(&j.params),
+            h: (j.params.period() / j.n as f64) as f32,
+            n: j.n,
+            table: offset,
+            _pad: 0,
+        });
+    }
+    (lanes, forcing)
+}
+
+/// Map the first `bytes` of a read buffer, copy them out, unmap. Waits for submission
+/// `until` (the last one writing the buffer), or with `None` for all work on the device.
+pub(super) fn read_mapped(
+    ctx: &GpuContext,
+    buffer: &wgpu::Buffer,
+    bytes: u64,
+    until: Option<wgpu::SubmissionIndex>,
+) -> anyhow::Result<Vec<u8>> {
+    let slice = buffer.slice(..bytes);
+    let (tx, rx) = mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    let wait = match until {
+        Some(idx) => wgpu::PollType::Wait {
+            submission_index: Some(idx),
+            timeout: None,
+        },
+        None => wgpu::PollType::wait_indefinitely(),
+    };
+    ctx.device
+        .poll(wait)
+        .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+    rx.recv()?
+        .map_err(|e| anyhow::anyhow!("mapping the staging buffer: {e}"))?;
+    let data = slice
+        .get_mapped_range()
+        .map_err(|e| anyhow::anyhow!("reading the staging buffer: {e:?}"))?
+        .to_vec();
+    buffer.unmap();
+    Ok(data)
+}
+
 /// A byte range as a slice index.
-fn range(r: &std::ops::Range<u64>) -> std::ops::Range<usize> {
+pub(super) fn range(r: &std::ops::Range<u64>) -> std::ops::Range<usize> {
     r.start as usize..r.end as usize
 }
 
@@ -219,7 +285,7 @@ pub struct Lockstep {
     pub stats: std::cell::Cell<DispatchStats>,
 }
 
-fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+pub(super) fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
@@ -255,7 +321,7 @@ fn bind_all(
 }
 
 /// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
-fn compute_pipeline(
+pub(super) fn compute_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     source: &str,
@@ -461,23 +527,7 @@ impl Lockstep {
         let mut st = self.stats.get();
         st.readback_bytes += bytes;
         self.stats.set(st);
-        let slice = buffer.slice(..bytes);
-        let (tx, rx) = mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.ctx
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
-        rx.recv()?
-            .map_err(|e| anyhow::anyhow!("mapping the staging buffer: {e}"))?;
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| anyhow::anyhow!("reading the staging buffer: {e:?}"))?
-            .to_vec();
-        buffer.unmap();
-        Ok(data)
+        read_mapped(&self.ctx, buffer, bytes, None)
     }
 
     /// Integrate one bucket of jobs (N values within [`BUCKET_SPREAD`]): upload, the
@@ -562,28 +612,7 @@ impl Lockstep {
     /// start states, zeroed clocks and status, and the tangents with `--lyapunov`.
     fn upload(&mut self, numerics: &Numerics, jobs: &[PositionJob]) -> Bucket {
         let lanes = jobs.len() as u32;
-        let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
-        let mut forcing: Vec<[f32; 2]> = Vec::new();
-        let mut lane_data = Vec::with_capacity(jobs.len());
-        for j in jobs {
-            let offset = match tables.iter().find(|(n, _)| *n == j.n) {
-                Some(&(_, off)) => off,
-                None => {
-                    let off = forcing.len() as u32;
-                    let table = ForcingTable::<f32>::new(j.n);
-                    forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
-                    tables.push((j.n, off));
-                    off
-                }
-            };
-            lane_data.push(Lane {
-                c: Coeffs::<f32>::new(&j.params),
-                h: (j.params.period() / j.n as f64) as f32,
-                n: j.n,
-                table: offset,
-                _pad: 0,
-            });
-        }
+        let (lane_data, forcing) = lane_records(jobs);
         let n_max = jobs.iter().map(|j| j.n).max().unwrap_or(1);
         self.ensure_buffers(lanes, numerics.record, forcing.len() as u64);
         let b = self.bufs.as_ref().unwrap();
@@ -646,8 +675,8 @@ impl Lockstep {
             settle_eps: rule.map_or(0.0, |r| r.eps_f32()),
             settle_floor: rule.map_or(0.0, |r| r.floor as f32),
             settle_rem: rule.map_or(0.0, |r| r.rem as f32),
-            _pad0: 0,
-            _pad1: 0,
+            points: 0,
+            limit: 0,
             settle_max_period: if numerics.settles() {
                 numerics.max_period
             } else {

@@ -4,10 +4,14 @@
 //!
 //! - [`device`]: finding adapters and opening a device ([`GpuContext`]), separate from the
 //!   work so tests and benches can open one device and pass it in;
-//! - [`lockstep`]: the shaders, pipeline, buffers and the host-side schedule of dispatches;
-//! - [`schedule`]: that schedule computed without a device, for any number of lanes in
-//!   flight (`bench --emulate`), and the work-queue design's prediction;
-//! - here: [`GpuEngine`], the two behind the [`Engine`] trait.
+//! - [`queue`]: persistent lanes over a work queue (`shaders/queue.wgsl`), the engine of
+//!   every run but `--lyapunov`: a fixed number of lanes in flight, sized from the adapter,
+//!   each taking the next point as soon as its point ends, hits drained through a ring;
+//! - [`lockstep`]: the bucketed lockstep kernel (`shaders/rk4.wgsl`, whose helpers and
+//!   bindings the other kernels share) and its tangent twin, which `--lyapunov` runs on;
+//! - [`schedule`]: the schedules computed without a device, for any number of lanes in
+//!   flight (`bench --emulate`), and the constants both hosts share;
+//! - here: [`GpuEngine`], the three behind the [`Engine`] trait.
 //!
 //! The shader is `shaders/model.wgsl` (the twin of `src/model.rs`) followed by
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`); the CPU engine `cpu-f32` runs the
@@ -19,22 +23,30 @@ use crate::plan::{Plan, Tile};
 
 pub mod device;
 pub mod lockstep;
+pub mod queue;
 pub mod schedule;
 
 pub use device::{list_adapters, AdapterSummary, GpuContext, GpuError};
 pub use lockstep::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+pub use queue::{Job, QUEUE_SHADER_SOURCE};
 pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 
-/// The GPU engine: a device plus the compiled pipeline.
+/// The GPU engine: a device plus the compiled pipelines.
 pub struct GpuEngine {
     runner: lockstep::Lockstep,
+    queue: queue::Queue,
+    /// Whether the last tile ran on the queue (else on the lockstep kernel).
+    queued: bool,
 }
 
 impl GpuEngine {
     /// Build the pipeline on an open device.
     pub fn new(ctx: GpuContext) -> Self {
+        let queue = queue::Queue::new(&ctx);
         GpuEngine {
             runner: lockstep::Lockstep::new(ctx),
+            queue,
+            queued: false,
         }
     }
 
@@ -54,7 +66,10 @@ impl GpuEngine {
 
     /// Lane-steps the last [`Engine::run`] executed (for throughput figures).
     pub fn lane_steps(&self) -> u64 {
-        self.runner.lane_steps
+        match self.queued {
+            true => self.queue.lane_steps,
+            false => self.runner.lane_steps,
+        }
     }
 }
 
@@ -93,10 +108,20 @@ impl Engine for GpuEngine {
     }
 
     fn dispatch_stats(&self) -> Option<DispatchStats> {
-        Some(self.runner.stats.get())
+        Some(match self.queued {
+            true => self.queue.stats,
+            false => self.runner.stats.get(),
+        })
     }
 
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
-        self.runner.run(plan, tile, starts)
+        self.queued = !plan.numerics.lyapunov;
+        match self.queued {
+            true => {
+                let r = &self.runner;
+                self.queue.run(&r.ctx, &r.stop, plan, tile, starts)
+            }
+            false => self.runner.run(plan, tile, starts),
+        }
     }
 }

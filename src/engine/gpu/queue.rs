@@ -1,0 +1,573 @@
+//! Host side of the persistent-lane kernel (`shaders/queue.wgsl`): a fixed number of lanes
+//! in flight works through a queue of points, a lane taking the next point as soon as its
+//! point ends (all periods run, settled early, or diverged).
+//!
+//! A call to [`Queue::run`] covers whole continuation chains, position by position as the
+//! lockstep engine does; each position's points, sorted by N, are one queue (cut only where
+//! their forcing tables would overflow a binding). A queue runs in **rounds**, each one
+//! submission:
+//!
+//! 1. the uniform with `limit`, the first point whose ring slot is still undrained;
+//! 2. dispatches of [`MAX_STEPS_PER_DISPATCH`] steps for every lane in flight (none once
+//!    every point is known complete);
+//! 3. a copy of the ring's `done` words, and a copy of the hits and final states of the
+//!    points found complete (a contiguous run of points) by an earlier round.
+//!
+//! Round k+1 is submitted before round k's copies are read, so the device always has the
+//! next round queued while the host drains the last one (two staging buffers, used in turn).
+//! Lanes in flight come from the adapter ([`Queue::lanes_in_flight`]), never from the
+//! plan's structure; the ring holds [`RING_PER_LANE`] slots per lane in flight, within the
+//! device's binding size. Only section hits, final states and the done words cross to the
+//! host. `--lyapunov` runs stay on the lockstep engine's tangent kernel.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::device::GpuContext;
+use super::lockstep::{
+    compute_pipeline, lane_records, range, read_mapped, split_by_forcing, storage_entry,
+    DispatchParams, Lane,
+};
+use super::schedule::{
+    DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
+};
+use crate::engine::run::{run_by_position, PositionJob, Stop};
+use crate::engine::settle::SettleRule;
+use crate::engine::PointRun;
+use crate::model::{State, DIM};
+use crate::plan::{Numerics, Plan, Tile};
+
+/// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +
+/// `shaders/queue.wgsl`.
+pub const QUEUE_SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/queue.wgsl")
+);
+
+const WORKGROUP: u32 = 64;
+
+/// One point of a queue: its lane record and start state. WGSL twin: `Job` in
+/// `shaders/queue.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Job {
+    pub lane: Lane,
+    pub start: [f32; DIM],
+}
+
+/// Lanes in flight on a software adapter: lavapipe fills its cores with 64, and 4096 keep
+/// each dispatch long enough (about 0.3 s) that its overhead does not count.
+pub const LANES_SOFTWARE: u32 = 1 << 12;
+/// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
+pub const LANES_DISCRETE: u32 = 1 << 18;
+/// Ring slots per lane in flight: a slow point at the head of the ring blocks refills only
+/// after the others have run three more points each.
+pub const RING_PER_LANE: u32 = 4;
+/// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's two reference
+/// hits and its vec4).
+const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
+/// Words per ring slot in `done`.
+const DONE_WORDS: u64 = 4;
+
+struct Buffers {
+    lanes: u32,
+    /// Ring slots the done words hold, and bytes of the hits ring.
+    ring: u32,
+    hits_bytes: u64,
+    jobs_cap: u64,
+    forcing_cap: u64,
+    uniform: wgpu::Buffer,
+    jobs: wgpu::Buffer,
+    forcing: wgpu::Buffer,
+    hits: wgpu::Buffer,
+    queue: wgpu::Buffer,
+    done: wgpu::Buffer,
+    /// Per round in turn: the done words, then the copied slots.
+    staging: [wgpu::Buffer; 2],
+    bind_group: wgpu::BindGroup,
+}
+
+/// One submitted round: which staging buffer it copies into and the points whose slots it
+/// copies.
+struct Round {
+    idx: wgpu::SubmissionIndex,
+    staging: usize,
+    copied: std::ops::Range<u32>,
+}
+
+/// What the host knows of a queue's points while it runs.
+struct Drain {
+    points: u32,
+    /// Ring slots of this queue, and bytes per slot.
+    ring: u32,
+    slot_bytes: u64,
+    /// Per point: (1 + diverged period, 1 + settled period) once its slot was seen complete.
+    done: Vec<Option<(u32, u32)>>,
+    /// Every point before this one is known complete.
+    known: u32,
+    /// Points scheduled for a copy (all before this one).
+    copied: u32,
+    /// Points whose outputs were read: their ring slots are free again.
+    drained: u32,
+    /// Upper bounds on the lane-steps left: every point not seen complete running its whole
+    /// transient, and all the points' work less the slots issued (a bound while no slot
+    /// idled).
+    unseen_work: u64,
+    unissued_work: u64,
+    runs: Vec<Option<PointRun>>,
+}
+
+/// The compiled queue kernel on a device, and reusable buffers.
+pub struct Queue {
+    layout: wgpu::BindGroupLayout,
+    pipeline: wgpu::ComputePipeline,
+    bufs: Option<Buffers>,
+    /// Lane-steps executed by the last [`Queue::run`].
+    pub lane_steps: u64,
+    /// What the last [`Queue::run`] issued.
+    pub stats: DispatchStats,
+}
+
+impl Queue {
+    /// Compile the kernel and build its pipeline.
+    pub fn new(ctx: &GpuContext) -> Self {
+        let uniform = wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout = ctx
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("queue bindings"),
+                entries: &[
+                    uniform,
+                    storage_entry(2, true),
+                    storage_entry(3, false),
+                    storage_entry(4, false),
+                    storage_entry(6, false),
+                    storage_entry(9, true),
+                    storage_entry(10, false),
+                    storage_entry(11, false),
+                ],
+            });
+        let pl = ctx
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("queue layout"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+        let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, "rk4_queue");
+        Queue {
+            layout,
+            pipeline,
+            bufs: None,
+            lane_steps: 0,
+            stats: DispatchStats::default(),
+        }
+    }
+
+    /// Largest binding the device allows, in bytes.
+    fn max_binding(ctx: &GpuContext) -> u64 {
+        ctx.limits
+            .max_storage_buffer_binding_size
+            .min(ctx.limits.max_buffer_size)
+    }
+
+    /// Lanes in flight on this device for a queue of `points` points with `record` hits
+    /// each, and the ring's slots: the adapter's kind sets the target, its limits (workgroups
+    /// per dispatch, binding sizes) cap it, and the ring must hold [`RING_PER_LANE`] slots
+    /// per lane (fewer lanes where it cannot).
+    pub fn lanes_in_flight(ctx: &GpuContext, points: u32, record: u32) -> (u32, u32) {
+        let target = match ctx.adapter.is_software() {
+            true => LANES_SOFTWARE,
+            false => LANES_DISCRETE,
+        };
+        let max = Self::max_binding(ctx);
+        let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
+        let by_state = max / LANE_STATE_BYTES;
+        let slot_bytes = slot_bytes(record);
+        let ring_max = (max / slot_bytes).min(max / (DONE_WORDS * 4)).max(1);
+        let lanes = (target as u64)
+            .min(by_dispatch)
+            .min(by_state)
+            .min(points as u64)
+            .min((ring_max / RING_PER_LANE as u64).max(1))
+            .max(1);
+        let ring = (lanes * RING_PER_LANE as u64)
+            .min(ring_max)
+            .min(points as u64);
+        (lanes as u32, ring.max(1) as u32)
+    }
+
+    fn ensure_buffers(
+        &mut self,
+        ctx: &GpuContext,
+        (lanes, ring): (u32, u32),
+        record: u32,
+        jobs: u64,
+        forcing: u64,
+    ) {
+        let hits_bytes = ring as u64 * slot_bytes(record);
+        if let Some(b) = &self.bufs {
+            if b.lanes >= lanes
+                && b.ring >= ring
+                && b.hits_bytes >= hits_bytes
+                && b.jobs_cap >= jobs
+                && b.forcing_cap >= forcing
+            {
+                return;
+            }
+        }
+        let old = self.bufs.as_ref();
+        let lanes = lanes.max(old.map_or(0, |b| b.lanes));
+        let ring = ring.max(old.map_or(0, |b| b.ring));
+        let jobs_cap = jobs.max(old.map_or(0, |b| b.jobs_cap));
+        let forcing_cap = forcing.max(old.map_or(0, |b| b.forcing_cap));
+        let ring_bytes = hits_bytes.max(old.map_or(0, |b| b.hits_bytes));
+        let dev = &ctx.device;
+        let storage = |label, size: u64| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage: wgpu::BufferUsages::STORAGE
+                    | wgpu::BufferUsages::COPY_DST
+                    | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            })
+        };
+        let l = lanes as u64;
+        let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("queue params"),
+            size: std::mem::size_of::<DispatchParams>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let jobs_buf = storage("jobs", jobs_cap * std::mem::size_of::<Job>() as u64);
+        let forcing_buf = storage("forcing", forcing_cap * 8);
+        // The lanes' states and clocks live on the device only (the bind group holds them).
+        let state = storage("lane states", l * LANE_STATE_BYTES);
+        let clock = storage("lane clocks", l * CLOCK_BYTES);
+        let hits = storage("hits ring", ring_bytes);
+        let queue = storage("queue words", (l + 1) * 4);
+        let done = storage("done words", ring as u64 * DONE_WORDS * 4);
+        // A round copies at most one ring's worth of slots after the done words.
+        let staging_bytes = ring as u64 * DONE_WORDS * 4 + ring_bytes;
+        let staging = || {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("queue staging"),
+                size: staging_bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let staging = [staging(), staging()];
+        let entries: Vec<wgpu::BindGroupEntry> = [
+            (0, &uniform),
+            (2, &forcing_buf),
+            (3, &state),
+            (4, &clock),
+            (6, &hits),
+            (9, &jobs_buf),
+            (10, &queue),
+            (11, &done),
+        ]
+        .into_iter()
+        .map(|(binding, b)| wgpu::BindGroupEntry {
+            binding,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+        let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("queue bind group"),
+            layout: &self.layout,
+            entries: &entries,
+        });
+        self.bufs = Some(Buffers {
+            lanes,
+            ring,
+            hits_bytes: ring_bytes,
+            jobs_cap,
+            forcing_cap,
+            uniform,
+            jobs: jobs_buf,
+            forcing: forcing_buf,
+            hits,
+            queue,
+            done,
+            staging,
+            bind_group,
+        });
+    }
+
+    /// Integrate a tile: its chains stepped along their positions with the state carried
+    /// ([`crate::engine::Engine::run_tile`]), each position's points one queue.
+    pub fn run(
+        &mut self,
+        ctx: &GpuContext,
+        stop: &Stop,
+        plan: &Plan,
+        tile: &Tile,
+        starts: &[State<f64>],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        self.lane_steps = 0;
+        self.stats = DispatchStats::default();
+        let max_entries = Self::max_binding(ctx) / 8;
+        run_by_position(plan, tile, starts, |jobs| {
+            let mut out = Vec::with_capacity(jobs.len());
+            for r in split_by_forcing(jobs, max_entries) {
+                out.extend(self.run_queue(ctx, stop, &plan.numerics, &jobs[r])?);
+            }
+            Ok(out)
+        })
+    }
+
+    /// Upload one queue: job records, forcing tables, zeroed queue and done words.
+    fn upload(
+        &mut self,
+        ctx: &GpuContext,
+        numerics: &Numerics,
+        jobs: &[PositionJob],
+    ) -> (u32, u32) {
+        let points = jobs.len() as u32;
+        let (lanes, ring) = Self::lanes_in_flight(ctx, points, numerics.record);
+        let (records, forcing) = lane_records(jobs);
+        let data: Vec<Job> = records
+            .into_iter()
+            .zip(jobs)
+            .map(|(lane, j)| Job {
+                lane,
+                start: j.start.map(|x| x as f32),
+            })
+            .collect();
+        self.ensure_buffers(
+            ctx,
+            (lanes, ring),
+            numerics.record,
+            jobs.len() as u64,
+            forcing.len() as u64,
+        );
+        let b = self.bufs.as_ref().unwrap();
+        let q = &ctx.queue;
+        q.write_buffer(&b.jobs, 0, bytemuck::cast_slice(&data));
+        q.write_buffer(&b.forcing, 0, bytemuck::cast_slice(&forcing));
+        q.write_buffer(&b.queue, 0, &vec![0u8; (lanes as usize + 1) * 4]);
+        q.write_buffer(
+            &b.done,
+            0,
+            &vec![0u8; (ring as u64 * DONE_WORDS * 4) as usize],
+        );
+        (lanes, ring)
+    }
+
+    /// The uniform of a queue's rounds (`limit` set per round).
+    fn params(numerics: &Numerics, lanes: u32, ring: u32, points: u32) -> DispatchParams {
+        let rule = SettleRule::of(numerics, true);
+        DispatchParams {
+            lanes,
+            steps: MAX_STEPS_PER_DISPATCH,
+            period_end: numerics.transient + numerics.record,
+            record_from: numerics.transient,
+            hit_base: 0,
+            hit_slots: ring,
+            settle_eps: rule.map_or(0.0, |r| r.eps_f32()),
+            settle_max_period: if numerics.settles() {
+                numerics.max_period
+            } else {
+                0
+            },
+            settle_floor: rule.map_or(0.0, |r| r.floor as f32),
+            settle_rem: rule.map_or(0.0, |r| r.rem as f32),
+            points,
+            limit: 0,
+        }
+    }
+
+    /// Integrate one queue of N-sorted jobs; one run per job, in order.
+    fn run_queue(
+        &mut self,
+        ctx: &GpuContext,
+        stop: &Stop,
+        numerics: &Numerics,
+        jobs: &[PositionJob],
+    ) -> anyhow::Result<Vec<PointRun>> {
+        let points = jobs.len() as u32;
+        let (lanes, ring) = self.upload(ctx, numerics, jobs);
+        let mut params = Self::params(numerics, lanes, ring, points);
+        let per_dispatch = per_dispatch_slots(lanes);
+        let budget = (SUBMISSION_LANE_STEPS / per_dispatch).max(1);
+        let periods = (numerics.transient + numerics.record) as u64;
+        let work: u64 = jobs.iter().map(|j| j.n as u64 * periods).sum();
+        let mut d = Drain {
+            points,
+            ring,
+            slot_bytes: slot_bytes(numerics.record),
+            done: vec![None; points as usize],
+            known: 0,
+            copied: 0,
+            drained: 0,
+            unseen_work: work,
+            unissued_work: work,
+            runs: (0..points).map(|_| None).collect(),
+        };
+        let mut pending: Option<Round> = None;
+        let mut k = 0;
+        while d.drained < points {
+            stop.check()?;
+            params.limit = (d.drained as u64 + ring as u64).min(points as u64) as u32;
+            // As many dispatches as the work left can use, within a submission's budget: a
+            // round ahead of the reads never issues much more than the work there is.
+            let left = d.unseen_work.min(d.unissued_work);
+            let work = match d.known < points {
+                true => left.div_ceil(per_dispatch).clamp(1, budget) as u32,
+                false => 0,
+            };
+            d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);
+            let round = self.submit_round(ctx, &params, work, k % 2, &mut d);
+            if let Some(prev) = pending.replace(round) {
+                self.read_round(ctx, numerics, jobs, prev, &mut d)?;
+            }
+            k += 1;
+        }
+        if let Some(last) = pending {
+            self.read_round(ctx, numerics, jobs, last, &mut d)?;
+        }
+        Ok(d.runs
+            .into_iter()
+            .map(|r| r.expect("every point drained"))
+            .collect())
+    }
+
+    /// Submit one round: `work` dispatches, the copy of the done words, and the copy of the
+    /// slots of the points known complete and not yet copied.
+    fn submit_round(
+        &mut self,
+        ctx: &GpuContext,
+        params: &DispatchParams,
+        work: u32,
+        staging: usize,
+        d: &mut Drain,
+    ) -> Round {
+        let b = self.bufs.as_ref().unwrap();
+        ctx.queue
+            .write_buffer(&b.uniform, 0, bytemuck::bytes_of(params));
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        if work > 0 {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("rk4 queue"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &b.bind_group, &[]);
+            for _ in 0..work {
+                pass.dispatch_workgroups(params.lanes.div_ceil(WORKGROUP), 1, 1);
+            }
+        }
+        let ring = d.ring;
+        let done_bytes = ring as u64 * DONE_WORDS * 4;
+        let out = &b.staging[staging];
+        enc.copy_buffer_to_buffer(&b.done, 0, out, 0, done_bytes);
+        // At most one ring's worth (the slots of points not drained yet), in point order:
+        // two pieces where the run wraps.
+        let copied = d.copied..d.known.min(d.drained + ring);
+        let mut at = done_bytes;
+        let mut p = copied.start;
+        while p < copied.end {
+            let slot = p % ring;
+            let n = (copied.end - p).min(ring - slot);
+            let bytes = n as u64 * d.slot_bytes;
+            enc.copy_buffer_to_buffer(&b.hits, slot as u64 * d.slot_bytes, out, at, bytes);
+            (at, p) = (at + bytes, p + n);
+        }
+        d.copied = copied.end;
+        let w = work as u64;
+        self.stats.dispatches += w;
+        self.stats.lanes += w * params.lanes as u64;
+        self.stats.lane_slots += w * per_dispatch_slots(params.lanes);
+        self.stats.readback_bytes += at;
+        Round {
+            idx: ctx.queue.submit([enc.finish()]),
+            staging,
+            copied,
+        }
+    }
+
+    /// Read a round's copies: which slots are complete, and the runs of the points it copied
+    /// (their slots are then free).
+    fn read_round(
+        &mut self,
+        ctx: &GpuContext,
+        numerics: &Numerics,
+        jobs: &[PositionJob],
+        round: Round,
+        d: &mut Drain,
+    ) -> anyhow::Result<()> {
+        let b = self.bufs.as_ref().unwrap();
+        let done_bytes = d.ring as u64 * DONE_WORDS * 4;
+        let copied = (round.copied.end - round.copied.start) as u64;
+        let total = done_bytes + copied * d.slot_bytes;
+        let data = read_mapped(ctx, &b.staging[round.staging], total, Some(round.idx))?;
+        let words: &[u32] = bytemuck::cast_slice(&data[range(&(0..done_bytes))]);
+        let periods = (numerics.transient + numerics.record) as u64;
+        for w in words.chunks_exact(DONE_WORDS as usize) {
+            let p = w[0].wrapping_sub(1) as usize;
+            if w[0] != 0 && p < d.points as usize && d.done[p].is_none() {
+                d.done[p] = Some((w[1], w[2]));
+                d.unseen_work -= jobs[p].n as u64 * periods;
+            }
+        }
+        while d.known < d.points && d.done[d.known as usize].is_some() {
+            d.known += 1;
+        }
+        let slots: &[f32] = bytemuck::cast_slice(&data[range(&(done_bytes..total))]);
+        let per = (d.slot_bytes / 4) as usize;
+        for (i, p) in round.copied.clone().enumerate() {
+            let slot = &slots[i * per..(i + 1) * per];
+            let run = point_run(
+                numerics,
+                d.done[p as usize].expect("copied when complete"),
+                slot,
+            );
+            self.lane_steps += run.periods(numerics) * jobs[p as usize].n as u64;
+            d.runs[p as usize] = Some(run);
+        }
+        d.drained = d.drained.max(round.copied.end);
+        Ok(())
+    }
+}
+
+/// Bytes of one ring slot: `record` hits and the final state.
+fn slot_bytes(record: u32) -> u64 {
+    (record as u64 + 1) * STATE_BYTES
+}
+
+/// Lane-step slots of one dispatch of `lanes` lanes.
+fn per_dispatch_slots(lanes: u32) -> u64 {
+    lanes as u64 * MAX_STEPS_PER_DISPATCH as u64
+}
+
+/// A point's run from its done words (1 + diverged period, 1 + settled period) and its ring
+/// slot (the recorded hits, then the final state).
+fn point_run(numerics: &Numerics, (diverged, settled): (u32, u32), slot: &[f32]) -> PointRun {
+    let diverged_at = (diverged != 0).then(|| diverged - 1);
+    let recorded = match diverged_at {
+        Some(p) => p.saturating_sub(numerics.transient).min(numerics.record),
+        None => numerics.record,
+    } as usize;
+    let state = |i: usize| -> State<f64> { std::array::from_fn(|c| slot[i * DIM + c] as f64) };
+    PointRun {
+        hits: (0..recorded).map(state).collect(),
+        diverged_at,
+        final_state: state(numerics.record as usize),
+        lyapunov: None,
+        settled_at: (settled != 0).then(|| settled - 1),
+    }
+}
