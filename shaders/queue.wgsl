@@ -9,8 +9,8 @@
 // exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in flight).
 //
 // The queue: `jobs` holds every point of the run, sorted by N (steps per period) on the
-// host, so lanes that claim at about the same time, neighbours in a subgroup, have similar
-// N. `queue[0]` is the next unclaimed point; `queue[1 + lane]` is the lane's word: 0 = no
+// host, longest first, so lanes that claim at about the same time, neighbours in a
+// subgroup, have similar N. `queue[0]` is the next unclaimed point; `queue[1 + lane]` is the lane's word: 0 = no
 // point (claim one), QUEUE_EMPTY = nothing left, else (point + 1), with RUNNING set once
 // the point has started. A claimed point starts only when its ring slot is free
 // (point < params.limit, which the host raises as it drains the ring); until then its lane

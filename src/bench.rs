@@ -42,38 +42,79 @@ pub fn emulated_plan(grid: u32) -> Plan {
     plan
 }
 
-/// The GPU schedule of [`emulated_plan`] on `lanes` lanes in flight: the bucket engine as
-/// built (tiles of `tile_points`) and the work-queue design
-/// ([`crate::engine::gpu::schedule`]).
+/// The GPU schedule of [`emulated_plan`] on `lanes` lanes in flight: the bucket engine
+/// (`--lyapunov` runs) and the queue engine (every other run), in tiles of `tile_points`
+/// ([`crate::engine::gpu::schedule`]), every point running its whole transient; with
+/// `sample`, the queue again with each point's work as early exit gives it, measured on a
+/// `sample` x `sample` subgrid ([`early_exit_work`]).
 pub fn emulate(
     grid: u32,
     lanes: u32,
     tile_points: u64,
-) -> Vec<crate::engine::gpu::schedule::Emulated> {
-    use crate::engine::gpu::schedule::{buckets, work_queue};
+    sample: Option<u32>,
+) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
+    use crate::engine::gpu::schedule::{buckets, whole_work, work_queue};
     let plan = emulated_plan(grid);
-    vec![
+    let mut rows = vec![
         buckets(&plan, lanes, tile_points),
-        work_queue(&plan, lanes, false),
-        work_queue(&plan, lanes, true),
-    ]
+        work_queue(&plan, lanes, tile_points, &whole_work(&plan)),
+    ];
+    if let Some(k) = sample {
+        let work = early_exit_work(&plan, k)?;
+        let mut q = work_queue(&plan, lanes, tile_points, &work);
+        q.work = format!("early exit, measured on a {k} x {k} cpu-f32 subgrid");
+        rows.push(q);
+    }
+    Ok(rows)
+}
+
+/// Each point's lane-steps with early exit on, estimated by running a `k` x `k` subgrid of
+/// `plan` (same ranges) on `cpu-f32`, the GPU kernel's bit-for-bit twin, and giving every
+/// point the periods of its nearest subgrid point (times its own N).
+pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
+    let mut sub = Plan::new(plan.axes.iter().map(|a| a.subsample(k)).collect());
+    sub.params = plan.params;
+    sub.numerics = plan.numerics.clone();
+    sub.numerics.early_exit = true;
+    let runs = CpuEngine::<f32>::new().run(&sub, 0..sub.n_points())?;
+    let periods: Vec<u64> = runs.iter().map(|r| r.periods(&sub.numerics)).collect();
+    let n = |i: u64| {
+        let p = plan.point_params(i);
+        crate::integrate::rk4::steps_per_period(p.period(), plan.numerics.max_step) as u64
+    };
+    Ok((0..plan.n_points())
+        .map(|i| {
+            let c = plan.coords(i);
+            let (mut j, mut stride) = (0u64, 1u64);
+            for (a, axis) in plan.axes.iter().enumerate() {
+                let full = (axis.count - 1).max(1) as u64;
+                let near = (c[a] as u64 * (k as u64 - 1) + full / 2) / full;
+                j += near * stride;
+                stride *= k as u64;
+            }
+            periods[j as usize] * n(i)
+        })
+        .collect())
 }
 
 /// The emulated schedules as a Markdown table.
 pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> String {
     let mut s = String::from(
-        "| design | lanes cap | points | dispatches | lane utilisation | mean lanes in flight | \
-         max lanes in flight | readback B / lane-step |\n|---|---|---|---|---|---|---|---|\n",
+        "| design | work per point | lanes cap | points | dispatches | lane utilisation | \
+         mean lanes in flight | mean busy lanes | max lanes in flight | readback B / lane-step |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         s += &format!(
-            "| {} | {} | {} | {} | {:.1} % | {:.0} | {} | {:.2e} |\n",
+            "| {} | {} | {} | {} | {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",
             r.design,
+            r.work,
             r.lanes_cap,
             r.points,
             r.dispatches,
             100.0 * r.lane_utilisation,
             r.mean_lanes_in_flight,
+            r.mean_busy_lanes,
             r.max_lanes_in_flight,
             r.readback_bytes_per_lane_step
         );

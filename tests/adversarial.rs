@@ -890,6 +890,21 @@ fn cases() -> Vec<Case> {
             needle: "--lanes-in-flight 10: allowed 64..=16777216",
         },
         Case {
+            what: "bench --emulate --sample-early-exit past the grid",
+            on: On::Fresh,
+            args: &[
+                "bench",
+                "--emulate",
+                "--grid",
+                "64",
+                "--sample-early-exit",
+                "100",
+            ],
+            prep: nothing,
+            code: 2,
+            needle: "--sample-early-exit 100: allowed 2..=64",
+        },
+        Case {
             what: "bench: --points 2",
             on: On::Fresh,
             args: &["bench", "--points", "2"],

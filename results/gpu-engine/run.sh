@@ -73,7 +73,7 @@ echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3
 $bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
 echo '```' >&3
 echo >&3; echo "## 1024 x 1024 schedule at 2^18 lanes in flight (emulated)" >&3; echo >&3
-$bin bench --emulate --lanes-in-flight 262144 2>/dev/null >&3
+$bin bench --emulate --lanes-in-flight 262144 --sample-early-exit 128 2>/dev/null >&3
 exec 3>&-
 mv "$out.partial" "$out"
 rm -rf "$tmp"

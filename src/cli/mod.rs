@@ -132,7 +132,7 @@ pub struct BenchArgs {
     pub json: bool,
     /// Integrate nothing: compute the GPU schedule of a GRID x GRID Omega x K map
     /// (Omega 0.05..5, the default transient and record) on a device of --lanes-in-flight
-    /// lanes, as the engine builds it and as the work-queue design would.
+    /// lanes, as the bucket engine and the queue engine build it.
     #[arg(long)]
     pub emulate: bool,
     /// With --emulate: lanes a dispatch may hold (a discrete GPU: 2^18 and more).
@@ -144,6 +144,10 @@ pub struct BenchArgs {
     /// With --emulate: points per tile.
     #[arg(long, default_value_t = 1 << 18, requires = "emulate")]
     pub tile_points: u64,
+    /// With --emulate: also schedule the queue with each point's work as early exit gives
+    /// it, measured by integrating a K x K subgrid of the map on cpu-f32.
+    #[arg(long, value_name = "K", requires = "emulate")]
+    pub sample_early_exit: Option<u32>,
 }
 
 #[derive(Debug, Args)]

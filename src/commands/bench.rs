@@ -44,7 +44,17 @@ fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
     if !(1..=1 << 24).contains(&a.tile_points) {
         return Err(bad("--tile-points", a.tile_points, 1, 1 << 24).into());
     }
-    let rows = rotorsweep::bench::emulate(a.grid, a.lanes_in_flight, a.tile_points);
+    if let Some(k) = a.sample_early_exit {
+        if !(2..=a.grid).contains(&k) {
+            return Err(bad("--sample-early-exit", k as u64, 2, a.grid as u64).into());
+        }
+    }
+    let rows = rotorsweep::bench::emulate(
+        a.grid,
+        a.lanes_in_flight,
+        a.tile_points,
+        a.sample_early_exit,
+    )?;
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {

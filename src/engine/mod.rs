@@ -7,10 +7,12 @@
 //! starting from the previous point's final state, or from the plan's initial state when the
 //! previous point diverged (a diverged state cannot be continued).
 //!
-//! - [`cpu::CpuEngine`]: fixed-step RK4 on all cores (rayon over chains), in f64 (`cpu`) or
-//!   in f32 (`cpu-f32`, the operation-for-operation twin of the GPU shader).
+//! - [`cpu::CpuEngine`]: fixed-step RK4 on all cores (rayon over pools of equal-N points, each
+//!   run as a SIMD lane queue), in f64 (`cpu`) or in f32 (`cpu-f32`, the
+//!   operation-for-operation twin of the GPU shader).
 //! - [`rk45::Rk45Engine`]: adaptive Dormand–Prince in f64, the accuracy reference.
-//! - [`gpu::GpuEngine`]: lockstep RK4 in a WGSL compute shader (f32).
+//! - [`gpu::GpuEngine`]: RK4 in a WGSL compute shader (f32), on persistent lanes over a work
+//!   queue (`--lyapunov`: lockstep buckets with the tangent kernel).
 //!
 //! Every engine ends a point's transient early once its hits repeat ([`settle`]).
 
@@ -74,7 +76,7 @@ pub trait Engine {
     /// is set. Engines that do not (the scalar ones) stop at tile boundaries.
     fn set_stop(&mut self, _stop: Stop) {}
 
-    /// What the last run's dispatches issued (lockstep GPU engine only).
+    /// What the last run's dispatches issued (GPU engine only).
     fn dispatch_stats(&self) -> Option<gpu::DispatchStats> {
         None
     }

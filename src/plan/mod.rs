@@ -738,7 +738,6 @@ impl Plan {
         }
     }
 
-    /// Number of grid points.
     /// Number of grid points (parameter points; 1 without parameter axes).
     pub fn n_points(&self) -> u64 {
         if let Some(ps) = &self.points {

@@ -3,8 +3,10 @@
 //! point ends (all periods run, settled early, or diverged).
 //!
 //! A call to [`Queue::run`] covers whole continuation chains, position by position as the
-//! lockstep engine does; each position's points, sorted by N, are one queue (cut only where
-//! their forcing tables would overflow a binding). A queue runs in **rounds**, each one
+//! lockstep engine does; each position's points, sorted by N, longest first, are one queue
+//! (cut only where their forcing tables would overflow a binding): lanes that claim at about
+//! the same time, neighbours in a subgroup, have similar N, and the points that set the
+//! queue's end start first. A queue runs in **rounds**, each one
 //! submission:
 //!
 //! 1. the uniform with `limit`, the first point whose ring slot is still undrained;
@@ -57,9 +59,17 @@ pub struct Job {
     pub start: [f32; DIM],
 }
 
-/// Lanes in flight on a software adapter: lavapipe fills its cores with 64, and 4096 keep
-/// each dispatch long enough (about 0.3 s) that its overhead does not count.
-pub const LANES_SOFTWARE: u32 = 1 << 12;
+/// Lanes in flight on a software adapter, per core: lavapipe runs a workgroup of 64 on one
+/// core, and the fewer lanes beyond that, the sooner a lane refills and the shorter the
+/// queue's tail. Measured on the 48 x 48 map (2 cores): 128 lanes 29.7 s, 256 34.8 s, 512
+/// 36.0 s, all 2304 at once 39.0 s (`docs/performance.md`).
+pub const LANES_SOFTWARE_PER_CORE: u32 = 64;
+
+/// Lanes in flight on a software adapter: one workgroup per core.
+fn software_lanes() -> u32 {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u32;
+    LANES_SOFTWARE_PER_CORE * cores
+}
 /// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
 pub const LANES_DISCRETE: u32 = 1 << 18;
 /// Ring slots per lane in flight: a slow point at the head of the ring blocks refills only
@@ -68,6 +78,8 @@ pub const RING_PER_LANE: u32 = 4;
 /// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's two reference
 /// hits and its vec4).
 const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
+/// Target seconds of one round: the latency of the stop check and of a point's hits.
+const ROUND_S: f64 = 0.5;
 /// Words per ring slot in `done`.
 const DONE_WORDS: u64 = 4;
 
@@ -188,7 +200,7 @@ impl Queue {
     /// per lane (fewer lanes where it cannot).
     pub fn lanes_in_flight(ctx: &GpuContext, points: u32, record: u32) -> (u32, u32) {
         let target = match ctx.adapter.is_software() {
-            true => LANES_SOFTWARE,
+            true => software_lanes(),
             false => LANES_DISCRETE,
         };
         let max = Self::max_binding(ctx);
@@ -322,10 +334,14 @@ impl Queue {
         self.stats = DispatchStats::default();
         let max_entries = Self::max_binding(ctx) / 8;
         run_by_position(plan, tile, starts, |jobs| {
+            // Longest first (jobs come sorted by N, ascending): the points that set the
+            // queue's end start first, and the short ones fill in around them.
+            let longest_first: Vec<PositionJob> = jobs.iter().rev().copied().collect();
             let mut out = Vec::with_capacity(jobs.len());
-            for r in split_by_forcing(jobs, max_entries) {
-                out.extend(self.run_queue(ctx, stop, &plan.numerics, &jobs[r])?);
+            for r in split_by_forcing(&longest_first, max_entries) {
+                out.extend(self.run_queue(ctx, stop, &plan.numerics, &longest_first[r])?);
             }
+            out.reverse();
             Ok(out)
         })
     }
@@ -404,6 +420,10 @@ impl Queue {
         let mut params = Self::params(numerics, lanes, ring, points);
         let per_dispatch = per_dispatch_slots(lanes);
         let budget = (SUBMISSION_LANE_STEPS / per_dispatch).max(1);
+        // Dispatches a round, sized by time: doubled while a round takes under ROUND_S / 2,
+        // halved over 2 ROUND_S, so the stop flag is seen within seconds on any device.
+        let mut size = 1u64;
+        let mut last = std::time::Instant::now();
         let periods = (numerics.transient + numerics.record) as u64;
         let work: u64 = jobs.iter().map(|j| j.n as u64 * periods).sum();
         let mut d = Drain {
@@ -427,13 +447,20 @@ impl Queue {
             // round ahead of the reads never issues much more than the work there is.
             let left = d.unseen_work.min(d.unissued_work);
             let work = match d.known < points {
-                true => left.div_ceil(per_dispatch).clamp(1, budget) as u32,
+                true => left.div_ceil(per_dispatch).clamp(1, size) as u32,
                 false => 0,
             };
             d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);
             let round = self.submit_round(ctx, &params, work, k % 2, &mut d);
             if let Some(prev) = pending.replace(round) {
                 self.read_round(ctx, numerics, jobs, prev, &mut d)?;
+                let took = last.elapsed().as_secs_f64();
+                last = std::time::Instant::now();
+                if took < ROUND_S / 2.0 {
+                    size = (size * 2).min(budget);
+                } else if took > 2.0 * ROUND_S {
+                    size = (size / 2).max(1);
+                }
             }
             k += 1;
         }

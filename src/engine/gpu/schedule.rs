@@ -7,9 +7,10 @@
 //! off): sort each tile's points by steps per period N, cut buckets within
 //! [`super::BUCKET_SPREAD`] of at most `L` lanes, and issue each bucket's periods as
 //! dispatches of [`super::MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the same accounting
-//! `lockstep.rs` keeps while it runs). [`buckets`] replays that; [`work_queue`] predicts the
-//! persistent-lane design of issue 14 item 1 (each of `L` lanes takes the next point, longest
-//! first, when its point ends), which is not built yet.
+//! `lockstep.rs` keeps while it runs). [`buckets`] replays that; [`work_queue`] replays the
+//! queue engine (`queue.rs`: each of `L` lanes takes the next point, longest N first, when
+//! its point ends), for work per point either the whole transient or as measured with
+//! early exit (by `bench --emulate --sample-early-exit`).
 //!
 //! Figures: lane utilisation = useful lane-steps / lane-step slots issued (a lane past the
 //! end of its work idles through the rest of a dispatch); lanes in flight per dispatch; and
@@ -99,7 +100,7 @@ fn add(a: &mut DispatchStats, b: DispatchStats) {
 /// An emulated schedule's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct Emulated {
-    /// `buckets` (the engine as built) or `work-queue` (the persistent-lane design).
+    /// `buckets` (the lockstep engine, `--lyapunov` runs) or `work queue` (every other run).
     pub design: &'static str,
     pub lanes_cap: u32,
     pub points: u64,
@@ -109,7 +110,12 @@ pub struct Emulated {
     pub lane_utilisation: f64,
     pub mean_lanes_in_flight: f64,
     pub max_lanes_in_flight: u64,
+    /// Mean over dispatches of the lanes with a point at the dispatch's start (the rest
+    /// idle through it: the queue ran dry).
+    pub mean_busy_lanes: f64,
     pub readback_bytes_per_lane_step: f64,
+    /// What each point's work is: its whole transient, or as measured with early exit.
+    pub work: String,
 }
 
 impl Emulated {
@@ -131,7 +137,9 @@ impl Emulated {
             lane_utilisation: useful as f64 / s.lane_slots.max(1) as f64,
             mean_lanes_in_flight: s.lanes as f64 / s.dispatches.max(1) as f64,
             max_lanes_in_flight: max_lanes,
+            mean_busy_lanes: s.lanes as f64 / s.dispatches.max(1) as f64,
             readback_bytes_per_lane_step: s.readback_bytes as f64 / useful.max(1) as f64,
+            work: "whole transient".into(),
         }
     }
 }
@@ -201,50 +209,60 @@ fn bucket(plan: &Plan, lanes: u32, n_max: u32) -> DispatchStats {
     s
 }
 
-/// The persistent-lane design: `lanes_cap` lanes, each taking the next point (longest
-/// first) as soon as its point ends; dispatches of [`MAX_STEPS_PER_DISPATCH`] steps run
-/// until the last lane finishes, and the hits go through a ring buffer read once per
-/// dispatch. With `compact`, a dispatch is issued only for the lanes that still have work
-/// at its start (a lane whose queue ran dry costs nothing); without, every dispatch holds
-/// all lanes.
-pub fn work_queue(plan: &Plan, lanes_cap: u32, compact: bool) -> Emulated {
+/// Lane-steps of every point of a fresh `plan` running its whole transient, in point order:
+/// the work when early exit is off.
+pub fn whole_work(plan: &Plan) -> Vec<u64> {
+    let periods = (plan.numerics.transient + plan.numerics.record) as u64;
+    steps(plan).iter().map(|&n| n as u64 * periods).collect()
+}
+
+/// The queue engine as built (`queue.rs`): each tile of `tile_points` points one queue,
+/// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
+/// as its own ends ([`super::MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
+/// dispatch); `work` is each point's lane-steps ([`whole_work`], or measured with early
+/// exit). Readback: each point's hits and final state, and its done words.
+pub fn work_queue(plan: &Plan, lanes_cap: u32, tile_points: u64, work: &[u64]) -> Emulated {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
-    let periods = (plan.numerics.transient + plan.numerics.record) as u64;
-    let mut work: Vec<u64> = steps(plan).iter().map(|&n| n as u64 * periods).collect();
-    work.sort_unstable_by(|a, b| b.cmp(a));
-    let lanes = (lanes_cap as usize).min(work.len()).max(1);
-    // Each lane's finishing step; the next point goes to the lane that frees first.
-    let mut free: BinaryHeap<Reverse<u64>> = (0..lanes).map(|_| Reverse(0)).collect();
-    for w in &work {
-        let Reverse(t) = free.pop().expect("lanes");
-        free.push(Reverse(t + w));
-    }
-    let mut finish: Vec<u64> = free.into_iter().map(|r| r.0).collect();
-    finish.sort_unstable();
+    let n_all = steps(plan);
     let step = MAX_STEPS_PER_DISPATCH as u64;
-    let dispatches = finish.last().copied().unwrap_or(0).div_ceil(step);
-    // Lanes live at the start of each dispatch (finish later than its first step).
-    let live_lanes: u64 = match compact {
-        false => dispatches * lanes as u64,
-        true => (0..dispatches)
+    let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
+    let tile = tile_points.max(1) as usize;
+    for start in (0..n_all.len()).step_by(tile) {
+        let end = (start + tile).min(n_all.len());
+        let mut order: Vec<usize> = (start..end).collect();
+        order.sort_by_key(|&i| Reverse(n_all[i]));
+        let lanes = (lanes_cap as usize).min(order.len()).max(1);
+        // Each lane's finishing step; the next point goes to the lane that frees first.
+        let mut free: BinaryHeap<Reverse<u64>> = (0..lanes).map(|_| Reverse(0)).collect();
+        for &i in &order {
+            let Reverse(t) = free.pop().expect("lanes");
+            free.push(Reverse(t + work[i]));
+        }
+        let mut finish: Vec<u64> = free.into_iter().map(|r| r.0).collect();
+        finish.sort_unstable();
+        let dispatches = finish.last().copied().unwrap_or(0).div_ceil(step);
+        busy += (0..dispatches)
             .map(|d| (finish.len() - finish.partition_point(|&f| f <= d * step)) as u64)
-            .sum(),
-    };
-    let useful: u64 = work.iter().sum();
+            .sum::<u64>();
+        total.dispatches += dispatches;
+        total.lanes += dispatches * lanes as u64;
+        total.lane_slots += dispatches * lanes as u64 * step;
+        max_lanes = max_lanes.max(lanes as u64);
+    }
     let record = plan.numerics.record as u64 * plan.n_points();
-    let s = DispatchStats {
-        dispatches,
-        lanes: live_lanes,
-        lane_slots: live_lanes * step,
-        readback_bytes: record * HIT_BYTES + plan.n_points() * FINAL_BYTES,
-    };
-    let design = if compact {
-        "work-queue, compacted"
-    } else {
-        "work-queue"
-    };
-    Emulated::of(design, lanes_cap, plan.n_points(), useful, s, lanes as u64)
+    total.readback_bytes = record * HIT_BYTES + plan.n_points() * (STATE_BYTES + 16);
+    let useful = work.iter().sum();
+    let mut e = Emulated::of(
+        "work queue",
+        lanes_cap,
+        plan.n_points(),
+        useful,
+        total,
+        max_lanes,
+    );
+    e.mean_busy_lanes = busy as f64 / total.dispatches.max(1) as f64;
+    e
 }
 
 #[cfg(test)]
@@ -270,7 +288,8 @@ mod tests {
     }
 
     #[test]
-    fn buckets_are_small_on_a_wide_omega_range_and_the_queue_keeps_lanes_full() {
+    fn buckets_are_small_on_a_wide_omega_range_and_the_queue_keeps_lanes_full_with_points_to_spare()
+    {
         let p = plan(128);
         let b = buckets(&p, 1 << 18, 1 << 18);
         // Omega spans a factor 100: ln 100 / ln 1.08 = 60 buckets for 16384 points.
@@ -279,17 +298,30 @@ mod tests {
             b.lane_utilisation > 0.8 && b.lane_utilisation < 1.0,
             "{b:?}"
         );
-        let q = work_queue(&p, 256, false);
+        let w = whole_work(&p);
+        let q = work_queue(&p, 256, 1 << 18, &w);
         assert_eq!(q.useful_lane_steps, b.useful_lane_steps);
         assert_eq!(q.max_lanes_in_flight, 256);
         assert!(q.lane_utilisation > 0.9, "{q:?}");
         // One lane per point: nothing to balance, the longest point (Omega = 0.05, N 100
-        // times Omega = 5's) holds the dispatches while the others idle; compaction issues
-        // slots only for live lanes.
-        let one = work_queue(&p, 1 << 20, false);
+        // times Omega = 5's) holds the dispatches while the other lanes idle.
+        let one = work_queue(&p, 1 << 20, 1 << 18, &w);
         assert!(one.lane_utilisation < 0.2, "{one:?}");
-        let c = work_queue(&p, 1 << 20, true);
-        assert!(c.lane_utilisation > 0.9, "{c:?}");
-        assert!(c.mean_lanes_in_flight < one.mean_lanes_in_flight);
+        assert!(
+            one.mean_busy_lanes < 0.2 * one.mean_lanes_in_flight,
+            "{one:?}"
+        );
+        // Tiles are queues of their own: one point a lane per tile is as bad.
+        let tiled = work_queue(&p, 256, 256, &w);
+        assert!(tiled.lane_utilisation < 0.2, "{tiled:?}");
+        // Work as measured with early exit: short points fill in around long ones (with
+        // points enough per lane that the longest is shorter than a lane's share).
+        let settled: Vec<u64> = w
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| if i % 7 == 0 { x } else { x / 10 })
+            .collect();
+        let e = work_queue(&p, 64, 1 << 18, &settled);
+        assert!(e.lane_utilisation > 0.9, "{e:?}");
     }
 }
