@@ -74,7 +74,7 @@ pub fn emulate(
 pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
     let mut sub = Plan::new(plan.axes.iter().map(|a| a.subsample(k)).collect());
     sub.params = plan.params;
-    sub.numerics = plan.numerics.clone();
+    sub.numerics = plan.numerics;
     sub.numerics.early_exit = true;
     let runs = CpuEngine::<f32>::new().run(&sub, 0..sub.n_points())?;
     let periods: Vec<u64> = runs.iter().map(|r| r.periods(&sub.numerics)).collect();
