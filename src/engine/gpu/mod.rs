@@ -84,10 +84,13 @@ impl Engine for GpuEngine {
     }
 
     fn preferred_lanes(&self) -> u64 {
+        // Points per tile, not lanes in flight: the queue balances lanes only with points
+        // to spare, so a discrete GPU's tile holds four times its 2^18 lanes in flight (a
+        // 1024 x 1024 map is one tile, `results/bench/gpu-schedule-*.md`).
         if self.adapter().is_software() {
             1 << 16
         } else {
-            1 << 18
+            1 << 20
         }
     }
 
