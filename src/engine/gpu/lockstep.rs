@@ -285,7 +285,7 @@ pub struct Lockstep {
     pub stats: std::cell::Cell<DispatchStats>,
 }
 
-pub(super) fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     wgpu::BindGroupLayoutEntry {
         binding,
         visibility: wgpu::ShaderStages::COMPUTE,
@@ -320,6 +320,36 @@ fn bind_all(
     })
 }
 
+/// The bind group layout of a kernel (its uniform at binding 0, then storage buffers given
+/// as (binding, read-only)) and the pipeline layout of that one group.
+pub(super) fn layouts(
+    device: &wgpu::Device,
+    label: &str,
+    storage: &[(u32, bool)],
+) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
+    let mut entries = vec![wgpu::BindGroupLayoutEntry {
+        binding: 0,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }];
+    entries.extend(storage.iter().map(|&(b, ro)| storage_entry(b, ro)));
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &entries,
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    (layout, pl)
+}
+
 /// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
 pub(super) fn compute_pipeline(
     device: &wgpu::Device,
@@ -344,38 +374,8 @@ pub(super) fn compute_pipeline(
 impl Lockstep {
     /// Compile the shaders and build the pipelines (once per engine).
     pub fn new(ctx: GpuContext) -> Self {
-        let layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("rk4 bindings"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::COMPUTE,
-                        ty: wgpu::BindingType::Buffer {
-                            ty: wgpu::BufferBindingType::Uniform,
-                            has_dynamic_offset: false,
-                            min_binding_size: None,
-                        },
-                        count: None,
-                    },
-                    storage_entry(1, true),
-                    storage_entry(2, true),
-                    storage_entry(3, false),
-                    storage_entry(4, false),
-                    storage_entry(5, false),
-                    storage_entry(6, false),
-                    storage_entry(7, false),
-                    storage_entry(8, false),
-                ],
-            });
-        let pl = ctx
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("rk4 layout"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
+        let storage: Vec<(u32, bool)> = (1..=8).map(|b| (b, b <= 2)).collect();
+        let (layout, pl) = layouts(&ctx.device, "rk4", &storage);
         let pipeline = compute_pipeline(&ctx.device, &pl, SHADER_SOURCE, "rk4_lockstep");
         let tangent_pipeline =
             compute_pipeline(&ctx.device, &pl, TANGENT_SHADER_SOURCE, "rk4_tangent");

@@ -26,8 +26,8 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::lockstep::{
-    compute_pipeline, lane_records, range, read_mapped, split_by_forcing, storage_entry,
-    DispatchParams, Lane,
+    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, DispatchParams,
+    Lane,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
@@ -145,38 +145,17 @@ pub struct Queue {
 impl Queue {
     /// Compile the kernel and build its pipeline.
     pub fn new(ctx: &GpuContext) -> Self {
-        let uniform = wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let layout = ctx
-            .device
-            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("queue bindings"),
-                entries: &[
-                    uniform,
-                    storage_entry(2, true),
-                    storage_entry(3, false),
-                    storage_entry(4, false),
-                    storage_entry(6, false),
-                    storage_entry(9, true),
-                    storage_entry(10, false),
-                    storage_entry(11, false),
-                ],
-            });
-        let pl = ctx
-            .device
-            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("queue layout"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
+        // The bindings `rk4_queue` uses (numbered as rk4.wgsl and queue.wgsl declare them).
+        let storage = [
+            (2, true),
+            (3, false),
+            (4, false),
+            (6, false),
+            (9, true),
+            (10, false),
+            (11, false),
+        ];
+        let (layout, pl) = layouts(&ctx.device, "queue", &storage);
         let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, "rk4_queue");
         Queue {
             layout,
