@@ -350,6 +350,18 @@ pub(super) fn layouts(
     (layout, pl)
 }
 
+/// A storage buffer of at least `size` bytes that copies can fill and read.
+pub(super) fn storage_buffer(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
 /// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
 pub(super) fn compute_pipeline(
     device: &wgpu::Device,
@@ -425,16 +437,7 @@ impl Lockstep {
             .min(MAX_SLOTS as u64)
             .min(record.max(slots) as u64)
             .max(1) as u32;
-        let storage = |label, size: u64| {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: size.max(16),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_DST
-                    | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            })
-        };
+        let storage = |label, size: u64| storage_buffer(dev, label, size);
         let l = lanes_cap as u64;
         let uniform = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("dispatch params"),

@@ -26,8 +26,8 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::lockstep::{
-    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, DispatchParams,
-    Lane,
+    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, storage_buffer,
+    DispatchParams, Lane,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
@@ -225,16 +225,7 @@ impl Queue {
         let forcing_cap = forcing.max(old.map_or(0, |b| b.forcing_cap));
         let ring_bytes = hits_bytes.max(old.map_or(0, |b| b.hits_bytes));
         let dev = &ctx.device;
-        let storage = |label, size: u64| {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: size.max(16),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_DST
-                    | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            })
-        };
+        let storage = |label, size: u64| storage_buffer(dev, label, size);
         let l = lanes as u64;
         let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("queue params"),
