@@ -4,7 +4,7 @@
 // Rust twin: the point driver `src/engine/run.rs` (`drive_observed`, `Slot`: per-lane clocks,
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
 // `cpu-f32` engine; host side `src/engine/gpu/queue.rs`. Appended to model.wgsl and
-// rk4.wgsl: it uses their `rhs`, `is_diverged`, `tick`, `settle_observe` and the `params`,
+// rk4.wgsl: it uses their `rk4_step`, `is_diverged`, `tick`, `settle_jump` and the `params`,
 // `forcing`, `state` and `clock` bindings (the state and clock of a lane in flight; early
 // exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in flight).
 //
@@ -127,15 +127,7 @@ fn rk4_queue(@builtin(global_invocation_id) gid: vec3<u32>) {
         var ended = false;
         // Steps to this period's end or the budget's, as rk4_lockstep.
         for (; budget > 0u; budget = budget - 1u) {
-            let m = ln.table + 2u * j;
-            let k1 = rhs(ln.c, forcing[m], s);
-            let k2 = rhs(ln.c, forcing[m + 1u], axpy(half_h, k1, s));
-            let k3 = rhs(ln.c, forcing[m + 1u], axpy(half_h, k2, s));
-            let k4 = rhs(ln.c, forcing[m + 2u], axpy(ln.h, k3, s));
-            s = State(
-                s.pos + sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
-                s.vel + sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
-            );
+            s = rk4_step(ln.c, ln.table + 2u * j, ln.h, half_h, sixth_h, s);
             if (is_diverged(s)) {
                 st = period + 1u;
                 budget = budget - 1u;

@@ -70,6 +70,19 @@ fn axpy(a: f32, x: State, y: State) -> State {
     return State(y.pos + a * x.pos, y.vel + a * x.vel);
 }
 
+// One RK4 step from `s` at forcing-table entry `m` (the step's start phase): the twin of
+// `integrate::rk4::step`, shared by the lockstep and queue kernels.
+fn rk4_step(c: Coeffs, m: u32, h: f32, half_h: f32, sixth_h: f32, s: State) -> State {
+    let k1 = rhs(c, forcing[m], s);
+    let k2 = rhs(c, forcing[m + 1u], axpy(half_h, k1, s));
+    let k3 = rhs(c, forcing[m + 1u], axpy(half_h, k2, s));
+    let k4 = rhs(c, forcing[m + 2u], axpy(h, k3, s));
+    return State(
+        s.pos + sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
+        s.vel + sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
+    );
+}
+
 // Does this invocation's lane have work in this dispatch? Lanes past the count, diverged
 // lanes (status != 0) and lanes already at the chunk's end (`period_end`) do not.
 fn lane_active(lane: u32) -> bool {
@@ -253,15 +266,7 @@ fn rk4_lockstep(@builtin(global_invocation_id) gid: vec3<u32>) {
     loop {
         var ended = false;
         for (; i < params.steps; i = i + 1u) {
-            let m = ln.table + 2u * j;
-            let k1 = rhs(c, forcing[m], s);
-            let k2 = rhs(c, forcing[m + 1u], axpy(k.half_h, k1, s));
-            let k3 = rhs(c, forcing[m + 1u], axpy(k.half_h, k2, s));
-            let k4 = rhs(c, forcing[m + 2u], axpy(ln.h, k3, s));
-            s = State(
-                s.pos + k.sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
-                s.vel + k.sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
-            );
+            s = rk4_step(c, ln.table + 2u * j, ln.h, k.half_h, k.sixth_h, s);
             if (is_diverged(s)) {
                 st = period + 1u;
                 break;
