@@ -88,22 +88,23 @@ pub fn make_engine_for(
     chains: u64,
 ) -> anyhow::Result<Box<dyn Engine>> {
     if kind == EngineKind::Auto {
-        if let Ok(g) = gpu::GpuEngine::open(adapter) {
-            let (min, what) = match g.adapter().is_software() {
+        // Decide on the adapter's kind before opening a device: a device and the shaders'
+        // compilation cost more than a small scan takes on the CPU.
+        if let Ok(a) = gpu::find_adapter(adapter) {
+            let (min, what) = match a.is_software() {
                 true => (AUTO_MIN_LANES_SOFTWARE, "the software GPU adapter"),
                 false => (AUTO_MIN_LANES_HARDWARE, "a GPU"),
             };
-            if chains >= min {
-                return Ok(Box::new(g));
+            if chains < min {
+                let s = if chains == 1 { "" } else { "s" };
+                crate::notice(format_args!(
+                    "--engine auto: {chains} chain{s} in flight; below {min} the CPU is faster \
+                     than {what} {} (docs/performance.md): using cpu-f32, the shader's f32 \
+                     arithmetic on the CPU",
+                    a.label()
+                ));
+                return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
             }
-            let s = if chains == 1 { "" } else { "s" };
-            crate::notice(format_args!(
-                "--engine auto: {chains} chain{s} in flight; below {min} the CPU is faster \
-                 than {what} {} (docs/performance.md): using cpu-f32, the shader's f32 \
-                 arithmetic on the CPU",
-                g.adapter().label()
-            ));
-            return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
         }
     }
     Ok(match kind {

@@ -97,6 +97,35 @@ pub fn list_adapters() -> Vec<AdapterSummary> {
         .collect()
 }
 
+/// The best adapter, or the first whose name contains `filter` (case-insensitive).
+fn choose(filter: Option<&str>) -> Result<wgpu::Adapter, GpuError> {
+    let adapters = enumerate();
+    if adapters.is_empty() {
+        return Err(GpuError::NoAdapter);
+    }
+    let Some(f) = filter else {
+        return Ok(adapters.into_iter().next().unwrap());
+    };
+    let fl = f.to_lowercase();
+    let found: Vec<String> = adapters
+        .iter()
+        .map(|a| AdapterSummary::from_info(&a.get_info()).label())
+        .collect();
+    adapters
+        .into_iter()
+        .find(|a| a.get_info().name.to_lowercase().contains(&fl))
+        .ok_or_else(|| GpuError::NoMatch {
+            filter: f.to_string(),
+            found: found.join("; "),
+        })
+}
+
+/// The adapter [`GpuContext::open`] would open, without opening a device: what `auto`
+/// decides on before it pays for a device and the shaders' compilation.
+pub fn find_adapter(filter: Option<&str>) -> Result<AdapterSummary, GpuError> {
+    choose(filter).map(|a| AdapterSummary::from_info(&a.get_info()))
+}
+
 impl GpuContext {
     /// Open the `index`-th adapter of [`list_adapters`].
     pub fn open_index(index: usize) -> Result<GpuContext, GpuError> {
@@ -109,28 +138,7 @@ impl GpuContext {
 
     /// Open the best adapter, or the first whose name contains `filter` (case-insensitive).
     pub fn open(filter: Option<&str>) -> Result<GpuContext, GpuError> {
-        let adapters = enumerate();
-        if adapters.is_empty() {
-            return Err(GpuError::NoAdapter);
-        }
-        let chosen = match filter {
-            None => adapters.into_iter().next().unwrap(),
-            Some(f) => {
-                let fl = f.to_lowercase();
-                let found: Vec<String> = adapters
-                    .iter()
-                    .map(|a| AdapterSummary::from_info(&a.get_info()).label())
-                    .collect();
-                adapters
-                    .into_iter()
-                    .find(|a| a.get_info().name.to_lowercase().contains(&fl))
-                    .ok_or_else(|| GpuError::NoMatch {
-                        filter: f.to_string(),
-                        found: found.join("; "),
-                    })?
-            }
-        };
-        Self::open_adapter(chosen)
+        Self::open_adapter(choose(filter)?)
     }
 
     fn open_adapter(chosen: wgpu::Adapter) -> Result<GpuContext, GpuError> {

@@ -26,7 +26,7 @@ pub mod lockstep;
 pub mod queue;
 pub mod schedule;
 
-pub use device::{list_adapters, AdapterSummary, GpuContext, GpuError};
+pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
 pub use lockstep::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 pub use queue::{Job, QUEUE_SHADER_SOURCE};
 pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
