@@ -1,26 +1,36 @@
-// Persistent lanes over a work queue: fixed-step RK4, f32, one point at a time per lane,
-// each lane taking the next point as soon as its point ends.
+// Persistent lanes over a work queue: fixed-step RK4, f32, one continuation chain at a time
+// per lane (one point when starting fresh), each lane taking the next chain as soon as its
+// own ends.
 //
 // Rust twin: the point driver `src/engine/run.rs` (`drive_observed`, `Slot`: per-lane clocks,
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
-// `cpu-f32` engine; host side `src/engine/gpu/queue.rs`. Appended to model.wgsl and
+// `cpu-f32` engine, and `engine::run::next_start` for where a chain's next point starts;
+// host side `src/engine/gpu/queue.rs`. Appended to model.wgsl and
 // rk4.wgsl: it uses their `rk4_step`, `is_diverged`, `tick`, `settle_jump` and the `params`,
 // `forcing`, `state` and `clock` bindings (the state and clock of a lane in flight; early
 // exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in flight).
 //
-// The queue: `jobs` holds every point of the run, sorted by N (steps per period) on the
-// host, longest first, so lanes that claim at about the same time, neighbours in a
-// subgroup, have similar N. `queue[0]` is the next unclaimed point; `queue[1 + lane]` is the lane's word: 0 = no
-// point (claim one), QUEUE_EMPTY = nothing left, else (point + 1), with RUNNING set once
-// the point has started. A claimed point starts only when its ring slot is free
-// (point < params.limit, which the host raises as it drains the ring); until then its lane
-// waits.
+// The queue: `jobs` holds every point of the run, chain by chain: `params.chain_len`
+// consecutive jobs are one continuation chain's positions in order (1 when starting fresh).
+// The host sorts the chains by their steps per period, longest first, so lanes that claim
+// at about the same time, neighbours in a subgroup, have similar N. A lane claims a whole
+// chain (`queue[0]`, the next unclaimed chain) and runs its positions one after another,
+// each from the previous one's final state, still in the lane (from the job's own start,
+// the chain's initial state, at the chain's first position or after a divergence): no
+// position waits for the other chains' points.
 //
-// Outputs go to per-point slots of a ring of `params.hit_slots` slots (slot = point % ring):
-// in `hits`, the point's `record` section hits then its final state (8 floats each); in
-// `done`, four words: point + 1 (written last: the host's sign that the slot is complete),
-// 1 + the period it diverged in (0 if not), 1 + the period it settled at (0 if it ran the
-// whole transient), and 0.
+// A point's outputs go to a ring slot of its own: `queue[1]` hands out the next sequence
+// number, and the point's slot is seq % `params.hit_slots`. A point starts only when its
+// slot is free (seq < params.limit, which the host raises as it drains the ring in sequence
+// order); until then its lane waits. Lane l's four words at `queue[4 + 4 l]`: its chain
+// (0 = none, claim one; QUEUE_EMPTY = nothing left; else chain + 1), the position in the
+// chain, seq + 1 of its point (0 = none yet) with RUNNING set once the point has started,
+// and 1 when the next position continues from the lane's state.
+//
+// In a slot: in `hits`, the point's `record` section hits then its final state (8 floats
+// each); in `done`, four words: seq + 1 (written last: the host's sign that the slot is
+// complete), 1 + the period it diverged in (0 if not), 1 + the period it settled at (0 if
+// it ran the whole transient), and the job's index.
 //
 // A dispatch gives every lane `params.steps` steps of work across as many points as that
 // covers. Mesa's software drivers silently stop a shader's loops after 65535 iterations
@@ -40,19 +50,18 @@ const RUNNING: u32 = 0x80000000u;
 @group(0) @binding(10) var<storage, read_write> queue: array<atomic<u32>>;
 @group(0) @binding(11) var<storage, read_write> done: array<u32>;
 
-// The lane's word after a claim: the next unclaimed point, or QUEUE_EMPTY.
+// The lane's chain word after a claim: the next unclaimed chain + 1, or QUEUE_EMPTY.
 fn claim() -> u32 {
-    let p = atomicAdd(&queue[0], 1u);
-    if (p >= params.points) {
+    let c = atomicAdd(&queue[0], 1u);
+    if (c >= params.points / params.chain_len) {
         return QUEUE_EMPTY;
     }
-    return p + 1u;
+    return c + 1u;
 }
 
-// Start point `p` on `lane`: its start state, a fresh clock and fresh early-exit words
-// (the reference and span hits are the start state, as `Settle::new`).
-fn start_point(lane: u32, p: u32) {
-    let s = jobs[p].start;
+// Start a point on `lane` from `s`: a fresh clock and fresh early-exit words (the
+// reference and span hits are the start state, as `Settle::new`).
+fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
     let l = params.lanes;
     state[2u * lane] = s[0];
     state[2u * lane + 1u] = s[1];
@@ -81,43 +90,61 @@ fn ring_store(base: u32, s: State) {
     hits[base + 7u] = s.vel.w;
 }
 
-// Point `p` ended with state `s` (the diverged one when st != 0): its final state, then
-// its done words, the tag last.
-fn finish_point(lane: u32, p: u32, s: State, st: u32) {
+// Job `job`, sequence number `p`, ended with state `s` (the diverged one when st != 0):
+// its final state, then its done words, the tag last.
+fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32) {
     let record = params.period_end - params.record_from;
     ring_store(ring_base(p) + record * 8u, s);
     let c = clock[lane];
     let d = 4u * (p % params.hit_slots);
     done[d + 1u] = st;
     done[d + 2u] = select(0u, c.z + 1u, (c.w >> 31u) == 1u);
-    done[d + 3u] = 0u;
+    done[d + 3u] = job;
     done[d] = p + 1u;
 }
 
+// A workgroup holds `params.group_lanes` live lanes (fewer than 64 where a software
+// adapter spreads a few lanes over its cores).
 @compute @workgroup_size(64)
-fn rk4_queue(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let lane = gid.x;
-    if (lane >= params.lanes) {
+fn rk4_queue(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_id) lid: vec3<u32>,
+) {
+    let lane = wid.x * params.group_lanes + lid.x;
+    if (lid.x >= params.group_lanes || lane >= params.lanes) {
         return;
     }
-    var w = atomicLoad(&queue[1u + lane]);
+    let words = 4u + 4u * lane;
+    var chain = atomicLoad(&queue[words]);
+    var k = atomicLoad(&queue[words + 1u]);
+    var w = atomicLoad(&queue[words + 2u]);
+    var carry = atomicLoad(&queue[words + 3u]);
     var budget = params.steps;
     loop {
-        if (w == 0u) {
-            w = claim();
+        if (chain == 0u) {
+            chain = claim();
+            k = 0u;
         }
-        if (w == QUEUE_EMPTY) {
+        if (chain == QUEUE_EMPTY) {
             break;
         }
+        if (w == 0u) {
+            w = atomicAdd(&queue[1u], 1u) + 1u;
+        }
         let p = (w & ~RUNNING) - 1u;
+        let job = (chain - 1u) * params.chain_len + k;
         if ((w & RUNNING) == 0u) {
             if (p >= params.limit) {
                 break; // its ring slot is not drained yet: wait for the next round
             }
-            start_point(lane, p);
+            var start = jobs[job].start;
+            if (k > 0u && carry == 1u) {
+                start = array<vec4<f32>, 2>(state[2u * lane], state[2u * lane + 1u]);
+            }
+            start_point(lane, start);
             w = w | RUNNING;
         }
-        let ln = jobs[p].lane;
+        let ln = jobs[job].lane;
         let half_h = ln.h / 2.0;
         let sixth_h = ln.h / 6.0;
         var s = State(state[2u * lane], state[2u * lane + 1u]);
@@ -150,16 +177,27 @@ fn rk4_queue(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         clock[lane].x = j;
         clock[lane].y = period;
+        if (st == 0u) {
+            // The state carried: to the next step, or to the chain's next position.
+            state[2u * lane] = s.pos;
+            state[2u * lane + 1u] = s.vel;
+        }
         if (st != 0u || period >= params.period_end) {
-            finish_point(lane, p, s, st);
+            finish_point(lane, p, job, s, st);
+            carry = select(0u, 1u, st == 0u);
             w = 0u;
+            k = k + 1u;
+            if (k == params.chain_len) {
+                chain = 0u;
+            }
             continue;
         }
-        state[2u * lane] = s.pos;
-        state[2u * lane + 1u] = s.vel;
         if (budget == 0u) {
             break;
         }
     }
-    atomicStore(&queue[1u + lane], w);
+    atomicStore(&queue[words], chain);
+    atomicStore(&queue[words + 1u], k);
+    atomicStore(&queue[words + 2u], w);
+    atomicStore(&queue[words + 3u], carry);
 }

@@ -52,10 +52,15 @@ struct DispatchParams {
     settle_max_period: u32,
     settle_floor: f32,
     settle_rem: f32,
-    // The queue kernel's (queue.wgsl): points of the run, and the first point whose ring
-    // slot is not free yet. Unused here.
+    // The queue kernel's (queue.wgsl): points of the run, the first sequence number whose
+    // ring slot is not free yet, the positions of a chain, and live lanes per workgroup.
+    // Unused here.
     points: u32,
     limit: u32,
+    chain_len: u32,
+    group_lanes: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: DispatchParams;

@@ -7,9 +7,10 @@ mod common;
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
+use rotorsweep::engine::run::next_start;
 use rotorsweep::engine::Engine;
 use rotorsweep::model::Params;
-use rotorsweep::plan::{Plan, StartMode};
+use rotorsweep::plan::{Plan, StartMode, Tile};
 use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
 
 /// Tolerance of GPU vs the CPU f32 twin over 50 periods at periodic points. Both run the same
@@ -300,6 +301,92 @@ fn continuation_on_gpu_matches_cpu() {
         .unwrap()[0]
             .hits
     );
+}
+
+/// The plan's chains run position by position: one tile per position, each chain's start
+/// from its previous run by [`next_start`] (the host's rule), so no state is carried on the
+/// device.
+fn run_position_by_position(
+    gpu: &mut impl Engine,
+    plan: &Plan,
+) -> Vec<rotorsweep::engine::PointRun> {
+    let chains = plan.n_runs() / plan.chain_len();
+    let len = plan.chain_len() as usize;
+    let mut starts: Vec<_> = (0..chains).map(|c| plan.chain_initial(c)).collect();
+    let mut out = vec![None; (chains as usize) * len];
+    for k in 0..len {
+        let tile = Tile {
+            chains: 0..chains,
+            positions: k as u32..k as u32 + 1,
+        };
+        let runs = gpu.run_tile(plan, &tile, &starts).unwrap();
+        for (c, r) in runs.into_iter().enumerate() {
+            starts[c] = next_start(plan, c as u64, &r);
+            out[c * len + k] = Some(r);
+        }
+    }
+    out.into_iter().map(Option::unwrap).collect()
+}
+
+#[test]
+fn chains_as_lanes_carry_their_state_as_the_host_would() {
+    // Each continuation chain is one lane's, its state carried on the device. It must give
+    // the bits of the same chains run one position per tile, their starts carried by the
+    // host. Two plans: chains along Omega (N changes at every position, so a lane walks
+    // through many forcing tables), and forward-backward sweeps along the unbalance without
+    // the auxiliary bearing, whose middle diverges (the lane restarts from the chain's
+    // initial state, then continues again).
+    let Some(mut g) = common::gpu("chains_as_lanes_carry_their_state_as_the_host_would") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut along_omega = Plan::new(vec![
+        "omega=0.5:2:9".parse().unwrap(),
+        "k=0.5:3:5".parse().unwrap(),
+    ]);
+    along_omega.start = StartMode::Continuation;
+    along_omega.numerics.transient = 60;
+    along_omega.numerics.record = 24;
+    along_omega.numerics.max_period = 8;
+    let mut through_divergence = Plan::new(vec![
+        "u=0.05:0.5:6".parse().unwrap(),
+        "omega=0.9:1.1:3".parse().unwrap(),
+    ]);
+    through_divergence.params = Params {
+        mu: 0.0,
+        k: 0.0,
+        ..Params::SEED
+    };
+    through_divergence.start = StartMode::Both;
+    through_divergence.numerics = along_omega.numerics;
+    for (name, plan) in [
+        ("along omega", along_omega),
+        ("through divergence", through_divergence),
+    ] {
+        plan.validate().unwrap();
+        let n = plan.n_runs();
+        let lanes = gpu.run(&plan, 0..n).unwrap();
+        let host = run_position_by_position(gpu, &plan);
+        for (i, (a, b)) in lanes.iter().zip(&host).enumerate() {
+            assert_eq!(a, b, "{name}: run {i}");
+        }
+        let len = plan.chain_len() as usize;
+        let diverged: Vec<bool> = lanes.iter().map(|r| r.diverged_at.is_some()).collect();
+        let restarts = (0..n as usize)
+            .filter(|&i| i % len > 0 && diverged[i - 1] && !diverged[i])
+            .count();
+        let carried = (0..n as usize)
+            .filter(|&i| i % len > 0 && !diverged[i - 1])
+            .count();
+        eprintln!("{name}: {n} runs, {restarts} restarts after a divergence, {carried} carried");
+        assert!(carried > 0, "{name}: no state carried");
+        if name == "through divergence" {
+            assert!(
+                restarts > 0,
+                "{name}: no chain recovered after a divergence"
+            );
+        }
+    }
 }
 
 /// Relative agreement of the shader's `drhs` with `model::rhs` on f32 dual numbers: both are

@@ -141,6 +141,10 @@ fn struct_layouts_match_wgsl() {
         ("settle_rem", offset_of!(DispatchParams, settle_rem)),
         ("points", offset_of!(DispatchParams, points)),
         ("limit", offset_of!(DispatchParams, limit)),
+        ("chain_len", offset_of!(DispatchParams, chain_len)),
+        ("group_lanes", offset_of!(DispatchParams, group_lanes)),
+        ("_pad0", offset_of!(DispatchParams, _pad)),
+        ("_pad1", offset_of!(DispatchParams, _pad) + 4),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

@@ -12,7 +12,8 @@
 //!   operation-for-operation twin of the GPU shader).
 //! - [`rk45::Rk45Engine`]: adaptive Dormand–Prince in f64, the accuracy reference.
 //! - [`gpu::GpuEngine`]: RK4 in a WGSL compute shader (f32), on persistent lanes over a work
-//!   queue (`--lyapunov`: lockstep buckets with the tangent kernel).
+//!   queue of chains, a lane carrying its chain's state from position to position
+//!   (`--lyapunov`: lockstep buckets with the tangent kernel, position by position).
 //!
 //! Every engine ends a point's transient early once its hits repeat ([`settle`]).
 

@@ -359,6 +359,32 @@ pub fn run_by_position(
         .collect())
 }
 
+/// A tile's jobs chain by chain (slot `c * len + k` for position `k` of the tile's chain
+/// `c`), and the chain length `len`: where each chain is one lane's (the GPU queue). A
+/// chain's first job starts from `starts[c]`; every later one carries the chain's initial
+/// state ([`Plan::chain_initial`]) as its start, which the lane uses only where
+/// [`next_start`] would: after a diverged point (otherwise it continues from the lane's
+/// state).
+pub fn chain_jobs(plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> (Vec<PositionJob>, usize) {
+    let len = (tile.positions.end - tile.positions.start) as usize;
+    let mut jobs = Vec::with_capacity(starts.len() * len);
+    for (c, chain) in tile.chains.clone().enumerate() {
+        for (k, pos) in tile.positions.clone().enumerate() {
+            let params = plan.run_params(plan.run_of(chain, pos));
+            jobs.push(PositionJob {
+                slot: c * len + k,
+                params,
+                n: steps_per_period(params.period(), plan.numerics.max_step),
+                start: match k {
+                    0 => starts[c],
+                    _ => plan.chain_initial(chain),
+                },
+            });
+        }
+    }
+    (jobs, len)
+}
+
 /// Cut N-sorted jobs into groups of at most `max` whose N `fits` the group's first.
 pub fn group_by_n(
     jobs: &[PositionJob],

@@ -52,7 +52,8 @@ pub const TANGENT_SHADER_SOURCE: &str = concat!(
     include_str!("../../../shaders/tangent.wgsl")
 );
 
-const WORKGROUP: u32 = 64;
+/// Invocations per workgroup of every kernel (`@workgroup_size(64)` in the shaders).
+pub(super) const WORKGROUP: u32 = 64;
 
 /// Per-lane parameters. WGSL twin: `Lane` in `shaders/rk4.wgsl`.
 #[repr(C)]
@@ -87,8 +88,13 @@ pub struct DispatchParams {
     pub settle_rem: f32,
     /// The queue kernel's (`queue.wgsl`): points of the run. Unused by the lockstep one.
     pub points: u32,
-    /// The queue kernel's: the first point whose ring slot is not free yet.
+    /// The queue kernel's: the first sequence number whose ring slot is not free yet.
     pub limit: u32,
+    /// The queue kernel's: positions of a chain (1 when starting fresh), and live lanes per
+    /// workgroup.
+    pub chain_len: u32,
+    pub group_lanes: u32,
+    pub _pad: [u32; 2],
 }
 
 struct Buffers {
@@ -207,20 +213,17 @@ pub(super) fn split_by_forcing(
 /// Each job's [`Lane`] record, and the forcing tables they index: one per distinct N
 /// (2N + 1 entries), concatenated.
 pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 2]>) {
-    let mut tables: Vec<(u32, u32)> = Vec::new(); // (n, offset)
+    // N -> offset; jobs in any order (the queue's chains run through many N).
+    let mut tables: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
     let mut forcing: Vec<[f32; 2]> = Vec::new();
     let mut lanes = Vec::with_capacity(jobs.len());
     for j in jobs {
-        let offset = match tables.iter().rev().find(|(n, _)| *n == j.n) {
-            Some(&(_, off)) => off,
-            None => {
-                let off = forcing.len() as u32;
-                let table = ForcingTable::<f32>::new(j.n);
-                forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
-                tables.push((j.n, off));
-                off
-            }
-        };
+        let offset = *tables.entry(j.n).or_insert_with(|| {
+            let off = forcing.len() as u32;
+            let table = ForcingTable::<f32>::new(j.n);
+            forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
+            off
+        });
         lanes.push(Lane {
             c: Coeffs::<f32>::new(&j.params),
             h: (j.params.period() / j.n as f64) as f32,
@@ -680,6 +683,9 @@ impl Lockstep {
             settle_rem: rule.map_or(0.0, |r| r.rem as f32),
             points: 0,
             limit: 0,
+            chain_len: 1,
+            group_lanes: WORKGROUP,
+            _pad: [0; 2],
             settle_max_period: if numerics.settles() {
                 numerics.max_period
             } else {

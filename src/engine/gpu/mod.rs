@@ -6,7 +6,8 @@
 //!   work so tests and benches can open one device and pass it in;
 //! - [`queue`]: persistent lanes over a work queue (`shaders/queue.wgsl`), the engine of
 //!   every run but `--lyapunov`: a fixed number of lanes in flight, sized from the adapter,
-//!   each taking the next point as soon as its point ends, hits drained through a ring;
+//!   each running a whole continuation chain (one point when starting fresh) and taking the
+//!   next chain as soon as its own ends, hits drained through a ring;
 //! - [`lockstep`]: the bucketed lockstep kernel (`shaders/rk4.wgsl`, whose helpers and
 //!   bindings the other kernels share) and its tangent twin, which `--lyapunov` runs on;
 //! - [`schedule`]: the schedules computed without a device, for any number of lanes in

@@ -2,18 +2,20 @@
 //! in flight works through a queue of points, a lane taking the next point as soon as its
 //! point ends (all periods run, settled early, or diverged).
 //!
-//! A call to [`Queue::run`] covers whole continuation chains, position by position as the
-//! lockstep engine does; each position's points, sorted by N, longest first, are one queue
-//! (cut only where their forcing tables would overflow a binding): lanes that claim at about
-//! the same time, neighbours in a subgroup, have similar N, and the points that set the
-//! queue's end start first. A queue runs in **rounds**, each one
-//! submission:
+//! A call to [`Queue::run`] covers whole continuation chains, and each chain is one lane's:
+//! the lane runs the chain's positions one after another, the state carried in the lane
+//! (starting fresh, a chain is one point). The tile's chains, sorted by their steps per
+//! period, longest first, are one queue (cut only where their forcing tables would
+//! overflow a binding): lanes that claim at about the same time, neighbours in a subgroup,
+//! have similar N, and the chains that set the queue's end start first. A point takes the
+//! next ring slot when it starts; the host drains the slots in that order. A queue runs in
+//! **rounds**, each one submission:
 //!
-//! 1. the uniform with `limit`, the first point whose ring slot is still undrained;
+//! 1. the uniform with `limit`, the first sequence number whose ring slot is undrained;
 //! 2. dispatches of [`MAX_STEPS_PER_DISPATCH`] steps for every lane in flight (none once
 //!    every point is known complete);
 //! 3. a copy of the ring's `done` words, and a copy of the hits and final states of the
-//!    points found complete (a contiguous run of points) by an earlier round.
+//!    points found complete (a contiguous run of sequence numbers) by an earlier round.
 //!
 //! Round k+1 is submitted before round k's copies are read, so the device always has the
 //! next round queued while the host drains the last one (two staging buffers, used in turn).
@@ -26,13 +28,13 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::lockstep::{
-    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, storage_buffer,
-    DispatchParams, Lane,
+    compute_pipeline, lane_records, layouts, range, read_mapped, storage_buffer, DispatchParams,
+    Lane, WORKGROUP,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
 };
-use crate::engine::run::{run_by_position, PositionJob, Stop};
+use crate::engine::run::{chain_jobs, PositionJob, Stop};
 use crate::engine::settle::SettleRule;
 use crate::engine::PointRun;
 use crate::model::{State, DIM};
@@ -47,8 +49,6 @@ pub const QUEUE_SHADER_SOURCE: &str = concat!(
     "\n",
     include_str!("../../../shaders/queue.wgsl")
 );
-
-const WORKGROUP: u32 = 64;
 
 /// One point of a queue: its lane record and start state. WGSL twin: `Job` in
 /// `shaders/queue.wgsl`.
@@ -65,10 +65,24 @@ pub struct Job {
 /// 36.0 s, all 2304 at once 39.0 s (`docs/performance.md`).
 pub const LANES_SOFTWARE_PER_CORE: u32 = 64;
 
+/// Cores a software adapter runs workgroups on.
+fn cores() -> u32 {
+    std::thread::available_parallelism().map_or(1, |n| n.get()) as u32
+}
+
 /// Lanes in flight on a software adapter: one workgroup per core.
 fn software_lanes() -> u32 {
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as u32;
-    LANES_SOFTWARE_PER_CORE * cores
+    LANES_SOFTWARE_PER_CORE * cores()
+}
+
+/// Live lanes per workgroup for `lanes` lanes in flight. A software adapter runs a
+/// workgroup on one core, so fewer lanes than a workgroup per core (a few continuation
+/// chains) are spread over all cores; a hardware one takes full workgroups.
+fn group_lanes(software: bool, lanes: u32) -> u32 {
+    match software {
+        true => lanes.div_ceil(cores()).clamp(1, WORKGROUP),
+        false => WORKGROUP,
+    }
 }
 /// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
 pub const LANES_DISCRETE: u32 = 1 << 18;
@@ -82,6 +96,10 @@ const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
 const ROUND_S: f64 = 0.5;
 /// Words per ring slot in `done`.
 const DONE_WORDS: u64 = 4;
+/// Words of `queue`: the two counters (chains, sequence numbers) and two unused, then four
+/// per lane in flight.
+const QUEUE_HEAD_WORDS: u64 = 4;
+const QUEUE_LANE_WORDS: u64 = 4;
 
 struct Buffers {
     lanes: u32,
@@ -109,15 +127,17 @@ struct Round {
     copied: std::ops::Range<u32>,
 }
 
-/// What the host knows of a queue's points while it runs.
+/// What the host knows of a queue's points while it runs. Slots are indexed by sequence
+/// number (the order points started in), runs by job.
 struct Drain {
     points: u32,
     /// Ring slots of this queue, and bytes per slot.
     ring: u32,
     slot_bytes: u64,
-    /// Per point: (1 + diverged period, 1 + settled period) once its slot was seen complete.
-    done: Vec<Option<(u32, u32)>>,
-    /// Every point before this one is known complete.
+    /// Per sequence number: (1 + diverged period, 1 + settled period, job) once its slot
+    /// was seen complete.
+    done: Vec<Option<(u32, u32, u32)>>,
+    /// Every sequence number before this one is known complete.
     known: u32,
     /// Points scheduled for a copy (all before this one).
     copied: u32,
@@ -239,7 +259,7 @@ impl Queue {
         let state = storage("lane states", l * LANE_STATE_BYTES);
         let clock = storage("lane clocks", l * CLOCK_BYTES);
         let hits = storage("hits ring", ring_bytes);
-        let queue = storage("queue words", (l + 1) * 4);
+        let queue = storage("queue words", (QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * l) * 4);
         let done = storage("done words", ring as u64 * DONE_WORDS * 4);
         // A round copies at most one ring's worth of slots after the done words.
         let staging_bytes = ring as u64 * DONE_WORDS * 4 + ring_bytes;
@@ -290,8 +310,8 @@ impl Queue {
         });
     }
 
-    /// Integrate a tile: its chains stepped along their positions with the state carried
-    /// ([`crate::engine::Engine::run_tile`]), each position's points one queue.
+    /// Integrate a tile: each chain one lane's, its positions one after another with the
+    /// state carried ([`crate::engine::Engine::run_tile`]).
     pub fn run(
         &mut self,
         ctx: &GpuContext,
@@ -302,18 +322,25 @@ impl Queue {
     ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
         self.stats = DispatchStats::default();
+        let (jobs, len) = chain_jobs(plan, tile, starts);
+        // Longest first: the chains that set the queue's end start first, and the short
+        // ones fill in around them.
+        let mut order: Vec<&[PositionJob]> = jobs.chunks(len).collect();
+        order.sort_by_key(|c| std::cmp::Reverse(c.iter().map(|j| j.n as u64).sum::<u64>()));
+        let sorted: Vec<PositionJob> = order.into_iter().flatten().copied().collect();
+        let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
         let max_entries = Self::max_binding(ctx) / 8;
-        run_by_position(plan, tile, starts, |jobs| {
-            // Longest first (jobs come sorted by N, ascending): the points that set the
-            // queue's end start first, and the short ones fill in around them.
-            let longest_first: Vec<PositionJob> = jobs.iter().rev().copied().collect();
-            let mut out = Vec::with_capacity(jobs.len());
-            for r in split_by_forcing(&longest_first, max_entries) {
-                out.extend(self.run_queue(ctx, stop, &plan.numerics, &longest_first[r])?);
+        for r in split_chains_by_forcing(&sorted, len, max_entries) {
+            let part = &sorted[r];
+            let runs = self.run_queue(ctx, stop, &plan.numerics, part, len as u32)?;
+            for (j, run) in part.iter().zip(runs) {
+                out[j.slot] = Some(run);
             }
-            out.reverse();
-            Ok(out)
-        })
+        }
+        Ok(out
+            .into_iter()
+            .map(|r| r.expect("every point ran"))
+            .collect())
     }
 
     /// Upload one queue: job records, forcing tables, zeroed queue and done words.
@@ -322,9 +349,10 @@ impl Queue {
         ctx: &GpuContext,
         numerics: &Numerics,
         jobs: &[PositionJob],
+        chain_len: u32,
     ) -> (u32, u32) {
-        let points = jobs.len() as u32;
-        let (lanes, ring) = Self::lanes_in_flight(ctx, points, numerics.record);
+        let chains = jobs.len() as u32 / chain_len;
+        let (lanes, ring) = Self::lanes_in_flight(ctx, chains, numerics.record);
         let (records, forcing) = lane_records(jobs);
         let data: Vec<Job> = records
             .into_iter()
@@ -345,7 +373,8 @@ impl Queue {
         let q = &ctx.queue;
         q.write_buffer(&b.jobs, 0, bytemuck::cast_slice(&data));
         q.write_buffer(&b.forcing, 0, bytemuck::cast_slice(&forcing));
-        q.write_buffer(&b.queue, 0, &vec![0u8; (lanes as usize + 1) * 4]);
+        let words = QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * lanes as u64;
+        q.write_buffer(&b.queue, 0, &vec![0u8; words as usize * 4]);
         q.write_buffer(
             &b.done,
             0,
@@ -355,7 +384,12 @@ impl Queue {
     }
 
     /// The uniform of a queue's rounds (`limit` set per round).
-    fn params(numerics: &Numerics, lanes: u32, ring: u32, points: u32) -> DispatchParams {
+    fn params(
+        numerics: &Numerics,
+        (lanes, ring): (u32, u32),
+        (points, chain_len): (u32, u32),
+        group_lanes: u32,
+    ) -> DispatchParams {
         let rule = SettleRule::of(numerics, true);
         DispatchParams {
             lanes,
@@ -374,20 +408,31 @@ impl Queue {
             settle_rem: rule.map_or(0.0, |r| r.rem as f32),
             points,
             limit: 0,
+            chain_len,
+            group_lanes,
+            _pad: [0; 2],
         }
     }
 
-    /// Integrate one queue of N-sorted jobs; one run per job, in order.
+    /// Integrate one queue of whole chains of `chain_len` jobs each; one run per job, in
+    /// order.
     fn run_queue(
         &mut self,
         ctx: &GpuContext,
         stop: &Stop,
         numerics: &Numerics,
         jobs: &[PositionJob],
+        chain_len: u32,
     ) -> anyhow::Result<Vec<PointRun>> {
         let points = jobs.len() as u32;
-        let (lanes, ring) = self.upload(ctx, numerics, jobs);
-        let mut params = Self::params(numerics, lanes, ring, points);
+        let (lanes, ring) = self.upload(ctx, numerics, jobs, chain_len);
+        let software = ctx.adapter.is_software();
+        let mut params = Self::params(
+            numerics,
+            (lanes, ring),
+            (points, chain_len),
+            group_lanes(software, lanes),
+        );
         let per_dispatch = per_dispatch_slots(lanes);
         let budget = (SUBMISSION_LANE_STEPS / per_dispatch).max(1);
         // Dispatches a round, sized by time: doubled while a round takes under ROUND_S / 2,
@@ -465,7 +510,7 @@ impl Queue {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &b.bind_group, &[]);
             for _ in 0..work {
-                pass.dispatch_workgroups(params.lanes.div_ceil(WORKGROUP), 1, 1);
+                pass.dispatch_workgroups(params.lanes.div_ceil(params.group_lanes), 1, 1);
             }
         }
         let ring = d.ring;
@@ -517,8 +562,8 @@ impl Queue {
         for w in words.chunks_exact(DONE_WORDS as usize) {
             let p = w[0].wrapping_sub(1) as usize;
             if w[0] != 0 && p < d.points as usize && d.done[p].is_none() {
-                d.done[p] = Some((w[1], w[2]));
-                d.unseen_work -= jobs[p].n as u64 * periods;
+                d.done[p] = Some((w[1], w[2], w[3]));
+                d.unseen_work -= jobs[w[3] as usize].n as u64 * periods;
             }
         }
         while d.known < d.points && d.done[d.known as usize].is_some() {
@@ -528,17 +573,44 @@ impl Queue {
         let per = (d.slot_bytes / 4) as usize;
         for (i, p) in round.copied.clone().enumerate() {
             let slot = &slots[i * per..(i + 1) * per];
-            let run = point_run(
-                numerics,
-                d.done[p as usize].expect("copied when complete"),
-                slot,
-            );
-            self.lane_steps += run.periods(numerics) * jobs[p as usize].n as u64;
-            d.runs[p as usize] = Some(run);
+            let (diverged, settled, job) = d.done[p as usize].expect("copied when complete");
+            let run = point_run(numerics, (diverged, settled), slot);
+            self.lane_steps += run.periods(numerics) * jobs[job as usize].n as u64;
+            d.runs[job as usize] = Some(run);
         }
         d.drained = d.drained.max(round.copied.end);
         Ok(())
     }
+}
+
+/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (2N + 1 entries
+/// each) hold at most `max_entries` entries together (a chain's own tables always fit:
+/// `plan` bounds N and the tile's length).
+fn split_chains_by_forcing(
+    jobs: &[PositionJob],
+    len: usize,
+    max_entries: u64,
+) -> Vec<std::ops::Range<usize>> {
+    let entries_of = |n: &u32| 2 * *n as u64 + 1;
+    let mut out = Vec::new();
+    let (mut start, mut entries) = (0, 0u64);
+    let mut tables = std::collections::HashSet::new();
+    for (c, chain) in jobs.chunks(len).enumerate() {
+        let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
+        let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
+        if entries + more > max_entries && c * len > start {
+            out.push(start..c * len);
+            (start, entries) = (c * len, 0);
+            tables.clear();
+            more = ns.iter().map(entries_of).sum();
+        }
+        entries += more;
+        tables.extend(ns);
+    }
+    if start < jobs.len() {
+        out.push(start..jobs.len());
+    }
+    out
 }
 
 /// Bytes of one ring slot: `record` hits and the final state.
