@@ -193,11 +193,15 @@ impl Queue {
             .min(ctx.limits.max_buffer_size)
     }
 
-    /// Lanes in flight on this device for a queue of `points` points with `record` hits
-    /// each, and the ring's slots: the adapter's kind sets the target, its limits (workgroups
-    /// per dispatch, binding sizes) cap it, and the ring must hold [`RING_PER_LANE`] slots
-    /// per lane (fewer lanes where it cannot).
-    pub fn lanes_in_flight(ctx: &GpuContext, points: u32, record: u32) -> (u32, u32) {
+    /// Lanes in flight on this device for a queue of `chains` chains and `points` points
+    /// with `record` hits each, and the ring's slots: the adapter's kind sets the target, its
+    /// limits (workgroups per dispatch, binding sizes) cap it, a chain is one lane's, and
+    /// the ring must hold [`RING_PER_LANE`] slots per lane (fewer lanes where it cannot).
+    pub fn lanes_in_flight(
+        ctx: &GpuContext,
+        (chains, points): (u32, u32),
+        record: u32,
+    ) -> (u32, u32) {
         let target = match ctx.adapter.is_software() {
             true => software_lanes(),
             false => LANES_DISCRETE,
@@ -210,7 +214,7 @@ impl Queue {
         let lanes = (target as u64)
             .min(by_dispatch)
             .min(by_state)
-            .min(points as u64)
+            .min(chains as u64)
             .min((ring_max / RING_PER_LANE as u64).max(1))
             .max(1);
         let ring = (lanes * RING_PER_LANE as u64)
@@ -352,7 +356,8 @@ impl Queue {
         chain_len: u32,
     ) -> (u32, u32) {
         let chains = jobs.len() as u32 / chain_len;
-        let (lanes, ring) = Self::lanes_in_flight(ctx, chains, numerics.record);
+        let (lanes, ring) =
+            Self::lanes_in_flight(ctx, (chains, jobs.len() as u32), numerics.record);
         let (records, forcing) = lane_records(jobs);
         let data: Vec<Job> = records
             .into_iter()
