@@ -284,7 +284,8 @@ macro_rules! simd_engine {
     };
 }
 
-// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured, `results/bench/LATEST.md`.
+// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured on the faster machine
+// (`results/bench/2026-12-13T0649Z.md`; 7.4e6 and 3.4e7 on the current one, LATEST.md).
 simd_engine!(f64, "cpu", "f64", LANES_F64, 3.5e7);
 simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 7.0e7);
 
@@ -296,7 +297,8 @@ pub struct ScalarEngine;
 impl PointEngine for ScalarEngine {
     const NAME: &'static str = "cpu-scalar";
     const CHAINS_PER_THREAD: u64 = 64;
-    // 1.1e7 lane-steps/s per thread measured (`results/bench/LATEST.md`).
+    // 1.1e7 lane-steps/s per thread measured (`results/bench/2026-12-13T0649Z.md`; 5.7e6 on
+    // the current machine, LATEST.md).
     const RATE_PER_THREAD: f64 = 1.0e7;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         scalar_point::<f64>(plan, params, start)

@@ -70,7 +70,10 @@ pub trait Engine {
 
     /// Lane-steps per second this engine reaches on a large scan (plain RK4; the tangent
     /// runs of `--lyapunov` cost more, see [`rate_factor_lyapunov`]): what tiles are sized
-    /// by. Measured on this project's machine (`results/bench/LATEST.md`), rounded down.
+    /// by. Measured on the faster of this project's machines (`results/bench/2026-12-13T0540Z.md`
+    /// and `T0649Z.md`), rounded down; the current one runs 2-5x slower
+    /// (`results/bench/LATEST.md`), so its tiles take longer than the target, and the stop
+    /// check inside a tile (every engine but the scalar ones) keeps Ctrl-C within seconds.
     fn rate_hint(&self) -> f64;
 
     /// Check `stop` between units of work and give up a tile with [`run::Stopped`] once it

@@ -97,7 +97,8 @@ impl Engine for GpuEngine {
 
     fn rate_hint(&self) -> f64 {
         if self.adapter().is_software() {
-            // lavapipe on this project's 2 cores: 1.08e8 measured (`results/bench/LATEST.md`).
+            // lavapipe on this project's faster 2 cores: 1.08e8 measured
+            // (`results/bench/2026-12-13T0540Z.md`; 2.1e7 on the current machine, LATEST.md).
             1.0e8
         } else {
             // Not measured here (no GPU lent): an estimate for a discrete GPU, about a third
