@@ -37,6 +37,9 @@ scan() { # name, engine, args...
 grid=(--axis omega=0.3:3:256 --axis k=0:5:256 --set mu=0.2 --transient 100 --record 64)
 scan fresh-64k gpu "${grid[@]}"
 scan fresh-64k cpu "${grid[@]}"
+# The same grid by continuation along Omega: 256 chains, each one lane's on the GPU queue.
+scan continuation-64k gpu "${grid[@]}" --continuation
+scan continuation-64k cpu-f32 "${grid[@]}" --continuation
 
 echo >&3; echo "## GPU vs rk45, 32 x 32 map (Omega 0.3..3 x K 0..5, mu 0.2, fresh)" >&3; echo >&3
 echo '```' >&3
