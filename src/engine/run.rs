@@ -302,6 +302,19 @@ pub struct PositionJob {
     pub start: State<f64>,
 }
 
+impl PositionJob {
+    /// Position `pos` of chain `chain`, its run going to `slot`, starting from `start`.
+    pub fn new(plan: &Plan, chain: u64, pos: u32, slot: usize, start: State<f64>) -> Self {
+        let params = plan.run_params(plan.run_of(chain, pos));
+        PositionJob {
+            slot,
+            params,
+            n: steps_per_period(params.period(), plan.numerics.max_step),
+            start,
+        }
+    }
+}
+
 /// Walk a tile position by position along its chains (one position when starting fresh). At
 /// each, the jobs of all its chains, sorted by N, go to `run`, which returns one run per job
 /// in the same order; a chain's next position starts from its previous run ([`next_start`]).
@@ -328,17 +341,7 @@ pub fn run_by_position(
                         results[slot - 1].as_ref().expect("previous position ran"),
                     ),
                 };
-                let params = plan.run_params(plan.run_of(chain, pos));
-                let n = crate::integrate::rk4::steps_per_period(
-                    params.period(),
-                    plan.numerics.max_step,
-                );
-                PositionJob {
-                    slot,
-                    params,
-                    n,
-                    start,
-                }
+                PositionJob::new(plan, chain, pos, slot, start)
             })
             .collect();
         jobs.sort_by_key(|j| j.n);
@@ -370,16 +373,11 @@ pub fn chain_jobs(plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> (Vec<Posit
     let mut jobs = Vec::with_capacity(starts.len() * len);
     for (c, chain) in tile.chains.clone().enumerate() {
         for (k, pos) in tile.positions.clone().enumerate() {
-            let params = plan.run_params(plan.run_of(chain, pos));
-            jobs.push(PositionJob {
-                slot: c * len + k,
-                params,
-                n: steps_per_period(params.period(), plan.numerics.max_step),
-                start: match k {
-                    0 => starts[c],
-                    _ => plan.chain_initial(chain),
-                },
-            });
+            let start = match k {
+                0 => starts[c],
+                _ => plan.chain_initial(chain),
+            };
+            jobs.push(PositionJob::new(plan, chain, pos, c * len + k, start));
         }
     }
     (jobs, len)

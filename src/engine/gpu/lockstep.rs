@@ -185,24 +185,30 @@ impl FinalLayout {
     }
 }
 
-/// Cut N-sorted jobs into runs whose distinct forcing tables (2N + 1 entries each) hold at
-/// most `max_entries` entries together (a single table always fits: `plan` bounds N).
+/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (2N + 1 entries
+/// each) hold at most `max_entries` entries together (a chain's own tables always fit:
+/// `plan` bounds N and the tile's length). Jobs in any order: the lockstep engine's are
+/// N-sorted points (`len` 1), the queue's whole chains.
 pub(super) fn split_by_forcing(
     jobs: &[PositionJob],
+    len: usize,
     max_entries: u64,
 ) -> Vec<std::ops::Range<usize>> {
+    let entries_of = |n: &u32| 2 * *n as u64 + 1;
     let mut out = Vec::new();
-    let (mut start, mut entries, mut last_n) = (0, 0u64, None);
-    for (i, j) in jobs.iter().enumerate() {
-        if last_n != Some(j.n) {
-            let table = 2 * j.n as u64 + 1;
-            if entries + table > max_entries && i > start {
-                out.push(start..i);
-                (start, entries) = (i, 0);
-            }
-            entries += table;
-            last_n = Some(j.n);
+    let (mut start, mut entries) = (0, 0u64);
+    let mut tables = std::collections::HashSet::new();
+    for (c, chain) in jobs.chunks(len).enumerate() {
+        let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
+        let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
+        if entries + more > max_entries && c * len > start {
+            out.push(start..c * len);
+            (start, entries) = (c * len, 0);
+            tables.clear();
+            more = ns.iter().map(entries_of).sum();
         }
+        entries += more;
+        tables.extend(ns);
     }
     if start < jobs.len() {
         out.push(start..jobs.len());
@@ -812,7 +818,7 @@ impl Lockstep {
             for r in group_by_n(jobs, max_lanes, |first, n| {
                 n as f64 <= first as f64 * BUCKET_SPREAD
             }) {
-                for b in split_by_forcing(&jobs[r.clone()], max_entries) {
+                for b in split_by_forcing(&jobs[r.clone()], 1, max_entries) {
                     let b = r.start + b.start..r.start + b.end;
                     out.extend(self.run_bucket(&plan.numerics, &jobs[b])?);
                 }
@@ -836,7 +842,7 @@ mod tests {
         };
         let jobs: Vec<PositionJob> = [10, 10, 20, 30, 30, 40].into_iter().map(job).collect();
         // Tables of 21, 41, 61 and 81 entries.
-        assert_eq!(split_by_forcing(&jobs, 1000), vec![0..6]);
-        assert_eq!(split_by_forcing(&jobs, 70), vec![0..3, 3..5, 5..6]);
+        assert_eq!(split_by_forcing(&jobs, 1, 1000), vec![0..6]);
+        assert_eq!(split_by_forcing(&jobs, 1, 70), vec![0..3, 3..5, 5..6]);
     }
 }

@@ -28,8 +28,8 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::lockstep::{
-    compute_pipeline, lane_records, layouts, range, read_mapped, storage_buffer, DispatchParams,
-    Lane, WORKGROUP,
+    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, storage_buffer,
+    DispatchParams, Lane, WORKGROUP,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
@@ -334,7 +334,7 @@ impl Queue {
         let sorted: Vec<PositionJob> = order.into_iter().flatten().copied().collect();
         let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
         let max_entries = Self::max_binding(ctx) / 8;
-        for r in split_chains_by_forcing(&sorted, len, max_entries) {
+        for r in split_by_forcing(&sorted, len, max_entries) {
             let part = &sorted[r];
             let runs = self.run_queue(ctx, stop, &plan.numerics, part, len as u32)?;
             for (j, run) in part.iter().zip(runs) {
@@ -586,36 +586,6 @@ impl Queue {
         d.drained = d.drained.max(round.copied.end);
         Ok(())
     }
-}
-
-/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (2N + 1 entries
-/// each) hold at most `max_entries` entries together (a chain's own tables always fit:
-/// `plan` bounds N and the tile's length).
-fn split_chains_by_forcing(
-    jobs: &[PositionJob],
-    len: usize,
-    max_entries: u64,
-) -> Vec<std::ops::Range<usize>> {
-    let entries_of = |n: &u32| 2 * *n as u64 + 1;
-    let mut out = Vec::new();
-    let (mut start, mut entries) = (0, 0u64);
-    let mut tables = std::collections::HashSet::new();
-    for (c, chain) in jobs.chunks(len).enumerate() {
-        let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
-        let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
-        if entries + more > max_entries && c * len > start {
-            out.push(start..c * len);
-            (start, entries) = (c * len, 0);
-            tables.clear();
-            more = ns.iter().map(entries_of).sum();
-        }
-        entries += more;
-        tables.extend(ns);
-    }
-    if start < jobs.len() {
-        out.push(start..jobs.len());
-    }
-    out
 }
 
 /// Bytes of one ring slot: `record` hits and the final state.
