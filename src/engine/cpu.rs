@@ -256,11 +256,12 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     })
 }
 
-/// SIMD lanes per group: 8 f32 or 8 f64 (one AVX2 register of f32; one AVX-512 register of
-/// f64, two AVX2 ones), which keeps more work in flight per step than a narrower group
-/// (measured in `results/bench`).
-pub const LANES_F32: usize = 8;
-pub const LANES_F64: usize = 8;
+/// SIMD lanes per group: 16 f32 or 16 f64 (one AVX-512 register of f32, two AVX2 ones; two
+/// AVX-512 registers of f64). Two or more registers per value keep independent work in
+/// flight across each step's long dependency chain; measured against 8 and 32 lanes in
+/// `docs/performance.md` ("Sixteen lanes, written out").
+pub const LANES_F32: usize = 16;
+pub const LANES_F64: usize = 16;
 
 macro_rules! simd_engine {
     ($t:ty, $name:literal, $prec:literal, $lanes:ident, $rate:expr) => {

@@ -47,21 +47,47 @@ pub fn step<T: Real, const N: usize>(
     let k3 = f(Stage::Mid, &axpy(y, half_h, &k2));
     let k4 = f(Stage::End, &axpy(y, h, &k3));
     let mut out = *y;
-    for i in 0..N {
-        out[i] = y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-    }
+    each::<N>(
+        #[inline(always)]
+        |i| out[i] = y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]),
+    );
     out
 }
 
-/// `y + a k`, element by element. A plain loop, not `array::from_fn`: it inlines into the
-/// SIMD engine's vector code.
+/// `y + a k`, element by element.
 #[inline(always)]
 fn axpy<T: Real, const N: usize>(y: &[T; N], a: T, k: &[T; N]) -> [T; N] {
     let mut out = *y;
-    for i in 0..N {
-        out[i] = y[i] + a * k[i];
-    }
+    each::<N>(
+        #[inline(always)]
+        |i| out[i] = y[i] + a * k[i],
+    );
     out
+}
+
+/// `f(i)` for `i` in `0..N`, in order, eight at a time written out by hand. A plain loop is
+/// what LLVM fully unrolls for 8-lane bundles, but not for 16-lane ones (the body is over its
+/// size limit); its loop vectoriser then vectorises across the state components with gathers
+/// and scatters, and the 16-lane SIMD group ran 13x slower (`docs/performance.md`). Written
+/// out, each component's operations stay whole-bundle vector instructions.
+#[inline(always)]
+fn each<const N: usize>(mut f: impl FnMut(usize)) {
+    let mut i = 0;
+    while i + 8 <= N {
+        f(i);
+        f(i + 1);
+        f(i + 2);
+        f(i + 3);
+        f(i + 4);
+        f(i + 5);
+        f(i + 6);
+        f(i + 7);
+        i += 8;
+    }
+    while i < N {
+        f(i);
+        i += 1;
+    }
 }
 
 /// `cos`/`sin` of the forcing phase at every half step of one period.
