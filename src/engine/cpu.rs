@@ -8,6 +8,7 @@
 
 use std::marker::PhantomData;
 use std::ops::Range;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use num_traits::Float;
 use rayon::prelude::*;
@@ -16,12 +17,12 @@ use super::run::{
     drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, PositionJob,
     StepObserver,
 };
-use super::simd::{run_group, LaneFloat, LaneJob};
+use super::simd::{run_group, LaneFloat, LaneJob, PointQueue};
 use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, Real, State};
-use crate::plan::{Numerics, Plan, Tile};
+use crate::plan::{Plan, Tile};
 
 /// Fixed-step RK4 over all cores in precision `T`.
 #[derive(Debug, Default)]
@@ -187,36 +188,16 @@ pub fn scalar_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<
     }
 }
 
-/// Lane-steps one pool of a SIMD engine runs at most with every point's whole transient
-/// (about 2 s of one thread in f32): the granularity of the stop check and of the balance
-/// across threads.
-const POOL_LANE_STEPS: u64 = 1 << 27;
-
-/// Cut N-sorted jobs into pools of equal N for lane queues of `lanes` lanes: a pool runs on
-/// one thread, its points `lanes` at a time, a freed lane taking the next point. A pool
-/// holds at most [`POOL_LANE_STEPS`] of work and a quarter of a thread's share of the jobs,
-/// so the threads stay balanced, and at least `lanes` points.
-fn pools(jobs: &[PositionJob], lanes: usize, numerics: &Numerics) -> Vec<std::ops::Range<usize>> {
-    let periods = (numerics.transient + numerics.record) as u64;
-    let share = jobs.len().div_ceil(4 * rayon::current_num_threads());
-    let mut out = Vec::new();
-    for r in group_by_n(jobs, usize::MAX, |a, b| a == b) {
-        let by_work = POOL_LANE_STEPS / (jobs[r.start].n as u64 * periods).max(1);
-        let size = (by_work as usize)
-            .min(share)
-            .max(lanes)
-            .next_multiple_of(lanes);
-        let mut i = r.start;
-        while i < r.end {
-            out.push(i..(i + size).min(r.end));
-            i += size;
-        }
-    }
+/// Cut N-sorted jobs into pools of equal N, largest first (by points x N): a pool is one
+/// [`PointQueue`] that any thread's lane group may claim points from.
+fn pools(jobs: &[PositionJob]) -> Vec<Range<usize>> {
+    let mut out = group_by_n(jobs, usize::MAX, |a, b| a == b);
+    out.sort_by_key(|r| std::cmp::Reverse(r.len() as u64 * jobs[r.start].n as u64));
     out
 }
 
 /// Integrate a tile with SIMD lane queues: at each position along the chains, the points
-/// are sorted by N and cut into pools of equal N ([`pools`]), pools run in parallel.
+/// are cut into pools of equal N ([`pools`]) and run by [`run_pools`].
 fn run_tile_simd<T: LaneFloat, const L: usize>(
     plan: &Plan,
     tile: &Tile,
@@ -224,36 +205,87 @@ fn run_tile_simd<T: LaneFloat, const L: usize>(
     stop: &Stop,
 ) -> Runs {
     run_by_position(plan, tile, starts, |jobs| {
-        let groups = pools(jobs, L, &plan.numerics);
-        let runs: Vec<Vec<PointRun>> = groups
-            .par_iter()
-            .map(|r| {
-                let g = &jobs[r.clone()];
-                if stop.is_set() {
-                    // The tile is given up below; skip the rest of the work.
-                    return Vec::new();
-                }
-                if g.len() * 3 < L || plan.numerics.lyapunov {
-                    // Too few points to fill the lanes (a lone continuation chain), or a
-                    // tangent run: the scalar path, which gives the same bits.
-                    g.iter()
-                        .map(|j| scalar_point::<T>(plan, &j.params, j.start))
-                        .collect()
-                } else {
-                    let lj: Vec<LaneJob> = g
-                        .iter()
-                        .map(|j| LaneJob {
-                            params: j.params,
-                            start: j.start,
-                        })
-                        .collect();
-                    run_group::<T, L>(&plan.numerics, g[0].n, &lj)
-                }
-            })
-            .collect();
+        let runs = run_pools::<T, L>(plan, jobs, stop);
         stop.check()?;
-        Ok(runs.into_iter().flatten().collect())
+        Ok(runs
+            .into_iter()
+            .map(|r| r.expect("every point ran"))
+            .collect())
     })
+}
+
+/// One worker per thread: each takes the next pool not yet started (largest first, so the
+/// long ones do not end last), and once none is left helps the pools that still have
+/// unclaimed points, so the threads end together; a pool's points are claimed one at a
+/// time. Lanes are independent, so which group runs a point does not change its bits.
+/// Returns a run per job, `None` for those a stop left unclaimed.
+fn run_pools<T: LaneFloat, const L: usize>(
+    plan: &Plan,
+    jobs: &[PositionJob],
+    stop: &Stop,
+) -> Vec<Option<PointRun>> {
+    let lane_jobs: Vec<LaneJob> = jobs
+        .iter()
+        .map(|j| LaneJob {
+            params: j.params,
+            start: j.start,
+        })
+        .collect();
+    let pools = pools(jobs);
+    let queues: Vec<PointQueue> = pools
+        .iter()
+        .map(|r| PointQueue::new(&lane_jobs[r.clone()], stop))
+        .collect();
+    let unstarted = AtomicUsize::new(0);
+    let done: Vec<Vec<(usize, PointRun)>> = (0..rayon::current_num_threads())
+        .into_par_iter()
+        .map(|_| {
+            let mut out = Vec::new();
+            let mut run = |p: usize| {
+                let (base, n) = (pools[p].start, jobs[pools[p].start].n);
+                let runs = run_queue::<T, L>(plan, n, &queues[p]);
+                out.extend(runs.into_iter().map(|(i, r)| (base + i, r)));
+            };
+            loop {
+                let p = unstarted.fetch_add(1, Ordering::Relaxed);
+                if p >= queues.len() {
+                    break;
+                }
+                run(p);
+            }
+            for (p, queue) in queues.iter().enumerate() {
+                if !queue.is_drained() {
+                    run(p);
+                }
+            }
+            out
+        })
+        .collect();
+    let mut runs: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
+    for (i, r) in done.into_iter().flatten() {
+        runs[i] = Some(r);
+    }
+    runs
+}
+
+/// Run the points of `queue` this thread can claim: `L` at a time in a lane group, or one
+/// at a time on the scalar path (which gives the same bits) for a pool too small to fill
+/// the lanes (a lone continuation chain) and for tangent runs.
+fn run_queue<T: LaneFloat, const L: usize>(
+    plan: &Plan,
+    n: u32,
+    queue: &PointQueue,
+) -> Vec<(usize, PointRun)> {
+    if queue.len() * 3 < L || plan.numerics.lyapunov {
+        std::iter::from_fn(|| queue.claim())
+            .map(|i| {
+                let j = queue.job(i);
+                (i, scalar_point::<T>(plan, &j.params, j.start))
+            })
+            .collect()
+    } else {
+        run_group::<T, L>(&plan.numerics, n, queue)
+    }
 }
 
 /// SIMD lanes per group: 16 f32 or 16 f64 (one AVX-512 register of f32, two AVX2 ones; two

@@ -127,10 +127,15 @@ pub trait PeriodStepper {
     fn state(&self, lane: usize) -> State<f64>;
     /// Whether the stepper computes in f32 (the precision early exit compares in).
     const F32: bool = false;
-    /// Points this stepper runs in all: its lanes' first points, then those
-    /// [`PeriodStepper::refill`] loads.
+    /// Points this stepper's indices range over: its lanes' first points, then those
+    /// [`PeriodStepper::refill`] loads (a queue shared with other steppers has more points
+    /// than this one runs).
     fn points(&self) -> usize {
         self.lanes()
+    }
+    /// The index of the point `lane` starts with.
+    fn first_point(&self, lane: usize) -> usize {
+        lane
     }
     /// Load the next point of the stepper's queue into `lane`, whose point has ended, and
     /// return that point's index; `None` once the queue is empty (the lane then idles). A
@@ -150,13 +155,13 @@ pub trait PeriodStepper {
 }
 
 /// Run `transient + record` periods of every point of `stepper` and return one run per
-/// point, in point order. A diverged point's run ends at the period it diverged in, with the
+/// point it ran, with the point's index, in index order. A diverged point's run ends at the period it diverged in, with the
 /// state that period started from as its final state (a diverged state cannot be
 /// continued). With early exit ([`settle`](super::settle)) a point whose hits repeat ends
 /// its transient there and records at once. Each lane keeps its own clock and takes the
 /// next point as soon as its point ends ([`PeriodStepper::refill`]).
 #[inline(always)]
-pub fn drive<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Vec<PointRun> {
+pub fn drive<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> Vec<(usize, PointRun)> {
     drive_observed(numerics, stepper, &mut NoObserver)
 }
 
@@ -218,12 +223,15 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
     numerics: &Numerics,
     stepper: &mut S,
     observer: &mut O,
-) -> Vec<PointRun> {
+) -> Vec<(usize, PointRun)> {
     let rule = SettleRule::of(numerics, S::F32);
     let lanes = stepper.lanes();
     let mut runs: Vec<Option<PointRun>> = (0..stepper.points()).map(|_| None).collect();
     let mut slots: Vec<Option<Slot>> = (0..lanes)
-        .map(|l| Some(Slot::new(l, stepper.state(l), numerics, rule.is_some())))
+        .map(|l| {
+            let point = stepper.first_point(l);
+            Some(Slot::new(point, stepper.state(l), numerics, rule.is_some()))
+        })
         .collect();
     let mut alive = vec![true; lanes];
     let mut recorded = vec![false; lanes];
@@ -275,13 +283,14 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
         }
     }
     runs.into_iter()
-        .map(|r| r.expect("every point ran"))
+        .enumerate()
+        .filter_map(|(i, r)| Some((i, r?)))
         .collect()
 }
 
 /// Drive a single point (the scalar steppers) and return its run.
 pub fn drive_one<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> PointRun {
-    drive(numerics, stepper).pop().expect("one lane")
+    drive(numerics, stepper).pop().expect("one lane").1
 }
 
 /// Fixed-step RK4 lane-steps of point `index`'s run: its integrated periods times N (for

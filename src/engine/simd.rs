@@ -1,9 +1,10 @@
 //! SIMD lanes for the CPU engines: `L` parameter points integrated in lockstep, one per lane
 //! of a [`Lanes`] bundle, with element-wise arithmetic that LLVM turns into vector
 //! instructions (AVX-512F or AVX2 when the processor has it, chosen at run time; SSE2
-//! otherwise). The group is a [`PeriodStepper`] of the one point driver, over a queue of
-//! points: a lane whose point ends (all its periods run, settled early, or diverged) takes
-//! the next one of the same N, so no lane idles while a slower point of its group runs.
+//! otherwise). The group is a [`PeriodStepper`] of the one point driver, over a
+//! [`PointQueue`]: a lane whose point ends (all its periods run, settled early, or diverged)
+//! claims the next one of the same N, so no lane idles while a slower point of its group
+//! runs, and the groups of several threads can share one queue and end together.
 //!
 //! Every lane computes exactly the scalar operations of [`crate::model::rhs`] and
 //! [`crate::integrate::rk4::step`] in the same order — Rust never fuses a multiply and an add
@@ -15,10 +16,11 @@
 #![allow(clippy::needless_range_loop)] // index loops over lanes are what LLVM vectorises
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use num_traits::Float;
 
-use super::run::{drive, PeriodStepper, PointRun, StepObserver};
+use super::run::{drive, PeriodStepper, PointRun, StepObserver, Stop};
 use crate::integrate::rk4::{period_steps, ForcingTable};
 use crate::model::{self, Coeffs, Params, Real, State, DIM};
 use crate::plan::Numerics;
@@ -110,8 +112,54 @@ pub struct LaneJob {
     pub start: State<f64>,
 }
 
-/// A queue of points that share N, run `L` at a time in lockstep: the SIMD
-/// [`PeriodStepper`]. A lane whose point ends takes the next one ([`PeriodStepper::refill`]),
+/// Points that share N, claimed one at a time by the lanes of one or more [`LaneGroup`]s
+/// (on as many threads). Claiming stops once a stop is requested: the lanes then finish
+/// the points they hold and the caller gives the tile up.
+pub struct PointQueue<'a> {
+    jobs: &'a [LaneJob],
+    next: AtomicUsize,
+    stop: &'a Stop,
+}
+
+impl<'a> PointQueue<'a> {
+    pub fn new(jobs: &'a [LaneJob], stop: &'a Stop) -> Self {
+        PointQueue {
+            jobs,
+            next: AtomicUsize::new(0),
+            stop,
+        }
+    }
+
+    /// Points in the queue, claimed or not.
+    pub fn len(&self) -> usize {
+        self.jobs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.jobs.is_empty()
+    }
+
+    /// Whether every point has been claimed (or claiming has stopped).
+    pub fn is_drained(&self) -> bool {
+        self.stop.is_set() || self.next.load(Ordering::Relaxed) >= self.jobs.len()
+    }
+
+    /// The index of the next unclaimed point, now claimed by the caller.
+    pub fn claim(&self) -> Option<usize> {
+        if self.is_drained() {
+            return None;
+        }
+        let i = self.next.fetch_add(1, Ordering::Relaxed);
+        (i < self.jobs.len()).then_some(i)
+    }
+
+    pub fn job(&self, i: usize) -> &LaneJob {
+        &self.jobs[i]
+    }
+}
+
+/// Points that share N, run `L` at a time in lockstep: the SIMD [`PeriodStepper`]. A lane
+/// whose point ends claims the next one of its [`PointQueue`] ([`PeriodStepper::refill`]),
 /// so a settled or diverged point never leaves its lane idle while a slower one runs.
 struct LaneGroup<'a, T, const L: usize> {
     table: ForcingTable<T>,
@@ -122,18 +170,27 @@ struct LaneGroup<'a, T, const L: usize> {
     alive: [bool; L],
     lanes: usize,
     n: u32,
-    jobs: &'a [LaneJob],
-    /// The next point of `jobs` a freed lane takes.
-    next: usize,
+    queue: &'a PointQueue<'a>,
+    /// The point each of the first `lanes` lanes started with.
+    first: [usize; L],
 }
 
 impl<'a, T: LaneFloat, const L: usize> LaneGroup<'a, T, L> {
+    /// A group with up to `L` points claimed from `queue`; `None` when none is left.
     #[inline(always)]
-    fn new(n: u32, jobs: &'a [LaneJob]) -> Self {
-        assert!(!jobs.is_empty());
-        let lanes = jobs.len().min(L);
-        let job = |i: usize| &jobs[i.min(lanes - 1)]; // pad with the last point
-        LaneGroup {
+    fn new(n: u32, queue: &'a PointQueue<'a>) -> Option<Self> {
+        let mut first = [0; L];
+        let mut lanes = 0;
+        while lanes < L {
+            let Some(i) = queue.claim() else { break };
+            first[lanes] = i;
+            lanes += 1;
+        }
+        if lanes == 0 {
+            return None;
+        }
+        let job = |i: usize| queue.job(first[i.min(lanes - 1)]); // pad with the last point
+        Some(LaneGroup {
             table: ForcingTable::<T>::new(n),
             coeffs: gather::<T, L>(&std::array::from_fn(|i| Coeffs::<T>::new(&job(i).params))),
             h: Lanes(std::array::from_fn(|i| {
@@ -145,9 +202,9 @@ impl<'a, T: LaneFloat, const L: usize> LaneGroup<'a, T, L> {
             alive: std::array::from_fn(|i| i < lanes),
             lanes,
             n,
-            jobs,
-            next: lanes,
-        }
+            queue,
+            first,
+        })
     }
 }
 
@@ -190,7 +247,10 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
         self.lanes
     }
     fn points(&self) -> usize {
-        self.jobs.len()
+        self.queue.len()
+    }
+    fn first_point(&self, lane: usize) -> usize {
+        self.first[lane]
     }
     #[inline(always)]
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
@@ -222,7 +282,8 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
     }
     const F32: bool = T::F32;
     fn refill(&mut self, i: usize) -> Option<usize> {
-        let job = self.jobs.get(self.next)?;
+        let p = self.queue.claim()?;
+        let job = self.queue.job(p);
         let mut c = self.coeffs.to_array();
         for (k, x) in Coeffs::<T>::new(&job.params)
             .to_array()
@@ -237,8 +298,7 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
             c.0[i] = <T as Real>::splat(*x);
         }
         self.alive[i] = true;
-        self.next += 1;
-        Some(self.next - 1)
+        Some(p)
     }
 }
 
@@ -253,9 +313,12 @@ fn lane<T: LaneFloat, const L: usize>(s: &[Lanes<T, L>; DIM], i: usize) -> State
 fn run_group_inner<T: LaneFloat, const L: usize>(
     numerics: &Numerics,
     n: u32,
-    jobs: &[LaneJob],
-) -> Vec<PointRun> {
-    drive(numerics, &mut LaneGroup::<T, L>::new(n, jobs))
+    queue: &PointQueue,
+) -> Vec<(usize, PointRun)> {
+    match LaneGroup::<T, L>::new(n, queue) {
+        Some(mut group) => drive(numerics, &mut group),
+        None => Vec::new(),
+    }
 }
 
 impl<T: Real, const L: usize> Lanes<T, L> {
@@ -273,9 +336,9 @@ macro_rules! with_feature {
         unsafe fn $f<T: LaneFloat, const L: usize>(
             numerics: &Numerics,
             n: u32,
-            jobs: &[LaneJob],
-        ) -> Vec<PointRun> {
-            run_group_inner::<T, L>(numerics, n, jobs)
+            queue: &PointQueue,
+        ) -> Vec<(usize, PointRun)> {
+            run_group_inner::<T, L>(numerics, n, queue)
         }
     };
 }
@@ -283,23 +346,24 @@ macro_rules! with_feature {
 with_feature!(run_group_avx512, "avx512f");
 with_feature!(run_group_avx2, "avx2");
 
-/// Integrate points that share `n` steps per period, each from its own start, `L` at a time
-/// (a lane whose point ends takes the next); one run per point, in order.
+/// Integrate points of `queue` (which share `n` steps per period), each from its own start,
+/// `L` at a time (a lane whose point ends claims the next) until the queue is drained; one
+/// run per point this group ran, with its index in the queue, in index order.
 pub fn run_group<T: LaneFloat, const L: usize>(
     numerics: &Numerics,
     n: u32,
-    jobs: &[LaneJob],
-) -> Vec<PointRun> {
+    queue: &PointQueue,
+) -> Vec<(usize, PointRun)> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx512f") {
             // SAFETY: the processor has AVX-512F (checked just above).
-            return unsafe { run_group_avx512::<T, L>(numerics, n, jobs) };
+            return unsafe { run_group_avx512::<T, L>(numerics, n, queue) };
         }
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2 (checked just above).
-            return unsafe { run_group_avx2::<T, L>(numerics, n, jobs) };
+            return unsafe { run_group_avx2::<T, L>(numerics, n, queue) };
         }
     }
-    run_group_inner::<T, L>(numerics, n, jobs)
+    run_group_inner::<T, L>(numerics, n, queue)
 }

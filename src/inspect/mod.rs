@@ -74,7 +74,7 @@ pub fn inspect_point<T: Float + Real>(
     let mut stepper = ScalarRk4::<T>::new(params, numerics.max_step, initial);
     let (n, h) = (stepper.n(), stepper.h());
     let mut series = Series(Vec::new());
-    let run = drive_observed(numerics, &mut stepper, &mut series)
+    let (_, run) = drive_observed(numerics, &mut stepper, &mut series)
         .pop()
         .expect("one lane");
     let diverged = run.diverged_at.is_some();
