@@ -117,6 +117,8 @@ fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
     assert!(json.contains("\"name\": \"cpu"), "{json}");
     // With an adapter the notice says why the GPU was not taken; without one, that there
     // is none. Either way once.
-    let why = err.matches("1 chain in flight").count() + err.matches("no GPU engine").count();
+    let why = err.matches("1 chain in flight").count()
+        + err.matches("runs on these CPU cores").count()
+        + err.matches("no GPU engine").count();
     assert_eq!(why, 1, "{err}");
 }

@@ -317,8 +317,9 @@ macro_rules! simd_engine {
     };
 }
 
-// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured on the faster machine
-// (`results/bench/2026-12-13T0649Z.md`; 7.4e6 and 3.4e7 on the current one, LATEST.md).
+// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured on the faster machine with
+// 8-lane groups (`results/bench/2026-12-13T0649Z.md`); the current one gives 2.2e7 and 4.8e7
+// with 16 lanes (`results/bench/2026-12-17T0019Z.md`), so its tiles run ~1.5x the target.
 simd_engine!(f64, "cpu", "f64", LANES_F64, 3.5e7);
 simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 7.0e7);
 

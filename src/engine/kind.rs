@@ -9,7 +9,8 @@ use crate::names::{display_and_parse, Named};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum EngineKind {
-    /// The GPU when an adapter exists (hardware first, then software), else `cpu`.
+    /// A hardware GPU adapter for plans of enough chains, else `cpu-f32` where an adapter
+    /// exists (a software one is never taken), `cpu` where none does.
     Auto,
     /// WGSL compute shader on a wgpu adapter (f32).
     Gpu,
@@ -58,12 +59,14 @@ impl EngineKind {
     }
 }
 
-/// Fewest chains in flight for which `auto` takes a software GPU adapter (lavapipe) over
-/// `cpu`. Measured on this project's 2-core machine, Omega 0.05..5 x K 0..5 maps with
-/// `--transient 200` (`docs/performance.md`): `cpu` is faster up to 4096 chains (5.9 s vs
-/// 7.6 s), even at 6400 (9.9 s vs 9.7 s), and `gpu` from 9216 (11.6 s vs 14.3 s).
-pub const AUTO_MIN_LANES_SOFTWARE: u64 = 8192;
-/// The same for a hardware adapter. Not measured (no GPU was lent to this project's
+/// `auto` never takes a software GPU adapter (lavapipe): it runs the shader's f32 arithmetic
+/// on the same CPU cores as `cpu-f32`, in 256-bit vectors against the SIMD groups' 512, and
+/// was slower than `cpu-f32` at every plan size measured on this project's 2-core machine
+/// (`docs/performance.md`, "Which engine `auto` takes": 2.5x to 5x since the 16-lane groups).
+/// It stays what `--engine gpu` runs there, and what the GPU tests run on.
+pub const AUTO_TAKES_SOFTWARE_ADAPTER: bool = false;
+/// Fewest chains in flight for which `auto` takes a hardware GPU adapter over `cpu-f32`.
+/// Not measured (no GPU was lent to this project's
 /// sessions): a discrete GPU needs thousands of lanes in flight before it beats a few CPU
 /// cores; `results/gpu-engine/run.sh` measures it where a GPU exists.
 pub const AUTO_MIN_LANES_HARDWARE: u64 = 4096;
@@ -78,7 +81,8 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
 /// [`make_engine`] for a plan of `chains` chains (its parallelism: points when starting
 /// fresh, one per continuation chain and start; the whole plan's, so that every shard takes
 /// the same engine): `auto` runs fewer chains than the adapter's threshold
-/// ([`AUTO_MIN_LANES_SOFTWARE`], [`AUTO_MIN_LANES_HARDWARE`]) on `cpu-f32`, the shader's CPU
+/// ([`AUTO_MIN_LANES_HARDWARE`]; a software adapter never, [`AUTO_TAKES_SOFTWARE_ADAPTER`])
+/// on `cpu-f32`, the shader's CPU
 /// twin (so where a GPU exists `auto` always computes in the shader's f32 arithmetic,
 /// whichever device runs it; `cpu-f32` was 1.2x to 2.1x faster than `cpu` on the seed's
 /// sweeps), and says why in one notice.
@@ -91,10 +95,16 @@ pub fn make_engine_for(
         // Decide on the adapter's kind before opening a device: a device and the shaders'
         // compilation cost more than a small scan takes on the CPU.
         if let Ok(a) = gpu::find_adapter(adapter) {
-            let (min, what) = match a.is_software() {
-                true => (AUTO_MIN_LANES_SOFTWARE, "the software GPU adapter"),
-                false => (AUTO_MIN_LANES_HARDWARE, "a GPU"),
-            };
+            if a.is_software() && !AUTO_TAKES_SOFTWARE_ADAPTER {
+                crate::notice(format_args!(
+                    "--engine auto: the software GPU adapter {} runs on these CPU cores, slower \
+                     than cpu-f32 at every plan size measured (docs/performance.md): using \
+                     cpu-f32, the shader's f32 arithmetic on the CPU",
+                    a.label()
+                ));
+                return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
+            }
+            let (min, what) = (AUTO_MIN_LANES_HARDWARE, "a GPU");
             if chains < min {
                 let s = if chains == 1 { "" } else { "s" };
                 crate::notice(format_args!(
