@@ -217,16 +217,18 @@ fn check_lanes<T: LaneFloat, const L: usize>(
     alive: &mut [bool; L],
 ) -> bool {
     let one = T::one();
-    // Fast path first, vectorised: x - x is 0 for finite x and NaN otherwise, so the sum is
-    // 0 iff all are finite.
+    // Fast path first, vectorised: the sum of the components is finite, so t - t is 0, if
+    // all of them are; a NaN or an infinity anywhere (or a sum that overflows, which the
+    // exact test below then clears) makes it NaN. One subtraction per lane, not one per
+    // component.
     let mut fine = true;
-    #[allow(clippy::eq_op)] // x - x is the finiteness test, on purpose
+    #[allow(clippy::eq_op)] // t - t is the finiteness test, on purpose
     for i in 0..L {
-        let mut t = s[0].0[i] - s[0].0[i];
+        let mut t = s[0].0[i];
         for c in s.iter().skip(1) {
-            t = t + (c.0[i] - c.0[i]);
+            t = t + c.0[i];
         }
-        fine &= (s[2].0[i].abs() < one) & (s[3].0[i].abs() < one) & (t == T::zero());
+        fine &= (s[2].0[i].abs() < one) & (s[3].0[i].abs() < one) & (t - t == T::zero());
     }
     if fine {
         return true;

@@ -35,13 +35,42 @@ pub fn steps_per_period(period: f64, max_step: f64) -> u32 {
 /// same so the f32 twin matches it operation for operation.
 #[inline(always)]
 pub fn step<T: Real, const N: usize>(
-    mut f: impl FnMut(Stage, &[T; N]) -> [T; N],
+    f: impl FnMut(Stage, &[T; N]) -> [T; N],
     y: &[T; N],
     h: T,
 ) -> [T; N] {
+    step_sized(f, y, StepSize::new(h))
+}
+
+/// A step size with the fractions RK4 uses, computed once per run of steps: LLVM did not
+/// hoist `h / 6` out of the SIMD group's step loop, a division per step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepSize<T> {
+    h: T,
+    half_h: T,
+    sixth_h: T,
+}
+
+impl<T: Real> StepSize<T> {
+    #[inline(always)]
+    pub fn new(h: T) -> Self {
+        StepSize {
+            h,
+            half_h: h / T::splat(2.0),
+            sixth_h: h / T::splat(6.0),
+        }
+    }
+}
+
+/// [`step`] with its size's fractions already computed (the same operations).
+#[inline(always)]
+pub fn step_sized<T: Real, const N: usize>(
+    mut f: impl FnMut(Stage, &[T; N]) -> [T; N],
+    y: &[T; N],
+    size: StepSize<T>,
+) -> [T; N] {
+    let StepSize { h, half_h, sixth_h } = size;
     let two = T::splat(2.0);
-    let half_h = h / two;
-    let sixth_h = h / T::splat(6.0);
     let k1 = f(Stage::Start, y);
     let k2 = f(Stage::Mid, &axpy(y, half_h, &k1));
     let k3 = f(Stage::Mid, &axpy(y, half_h, &k2));
@@ -190,15 +219,16 @@ pub fn period_steps<T: Real, U: Real>(
     s: &mut State<U>,
     mut after_step: impl FnMut(&mut State<U>) -> bool,
 ) -> bool {
+    let size = StepSize::new(h);
     for j in 0..table.n {
-        *s = step(
+        *s = step_sized(
             #[inline(always)]
             |stage, y| {
                 let (c, sn) = table.at(j, stage);
                 model::rhs(coeffs, lift(c), lift(sn), y)
             },
             s,
-            h,
+            size,
         );
         if !after_step(s) {
             return false;
