@@ -268,6 +268,13 @@ fn run_pools<T: LaneFloat, const L: usize>(
     runs
 }
 
+/// Fewest points of one N that run as a lane group rather than one by one: a 16-lane group
+/// with 3 live lanes still does more useful lane-steps per second than the scalar path (a
+/// group's rate over 16, times 3: 1.1e7 against about 6.4e6 per thread for scalar f32 on
+/// this project's machine). Omega x K, 96 x 4 (4 points per N): 3.9 s as `len * 3 < 16`
+/// (scalar), 1.5 s as a group (`docs/performance.md`).
+const MIN_GROUP_POINTS: usize = 3;
+
 /// Run the points of `queue` this thread can claim: `L` at a time in a lane group, or one
 /// at a time on the scalar path (which gives the same bits) for a pool too small to fill
 /// the lanes (a lone continuation chain) and for tangent runs.
@@ -276,7 +283,7 @@ fn run_queue<T: LaneFloat, const L: usize>(
     n: u32,
     queue: &PointQueue,
 ) -> Vec<(usize, PointRun)> {
-    if queue.len() * 3 < L || plan.numerics.lyapunov {
+    if queue.len() < MIN_GROUP_POINTS || plan.numerics.lyapunov {
         std::iter::from_fn(|| queue.claim())
             .map(|i| {
                 let j = queue.job(i);
