@@ -276,8 +276,8 @@ fn run_pools<T: LaneFloat, const L: usize>(
 const MIN_GROUP_POINTS: usize = 3;
 
 /// Run the points of `queue` this thread can claim: `L` at a time in a lane group, or one
-/// at a time on the scalar path (which gives the same bits) for a pool too small to fill
-/// the lanes (a lone continuation chain) and for tangent runs.
+/// at a time on the scalar path (which gives the same bits) for a pool of fewer than
+/// [`MIN_GROUP_POINTS`] (a lone continuation chain) and for tangent runs.
 fn run_queue<T: LaneFloat, const L: usize>(
     plan: &Plan,
     n: u32,
