@@ -17,7 +17,7 @@ use super::run::{
     drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, PositionJob,
     StepObserver,
 };
-use super::simd::{run_group, LaneFloat, LaneJob, PointQueue};
+use super::simd::{run_group, LaneFloat, PointQueue};
 use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
 use crate::integrate::rk4::{period_steps, RotorStepper};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
@@ -224,17 +224,10 @@ fn run_pools<T: LaneFloat, const L: usize>(
     jobs: &[PositionJob],
     stop: &Stop,
 ) -> Vec<Option<PointRun>> {
-    let lane_jobs: Vec<LaneJob> = jobs
-        .iter()
-        .map(|j| LaneJob {
-            params: j.params,
-            start: j.start,
-        })
-        .collect();
     let pools = pools(jobs);
     let queues: Vec<PointQueue> = pools
         .iter()
-        .map(|r| PointQueue::new(&lane_jobs[r.clone()], stop))
+        .map(|r| PointQueue::new(&jobs[r.clone()], stop))
         .collect();
     let unstarted = AtomicUsize::new(0);
     let done: Vec<Vec<(usize, PointRun)>> = (0..rayon::current_num_threads())

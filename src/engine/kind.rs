@@ -59,12 +59,6 @@ impl EngineKind {
     }
 }
 
-/// `auto` never takes a software GPU adapter (lavapipe): it runs the shader's f32 arithmetic
-/// on the same CPU cores as `cpu-f32`, in 256-bit vectors against the SIMD groups' 512, and
-/// was slower than `cpu-f32` at every plan size measured on this project's 2-core machine
-/// (`docs/performance.md`, "Which engine `auto` takes": 2.5x to 5x since the 16-lane groups).
-/// It stays what `--engine gpu` runs there, and what the GPU tests run on.
-pub const AUTO_TAKES_SOFTWARE_ADAPTER: bool = false;
 /// Fewest chains in flight for which `auto` takes a hardware GPU adapter over `cpu-f32`.
 /// Not measured (no GPU was lent to this project's
 /// sessions): a discrete GPU needs thousands of lanes in flight before it beats a few CPU
@@ -81,7 +75,7 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
 /// [`make_engine`] for a plan of `chains` chains (its parallelism: points when starting
 /// fresh, one per continuation chain and start; the whole plan's, so that every shard takes
 /// the same engine): `auto` runs fewer chains than the adapter's threshold
-/// ([`AUTO_MIN_LANES_HARDWARE`]; a software adapter never, [`AUTO_TAKES_SOFTWARE_ADAPTER`])
+/// ([`AUTO_MIN_LANES_HARDWARE`]; a software adapter never)
 /// on `cpu-f32`, the shader's CPU
 /// twin (so where a GPU exists `auto` always computes in the shader's f32 arithmetic,
 /// whichever device runs it; `cpu-f32` was 1.2x to 2.1x faster than `cpu` on the seed's
@@ -95,7 +89,12 @@ pub fn make_engine_for(
         // Decide on the adapter's kind before opening a device: a device and the shaders'
         // compilation cost more than a small scan takes on the CPU.
         if let Ok(a) = gpu::find_adapter(adapter) {
-            if a.is_software() && !AUTO_TAKES_SOFTWARE_ADAPTER {
+            // Never a software adapter (lavapipe): it runs the shader's f32 arithmetic on
+            // the same CPU cores as `cpu-f32`, in 256-bit vectors against the SIMD groups'
+            // 512, and was 2.5x to 5x slower at every plan size measured on this project's
+            // 2-core machine (`docs/performance.md`, "Which engine `auto` takes"). It stays
+            // what `--engine gpu` runs there, and what the GPU tests run on.
+            if a.is_software() {
                 crate::notice(format_args!(
                     "--engine auto: the software GPU adapter {} runs on these CPU cores, slower \
                      than cpu-f32 at every plan size measured (docs/performance.md): using \

@@ -20,9 +20,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use num_traits::Float;
 
-use super::run::{drive, PeriodStepper, PointRun, StepObserver, Stop};
+use super::run::{drive, PeriodStepper, PointRun, PositionJob, StepObserver, Stop};
 use crate::integrate::rk4::{period_steps, ForcingTable};
-use crate::model::{self, Coeffs, Params, Real, State, DIM};
+use crate::model::{self, Coeffs, Real, State, DIM};
 use crate::plan::Numerics;
 
 /// `L` values of `T`, operated on element-wise.
@@ -105,24 +105,17 @@ fn gather<T: Real, const L: usize>(cs: &[Coeffs<T>; L]) -> Coeffs<Lanes<T, L>> {
     }))
 }
 
-/// One point of a lane group.
-#[derive(Debug, Clone, Copy)]
-pub struct LaneJob {
-    pub params: Params,
-    pub start: State<f64>,
-}
-
 /// Points that share N, claimed one at a time by the lanes of one or more [`LaneGroup`]s
 /// (on as many threads). Claiming stops once a stop is requested: the lanes then finish
 /// the points they hold and the caller gives the tile up.
 pub struct PointQueue<'a> {
-    jobs: &'a [LaneJob],
+    jobs: &'a [PositionJob],
     next: AtomicUsize,
     stop: &'a Stop,
 }
 
 impl<'a> PointQueue<'a> {
-    pub fn new(jobs: &'a [LaneJob], stop: &'a Stop) -> Self {
+    pub fn new(jobs: &'a [PositionJob], stop: &'a Stop) -> Self {
         PointQueue {
             jobs,
             next: AtomicUsize::new(0),
@@ -153,7 +146,7 @@ impl<'a> PointQueue<'a> {
         (i < self.jobs.len()).then_some(i)
     }
 
-    pub fn job(&self, i: usize) -> &LaneJob {
+    pub fn job(&self, i: usize) -> &PositionJob {
         &self.jobs[i]
     }
 }
