@@ -4,7 +4,9 @@
 // operations and their order identical to the Rust code: the CPU f32 engine (`cpu-f32`) is
 // checked against this shader to ~1e-5 (`tests/gpu.rs`). The dual-number form of `rhs` for
 // `--lyapunov` is `drhs` in `tangent.wgsl`; change both together. Signs are MODEL.md's: keep the
-// `+ alpha` coupling and the friction direction as written.
+// `+ alpha` coupling and the friction direction as written. Each `fma()` is the Rust twin's
+// `Real::mul_add`, in the same places: WGSL does not promise that `fma` is fused, but on a
+// GPU it is, and on lavapipe it is the processor's FMA, as on the CPU.
 //
 // This file has no entry point: it is prepended to `rk4.wgsl` (and validated alone too).
 
@@ -32,7 +34,7 @@ struct State {
 
 // (F+, F-) of one magnet pair; MODEL.md's FX+/FX- with x = displacement, v = velocity.
 fn magnet_pair(c: Coeffs, x: f32, v: f32) -> vec2<f32> {
-    let ctrl = c.p * x + c.d * v;
+    let ctrl = fma(c.p, x, c.d * v);
     let num_p = 1.0 - ctrl;
     let num_m = 1.0 + ctrl;
     let den_p = 1.0 - x;
@@ -57,27 +59,29 @@ fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
 
     let fxpm = magnet_pair(c, xj, vxj);
     let fypm = magnet_pair(c, yj, vyj);
-    let fx = fxpm.x - fxpm.y + c.alpha * xj * (fypm.x + fypm.y);
-    let fy = fypm.x - fypm.y + c.alpha * yj * (fxpm.x + fxpm.y);
+    let fx = fma(c.alpha * xj, fypm.x + fypm.y, fxpm.x - fxpm.y);
+    let fy = fma(c.alpha * yj, fxpm.x + fxpm.y, fypm.x - fypm.y);
 
     // Auxiliary bearing contact; direction cosines from x/rho, y/rho (never atan(y/x)).
     // Branch-free as in the Rust twin: penetration clamped at zero, rho kept off zero.
-    let rho = sqrt(xj * xj + yj * yj);
+    let rho = sqrt(fma(xj, xj, yj * yj));
     let pen = max(rho - c.clearance, 0.0);
     let inv_rho = 1.0 / max(rho, 1e-30);
     let cos_psi = xj * inv_rho;
     let sin_psi = yj * inv_rho;
     let fn_ = c.k * pen;
     let ft = c.mu_k * pen;
-    let fax = -fn_ * cos_psi + ft * sin_psi;
-    let fay = -fn_ * sin_psi - ft * cos_psi;
+    let fax = fma(ft, sin_psi, -(fn_ * cos_psi));
+    let fay = fma(-fn_, sin_psi, -(ft * cos_psi));
 
     let dx = xd - xj;
     let dy = yd - yj;
-    let axd = -c.two_zeta_r * vxd - c.r2 * dx + c.u_omega2 * cs.x;
-    let ayd = -c.two_zeta_r * vyd - c.r2 * dy - c.r2_w + c.u_omega2 * cs.y;
-    let axj = fx + fax + c.r2_over_gamma * dx;
-    let ayj = fy + fay + c.r2_over_gamma * dy - c.r2_w;
+    let damp_x = fma(-c.two_zeta_r, vxd, -(c.r2 * dx));
+    let damp_y = fma(-c.two_zeta_r, vyd, -(c.r2 * dy)) - c.r2_w;
+    let axd = fma(c.u_omega2, cs.x, damp_x);
+    let ayd = fma(c.u_omega2, cs.y, damp_y);
+    let axj = fma(c.r2_over_gamma, dx, fx + fax);
+    let ayj = fma(c.r2_over_gamma, dy, fy + fay) - c.r2_w;
 
     return State(vec4<f32>(vxd, vyd, vxj, vyj), vec4<f32>(axd, ayd, axj, ayj));
 }

@@ -72,7 +72,7 @@ struct DispatchParams {
 @group(0) @binding(6) var<storage, read_write> hits: array<f32>;
 
 fn axpy(a: f32, x: State, y: State) -> State {
-    return State(y.pos + a * x.pos, y.vel + a * x.vel);
+    return State(fma(vec4<f32>(a), x.pos, y.pos), fma(vec4<f32>(a), x.vel, y.vel));
 }
 
 // One RK4 step from `s` at forcing-table entry `m` (the step's start phase): the twin of
@@ -83,8 +83,8 @@ fn rk4_step(c: Coeffs, m: u32, h: f32, half_h: f32, sixth_h: f32, s: State) -> S
     let k3 = rhs(c, forcing[m + 1u], axpy(half_h, k2, s));
     let k4 = rhs(c, forcing[m + 2u], axpy(h, k3, s));
     return State(
-        s.pos + sixth_h * (k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos),
-        s.vel + sixth_h * (k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel),
+        fma(vec4<f32>(sixth_h), k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos, s.pos),
+        fma(vec4<f32>(sixth_h), k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel, s.vel),
     );
 }
 

@@ -38,6 +38,16 @@ fn cmul(c: f32, a: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(c * a.x, c * a.y);
 }
 
+// `a b + c` fused, on duals: `Dual::mul_add`, value and derivative each one `fma` chain.
+fn dfma(a: vec2<f32>, b: vec2<f32>, c: vec2<f32>) -> vec2<f32> {
+    return vec2<f32>(fma(a.x, b.x, c.x), fma(a.x, b.y, fma(a.y, b.x, c.y)));
+}
+
+// `dfma` with a constant `c` first: its zero derivative drops out exactly.
+fn cfma(c: f32, a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
+    return fma(vec2<f32>(c), a, b);
+}
+
 // The state as duals: component i is (value, tangent).
 struct DState {
     s: array<vec2<f32>, 8>,
@@ -45,7 +55,7 @@ struct DState {
 
 fn dmagnet(c: Coeffs, x: vec2<f32>, v: vec2<f32>) -> array<vec2<f32>, 2> {
     let one = vec2<f32>(1.0, 0.0);
-    let ctrl = cmul(c.p, x) + cmul(c.d, v);
+    let ctrl = cfma(c.p, x, cmul(c.d, v));
     let num_p = one - ctrl;
     let num_m = one + ctrl;
     let den_p = one - x;
@@ -68,25 +78,28 @@ fn drhs(c: Coeffs, cs: vec2<f32>, st: DState) -> DState {
 
     let fxpm = dmagnet(c, xj, vxj);
     let fypm = dmagnet(c, yj, vyj);
-    let fx = fxpm[0] - fxpm[1] + dmul(cmul(c.alpha, xj), fypm[0] + fypm[1]);
-    let fy = fypm[0] - fypm[1] + dmul(cmul(c.alpha, yj), fxpm[0] + fxpm[1]);
+    let fx = dfma(cmul(c.alpha, xj), fypm[0] + fypm[1], fxpm[0] - fxpm[1]);
+    let fy = dfma(cmul(c.alpha, yj), fxpm[0] + fxpm[1], fypm[0] - fypm[1]);
 
-    let rho = dsqrt(dmul(xj, xj) + dmul(yj, yj));
+    let rho = dsqrt(dfma(xj, xj, dmul(yj, yj)));
     let pen = dmax(rho - vec2<f32>(c.clearance, 0.0), vec2<f32>(0.0, 0.0));
     let inv_rho = ddiv(vec2<f32>(1.0, 0.0), dmax(rho, vec2<f32>(1e-30, 0.0)));
     let cos_psi = dmul(xj, inv_rho);
     let sin_psi = dmul(yj, inv_rho);
     let fn_ = cmul(c.k, pen);
     let ft = cmul(c.mu_k, pen);
-    let fax = dmul(-fn_, cos_psi) + dmul(ft, sin_psi);
-    let fay = dmul(-fn_, sin_psi) - dmul(ft, cos_psi);
+    let fax = dfma(ft, sin_psi, -dmul(fn_, cos_psi));
+    let fay = dfma(-fn_, sin_psi, -dmul(ft, cos_psi));
 
     let dx = xd - xj;
     let dy = yd - yj;
-    let axd = cmul(-c.two_zeta_r, vxd) - cmul(c.r2, dx) + vec2<f32>(c.u_omega2 * cs.x, 0.0);
-    let ayd = cmul(-c.two_zeta_r, vyd) - cmul(c.r2, dy) - vec2<f32>(c.r2_w, 0.0) + vec2<f32>(c.u_omega2 * cs.y, 0.0);
-    let axj = fx + fax + cmul(c.r2_over_gamma, dx);
-    let ayj = fy + fay + cmul(c.r2_over_gamma, dy) - vec2<f32>(c.r2_w, 0.0);
+    let damp_x = cfma(-c.two_zeta_r, vxd, -cmul(c.r2, dx));
+    let damp_y = cfma(-c.two_zeta_r, vyd, -cmul(c.r2, dy)) - vec2<f32>(c.r2_w, 0.0);
+    // The forcing term is a constant: it adds to the value only.
+    let axd = vec2<f32>(fma(c.u_omega2, cs.x, damp_x.x), damp_x.y);
+    let ayd = vec2<f32>(fma(c.u_omega2, cs.y, damp_y.x), damp_y.y);
+    let axj = cfma(c.r2_over_gamma, dx, fx + fax);
+    let ayj = cfma(c.r2_over_gamma, dy, fy + fay) - vec2<f32>(c.r2_w, 0.0);
 
     return DState(array<vec2<f32>, 8>(vxd, vyd, vxj, vyj, axd, ayd, axj, ayj));
 }
@@ -113,8 +126,8 @@ fn values(d: DState) -> State {
 // 65535 cap per invocation, so the kernel keeps a single loop (over steps).
 fn daxpy(a: f32, x: DState, y: DState) -> DState {
     return DState(array<vec2<f32>, 8>(
-        y.s[0] + a * x.s[0], y.s[1] + a * x.s[1], y.s[2] + a * x.s[2], y.s[3] + a * x.s[3],
-        y.s[4] + a * x.s[4], y.s[5] + a * x.s[5], y.s[6] + a * x.s[6], y.s[7] + a * x.s[7]));
+        cfma(a, x.s[0], y.s[0]), cfma(a, x.s[1], y.s[1]), cfma(a, x.s[2], y.s[2]), cfma(a, x.s[3], y.s[3]),
+        cfma(a, x.s[4], y.s[4]), cfma(a, x.s[5], y.s[5]), cfma(a, x.s[6], y.s[6]), cfma(a, x.s[7], y.s[7])));
 }
 
 // Benettin at a period end: the tangent renormalised to unit length; `ln |v|` (and one period)
@@ -167,14 +180,14 @@ fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
         let k3 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k2, s));
         let k4 = drhs(c, forcing[m + 2u], daxpy(ln.h, k3, s));
         var n: DState;
-        n.s[0] = s.s[0] + k.sixth_h * (k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0]);
-        n.s[1] = s.s[1] + k.sixth_h * (k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1]);
-        n.s[2] = s.s[2] + k.sixth_h * (k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2]);
-        n.s[3] = s.s[3] + k.sixth_h * (k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3]);
-        n.s[4] = s.s[4] + k.sixth_h * (k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4]);
-        n.s[5] = s.s[5] + k.sixth_h * (k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5]);
-        n.s[6] = s.s[6] + k.sixth_h * (k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6]);
-        n.s[7] = s.s[7] + k.sixth_h * (k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7]);
+        n.s[0] = cfma(k.sixth_h, k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0], s.s[0]);
+        n.s[1] = cfma(k.sixth_h, k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1], s.s[1]);
+        n.s[2] = cfma(k.sixth_h, k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2], s.s[2]);
+        n.s[3] = cfma(k.sixth_h, k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3], s.s[3]);
+        n.s[4] = cfma(k.sixth_h, k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4], s.s[4]);
+        n.s[5] = cfma(k.sixth_h, k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5], s.s[5]);
+        n.s[6] = cfma(k.sixth_h, k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6], s.s[6]);
+        n.s[7] = cfma(k.sixth_h, k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7], s.s[7]);
         s = n;
         let v = values(s);
         if (is_diverged(v)) {

@@ -69,7 +69,7 @@ pub fn emulate(
 }
 
 /// Each point's lane-steps with early exit on, estimated by running a `k` x `k` subgrid of
-/// `plan` (same ranges) on `cpu-f32`, the GPU kernel's bit-for-bit twin, and giving every
+/// `plan` (same ranges) on `cpu-f32`, the GPU kernel's CPU twin, and giving every
 /// point the periods of its nearest subgrid point (times its own N).
 pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
     let mut sub = Plan::new(plan.axes.iter().map(|a| a.subsample(k)).collect());

@@ -32,6 +32,33 @@ pub trait Real:
     fn sqrt(self) -> Self;
     /// IEEE maxNum for non-NaN inputs.
     fn max(self, other: Self) -> Self;
+    /// `self * a + b` rounded once (IEEE fusedMultiplyAdd), so every target gets the same
+    /// bits: the processor's FMA instruction where the caller runs under [`with_fma`] (or the
+    /// target has it), the C library's exact `fma` otherwise.
+    fn mul_add(self, a: Self, b: Self) -> Self;
+}
+
+/// Run `f` compiled for the processor's fused multiply-add when it has one (x86-64 checks at
+/// run time; the baseline x86-64 target has none, and there `f32::mul_add` is a libm call).
+/// Everything `f` calls that is `#[inline(always)]` is compiled into the FMA copy; the result
+/// is the same bits either way, only faster.
+#[inline(always)]
+pub fn with_fma<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("fma") {
+            // SAFETY: the processor has FMA (checked just above).
+            return unsafe { fma_x86(f) };
+        }
+    }
+    f()
+}
+
+/// [`with_fma`]'s copy of `f` with the FMA instructions enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+unsafe fn fma_x86<R>(f: impl FnOnce() -> R) -> R {
+    f()
 }
 
 /// [`Real`] for a primitive float: its own arithmetic, `max` written as a comparison (IEEE
@@ -54,6 +81,10 @@ macro_rules! real_float {
                 } else {
                     o
                 }
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$t>::mul_add(self, a, b)
             }
         }
     };
@@ -358,7 +389,7 @@ impl<T: Copy> Coeffs<T> {
 #[inline(always)]
 fn magnet_pair<T: Real>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
     let one = T::splat(1.0);
-    let ctrl = c.p * x + c.d * v;
+    let ctrl = c.p.mul_add(x, c.d * v);
     let num_p = one - ctrl;
     let num_m = one + ctrl;
     let den_p = one - x;
@@ -379,30 +410,34 @@ pub fn rhs<T: Real>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<
 
     let (fxp, fxm) = magnet_pair(c, xj, vxj);
     let (fyp, fym) = magnet_pair(c, yj, vyj);
-    let fx = fxp - fxm + c.alpha * xj * (fyp + fym);
-    let fy = fyp - fym + c.alpha * yj * (fxp + fxm);
+    // Each `a * b + c` below is one fused multiply-add (`Real::mul_add`), here and in the
+    // shader's `fma()`: one rounding fewer, and the hardware's single instruction.
+    let fx = (c.alpha * xj).mul_add(fyp + fym, fxp - fxm);
+    let fy = (c.alpha * yj).mul_add(fxp + fxm, fyp - fym);
 
     // Auxiliary bearing: piecewise-linear contact with Coulomb friction. Direction cosines
     // come from x/rho and y/rho (never atan(y/x), which loses the quadrant). Written without
     // a branch so SIMD lanes and GPU invocations run it alike: the penetration is clamped at
     // zero, which zeroes both forces out of contact (exactly, as the branch would), and rho
     // is kept off zero so the cosines stay finite there.
-    let rho = (xj * xj + yj * yj).sqrt();
+    let rho = xj.mul_add(xj, yj * yj).sqrt();
     let pen = (rho - c.clearance).max(T::splat(0.0));
     let inv_rho = T::splat(1.0) / rho.max(T::splat(1e-30));
     let cos_psi = xj * inv_rho;
     let sin_psi = yj * inv_rho;
     let fn_ = c.k * pen;
     let ft = c.mu_k * pen;
-    let fax = -fn_ * cos_psi + ft * sin_psi;
-    let fay = -fn_ * sin_psi - ft * cos_psi;
+    let fax = ft.mul_add(sin_psi, -(fn_ * cos_psi));
+    let fay = (-fn_).mul_add(sin_psi, -(ft * cos_psi));
 
     let dx = xd - xj;
     let dy = yd - yj;
-    let axd = -c.two_zeta_r * vxd - c.r2 * dx + c.u_omega2 * cos_ph;
-    let ayd = -c.two_zeta_r * vyd - c.r2 * dy - c.r2_w + c.u_omega2 * sin_ph;
-    let axj = fx + fax + c.r2_over_gamma * dx;
-    let ayj = fy + fay + c.r2_over_gamma * dy - c.r2_w;
+    let damp_x = (-c.two_zeta_r).mul_add(vxd, -(c.r2 * dx));
+    let damp_y = (-c.two_zeta_r).mul_add(vyd, -(c.r2 * dy)) - c.r2_w;
+    let axd = c.u_omega2.mul_add(cos_ph, damp_x);
+    let ayd = c.u_omega2.mul_add(sin_ph, damp_y);
+    let axj = c.r2_over_gamma.mul_add(dx, fx + fax);
+    let ayj = c.r2_over_gamma.mul_add(dy, fy + fay) - c.r2_w;
 
     [vxd, vyd, vxj, vyj, axd, ayd, axj, ayj]
 }
@@ -465,6 +500,23 @@ mod tests {
                 want[i]
             );
         }
+    }
+
+    #[test]
+    fn mul_add_is_fused_with_and_without_the_fma_build() {
+        // (1 + 2^-12)^2 = 1 + 2^-11 + 2^-24: the 2^-24 is lost when the product is rounded
+        // first, kept when fused.
+        let a = 1.0f32 + 2f32.powi(-12);
+        let c = -(1.0f32 + 2f32.powi(-11));
+        assert_eq!(a * a + c, 0.0);
+        assert_eq!(Real::mul_add(a, a, c), 2f32.powi(-24));
+        assert_eq!(with_fma(|| Real::mul_add(a, a, c)), 2f32.powi(-24));
+        // The right-hand side: the same bits in the FMA copy and in the plain one.
+        let s = [0.1f32, -0.2, 0.45, 0.3, 0.01, -0.02, 0.05, -0.04];
+        let co = Coeffs::<f32>::new(&Params::SEED);
+        let plain = rhs(&co, 0.3, 0.9, &s);
+        let fused = with_fma(|| rhs(&co, 0.3, 0.9, &s));
+        assert_eq!(plain.map(f32::to_bits), fused.map(f32::to_bits));
     }
 
     #[test]

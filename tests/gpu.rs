@@ -14,7 +14,10 @@ use rotorsweep::plan::{Plan, StartMode, Tile};
 use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
 
 /// Tolerance of GPU vs the CPU f32 twin over 50 periods at periodic points. Both run the same
-/// f32 operations; they differ only where the GPU compiler contracts a*b+c into an FMA.
+/// f32 operations and fuse the same `a*b+c` (`Real::mul_add`, `fma()`), but WGSL and Vulkan
+/// let a driver split an `fma()` into a multiply and an add (lavapipe does, in places) and a
+/// GPU compiler fuse other `a*b+c` of its own: bitwise equality is not portable. Measured on
+/// lavapipe: at most 7.8e-7 (`cargo test --release --test gpu -- --nocapture`), a 13x margin.
 const TWIN_TOL: f64 = 1e-5;
 /// Section agreement of GPU (f32 RK4) and rk45 (f64) at periodic points.
 const REF_TOL: f64 = 1e-4;
@@ -129,15 +132,26 @@ fn early_exit_settles_where_the_cpu_twin_does() {
     eprintln!("lane-steps: early exit {early_steps}, full transient {full_steps}");
     let count = settled.iter().flatten().count();
     assert!(count >= 5 && count < n as usize, "{count} of {n} settled");
-    // Same f32 test on the same f32 orbits: the same points settle. The period can differ:
-    // the GPU contracts a*b+c, and its hits approach within SETTLE_TOL_F32 (1e-6) a little
-    // sooner or later than the twin's (the twins agree to TWIN_TOL = 1e-5, not bitwise).
-    let differ = settled
+    // Same f32 test on nearly the same f32 orbits (the twins agree to about 1e-6, not
+    // bitwise: see TWIN_TOL): the same points settle. A point whose hits approach
+    // SETTLE_TOL_F32 (1e-6) slowly, at the twins' own difference, may settle late on one
+    // twin and not within the transient on the other; one that settles in the first half
+    // of the transient on either twin settles on both.
+    let one_sided: Vec<u32> = settled
         .iter()
         .zip(&twin_settled)
-        .filter(|(a, b)| a.is_some() != b.is_some())
-        .count();
-    assert!(differ <= 1, "{differ} points settle on one twin only");
+        .filter_map(|(a, b)| {
+            if a.is_some() != b.is_some() {
+                a.or(*b)
+            } else {
+                None
+            }
+        })
+        .collect();
+    assert!(
+        one_sided.len() <= 3 && one_sided.iter().all(|&p| p > plan.numerics.transient / 2),
+        "points settling on one twin only, at periods {one_sided:?}"
+    );
     for (i, (e, f)) in early.iter().zip(&full).enumerate() {
         assert_eq!(e.hits.len(), f.hits.len(), "point {i}");
         assert_eq!(

@@ -14,6 +14,9 @@ mod common;
 /// points finite-time exponents of two diverging trajectories differ by more; only their sign
 /// and the threshold are compared there.
 const PERIODIC_TOL: f64 = 1e-3;
+/// How far from `--chaos-threshold` (0.002) an f64 exponent must be for the f32 GPU's to be
+/// asked to fall on the same side (chaotic points here: 0.014 to 0.024).
+const THRESHOLD_MARGIN: f64 = 0.005;
 
 fn plan() -> Plan {
     let mut p = Plan::new(vec!["k=0:5:26".parse().unwrap()]);
@@ -136,8 +139,11 @@ fn summary_has_lyapunov_and_class_columns() {
 #[test]
 fn gpu_and_cpu_exponents_agree() {
     // f32 tangent kernel against the f64 dual-number CPU path: periodic points within
-    // PERIODIC_TOL (measured: 2e-7 at P1, 3e-5 at P8), chaotic ones on the same side of the
-    // threshold.
+    // PERIODIC_TOL (measured: 2e-7 at P1, 3e-5 at P8), non-synchronous ones on the same side
+    // of the threshold where the f64 exponent is clear of it by THRESHOLD_MARGIN. K = 4 is
+    // a torus (f64: 6e-4 after 300 periods, -5e-5 after 1000), where the f32 estimate over
+    // the recorded periods scatters across the threshold with the rounding: 0.0019 with
+    // separate multiplies and adds, 0.033 with fma() (issue 14, item 5).
     let Some(mut g) = common::gpu("gpu_and_cpu_exponents_agree") else {
         return;
     };
@@ -148,7 +154,7 @@ fn gpu_and_cpu_exponents_agree() {
     p.numerics.transient = 300;
     let a = gpu.run(&p, 0..9).unwrap();
     let b = CpuEngine::<f64>::new().run(&p, 0..9).unwrap();
-    let mut compared = 0;
+    let (mut compared, mut sided) = (0, 0);
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
         let (cx, cy) = (run_class(x, &p.numerics), run_class(y, &p.numerics));
@@ -162,7 +168,11 @@ fn gpu_and_cpu_exponents_agree() {
                 "point {i}: gpu {lx} vs cpu {ly}"
             );
             compared += 1;
-        } else if cx == Class::NonSync && cy == Class::NonSync {
+        } else if cx == Class::NonSync
+            && cy == Class::NonSync
+            && (ly - p.numerics.chaos_threshold).abs() > THRESHOLD_MARGIN
+        {
+            sided += 1;
             assert_eq!(
                 lx > p.numerics.chaos_threshold,
                 ly > p.numerics.chaos_threshold,
@@ -170,7 +180,10 @@ fn gpu_and_cpu_exponents_agree() {
             );
         }
     }
-    assert!(compared >= 2);
+    assert!(
+        compared >= 2 && sided >= 3,
+        "{compared} periodic, {sided} non-synchronous"
+    );
 }
 
 #[test]

@@ -72,11 +72,17 @@ impl<T: Float + Real> PeriodStepper for ScalarRk4<T> {
     #[inline]
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
         let to_f64 = |s: &State<T>| s.map(|x| x.to_f64().expect("converts"));
-        alive[0] = self.rotor.period_observed(&mut self.s, |s| {
-            if O::ACTIVE {
-                observer.step(0, &to_f64(s));
-            }
-        });
+        let (rotor, state) = (&self.rotor, &mut self.s);
+        alive[0] = model::with_fma(
+            #[inline(always)]
+            || {
+                rotor.period_observed(state, |s| {
+                    if O::ACTIVE {
+                        observer.step(0, &to_f64(s));
+                    }
+                })
+            },
+        );
     }
     fn state(&self, _lane: usize) -> State<f64> {
         self.s.map(|x| x.to_f64().expect("converts"))
@@ -120,21 +126,20 @@ impl PeriodStepper for TangentRk4 {
     }
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
         let h = constant(self.rotor.h);
-        alive[0] = period_steps(
-            &self.rotor.table,
-            &self.coeffs,
-            h,
-            constant,
-            &mut self.s,
-            |s| {
-                let v = s.map(|x| x.v);
-                if model::is_diverged(&v) {
-                    return false;
-                }
-                if O::ACTIVE {
-                    observer.step(0, &v);
-                }
-                true
+        let (table, coeffs, state) = (&self.rotor.table, &self.coeffs, &mut self.s);
+        alive[0] = model::with_fma(
+            #[inline(always)]
+            || {
+                period_steps(table, coeffs, h, constant, state, |s| {
+                    let v = s.map(|x| x.v);
+                    if model::is_diverged(&v) {
+                        return false;
+                    }
+                    if O::ACTIVE {
+                        observer.step(0, &v);
+                    }
+                    true
+                })
             },
         );
     }

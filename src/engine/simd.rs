@@ -83,6 +83,14 @@ impl<T: Real, const L: usize> Real for Lanes<T, L> {
         }
         Lanes(r)
     }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        let mut r = self.0;
+        for i in 0..L {
+            r[i] = self.0[i].mul_add(a.0[i], b.0[i]);
+        }
+        Lanes(r)
+    }
 }
 
 /// Lanes of a float type that can also answer per-lane questions.
@@ -338,8 +346,9 @@ macro_rules! with_feature {
     };
 }
 
-with_feature!(run_group_avx512, "avx512f");
-with_feature!(run_group_avx2, "avx2");
+// FMA named with each: the lanes' `mul_add` must be the vector instruction, not a libm call.
+with_feature!(run_group_avx512, "avx512f,fma");
+with_feature!(run_group_avx2, "avx2,fma");
 
 /// Integrate points of `queue` (which share `n` steps per period), each from its own start,
 /// `L` at a time (a lane whose point ends claims the next) until the queue is drained; one
@@ -351,12 +360,13 @@ pub fn run_group<T: LaneFloat, const L: usize>(
 ) -> Vec<(usize, PointRun)> {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the processor has AVX-512F (checked just above).
+        let fma = std::is_x86_feature_detected!("fma");
+        if fma && std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F and FMA (checked just above).
             return unsafe { run_group_avx512::<T, L>(numerics, n, queue) };
         }
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor has AVX2 (checked just above).
+        if fma && std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
             return unsafe { run_group_avx2::<T, L>(numerics, n, queue) };
         }
     }

@@ -31,8 +31,9 @@ pub fn steps_per_period(period: f64, max_step: f64) -> u32 {
 
 /// One classical RK4 step of size `h` for any right-hand side `f(stage, y)`.
 ///
-/// The update is written `y + h/6 (k1 + 2 k2 + 2 k3 + k4)` in that order; the shader does the
-/// same so the f32 twin matches it operation for operation.
+/// The update is written `y + h/6 (k1 + 2 k2 + 2 k3 + k4)` in that order, the stage arguments
+/// `y + a k` and the update's `y + h/6 (...)` each one fused multiply-add; the shader does the
+/// same (`fma()`) so the f32 twin matches it operation for operation.
 #[inline(always)]
 pub fn step<T: Real, const N: usize>(
     f: impl FnMut(Stage, &[T; N]) -> [T; N],
@@ -78,18 +79,18 @@ pub fn step_sized<T: Real, const N: usize>(
     let mut out = *y;
     each::<N>(
         #[inline(always)]
-        |i| out[i] = y[i] + sixth_h * (k1[i] + two * k2[i] + two * k3[i] + k4[i]),
+        |i| out[i] = sixth_h.mul_add(k1[i] + two * k2[i] + two * k3[i] + k4[i], y[i]),
     );
     out
 }
 
-/// `y + a k`, element by element.
+/// `y + a k`, element by element, fused.
 #[inline(always)]
 fn axpy<T: Real, const N: usize>(y: &[T; N], a: T, k: &[T; N]) -> [T; N] {
     let mut out = *y;
     each::<N>(
         #[inline(always)]
-        |i| out[i] = y[i] + a * k[i],
+        |i| out[i] = a.mul_add(k[i], y[i]),
     );
     out
 }

@@ -108,6 +108,14 @@ impl<T: Real + PartialOrd> Real for Dual<T> {
             o
         }
     }
+    /// `(u v + w)' = u v' + u' v + w'`, each product fused into the sum after it.
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        Dual {
+            v: self.v.mul_add(a.v, b.v),
+            d: self.v.mul_add(a.d, self.d.mul_add(a.v, b.d)),
+        }
+    }
 }
 
 /// Running Benettin sum.
