@@ -69,29 +69,30 @@ impl<const N: usize> PeriodStepper for Rk45Point<N> {
         1
     }
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], _observer: &mut O) {
-        let (c, omega) = (self.coeffs, self.omega);
+        let (c, omega, period) = (self.coeffs, self.omega, self.period);
         let cd = c.map(|x| Dual::new(x, 0.0));
-        let res = self.solver.integrate_until(
-            // Per evaluation, so the right-hand side inlined here is the FMA copy.
-            |t, y: &[f64; N]| {
-                model::with_fma(|| {
-                    let (cs, sn) = ((omega * t).cos(), (omega * t).sin());
-                    if N == 8 {
-                        let s: State<f64> = std::array::from_fn(|i| y[i]);
-                        let f = model::rhs(&c, cs, sn, &s);
-                        std::array::from_fn(|i| f[i])
-                    } else {
-                        let s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
-                        let dc = |x: f64| Dual::new(x, 0.0);
-                        let f = model::rhs(&cd, dc(cs), dc(sn), &s);
-                        std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
-                    }
+        let f = move |t: f64, y: &[f64; N]| -> [f64; N] {
+            let (cs, sn) = ((omega * t).cos(), (omega * t).sin());
+            if N == 8 {
+                let s: State<f64> = std::array::from_fn(|i| y[i]);
+                let f = model::rhs(&c, cs, sn, &s);
+                std::array::from_fn(|i| f[i])
+            } else {
+                let s: [Dual<f64>; 8] = std::array::from_fn(|i| Dual::new(y[i], y[i + 8]));
+                let dc = |x: f64| Dual::new(x, 0.0);
+                let f = model::rhs(&cd, dc(cs), dc(sn), &s);
+                std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
+            }
+        };
+        let (solver, y) = (&mut self.solver, &mut self.y);
+        // The whole integration in the FMA build: `integrate_until` is inlined into it.
+        let res = model::with_fma(
+            #[inline(always)]
+            || {
+                solver.integrate_until(f, 0.0, period, y, |y| {
+                    model::is_diverged(&std::array::from_fn(|i| y[i]))
                 })
             },
-            0.0,
-            self.period,
-            &mut self.y,
-            |y| model::is_diverged(&std::array::from_fn(|i| y[i])),
         );
         alive[0] = matches!(res, Ok(None));
     }

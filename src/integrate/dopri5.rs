@@ -105,6 +105,7 @@ impl<const N: usize> Dopri5<N> {
         }
     }
 
+    #[inline(always)]
     fn error_norm(&self, y0: &[f64; N], y1: &[f64; N], err: &[f64; N]) -> f64 {
         let mut acc = 0.0;
         for i in 0..N {
@@ -162,6 +163,7 @@ impl<const N: usize> Dopri5<N> {
 
     /// As [`Dopri5::integrate`], but stop after the first accepted step whose state satisfies
     /// `stop`; returns `Ok(Some(t))` then, `Ok(None)` when `t1` was reached.
+    #[inline(always)] // into the caller's FMA build (`engine::rk45`)
     pub fn integrate_until(
         &mut self,
         mut f: impl FnMut(f64, &[f64; N]) -> [f64; N],
