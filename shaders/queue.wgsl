@@ -6,7 +6,7 @@
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
 // `cpu-f32` engine, and `engine::run::next_start` for where a chain's next point starts;
 // host side `src/engine/gpu/queue.rs`. Appended to model.wgsl and
-// rk4.wgsl: it uses their `rk4_step`, `is_diverged`, `tick`, `settle_jump` and the `params`,
+// rk4.wgsl: it uses their `rk4_step_at`, `is_diverged`, `settle_jump` and the `params`,
 // `forcing`, `state` and `clock` bindings (the state and clock of a lane in flight; early
 // exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in flight).
 //
@@ -152,28 +152,35 @@ fn rk4_queue(
         var period = clock[lane].y;
         var st = 0u;
         var ended = false;
-        // Steps to this period's end or the budget's, as rk4_lockstep.
+        // Steps to this period's end or the budget's, as rk4_lockstep. The loop holds the
+        // step and its two tests only: the period's hit is stored after it (a store in the
+        // hot loop slowed lavapipe's code, as the period-end work did in rk4_lockstep's).
+        // A step's end phase is the next one's start: two table reads per step, not three.
+        var f0 = forcing[ln.table + 2u * j];
         for (; budget > 0u; budget = budget - 1u) {
-            s = rk4_step(ln.c, ln.table + 2u * j, ln.h, half_h, sixth_h, s);
+            let m = ln.table + 2u * j;
+            let f1 = forcing[m + 1u];
+            let f2 = forcing[m + 2u];
+            s = rk4_step_at(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, s);
+            f0 = f2;
             if (is_diverged(s)) {
                 st = period + 1u;
                 budget = budget - 1u;
                 break;
             }
-            let t = tick(j, period, ln.n);
-            j = t.x;
-            if (t.y != period) {
-                if (period >= params.record_from) {
-                    ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
-                }
-                period = t.y;
+            j = j + 1u;
+            if (j == ln.n) {
+                j = 0u;
                 budget = budget - 1u;
                 ended = true;
                 break;
             }
         }
-        if (ended && params.settle_max_period != 0u) {
-            period = settle_jump(lane, period, s);
+        if (ended) {
+            if (period >= params.record_from) {
+                ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
+            }
+            period = settle_jump(lane, period + 1u, s);
         }
         clock[lane].x = j;
         clock[lane].y = period;

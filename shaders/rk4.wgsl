@@ -78,10 +78,25 @@ fn axpy(a: f32, x: State, y: State) -> State {
 // One RK4 step from `s` at forcing-table entry `m` (the step's start phase): the twin of
 // `integrate::rk4::step`, shared by the lockstep and queue kernels.
 fn rk4_step(c: Coeffs, m: u32, h: f32, half_h: f32, sixth_h: f32, s: State) -> State {
-    let k1 = rhs(c, forcing[m], s);
-    let k2 = rhs(c, forcing[m + 1u], axpy(half_h, k1, s));
-    let k3 = rhs(c, forcing[m + 1u], axpy(half_h, k2, s));
-    let k4 = rhs(c, forcing[m + 2u], axpy(h, k3, s));
+    return rk4_step_at(c, forcing[m], forcing[m + 1u], forcing[m + 2u], h, half_h, sixth_h, s);
+}
+
+// The same step with the forcing at its start, middle and end (`forcing[m]`, `[m + 1]`,
+// `[m + 2]`) given: the queue kernel carries the end's to the next step.
+fn rk4_step_at(
+    c: Coeffs,
+    f0: vec2<f32>,
+    f1: vec2<f32>,
+    f2: vec2<f32>,
+    h: f32,
+    half_h: f32,
+    sixth_h: f32,
+    s: State,
+) -> State {
+    let k1 = rhs(c, f0, s);
+    let k2 = rhs(c, f1, axpy(half_h, k1, s));
+    let k3 = rhs(c, f1, axpy(half_h, k2, s));
+    let k4 = rhs(c, f2, axpy(h, k3, s));
     return State(
         fma(vec4<f32>(sixth_h), k1.pos + 2.0 * k2.pos + 2.0 * k3.pos + k4.pos, s.pos),
         fma(vec4<f32>(sixth_h), k1.vel + 2.0 * k2.vel + 2.0 * k3.vel + k4.vel, s.vel),

@@ -221,6 +221,40 @@ fn diverged_lanes_do_not_disturb_others() {
 }
 
 #[test]
+fn a_ring_that_wraps_gives_the_same_runs() {
+    // Points wait for their ring slot and slots are reused many times over when the ring
+    // holds one slot per lane in flight: the runs must be those of a ring that holds every
+    // point. Omega spreads N over 5x and early exit ends points at different periods, so
+    // points complete far out of their start order.
+    let Some(mut g) = common::gpu("a_ring_that_wraps_gives_the_same_runs") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = Plan::new(vec![
+        "omega=0.6:3:30".parse().unwrap(),
+        "k=0:5:20".parse().unwrap(),
+    ]);
+    plan.numerics.transient = 60;
+    plan.numerics.record = 12;
+    plan.numerics.max_period = 4;
+    let n = plan.n_runs();
+    let whole = gpu.run(&plan, 0..n).unwrap();
+    gpu.set_ring_per_lane(1);
+    let wrapped = gpu.run(&plan, 0..n);
+    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+    let wrapped = wrapped.unwrap();
+    let settled = whole.iter().filter(|r| r.settled_at.is_some()).count();
+    eprintln!("{n} points, {settled} settled early");
+    assert!(
+        settled > 0 && settled < n as usize,
+        "want a mix, {settled} of {n} settled"
+    );
+    for (i, (a, b)) in whole.iter().zip(&wrapped).enumerate() {
+        assert_eq!(a, b, "point {i}");
+    }
+}
+
+#[test]
 fn gpu_agrees_with_rk45_on_a_32x32_map() {
     // The acceptance map: Omega 0.3..3 x K 0..5, mu = 0.2, fresh starts.
     let Some(mut g) = common::gpu("gpu_agrees_with_rk45_on_a_32x32_map") else {

@@ -65,6 +65,12 @@ impl GpuEngine {
         &self.runner.ctx
     }
 
+    /// Ring slots per lane in flight for the queue's later tiles (default
+    /// [`queue::RING_PER_LANE`]): a test's way to make the ring wrap and lanes wait.
+    pub fn set_ring_per_lane(&mut self, slots: u32) {
+        self.queue.ring_per_lane = slots.max(1);
+    }
+
     /// Lane-steps the last [`Engine::run`] executed (for throughput figures).
     pub fn lane_steps(&self) -> u64 {
         match self.queued {

@@ -20,7 +20,7 @@
 //! Round k+1 is submitted before round k's copies are read, so the device always has the
 //! next round queued while the host drains the last one (two staging buffers, used in turn).
 //! Lanes in flight come from the adapter ([`Queue::lanes_in_flight`]), never from the
-//! plan's structure; the ring holds [`RING_PER_LANE`] slots per lane in flight, within the
+//! plan's structure; the ring holds up to [`RING_PER_LANE`] slots per lane in flight, within the
 //! device's binding size. Only section hits, final states and the done words cross to the
 //! host. `--lyapunov` runs stay on the lockstep engine's tangent kernel.
 
@@ -86,9 +86,15 @@ fn group_lanes(software: bool, lanes: u32) -> u32 {
 }
 /// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
 pub const LANES_DISCRETE: u32 = 1 << 18;
-/// Ring slots per lane in flight: a slow point at the head of the ring blocks refills only
-/// after the others have run three more points each.
-pub const RING_PER_LANE: u32 = 4;
+/// Ring slots per lane in flight, at least: fewer lanes run where the binding cannot hold
+/// this many.
+pub const RING_PER_LANE_MIN: u32 = 4;
+/// Ring slots per lane in flight wanted. A finished point's slot is free again about four
+/// rounds later (seen complete, copied, read, the new limit submitted), so a lane whose
+/// points take less than a round each needs several rounds' worth or it waits. Measured on
+/// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
+/// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
+pub const RING_PER_LANE: u32 = 64;
 /// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's two reference
 /// hits and its vec4).
 const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
@@ -160,6 +166,9 @@ pub struct Queue {
     pub lane_steps: u64,
     /// What the last [`Queue::run`] issued.
     pub stats: DispatchStats,
+    /// Ring slots wanted per lane in flight ([`RING_PER_LANE`]; tests lower it to make the
+    /// ring wrap and lanes wait for their slots).
+    pub ring_per_lane: u32,
 }
 
 impl Queue {
@@ -183,6 +192,7 @@ impl Queue {
             bufs: None,
             lane_steps: 0,
             stats: DispatchStats::default(),
+            ring_per_lane: RING_PER_LANE,
         }
     }
 
@@ -196,8 +206,10 @@ impl Queue {
     /// Lanes in flight on this device for a queue of `chains` chains and `points` points
     /// with `record` hits each, and the ring's slots: the adapter's kind sets the target, its
     /// limits (workgroups per dispatch, binding sizes) cap it, a chain is one lane's, and
-    /// the ring must hold [`RING_PER_LANE`] slots per lane (fewer lanes where it cannot).
+    /// the ring must hold [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot)
+    /// and holds up to [`Queue::ring_per_lane`] where the binding allows.
     pub fn lanes_in_flight(
+        &self,
         ctx: &GpuContext,
         (chains, points): (u32, u32),
         record: u32,
@@ -215,9 +227,9 @@ impl Queue {
             .min(by_dispatch)
             .min(by_state)
             .min(chains as u64)
-            .min((ring_max / RING_PER_LANE as u64).max(1))
+            .min((ring_max / RING_PER_LANE_MIN as u64).max(1))
             .max(1);
-        let ring = (lanes * RING_PER_LANE as u64)
+        let ring = (lanes * self.ring_per_lane as u64)
             .min(ring_max)
             .min(points as u64);
         (lanes as u32, ring.max(1) as u32)
@@ -356,8 +368,7 @@ impl Queue {
         chain_len: u32,
     ) -> (u32, u32) {
         let chains = jobs.len() as u32 / chain_len;
-        let (lanes, ring) =
-            Self::lanes_in_flight(ctx, (chains, jobs.len() as u32), numerics.record);
+        let (lanes, ring) = self.lanes_in_flight(ctx, (chains, jobs.len() as u32), numerics.record);
         let (records, forcing) = lane_records(jobs);
         let data: Vec<Job> = records
             .into_iter()
