@@ -322,11 +322,10 @@ macro_rules! simd_engine {
     };
 }
 
-// Lane-steps/s per thread: 3.9e7 (f64) and 7.8e7 (f32) measured on the faster machine with
-// 8-lane groups (`results/bench/2026-12-13T0649Z.md`); the current one gives 2.2e7 and 4.8e7
-// with 16 lanes (`results/bench/2026-12-17T0019Z.md`), so its tiles run ~1.5x the target.
-simd_engine!(f64, "cpu", "f64", LANES_F64, 3.5e7);
-simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 7.0e7);
+// Lane-steps/s per thread, measured on CI's kind of machine (a 2-core Xeon @ 2.00GHz,
+// `results/bench/2026-12-17T0636Z.md`, 1-thread rows: 2.46e7 and 6.25e7).
+simd_engine!(f64, "cpu", "f64", LANES_F64, 2.5e7);
+simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 6.2e7);
 
 /// The straightforward engine: one point at a time per thread, scalar f64 (`cpu-scalar`).
 /// The baseline the SIMD engines are measured against, and their bit-for-bit reference.
@@ -336,9 +335,9 @@ pub struct ScalarEngine;
 impl PointEngine for ScalarEngine {
     const NAME: &'static str = "cpu-scalar";
     const CHAINS_PER_THREAD: u64 = 64;
-    // 1.1e7 lane-steps/s per thread measured (`results/bench/2026-12-13T0649Z.md`; 5.7e6 on
-    // the current machine, LATEST.md).
-    const RATE_PER_THREAD: f64 = 1.0e7;
+    // Lane-steps/s per thread on CI's kind of machine: 1.06e7 on 2 threads
+    // (`results/bench/2026-12-17T0636Z.md`).
+    const RATE_PER_THREAD: f64 = 5.3e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         scalar_point::<f64>(plan, params, start)
     }

@@ -103,9 +103,9 @@ impl Engine for GpuEngine {
 
     fn rate_hint(&self) -> f64 {
         if self.adapter().is_software() {
-            // lavapipe on this project's faster 2 cores: 1.08e8 measured
-            // (`results/bench/2026-12-13T0540Z.md`; 2.1e7 on the current machine, LATEST.md).
-            1.0e8
+            // lavapipe on CI's kind of machine (2 cores @ 2.00GHz): 3.35e7 measured
+            // (`results/bench/2026-12-17T0636Z.md`).
+            3.3e7
         } else {
             // Not measured here (no GPU lent): an estimate for a discrete GPU, about a third
             // of an H100's f32 rate at 450 operations a lane-step. Too high only makes tiles
