@@ -56,9 +56,13 @@ pub struct GpuContext {
     pub limits: wgpu::Limits,
 }
 
-fn instance() -> wgpu::Instance {
-    // WGPU_BACKEND etc. are honoured, so a user can force a backend.
-    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+/// An instance of `backends` only: an instance initialises every backend it names, and
+/// GL's (EGL on a headless machine) doubled the time `auto` took to look for an adapter.
+/// WGPU_BACKEND etc. are honoured, so a user can force a backend.
+fn instance(backends: wgpu::Backends) -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends;
+    wgpu::Instance::new(desc.with_env())
 }
 
 fn rank(a: &wgpu::AdapterInfo) -> (u8, u8) {
@@ -78,12 +82,12 @@ fn rank(a: &wgpu::AdapterInfo) -> (u8, u8) {
 }
 
 fn enumerate() -> Vec<wgpu::Adapter> {
-    let inst = instance();
     // Native backends first; GL only when there is none (initialising GL/EGL on a headless
     // machine is slow and noisy, and GL is the weaker compute path).
-    let mut adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::PRIMARY));
+    let of = |b: wgpu::Backends| pollster::block_on(instance(b).enumerate_adapters(b));
+    let mut adapters = of(wgpu::Backends::PRIMARY);
     if adapters.is_empty() {
-        adapters = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::GL));
+        adapters = of(wgpu::Backends::GL);
     }
     adapters.sort_by_key(|a| rank(&a.get_info()));
     adapters
