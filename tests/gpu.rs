@@ -111,13 +111,7 @@ fn early_exit_settles_where_the_cpu_twin_does() {
         return;
     };
     let gpu = g.as_mut().unwrap();
-    let mut plan = Plan::new(vec![
-        "omega=0.5:1.5:5".parse().unwrap(),
-        "k=0:4:5".parse().unwrap(),
-    ]);
-    plan.numerics.transient = 400;
-    plan.numerics.record = 64;
-    plan.numerics.max_period = 16;
+    let plan = common::grid_plan(["omega=0.5:1.5:5", "k=0:4:5"], (400, 64, 16));
     let n = plan.n_points();
     let early = gpu.run(&plan, 0..n).unwrap();
     let early_steps = gpu.lane_steps();
@@ -230,13 +224,7 @@ fn a_ring_that_wraps_gives_the_same_runs() {
         return;
     };
     let gpu = g.as_mut().unwrap();
-    let mut plan = Plan::new(vec![
-        "omega=0.6:3:30".parse().unwrap(),
-        "k=0:5:20".parse().unwrap(),
-    ]);
-    plan.numerics.transient = 60;
-    plan.numerics.record = 12;
-    plan.numerics.max_period = 4;
+    let plan = common::grid_plan(["omega=0.6:3:30", "k=0:5:20"], (60, 12, 4));
     let n = plan.n_runs();
     let whole = gpu.run(&plan, 0..n).unwrap();
     gpu.set_ring_per_lane(1);

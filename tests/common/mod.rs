@@ -4,6 +4,7 @@
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use rotorsweep::engine::gpu::GpuEngine;
+use rotorsweep::plan::Plan;
 
 /// One GPU engine for the whole test binary, behind a lock: lavapipe shares the two cores
 /// with the test threads, and one device keeps its buffers warm across tests.
@@ -119,4 +120,14 @@ pub fn python_has(test: &str, modules: &str, pip: &str) -> bool {
         eprintln!("\n==== SKIPPED {test}: pip install {pip} ====\n");
     }
     have
+}
+
+/// A fresh-start map over two axes (`NAME=LO:HI:COUNT` each), seed parameters, with
+/// `transient`, `record` and `max_period`.
+pub fn grid_plan(axes: [&str; 2], (transient, record, max_period): (u32, u32, u32)) -> Plan {
+    let mut plan = Plan::new(axes.iter().map(|a| a.parse().unwrap()).collect());
+    plan.numerics.transient = transient;
+    plan.numerics.record = record;
+    plan.numerics.max_period = max_period;
+    plan
 }
