@@ -153,9 +153,10 @@ fn rk4_queue(
         var st = 0u;
         var ended = false;
         // Steps to this period's end or the budget's, as rk4_lockstep. The loop holds the
-        // step and its two tests only: the period's hit is stored after it (a store in the
-        // hot loop slowed lavapipe's code, as the period-end work did in rk4_lockstep's).
-        // A step's end phase is the next one's start: two table reads per step, not three.
+        // step and its two tests only, the period's hit stored after it (period-end work in
+        // rk4_lockstep's step loop had cost lavapipe 1.7x). A step's end phase is the next
+        // one's start: two table reads per step, not three. Together these took a third of
+        // this kernel's CPU time on lavapipe (docs/performance.md).
         var f0 = forcing[ln.table + 2u * j];
         for (; budget > 0u; budget = budget - 1u) {
             let m = ln.table + 2u * j;
