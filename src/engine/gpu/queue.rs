@@ -22,7 +22,9 @@
 //! Lanes in flight come from the adapter ([`Queue::lanes_in_flight`]), never from the
 //! plan's structure; the ring holds up to [`RING_PER_LANE`] slots per lane in flight, within the
 //! device's binding size. Only section hits, final states and the done words cross to the
-//! host. `--lyapunov` runs stay on the lockstep engine's tangent kernel.
+//! host. A queue that stops making progress (no point completes in twice the longest
+//! point's dispatches) is an error, not a hang ([`Watchdog`]). `--lyapunov` runs stay on the
+//! lockstep engine's tangent kernel.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -129,6 +131,7 @@ struct Buffers {
 /// copies.
 struct Round {
     idx: wgpu::SubmissionIndex,
+    dispatches: u64,
     staging: usize,
     copied: std::ops::Range<u32>,
 }
@@ -155,6 +158,60 @@ struct Drain {
     unseen_work: u64,
     unissued_work: u64,
     runs: Vec<Option<PointRun>>,
+}
+
+/// Turns a queue that stops making progress into an error instead of a hang. The lowest
+/// sequence number not known complete has started (numbers are taken at a point's start),
+/// and a started point never waits, so it ends within its own steps: at most `longest`
+/// dispatches of [`MAX_STEPS_PER_DISPATCH`]. Once every started point is complete the host
+/// copies and drains within two rounds. So rounds read with neither `known` nor `drained`
+/// moving, more than twice `longest` dispatches and more than four rounds in all, mean the
+/// kernel or the driver lost a point (a slot overwritten, a done word never written).
+#[derive(Debug)]
+struct Watchdog {
+    longest: u64,
+    seen: (u32, u32),
+    dispatches: u64,
+    rounds: u32,
+}
+
+impl Watchdog {
+    /// For a queue whose longest point runs `max_steps` steps.
+    fn new(max_steps: u64) -> Self {
+        Watchdog {
+            longest: max_steps.div_ceil(MAX_STEPS_PER_DISPATCH as u64) + 1,
+            seen: (0, 0),
+            dispatches: 0,
+            rounds: 0,
+        }
+    }
+
+    /// After reading a round of `dispatches` dispatches: `known` and `drained` as they now
+    /// stand, of `points`.
+    fn read(
+        &mut self,
+        dispatches: u64,
+        (known, drained): (u32, u32),
+        points: u32,
+    ) -> anyhow::Result<()> {
+        if (known, drained) != self.seen {
+            (self.seen, self.dispatches, self.rounds) = ((known, drained), 0, 0);
+            return Ok(());
+        }
+        self.dispatches += dispatches;
+        self.rounds += 1;
+        match self.rounds > 4 && self.dispatches > 2 * self.longest {
+            true => anyhow::bail!(
+                "the GPU queue made no progress in {} dispatches over {} rounds \
+                 (points complete {known} of {points}, drained {drained}; a point needs at most \
+                 {} dispatches): the kernel or the driver lost a point",
+                self.dispatches,
+                self.rounds,
+                self.longest
+            ),
+            false => Ok(()),
+        }
+    }
 }
 
 /// The compiled queue kernel on a device, and reusable buffers.
@@ -469,6 +526,8 @@ impl Queue {
             unissued_work: work,
             runs: (0..points).map(|_| None).collect(),
         };
+        let longest = jobs.iter().map(|j| j.n as u64).max().unwrap_or(0) * periods;
+        let mut watchdog = Watchdog::new(longest);
         let mut pending: Option<Round> = None;
         let mut k = 0;
         while d.drained < points {
@@ -484,7 +543,9 @@ impl Queue {
             d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);
             let round = self.submit_round(ctx, &params, work, k % 2, &mut d);
             if let Some(prev) = pending.replace(round) {
+                let dispatches = prev.dispatches;
                 self.read_round(ctx, numerics, jobs, prev, &mut d)?;
+                watchdog.read(dispatches, (d.known, d.drained), points)?;
                 let took = last.elapsed().as_secs_f64();
                 last = std::time::Instant::now();
                 if took < ROUND_S / 2.0 {
@@ -553,6 +614,7 @@ impl Queue {
         self.stats.readback_bytes += at;
         Round {
             idx: ctx.queue.submit([enc.finish()]),
+            dispatches: w,
             staging,
             copied,
         }
@@ -624,5 +686,43 @@ fn point_run(numerics: &Numerics, (diverged, settled): (u32, u32), slot: &[f32])
         final_state: state(numerics.record as usize),
         lyapunov: None,
         settled_at: (settled != 0).then(|| settled - 1),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_watchdog_waits_out_the_longest_point_and_then_fails() {
+        // A point of 3 dispatches' steps: 4 dispatches a point, 8 allowed without progress.
+        let mut w = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64);
+        assert_eq!(w.longest, 4);
+        for _ in 0..8 {
+            w.read(1, (0, 0), 10).unwrap();
+        }
+        // Many dispatches in few rounds are not enough: the reads lag by up to two rounds.
+        let mut big = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64);
+        for _ in 0..4 {
+            big.read(100, (0, 0), 10).unwrap();
+        }
+        assert!(big.read(100, (0, 0), 10).is_err());
+        let err = w.read(1, (0, 0), 10).unwrap_err().to_string();
+        assert!(err.contains("no progress in 9 dispatches"), "{err}");
+        assert!(err.contains("complete 0 of 10"), "{err}");
+    }
+
+    #[test]
+    fn progress_resets_the_watchdog() {
+        let mut w = Watchdog::new(MAX_STEPS_PER_DISPATCH as u64);
+        for i in 0..100 {
+            // Every third round a point completes; the count of dispatches never builds up.
+            let known = i / 3;
+            w.read(1, (known, known), 1000).unwrap();
+        }
+        // Drained moving alone is progress too.
+        for i in 0..10 {
+            w.read(5, (50, 40 + i), 1000).unwrap();
+        }
     }
 }
