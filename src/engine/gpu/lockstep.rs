@@ -307,23 +307,22 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// The bind group of the kernels: buffer `i` at binding `i`, in the order the shaders declare
-/// them (`rk4.wgsl` bindings 0..=6, `tangent.wgsl` 7 and 8).
-fn bind_all(
+/// A kernel's bind group: each buffer at its binding.
+pub(super) fn bind_buffers(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
-    buffers: [&wgpu::Buffer; 9],
+    label: &str,
+    buffers: &[(u32, &wgpu::Buffer)],
 ) -> wgpu::BindGroup {
     let entries: Vec<wgpu::BindGroupEntry> = buffers
         .iter()
-        .enumerate()
-        .map(|(i, b)| wgpu::BindGroupEntry {
-            binding: i as u32,
+        .map(|&(binding, b)| wgpu::BindGroupEntry {
+            binding,
             resource: b.as_entire_binding(),
         })
         .collect();
     device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: Some("rk4 bind group"),
+        label: Some(label),
         layout,
         entries: &entries,
     })
@@ -479,13 +478,13 @@ impl Lockstep {
             })
         };
         let probes = [probe(), probe()];
-        let bind_group = bind_all(
-            dev,
-            &self.layout,
-            [
-                &uniform, &lanes_buf, &forcing, &state, &clock, &status, &hits, &tangent, &lnsum,
-            ],
-        );
+        // In the order the shaders declare them: rk4.wgsl's bindings 0..=6, tangent.wgsl's 7
+        // and 8.
+        let all = [
+            &uniform, &lanes_buf, &forcing, &state, &clock, &status, &hits, &tangent, &lnsum,
+        ];
+        let numbered: Vec<(u32, &wgpu::Buffer)> = (0..).zip(all).collect();
+        let bind_group = bind_buffers(dev, &self.layout, "rk4 bind group", &numbered);
         self.bufs = Some(Buffers {
             lanes_cap,
             slots,

@@ -30,8 +30,8 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::lockstep::{
-    compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing, storage_buffer,
-    DispatchParams, Lane, WORKGROUP,
+    bind_buffers, compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing,
+    storage_buffer, DispatchParams, Lane, WORKGROUP,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
@@ -125,6 +125,18 @@ struct Buffers {
     /// Per round in turn: the done words, then the copied slots.
     staging: [wgpu::Buffer; 2],
     bind_group: wgpu::BindGroup,
+}
+
+impl Buffers {
+    /// Do these buffers hold a queue of (lanes, ring slots, hits bytes, jobs, forcing
+    /// entries)?
+    fn hold(&self, (lanes, ring, hits_bytes, jobs, forcing): (u32, u32, u64, u64, u64)) -> bool {
+        self.lanes >= lanes
+            && self.ring >= ring
+            && self.hits_bytes >= hits_bytes
+            && self.jobs_cap >= jobs
+            && self.forcing_cap >= forcing
+    }
 }
 
 /// One submitted round: which staging buffer it copies into and the points whose slots it
@@ -301,15 +313,9 @@ impl Queue {
         forcing: u64,
     ) {
         let hits_bytes = ring as u64 * slot_bytes(record);
-        if let Some(b) = &self.bufs {
-            if b.lanes >= lanes
-                && b.ring >= ring
-                && b.hits_bytes >= hits_bytes
-                && b.jobs_cap >= jobs
-                && b.forcing_cap >= forcing
-            {
-                return;
-            }
+        let want = (lanes, ring, hits_bytes, jobs, forcing);
+        if self.bufs.as_ref().is_some_and(|b| b.hold(want)) {
+            return;
         }
         let old = self.bufs.as_ref();
         let lanes = lanes.max(old.map_or(0, |b| b.lanes));
@@ -345,27 +351,21 @@ impl Queue {
             })
         };
         let staging = [staging(), staging()];
-        let entries: Vec<wgpu::BindGroupEntry> = [
-            (0, &uniform),
-            (2, &forcing_buf),
-            (3, &state),
-            (4, &clock),
-            (6, &hits),
-            (9, &jobs_buf),
-            (10, &queue),
-            (11, &done),
-        ]
-        .into_iter()
-        .map(|(binding, b)| wgpu::BindGroupEntry {
-            binding,
-            resource: b.as_entire_binding(),
-        })
-        .collect();
-        let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("queue bind group"),
-            layout: &self.layout,
-            entries: &entries,
-        });
+        let bind_group = bind_buffers(
+            dev,
+            &self.layout,
+            "queue bind group",
+            &[
+                (0, &uniform),
+                (2, &forcing_buf),
+                (3, &state),
+                (4, &clock),
+                (6, &hits),
+                (9, &jobs_buf),
+                (10, &queue),
+                (11, &done),
+            ],
+        );
         self.bufs = Some(Buffers {
             lanes,
             ring,
