@@ -14,6 +14,8 @@ work=${TMPDIR:-/tmp}/rotorsweep-early-exit
 mkdir -p "$work"
 # A copy, so a rebuild while this runs cannot mix two binaries in one comparison.
 cp target/release/rotorsweep "$work/rotorsweep"
+# The commit of that binary: HEAD may move while this runs.
+commit="$(git rev-parse --short HEAD)$(git diff --quiet -- src shaders || echo ' with uncommitted changes')"
 bin=$work/rotorsweep
 pairs=("$@")
 if [ ${#pairs[@]} -eq 0 ]; then
@@ -54,7 +56,7 @@ for pair in "${pairs[@]}"; do
 done
 {
   echo
-  echo "## $(date -u +%Y-%m-%dT%H%MZ), commit $(git rev-parse --short HEAD), $(nproc) cores"
+  echo "## $(date -u +%Y-%m-%dT%H%MZ), commit $commit, $(nproc) cores"
   echo
   echo "| study / engine | points | same class | agreement |"
   echo "|---|---|---|---|"
