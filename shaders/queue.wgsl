@@ -5,10 +5,14 @@
 // Rust twin: the point driver `src/engine/run.rs` (`drive_observed`, `Slot`: per-lane clocks,
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
 // `cpu-f32` engine, and `engine::run::next_start` for where a chain's next point starts;
-// host side `src/engine/gpu/queue.rs`. Appended to model.wgsl and
-// rk4.wgsl: it uses their `rk4_step_at`, `is_diverged`, `settle_jump` and the `params`,
-// `forcing`, `state` and `clock` bindings (the state and clock of a lane in flight; early
-// exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in flight).
+// host side `src/engine/gpu/queue.rs`. Appended to model.wgsl, rk4.wgsl and a stepping
+// file: it uses rk4.wgsl's `settle_jump` and the `params`, `state` and `clock` bindings (the
+// state and clock of a lane in flight; early exit's per-lane words lie where rk4.wgsl puts
+// them, with `params.lanes` lanes in flight). The stepping file supplies `advance` (a point's
+// steps within one dispatch), `point_started`, `point_finished` and `SLOT_EXTRA`:
+// `queue_step.wgsl` for plain runs, `queue_tangent.wgsl` (after tangent.wgsl) for
+// `--lyapunov`, which steps each lane's tangent vector along and puts the point's sum of
+// ln |v| in its slot. The queue logic is written once, for both.
 //
 // The queue: `jobs` holds every point of the run, chain by chain: `params.chain_len`
 // consecutive jobs are one continuation chain's positions in order (1 when starting fresh).
@@ -28,7 +32,7 @@
 // and 1 when the next position continues from the lane's state.
 //
 // In a slot: in `hits`, the point's `record` section hits then its final state (8 floats
-// each); in `done`, four words: seq + 1 (written last: the host's sign that the slot is
+// each), then `SLOT_EXTRA` floats; in `done`, four words: seq + 1 (written last: the host's sign that the slot is
 // complete), 1 + the period it diverged in (0 if not), 1 + the period it settled at (0 if
 // it ran the whole transient), and the job's index.
 //
@@ -36,6 +40,15 @@
 // covers. Mesa's software drivers silently stop a shader's loops after 65535 iterations
 // per invocation; every iteration of both loops here takes at least one step, and the host
 // keeps `steps` far below that cap.
+
+// What `advance` leaves: the state, the step within the period, 1 + the period it diverged
+// in (0 if not), and whether the period ended.
+struct Advanced {
+    s: State,
+    j: u32,
+    st: u32,
+    ended: bool,
+}
 
 // Rust twin: `engine::gpu::queue::Job`.
 struct Job {
@@ -71,12 +84,14 @@ fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
     state[5u * l + 2u * lane] = s[0];
     state[5u * l + 2u * lane + 1u] = s[1];
     clock[lane] = vec4<u32>(0u);
+    point_started(lane);
 }
 
-// Base of point `p`'s slot in the hits ring (record hits, then the final state).
+// Base of point `p`'s slot in the hits ring (record hits, the final state, then
+// `SLOT_EXTRA` floats of the stepping file's own).
 fn ring_base(p: u32) -> u32 {
     let record = params.period_end - params.record_from;
-    return (p % params.hit_slots) * (record + 1u) * 8u;
+    return (p % params.hit_slots) * ((record + 1u) * 8u + SLOT_EXTRA);
 }
 
 fn ring_store(base: u32, s: State) {
@@ -94,7 +109,9 @@ fn ring_store(base: u32, s: State) {
 // its final state, then its done words, the tag last.
 fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32) {
     let record = params.period_end - params.record_from;
-    ring_store(ring_base(p) + record * 8u, s);
+    let base = ring_base(p) + record * 8u;
+    ring_store(base, s);
+    point_finished(lane, base + 8u);
     let c = clock[lane];
     let d = 4u * (p % params.hit_slots);
     done[d + 1u] = st;
@@ -145,39 +162,14 @@ fn rk4_queue(
             w = w | RUNNING;
         }
         let ln = jobs[job].lane;
-        let half_h = ln.h / 2.0;
-        let sixth_h = ln.h / 6.0;
-        var s = State(state[2u * lane], state[2u * lane + 1u]);
-        var j = clock[lane].x;
         var period = clock[lane].y;
-        var st = 0u;
-        var ended = false;
-        // Steps to this period's end or the budget's, as rk4_lockstep. The loop holds the
-        // step and its two tests only, the period's hit stored after it (period-end work in
-        // rk4_lockstep's step loop had cost lavapipe 1.7x). A step's end phase is the next
-        // one's start: two table reads per step, not three. Together these took a third of
-        // this kernel's CPU time on lavapipe (docs/performance.md).
-        var f0 = forcing[ln.table + 2u * j];
-        for (; budget > 0u; budget = budget - 1u) {
-            let m = ln.table + 2u * j;
-            let f1 = forcing[m + 1u];
-            let f2 = forcing[m + 2u];
-            s = rk4_step_at(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, s);
-            f0 = f2;
-            if (is_diverged(s)) {
-                st = period + 1u;
-                budget = budget - 1u;
-                break;
-            }
-            j = j + 1u;
-            if (j == ln.n) {
-                j = 0u;
-                budget = budget - 1u;
-                ended = true;
-                break;
-            }
-        }
-        if (ended) {
+        // The steps, to this period's end or the budget's: `advance` of queue_step.wgsl (or
+        // of queue_tangent.wgsl, which steps the tangent vector too).
+        let a = advance(lane, ln, State(state[2u * lane], state[2u * lane + 1u]), clock[lane].x, period, &budget);
+        let s = a.s;
+        let j = a.j;
+        let st = a.st;
+        if (a.ended) {
             if (period >= params.record_from) {
                 ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
             }

@@ -1,5 +1,6 @@
-// Lockstep RK4 of the state and its tangent vector (variational equations), f32, with
-// Benettin renormalisation at every period end: the GPU half of `--lyapunov`.
+// RK4 of the state and its tangent vector (variational equations), f32, and Benettin
+// renormalisation at a period end: the helpers of the GPU half of `--lyapunov`, which
+// `queue_tangent.wgsl` steps with.
 //
 // Rust twins: `src/integrate/tangent.rs` (`Dual`, `Benettin`) and `engine::cpu::TangentRk4`,
 // which evaluate `src/model.rs::rhs` (and its `magnet_pair`) on dual numbers. Here a dual
@@ -9,8 +10,9 @@
 // (`drhs_matches_the_dual_rhs_of_model_rs`), which evaluates them on the GPU. `dmax` takes
 // the derivative of the branch it takes, as `Dual::max` does.
 //
-// Uses the bindings and `Lane`/`DispatchParams` of rk4.wgsl (this file is appended to
-// model.wgsl + rk4.wgsl), plus the tangent vectors and the per-lane sum of ln |v|.
+// Uses `Coeffs`/`State` of model.wgsl and the bindings of rk4.wgsl (this file is appended to
+// model.wgsl + rk4.wgsl), plus the tangent vectors and the per-lane sums of ln |v| (laid out
+// by queue_tangent.wgsl).
 
 @group(0) @binding(7) var<storage, read_write> tangent: array<vec4<f32>>;
 @group(0) @binding(8) var<storage, read_write> lnsum: array<vec2<f32>>;
@@ -104,16 +106,6 @@ fn drhs(c: Coeffs, cs: vec2<f32>, st: DState) -> DState {
     return DState(array<vec2<f32>, 8>(vxd, vyd, vxj, vyj, axd, ayd, axj, ayj));
 }
 
-// The lane's state and tangent as one dual state.
-fn load_dual(lane: u32) -> DState {
-    let p = load_state(lane);
-    let tp = tangent[2u * lane];
-    let tv = tangent[2u * lane + 1u];
-    return DState(array<vec2<f32>, 8>(
-        vec2<f32>(p.pos.x, tp.x), vec2<f32>(p.pos.y, tp.y), vec2<f32>(p.pos.z, tp.z), vec2<f32>(p.pos.w, tp.w),
-        vec2<f32>(p.vel.x, tv.x), vec2<f32>(p.vel.y, tv.y), vec2<f32>(p.vel.z, tv.z), vec2<f32>(p.vel.w, tv.w)));
-}
-
 // The values of a dual state (its derivatives dropped).
 fn values(d: DState) -> State {
     return State(
@@ -123,11 +115,53 @@ fn values(d: DState) -> State {
 }
 
 // Unrolled on purpose: Mesa's software drivers count every loop iteration against one
-// 65535 cap per invocation, so the kernel keeps a single loop (over steps).
+// 65535 cap per invocation, so the kernels loop over steps and points only.
 fn daxpy(a: f32, x: DState, y: DState) -> DState {
     return DState(array<vec2<f32>, 8>(
         cfma(a, x.s[0], y.s[0]), cfma(a, x.s[1], y.s[1]), cfma(a, x.s[2], y.s[2]), cfma(a, x.s[3], y.s[3]),
         cfma(a, x.s[4], y.s[4]), cfma(a, x.s[5], y.s[5]), cfma(a, x.s[6], y.s[6]), cfma(a, x.s[7], y.s[7])));
+}
+
+// One RK4 step of the state and its tangent, the forcing at the step's start, middle and
+// end given: `rk4_step_at` of rk4.wgsl on duals.
+fn drk4_step(
+    c: Coeffs,
+    f0: vec2<f32>,
+    f1: vec2<f32>,
+    f2: vec2<f32>,
+    h: f32,
+    half_h: f32,
+    sixth_h: f32,
+    s: DState,
+) -> DState {
+    let k1 = drhs(c, f0, s);
+    let k2 = drhs(c, f1, daxpy(half_h, k1, s));
+    let k3 = drhs(c, f1, daxpy(half_h, k2, s));
+    let k4 = drhs(c, f2, daxpy(h, k3, s));
+    var n: DState;
+    n.s[0] = cfma(sixth_h, k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0], s.s[0]);
+    n.s[1] = cfma(sixth_h, k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1], s.s[1]);
+    n.s[2] = cfma(sixth_h, k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2], s.s[2]);
+    n.s[3] = cfma(sixth_h, k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3], s.s[3]);
+    n.s[4] = cfma(sixth_h, k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4], s.s[4]);
+    n.s[5] = cfma(sixth_h, k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5], s.s[5]);
+    n.s[6] = cfma(sixth_h, k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6], s.s[6]);
+    n.s[7] = cfma(sixth_h, k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7], s.s[7]);
+    return n;
+}
+
+// The dual state of values `v` and tangent (`t1`, `t2`).
+fn dual_of(v: State, t1: vec4<f32>, t2: vec4<f32>) -> DState {
+    return DState(array<vec2<f32>, 8>(
+        vec2<f32>(v.pos.x, t1.x), vec2<f32>(v.pos.y, t1.y), vec2<f32>(v.pos.z, t1.z), vec2<f32>(v.pos.w, t1.w),
+        vec2<f32>(v.vel.x, t2.x), vec2<f32>(v.vel.y, t2.y), vec2<f32>(v.vel.z, t2.z), vec2<f32>(v.vel.w, t2.w)));
+}
+
+// The tangent of a dual state, as two vec4 (position, velocity components).
+fn tangent_of(d: DState) -> array<vec4<f32>, 2> {
+    return array<vec4<f32>, 2>(
+        vec4<f32>(d.s[0].y, d.s[1].y, d.s[2].y, d.s[3].y),
+        vec4<f32>(d.s[4].y, d.s[5].y, d.s[6].y, d.s[7].y));
 }
 
 // Benettin at a period end: the tangent renormalised to unit length; `ln |v|` (and one period)
@@ -150,73 +184,4 @@ fn renormalise(s: ptr<function, DState>, acc: ptr<function, vec2<f32>>, period: 
             *acc = *acc + vec2<f32>(log(norm), 1.0);
         }
     }
-}
-
-@compute @workgroup_size(64)
-fn rk4_tangent(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let lane = gid.x;
-    if (!lane_active(lane)) {
-        return;
-    }
-    let k = steps_of(lane);
-    let ln = k.ln;
-    let c = ln.c;
-    var s = load_dual(lane);
-    var acc = lnsum[lane];
-    var j = k.j;
-    var period = k.period;
-    var st = 0u;
-
-    // One loop only (see daxpy): the 8-component operations inside are unrolled by hand.
-    // The step loop runs to a period's end, the early-exit test in the outer loop (as in
-    // `rk4_lockstep`).
-    var i = 0u;
-    loop {
-    var ended = false;
-    for (; i < params.steps; i = i + 1u) {
-        let m = ln.table + 2u * j;
-        let k1 = drhs(c, forcing[m], s);
-        let k2 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k1, s));
-        let k3 = drhs(c, forcing[m + 1u], daxpy(k.half_h, k2, s));
-        let k4 = drhs(c, forcing[m + 2u], daxpy(ln.h, k3, s));
-        var n: DState;
-        n.s[0] = cfma(k.sixth_h, k1.s[0] + 2.0 * k2.s[0] + 2.0 * k3.s[0] + k4.s[0], s.s[0]);
-        n.s[1] = cfma(k.sixth_h, k1.s[1] + 2.0 * k2.s[1] + 2.0 * k3.s[1] + k4.s[1], s.s[1]);
-        n.s[2] = cfma(k.sixth_h, k1.s[2] + 2.0 * k2.s[2] + 2.0 * k3.s[2] + k4.s[2], s.s[2]);
-        n.s[3] = cfma(k.sixth_h, k1.s[3] + 2.0 * k2.s[3] + 2.0 * k3.s[3] + k4.s[3], s.s[3]);
-        n.s[4] = cfma(k.sixth_h, k1.s[4] + 2.0 * k2.s[4] + 2.0 * k3.s[4] + k4.s[4], s.s[4]);
-        n.s[5] = cfma(k.sixth_h, k1.s[5] + 2.0 * k2.s[5] + 2.0 * k3.s[5] + k4.s[5], s.s[5]);
-        n.s[6] = cfma(k.sixth_h, k1.s[6] + 2.0 * k2.s[6] + 2.0 * k3.s[6] + k4.s[6], s.s[6]);
-        n.s[7] = cfma(k.sixth_h, k1.s[7] + 2.0 * k2.s[7] + 2.0 * k3.s[7] + k4.s[7], s.s[7]);
-        s = n;
-        let v = values(s);
-        if (is_diverged(v)) {
-            st = period + 1u;
-            break;
-        }
-        let t = tick(j, period, ln.n);
-        if (t.y != period) {
-            renormalise(&s, &acc, period);
-            store_hit(lane, period, v);
-        }
-        j = t.x;
-        period = t.y;
-        if (j == 0u) {
-            i = i + 1u;
-            ended = true;
-            break;
-        }
-    }
-    if (!ended || st != 0u) {
-        break;
-    }
-    period = settle_jump(lane, period, values(s));
-    if (period >= params.period_end) {
-        break;
-    }
-    }
-    tangent[2u * lane] = vec4<f32>(s.s[0].y, s.s[1].y, s.s[2].y, s.s[3].y);
-    tangent[2u * lane + 1u] = vec4<f32>(s.s[4].y, s.s[5].y, s.s[6].y, s.s[7].y);
-    lnsum[lane] = acc;
-    save_lane(lane, values(s), j, period, st);
 }

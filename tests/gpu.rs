@@ -243,6 +243,37 @@ fn a_ring_that_wraps_gives_the_same_runs() {
 }
 
 #[test]
+fn lyapunov_runs_survive_a_wrapping_ring() {
+    // The tangent queue's slots end in each point's sum of ln |v|: with one slot per lane in
+    // flight, points wait and slots are reused, and every exponent must still come back
+    // with its own point (N spread over 5x, so points finish out of their start order).
+    let Some(mut g) = common::gpu("lyapunov_runs_survive_a_wrapping_ring") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = common::grid_plan(["omega=0.6:3:20", "k=0:5:12"], (40, 8, 4));
+    plan.numerics.lyapunov = true;
+    let n = plan.n_runs();
+    let whole = gpu.run(&plan, 0..n).unwrap();
+    gpu.set_ring_per_lane(1);
+    let wrapped = gpu.run(&plan, 0..n);
+    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+    let wrapped = wrapped.unwrap();
+    let exponents: Vec<f64> = whole.iter().filter_map(|r| r.lyapunov).collect();
+    let spread = exponents.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x))
+        - exponents.iter().fold(f64::INFINITY, |m, &x| m.min(x));
+    eprintln!(
+        "{n} points, {} exponents, spread {spread:.4}",
+        exponents.len()
+    );
+    // Nearly every point has one, and they differ: a slot read from the wrong point shows.
+    assert!(exponents.len() as u64 >= n * 9 / 10 && spread > 1e-3);
+    for (i, (a, b)) in whole.iter().zip(&wrapped).enumerate() {
+        assert_eq!(a, b, "point {i}");
+    }
+}
+
+#[test]
 fn gpu_agrees_with_rk45_on_a_32x32_map() {
     // The acceptance map: Omega 0.3..3 x K 0..5, mu = 0.2, fresh starts.
     let Some(mut g) = common::gpu("gpu_agrees_with_rk45_on_a_32x32_map") else {
@@ -432,10 +463,13 @@ const DRHS_TOL: f32 = 1e-5;
 /// A probe kernel appended to the tangent shader: `drhs` of lane i's coefficients at phase
 /// `forcing[i]` and dual state (state, tangent) i, values then derivatives into `hits`.
 const DRHS_PROBE: &str = "
+@group(0) @binding(1) var<storage, read> probe_lanes: array<Lane>;
+
 @compute @workgroup_size(1)
 fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
-    let f = drhs(lanes[i].c, forcing[i], load_dual(i));
+    let d = dual_of(State(state[2u * i], state[2u * i + 1u]), tangent[2u * i], tangent[2u * i + 1u]);
+    let f = drhs(probe_lanes[i].c, forcing[i], d);
     for (var k = 0u; k < 8u; k = k + 1u) {
         hits[16u * i + k] = f.s[k].x;
         hits[16u * i + 8u + k] = f.s[k].y;

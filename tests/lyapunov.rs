@@ -5,7 +5,7 @@
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::rk45::Rk45Engine;
-use rotorsweep::engine::Engine;
+use rotorsweep::engine::{Engine, PointRun};
 use rotorsweep::plan::{Plan, StartMode};
 
 mod common;
@@ -148,14 +148,36 @@ fn gpu_and_cpu_exponents_agree() {
         return;
     };
     let gpu = g.as_mut().unwrap();
-    let mut p = Plan::new(vec!["k=0.5:4.5:9".parse().unwrap()]);
-    p.params.omega = 0.75;
-    p.numerics.lyapunov = true;
-    p.numerics.transient = 300;
-    let a = gpu.run(&p, 0..9).unwrap();
-    let b = CpuEngine::<f64>::new().run(&p, 0..9).unwrap();
+    // Fresh starts (one point a lane), and one continuation chain (one lane carrying its
+    // state from position to position, its tangent restarted at each). The chain stops
+    // short of K = 4: arriving there through the chaotic band, the f64 chain lands on a
+    // chaotic attractor (0.030) and the f32 one on the torus (0.0009), coexisting
+    // attractors that the chains' rounding picks between.
+    for (start, axis, points) in [
+        (StartMode::Fresh, "k=0.5:4.5:9", 9),
+        (StartMode::Continuation, "k=0.5:3.5:7", 7),
+    ] {
+        let mut p = Plan::new(vec![axis.parse().unwrap()]);
+        p.params.omega = 0.75;
+        p.numerics.lyapunov = true;
+        p.numerics.transient = 300;
+        p.start = start;
+        let a = gpu.run(&p, 0..points).unwrap();
+        let b = CpuEngine::<f64>::new().run(&p, 0..points).unwrap();
+        let (compared, sided) = exponents_agree(&p, &a, &b);
+        eprintln!("{start:?}: {compared} periodic, {sided} non-synchronous compared");
+        assert!(
+            compared >= 2 && sided >= 3,
+            "{start:?}: {compared} periodic, {sided} non-synchronous"
+        );
+    }
+}
+
+/// Compare the f32 GPU's exponents `a` with the f64 CPU's `b` as `gpu_and_cpu_exponents_agree`
+/// says; (periodic points compared, non-synchronous ones compared by side).
+fn exponents_agree(p: &Plan, a: &[PointRun], b: &[PointRun]) -> (u32, u32) {
     let (mut compared, mut sided) = (0, 0);
-    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
         let (cx, cy) = (run_class(x, &p.numerics), run_class(y, &p.numerics));
         eprintln!(
@@ -180,10 +202,7 @@ fn gpu_and_cpu_exponents_agree() {
             );
         }
     }
-    assert!(
-        compared >= 2 && sided >= 3,
-        "{compared} periodic, {sided} non-synchronous"
-    );
+    (compared, sided)
 }
 
 #[test]

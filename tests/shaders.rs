@@ -4,7 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use rotorsweep::engine::gpu::{
-    DispatchParams, Job, Lane, QUEUE_SHADER_SOURCE, SHADER_SOURCE, TANGENT_SHADER_SOURCE,
+    DispatchParams, Job, Lane, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE, SHADER_SOURCE,
+    TANGENT_SHADER_SOURCE,
 };
 use rotorsweep::model::Coeffs;
 
@@ -38,36 +39,40 @@ fn wgsl_struct(module: &naga::Module, name: &str) -> (u32, Vec<(String, u32)>) {
 
 #[test]
 fn every_shader_validates() {
+    // Each source as the engine compiles it, with the entry point it runs.
+    let sources = [
+        ("model source", include_str!("../shaders/model.wgsl"), None),
+        ("engine source", SHADER_SOURCE, None),
+        ("tangent source", TANGENT_SHADER_SOURCE, None),
+        ("queue source", QUEUE_SHADER_SOURCE, Some("rk4_queue")),
+        (
+            "queue tangent source",
+            QUEUE_TANGENT_SHADER_SOURCE,
+            Some("rk4_queue"),
+        ),
+    ];
+    for (name, src, entry) in sources {
+        let m = parse_and_validate(name, src);
+        if let Some(e) = entry {
+            assert!(m.entry_points.iter().any(|p| p.name == e), "{name}: no {e}");
+        }
+    }
+    // And every file in shaders/ is part of one of them: none is left unchecked.
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders");
     let mut n = 0;
     for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "wgsl") {
             let src = std::fs::read_to_string(&path).unwrap();
-            // Kernels use the model's types: validate them the way the engine loads them.
-            let full = if path.ends_with("model.wgsl") {
-                src
-            } else if path.ends_with("tangent.wgsl") || path.ends_with("queue.wgsl") {
-                format!(
-                    "{}\n{}\n{}",
-                    include_str!("../shaders/model.wgsl"),
-                    include_str!("../shaders/rk4.wgsl"),
-                    src
-                )
-            } else {
-                format!("{}\n{}", include_str!("../shaders/model.wgsl"), src)
-            };
-            parse_and_validate(&path.display().to_string(), &full);
+            assert!(
+                sources.iter().any(|(_, s, _)| s.contains(src.as_str())),
+                "{} is in no compiled source",
+                path.display()
+            );
             n += 1;
         }
     }
-    assert!(n >= 3, "found only {n} shaders");
-    let m = parse_and_validate("engine source", SHADER_SOURCE);
-    assert!(m.entry_points.iter().any(|e| e.name == "rk4_lockstep"));
-    let t = parse_and_validate("tangent source", TANGENT_SHADER_SOURCE);
-    assert!(t.entry_points.iter().any(|e| e.name == "rk4_tangent"));
-    let q = parse_and_validate("queue source", QUEUE_SHADER_SOURCE);
-    assert!(q.entry_points.iter().any(|e| e.name == "rk4_queue"));
+    assert!(n >= 6, "found only {n} shaders");
 }
 
 #[test]
@@ -130,7 +135,6 @@ fn struct_layouts_match_wgsl() {
         ("steps", offset_of!(DispatchParams, steps)),
         ("period_end", offset_of!(DispatchParams, period_end)),
         ("record_from", offset_of!(DispatchParams, record_from)),
-        ("hit_base", offset_of!(DispatchParams, hit_base)),
         ("hit_slots", offset_of!(DispatchParams, hit_slots)),
         ("settle_eps", offset_of!(DispatchParams, settle_eps)),
         (
@@ -145,6 +149,7 @@ fn struct_layouts_match_wgsl() {
         ("group_lanes", offset_of!(DispatchParams, group_lanes)),
         ("_pad0", offset_of!(DispatchParams, _pad)),
         ("_pad1", offset_of!(DispatchParams, _pad) + 4),
+        ("_pad2", offset_of!(DispatchParams, _pad) + 8),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

@@ -13,7 +13,7 @@
 //! - [`rk45::Rk45Engine`]: adaptive Dormand–Prince in f64, the accuracy reference.
 //! - [`gpu::GpuEngine`]: RK4 in a WGSL compute shader (f32), on persistent lanes over a work
 //!   queue of chains, a lane carrying its chain's state from position to position
-//!   (`--lyapunov`: lockstep buckets with the tangent kernel, position by position).
+//!   (`--lyapunov` too, the lane stepping its tangent vector along).
 //!
 //! Every engine ends a point's transient early once its hits repeat ([`settle`]).
 

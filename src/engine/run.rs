@@ -1,7 +1,7 @@
 //! The one point driver: every CPU path (the scalar and SIMD RK4 engines, the rk45
 //! reference, the tangent runs and `inspect`) runs a point's `transient` periods unrecorded,
 //! then `record` periods whose end states are its Poincaré section hits, through
-//! [`drive`]. The GPU kernel is the same loop in WGSL (`shaders/rk4.wgsl`).
+//! [`drive`]. The GPU kernel is the same loop in WGSL (`shaders/queue.wgsl`).
 //!
 //! The driver owns the loop and the bookkeeping (hits, divergence, final state); a
 //! [`PeriodStepper`] owns the arithmetic of one forcing period for one or more lanes, with a
@@ -9,8 +9,8 @@
 //! [`StepObserver`] sees every step of the recorded periods (`inspect`'s time series).
 //!
 //! Also here, shared by the engines: the walks of a tile along its chains (position by
-//! position for the lockstep engines, chain by chain for the scalar ones) and where each
-//! point of a chain starts ([`next_start`]).
+//! position for the CPU SIMD engines, chain by chain for the scalar ones, chains as lanes for
+//! the GPU's queue, [`chain_jobs`]) and where each point of a chain starts ([`next_start`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -327,7 +327,7 @@ impl PositionJob {
 /// Walk a tile position by position along its chains (one position when starting fresh). At
 /// each, the jobs of all its chains, sorted by N, go to `run`, which returns one run per job
 /// in the same order; a chain's next position starts from its previous run ([`next_start`]).
-/// The lockstep engines (SIMD lanes, GPU) share this.
+/// The CPU engines' SIMD lanes run this way (the GPU's queue takes whole chains instead).
 pub fn run_by_position(
     plan: &Plan,
     tile: &Tile,

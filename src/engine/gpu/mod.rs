@@ -1,53 +1,53 @@
-//! The GPU engine: lockstep fixed-step RK4 in a WGSL compute shader, f32, on any wgpu adapter.
+//! The GPU engine: fixed-step RK4 in a WGSL compute shader, f32, on any wgpu adapter.
 //!
-//! This is the only module that imports wgpu. It is split in three:
+//! This is the only module that imports wgpu. It is split in four:
 //!
 //! - [`device`]: finding adapters and opening a device ([`GpuContext`]), separate from the
 //!   work so tests and benches can open one device and pass it in;
 //! - [`queue`]: persistent lanes over a work queue (`shaders/queue.wgsl`), the engine of
-//!   every run but `--lyapunov`: a fixed number of lanes in flight, sized from the adapter,
-//!   each running a whole continuation chain (one point when starting fresh) and taking the
-//!   next chain as soon as its own ends, hits drained through a ring;
-//! - [`lockstep`]: the bucketed lockstep kernel (`shaders/rk4.wgsl`, whose helpers and
-//!   bindings the other kernels share) and its tangent twin, which `--lyapunov` runs on;
+//!   every run (`--lyapunov` too, with the tangent stepping): a fixed number of lanes in
+//!   flight, sized from the adapter, each running a whole continuation chain (one point when
+//!   starting fresh) and taking the next chain as soon as its own ends, hits drained through
+//!   a ring;
+//! - [`kernel`]: what the kernel's host side needs that is not about the queue (shader
+//!   sources, the WGSL structs' Rust twins, forcing tables, pipelines, buffers, reads);
 //! - [`schedule`]: the schedules computed without a device, for any number of lanes in
 //!   flight (`bench --emulate`), and the constants both hosts share;
-//! - here: [`GpuEngine`], the three behind the [`Engine`] trait.
+//! - here: [`GpuEngine`], the device and the queue behind the [`Engine`] trait.
 //!
 //! The shader is `shaders/model.wgsl` (the twin of `src/model.rs`) followed by
-//! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`); the CPU engine `cpu-f32` runs the
-//! same arithmetic in the same order.
+//! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`), a stepping file and
+//! `shaders/queue.wgsl`; the CPU engine `cpu-f32` runs the same arithmetic in the same order.
 
 use super::{Engine, EngineInfo, Runs, Stop};
 use crate::model::State;
 use crate::plan::{Plan, Tile};
 
 pub mod device;
-pub mod lockstep;
+pub mod kernel;
 pub mod queue;
 pub mod schedule;
 
 pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
-pub use lockstep::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
-pub use queue::{Job, QUEUE_SHADER_SOURCE};
+pub use kernel::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+pub use queue::{Job, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE};
 pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 
 /// The GPU engine: a device plus the compiled pipelines.
 pub struct GpuEngine {
-    runner: lockstep::Lockstep,
+    ctx: GpuContext,
     queue: queue::Queue,
-    /// Whether the last tile ran on the queue (else on the lockstep kernel).
-    queued: bool,
+    /// Checked before every round: a set flag gives up the tile.
+    stop: Stop,
 }
 
 impl GpuEngine {
     /// Build the pipeline on an open device.
     pub fn new(ctx: GpuContext) -> Self {
-        let queue = queue::Queue::new(&ctx);
         GpuEngine {
-            runner: lockstep::Lockstep::new(ctx),
-            queue,
-            queued: false,
+            queue: queue::Queue::new(&ctx),
+            ctx,
+            stop: Stop::default(),
         }
     }
 
@@ -57,12 +57,12 @@ impl GpuEngine {
     }
 
     pub fn adapter(&self) -> &AdapterSummary {
-        &self.runner.ctx.adapter
+        &self.ctx.adapter
     }
 
     /// The device the engine runs on (tests run probe kernels of their own on it).
     pub fn context(&self) -> &GpuContext {
-        &self.runner.ctx
+        &self.ctx
     }
 
     /// Ring slots per lane in flight for the queue's later tiles (default
@@ -73,10 +73,7 @@ impl GpuEngine {
 
     /// Lane-steps the last [`Engine::run`] executed (for throughput figures).
     pub fn lane_steps(&self) -> u64 {
-        match self.queued {
-            true => self.queue.lane_steps,
-            false => self.runner.lane_steps,
-        }
+        self.queue.lane_steps
     }
 }
 
@@ -115,24 +112,14 @@ impl Engine for GpuEngine {
     }
 
     fn set_stop(&mut self, stop: Stop) {
-        self.runner.stop = stop;
+        self.stop = stop;
     }
 
     fn dispatch_stats(&self) -> Option<DispatchStats> {
-        Some(match self.queued {
-            true => self.queue.stats,
-            false => self.runner.stats.get(),
-        })
+        Some(self.queue.stats)
     }
 
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
-        self.queued = !plan.numerics.lyapunov;
-        match self.queued {
-            true => {
-                let r = &self.runner;
-                self.queue.run(&r.ctx, &r.stop, plan, tile, starts)
-            }
-            false => self.runner.run(plan, tile, starts),
-        }
+        self.queue.run(&self.ctx, &self.stop, plan, tile, starts)
     }
 }

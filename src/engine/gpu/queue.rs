@@ -23,18 +23,23 @@
 //! plan's structure; the ring holds up to [`RING_PER_LANE`] slots per lane in flight, within the
 //! device's binding size. Only section hits, final states and the done words cross to the
 //! host. A queue that stops making progress (no point completes in twice the longest
-//! point's dispatches) is an error, not a hang ([`Watchdog`]). `--lyapunov` runs stay on the
-//! lockstep engine's tangent kernel.
+//! point's dispatches) is an error, not a hang ([`Watchdog`]).
+//!
+//! `--lyapunov` runs go through the same queue with the tangent stepping
+//! (`shaders/queue_tangent.wgsl`, compiled on first use): each lane carries its point's
+//! tangent vector and sum of ln |v| on the device, reset when it starts a point, and the sum
+//! comes back in the point's ring slot.
 
 use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
-use super::lockstep::{
+use super::kernel::{
     bind_buffers, compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing,
     storage_buffer, DispatchParams, Lane, WORKGROUP,
 };
 use super::schedule::{
-    DispatchStats, CLOCK_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
+    DispatchStats, CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
+    SUBMISSION_LANE_STEPS,
 };
 use crate::engine::run::{chain_jobs, PositionJob, Stop};
 use crate::engine::settle::SettleRule;
@@ -43,11 +48,27 @@ use crate::model::{State, DIM};
 use crate::plan::{Numerics, Plan, Tile};
 
 /// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +
-/// `shaders/queue.wgsl`.
+/// the plain stepping + `shaders/queue.wgsl`.
 pub const QUEUE_SHADER_SOURCE: &str = concat!(
     include_str!("../../../shaders/model.wgsl"),
     "\n",
     include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/queue_step.wgsl"),
+    "\n",
+    include_str!("../../../shaders/queue.wgsl")
+);
+
+/// The same queue with the tangent stepping (`--lyapunov`): model + stepping kernel +
+/// `shaders/tangent.wgsl` + `shaders/queue_tangent.wgsl` + `shaders/queue.wgsl`.
+pub const QUEUE_TANGENT_SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/tangent.wgsl"),
+    "\n",
+    include_str!("../../../shaders/queue_tangent.wgsl"),
     "\n",
     include_str!("../../../shaders/queue.wgsl")
 );
@@ -122,6 +143,9 @@ struct Buffers {
     hits: wgpu::Buffer,
     queue: wgpu::Buffer,
     done: wgpu::Buffer,
+    /// `--lyapunov`'s: the start vector then each lane's tangent
+    /// (`shaders/queue_tangent.wgsl`; the lanes' sums of ln |v| only in the bind group).
+    tangent: wgpu::Buffer,
     /// Per round in turn: the done words, then the copied slots.
     staging: [wgpu::Buffer; 2],
     bind_group: wgpu::BindGroup,
@@ -152,6 +176,8 @@ struct Round {
 /// number (the order points started in), runs by job.
 struct Drain {
     points: u32,
+    /// A `--lyapunov` queue: the tangent kernel, and slots ending in the sum of ln |v|.
+    tangent: bool,
     /// Ring slots of this queue, and bytes per slot.
     ring: u32,
     slot_bytes: u64,
@@ -229,7 +255,10 @@ impl Watchdog {
 /// The compiled queue kernel on a device, and reusable buffers.
 pub struct Queue {
     layout: wgpu::BindGroupLayout,
+    pipeline_layout: wgpu::PipelineLayout,
     pipeline: wgpu::ComputePipeline,
+    /// The tangent kernel, compiled on the first `--lyapunov` run.
+    tangent_pipeline: Option<wgpu::ComputePipeline>,
     bufs: Option<Buffers>,
     /// Lane-steps executed by the last [`Queue::run`].
     pub lane_steps: u64,
@@ -243,12 +272,15 @@ pub struct Queue {
 impl Queue {
     /// Compile the kernel and build its pipeline.
     pub fn new(ctx: &GpuContext) -> Self {
-        // The bindings `rk4_queue` uses (numbered as rk4.wgsl and queue.wgsl declare them).
+        // The bindings `rk4_queue` uses (numbered as rk4.wgsl, tangent.wgsl and queue.wgsl
+        // declare them); the plain kernel leaves the tangent's (7, 8) unused.
         let storage = [
             (2, true),
             (3, false),
             (4, false),
             (6, false),
+            (7, false),
+            (8, false),
             (9, true),
             (10, false),
             (11, false),
@@ -257,7 +289,9 @@ impl Queue {
         let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, "rk4_queue");
         Queue {
             layout,
+            pipeline_layout: pl,
             pipeline,
+            tangent_pipeline: None,
             bufs: None,
             lane_steps: 0,
             stats: DispatchStats::default(),
@@ -273,7 +307,7 @@ impl Queue {
     }
 
     /// Lanes in flight on this device for a queue of `chains` chains and `points` points
-    /// with `record` hits each, and the ring's slots: the adapter's kind sets the target, its
+    /// of `numerics` (its hits and Lyapunov sums in the ring), and the ring's slots: the adapter's kind sets the target, its
     /// limits (workgroups per dispatch, binding sizes) cap it, a chain is one lane's, and
     /// the ring must hold [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot)
     /// and holds up to [`Queue::ring_per_lane`] where the binding allows.
@@ -281,7 +315,7 @@ impl Queue {
         &self,
         ctx: &GpuContext,
         (chains, points): (u32, u32),
-        record: u32,
+        numerics: &Numerics,
     ) -> (u32, u32) {
         let target = match ctx.adapter.is_software() {
             true => software_lanes(),
@@ -290,7 +324,7 @@ impl Queue {
         let max = Self::max_binding(ctx);
         let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
         let by_state = max / LANE_STATE_BYTES;
-        let slot_bytes = slot_bytes(record);
+        let slot_bytes = slot_bytes(numerics);
         let ring_max = (max / slot_bytes).min(max / (DONE_WORDS * 4)).max(1);
         let lanes = (target as u64)
             .min(by_dispatch)
@@ -308,11 +342,11 @@ impl Queue {
         &mut self,
         ctx: &GpuContext,
         (lanes, ring): (u32, u32),
-        record: u32,
+        numerics: &Numerics,
         jobs: u64,
         forcing: u64,
     ) {
-        let hits_bytes = ring as u64 * slot_bytes(record);
+        let hits_bytes = ring as u64 * slot_bytes(numerics);
         let want = (lanes, ring, hits_bytes, jobs, forcing);
         if self.bufs.as_ref().is_some_and(|b| b.hold(want)) {
             return;
@@ -340,6 +374,9 @@ impl Queue {
         let hits = storage("hits ring", ring_bytes);
         let queue = storage("queue words", (QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * l) * 4);
         let done = storage("done words", ring as u64 * DONE_WORDS * 4);
+        // The start vector, then one tangent per lane; one (sum, count) per lane.
+        let tangent = storage("lane tangents", (l + 1) * STATE_BYTES);
+        let lnsum = storage("lane ln |v| sums", l * LNSUM_BYTES);
         // A round copies at most one ring's worth of slots after the done words.
         let staging_bytes = ring as u64 * DONE_WORDS * 4 + ring_bytes;
         let staging = || {
@@ -361,6 +398,8 @@ impl Queue {
                 (3, &state),
                 (4, &clock),
                 (6, &hits),
+                (7, &tangent),
+                (8, &lnsum),
                 (9, &jobs_buf),
                 (10, &queue),
                 (11, &done),
@@ -378,6 +417,7 @@ impl Queue {
             hits,
             queue,
             done,
+            tangent,
             staging,
             bind_group,
         });
@@ -395,6 +435,10 @@ impl Queue {
     ) -> anyhow::Result<Vec<PointRun>> {
         self.lane_steps = 0;
         self.stats = DispatchStats::default();
+        if plan.numerics.lyapunov && self.tangent_pipeline.is_none() {
+            let (pl, src) = (&self.pipeline_layout, QUEUE_TANGENT_SHADER_SOURCE);
+            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, src, "rk4_queue"));
+        }
         let (jobs, len) = chain_jobs(plan, tile, starts);
         // Longest first: the chains that set the queue's end start first, and the short
         // ones fill in around them.
@@ -425,7 +469,7 @@ impl Queue {
         chain_len: u32,
     ) -> (u32, u32) {
         let chains = jobs.len() as u32 / chain_len;
-        let (lanes, ring) = self.lanes_in_flight(ctx, (chains, jobs.len() as u32), numerics.record);
+        let (lanes, ring) = self.lanes_in_flight(ctx, (chains, jobs.len() as u32), numerics);
         let (records, forcing) = lane_records(jobs);
         let data: Vec<Job> = records
             .into_iter()
@@ -438,7 +482,7 @@ impl Queue {
         self.ensure_buffers(
             ctx,
             (lanes, ring),
-            numerics.record,
+            numerics,
             jobs.len() as u64,
             forcing.len() as u64,
         );
@@ -453,6 +497,11 @@ impl Queue {
             0,
             &vec![0u8; (ring as u64 * DONE_WORDS * 4) as usize],
         );
+        if numerics.lyapunov {
+            // Each point's tangent starts from this (`point_started`), as on the CPU.
+            let v0 = crate::integrate::tangent::start_vector::<DIM>().map(|x| x as f32);
+            q.write_buffer(&b.tangent, 0, bytemuck::cast_slice(&v0));
+        }
         (lanes, ring)
     }
 
@@ -469,7 +518,6 @@ impl Queue {
             steps: MAX_STEPS_PER_DISPATCH,
             period_end: numerics.transient + numerics.record,
             record_from: numerics.transient,
-            hit_base: 0,
             hit_slots: ring,
             settle_eps: rule.map_or(0.0, |r| r.eps_f32()),
             settle_max_period: if numerics.settles() {
@@ -483,7 +531,7 @@ impl Queue {
             limit: 0,
             chain_len,
             group_lanes,
-            _pad: [0; 2],
+            _pad: [0; 3],
         }
     }
 
@@ -517,7 +565,8 @@ impl Queue {
         let mut d = Drain {
             points,
             ring,
-            slot_bytes: slot_bytes(numerics.record),
+            tangent: numerics.lyapunov,
+            slot_bytes: slot_bytes(numerics),
             done: vec![None; points as usize],
             known: 0,
             copied: 0,
@@ -584,7 +633,10 @@ impl Queue {
                 label: Some("rk4 queue"),
                 timestamp_writes: None,
             });
-            pass.set_pipeline(&self.pipeline);
+            pass.set_pipeline(match d.tangent {
+                true => self.tangent_pipeline.as_ref().expect("compiled by `run`"),
+                false => &self.pipeline,
+            });
             pass.set_bind_group(0, &b.bind_group, &[]);
             for _ in 0..work {
                 pass.dispatch_workgroups(params.lanes.div_ceil(params.group_lanes), 1, 1);
@@ -652,8 +704,9 @@ impl Queue {
         for (i, p) in round.copied.clone().enumerate() {
             let slot = &slots[i * per..(i + 1) * per];
             let (diverged, settled, job) = d.done[p as usize].expect("copied when complete");
-            let run = point_run(numerics, (diverged, settled), slot);
-            self.lane_steps += run.periods(numerics) * jobs[job as usize].n as u64;
+            let j = &jobs[job as usize];
+            let run = point_run(numerics, (diverged, settled), slot, j.params.period());
+            self.lane_steps += run.periods(numerics) * j.n as u64;
             d.runs[job as usize] = Some(run);
         }
         d.drained = d.drained.max(round.copied.end);
@@ -661,9 +714,11 @@ impl Queue {
     }
 }
 
-/// Bytes of one ring slot: `record` hits and the final state.
-fn slot_bytes(record: u32) -> u64 {
-    (record as u64 + 1) * STATE_BYTES
+/// Bytes of one ring slot: `record` hits and the final state, then with `--lyapunov` the
+/// sum of ln |v| and the periods it counts (`SLOT_EXTRA` of the stepping shader).
+fn slot_bytes(numerics: &Numerics) -> u64 {
+    let extra = if numerics.lyapunov { LNSUM_BYTES } else { 0 };
+    (numerics.record as u64 + 1) * STATE_BYTES + extra
 }
 
 /// Lane-step slots of one dispatch of `lanes` lanes.
@@ -672,19 +727,32 @@ fn per_dispatch_slots(lanes: u32) -> u64 {
 }
 
 /// A point's run from its done words (1 + diverged period, 1 + settled period) and its ring
-/// slot (the recorded hits, then the final state).
-fn point_run(numerics: &Numerics, (diverged, settled): (u32, u32), slot: &[f32]) -> PointRun {
+/// slot (the recorded hits, the final state, then with `--lyapunov` the sum of ln |v| and
+/// the periods it counts); `period` is the point's forcing period, for the exponent.
+fn point_run(
+    numerics: &Numerics,
+    (diverged, settled): (u32, u32),
+    slot: &[f32],
+    period: f64,
+) -> PointRun {
     let diverged_at = (diverged != 0).then(|| diverged - 1);
     let recorded = match diverged_at {
         Some(p) => p.saturating_sub(numerics.transient).min(numerics.record),
         None => numerics.record,
     } as usize;
     let state = |i: usize| -> State<f64> { std::array::from_fn(|c| slot[i * DIM + c] as f64) };
+    let sums = (numerics.record as usize + 1) * DIM;
+    let lyapunov = match slot.get(sums..sums + 2) {
+        Some(&[ln, counted]) if numerics.lyapunov && diverged_at.is_none() && counted > 0.0 => {
+            Some(ln as f64 / (counted as f64 * period))
+        }
+        _ => None,
+    };
     PointRun {
         hits: (0..recorded).map(state).collect(),
         diverged_at,
         final_state: state(numerics.record as usize),
-        lyapunov: None,
+        lyapunov,
         settled_at: (settled != 0).then(|| settled - 1),
     }
 }

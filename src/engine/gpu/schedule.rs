@@ -2,13 +2,14 @@
 //! flight, computed without a device: `rotorsweep bench --emulate --lanes-in-flight L`.
 //!
 //! Lavapipe fills its two cores with 64 lanes, so it cannot show how a discrete GPU (about
-//! 270,000 resident threads on an H100) would be used. The schedule of the lockstep engine
-//! is a function of the plan alone when every point runs its whole transient (early exit
-//! off): sort each tile's points by steps per period N, cut buckets within
+//! 270,000 resident threads on an H100) would be used. [`buckets`] replays the bucketed
+//! lockstep engine the queue replaced (removed with `src/engine/gpu/lockstep.rs` after
+//! commit 40451f2; kept here as the baseline the queue is measured against). Its schedule is
+//! a function of the plan alone when every point runs its whole transient (early exit off):
+//! sort each tile's points by steps per period N, cut buckets within
 //! [`super::BUCKET_SPREAD`] of at most `L` lanes, and issue each bucket's periods as
-//! dispatches of [`super::MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the same accounting
-//! `lockstep.rs` keeps while it runs). [`buckets`] replays that; [`work_queue`] replays the
-//! queue engine (`queue.rs`: each of `L` lanes takes the next point, longest N first, when
+//! dispatches of [`super::MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the accounting
+//! that engine kept while it ran). [`work_queue`] replays the queue engine (`queue.rs`: each of `L` lanes takes the next point, longest N first, when
 //! its point ends), for work per point either the whole transient or as measured with
 //! early exit (by `bench --emulate --sample-early-exit`).
 //!
@@ -53,8 +54,8 @@ pub struct DispatchStats {
 /// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
 pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
 
-// Bytes per lane of the per-lane buffers that cross to the host, as the shader declares
-// them (`lockstep.rs` lays its buffers out with these).
+// Bytes per lane of the per-lane buffers that cross to the host, as the shaders declare
+// them.
 /// A lane's state: two vec4<f32> (early exit keeps two more after all lanes' states: its
 /// reference hit and the hit its verified span started at).
 pub const STATE_BYTES: u64 = DIM as u64 * 4;
@@ -67,8 +68,8 @@ pub const LNSUM_BYTES: u64 = 8;
 /// Bytes of one lane's hit in one slot.
 pub const HIT_BYTES: u64 = DIM as u64 * 4;
 
-/// Bytes of the final read per lane: state, clock, status and Lyapunov sums, as
-/// `lockstep.rs` lays them out.
+/// Bytes of the final read per lane of the bucketed engine: state, clock, status and
+/// Lyapunov sums.
 const FINAL_BYTES: u64 = STATE_BYTES + CLOCK_BYTES + STATUS_BYTES + LNSUM_BYTES;
 
 /// The dispatches of one submission: `periods` periods of a bucket of `lanes` lanes whose
@@ -100,7 +101,7 @@ fn add(a: &mut DispatchStats, b: DispatchStats) {
 /// An emulated schedule's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct Emulated {
-    /// `buckets` (the lockstep engine, `--lyapunov` runs) or `work queue` (every other run).
+    /// `buckets` (the bucketed lockstep engine, a baseline) or `work queue` (the engine).
     pub design: &'static str,
     pub lanes_cap: u32,
     pub points: u64,
@@ -151,7 +152,7 @@ fn steps(plan: &Plan) -> Vec<u32> {
         .collect()
 }
 
-/// The lockstep engine's schedule of `plan` (fresh starts, whole transient) in tiles of
+/// The bucketed lockstep engine's schedule of `plan` (fresh starts, whole transient) in tiles of
 /// `tile_points` points on a device of `lanes_cap` lanes per bucket.
 pub fn buckets(plan: &Plan, lanes_cap: u32, tile_points: u64) -> Emulated {
     let n_all = steps(plan);

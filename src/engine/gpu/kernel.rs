@@ -1,0 +1,290 @@
+//! What the GPU kernels share on the host: the shader sources, the structs the WGSL
+//! declares ([`Lane`], [`DispatchParams`]), the per-job records and forcing tables, and the
+//! wgpu plumbing of layouts, pipelines, buffers and mapped reads. The one kernel that runs
+//! is the queue's (`queue.rs`); this is the part of it that is not about the queue.
+//!
+//! Buffer sizes come from the device's limits (`max_storage_buffer_binding_size`,
+//! `max_buffer_size`, `max_compute_workgroups_per_dimension`), not from assumptions.
+
+use std::sync::mpsc;
+
+use bytemuck::{Pod, Zeroable};
+
+use super::device::GpuContext;
+use crate::engine::run::PositionJob;
+use crate::integrate::rk4::ForcingTable;
+use crate::model::Coeffs;
+
+/// The model and the stepping helpers every kernel is built on (`shaders/model.wgsl` +
+/// `shaders/rk4.wgsl`).
+pub const SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl")
+);
+
+/// The same with the tangent helpers of `--lyapunov` (`shaders/tangent.wgsl`).
+pub const TANGENT_SHADER_SOURCE: &str = concat!(
+    include_str!("../../../shaders/model.wgsl"),
+    "\n",
+    include_str!("../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../shaders/tangent.wgsl")
+);
+
+/// Invocations per workgroup of every kernel (`@workgroup_size(64)` in the shaders).
+pub(super) const WORKGROUP: u32 = 64;
+
+/// Per-lane parameters. WGSL twin: `Lane` in `shaders/rk4.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Lane {
+    pub c: Coeffs<f32>,
+    /// h = T / N.
+    pub h: f32,
+    /// N, steps per forcing period.
+    pub n: u32,
+    /// Offset of this lane's forcing table (2N + 1 entries) in the forcing buffer.
+    pub table: u32,
+    pub _pad: u32,
+}
+
+/// Uniform of a queue's dispatches. WGSL twin: `DispatchParams` in `shaders/rk4.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct DispatchParams {
+    /// Lanes in flight, and steps a lane takes per dispatch.
+    pub lanes: u32,
+    pub steps: u32,
+    /// Periods a point runs (transient + record), and the first one recorded.
+    pub period_end: u32,
+    pub record_from: u32,
+    /// Slots of the hits ring.
+    pub hit_slots: u32,
+    /// Early exit's tolerance ([`crate::engine::settle::SettleRule::eps_f32`]).
+    pub settle_eps: f32,
+    /// Early exit's max period; 0 turns it off.
+    pub settle_max_period: u32,
+    /// Early exit's rounding floor and bound on the error left.
+    pub settle_floor: f32,
+    pub settle_rem: f32,
+    /// Points of the queue.
+    pub points: u32,
+    /// The first sequence number whose ring slot is not free yet.
+    pub limit: u32,
+    /// Positions of a chain (1 when starting fresh), and live lanes per workgroup.
+    pub chain_len: u32,
+    pub group_lanes: u32,
+    pub _pad: [u32; 3],
+}
+
+/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (2N + 1 entries
+/// each) hold at most `max_entries` entries together (a chain's own tables always fit:
+/// `plan` bounds N and the tile's length). Jobs in any order (the queue's are whole chains,
+/// longest first).
+pub(super) fn split_by_forcing(
+    jobs: &[PositionJob],
+    len: usize,
+    max_entries: u64,
+) -> Vec<std::ops::Range<usize>> {
+    let entries_of = |n: &u32| 2 * *n as u64 + 1;
+    let mut out = Vec::new();
+    let (mut start, mut entries) = (0, 0u64);
+    let mut tables = std::collections::HashSet::new();
+    for (c, chain) in jobs.chunks(len).enumerate() {
+        let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
+        let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
+        if entries + more > max_entries && c * len > start {
+            out.push(start..c * len);
+            (start, entries) = (c * len, 0);
+            tables.clear();
+            more = ns.iter().map(entries_of).sum();
+        }
+        entries += more;
+        tables.extend(ns);
+    }
+    if start < jobs.len() {
+        out.push(start..jobs.len());
+    }
+    out
+}
+
+/// Each job's [`Lane`] record, and the forcing tables they index: one per distinct N
+/// (2N + 1 entries), concatenated.
+pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 2]>) {
+    // N -> offset; jobs in any order (the queue's chains run through many N).
+    let mut tables: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+    let mut forcing: Vec<[f32; 2]> = Vec::new();
+    let mut lanes = Vec::with_capacity(jobs.len());
+    for j in jobs {
+        let offset = *tables.entry(j.n).or_insert_with(|| {
+            let off = forcing.len() as u32;
+            let table = ForcingTable::<f32>::new(j.n);
+            forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
+            off
+        });
+        lanes.push(Lane {
+            c: Coeffs::<f32>::new(&j.params),
+            h: (j.params.period() / j.n as f64) as f32,
+            n: j.n,
+            table: offset,
+            _pad: 0,
+        });
+    }
+    (lanes, forcing)
+}
+
+/// Map the first `bytes` of a read buffer, copy them out, unmap. Waits for submission
+/// `until` (the last one writing the buffer), or with `None` for all work on the device.
+pub(super) fn read_mapped(
+    ctx: &GpuContext,
+    buffer: &wgpu::Buffer,
+    bytes: u64,
+    until: Option<wgpu::SubmissionIndex>,
+) -> anyhow::Result<Vec<u8>> {
+    let slice = buffer.slice(..bytes);
+    let (tx, rx) = mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    let wait = match until {
+        Some(idx) => wgpu::PollType::Wait {
+            submission_index: Some(idx),
+            timeout: None,
+        },
+        None => wgpu::PollType::wait_indefinitely(),
+    };
+    ctx.device
+        .poll(wait)
+        .map_err(|e| anyhow::anyhow!("waiting for the GPU: {e}"))?;
+    rx.recv()?
+        .map_err(|e| anyhow::anyhow!("mapping the staging buffer: {e}"))?;
+    let data = slice
+        .get_mapped_range()
+        .map_err(|e| anyhow::anyhow!("reading the staging buffer: {e:?}"))?
+        .to_vec();
+    buffer.unmap();
+    Ok(data)
+}
+
+/// A byte range as a slice index.
+pub(super) fn range(r: &std::ops::Range<u64>) -> std::ops::Range<usize> {
+    r.start as usize..r.end as usize
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// A kernel's bind group: each buffer at its binding.
+pub(super) fn bind_buffers(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    label: &str,
+    buffers: &[(u32, &wgpu::Buffer)],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .map(|&(binding, b)| wgpu::BindGroupEntry {
+            binding,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout,
+        entries: &entries,
+    })
+}
+
+/// The bind group layout of a kernel (its uniform at binding 0, then storage buffers given
+/// as (binding, read-only)) and the pipeline layout of that one group.
+pub(super) fn layouts(
+    device: &wgpu::Device,
+    label: &str,
+    storage: &[(u32, bool)],
+) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
+    let mut entries = vec![wgpu::BindGroupLayoutEntry {
+        binding: 0,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }];
+    entries.extend(storage.iter().map(|&(b, ro)| storage_entry(b, ro)));
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &entries,
+    });
+    let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    (layout, pl)
+}
+
+/// A storage buffer of at least `size` bytes that copies can fill and read.
+pub(super) fn storage_buffer(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
+/// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
+pub(super) fn compute_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    source: &str,
+    entry: &str,
+) -> wgpu::ComputePipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(entry),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
+    });
+    device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry),
+        layout: Some(layout),
+        module: &module,
+        entry_point: Some(entry),
+        compilation_options: Default::default(),
+        cache: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::DIM;
+
+    #[test]
+    fn forcing_split_keeps_a_bucket_within_the_binding() {
+        let job = |n| PositionJob {
+            slot: 0,
+            params: crate::model::Params::SEED,
+            n,
+            start: [0.0; DIM],
+        };
+        let jobs: Vec<PositionJob> = [10, 10, 20, 30, 30, 40].into_iter().map(job).collect();
+        // Tables of 21, 41, 61 and 81 entries.
+        assert_eq!(split_by_forcing(&jobs, 1, 1000), vec![0..6]);
+        assert_eq!(split_by_forcing(&jobs, 1, 70), vec![0..3, 3..5, 5..6]);
+    }
+}
