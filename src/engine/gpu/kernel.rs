@@ -275,7 +275,7 @@ mod tests {
     use crate::model::DIM;
 
     #[test]
-    fn forcing_split_keeps_a_bucket_within_the_binding() {
+    fn forcing_split_keeps_a_queue_within_the_binding() {
         let job = |n| PositionJob {
             slot: 0,
             params: crate::model::Params::SEED,
