@@ -6,9 +6,10 @@ mod common;
 
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
+use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::run::next_start;
-use rotorsweep::engine::Engine;
+use rotorsweep::engine::{Engine, PointRun};
 use rotorsweep::model::Params;
 use rotorsweep::plan::{Plan, StartMode, Tile};
 use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
@@ -214,6 +215,21 @@ fn diverged_lanes_do_not_disturb_others() {
     }
 }
 
+/// `plan`'s runs on the default ring, checked equal, point by point, to its runs on a ring
+/// of one slot per lane in flight (points wait for their slots, slots are reused many times
+/// over).
+fn runs_unchanged_by_a_wrapping_ring(gpu: &mut GpuEngine, plan: &Plan) -> Vec<PointRun> {
+    let n = plan.n_runs();
+    let whole = gpu.run(plan, 0..n).unwrap();
+    gpu.set_ring_per_lane(1);
+    let wrapped = gpu.run(plan, 0..n);
+    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+    for (i, (a, b)) in whole.iter().zip(&wrapped.unwrap()).enumerate() {
+        assert_eq!(a, b, "point {i}");
+    }
+    whole
+}
+
 #[test]
 fn a_ring_that_wraps_gives_the_same_runs() {
     // Points wait for their ring slot and slots are reused many times over when the ring
@@ -226,20 +242,13 @@ fn a_ring_that_wraps_gives_the_same_runs() {
     let gpu = g.as_mut().unwrap();
     let plan = common::grid_plan(["omega=0.6:3:30", "k=0:5:20"], (60, 12, 4));
     let n = plan.n_runs();
-    let whole = gpu.run(&plan, 0..n).unwrap();
-    gpu.set_ring_per_lane(1);
-    let wrapped = gpu.run(&plan, 0..n);
-    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
-    let wrapped = wrapped.unwrap();
+    let whole = runs_unchanged_by_a_wrapping_ring(gpu, &plan);
     let settled = whole.iter().filter(|r| r.settled_at.is_some()).count();
     eprintln!("{n} points, {settled} settled early");
     assert!(
         settled > 0 && settled < n as usize,
         "want a mix, {settled} of {n} settled"
     );
-    for (i, (a, b)) in whole.iter().zip(&wrapped).enumerate() {
-        assert_eq!(a, b, "point {i}");
-    }
 }
 
 #[test]
@@ -254,11 +263,7 @@ fn lyapunov_runs_survive_a_wrapping_ring() {
     let mut plan = common::grid_plan(["omega=0.6:3:20", "k=0:5:12"], (40, 8, 4));
     plan.numerics.lyapunov = true;
     let n = plan.n_runs();
-    let whole = gpu.run(&plan, 0..n).unwrap();
-    gpu.set_ring_per_lane(1);
-    let wrapped = gpu.run(&plan, 0..n);
-    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
-    let wrapped = wrapped.unwrap();
+    let whole = runs_unchanged_by_a_wrapping_ring(gpu, &plan);
     let exponents: Vec<f64> = whole.iter().filter_map(|r| r.lyapunov).collect();
     let spread = exponents.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x))
         - exponents.iter().fold(f64::INFINITY, |m, &x| m.min(x));
@@ -268,9 +273,6 @@ fn lyapunov_runs_survive_a_wrapping_ring() {
     );
     // Nearly every point has one, and they differ: a slot read from the wrong point shows.
     assert!(exponents.len() as u64 >= n * 9 / 10 && spread > 1e-3);
-    for (i, (a, b)) in whole.iter().zip(&wrapped).enumerate() {
-        assert_eq!(a, b, "point {i}");
-    }
 }
 
 #[test]
