@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates results/gpu-engine/RESULTS.md: GPU engine speed on a 64k-point fresh scan (and
-# the same scan on the cpu engine), GPU-vs-rk45 validation on the 32 x 32 acceptance map, and
+# the same scan on the cpu engine, by continuation, and with --lyapunov), GPU-vs-rk45 validation on the 32 x 32 acceptance map, and
 # the seed's continuation K sweep on gpu vs cpu, the dispatch figures of `bench` on this
 # device and the emulated 1024 x 1024 schedule. Run from the repository root:
 #   bash results/gpu-engine/run.sh
@@ -40,6 +40,8 @@ scan fresh-64k cpu "${grid[@]}"
 # The same grid by continuation along Omega: 256 chains, each one lane's on the GPU queue.
 scan continuation-64k gpu "${grid[@]}" --continuation
 scan continuation-64k cpu-f32 "${grid[@]}" --continuation
+# The same grid with the tangent (--lyapunov): the queue's tangent stepping on this device.
+scan lyapunov-64k gpu "${grid[@]}" --lyapunov
 
 echo >&3; echo "## GPU vs rk45, 32 x 32 map (Omega 0.3..3 x K 0..5, mu 0.2, fresh)" >&3; echo >&3
 echo '```' >&3
