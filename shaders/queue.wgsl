@@ -106,7 +106,8 @@ fn ring_store(base: u32, s: State) {
 }
 
 // Job `job`, sequence number `p`, ended with state `s` (the diverged one when st != 0):
-// its final state, then its done words, the tag last.
+// its final state and the stepping file's floats (`point_finished`), then its done words,
+// the tag last.
 fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32) {
     let record = params.period_end - params.record_from;
     let base = ring_base(p) + record * 8u;
