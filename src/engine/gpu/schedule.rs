@@ -74,7 +74,7 @@ const FINAL_BYTES: u64 = STATE_BYTES + CLOCK_BYTES + STATUS_BYTES + LNSUM_BYTES;
 
 /// The dispatches of one submission: `periods` periods of a bucket of `lanes` lanes whose
 /// largest N is `n_max`, in dispatches of [`MAX_STEPS_PER_DISPATCH`] steps.
-pub fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
+fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
     let dispatches = (periods as u64 * n_max as u64).div_ceil(MAX_STEPS_PER_DISPATCH as u64);
     DispatchStats {
         dispatches,
@@ -86,7 +86,7 @@ pub fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
 
 /// Periods of one submission of a bucket: [`SUBMISSION_LANE_STEPS`] over its lanes and
 /// largest N (at least one).
-pub fn piece_periods(lanes: u32, n_max: u32) -> u32 {
+fn piece_periods(lanes: u32, n_max: u32) -> u32 {
     let per_period = lanes as u64 * n_max as u64;
     (SUBMISSION_LANE_STEPS / per_period.max(1)).clamp(1, u32::MAX as u64) as u32
 }
