@@ -46,33 +46,40 @@ pub fn emulated_plan(grid: u32) -> Plan {
 /// (`--lyapunov` runs) and the queue engine (every other run), in tiles of `tile_points`
 /// ([`crate::engine::gpu::schedule`]), every point running its whole transient; with
 /// `sample`, the queue again with each point's work as early exit gives it, measured on a
-/// `sample` x `sample` subgrid ([`early_exit_work`]).
+/// subgrid of `sample` Omega values by all `grid` K values ([`early_exit_work`]); slots
+/// issued counted per `subgroup` lanes.
 pub fn emulate(
     grid: u32,
     lanes: u32,
     tile_points: u64,
     sample: Option<u32>,
+    subgroup: u32,
 ) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
     use crate::engine::gpu::schedule::{buckets, whole_work, work_queue};
     let plan = emulated_plan(grid);
     let mut rows = vec![
         buckets(&plan, lanes, tile_points),
-        work_queue(&plan, lanes, tile_points, &whole_work(&plan)),
+        work_queue(&plan, lanes, tile_points, &whole_work(&plan), subgroup),
     ];
     if let Some(k) = sample {
         let work = early_exit_work(&plan, k)?;
-        let mut q = work_queue(&plan, lanes, tile_points, &work);
-        q.work = format!("early exit, measured on a {k} x {k} cpu-f32 subgrid");
+        let mut q = work_queue(&plan, lanes, tile_points, &work, subgroup);
+        q.work = format!("early exit, measured on a {k} x {grid} cpu-f32 subgrid");
         rows.push(q);
     }
     Ok(rows)
 }
 
-/// Each point's lane-steps with early exit on, estimated by running a `k` x `k` subgrid of
-/// `plan` (same ranges) on `cpu-f32`, the GPU kernel's CPU twin, and giving every
-/// point the periods of its nearest subgrid point (times its own N).
+/// Each point's lane-steps with early exit on, estimated by running a subgrid of `plan` on
+/// `cpu-f32`, the GPU kernel's CPU twin: `k` values of the first axis (Omega) and every
+/// value of the others, each point given the periods of the subgrid point nearest along the
+/// first axis (times its own N). The other axes stay whole because neighbours in a subgroup
+/// are points of one N, so of one Omega, and consecutive along K: a subgrid coarse in K would
+/// give a subgroup's lanes the same work and hide how far apart their ends are.
 pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
-    let mut sub = Plan::new(plan.axes.iter().map(|a| a.subsample(k)).collect());
+    let mut axes = plan.axes.clone();
+    axes[0] = axes[0].subsample(k);
+    let mut sub = Plan::new(axes);
     sub.params = plan.params;
     sub.numerics = plan.numerics;
     sub.numerics.early_exit = true;
@@ -82,17 +89,14 @@ pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
         let p = plan.point_params(i);
         crate::integrate::rk4::steps_per_period(p.period(), plan.numerics.max_step) as u64
     };
+    let full = (plan.axes[0].count - 1).max(1) as u64;
     Ok((0..plan.n_points())
         .map(|i| {
             let c = plan.coords(i);
-            let (mut j, mut stride) = (0u64, 1u64);
-            for (a, axis) in plan.axes.iter().enumerate() {
-                let full = (axis.count - 1).max(1) as u64;
-                let near = (c[a] as u64 * (k as u64 - 1) + full / 2) / full;
-                j += near * stride;
-                stride *= k as u64;
-            }
-            periods[j as usize] * n(i)
+            let near = (c[0] as u64 * (k as u64 - 1) + full / 2) / full;
+            // Index i with its first coordinate replaced: the other axes are the same.
+            let rest = i / plan.axes[0].count as u64;
+            periods[(rest * k as u64 + near) as usize] * n(i)
         })
         .collect())
 }
@@ -100,19 +104,26 @@ pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
 /// The emulated schedules as a Markdown table.
 pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> String {
     let mut s = String::from(
-        "| design | work per point | lanes cap | points | dispatches | lane utilisation | \
+        "| design | work per point | lanes cap | points | dispatches | lane utilisation \
+         (subgroup slots) | occupancy (all lanes' slots) | \
          mean lanes in flight | mean busy lanes | max lanes in flight | readback B / lane-step |\n\
-         |---|---|---|---|---|---|---|---|---|---|\n",
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
+        let sub = match r.subgroup {
+            0 => "(as occupancy)".to_string(),
+            w => format!("({w} lanes)"),
+        };
         s += &format!(
-            "| {} | {} | {} | {} | {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",
+            "| {} | {} | {} | {} | {} | {:.1} % {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",
             r.design,
             r.work,
             r.lanes_cap,
             r.points,
             r.dispatches,
             100.0 * r.lane_utilisation,
+            sub,
+            100.0 * r.occupancy,
             r.mean_lanes_in_flight,
             r.mean_busy_lanes,
             r.max_lanes_in_flight,

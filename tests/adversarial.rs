@@ -905,6 +905,14 @@ fn cases() -> Vec<Case> {
             needle: "--sample-early-exit 100: allowed 2..=64",
         },
         Case {
+            what: "bench --emulate --subgroup 0",
+            on: On::Fresh,
+            args: &["bench", "--emulate", "--subgroup", "0"],
+            prep: nothing,
+            code: 2,
+            needle: "--subgroup 0: allowed 1..=128",
+        },
+        Case {
             what: "bench: --points 2",
             on: On::Fresh,
             args: &["bench", "--points", "2"],

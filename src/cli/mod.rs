@@ -145,9 +145,14 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1 << 18, requires = "emulate")]
     pub tile_points: u64,
     /// With --emulate: also schedule the queue with each point's work as early exit gives
-    /// it, measured by integrating a K x K subgrid of the map on cpu-f32.
+    /// it, measured by integrating a subgrid of K Omega values by every K value of the map on
+    /// cpu-f32.
     #[arg(long, value_name = "K", requires = "emulate")]
     pub sample_early_exit: Option<u32>,
+    /// With --emulate: lanes of a subgroup, the unit a SIMT device issues for (32: an
+    /// NVIDIA warp; 64: an AMD wave64).
+    #[arg(long, default_value_t = 32, requires = "emulate")]
+    pub subgroup: u32,
 }
 
 #[derive(Debug, Args)]

@@ -49,11 +49,15 @@ fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
             return Err(bad("--sample-early-exit", k as u64, 2, a.grid as u64).into());
         }
     }
+    if !(1..=128).contains(&a.subgroup) {
+        return Err(bad("--subgroup", a.subgroup as u64, 1, 128).into());
+    }
     let rows = rotorsweep::bench::emulate(
         a.grid,
         a.lanes_in_flight,
         a.tile_points,
         a.sample_early_exit,
+        a.subgroup,
     )?;
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;

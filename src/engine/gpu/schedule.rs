@@ -13,10 +13,17 @@
 //! its point ends), for work per point either the whole transient or as measured with
 //! early exit (by `bench --emulate --sample-early-exit`).
 //!
-//! Figures: lane utilisation = useful lane-steps / lane-step slots issued (a lane past the
-//! end of its work idles through the rest of a dispatch); lanes in flight per dispatch; and
-//! readback bytes per useful lane-step (hits and status words of each recorded chunk, and
-//! the final states).
+//! Figures: lane utilisation = useful lane-steps / lane-step slots issued. A SIMT device
+//! issues an instruction for a whole subgroup (a warp of 32 on NVIDIA, a wave of 32 or 64 on
+//! AMD) while any of its lanes is live, and nothing for a subgroup whose lanes have all
+//! returned, which is what a queue lane does once the queue is empty. So the slots issued are
+//! the subgroup's width times the steps of its longest-lived lane, summed over subgroups
+//! (`subgroup_slots`; in the bucket engine every lane of a bucket runs to the bucket's end,
+//! so there the two counts agree). Beside it, `occupancy` = useful lane-steps over every lane
+//! in flight in every dispatch: how full the device is over the whole run, which the queue
+//! cannot raise past the bound that its longest point sets (`docs/performance.md`). Also
+//! lanes in flight per dispatch, and readback bytes per useful lane-step (hits and status
+//! words of each recorded chunk, and the final states).
 
 use serde::Serialize;
 
@@ -107,8 +114,17 @@ pub struct Emulated {
     pub points: u64,
     pub dispatches: u64,
     pub useful_lane_steps: u64,
+    /// Lanes in flight x steps of every dispatch.
     pub lane_slots: u64,
+    /// Width of a subgroup, the unit a SIMT device issues instructions for.
+    pub subgroup: u32,
+    /// Slots issued: for each subgroup, its width x the steps until its last lane's work
+    /// ends.
+    pub subgroup_slots: u64,
+    /// Useful lane-steps / `subgroup_slots`: the issue's lane utilisation.
     pub lane_utilisation: f64,
+    /// Useful lane-steps / `lane_slots`.
+    pub occupancy: f64,
     pub mean_lanes_in_flight: f64,
     pub max_lanes_in_flight: u64,
     /// Mean over dispatches of the lanes with a point at the dispatch's start (the rest
@@ -128,6 +144,7 @@ impl Emulated {
         s: DispatchStats,
         max_lanes: u64,
     ) -> Self {
+        let occupancy = useful as f64 / s.lane_slots.max(1) as f64;
         Emulated {
             design,
             lanes_cap,
@@ -135,7 +152,10 @@ impl Emulated {
             dispatches: s.dispatches,
             useful_lane_steps: useful,
             lane_slots: s.lane_slots,
-            lane_utilisation: useful as f64 / s.lane_slots.max(1) as f64,
+            subgroup: 0,
+            subgroup_slots: s.lane_slots,
+            lane_utilisation: occupancy,
+            occupancy,
             mean_lanes_in_flight: s.lanes as f64 / s.dispatches.max(1) as f64,
             max_lanes_in_flight: max_lanes,
             mean_busy_lanes: s.lanes as f64 / s.dispatches.max(1) as f64,
@@ -217,30 +237,52 @@ pub fn whole_work(plan: &Plan) -> Vec<u64> {
     steps(plan).iter().map(|&n| n as u64 * periods).collect()
 }
 
+/// Each lane's last finishing step when `lanes` lanes work through the points `order` with
+/// lane-steps `work`, the next point going to the lane that frees first (the lowest-numbered
+/// one among those that free together, as a subgroup's atomics claim in lane order).
+fn lane_finish(order: &[usize], lanes: usize, work: &[u64]) -> Vec<u64> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut free: BinaryHeap<Reverse<(u64, usize)>> = (0..lanes).map(|l| Reverse((0, l))).collect();
+    let mut finish = vec![0u64; lanes];
+    for &i in order {
+        let Reverse((t, l)) = free.pop().expect("lanes");
+        finish[l] = t + work[i];
+        free.push(Reverse((finish[l], l)));
+    }
+    finish
+}
+
 /// The queue engine as built (`queue.rs`): each tile of `tile_points` points one queue,
 /// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
 /// as its own ends ([`super::MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
-/// dispatch); `work` is each point's lane-steps ([`whole_work`], or measured with early
-/// exit). Readback: each point's hits and final state, and its done words.
-pub fn work_queue(plan: &Plan, lanes_cap: u32, tile_points: u64, work: &[u64]) -> Emulated {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
+/// dispatch, a lane with nothing left returning at once); `work` is each point's lane-steps
+/// ([`whole_work`], or measured with early exit); slots issued counted per `subgroup`
+/// lanes. Readback: each point's hits and final state, and its done words.
+pub fn work_queue(
+    plan: &Plan,
+    lanes_cap: u32,
+    tile_points: u64,
+    work: &[u64],
+    subgroup: u32,
+) -> Emulated {
     let n_all = steps(plan);
     let step = MAX_STEPS_PER_DISPATCH as u64;
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
+    let mut subgroup_slots = 0u64;
     let tile = tile_points.max(1) as usize;
     for start in (0..n_all.len()).step_by(tile) {
         let end = (start + tile).min(n_all.len());
         let mut order: Vec<usize> = (start..end).collect();
-        order.sort_by_key(|&i| Reverse(n_all[i]));
+        order.sort_by_key(|&i| std::cmp::Reverse(n_all[i]));
         let lanes = (lanes_cap as usize).min(order.len()).max(1);
-        // Each lane's finishing step; the next point goes to the lane that frees first.
-        let mut free: BinaryHeap<Reverse<u64>> = (0..lanes).map(|_| Reverse(0)).collect();
-        for &i in &order {
-            let Reverse(t) = free.pop().expect("lanes");
-            free.push(Reverse(t + work[i]));
-        }
-        let mut finish: Vec<u64> = free.into_iter().map(|r| r.0).collect();
+        let mut finish = lane_finish(&order, lanes, work);
+        // A subgroup is issued until its last lane's work ends (the hardware allocates
+        // a whole subgroup for a partial one).
+        subgroup_slots += finish
+            .chunks(subgroup.max(1) as usize)
+            .map(|g| g.iter().max().copied().unwrap_or(0) * subgroup as u64)
+            .sum::<u64>();
         finish.sort_unstable();
         let dispatches = finish.last().copied().unwrap_or(0).div_ceil(step);
         busy += (0..dispatches)
@@ -263,6 +305,9 @@ pub fn work_queue(plan: &Plan, lanes_cap: u32, tile_points: u64, work: &[u64]) -
         max_lanes,
     );
     e.mean_busy_lanes = busy as f64 / total.dispatches.max(1) as f64;
+    e.subgroup = subgroup;
+    e.subgroup_slots = subgroup_slots;
+    e.lane_utilisation = e.useful_lane_steps as f64 / subgroup_slots.max(1) as f64;
     e
 }
 
@@ -300,21 +345,24 @@ mod tests {
             "{b:?}"
         );
         let w = whole_work(&p);
-        let q = work_queue(&p, 256, 1 << 18, &w);
+        let q = work_queue(&p, 256, 1 << 18, &w, 32);
         assert_eq!(q.useful_lane_steps, b.useful_lane_steps);
         assert_eq!(q.max_lanes_in_flight, 256);
-        assert!(q.lane_utilisation > 0.9, "{q:?}");
+        assert!(q.lane_utilisation > 0.9 && q.occupancy > 0.9, "{q:?}");
         // One lane per point: nothing to balance, the longest point (Omega = 0.05, N 100
-        // times Omega = 5's) holds the dispatches while the other lanes idle.
-        let one = work_queue(&p, 1 << 20, 1 << 18, &w);
-        assert!(one.lane_utilisation < 0.2, "{one:?}");
+        // times Omega = 5's) holds the dispatches while the other lanes idle, so the device
+        // is mostly empty; but neighbours in a subgroup have the same N and end together,
+        // so the subgroups still issued use their slots.
+        let one = work_queue(&p, 1 << 20, 1 << 18, &w, 32);
+        assert!(one.occupancy < 0.2, "{one:?}");
+        assert!(one.lane_utilisation > 0.95, "{one:?}");
         assert!(
             one.mean_busy_lanes < 0.2 * one.mean_lanes_in_flight,
             "{one:?}"
         );
         // Tiles are queues of their own: one point a lane per tile is as bad.
-        let tiled = work_queue(&p, 256, 256, &w);
-        assert!(tiled.lane_utilisation < 0.2, "{tiled:?}");
+        let tiled = work_queue(&p, 256, 256, &w, 32);
+        assert!(tiled.occupancy < 0.2, "{tiled:?}");
         // Work as measured with early exit: short points fill in around long ones (with
         // points enough per lane that the longest is shorter than a lane's share).
         let settled: Vec<u64> = w
@@ -322,7 +370,13 @@ mod tests {
             .enumerate()
             .map(|(i, &x)| if i % 7 == 0 { x } else { x / 10 })
             .collect();
-        let e = work_queue(&p, 64, 1 << 18, &settled);
+        let e = work_queue(&p, 64, 1 << 18, &settled, 32);
+        // One point a lane: one long lane in seven keeps its subgroup issued while the
+        // others idle, so the subgroup count sees what a count of live lanes would not.
+        let diverged = work_queue(&p, 1 << 20, 1 << 18, &settled, 32);
+        assert!(diverged.lane_utilisation < 0.4, "{diverged:?}");
+        let lanes_only = work_queue(&p, 1 << 20, 1 << 18, &settled, 1);
+        assert!(lanes_only.lane_utilisation > 0.99, "{lanes_only:?}");
         assert!(e.lane_utilisation > 0.9, "{e:?}");
     }
 }
