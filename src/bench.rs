@@ -111,8 +111,8 @@ pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> Str
     );
     for r in rows {
         let sub = match r.subgroup {
-            0 => "(as occupancy)".to_string(),
-            w => format!("({w} lanes)"),
+            None => "(as occupancy)".to_string(),
+            Some(w) => format!("({w} lanes)"),
         };
         s += &format!(
             "| {} | {} | {} | {} | {} | {:.1} % {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",

@@ -116,8 +116,9 @@ pub struct Emulated {
     pub useful_lane_steps: u64,
     /// Lanes in flight x steps of every dispatch.
     pub lane_slots: u64,
-    /// Width of a subgroup, the unit a SIMT device issues instructions for.
-    pub subgroup: u32,
+    /// Width of a subgroup, the unit a SIMT device issues instructions for (none for the
+    /// buckets, whose lanes all run to their bucket's end, so every lane slot is issued).
+    pub subgroup: Option<u32>,
     /// Slots issued: for each subgroup, its width x the steps until its last lane's work
     /// ends.
     pub subgroup_slots: u64,
@@ -143,8 +144,10 @@ impl Emulated {
         useful: u64,
         s: DispatchStats,
         max_lanes: u64,
+        issued: Option<(u32, u64)>,
     ) -> Self {
         let occupancy = useful as f64 / s.lane_slots.max(1) as f64;
+        let subgroup_slots = issued.map_or(s.lane_slots, |(_, slots)| slots);
         Emulated {
             design,
             lanes_cap,
@@ -152,9 +155,9 @@ impl Emulated {
             dispatches: s.dispatches,
             useful_lane_steps: useful,
             lane_slots: s.lane_slots,
-            subgroup: 0,
-            subgroup_slots: s.lane_slots,
-            lane_utilisation: occupancy,
+            subgroup: issued.map(|(width, _)| width),
+            subgroup_slots,
+            lane_utilisation: useful as f64 / subgroup_slots.max(1) as f64,
             occupancy,
             mean_lanes_in_flight: s.lanes as f64 / s.dispatches.max(1) as f64,
             max_lanes_in_flight: max_lanes,
@@ -204,6 +207,7 @@ pub fn buckets(plan: &Plan, lanes_cap: u32, tile_points: u64) -> Emulated {
         useful,
         total,
         max_lanes,
+        None,
     )
 }
 
@@ -303,11 +307,9 @@ pub fn work_queue(
         useful,
         total,
         max_lanes,
+        Some((subgroup, subgroup_slots)),
     );
     e.mean_busy_lanes = busy as f64 / total.dispatches.max(1) as f64;
-    e.subgroup = subgroup;
-    e.subgroup_slots = subgroup_slots;
-    e.lane_utilisation = e.useful_lane_steps as f64 / subgroup_slots.max(1) as f64;
     e
 }
 
