@@ -63,7 +63,10 @@ fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
     let fy = fma(c.alpha * yj, fxpm.x + fxpm.y, fypm.x - fypm.y);
 
     // Auxiliary bearing contact; direction cosines from x/rho, y/rho (never atan(y/x)).
-    // Branch-free as in the Rust twin: penetration clamped at zero, rho kept off zero.
+    // Branch-free as the Rust twin's `contact`: penetration clamped at zero, rho kept off
+    // zero. The twin skips it where every lane is out of contact (the forces are zero
+    // either way); here it always runs: on lavapipe that branch was no faster and changed
+    // the bits (docs/performance.md, "Skipping the contact").
     let rho = sqrt(fma(xj, xj, yj * yj));
     let pen = max(rho - c.clearance, 0.0);
     let inv_rho = 1.0 / max(rho, 1e-30);

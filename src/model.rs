@@ -36,6 +36,9 @@ pub trait Real:
     /// bits: the processor's FMA instruction where the caller runs under [`with_fma`] (or the
     /// target has it), the C library's exact `fma` otherwise.
     fn mul_add(self, a: Self, b: Self) -> Self;
+    /// Whether `self > other` in any lane (the one comparison `rhs` branches on: a branch
+    /// skipped only when every lane agrees keeps the lanes in lockstep).
+    fn any_gt(self, other: Self) -> bool;
 }
 
 /// Run `f` compiled for the processor's fused multiply-add when it has one (x86-64 checks at
@@ -85,6 +88,10 @@ macro_rules! real_float {
             #[inline(always)]
             fn mul_add(self, a: Self, b: Self) -> Self {
                 <$t>::mul_add(self, a, b)
+            }
+            #[inline(always)]
+            fn any_gt(self, o: Self) -> bool {
+                self > o
             }
         }
     };
@@ -401,6 +408,34 @@ fn magnet_pair<T: Real>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
     (c.c_mag * qp * qp, c.c_mag * qm * qm)
 }
 
+/// Whether any lane at `rho2 = xJ^2 + yJ^2` may be in contact with a nonzero force: false
+/// only where [`contact`] gives exactly zero in every lane (K = 0, or rho well inside c_a).
+#[inline(always)]
+fn may_touch<T: Real>(c: &Coeffs<T>, rho2: T) -> bool {
+    let near = c.clearance * c.clearance * T::splat(0.999);
+    (c.k * rho2).any_gt(c.k * near)
+}
+
+/// The auxiliary bearing's force on the journal at `rho2 = xJ^2 + yJ^2`: piecewise-linear
+/// contact with Coulomb friction. Direction cosines come from x/rho and y/rho (never
+/// atan(y/x), which loses the quadrant). Written without a branch so SIMD lanes and GPU
+/// invocations run it alike: the penetration is clamped at zero, which zeroes both forces
+/// out of contact (exactly, as the branch would), and rho is kept off zero so the cosines
+/// stay finite there.
+#[inline(always)]
+fn contact<T: Real>(c: &Coeffs<T>, xj: T, yj: T, rho2: T) -> (T, T) {
+    let rho = rho2.sqrt();
+    let pen = (rho - c.clearance).max(T::splat(0.0));
+    let inv_rho = T::splat(1.0) / rho.max(T::splat(1e-30));
+    let cos_psi = xj * inv_rho;
+    let sin_psi = yj * inv_rho;
+    let fn_ = c.k * pen;
+    let ft = c.mu_k * pen;
+    let fax = ft.mul_add(sin_psi, -(fn_ * cos_psi));
+    let fay = (-fn_).mul_add(sin_psi, -(ft * cos_psi));
+    (fax, fay)
+}
+
 /// The right-hand side `s' = f(s)` at forcing phase `(cos Omega tau, sin Omega tau)`.
 ///
 /// Signs exactly as in MODEL.md (including `+ alpha` coupling and the friction direction).
@@ -415,20 +450,18 @@ pub fn rhs<T: Real>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<
     let fx = (c.alpha * xj).mul_add(fyp + fym, fxp - fxm);
     let fy = (c.alpha * yj).mul_add(fxp + fxm, fyp - fym);
 
-    // Auxiliary bearing: piecewise-linear contact with Coulomb friction. Direction cosines
-    // come from x/rho and y/rho (never atan(y/x), which loses the quadrant). Written without
-    // a branch so SIMD lanes and GPU invocations run it alike: the penetration is clamped at
-    // zero, which zeroes both forces out of contact (exactly, as the branch would), and rho
-    // is kept off zero so the cosines stay finite there.
-    let rho = xj.mul_add(xj, yj * yj).sqrt();
-    let pen = (rho - c.clearance).max(T::splat(0.0));
-    let inv_rho = T::splat(1.0) / rho.max(T::splat(1e-30));
-    let cos_psi = xj * inv_rho;
-    let sin_psi = yj * inv_rho;
-    let fn_ = c.k * pen;
-    let ft = c.mu_k * pen;
-    let fax = ft.mul_add(sin_psi, -(fn_ * cos_psi));
-    let fay = (-fn_).mul_add(sin_psi, -(ft * cos_psi));
+    // Auxiliary bearing: piecewise-linear contact with Coulomb friction, whose forces are
+    // exactly zero out of contact or where K = 0, so the contact's square root and division
+    // are skipped when every lane is out of it (docs/performance.md, "Skipping the
+    // contact": -12 % on the seed's K sweep in `cpu-f32`). The test
+    // is conservative (rho^2 against 0.999 c^2: rounding cannot hide a contact from it), so
+    // a skipped step computes the same bits as one that runs `contact`.
+    let rho2 = xj.mul_add(xj, yj * yj);
+    let (fax, fay) = if may_touch(c, rho2) {
+        contact(c, xj, yj, rho2)
+    } else {
+        (T::splat(0.0), T::splat(0.0))
+    };
 
     let dx = xd - xj;
     let dy = yd - yj;
@@ -528,6 +561,44 @@ mod tests {
         p.mu = 0.0;
         let b = rhs(&Coeffs::<f64>::new(&p), 1.0, 0.0, &s);
         assert_eq!(a, b);
+    }
+
+    /// Where `rhs` skips `contact`, running it would have given exactly zero forces, so the
+    /// skip changes no bit: checked in f32 and f64 on 801 radii within 0.1 % of the
+    /// clearance (where rounding could hide a contact from a test that is not conservative),
+    /// in 64 directions, and with K = 0 (nothing ever runs) and K = 1e-6.
+    fn skipped_contact_is_exactly_zero<T: Real + num_traits::Float + std::fmt::Debug>() {
+        let mut p = Params::SEED;
+        for k in [0.0, 1e-6, 2.5, 5.0] {
+            p.k = k;
+            let c = Coeffs::<T>::new(&p);
+            let (mut skipped, mut ran) = (0, 0);
+            for a in 0..64 {
+                let psi = a as f64 * std::f64::consts::TAU / 64.0 + 0.01;
+                for i in -400..=400 {
+                    let rho = p.clearance * (1.0 + i as f64 * 2.5e-6);
+                    let (xj, yj) = (T::splat(rho * psi.cos()), T::splat(rho * psi.sin()));
+                    let rho2 = Real::mul_add(xj, xj, yj * yj);
+                    let (fax, fay) = contact(&c, xj, yj, rho2);
+                    if may_touch(&c, rho2) {
+                        ran += 1;
+                    } else {
+                        skipped += 1;
+                        assert!(fax == T::zero() && fay == T::zero(), "{k} {rho}: {fax:?}");
+                    }
+                }
+            }
+            assert!(
+                skipped > 0 && (k == 0.0 || ran > 0),
+                "{k}: {skipped} / {ran}"
+            );
+        }
+    }
+
+    #[test]
+    fn skipped_contact_is_exactly_zero_f32_f64() {
+        skipped_contact_is_exactly_zero::<f32>();
+        skipped_contact_is_exactly_zero::<f64>();
     }
 
     #[test]

@@ -8,7 +8,9 @@
 //!
 //! Every lane computes exactly the scalar operations of [`crate::model::rhs`] and
 //! [`crate::integrate::rk4::step`] in the same order — Rust never fuses a multiply and an add
-//! on its own — so the results are bit-for-bit those of the scalar code (tested). Lanes of a
+//! on its own — so the results are bit-for-bit those of the scalar code (tested). A group
+//! runs the contact where any of its lanes needs it; where the scalar code skips it, its
+//! forces are exactly zero either way (`model::rhs`). Lanes of a
 //! group share N (steps per period), hence the forcing table; each has its own coefficients
 //! and step. A lane that diverges is frozen (its slot reset to a benign state so it cannot
 //! slow the others with infinities) and reported as the scalar engine would. Divergence is
@@ -90,6 +92,14 @@ impl<T: Real, const L: usize> Real for Lanes<T, L> {
             r[i] = self.0[i].mul_add(a.0[i], b.0[i]);
         }
         Lanes(r)
+    }
+    #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        let mut any = false;
+        for i in 0..L {
+            any |= self.0[i].any_gt(o.0[i]);
+        }
+        any
     }
 }
 

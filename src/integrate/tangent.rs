@@ -116,6 +116,11 @@ impl<T: Real + PartialOrd> Real for Dual<T> {
             d: self.v.mul_add(a.d, self.d.mul_add(a.v, b.d)),
         }
     }
+    /// On the value alone: out of contact the derivative of the clamped force is zero too.
+    #[inline(always)]
+    fn any_gt(self, o: Self) -> bool {
+        self.v.any_gt(o.v)
+    }
 }
 
 /// Running Benettin sum.
