@@ -14,8 +14,9 @@ fn point_finished(lane: u32, base: u32) {}
 // Steps from `s` at step `j0` of period `period`, to the period's end or until `budget`
 // (decremented per step) runs out. The loop holds the step and its two tests only, the
 // period's hit stored by the caller (period-end work in rk4_lockstep's step loop had cost
-// lavapipe 1.7x). A step's end phase is the next one's start: two table reads per step, not
-// three. Together these took a third of the kernel's CPU time on lavapipe
+// lavapipe 1.7x). A step's end phase is the next one's start, so a step reads one texel
+// (its middle and end phases), not three table entries. Together these took a third of the
+// kernel's CPU time on lavapipe, and the texel instead of storage reads 2.x more
 // (docs/performance.md).
 fn advance(lane: u32, ln: Lane, s0: State, j0: u32, period: u32, budget: ptr<function, u32>) -> Advanced {
     let half_h = ln.h / 2.0;
@@ -24,11 +25,11 @@ fn advance(lane: u32, ln: Lane, s0: State, j0: u32, period: u32, budget: ptr<fun
     var j = j0;
     var st = 0u;
     var ended = false;
-    var f0 = forcing[ln.table + 2u * j];
+    var f0 = forcing_start(ln.table, j);
     for (; *budget > 0u; *budget = *budget - 1u) {
-        let m = ln.table + 2u * j;
-        let f1 = forcing[m + 1u];
-        let f2 = forcing[m + 2u];
+        let f = forcing_step(ln.table + j);
+        let f1 = f.xy;
+        let f2 = f.zw;
         s = rk4_step_at(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, s);
         f0 = f2;
         if (is_diverged(s)) {

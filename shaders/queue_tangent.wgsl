@@ -37,11 +37,11 @@ fn advance(lane: u32, ln: Lane, s0: State, j0: u32, period: u32, budget: ptr<fun
     var j = j0;
     var st = 0u;
     var ended = false;
-    var f0 = forcing[ln.table + 2u * j];
+    var f0 = forcing_start(ln.table, j);
     for (; *budget > 0u; *budget = *budget - 1u) {
-        let m = ln.table + 2u * j;
-        let f1 = forcing[m + 1u];
-        let f2 = forcing[m + 2u];
+        let f = forcing_step(ln.table + j);
+        let f1 = f.xy;
+        let f2 = f.zw;
         s = drk4_step(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, s);
         f0 = f2;
         if (is_diverged(values(s))) {

@@ -6,8 +6,8 @@
 // driver `src/engine/run.rs` (transient, then recorded periods, divergence), run in
 // f32 by the `cpu-f32` engine. Same stage order, same update expression
 // `y + h/6 (k1 + 2 k2 + 2 k3 + k4)`, same forcing table: the phase at half step m of a period
-// is pi m / N, read from the lane's table at `forcing[table + m]`, indexed by the lane's
-// integer step counter `j` — never from an accumulated float time.
+// is pi m / N, read from the lane's table in the `forcing` texture (`forcing_step`), indexed
+// by the lane's integer step counter `j` — never from an accumulated float time.
 //
 // Each lane carries its own clock (step j within the period, period index) and its own N and
 // h = T / N, so its section hits land exactly on period boundaries.
@@ -54,18 +54,36 @@ struct DispatchParams {
 // Bindings 1 and 5 were the removed lockstep kernel's (per-lane records, status words):
 // the queue keeps its records in `jobs` and a point's status in its ring slot.
 @group(0) @binding(0) var<uniform> params: DispatchParams;
-@group(0) @binding(2) var<storage, read> forcing: array<vec2<f32>>;
+// Each lane's forcing table, N texels from texel `Lane::table`, FORCING_WIDTH to a row:
+// texel j holds step j's phases at its middle and end, (cos, sin) twice. A texture, not a
+// storage array: on lavapipe a storage read at a per-lane index is a loop over the lanes,
+// a texel fetch is vector code (docs/performance.md). Rust twin: `kernel::lane_records`.
+@group(0) @binding(2) var forcing: texture_2d<f32>;
+const FORCING_WIDTH: u32 = 2048u;
+const FORCING_SHIFT: u32 = 11u;
 @group(0) @binding(3) var<storage, read_write> state: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read_write> clock: array<vec4<u32>>;
 @group(0) @binding(6) var<storage, read_write> hits: array<f32>;
+
+// Texel `t` of the forcing texture: a step's (cos, sin) at its middle, then at its end.
+fn forcing_step(t: u32) -> vec4<f32> {
+    return textureLoad(forcing, vec2<u32>(t & (FORCING_WIDTH - 1u), t >> FORCING_SHIFT), 0);
+}
+
+// The phase at the start of step `j` of the table at texel `table`: the previous step's
+// end, or (1, 0) at a period's start (`ForcingTable` entry 0, cos 0 and sin 0).
+fn forcing_start(table: u32, j: u32) -> vec2<f32> {
+    let prev = forcing_step(table + max(j, 1u) - 1u).zw;
+    return select(prev, vec2<f32>(1.0, 0.0), j == 0u);
+}
 
 fn axpy(a: f32, x: State, y: State) -> State {
     return State(fma(vec4<f32>(a), x.pos, y.pos), fma(vec4<f32>(a), x.vel, y.vel));
 }
 
-// One RK4 step from `s`, the forcing at the step's start, middle and end given
-// (`forcing[m]`, `[m + 1]`, `[m + 2]` for step m / 2 of the lane's table; the caller carries
-// the end's to the next step): the twin of `integrate::rk4::step`.
+// One RK4 step from `s`, the forcing at the step's start, middle and end given (table
+// entries 2j, 2j + 1 and 2j + 2 for step j; the caller carries the end's to the next
+// step): the twin of `integrate::rk4::step`.
 fn rk4_step_at(
     c: Coeffs,
     f0: vec2<f32>,

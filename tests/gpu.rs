@@ -463,15 +463,16 @@ fn chains_as_lanes_carry_their_state_as_the_host_would() {
 const DRHS_TOL: f32 = 1e-5;
 
 /// A probe kernel appended to the tangent shader: `drhs` of lane i's coefficients at phase
-/// `forcing[i]` and dual state (state, tangent) i, values then derivatives into `hits`.
+/// `probe_phase[i]` and dual state (state, tangent) i, values then derivatives into `hits`.
 const DRHS_PROBE: &str = "
 @group(0) @binding(1) var<storage, read> probe_lanes: array<Lane>;
+@group(0) @binding(12) var<storage, read> probe_phase: array<vec2<f32>>;
 
 @compute @workgroup_size(1)
 fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
     let d = dual_of(State(state[2u * i], state[2u * i + 1u]), tangent[2u * i], tangent[2u * i + 1u]);
-    let f = drhs(probe_lanes[i].c, forcing[i], d);
+    let f = drhs(probe_lanes[i].c, probe_phase[i], d);
     for (var k = 0u; k < 8u; k = k + 1u) {
         hits[16u * i + k] = f.s[k].x;
         hits[16u * i + 8u + k] = f.s[k].y;
@@ -549,7 +550,7 @@ fn drhs_matches_the_dual_rhs_of_model_rs() {
     };
     let bufs = [
         (1, storage(bytemuck::cast_slice(&lanes))),
-        (2, storage(bytemuck::cast_slice(&forcing))),
+        (12, storage(bytemuck::cast_slice(&forcing))),
         (3, storage(bytemuck::cast_slice(&states))),
         (6, storage(&vec![0u8; n * 16 * 4])),
         (7, storage(bytemuck::cast_slice(&tangents))),

@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use rotorsweep::engine::gpu::{
-    DispatchParams, Job, Lane, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE, SHADER_SOURCE,
-    TANGENT_SHADER_SOURCE,
+    DispatchParams, Job, Lane, FORCING_WIDTH, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE,
+    SHADER_SOURCE, TANGENT_SHADER_SOURCE,
 };
 use rotorsweep::model::Coeffs;
 
@@ -73,6 +73,28 @@ fn every_shader_validates() {
         }
     }
     assert!(n >= 6, "found only {n} shaders");
+}
+
+/// The value of the WGSL `const` `name` (a u32 literal).
+fn wgsl_u32_const(module: &naga::Module, name: &str) -> u32 {
+    let (_, c) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("const {name} not found in the shader"));
+    match module.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => v,
+        ref e => panic!("const {name} is {e:?}, not a u32 literal"),
+    }
+}
+
+#[test]
+fn forcing_texture_rows_match_wgsl() {
+    // The host lays the tables out FORCING_WIDTH texels to a row; the shader splits a
+    // texel index with a mask and a shift, so the width must be 2^shift on both sides.
+    let m = parse_and_validate("queue source", QUEUE_SHADER_SOURCE);
+    assert_eq!(wgsl_u32_const(&m, "FORCING_WIDTH"), FORCING_WIDTH);
+    assert_eq!(1 << wgsl_u32_const(&m, "FORCING_SHIFT"), FORCING_WIDTH);
 }
 
 #[test]

@@ -44,7 +44,7 @@ pub struct Lane {
     pub h: f32,
     /// N, steps per forcing period.
     pub n: u32,
-    /// Offset of this lane's forcing table (2N + 1 entries) in the forcing buffer.
+    /// The first texel of this lane's forcing table (N texels) in the forcing texture.
     pub table: u32,
     pub _pad: u32,
 }
@@ -78,23 +78,28 @@ pub struct DispatchParams {
     pub _pad: [u32; 3],
 }
 
-/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (2N + 1 entries
-/// each) hold at most `max_entries` entries together (a chain's own tables always fit:
-/// `plan` bounds N and the tile's length). Jobs in any order (the queue's are whole chains,
+/// Texels per row of the forcing texture: a power of two (the shader splits a texel index
+/// with a mask and a shift, not a division), and within every adapter's
+/// `max_texture_dimension_2d` (2048 in wgpu's downlevel limits).
+pub const FORCING_WIDTH: u32 = 2048;
+
+/// Cut whole chains of `len` jobs into runs whose distinct forcing tables (N texels each)
+/// hold at most `max_texels` texels together (a chain's own tables always fit: `plan`
+/// bounds N and the tile's length). Jobs in any order (the queue's are whole chains,
 /// longest first).
 pub(super) fn split_by_forcing(
     jobs: &[PositionJob],
     len: usize,
-    max_entries: u64,
+    max_texels: u64,
 ) -> Vec<std::ops::Range<usize>> {
-    let entries_of = |n: &u32| 2 * *n as u64 + 1;
+    let entries_of = |n: &u32| *n as u64;
     let mut out = Vec::new();
     let (mut start, mut entries) = (0, 0u64);
     let mut tables = std::collections::HashSet::new();
     for (c, chain) in jobs.chunks(len).enumerate() {
         let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
         let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
-        if entries + more > max_entries && c * len > start {
+        if entries + more > max_texels && c * len > start {
             out.push(start..c * len);
             (start, entries) = (c * len, 0);
             tables.clear();
@@ -109,18 +114,25 @@ pub(super) fn split_by_forcing(
     out
 }
 
-/// Each job's [`Lane`] record, and the forcing tables they index: one per distinct N
-/// (2N + 1 entries), concatenated.
-pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 2]>) {
+/// Each job's [`Lane`] record, and the forcing tables they index: one per distinct N,
+/// concatenated, as the texels of the forcing texture (`FORCING_WIDTH` to a row, the last
+/// row padded). Texel `t` of a table holds what step `t` reads, the phase at its middle
+/// and at its end (`ForcingTable` entries 2t + 1 and 2t + 2, the same f32 values); its
+/// start is the previous step's end, or (1, 0) at step 0.
+pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 4]>) {
     // N -> offset; jobs in any order (the queue's chains run through many N).
     let mut tables: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
-    let mut forcing: Vec<[f32; 2]> = Vec::new();
+    let mut forcing: Vec<[f32; 4]> = Vec::new();
     let mut lanes = Vec::with_capacity(jobs.len());
     for j in jobs {
         let offset = *tables.entry(j.n).or_insert_with(|| {
             let off = forcing.len() as u32;
             let table = ForcingTable::<f32>::new(j.n);
-            forcing.extend(table.cos_sin.iter().map(|&(c, s)| [c, s]));
+            forcing.extend(
+                table.cos_sin[1..]
+                    .chunks_exact(2)
+                    .map(|m| [m[0].0, m[0].1, m[1].0, m[1].1]),
+            );
             off
         });
         lanes.push(Lane {
@@ -131,6 +143,8 @@ pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 2]>) {
             _pad: 0,
         });
     }
+    let row = FORCING_WIDTH as usize;
+    forcing.resize(forcing.len().div_ceil(row).max(1) * row, [0.0; 4]);
     (lanes, forcing)
 }
 
@@ -185,20 +199,26 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
     }
 }
 
-/// A kernel's bind group: each buffer at its binding.
+/// A kernel's bind group: each buffer at its binding, and the forcing texture's view at
+/// [`FORCING_BINDING`].
 pub(super) fn bind_buffers(
     device: &wgpu::Device,
     layout: &wgpu::BindGroupLayout,
     label: &str,
     buffers: &[(u32, &wgpu::Buffer)],
+    forcing: &wgpu::TextureView,
 ) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry> = buffers
+    let mut entries: Vec<wgpu::BindGroupEntry> = buffers
         .iter()
         .map(|&(binding, b)| wgpu::BindGroupEntry {
             binding,
             resource: b.as_entire_binding(),
         })
         .collect();
+    entries.push(wgpu::BindGroupEntry {
+        binding: FORCING_BINDING,
+        resource: wgpu::BindingResource::TextureView(forcing),
+    });
     device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some(label),
         layout,
@@ -206,8 +226,12 @@ pub(super) fn bind_buffers(
     })
 }
 
-/// The bind group layout of a kernel (its uniform at binding 0, then storage buffers given
-/// as (binding, read-only)) and the pipeline layout of that one group.
+/// The forcing texture's binding (`forcing` in `shaders/rk4.wgsl`).
+pub(super) const FORCING_BINDING: u32 = 2;
+
+/// The bind group layout of a kernel (its uniform at binding 0, the forcing texture at
+/// [`FORCING_BINDING`], then storage buffers given as (binding, read-only)) and the
+/// pipeline layout of that one group.
 pub(super) fn layouts(
     device: &wgpu::Device,
     label: &str,
@@ -223,6 +247,16 @@ pub(super) fn layouts(
         },
         count: None,
     }];
+    entries.push(wgpu::BindGroupLayoutEntry {
+        binding: FORCING_BINDING,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+            view_dimension: wgpu::TextureViewDimension::D2,
+            multisampled: false,
+        },
+        count: None,
+    });
     entries.extend(storage.iter().map(|&(b, ro)| storage_entry(b, ro)));
     let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some(label),
@@ -234,6 +268,50 @@ pub(super) fn layouts(
         immediate_size: 0,
     });
     (layout, pl)
+}
+
+/// The forcing texture of `rows` rows of [`FORCING_WIDTH`] RGBA f32 texels (a table's
+/// phases, read by `textureLoad`: on lavapipe a texel fetch is vector code, where a storage
+/// read at a per-lane index is a loop over the lanes, docs/performance.md).
+pub(super) fn forcing_texture(device: &wgpu::Device, rows: u32) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("forcing"),
+        size: wgpu::Extent3d {
+            width: FORCING_WIDTH,
+            height: rows.max(1),
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    })
+}
+
+/// Write `texels` (whole rows of [`FORCING_WIDTH`]) to the top of `texture`.
+pub(super) fn write_forcing(queue: &wgpu::Queue, texture: &wgpu::Texture, texels: &[[f32; 4]]) {
+    let rows = (texels.len() / FORCING_WIDTH as usize) as u32;
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        bytemuck::cast_slice(texels),
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(FORCING_WIDTH * 16),
+            rows_per_image: Some(rows),
+        },
+        wgpu::Extent3d {
+            width: FORCING_WIDTH,
+            height: rows,
+            depth_or_array_layers: 1,
+        },
+    );
 }
 
 /// A storage buffer of at least `size` bytes that copies can fill and read.
@@ -283,8 +361,8 @@ mod tests {
             start: [0.0; DIM],
         };
         let jobs: Vec<PositionJob> = [10, 10, 20, 30, 30, 40].into_iter().map(job).collect();
-        // Tables of 21, 41, 61 and 81 entries.
+        // Tables of 10, 20, 30 and 40 texels.
         assert_eq!(split_by_forcing(&jobs, 1, 1000), vec![0..6]);
-        assert_eq!(split_by_forcing(&jobs, 1, 70), vec![0..3, 3..5, 5..6]);
+        assert_eq!(split_by_forcing(&jobs, 1, 35), vec![0..3, 3..5, 5..6]);
     }
 }

@@ -29,7 +29,7 @@ pub mod queue;
 pub mod schedule;
 
 pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
-pub use kernel::{DispatchParams, Lane, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+pub use kernel::{DispatchParams, Lane, FORCING_WIDTH, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 pub use queue::{Job, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE};
 pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 

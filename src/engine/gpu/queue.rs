@@ -34,8 +34,9 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::kernel::{
-    bind_buffers, compute_pipeline, lane_records, layouts, range, read_mapped, split_by_forcing,
-    storage_buffer, DispatchParams, Lane, WORKGROUP,
+    bind_buffers, compute_pipeline, forcing_texture, lane_records, layouts, range, read_mapped,
+    split_by_forcing, storage_buffer, write_forcing, DispatchParams, Lane, FORCING_WIDTH,
+    WORKGROUP,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
@@ -139,7 +140,7 @@ struct Buffers {
     forcing_cap: u64,
     uniform: wgpu::Buffer,
     jobs: wgpu::Buffer,
-    forcing: wgpu::Buffer,
+    forcing: wgpu::Texture,
     hits: wgpu::Buffer,
     queue: wgpu::Buffer,
     done: wgpu::Buffer,
@@ -272,10 +273,10 @@ pub struct Queue {
 impl Queue {
     /// Compile the kernel and build its pipeline.
     pub fn new(ctx: &GpuContext) -> Self {
-        // The bindings `rk4_queue` uses (numbered as rk4.wgsl, tangent.wgsl and queue.wgsl
-        // declare them); the plain kernel leaves the tangent's (7, 8) unused.
+        // The storage bindings `rk4_queue` uses (numbered as rk4.wgsl, tangent.wgsl and
+        // queue.wgsl declare them; the forcing texture is 2); the plain kernel leaves the
+        // tangent's (7, 8) unused.
         let storage = [
-            (2, true),
             (3, false),
             (4, false),
             (6, false),
@@ -367,7 +368,8 @@ impl Queue {
             mapped_at_creation: false,
         });
         let jobs_buf = storage("jobs", jobs_cap * std::mem::size_of::<Job>() as u64);
-        let forcing_buf = storage("forcing", forcing_cap * 8);
+        let forcing_tex = forcing_texture(dev, (forcing_cap / FORCING_WIDTH as u64) as u32);
+        let forcing_view = forcing_tex.create_view(&Default::default());
         // The lanes' states and clocks live on the device only (the bind group holds them).
         let state = storage("lane states", l * LANE_STATE_BYTES);
         let clock = storage("lane clocks", l * CLOCK_BYTES);
@@ -394,7 +396,6 @@ impl Queue {
             "queue bind group",
             &[
                 (0, &uniform),
-                (2, &forcing_buf),
                 (3, &state),
                 (4, &clock),
                 (6, &hits),
@@ -404,6 +405,7 @@ impl Queue {
                 (10, &queue),
                 (11, &done),
             ],
+            &forcing_view,
         );
         self.bufs = Some(Buffers {
             lanes,
@@ -413,7 +415,7 @@ impl Queue {
             forcing_cap,
             uniform,
             jobs: jobs_buf,
-            forcing: forcing_buf,
+            forcing: forcing_tex,
             hits,
             queue,
             done,
@@ -446,8 +448,8 @@ impl Queue {
         order.sort_by_key(|c| std::cmp::Reverse(c.iter().map(|j| j.n as u64).sum::<u64>()));
         let sorted: Vec<PositionJob> = order.into_iter().flatten().copied().collect();
         let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
-        let max_entries = Self::max_binding(ctx) / 8;
-        for r in split_by_forcing(&sorted, len, max_entries) {
+        let max_texels = FORCING_WIDTH as u64 * ctx.limits.max_texture_dimension_2d as u64;
+        for r in split_by_forcing(&sorted, len, max_texels) {
             let part = &sorted[r];
             let runs = self.run_queue(ctx, stop, &plan.numerics, part, len as u32)?;
             for (j, run) in part.iter().zip(runs) {
@@ -489,7 +491,7 @@ impl Queue {
         let b = self.bufs.as_ref().unwrap();
         let q = &ctx.queue;
         q.write_buffer(&b.jobs, 0, bytemuck::cast_slice(&data));
-        q.write_buffer(&b.forcing, 0, bytemuck::cast_slice(&forcing));
+        write_forcing(q, &b.forcing, &forcing);
         let words = QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * lanes as u64;
         q.write_buffer(&b.queue, 0, &vec![0u8; words as usize * 4]);
         q.write_buffer(
