@@ -16,7 +16,7 @@ fn point_finished(lane: u32, base: u32) {}
 // period's hit stored by the caller (period-end work in rk4_lockstep's step loop had cost
 // lavapipe 1.7x). A step's end phase is the next one's start, so a step reads one texel
 // (its middle and end phases), not three table entries. Together these took a third of the
-// kernel's CPU time on lavapipe, and the texel instead of storage reads 2.x more
+// kernel's CPU time on lavapipe, and the texel instead of storage reads 1.8-1.9x more
 // (docs/performance.md).
 fn advance(lane: u32, ln: Lane, s0: State, j0: u32, period: u32, budget: ptr<function, u32>) -> Advanced {
     let half_h = ln.h / 2.0;

@@ -90,9 +90,10 @@ pub fn make_engine_for(
         // compilation cost more than a small scan takes on the CPU.
         if let Ok(a) = gpu::find_adapter(adapter) {
             // Never a software adapter (lavapipe): it runs the shader's f32 arithmetic on
-            // the same CPU cores as `cpu-f32`, in 256-bit vectors against the SIMD groups'
-            // 512, and was 2.5x to 5x slower at every plan size measured on this project's
-            // 2-core machine (`docs/performance.md`, "Which engine `auto` takes"). It stays
+            // the same CPU cores as `cpu-f32`, without its fused multiply-adds, and was 2.5x
+            // to 5x slower at every plan size measured on this project's 2-core machine, about
+            // 2x since the forcing texture (`docs/performance.md`, "Which engine `auto`
+            // takes"). It stays
             // what `--engine gpu` runs there, and what the GPU tests run on.
             if a.is_software() {
                 crate::notice(format_args!(
