@@ -4,7 +4,8 @@
 //! is the queue's (`queue.rs`); this is the part of it that is not about the queue.
 //!
 //! Buffer sizes come from the device's limits (`max_storage_buffer_binding_size`,
-//! `max_buffer_size`, `max_compute_workgroups_per_dimension`), not from assumptions.
+//! `max_buffer_size`, `max_compute_workgroups_per_dimension`, and the forcing texture's
+//! rows from `max_texture_dimension_2d`), not from assumptions.
 
 use std::sync::mpsc;
 

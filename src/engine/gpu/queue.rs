@@ -6,7 +6,7 @@
 //! the lane runs the chain's positions one after another, the state carried in the lane
 //! (starting fresh, a chain is one point). The tile's chains, sorted by their steps per
 //! period, longest first, are one queue (cut only where their forcing tables would
-//! overflow a binding): lanes that claim at about the same time, neighbours in a subgroup,
+//! overflow the forcing texture): lanes that claim at about the same time, neighbours in a subgroup,
 //! have similar N, and the chains that set the queue's end start first. A point takes the
 //! next ring slot when it starts; the host drains the slots in that order. A queue runs in
 //! **rounds**, each one submission:
