@@ -100,9 +100,10 @@ impl Engine for GpuEngine {
 
     fn rate_hint(&self) -> f64 {
         if self.adapter().is_software() {
-            // lavapipe on CI's kind of machine (2 cores @ 2.00GHz): 3.35e7 measured
-            // (`results/bench/2026-12-17T0636Z.md`).
-            3.3e7
+            // lavapipe on this project's 2-core machines: 9.27e7 measured on the AMD EPYC
+            // since the forcing texture (`results/bench/2026-12-17T1754Z.md`; 3.35e7 before,
+            // on the Xeon, `2026-12-17T0636Z.md`, where the CPU rates below come from).
+            9.0e7
         } else {
             // Not measured here (no GPU lent): an estimate for a discrete GPU, about a third
             // of an H100's f32 rate at 450 operations a lane-step. Too high only makes tiles
