@@ -93,20 +93,20 @@ pub(super) fn split_by_forcing(
     len: usize,
     max_texels: u64,
 ) -> Vec<std::ops::Range<usize>> {
-    let entries_of = |n: &u32| *n as u64;
+    let texels_of = |n: &u32| *n as u64;
     let mut out = Vec::new();
-    let (mut start, mut entries) = (0, 0u64);
+    let (mut start, mut texels) = (0, 0u64);
     let mut tables = std::collections::HashSet::new();
     for (c, chain) in jobs.chunks(len).enumerate() {
         let ns: std::collections::HashSet<u32> = chain.iter().map(|j| j.n).collect();
-        let mut more: u64 = ns.difference(&tables).map(entries_of).sum();
-        if entries + more > max_texels && c * len > start {
+        let mut more: u64 = ns.difference(&tables).map(texels_of).sum();
+        if texels + more > max_texels && c * len > start {
             out.push(start..c * len);
-            (start, entries) = (c * len, 0);
+            (start, texels) = (c * len, 0);
             tables.clear();
-            more = ns.iter().map(entries_of).sum();
+            more = ns.iter().map(texels_of).sum();
         }
-        entries += more;
+        texels += more;
         tables.extend(ns);
     }
     if start < jobs.len() {
@@ -365,5 +365,35 @@ mod tests {
         // Tables of 10, 20, 30 and 40 texels.
         assert_eq!(split_by_forcing(&jobs, 1, 1000), vec![0..6]);
         assert_eq!(split_by_forcing(&jobs, 1, 35), vec![0..3, 3..5, 5..6]);
+    }
+
+    #[test]
+    fn forcing_texels_hold_each_steps_middle_and_end() {
+        let job = |n| PositionJob {
+            slot: 0,
+            params: crate::model::Params::SEED,
+            n,
+            start: [0.0; DIM],
+        };
+        let jobs: Vec<PositionJob> = [7, 419, 7].into_iter().map(job).collect();
+        let (lanes, texels) = lane_records(&jobs);
+        // One table per N, in first-seen order, padded to whole rows.
+        let tables: Vec<u32> = lanes.iter().map(|l| l.table).collect();
+        assert_eq!(tables, [0, 7, 0]);
+        assert_eq!(texels.len(), FORCING_WIDTH as usize);
+        for (n, off) in [(7u32, 0usize), (419, 7)] {
+            let table = ForcingTable::<f32>::new(n);
+            // The shader's start of step 0 is (1, 0): the table's entry 0, exactly.
+            assert_eq!(table.cos_sin[0], (1.0, 0.0));
+            for t in 0..n as usize {
+                let (mid, end) = (table.cos_sin[2 * t + 1], table.cos_sin[2 * t + 2]);
+                assert_eq!(
+                    texels[off + t],
+                    [mid.0, mid.1, end.0, end.1],
+                    "N {n}, step {t}"
+                );
+            }
+        }
+        assert!(texels[7 + 419..].iter().all(|t| *t == [0.0; 4]));
     }
 }
