@@ -567,7 +567,7 @@ mod tests {
     /// skip changes no bit: checked in f32 and f64 on 801 radii within 0.1 % of the
     /// clearance (where rounding could hide a contact from a test that is not conservative),
     /// in 64 directions, and with K = 0 (nothing ever runs) and K = 1e-6.
-    fn skipped_contact_is_exactly_zero<T: Real + num_traits::Float + std::fmt::Debug>() {
+    fn contact_skip_changes_no_bit<T: Real + num_traits::Float + std::fmt::Debug>() {
         let mut p = Params::SEED;
         for k in [0.0, 1e-6, 2.5, 5.0] {
             p.k = k;
@@ -596,9 +596,9 @@ mod tests {
     }
 
     #[test]
-    fn skipped_contact_is_exactly_zero_f32_f64() {
-        skipped_contact_is_exactly_zero::<f32>();
-        skipped_contact_is_exactly_zero::<f64>();
+    fn contact_skip_changes_no_bit_f32_f64() {
+        contact_skip_changes_no_bit::<f32>();
+        contact_skip_changes_no_bit::<f64>();
     }
 
     #[test]
