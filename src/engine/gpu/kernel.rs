@@ -353,14 +353,18 @@ mod tests {
     use super::*;
     use crate::model::DIM;
 
-    #[test]
-    fn forcing_split_keeps_a_queue_within_the_binding() {
-        let job = |n| PositionJob {
+    /// A seed-parameter job of `n` steps per period.
+    fn job(n: u32) -> PositionJob {
+        PositionJob {
             slot: 0,
             params: crate::model::Params::SEED,
             n,
             start: [0.0; DIM],
-        };
+        }
+    }
+
+    #[test]
+    fn forcing_split_keeps_a_queue_within_the_binding() {
         let jobs: Vec<PositionJob> = [10, 10, 20, 30, 30, 40].into_iter().map(job).collect();
         // Tables of 10, 20, 30 and 40 texels.
         assert_eq!(split_by_forcing(&jobs, 1, 1000), vec![0..6]);
@@ -369,12 +373,6 @@ mod tests {
 
     #[test]
     fn forcing_texels_hold_each_steps_middle_and_end() {
-        let job = |n| PositionJob {
-            slot: 0,
-            params: crate::model::Params::SEED,
-            n,
-            start: [0.0; DIM],
-        };
         let jobs: Vec<PositionJob> = [7, 419, 7].into_iter().map(job).collect();
         let (lanes, texels) = lane_records(&jobs);
         // One table per N, in first-seen order, padded to whole rows.
