@@ -252,6 +252,44 @@ fn a_ring_that_wraps_gives_the_same_runs() {
 }
 
 #[test]
+fn a_ring_smaller_than_the_queue_keeps_the_lanes_busy() {
+    // 8192 short points of one N on a ring of 16 slots per lane in flight: each lane runs
+    // dozens of points, so slots are reused round after round. Rounds must stay short
+    // enough for the ring (`RING_ROUNDS`) or lanes wait for slots while their dispatches
+    // are counted: uncapped, the time rule grew rounds of waiting lanes to 128 dispatches
+    // and lane utilisation fell to 65 % on lavapipe.
+    let Some(mut g) = common::gpu("a_ring_smaller_than_the_queue_keeps_the_lanes_busy") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = common::grid_plan(["k=0:5:8192", "mu=0.2:0.2:1"], (8, 8, 4));
+    plan.params.omega = 1.5;
+    plan.numerics.early_exit = false;
+    gpu.set_ring_per_lane(16);
+    let runs = gpu.run(&plan, 0..plan.n_runs());
+    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+    assert_eq!(runs.unwrap().len(), 8192);
+    let st = gpu.dispatch_stats().unwrap();
+    let lanes = st.lanes / st.dispatches.max(1);
+    let used = gpu.lane_steps() as f64 / st.lane_slots as f64;
+    eprintln!(
+        "{} dispatches of {lanes} lanes, lane utilisation {:.1} %",
+        st.dispatches,
+        100.0 * used
+    );
+    // The work over the lanes' slots, one more for the last points' tail (a point is 16
+    // periods of N < 300 steps, under one dispatch) and one for the round issued ahead of
+    // the reads. On lavapipe (128 lanes): 27 + 2 allowed, 28 issued, 48 uncapped.
+    let per_dispatch = lanes * rotorsweep::engine::gpu::MAX_STEPS_PER_DISPATCH as u64;
+    let ideal = gpu.lane_steps().div_ceil(per_dispatch);
+    assert!(
+        st.dispatches <= ideal + 2,
+        "{} dispatches for {ideal} dispatches' work: lanes waited for ring slots",
+        st.dispatches
+    );
+}
+
+#[test]
 fn lyapunov_runs_survive_a_wrapping_ring() {
     // The tangent queue's slots end in each point's sum of ln |v|: with one slot per lane in
     // flight, points wait and slots are reused, and every exponent must still come back

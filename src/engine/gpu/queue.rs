@@ -124,6 +124,15 @@ pub const RING_PER_LANE: u32 = 64;
 const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
 /// Target seconds of one round: the latency of the stop check and of a point's hits.
 const ROUND_S: f64 = 0.5;
+/// Rounds of points the ring must hold. A slot is free again about four rounds after its
+/// point ends (above), and its point was claimed a round or more before that; with fewer
+/// slots lanes wait for theirs while the dispatches are counted in full, and a round of
+/// waiting lanes is quick, so the time rule grew such rounds further. Measured on lavapipe
+/// (128 lanes, ring 8192, 65,536 points of 32 periods, 455 dispatches at 99.5 % lane
+/// utilisation with a ring of every point): uncapped 699 dispatches at 64.7 %; a cap of
+/// 1/4 of the ring 487 at 92.9 %; 1/6, 1/8 and 1/12 455 at 99.5 %; same wall time within
+/// noise, byte-identical summaries.
+const RING_ROUNDS: f64 = 6.0;
 /// Words per ring slot in `done`.
 const DONE_WORDS: u64 = 4;
 /// Words of `queue`: the two counters (chains, sequence numbers) and two unused, then four
@@ -197,6 +206,59 @@ struct Drain {
     unseen_work: u64,
     unissued_work: u64,
     runs: Vec<Option<PointRun>>,
+}
+
+/// Dispatches a round. Sized by time: doubled while a round takes under [`ROUND_S`] / 2,
+/// halved over 2 [`ROUND_S`], so the stop flag is seen within seconds on any device. Capped
+/// so that the points a round completes fill at most 1 / [`RING_ROUNDS`] of the ring.
+#[derive(Debug)]
+struct RoundSizer {
+    size: u64,
+    /// A submission's worth of dispatches ([`SUBMISSION_LANE_STEPS`]).
+    budget: u64,
+    ring: u64,
+    /// Points a dispatch completes: at first every point running its whole transient, then
+    /// the latest round's count where that is higher (early exit, short points).
+    per_dispatch: f64,
+    whole: f64,
+    last: std::time::Instant,
+}
+
+impl RoundSizer {
+    /// For dispatches of `slots` lane-step slots, a ring of `ring` slots, and a queue of
+    /// `points` points of `work` lane-steps in all when none exits early.
+    fn new(slots: u64, ring: u32, (points, work): (u32, u64)) -> Self {
+        let whole = slots as f64 * points as f64 / work.max(1) as f64;
+        RoundSizer {
+            size: 1,
+            budget: (SUBMISSION_LANE_STEPS / slots).max(1),
+            ring: ring as u64,
+            per_dispatch: whole,
+            whole,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    /// Dispatches the next round may issue.
+    fn size(&self) -> u64 {
+        let cap = (self.ring as f64 / (RING_ROUNDS * self.per_dispatch)).floor() as u64;
+        self.size.min(cap).max(1)
+    }
+
+    /// After reading a round of `dispatches` dispatches in which `completed` more points
+    /// became known complete.
+    fn read(&mut self, dispatches: u64, completed: u32) {
+        let took = self.last.elapsed().as_secs_f64();
+        self.last = std::time::Instant::now();
+        if took < ROUND_S / 2.0 {
+            self.size = (self.size * 2).min(self.budget);
+        } else if took > 2.0 * ROUND_S {
+            self.size = (self.size / 2).max(1);
+        }
+        if dispatches > 0 {
+            self.per_dispatch = self.whole.max(completed as f64 / dispatches as f64);
+        }
+    }
 }
 
 /// Turns a queue that stops making progress into an error instead of a hang. The lowest
@@ -557,13 +619,9 @@ impl Queue {
             group_lanes(software, lanes),
         );
         let per_dispatch = per_dispatch_slots(lanes);
-        let budget = (SUBMISSION_LANE_STEPS / per_dispatch).max(1);
-        // Dispatches a round, sized by time: doubled while a round takes under ROUND_S / 2,
-        // halved over 2 ROUND_S, so the stop flag is seen within seconds on any device.
-        let mut size = 1u64;
-        let mut last = std::time::Instant::now();
         let periods = (numerics.transient + numerics.record) as u64;
         let work: u64 = jobs.iter().map(|j| j.n as u64 * periods).sum();
+        let mut sizer = RoundSizer::new(per_dispatch, ring, (points, work));
         let mut d = Drain {
             points,
             ring,
@@ -588,22 +646,16 @@ impl Queue {
             // round ahead of the reads never issues much more than the work there is.
             let left = d.unseen_work.min(d.unissued_work);
             let work = match d.known < points {
-                true => left.div_ceil(per_dispatch).clamp(1, size) as u32,
+                true => left.div_ceil(per_dispatch).clamp(1, sizer.size()) as u32,
                 false => 0,
             };
             d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);
             let round = self.submit_round(ctx, &params, work, k % 2, &mut d);
             if let Some(prev) = pending.replace(round) {
-                let dispatches = prev.dispatches;
+                let (dispatches, known) = (prev.dispatches, d.known);
                 self.read_round(ctx, numerics, jobs, prev, &mut d)?;
                 watchdog.read(dispatches, (d.known, d.drained), points)?;
-                let took = last.elapsed().as_secs_f64();
-                last = std::time::Instant::now();
-                if took < ROUND_S / 2.0 {
-                    size = (size * 2).min(budget);
-                } else if took > 2.0 * ROUND_S {
-                    size = (size / 2).max(1);
-                }
+                sizer.read(dispatches, d.known - known);
             }
             k += 1;
         }
