@@ -122,3 +122,59 @@ fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
         + err.matches("no GPU engine").count();
     assert_eq!(why, 1, "{err}");
 }
+
+#[test]
+fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
+    // Below AUTO_MIN_LANES_HARDWARE chains `auto` runs cpu-f32 whatever adapters exist, so
+    // it must not pay for looking: the lookup loads every Vulkan driver (80-100 ms here,
+    // up to a quarter of the seed's fresh K sweep). The Vulkan loader's own log shows
+    // whether it was loaded; `adapters` is the control that the log is there to see.
+    let debug = |args: &[&str]| {
+        let o = std::process::Command::new(common::BIN)
+            .args(args)
+            .env("VK_LOADER_DEBUG", "info")
+            .output()
+            .expect("run rotorsweep");
+        assert!(o.status.success(), "{args:?}");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let loaded = |err: &str| err.contains("Vulkan Loader");
+    if !loaded(&debug(&["adapters"])) {
+        if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
+            panic!("ROTORSWEEP_REQUIRE_GPU=1 but no Vulkan loader logs a lookup");
+        }
+        eprintln!("\n==== SKIPPED auto_decides_a_small_plan_without_loading_the_gpu_drivers: no Vulkan loader ====\n");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
+    let small = out("small");
+    let args = [
+        "scan",
+        "--axis",
+        "k=0:5:40",
+        "--set",
+        "omega=0.75",
+        "--transient",
+        "20",
+    ];
+    let rest = ["--no-plots", "--no-hits", "--quiet", "--out"];
+    let err = debug(&[&args[..], &rest[..], &[small.as_str()]].concat());
+    assert!(
+        !loaded(&err),
+        "a 40-chain plan looked for an adapter:\n{err}"
+    );
+    assert_eq!(err.matches("40 chains in flight").count(), 1, "{err}");
+    let json = std::fs::read_to_string(tmp.path().join("small/scan.json")).unwrap();
+    assert!(json.contains("\"name\": \"cpu-f32\""), "{json}");
+    // A named adapter is still looked up (a wrong name must stay an error).
+    let named = out("named");
+    let with = [
+        &args[..],
+        &["--adapter", "llvmpipe"],
+        &rest[..],
+        &[named.as_str()],
+    ]
+    .concat();
+    assert!(loaded(&debug(&with)), "--adapter was not looked up");
+}

@@ -74,18 +74,32 @@ pub fn make_engine(kind: EngineKind, adapter: Option<&str>) -> anyhow::Result<Bo
 
 /// [`make_engine`] for a plan of `chains` chains (its parallelism: points when starting
 /// fresh, one per continuation chain and start; the whole plan's, so that every shard takes
-/// the same engine): `auto` runs fewer chains than the adapter's threshold
-/// ([`AUTO_MIN_LANES_HARDWARE`]; a software adapter never)
-/// on `cpu-f32`, the shader's CPU
-/// twin (so where a GPU exists `auto` always computes in the shader's f32 arithmetic,
-/// whichever device runs it; `cpu-f32` was 1.2x to 2.1x faster than `cpu` on the seed's
-/// sweeps), and says why in one notice.
+/// the same engine): `auto` runs fewer chains than [`AUTO_MIN_LANES_HARDWARE`] on `cpu-f32`,
+/// the shader's CPU twin, on every machine and without looking for an adapter (unless
+/// `--adapter` names one); more on a hardware adapter where there is one (a software one
+/// never), else `cpu-f32` where only a software adapter exists and `cpu` where none does.
+/// So where a GPU exists `auto` always computes in the shader's f32 arithmetic, whichever
+/// device runs it (`cpu-f32` was 1.2x to 2.1x faster than `cpu` on the seed's sweeps). It
+/// says why in one notice.
 pub fn make_engine_for(
     kind: EngineKind,
     adapter: Option<&str>,
     chains: u64,
 ) -> anyhow::Result<Box<dyn Engine>> {
     if kind == EngineKind::Auto {
+        let (min, s) = (AUTO_MIN_LANES_HARDWARE, if chains == 1 { "" } else { "s" });
+        // Too few chains for any GPU: decided before looking for an adapter, because the
+        // lookup loads every Vulkan driver on the machine (80-100 ms with Mesa's, 14-24 %
+        // of the seed's fresh K sweep on `cpu-f32`; docs/performance.md). A named
+        // `--adapter` is still looked up, so a wrong name is still an error.
+        if chains < min && adapter.is_none() {
+            crate::notice(format_args!(
+                "--engine auto: {chains} chain{s} in flight; below {min} the CPU is faster \
+                 than a GPU (docs/performance.md): using cpu-f32, the shader's f32 arithmetic \
+                 on the CPU"
+            ));
+            return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
+        }
         // Decide on the adapter's kind before opening a device: a device and the shaders'
         // compilation cost more than a small scan takes on the CPU.
         if let Ok(a) = gpu::find_adapter(adapter) {
@@ -104,13 +118,11 @@ pub fn make_engine_for(
                 ));
                 return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
             }
-            let (min, what) = (AUTO_MIN_LANES_HARDWARE, "a GPU");
             if chains < min {
-                let s = if chains == 1 { "" } else { "s" };
                 crate::notice(format_args!(
                     "--engine auto: {chains} chain{s} in flight; below {min} the CPU is faster \
-                     than {what} {} (docs/performance.md): using cpu-f32, the shader's f32 \
-                     arithmetic on the CPU",
+                     than a GPU such as {} (docs/performance.md): using cpu-f32, the shader's \
+                     f32 arithmetic on the CPU",
                     a.label()
                 ));
                 return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
