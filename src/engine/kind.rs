@@ -89,7 +89,7 @@ pub fn make_engine_for(
     if kind == EngineKind::Auto {
         let (min, s) = (AUTO_MIN_LANES_HARDWARE, if chains == 1 { "" } else { "s" });
         // Too few chains for any GPU: decided before looking for an adapter, because the
-        // lookup loads every Vulkan driver on the machine (80-100 ms with Mesa's, 14-24 %
+        // lookup loads every Vulkan driver on the machine (80-100 ms with Mesa's, 12-19 %
         // of the seed's fresh K sweep on `cpu-f32`; docs/performance.md). A named
         // `--adapter` is still looked up, so a wrong name is still an error.
         if chains < min && adapter.is_none() {
