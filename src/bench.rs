@@ -44,7 +44,8 @@ pub fn emulated_plan(grid: u32) -> Plan {
 
 /// The GPU schedule of [`emulated_plan`] on `lanes` lanes in flight: the bucket engine
 /// (`--lyapunov` runs) and the queue engine (every other run), in tiles of `tile_points`
-/// ([`crate::engine::gpu::schedule`]), every point running its whole transient; with
+/// ([`crate::engine::gpu::schedule`]), every point running its whole transient, and where
+/// the map is more than one tile, the queue with tiles that overlap (a design); with
 /// `sample`, the queue again with each point's work as early exit gives it, measured on a
 /// subgrid of `sample` Omega values by all `grid` K values ([`early_exit_work`]); slots
 /// issued counted per `subgroup` lanes.
@@ -55,12 +56,22 @@ pub fn emulate(
     sample: Option<u32>,
     subgroup: u32,
 ) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
-    use crate::engine::gpu::schedule::{buckets, whole_work, work_queue};
+    use crate::engine::gpu::schedule::{buckets, overlapping_tiles, whole_work, work_queue};
     let plan = emulated_plan(grid);
+    let whole = whole_work(&plan);
     let mut rows = vec![
         buckets(&plan, lanes, tile_points),
-        work_queue(&plan, lanes, tile_points, &whole_work(&plan), subgroup),
+        work_queue(&plan, lanes, tile_points, &whole, subgroup),
     ];
+    if plan.n_points() > tile_points {
+        rows.push(overlapping_tiles(
+            &plan,
+            lanes,
+            tile_points,
+            &whole,
+            subgroup,
+        ));
+    }
     if let Some(k) = sample {
         let work = early_exit_work(&plan, k)?;
         let mut q = work_queue(&plan, lanes, tile_points, &work, subgroup);

@@ -108,7 +108,8 @@ fn add(a: &mut DispatchStats, b: DispatchStats) {
 /// An emulated schedule's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct Emulated {
-    /// `buckets` (the bucketed lockstep engine, a baseline) or `work queue` (the engine).
+    /// `buckets` (the bucketed lockstep engine, a baseline), `work queue` (the engine) or
+    /// `overlapping tiles (not built)` (a design: [`overlapping_tiles`]).
     pub design: &'static str,
     pub lanes_cap: u32,
     pub points: u64,
@@ -270,17 +271,61 @@ pub fn work_queue(
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
+    let orders: Vec<Vec<usize>> = tile_orders(plan, tile_points);
+    queues("work queue", plan, lanes_cap, &orders, work, subgroup)
+}
+
+/// A design not built: tiles that overlap. The tiles of [`work_queue`] (each still sorted
+/// longest N first, and each still complete, so checkpointed, as soon as its last point
+/// ends) run as one queue, so the lanes that a tile's tail frees take the next tile's
+/// points instead of idling until the tile's longest point ends.
+pub fn overlapping_tiles(
+    plan: &Plan,
+    lanes_cap: u32,
+    tile_points: u64,
+    work: &[u64],
+    subgroup: u32,
+) -> Emulated {
+    let one: Vec<usize> = tile_orders(plan, tile_points).concat();
+    queues(
+        "overlapping tiles (not built)",
+        plan,
+        lanes_cap,
+        &[one],
+        work,
+        subgroup,
+    )
+}
+
+/// The points of each tile of `tile_points` points, longest N first.
+fn tile_orders(plan: &Plan, tile_points: u64) -> Vec<Vec<usize>> {
     let n_all = steps(plan);
+    let tile = tile_points.max(1) as usize;
+    (0..n_all.len())
+        .step_by(tile)
+        .map(|start| {
+            let mut order: Vec<usize> = (start..(start + tile).min(n_all.len())).collect();
+            order.sort_by_key(|&i| std::cmp::Reverse(n_all[i]));
+            order
+        })
+        .collect()
+}
+
+/// Queues run one after another, each `orders` entry on `min(lanes_cap, its points)` lanes.
+fn queues(
+    design: &'static str,
+    plan: &Plan,
+    lanes_cap: u32,
+    orders: &[Vec<usize>],
+    work: &[u64],
+    subgroup: u32,
+) -> Emulated {
     let step = MAX_STEPS_PER_DISPATCH as u64;
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
     let mut subgroup_slots = 0u64;
-    let tile = tile_points.max(1) as usize;
-    for start in (0..n_all.len()).step_by(tile) {
-        let end = (start + tile).min(n_all.len());
-        let mut order: Vec<usize> = (start..end).collect();
-        order.sort_by_key(|&i| std::cmp::Reverse(n_all[i]));
+    for order in orders {
         let lanes = (lanes_cap as usize).min(order.len()).max(1);
-        let mut finish = lane_finish(&order, lanes, work);
+        let mut finish = lane_finish(order, lanes, work);
         // A subgroup is issued until its last lane's work ends (the hardware allocates
         // a whole subgroup for a partial one).
         subgroup_slots += finish
@@ -301,7 +346,7 @@ pub fn work_queue(
     total.readback_bytes = record * HIT_BYTES + plan.n_points() * (STATE_BYTES + 16);
     let useful = work.iter().sum();
     let mut e = Emulated::of(
-        "work queue",
+        design,
         lanes_cap,
         plan.n_points(),
         useful,
@@ -380,5 +425,33 @@ mod tests {
         let lanes_only = work_queue(&p, 1 << 20, 1 << 18, &settled, 1);
         assert!(lanes_only.lane_utilisation > 0.99, "{lanes_only:?}");
         assert!(e.lane_utilisation > 0.9, "{e:?}");
+    }
+
+    #[test]
+    fn overlapping_tiles_remove_all_but_the_last_tiles_tail() {
+        // Four tiles of 4096 points on 1024 lanes: each tile's longest points (Omega = 0.05)
+        // hold its queue's end while most lanes idle. Overlapped, the next tile's points
+        // fill those lanes, so the four tails become one: fewer dispatches, fuller lanes,
+        // the same work; one tile alone is the same either way.
+        let p = plan(128);
+        let w = whole_work(&p);
+        let tiled = work_queue(&p, 1024, 4096, &w, 32);
+        let over = overlapping_tiles(&p, 1024, 4096, &w, 32);
+        assert_eq!(over.useful_lane_steps, tiled.useful_lane_steps);
+        assert!(
+            (over.dispatches as f64) < 0.6 * tiled.dispatches as f64,
+            "{over:?} against {tiled:?}"
+        );
+        assert!(over.occupancy > 1.5 * tiled.occupancy, "{over:?}");
+        let whole = work_queue(&p, 1024, 1 << 20, &w, 32);
+        let whole_over = overlapping_tiles(&p, 1024, 1 << 20, &w, 32);
+        assert_eq!(whole.dispatches, whole_over.dispatches);
+        // Never below the longest point's own dispatches.
+        let longest = w
+            .iter()
+            .max()
+            .unwrap()
+            .div_ceil(MAX_STEPS_PER_DISPATCH as u64);
+        assert!(over.dispatches >= longest, "{over:?}");
     }
 }
