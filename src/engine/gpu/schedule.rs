@@ -271,7 +271,7 @@ pub fn work_queue(
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
-    let orders: Vec<Vec<usize>> = tile_orders(plan, tile_points);
+    let orders = tile_orders(plan, tile_points);
     queues("work queue", plan, lanes_cap, &orders, work, subgroup)
 }
 
@@ -286,7 +286,7 @@ pub fn overlapping_tiles(
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
-    let one: Vec<usize> = tile_orders(plan, tile_points).concat();
+    let one = tile_orders(plan, tile_points).concat();
     queues(
         "overlapping tiles (not built)",
         plan,
