@@ -80,9 +80,7 @@ fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
     state[2u * lane + 1u] = s[1];
     state[2u * l + 2u * lane] = s[0];
     state[2u * l + 2u * lane + 1u] = s[1];
-    state[4u * l + lane] = vec4<f32>(0.0);
-    state[5u * l + 2u * lane] = s[0];
-    state[5u * l + 2u * lane + 1u] = s[1];
+    settle_restart_span(lane, State(s[0], s[1]));
     clock[lane] = vec4<u32>(0u);
     point_started(lane);
 }

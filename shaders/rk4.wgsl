@@ -34,12 +34,11 @@ struct DispatchParams {
     record_from: u32,
     // Slots of the hits ring.
     hit_slots: u32,
-    // Early exit (`engine::settle`): the tolerance, and max_period (0 = off), the rounding
-    // floor and the bound on the error left.
+    // Early exit (`engine::settle`, the f32 rule): the bound on a span's drift, max_period
+    // (0 = off) and the closeness band.
     settle_eps: f32,
     settle_max_period: u32,
-    settle_floor: f32,
-    settle_rem: f32,
+    settle_band: f32,
     // The queue (queue.wgsl): points of the run, the first sequence number whose ring slot
     // is not free yet, the positions of a chain, and live lanes per workgroup.
     points: u32,
@@ -49,6 +48,7 @@ struct DispatchParams {
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
+    _pad3: u32,
 }
 
 // Bindings 1 and 5 were the removed lockstep kernel's (per-lane records, status words):
@@ -104,11 +104,12 @@ fn rk4_step_at(
     );
 }
 
-// Early exit, the twin of `engine::settle` (`SettleRule::distance`, `converged`,
-// `Settle::observe`), in the same f32 operations. Per lane: the reference hit at
-// state[2 lanes + 2 lane ..], the last return's distance at state[4 lanes + lane].x, the
-// period it was taken at in clock.z, and in clock.w the candidate lag (low 16 bits) and the
-// verified span (bits 16..30; max-period <= 8191 keeps it below 2^15).
+// Early exit, the twin of `engine::settle` (`SettleRule::distance`, `Trend`,
+// `Settle::observe`, the f32 rule), in the same f32 operations. Per lane the state buffer
+// holds, after all lanes' states: the reference hit (2L + 2 lane), the hit the verified span
+// started at (4L + 2 lane), and the span's trend sums of y and of j y (6L + 2 lane, 8L + 2
+// lane). clock.z holds the period the reference was taken at, clock.w the candidate lag (low
+// 16 bits) and the verified span (bits 16..30; max-period <= 8191 keeps it below 2^15).
 // (distance, scale) of hit h from the reference r: `SettleRule::distance`.
 fn settle_distance(r: State, h: State) -> vec2<f32> {
     let d = max(abs(h.pos - r.pos), abs(h.vel - r.vel));
@@ -118,25 +119,43 @@ fn settle_distance(r: State, h: State) -> vec2<f32> {
     return vec2<f32>(dm, am);
 }
 
-// `SettleRule::converged`: at the rounding floor, or contracting with little error left.
-fn settle_converged(d: f32, prev: f32, s: f32) -> bool {
-    if (d <= params.settle_floor * s) {
-        return true;
-    }
-    let r = d / prev;
-    return prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < params.settle_rem * s;
+// `Settle::restart_span`: a new verified span from hit `h`, its trend sums zero.
+fn settle_restart_span(lane: u32, h: State) {
+    let l = params.lanes;
+    state[4u * l + 2u * lane] = h.pos;
+    state[4u * l + 2u * lane + 1u] = h.vel;
+    state[6u * l + 2u * lane] = vec4<f32>(0.0);
+    state[6u * l + 2u * lane + 1u] = vec4<f32>(0.0);
+    state[8u * l + 2u * lane] = vec4<f32>(0.0);
+    state[8u * l + 2u * lane + 1u] = vec4<f32>(0.0);
 }
 
-// `SettleRule::still`: has the orbit stayed within the tolerance of the hit its verified
-// span started at (the drift test of the f32 rule)?
-fn settle_still(start: State, h: State) -> bool {
-    let ds = settle_distance(start, h);
-    return ds.x < params.settle_eps * ds.y;
+// `Trend::add`: return `j` of the span that started at `start`.
+fn settle_trend_add(lane: u32, j: f32, start: State, h: State) {
+    let l = params.lanes;
+    let yp = h.pos - start.pos;
+    let yv = h.vel - start.vel;
+    state[6u * l + 2u * lane] = state[6u * l + 2u * lane] + yp;
+    state[6u * l + 2u * lane + 1u] = state[6u * l + 2u * lane + 1u] + yv;
+    state[8u * l + 2u * lane] = state[8u * l + 2u * lane] + j * yp;
+    state[8u * l + 2u * lane + 1u] = state[8u * l + 2u * lane + 1u] + j * yv;
 }
 
-// The hit `h` after `done` completed periods; true once the lane has settled. Per lane the
-// state buffer holds, after all lanes' states: the reference hit (2L + 2 lane), the last
-// return's distance (4L + lane, .x) and the hit the verified span started at (5L + 2 lane).
+// `Trend::drift`: the largest component's least-squares drift over `returns` returns.
+fn settle_drift(lane: u32, returns: u32) -> f32 {
+    let l = params.lanes;
+    let nm1 = f32(returns);
+    let n = nm1 + 1.0;
+    let sj = nm1 * n * 0.5;
+    let sjj = nm1 * n * (2.0 * n - 1.0) / 6.0;
+    let q = nm1 / (n * sjj - sj * sj);
+    let dp = abs(n * state[8u * l + 2u * lane] - sj * state[6u * l + 2u * lane]) * q;
+    let dv = abs(n * state[8u * l + 2u * lane + 1u] - sj * state[6u * l + 2u * lane + 1u]) * q;
+    let d = max(dp, dv);
+    return max(max(d.x, d.y), max(d.z, d.w));
+}
+
+// The hit `h` after `done` completed periods; true once the lane has settled.
 fn settle_observe(lane: u32, done: u32, h: State) -> bool {
     let pmax = params.settle_max_period;
     let c = clock[lane];
@@ -144,36 +163,25 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
     var lag = c.w & 0xffffu;
     var span = c.w >> 16u;
     let rb = 2u * params.lanes + 2u * lane;
-    let pb = 4u * params.lanes + lane;
-    let sb = 5u * params.lanes + 2u * lane;
+    let sb = 4u * params.lanes + 2u * lane;
     let ds = settle_distance(State(state[rb], state[rb + 1u]), h);
-    let close = ds.x < params.settle_eps * ds.y;
-    let prev = state[pb].x;
+    let close = ds.x < params.settle_band * ds.y;
     var moved = true;
     if (lag == 0u) {
         if (close) {
+            settle_restart_span(lane, h);
             lag = k;
-            span = select(0u, k, settle_converged(ds.x, 0.0, ds.y));
-            state[pb].x = ds.x;
-            state[sb] = h.pos;
-            state[sb + 1u] = h.vel;
+            span = 0u;
         } else if (k < pmax) {
             moved = false;
         }
     } else if (k == lag) {
         if (close) {
-            let counted = settle_converged(ds.x, prev, ds.y)
-                || settle_still(State(state[sb], state[sb + 1u]), h);
-            span = select(0u, span + k, counted);
-            if (!counted) {
-                state[sb] = h.pos;
-                state[sb + 1u] = h.vel;
-            }
-            state[pb].x = ds.x;
+            span = span + k;
+            settle_trend_add(lane, f32(span / k), State(state[sb], state[sb + 1u]), h);
         } else {
             lag = 0u;
             span = 0u;
-            state[pb].x = 0.0;
         }
     } else {
         moved = false;
@@ -183,9 +191,19 @@ fn settle_observe(lane: u32, done: u32, h: State) -> bool {
         state[rb + 1u] = h.vel;
         clock[lane].z = done;
     }
-    clock[lane].w = lag | (span << 16u);
     // Whole cycles skipped only: recording starts at the phase the full transient gives.
-    return lag != 0u && span >= 2u * pmax && (params.record_from - done) % lag == 0u;
+    var settled = lag != 0u && span >= 2u * pmax && (params.record_from - done) % lag == 0u;
+    if (settled) {
+        let scale = settle_distance(State(state[sb], state[sb + 1u]), h).y;
+        settled = settle_drift(lane, span / lag) < params.settle_eps * scale;
+        if (!settled) {
+            // A trend: the orbit still moves. Verify a fresh span from here.
+            settle_restart_span(lane, h);
+            span = 0u;
+        }
+    }
+    clock[lane].w = lag | (span << 16u);
+    return settled;
 }
 
 // The period a lane goes on with after completing period `done - 1` with hit `h`: the

@@ -163,8 +163,7 @@ fn struct_layouts_match_wgsl() {
             "settle_max_period",
             offset_of!(DispatchParams, settle_max_period),
         ),
-        ("settle_floor", offset_of!(DispatchParams, settle_floor)),
-        ("settle_rem", offset_of!(DispatchParams, settle_rem)),
+        ("settle_band", offset_of!(DispatchParams, settle_band)),
         ("points", offset_of!(DispatchParams, points)),
         ("limit", offset_of!(DispatchParams, limit)),
         ("chain_len", offset_of!(DispatchParams, chain_len)),
@@ -172,6 +171,7 @@ fn struct_layouts_match_wgsl() {
         ("_pad0", offset_of!(DispatchParams, _pad)),
         ("_pad1", offset_of!(DispatchParams, _pad) + 4),
         ("_pad2", offset_of!(DispatchParams, _pad) + 8),
+        ("_pad3", offset_of!(DispatchParams, _pad) + 12),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

@@ -5,7 +5,8 @@
 //! The test ([`Settle::observe`], and `settle_observe` in `shaders/rk4.wgsl`, its twin
 //! operation for operation in f32) keeps O(1) memory per lane, so the GPU kernel can run it
 //! without a history buffer: a reference hit, the period it was taken at, a candidate lag
-//! `p` and the span of periods verified so far.
+//! `p`, the span of periods verified so far, the hit that span started from and, in f32,
+//! two sums per state component for the span's trend.
 //!
 //! 1. Searching: each hit is compared with the reference. The first within the tolerance,
 //!    `k <= max_period` periods after it, makes `k` the candidate lag (the smallest, since
@@ -13,19 +14,23 @@
 //!    moves to the current hit.
 //! 2. Verifying: every `p`-th hit must again be within the tolerance of the previous
 //!    return; each success extends the verified span by `p` and moves the reference. One
-//!    failure starts the search again. A return counts towards the span when it is converged
-//!    ([`SettleRule::converged`]), or, in f32, when the orbit has not drifted from the hit
-//!    the span started at ([`SettleRule::still`]); otherwise the span starts again there.
+//!    failure starts the search again. In f64 a return counts towards the span only when it
+//!    is converged ([`SettleRule::converged`]); otherwise the span starts again there.
 //! 3. Settled once the span covers at least `2 max_period` periods, at the first period from
 //!    which the rest of the transient is a whole number of cycles (`transient - done` a
 //!    multiple of `p`): the recorded hits then start at the same phase of the cycle as after
-//!    the full transient, and so does the final state a continuation chain carries on.
+//!    the full transient, and so does the final state a continuation chain carries on. In
+//!    f32 the span must also show no trend ([`Trend`]); if it does, the span starts again.
 //!
 //! Closeness is the max norm over all eight state components (velocities included, which
-//! is stricter than the classifier's position norm) below `eps * max(1, |reference|)`, where
-//! `eps` is [`SETTLE_TOL_F64`] or [`SETTLE_TOL_F32`] by the engine's precision, and never
-//! above `tol / 100`. The comparison is done in the engine's own precision, so `cpu-f32`
-//! and the GPU settle at the same period.
+//! is stricter than the classifier's position norm) below `tol_close * max(1, |reference|)`.
+//! In f64 that is [`SETTLE_TOL_F64`], never above `tol / 100`. A settled f32 orbit keeps a
+//! rounding noise that grows with the steps per period (up to 2.3e-6 between consecutive
+//! hits at Omega = 0.05), so in f32 returns need only be within the band
+//! [`SETTLE_BAND_F32`] (never above `tol / 10`), and the least-squares drift of the span's
+//! returns must be below [`SETTLE_TOL_F32`] (never above `tol / 100`): averaged over the
+//! span's returns the noise cancels, and a slow approach does not. The comparison is done in
+//! the engine's own precision, so `cpu-f32` and the GPU settle at the same period.
 //!
 //! Because the Poincaré map is deterministic, a return of every `p`-th hit to within `eps`
 //! means the whole cycle repeats to that order: the skipped periods would only have
@@ -39,28 +44,34 @@ use crate::plan::Numerics;
 /// the rounding noise of a settled f64 orbit, 10^5 below the default `--tol`.
 pub const SETTLE_TOL_F64: f64 = 1e-9;
 
-/// Settling tolerance of the f32 engines (`cpu-f32`, GPU): about 10 f32 ulps at 1, above the
-/// rounding noise a settled f32 orbit keeps, 100 times below the default `--tol`.
+/// Trend tolerance of the f32 engines (`cpu-f32`, GPU): the least-squares drift over a
+/// verified span must stay below this (relative), about 10 f32 ulps at 1, 100 times below
+/// the default `--tol`.
 pub const SETTLE_TOL_F32: f64 = 1e-6;
+
+/// Closeness band of the f32 engines: each return within this of the last (relative). Above
+/// the rounding noise of a settled f32 orbit at the seed maps' longest periods (2.3e-6
+/// between consecutive hits at Omega = 0.05, N = 10,054, docs/performance.md), ten times
+/// below the default `--tol`; the trend test ([`SETTLE_TOL_F32`]) does the fine work.
+pub const SETTLE_BAND_F32: f64 = 1e-5;
 
 /// Rounding floor of f64 hits (relative): a return this close counts at any rate.
 pub const SETTLE_FLOOR_F64: f64 = 1e-12;
 
-/// Rounding floor of f32 hits: only an exact repeat. A floor of a few ulps also passes a
-/// slow approach whose step is that small (a period doubling's halves merging); in f32 the
-/// drift test ([`SettleRule::still`]) tells the two apart.
-pub const SETTLE_FLOOR_F32: f64 = 0.0;
-
-/// The settling rule of a run: tolerance, precision, the largest period looked for and the
+/// The settling rule of a run: tolerances, precision, the largest period looked for and the
 /// transient's length (what a settled lane's skip is aligned to).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SettleRule {
+    /// f64: the closeness tolerance; f32: the bound on a span's drift ([`Trend`]).
     pub eps: f64,
-    /// A return within this (times the scale) counts whatever the convergence rate: the
-    /// rounding floor of the precision.
+    /// Each return within this of the last (times the scale): `eps` in f64, the wider
+    /// [`SETTLE_BAND_F32`] in f32.
+    pub band: f64,
+    /// f64: a return within this (times the scale) counts whatever the convergence rate,
+    /// the rounding floor of the precision.
     pub floor: f64,
-    /// Above the floor a return counts only if the error left, estimated from the ratio of
-    /// successive return distances, is below this (times the scale).
+    /// f64: above the floor a return counts only if the error left, estimated from the
+    /// ratio of successive return distances, is below this (times the scale).
     pub rem: f64,
     pub f32: bool,
     pub max_period: u32,
@@ -73,13 +84,14 @@ impl SettleRule {
     pub fn of(numerics: &Numerics, f32: bool) -> Option<Self> {
         numerics.settles().then(|| {
             let base = if f32 { SETTLE_TOL_F32 } else { SETTLE_TOL_F64 };
+            let eps = base.min(numerics.tol * 1e-2);
             SettleRule {
-                eps: base.min(numerics.tol * 1e-2),
-                floor: if f32 {
-                    SETTLE_FLOOR_F32
-                } else {
-                    SETTLE_FLOOR_F64
+                eps,
+                band: match f32 {
+                    true => SETTLE_BAND_F32.min(numerics.tol * 1e-1),
+                    false => eps,
                 },
+                floor: SETTLE_FLOOR_F64,
                 rem: numerics.tol * 1e-2,
                 f32,
                 max_period: numerics.max_period,
@@ -88,9 +100,14 @@ impl SettleRule {
         })
     }
 
-    /// The tolerance as the f32 kernel sees it (`DispatchParams::settle_eps`).
+    /// The drift bound as the f32 kernel sees it (`DispatchParams::settle_eps`).
     pub fn eps_f32(&self) -> f32 {
         self.eps as f32
+    }
+
+    /// The closeness band as the f32 kernel sees it (`DispatchParams::settle_band`).
+    pub fn band_f32(&self) -> f32 {
+        self.band as f32
     }
 
     /// The max-norm distance of hit `b` from the reference `a`, and the scale
@@ -114,49 +131,63 @@ impl SettleRule {
         }
     }
 
-    /// Is a return at distance `d` (scale `s`) within the tolerance?
+    /// Is a return at distance `d` (scale `s`) within the band?
     pub fn close(&self, d: f64, s: f64) -> bool {
         match self.f32 {
-            true => (d as f32) < self.eps as f32 * s as f32,
-            false => d < self.eps * s,
+            true => (d as f32) < self.band as f32 * s as f32,
+            false => d < self.band * s,
         }
     }
 
-    /// The f32 drift test: has the orbit stayed within the tolerance of the hit `from` that
-    /// its verified span started at? Rounding keeps f32 returns a few ulps apart with a
-    /// ratio that is noise, so the rate test of [`SettleRule::converged`] rarely passes; but
-    /// a settled f32 orbit does not move, while a slow approach (a period doubling's halves
-    /// merging) drifts by its step times the span: over the 2 x max-period periods a span
-    /// needs it passes only if the step is below `eps / (2 max_period)`, below f32 rounding
-    /// at the default tolerances. Always false for f64 (its rate test works).
-    pub fn still(&self, from: &State<f64>, h: &State<f64>) -> bool {
-        if !self.f32 {
-            return false;
-        }
-        let (d, s) = self.distance(from, h);
-        self.close(d, s)
-    }
-
-    /// Does a return at distance `d`, after one at `prev`, count as converged: at the
+    /// Does an f64 return at distance `d`, after one at `prev`, count as converged: at the
     /// rounding floor, or contracting (ratio `r = d / prev < 1`) with the error left,
     /// `d r / (1 - r)` for a geometric approach, below `rem`? A slow approach (a period
     /// doubling's halves merging with a multiplier near 1) does not count, however small
-    /// each step.
+    /// each step. (f32 rounding keeps returns a few ulps apart with a ratio that is noise,
+    /// so the f32 rule tests the span's trend instead.)
     pub fn converged(&self, d: f64, prev: f64, s: f64) -> bool {
-        if self.f32 {
-            let (d, prev, s) = (d as f32, prev as f32, s as f32);
-            if d <= self.floor as f32 * s {
-                return true;
-            }
-            let r = d / prev;
-            prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < self.rem as f32 * s
-        } else {
-            if d <= self.floor * s {
-                return true;
-            }
-            let r = d / prev;
-            prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < self.rem * s
+        if d <= self.floor * s {
+            return true;
         }
+        let r = d / prev;
+        prev > 0.0 && r < 1.0 && d * r / (1.0 - r) < self.rem * s
+    }
+}
+
+/// The f32 rule's trend of a verified span: the least-squares line through the returns
+/// `y_j = h_j - h_0` (`j` = 0 at the hit the span started from, one per lag), per state
+/// component, from two running sums. A settled f32 orbit's returns scatter by its rounding
+/// noise with no trend, so the fitted drift over the span, `slope (n - 1)`, is that noise
+/// averaged down (its spread about `sigma sqrt(12 / n)` for `n` returns); a slow approach (a
+/// period doubling's halves merging) drifts by its step times the returns, which the fit
+/// keeps. All in f32, in the order of the shader's `settle_drift`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Trend {
+    sy: [f32; DIM],
+    sjy: [f32; DIM],
+}
+
+impl Trend {
+    /// Add return `j` (>= 1) of the span that started at `from`.
+    fn add(&mut self, j: u32, from: &State<f64>, h: &State<f64>) {
+        let jf = j as f32;
+        for c in 0..DIM {
+            let y = h[c] as f32 - from[c] as f32;
+            self.sy[c] += y;
+            self.sjy[c] += jf * y;
+        }
+    }
+
+    /// The largest component's fitted drift over `returns` returns (the span's `n - 1`).
+    fn drift(&self, returns: u32) -> f32 {
+        let nm1 = returns as f32;
+        let n = nm1 + 1.0;
+        let sj = nm1 * n * 0.5;
+        let sjj = nm1 * n * (2.0 * n - 1.0) / 6.0;
+        let q = nm1 / (n * sjj - sj * sj);
+        (0..DIM).fold(0f32, |m, c| {
+            m.max((n * self.sjy[c] - sj * self.sy[c]).abs() * q)
+        })
     }
 }
 
@@ -170,10 +201,12 @@ pub struct Settle {
     lag: u32,
     /// Periods verified so far.
     span: u32,
-    /// Distance of the last return.
+    /// Distance of the last return (f64 rule: the rate test).
     prev: f64,
-    /// The hit the verified span started from (f32 rule: the drift test).
+    /// The hit the verified span started from.
     span_ref: State<f64>,
+    /// The span's trend (f32 rule).
+    trend: Trend,
 }
 
 impl Settle {
@@ -186,7 +219,13 @@ impl Settle {
             span: 0,
             prev: 0.0,
             span_ref: start,
+            trend: Trend::default(),
         }
+    }
+
+    /// A new verified span from hit `h` (its `j = 0`).
+    fn restart_span(&mut self, h: &State<f64>) {
+        (self.span, self.span_ref, self.trend) = (0, *h, Trend::default());
     }
 
     /// The hit `h` after `done` completed periods; true once the lane has settled.
@@ -197,26 +236,26 @@ impl Settle {
         let mut moved = true;
         if self.lag == 0 {
             if close {
-                // The first return: no ratio yet, so it counts only at the floor.
-                let floor = rule.converged(d, 0.0, s);
-                (self.lag, self.span, self.prev) = (k, if floor { k } else { 0 }, d);
-                self.span_ref = *h;
+                self.restart_span(h);
+                // The first return: no ratio yet, so in f64 it counts only at the floor.
+                if !rule.f32 && rule.converged(d, 0.0, s) {
+                    self.span = k;
+                }
+                (self.lag, self.prev) = (k, d);
             } else if k < rule.max_period {
                 moved = false;
             }
         } else if k == self.lag {
-            if close {
-                let counted = rule.converged(d, self.prev, s) || rule.still(&self.span_ref, h);
-                self.span = match counted {
-                    true => self.span + k,
-                    false => 0,
-                };
-                if !counted {
-                    self.span_ref = *h;
-                }
-                self.prev = d;
-            } else {
+            if !close {
                 (self.lag, self.span, self.prev) = (0, 0, 0.0);
+            } else if rule.f32 {
+                self.span += k;
+                self.trend.add(self.span / k, &self.span_ref, h);
+            } else if rule.converged(d, self.prev, s) {
+                (self.span, self.prev) = (self.span + k, d);
+            } else {
+                self.restart_span(h);
+                self.prev = d;
             }
         } else {
             moved = false;
@@ -227,9 +266,19 @@ impl Settle {
         // The skip must be whole cycles, so recording starts at the phase of the cycle it
         // would have started at after the full transient (the final state a continuation
         // chain carries is then the same point of the cycle).
-        self.lag != 0
+        let due = self.lag != 0
             && self.span >= 2 * rule.max_period
-            && (rule.transient - done).is_multiple_of(self.lag)
+            && (rule.transient - done).is_multiple_of(self.lag);
+        if !due || !rule.f32 {
+            return due;
+        }
+        let (_, scale) = rule.distance(&self.span_ref, h);
+        if self.trend.drift(self.span / self.lag) < rule.eps_f32() * scale as f32 {
+            return true;
+        }
+        // A trend: the orbit still moves. Verify a fresh span from here.
+        self.restart_span(h);
+        false
     }
 
     /// The candidate period (0 while searching).
@@ -245,6 +294,7 @@ mod tests {
     fn rule(max_period: u32) -> SettleRule {
         SettleRule {
             eps: SETTLE_TOL_F64,
+            band: SETTLE_TOL_F64,
             floor: SETTLE_FLOOR_F64,
             rem: 1e-6,
             f32: false,
@@ -341,30 +391,55 @@ mod tests {
         (1..=limit).find(|&t| s.observe(t, &h(t), &r))
     }
 
+    /// Deterministic noise, uniform in [-a, a] (a hash of `t`, so tests repeat exactly).
+    fn noise(t: u32, a: f64) -> f64 {
+        let x = (t as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 11;
+        a * (2.0 * (x as f64 / (1u64 << 53) as f64) - 1.0)
+    }
+
     #[test]
-    fn f32_noise_settles_by_the_drift_test_and_a_slow_f32_approach_does_not() {
-        // A settled f32 orbit: hits wander by a few ulps with no trend (a ratio of noise).
-        let noise = |t: u32| 0.3 + [0.0, 3e-8, -6e-8, 9e-8, -3e-8][(t * 7 % 5) as usize];
-        let t = settles_at_f32(500, noise).expect("a noisy fixed point settles");
+    fn f32_noise_settles_by_the_trend_test_and_a_slow_f32_approach_does_not() {
+        // A settled f32 orbit: hits wander by a few ulps with no trend.
+        let ulps = |t: u32| 0.3 + [0.0, 3e-8, -6e-8, 9e-8, -3e-8][(t * 7 % 5) as usize];
+        let t = settles_at_f32(500, ulps).expect("a noisy fixed point settles");
         assert!(t <= 2 * 32 + 32 + 2, "{t}");
-        // Period-2 orbits whose halves merge slowly: each return moves by 2e-7..4e-7 (below
-        // eps = 1e-6, at a rate of noise-free geometric decay too slow for the rate test), so
-        // only the drift of the span shows the approach. Settling before the transient's end
-        // must give the class the full transient gives: the halves on the same side of --tol
+        // The noise of map48's Omega = 0.05 points: consecutive hits up to 2.3e-6 apart,
+        // above SETTLE_TOL_F32, which the rule of closeness alone never settled.
+        let coarse = |t: u32| 0.3 + noise(t, 1.2e-6);
+        let t = settles_at_f32(500, coarse).expect("a coarse-noise fixed point settles");
+        assert!(t <= 2 * 32 + 32 + 2, "{t}");
+        // Period-2 orbits whose halves merge slowly: each return moves by 2e-7..4e-7, within
+        // the band and at a rate too slow for a rate test, so only the span's trend shows the
+        // approach; again with that noise on top. Settling before the transient's end must
+        // give the class the full transient gives: the halves on the same side of --tol
         // (1e-4) at the settling period as at period 1000.
-        for (gap0, mult) in [(2e-4, 0.9985f64), (4e-4, 0.9995), (1.2e-4, 0.999)] {
-            let gap = move |t: u32| gap0 * mult.powi(t as i32 / 2);
-            let x = move |t: u32| 0.2 + if t.is_multiple_of(2) { gap(t) } else { -gap(t) };
-            if let Some(t) = settles_at_f32(1000, x) {
-                assert_eq!(
-                    gap(t) > 1e-4,
-                    gap(1000) > 1e-4,
-                    "{gap0} x {mult}: settled at {t} with the halves {:e} apart, {:e} at 1000",
-                    gap(t),
-                    gap(1000)
-                );
+        for a in [0.0, 1.2e-6] {
+            for (gap0, mult) in [(2e-4, 0.9985f64), (4e-4, 0.9995), (1.2e-4, 0.999)] {
+                let gap = move |t: u32| gap0 * mult.powi(t as i32 / 2);
+                let x = move |t: u32| {
+                    0.2 + if t.is_multiple_of(2) { gap(t) } else { -gap(t) } + noise(t, a)
+                };
+                if let Some(t) = settles_at_f32(1000, x) {
+                    assert_eq!(
+                        gap(t) > 1e-4,
+                        gap(1000) > 1e-4,
+                        "{gap0} x {mult}, noise {a:e}: settled at {t} with the halves {:e} \
+                         apart, {:e} at 1000",
+                        gap(t),
+                        gap(1000)
+                    );
+                }
             }
         }
+        // A slow approach to a fixed point inside the band, 3e-8 a period (6e-6 from the
+        // point at period 0, 1e-4 at the default tolerance's scale would be the same test):
+        // the trend keeps it from settling while the drift over a span is above 1e-6.
+        let creep = |t: u32| 0.3 + 6e-6 * (1.0 - t as f64 / 200.0).max(0.0);
+        let t = settles_at_f32(1000, creep).expect("settles once it stops");
+        assert!(
+            t >= 200 - 32,
+            "settled at {t} while still moving by 3e-8 a period"
+        );
     }
 
     #[test]
@@ -376,13 +451,15 @@ mod tests {
             let (d, s) = r.distance(&hit(a), &hit(b));
             r.close(d, s)
         };
-        assert!(close(1.0, 1.0 + 5e-7));
-        assert!(!close(1.0, 1.0 + 2e-6));
+        assert_eq!(r.band, SETTLE_BAND_F32);
+        assert!(close(1.0, 1.0 + 5e-6));
+        assert!(!close(1.0, 1.0 + 2e-5));
         // Scaled by the reference's size.
-        assert!(close(4.0, 4.0 + 3e-6));
+        assert!(close(4.0, 4.0 + 3e-5));
         n.tol = 1e-6;
         assert_eq!(SettleRule::of(&n, false).unwrap().eps, SETTLE_TOL_F64);
         assert_eq!(SettleRule::of(&n, true).unwrap().eps, n.tol * 1e-2);
+        assert_eq!(SettleRule::of(&n, true).unwrap().band, n.tol * 1e-1);
         n.lyapunov = true;
         assert_eq!(SettleRule::of(&n, true), None, "never with the tangent run");
         n.lyapunov = false;

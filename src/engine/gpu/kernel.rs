@@ -62,13 +62,12 @@ pub struct DispatchParams {
     pub record_from: u32,
     /// Slots of the hits ring.
     pub hit_slots: u32,
-    /// Early exit's tolerance ([`crate::engine::settle::SettleRule::eps_f32`]).
+    /// Early exit's bound on a span's drift ([`crate::engine::settle::SettleRule::eps_f32`]).
     pub settle_eps: f32,
     /// Early exit's max period; 0 turns it off.
     pub settle_max_period: u32,
-    /// Early exit's rounding floor and bound on the error left.
-    pub settle_floor: f32,
-    pub settle_rem: f32,
+    /// Early exit's closeness band ([`crate::engine::settle::SettleRule::band_f32`]).
+    pub settle_band: f32,
     /// Points of the queue.
     pub points: u32,
     /// The first sequence number whose ring slot is not free yet.
@@ -76,7 +75,7 @@ pub struct DispatchParams {
     /// Positions of a chain (1 when starting fresh), and live lanes per workgroup.
     pub chain_len: u32,
     pub group_lanes: u32,
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 4],
 }
 
 /// Texels per row of the forcing texture: a power of two (the shader splits a texel index

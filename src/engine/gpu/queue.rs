@@ -119,9 +119,9 @@ pub const RING_PER_LANE_MIN: u32 = 4;
 /// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
 /// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
 pub const RING_PER_LANE: u32 = 64;
-/// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's two reference
-/// hits and its vec4).
-const LANE_STATE_BYTES: u64 = 3 * STATE_BYTES + 16;
+/// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's reference and span
+/// hits and its span's two trend sums).
+const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES;
 /// Target seconds of one round: the latency of the stop check and of a point's hits.
 const ROUND_S: f64 = 0.5;
 /// Rounds of points the ring must hold. A slot is free again about four rounds after its
@@ -589,13 +589,12 @@ impl Queue {
             } else {
                 0
             },
-            settle_floor: rule.map_or(0.0, |r| r.floor as f32),
-            settle_rem: rule.map_or(0.0, |r| r.rem as f32),
+            settle_band: rule.map_or(0.0, |r| r.band_f32()),
             points,
             limit: 0,
             chain_len,
             group_lanes,
-            _pad: [0; 3],
+            _pad: [0; 4],
         }
     }
 
