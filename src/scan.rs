@@ -25,7 +25,7 @@ use crate::checkpoint::{
 };
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
-use crate::engine::{Engine, EngineInfo};
+use crate::engine::{Engine, EngineInfo, PointRun};
 use crate::lock::{DirLock, LOCK};
 use crate::model::State;
 use crate::outputs::{self, Compression, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY, TILES};
@@ -77,6 +77,10 @@ struct ScanJson<'a> {
 
 /// Most bytes of section hits one tile may hold in memory.
 pub const MAX_TILE_HIT_BYTES: u64 = 4 << 30;
+
+/// Most bytes of section hits the tiles in flight may hold together by default (a tile's
+/// runs are held until all of it is complete).
+pub const MAX_HELD_HIT_BYTES: u64 = 8 << 30;
 
 /// Check that a tile of `lanes` chains of `plan`'s shard fits in memory: its points'
 /// recorded hits, 64 bytes each, are held until the tile is written.
@@ -241,6 +245,8 @@ pub struct ScanOptions {
     pub stop: Option<Arc<AtomicBool>>,
     /// Stop (as if signalled) once this many tiles are complete: a failpoint for tests.
     pub stop_after: Option<u32>,
+    /// Fresh tiles the engine may run at once (default: its choice).
+    pub tiles_in_flight: Option<usize>,
 }
 
 impl Default for ScanOptions {
@@ -253,6 +259,7 @@ impl Default for ScanOptions {
             progress: ProgressMode::Quiet,
             stop: None,
             stop_after: None,
+            tiles_in_flight: None,
         }
     }
 }
@@ -388,31 +395,30 @@ pub fn run_scan(
         engine.set_stop(Stop::new(flag.clone()));
     }
     let first_tile = manifest.complete;
-    for t in first_tile..manifest.tiles {
+    let in_flight = tiles_in_flight(plan, engine, &manifest, opts);
+    while manifest.complete < manifest.tiles {
+        let t = manifest.complete;
         let signalled = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
-        let tile = manifest.tile(t);
-        let files = match signalled || opts.stop_after.is_some_and(|n| t >= n) {
-            true => None,
-            // Stopped inside the tile: nothing of it was written; the finished tiles stand.
-            false => match run.tile(engine, t, &tile, mcap.as_mut()) {
-                Err(e) if e.downcast_ref::<Stopped>().is_some() => None,
-                r => Some(r?),
-            },
-        };
-        let Some(files) = files else {
+        // Stopped inside a tile: nothing of it was written; the finished tiles stand.
+        let stopped = signalled
+            || opts.stop_after.is_some_and(|n| t >= n)
+            || !run.tiles(
+                engine,
+                &mut manifest,
+                in_flight,
+                mcap.as_mut(),
+                &mut progress,
+            )?;
+        if stopped {
             progress.finish();
             if let Some(m) = mcap {
                 m.close_partial()?;
             }
             return Ok(ScanOutcome::Interrupted {
-                complete: t,
+                complete: manifest.complete,
                 tiles: manifest.tiles,
             });
-        };
-        manifest.tile_files.push(files);
-        manifest.complete = t + 1;
-        manifest.save(out)?;
-        progress.advance(tile.n_runs(), run.lane_steps);
+        }
     }
     progress.finish();
     let ts = Instant::now();
@@ -543,32 +549,75 @@ struct TileRun<'a> {
 }
 
 impl TileRun<'_> {
-    /// Integrate tile `t` and make it durable: its rows, its carried states and its hits.
-    /// Returns the record of its files for the manifest.
-    fn tile(
+    /// Integrate the next tiles of `manifest` (one, or up to `in_flight` fresh ones that
+    /// the engine runs together, never past `--stop-after`'s failpoint) and make each
+    /// durable, recorded in the manifest as it completes. False when a stop ended it: the
+    /// tiles completed before stand.
+    fn tiles(
         &mut self,
         engine: &mut dyn Engine,
+        manifest: &mut Manifest,
+        (in_flight, stop_after): (usize, Option<u32>),
+        mut mcap: Option<&mut McapSink>,
+        progress: &mut Progress,
+    ) -> anyhow::Result<bool> {
+        let t = manifest.complete;
+        let fresh = |i: u32| manifest.tile(i).positions.start == 0;
+        let end = stop_after.unwrap_or(u32::MAX).min(manifest.tiles);
+        let mut k = 1;
+        while k < in_flight as u32 && t + k < end && fresh(t) && fresh(t + k) {
+            k += 1;
+        }
+        let tiles = (t..t + k)
+            .map(|i| {
+                let tile = manifest.tile(i);
+                Ok((tile.clone(), self.starts(i, &tile)?))
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let name = self.engine_info.name.clone();
+        let r = engine.run_tiles(self.plan, &tiles, &mut |i, runs| {
+            let (tile, starts) = &tiles[i];
+            let n = t + i as u32;
+            let files = self.write(n, tile, starts, &runs, mcap.as_deref_mut())?;
+            manifest.tile_files.push(files);
+            manifest.complete = n + 1;
+            manifest.save(self.out)?;
+            progress.advance(tile.n_runs(), self.lane_steps);
+            Ok(())
+        });
+        match r {
+            Err(e) if e.downcast_ref::<Stopped>().is_some() => Ok(false),
+            r => r
+                .with_context(|| {
+                    format!("engine {name} on tiles {t}..{} ({:?})", t + k, tiles[0].0)
+                })
+                .map(|_| true),
+        }
+    }
+
+    /// Make tile `t`'s runs durable: its rows, its carried states and its hits. Returns the
+    /// record of its files for the manifest.
+    fn write(
+        &mut self,
         t: u32,
         tile: &Tile,
+        starts: &[State<f64>],
+        runs: &[PointRun],
         mcap: Option<&mut McapSink>,
     ) -> anyhow::Result<TileFiles> {
         let (plan, out) = (self.plan, self.out);
-        let starts = self.starts(t, tile)?;
-        let runs = engine.run_tile(plan, tile, &starts).with_context(|| {
-            format!("engine {} on tile {t} ({:?})", self.engine_info.name, tile)
-        })?;
         anyhow::ensure!(
             runs.len() as u64 == tile.n_runs(),
-            "engine returned {} runs for {} in the tile",
+            "engine returned {} runs for {} in tile {t}",
             runs.len(),
             tile.n_runs()
         );
         let ts = Instant::now();
         let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
-        for (idx, run) in plan.tile_runs(tile).zip(&runs) {
+        for (idx, run) in plan.tile_runs(tile).zip(runs) {
             self.lane_steps += lane_steps(plan, idx, run);
         }
-        let tables = tile_tables(plan, tile, &runs, &classes)?;
+        let tables = tile_tables(plan, tile, runs, &classes)?;
         write_durable(&tile_csv(out, t), &tables.summary)?;
         if plan.multi_start() {
             write_durable(&tile_table(out, t, ATTRACTORS), &tables.attractors)?;
@@ -587,19 +636,7 @@ impl TileRun<'_> {
             self.carried = Some((t, next));
         }
         if let Some(m) = mcap {
-            let begin = run_starts(plan, tile, &starts, &runs);
-            for (off, first, count) in batches(plan, tile) {
-                let r = off..off + count;
-                let starts: Vec<u32> = match plan.multi_start() {
-                    true => (first..first + count as u64)
-                        .map(|i| plan.run_point(i).start)
-                        .collect(),
-                    false => Vec::new(),
-                };
-                let states = (&starts[..], &begin[r.clone()]);
-                m.write_batch(t, first, &runs[r.clone()], &classes[r], states)?;
-            }
-            m.sync()?;
+            self.write_hits(m, t, tile, (starts, runs), &classes)?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
         let files = TileFiles::of(&tables.summary, state.as_deref());
@@ -607,6 +644,31 @@ impl TileRun<'_> {
             true => files.with_tables(&tables.attractors, &tables.starts),
             false => files,
         })
+    }
+
+    /// Tile `t`'s batches of `hits.mcap`, synced.
+    fn write_hits(
+        &self,
+        m: &mut McapSink,
+        t: u32,
+        tile: &Tile,
+        (starts, runs): (&[State<f64>], &[PointRun]),
+        classes: &[Class],
+    ) -> anyhow::Result<()> {
+        let plan = self.plan;
+        let begin = run_starts(plan, tile, starts, runs);
+        for (off, first, count) in batches(plan, tile) {
+            let r = off..off + count;
+            let starts: Vec<u32> = match plan.multi_start() {
+                true => (first..first + count as u64)
+                    .map(|i| plan.run_point(i).start)
+                    .collect(),
+                false => Vec::new(),
+            };
+            let states = (&starts[..], &begin[r.clone()]);
+            m.write_batch(t, first, &runs[r.clone()], &classes[r], states)?;
+        }
+        m.sync()
     }
 
     /// Where each chain of tile `t` starts: the plan's initial state at a chain's first
@@ -627,6 +689,27 @@ impl TileRun<'_> {
             ),
         }
     }
+}
+
+/// Fresh tiles run at once: `--tiles-in-flight`, else the engine's choice for this tile
+/// size, within what [`MAX_HELD_HIT_BYTES`] holds (a tile's runs wait in memory until all
+/// of it is complete), and with the `--stop-after` failpoint.
+fn tiles_in_flight(
+    plan: &Plan,
+    engine: &dyn Engine,
+    manifest: &Manifest,
+    opts: &ScanOptions,
+) -> (usize, Option<u32>) {
+    let runs = manifest
+        .tile(manifest.complete.min(manifest.tiles.saturating_sub(1)))
+        .n_runs();
+    let bytes = (runs * plan.numerics.record as u64 * 64).max(1);
+    let k = opts.tiles_in_flight.unwrap_or_else(|| {
+        engine
+            .tiles_in_flight(runs)
+            .min((MAX_HELD_HIT_BYTES / bytes) as usize)
+    });
+    (k.max(1), opts.stop_after)
 }
 
 /// The last steps of a finished scan: `scan.json`, the finished manifest, no tile files.

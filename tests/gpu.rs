@@ -8,9 +8,9 @@ use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
-use rotorsweep::engine::run::next_start;
+use rotorsweep::engine::run::{next_start, Stop, Stopped};
 use rotorsweep::engine::{Engine, PointRun};
-use rotorsweep::model::Params;
+use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{Plan, StartMode, Tile};
 use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
 
@@ -662,4 +662,77 @@ fn drhs_matches_the_dual_rhs_of_model_rs() {
         (8..=16).contains(&contact),
         "{contact} of {n} cases in contact"
     );
+}
+
+#[test]
+fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
+    // Four tiles, each with a few long-N points (low Omega) among many short ones: one at a
+    // time, each tile ends with a tail of its long points on a few lanes; as one queue, the
+    // next tile's points fill the lanes those tails leave idle. Every point's run is the
+    // same bits either way (a lane's arithmetic does not depend on which lane it is).
+    let Some(mut g) = common::gpu("overlapping_tiles_hand_each_tile_over_complete") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = common::grid_plan(["omega=0.4:4:16", "k=0:5:64"], (24, 8, 4));
+    plan.numerics.early_exit = false;
+    let n = plan.n_chains();
+    let tiles: Vec<(Tile, Vec<State<f64>>)> = (0..4)
+        .map(|t| {
+            let tile = plan.whole_chains(t * n / 4..(t + 1) * n / 4);
+            let starts = tile.chains.clone().map(|c| plan.chain_initial(c)).collect();
+            (tile, starts)
+        })
+        .collect();
+    let steps = |i: u64| {
+        rotorsweep::integrate::rk4::steps_per_period(
+            plan.point_params(i).period(),
+            plan.numerics.max_step,
+        )
+    };
+    for (tile, _) in &tiles {
+        let ns: Vec<u32> = tile.chains.clone().map(steps).collect();
+        let (lo, hi) = (ns.iter().min().unwrap(), ns.iter().max().unwrap());
+        assert!(
+            *hi >= 8 * lo,
+            "each tile spans the Omega axis: N {lo}..{hi}"
+        );
+    }
+    let mut alone = Vec::new();
+    let mut alone_dispatches = 0;
+    for (tile, starts) in &tiles {
+        alone.push(gpu.run_tile(&plan, tile, starts).unwrap());
+        alone_dispatches += gpu.dispatch_stats().unwrap().dispatches;
+    }
+    let mut handed = Vec::new();
+    gpu.run_tiles(&plan, &tiles, &mut |i, runs| {
+        handed.push((i, runs));
+        Ok(())
+    })
+    .unwrap();
+    let overlapped = gpu.dispatch_stats().unwrap().dispatches;
+    eprintln!("dispatches: {alone_dispatches} one tile at a time, {overlapped} overlapped");
+    assert_eq!(handed.iter().map(|h| h.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
+    for ((_, runs), want) in handed.iter().zip(&alone) {
+        assert_eq!(runs, want, "overlapped runs are the runs of the tile alone");
+    }
+    assert!(
+        overlapped * 10 < alone_dispatches * 8,
+        "overlapping saved under 20 %: {overlapped} against {alone_dispatches} dispatches"
+    );
+    // A stop after the first tile is handed over: that tile stands, the others are lost.
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    gpu.set_stop(Stop::new(flag.clone()));
+    let mut got = Vec::new();
+    let r = gpu.run_tiles(&plan, &tiles, &mut |i, _| {
+        got.push(i);
+        flag.store(true, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    });
+    gpu.set_stop(Stop::new(std::sync::Arc::new(
+        std::sync::atomic::AtomicBool::new(false),
+    )));
+    let e = r.expect_err("stopped");
+    assert!(e.downcast_ref::<Stopped>().is_some(), "{e:#}");
+    assert_eq!(got, [0]);
 }

@@ -178,3 +178,64 @@ fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
     .concat();
     assert!(loaded(&debug(&with)), "--adapter was not looked up");
 }
+
+#[test]
+fn overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume() {
+    // 256 points in 8 tiles of 32, each tile spanning the Omega axis (N 5x apart): the GPU
+    // runs up to four tiles as one queue and writes each as it completes. Outputs must be
+    // those of one tile at a time, and a stop after three tiles (the failpoint, which ends
+    // an overlapped run there) must resume to them byte for byte.
+    if common::gpu("overlapped_gpu_tiles").is_none() {
+        return;
+    }
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str], stop_after: Option<&str>| {
+        let out = tmp.path().join(name);
+        let mut c = Command::new(common::BIN);
+        c.args(["scan", "--axis", "k=0:5:16", "--axis", "omega=0.8:4:16"])
+            .args(["--set", "mu=0.2", "--transient", "40", "--record", "8"])
+            .args(["--max-period", "4", "--engine", "gpu", "--tile", "32"])
+            .args(["--quiet", "--no-plots", "--out"])
+            .arg(&out)
+            .args(extra);
+        if let Some(n) = stop_after {
+            c.env("ROTORSWEEP_TEST_STOP_AFTER_TILES", n);
+        }
+        (c.output().unwrap(), out)
+    };
+    let (o, alone) = run("alone", &["--tiles-in-flight", "1"], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (o, overlapped) = run("overlapped", &[], None);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (o, cut) = run("cut", &[], Some("3"));
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let manifest = std::fs::read_to_string(cut.join("manifest.json")).unwrap();
+    assert!(manifest.contains("\"complete\": 3"), "{manifest}");
+    let o = common::rotorsweep_ok(&["scan", "--resume", cut.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success());
+    let summary = |d: &Path| std::fs::read(d.join("summary.csv")).unwrap();
+    let hits = |d: &Path| common::stored_hits(&d.join("hits.mcap"));
+    assert!(
+        summary(&alone) == summary(&overlapped),
+        "overlapped summary differs"
+    );
+    assert!(summary(&alone) == summary(&cut), "resumed summary differs");
+    assert_eq!(hits(&alone), hits(&overlapped));
+    assert_eq!(hits(&alone), hits(&cut));
+    for bad in ["0", "-2", "65"] {
+        let (o, dir) = run(&format!("bad{bad}"), &["--tiles-in-flight", bad], None);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains(&format!("--tiles-in-flight {bad}: allowed 1..=64")),
+            "{err}"
+        );
+        assert!(!dir.exists(), "validated before creating {}", dir.display());
+    }
+}

@@ -215,6 +215,12 @@ pub struct OutputSettings {
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tile: Option<u64>,
+    /// Fresh tiles the engine may run at once, each still written as soon as it is complete:
+    /// the GPU runs them as one queue so that a tile's longest points leave no lanes idle
+    /// (default: the engine's choice; the CPU engines run one at a time).
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tiles_in_flight: Option<i64>,
 }
 
 /// The defaults of a clap-derived struct: what parsing no flags gives.
@@ -485,6 +491,9 @@ impl RunSettings {
     }
 }
 
+/// Most fresh tiles `--tiles-in-flight` allows.
+pub const MAX_TILES_IN_FLIGHT: i64 = 64;
+
 impl OutputSettings {
     /// Check what the plan does not: the coordinate name and the tile size.
     pub fn validate(&self) -> Result<(), InputError> {
@@ -497,6 +506,14 @@ impl OutputSettings {
         }
         if self.tile == Some(0) {
             return Err(InputError::new("--tile: allowed >= 1 chains per tile"));
+        }
+        if let Some(k) = self
+            .tiles_in_flight
+            .filter(|k| !(1..=MAX_TILES_IN_FLIGHT).contains(k))
+        {
+            return Err(InputError::new(format!(
+                "--tiles-in-flight {k}: allowed 1..={MAX_TILES_IN_FLIGHT}"
+            )));
         }
         self.stability_code()?;
         Ok(())
@@ -805,6 +822,7 @@ mod tests {
         ("coord", &["--coord", "vyj"]),
         ("stability_class", &["--stability-class", "P2"]),
         ("tile", &["--tile", "9"]),
+        ("tiles_in_flight", &["--tiles-in-flight", "2"]),
     ];
 
     #[test]

@@ -120,6 +120,7 @@ fn options(a: &ScanArgs, shard: Shard, resume: bool) -> anyhow::Result<ScanOptio
     Ok(ScanOptions {
         mcap: (!a.output.no_hits).then_some(a.output.compression),
         lanes: a.output.tile,
+        tiles_in_flight: a.output.tiles_in_flight.map(|k| k as usize),
         shard,
         resume,
         progress: if a.quiet {

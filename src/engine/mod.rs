@@ -89,6 +89,31 @@ pub trait Engine {
     /// (see [`run::next_start`]). Returns one run per run index in [`Plan::tile_runs`] order.
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs;
 
+    /// Fresh tiles `run_tiles` should get at once ([`Engine::run_tiles`]) for tiles of
+    /// `tile_runs` runs: 1 where overlapping gains nothing.
+    fn tiles_in_flight(&self, _tile_runs: u64) -> usize {
+        1
+    }
+
+    /// Integrate consecutive tiles whose chains all start fresh (`starts` independent of the
+    /// other tiles' runs), handing each tile's runs to `done`, in tile order, as soon as the
+    /// tile is complete; an error (a stop) loses only the tiles not handed over yet. One at
+    /// a time by default; the GPU engine runs them as one queue, so that the lanes a tile's
+    /// longest points would leave idle take the next tile's points (`docs/performance.md`,
+    /// "Tiles that overlap").
+    fn run_tiles(
+        &mut self,
+        plan: &Plan,
+        tiles: &[(Tile, Vec<State<f64>>)],
+        done: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        for (i, (tile, starts)) in tiles.iter().enumerate() {
+            let runs = self.run_tile(plan, tile, starts)?;
+            done(i, runs)?;
+        }
+        Ok(())
+    }
+
     /// Integrate whole chains covering the chain-aligned run range `runs`, each from its
     /// initial state; runs in index order.
     fn run(&mut self, plan: &Plan, runs: Range<u64>) -> Runs {

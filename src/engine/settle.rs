@@ -25,8 +25,8 @@
 //! Closeness is the max norm over all eight state components (velocities included, which
 //! is stricter than the classifier's position norm) below `tol_close * max(1, |reference|)`.
 //! In f64 that is [`SETTLE_TOL_F64`], never above `tol / 100`. A settled f32 orbit keeps a
-//! rounding noise that grows with the steps per period (up to 2.3e-6 between consecutive
-//! hits at Omega = 0.05), so in f32 returns need only be within the band
+//! rounding noise of its own (up to 2.3e-6 between consecutive hits on map48's Omega = 0.05
+//! row, 1.4e-6 elsewhere), so in f32 returns need only be within the band
 //! [`SETTLE_BAND_F32`] (never above `tol / 10`), and the least-squares drift of the span's
 //! returns must be below [`SETTLE_TOL_F32`] (never above `tol / 100`): averaged over the
 //! span's returns the noise cancels, and a slow approach does not. The comparison is done in
@@ -50,9 +50,9 @@ pub const SETTLE_TOL_F64: f64 = 1e-9;
 pub const SETTLE_TOL_F32: f64 = 1e-6;
 
 /// Closeness band of the f32 engines: each return within this of the last (relative). Above
-/// the rounding noise of a settled f32 orbit at the seed maps' longest periods (2.3e-6
-/// between consecutive hits at Omega = 0.05, N = 10,054, docs/performance.md), ten times
-/// below the default `--tol`; the trend test ([`SETTLE_TOL_F32`]) does the fine work.
+/// the rounding noise of a settled f32 orbit (up to 2.3e-6 between consecutive hits on
+/// map48's Omega = 0.05 row, docs/performance.md), ten times below the default `--tol`; the
+/// trend test ([`SETTLE_TOL_F32`]) does the fine work.
 pub const SETTLE_BAND_F32: f64 = 1e-5;
 
 /// Rounding floor of f64 hits (relative): a return this close counts at any rate.

@@ -19,7 +19,7 @@
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`), a stepping file and
 //! `shaders/queue.wgsl`; the CPU engine `cpu-f32` runs the same arithmetic in the same order.
 
-use super::{Engine, EngineInfo, Runs, Stop};
+use super::{Engine, EngineInfo, PointRun, Runs, Stop};
 use crate::model::State;
 use crate::plan::{Plan, Tile};
 
@@ -122,5 +122,19 @@ impl Engine for GpuEngine {
 
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
         self.queue.run(&self.ctx, &self.stop, plan, tile, starts)
+    }
+
+    fn tiles_in_flight(&self, tile_runs: u64) -> usize {
+        self.queue.tiles_in_flight(&self.ctx, tile_runs)
+    }
+
+    fn run_tiles(
+        &mut self,
+        plan: &Plan,
+        tiles: &[(Tile, Vec<State<f64>>)],
+        done: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        self.queue
+            .run_tiles(&self.ctx, &self.stop, plan, tiles, done)
     }
 }

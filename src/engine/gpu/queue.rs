@@ -119,6 +119,11 @@ pub const RING_PER_LANE_MIN: u32 = 4;
 /// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
 /// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
 pub const RING_PER_LANE: u32 = 64;
+/// Fresh tiles one queue holds at most ([`Queue::run_tiles`]). Emulated on the 4096 x 4096
+/// map (16 tiles of 2^20 points, 2^18 lanes): 13,856 dispatches one tile at a time, 3,238
+/// as one queue; four a queue leave four tails, about 5,400. More would hold more tiles'
+/// runs in host memory while the first one's longest points run.
+pub const TILES_IN_FLIGHT: usize = 4;
 /// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's reference and span
 /// hits and its span's two trend sums).
 const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES;
@@ -206,6 +211,54 @@ struct Drain {
     unseen_work: u64,
     unissued_work: u64,
     runs: Vec<Option<PointRun>>,
+    groups: Groups,
+}
+
+/// The groups of a queue's jobs (tiles) handed over as each completes: consecutive job
+/// ranges ending at `bounds`, with the runs each still waits for.
+struct Groups {
+    bounds: Vec<usize>,
+    left: Vec<usize>,
+    /// Groups handed over (all before this one).
+    handed: usize,
+}
+
+impl Groups {
+    fn new(bounds: &[usize]) -> Self {
+        let left = bounds
+            .iter()
+            .scan(0, |lo, &b| Some(b - std::mem::replace(lo, b)))
+            .collect();
+        Groups {
+            bounds: bounds.to_vec(),
+            left,
+            handed: 0,
+        }
+    }
+
+    /// Job `job`'s run was read.
+    fn read(&mut self, job: usize) {
+        self.left[self.bounds.partition_point(|&b| b <= job)] -= 1;
+    }
+
+    /// Hand every complete group not handed yet to `hand`, in order, taking its runs out
+    /// of `runs` (the host keeps only the groups still running).
+    fn hand_complete(
+        &mut self,
+        runs: &mut [Option<PointRun>],
+        hand: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        while self.handed < self.bounds.len() && self.left[self.handed] == 0 {
+            let lo = self.handed.checked_sub(1).map_or(0, |i| self.bounds[i]);
+            let group = runs[lo..self.bounds[self.handed]]
+                .iter_mut()
+                .map(|r| r.take().expect("every point of a complete group read"))
+                .collect();
+            hand(self.handed, group)?;
+            self.handed += 1;
+        }
+        Ok(())
+    }
 }
 
 /// Dispatches a round. Sized by time: doubled while a round takes under [`ROUND_S`] / 2,
@@ -362,6 +415,13 @@ impl Queue {
         }
     }
 
+    /// Fresh tiles of `tile_runs` runs one queue should hold ([`Queue::run_tiles`]): up to
+    /// [`TILES_IN_FLIGHT`], as many as one binding holds the jobs of.
+    pub fn tiles_in_flight(&self, ctx: &GpuContext, tile_runs: u64) -> usize {
+        let per_tile = tile_runs.max(1) * std::mem::size_of::<Job>() as u64;
+        ((Self::max_binding(ctx) / per_tile) as usize).clamp(1, TILES_IN_FLIGHT)
+    }
+
     /// Largest binding the device allows, in bytes.
     fn max_binding(ctx: &GpuContext) -> u64 {
         ctx.limits
@@ -497,31 +557,95 @@ impl Queue {
         tile: &Tile,
         starts: &[State<f64>],
     ) -> anyhow::Result<Vec<PointRun>> {
+        self.begin(ctx, plan);
+        let (jobs, len) = chain_jobs(plan, tile, starts);
+        let sorted = longest_first(&jobs, len);
+        let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
+        for r in split_by_forcing(&sorted, len, Self::max_texels(ctx)) {
+            let part = &sorted[r];
+            self.run_queue(
+                ctx,
+                stop,
+                &plan.numerics,
+                (part, len as u32),
+                &[part.len()],
+                &mut |_, runs| {
+                    for (j, run) in part.iter().zip(runs) {
+                        out[j.slot] = Some(run);
+                    }
+                    Ok(())
+                },
+            )?;
+        }
+        Ok(out
+            .into_iter()
+            .map(|r| r.expect("every point ran"))
+            .collect())
+    }
+
+    /// Integrate fresh tiles as one queue, each tile's chains longest first and the tiles in
+    /// order, handing each tile's runs to `done` as soon as its last point is read
+    /// ([`crate::engine::Engine::run_tiles`]): lanes that the last points of a tile would
+    /// leave idle take the next tile's points instead. Tiles whose forcing tables do not fit
+    /// one texture together run one at a time.
+    pub fn run_tiles(
+        &mut self,
+        ctx: &GpuContext,
+        stop: &Stop,
+        plan: &Plan,
+        tiles: &[(Tile, Vec<State<f64>>)],
+        done: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let (mut sorted, mut bounds, mut len) = (Vec::new(), Vec::new(), 1);
+        for (tile, starts) in tiles {
+            let (jobs, l) = chain_jobs(plan, tile, starts);
+            sorted.extend(longest_first(&jobs, l));
+            bounds.push(sorted.len());
+            len = l;
+        }
+        if tiles.len() < 2 || split_by_forcing(&sorted, len, Self::max_texels(ctx)).len() > 1 {
+            for (i, (tile, starts)) in tiles.iter().enumerate() {
+                let runs = self.run(ctx, stop, plan, tile, starts)?;
+                done(i, runs)?;
+            }
+            return Ok(());
+        }
+        self.begin(ctx, plan);
+        let lo = |i: usize| if i == 0 { 0 } else { bounds[i - 1] };
+        self.run_queue(
+            ctx,
+            stop,
+            &plan.numerics,
+            (&sorted, len as u32),
+            &bounds,
+            &mut |i, runs| {
+                let mut out: Vec<Option<PointRun>> = (0..runs.len()).map(|_| None).collect();
+                for (j, run) in sorted[lo(i)..bounds[i]].iter().zip(runs) {
+                    out[j.slot] = Some(run);
+                }
+                done(
+                    i,
+                    out.into_iter()
+                        .map(|r| r.expect("every point ran"))
+                        .collect(),
+                )
+            },
+        )
+    }
+
+    /// Reset the counters of a run and compile what it needs.
+    fn begin(&mut self, ctx: &GpuContext, plan: &Plan) {
         self.lane_steps = 0;
         self.stats = DispatchStats::default();
         if plan.numerics.lyapunov && self.tangent_pipeline.is_none() {
             let (pl, src) = (&self.pipeline_layout, QUEUE_TANGENT_SHADER_SOURCE);
             self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, src, "rk4_queue"));
         }
-        let (jobs, len) = chain_jobs(plan, tile, starts);
-        // Longest first: the chains that set the queue's end start first, and the short
-        // ones fill in around them.
-        let mut order: Vec<&[PositionJob]> = jobs.chunks(len).collect();
-        order.sort_by_key(|c| std::cmp::Reverse(c.iter().map(|j| j.n as u64).sum::<u64>()));
-        let sorted: Vec<PositionJob> = order.into_iter().flatten().copied().collect();
-        let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
-        let max_texels = FORCING_WIDTH as u64 * ctx.limits.max_texture_dimension_2d as u64;
-        for r in split_by_forcing(&sorted, len, max_texels) {
-            let part = &sorted[r];
-            let runs = self.run_queue(ctx, stop, &plan.numerics, part, len as u32)?;
-            for (j, run) in part.iter().zip(runs) {
-                out[j.slot] = Some(run);
-            }
-        }
-        Ok(out
-            .into_iter()
-            .map(|r| r.expect("every point ran"))
-            .collect())
+    }
+
+    /// Texels of the largest forcing texture.
+    fn max_texels(ctx: &GpuContext) -> u64 {
+        FORCING_WIDTH as u64 * ctx.limits.max_texture_dimension_2d as u64
     }
 
     /// Upload one queue: job records, forcing tables, zeroed queue and done words.
@@ -598,16 +722,18 @@ impl Queue {
         }
     }
 
-    /// Integrate one queue of whole chains of `chain_len` jobs each; one run per job, in
-    /// order.
+    /// Integrate one queue of whole chains of `chain_len` jobs each, cut into consecutive
+    /// groups of jobs ending at `bounds`: each group's runs, in job order, go to `hand` (with
+    /// the group's index) as soon as they are all read, the groups in order.
     fn run_queue(
         &mut self,
         ctx: &GpuContext,
         stop: &Stop,
         numerics: &Numerics,
-        jobs: &[PositionJob],
-        chain_len: u32,
-    ) -> anyhow::Result<Vec<PointRun>> {
+        (jobs, chain_len): (&[PositionJob], u32),
+        bounds: &[usize],
+        hand: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
         let points = jobs.len() as u32;
         let (lanes, ring) = self.upload(ctx, numerics, jobs, chain_len);
         let software = ctx.adapter.is_software();
@@ -633,6 +759,7 @@ impl Queue {
             unseen_work: work,
             unissued_work: work,
             runs: (0..points).map(|_| None).collect(),
+            groups: Groups::new(bounds),
         };
         let longest = jobs.iter().map(|j| j.n as u64).max().unwrap_or(0) * periods;
         let mut watchdog = Watchdog::new(longest);
@@ -653,6 +780,7 @@ impl Queue {
             if let Some(prev) = pending.replace(round) {
                 let (dispatches, known) = (prev.dispatches, d.known);
                 self.read_round(ctx, numerics, jobs, prev, &mut d)?;
+                d.groups.hand_complete(&mut d.runs, hand)?;
                 watchdog.read(dispatches, (d.known, d.drained), points)?;
                 sizer.read(dispatches, d.known - known);
             }
@@ -661,10 +789,7 @@ impl Queue {
         if let Some(last) = pending {
             self.read_round(ctx, numerics, jobs, last, &mut d)?;
         }
-        Ok(d.runs
-            .into_iter()
-            .map(|r| r.expect("every point drained"))
-            .collect())
+        d.groups.hand_complete(&mut d.runs, hand)
     }
 
     /// Submit one round: `work` dispatches, the copy of the done words, and the copy of the
@@ -761,10 +886,19 @@ impl Queue {
             let run = point_run(numerics, (diverged, settled), slot, j.params.period());
             self.lane_steps += run.periods(numerics) * j.n as u64;
             d.runs[job as usize] = Some(run);
+            d.groups.read(job as usize);
         }
         d.drained = d.drained.max(round.copied.end);
         Ok(())
     }
+}
+
+/// `jobs` (whole chains of `len`), the chains sorted by their steps, longest first: the
+/// chains that set the queue's end start first, and the short ones fill in around them.
+fn longest_first(jobs: &[PositionJob], len: usize) -> Vec<PositionJob> {
+    let mut order: Vec<&[PositionJob]> = jobs.chunks(len).collect();
+    order.sort_by_key(|c| std::cmp::Reverse(c.iter().map(|j| j.n as u64).sum::<u64>()));
+    order.into_iter().flatten().copied().collect()
 }
 
 /// Bytes of one ring slot: `record` hits and the final state, then with `--lyapunov` the
