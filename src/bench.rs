@@ -56,6 +56,7 @@ pub fn emulate(
     sample: Option<u32>,
     subgroup: u32,
 ) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
+    use crate::engine::gpu::queue::TILES_IN_FLIGHT;
     use crate::engine::gpu::schedule::{buckets, overlapping_tiles, whole_work, work_queue};
     let plan = emulated_plan(grid);
     let whole = whole_work(&plan);
@@ -64,13 +65,10 @@ pub fn emulate(
         work_queue(&plan, lanes, tile_points, &whole, subgroup),
     ];
     if plan.n_points() > tile_points {
-        rows.push(overlapping_tiles(
-            &plan,
-            lanes,
-            tile_points,
-            &whole,
-            subgroup,
-        ));
+        for per_queue in [TILES_IN_FLIGHT, usize::MAX] {
+            let tiles = (tile_points, per_queue);
+            rows.push(overlapping_tiles(&plan, lanes, tiles, &whole, subgroup));
+        }
     }
     if let Some(k) = sample {
         let work = early_exit_work(&plan, k)?;

@@ -258,7 +258,8 @@ fn lane_finish(order: &[usize], lanes: usize, work: &[u64]) -> Vec<u64> {
     finish
 }
 
-/// The queue engine as built (`queue.rs`): each tile of `tile_points` points one queue,
+/// The queue engine one tile at a time (`--tiles-in-flight 1`; as built where tiles do not
+/// start fresh, `queue.rs`): each tile of `tile_points` points one queue,
 /// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
 /// as its own ends ([`super::MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
 /// dispatch, a lane with nothing left returning at once); `work` is each point's lane-steps
@@ -275,26 +276,26 @@ pub fn work_queue(
     queues("work queue", plan, lanes_cap, &orders, work, subgroup)
 }
 
-/// A design not built: tiles that overlap. The tiles of [`work_queue`] (each still sorted
-/// longest N first, and each still complete, so checkpointed, as soon as its last point
-/// ends) run as one queue, so the lanes that a tile's tail frees take the next tile's
-/// points instead of idling until the tile's longest point ends.
+/// Tiles that overlap (`Queue::run_tiles`): the tiles of [`work_queue`], `per_queue` at a
+/// time, as one queue (each still sorted longest N first, and each still complete, so
+/// checkpointed, as soon as its last point ends), so the lanes that a tile's tail frees take
+/// the next tile's points instead of idling until the tile's longest point ends. As built
+/// with `per_queue` = [`super::queue::TILES_IN_FLIGHT`]; `usize::MAX` is the limit of one
+/// queue for the whole map.
 pub fn overlapping_tiles(
     plan: &Plan,
     lanes_cap: u32,
-    tile_points: u64,
+    (tile_points, per_queue): (u64, usize),
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
-    let one = tile_orders(plan, tile_points).concat();
-    queues(
-        "overlapping tiles (not built)",
-        plan,
-        lanes_cap,
-        &[one],
-        work,
-        subgroup,
-    )
+    let tiles = tile_orders(plan, tile_points);
+    let orders: Vec<Vec<usize>> = tiles.chunks(per_queue.max(1)).map(|c| c.concat()).collect();
+    let design = match per_queue {
+        usize::MAX => "overlapping tiles, all in one queue (a limit)",
+        _ => "overlapping tiles, as built",
+    };
+    queues(design, plan, lanes_cap, &orders, work, subgroup)
 }
 
 /// The points of each tile of `tile_points` points, longest N first.
@@ -436,7 +437,14 @@ mod tests {
         let p = plan(128);
         let w = whole_work(&p);
         let tiled = work_queue(&p, 1024, 4096, &w, 32);
-        let over = overlapping_tiles(&p, 1024, 4096, &w, 32);
+        let over = overlapping_tiles(&p, 1024, (4096, usize::MAX), &w, 32);
+        let in_fours = overlapping_tiles(&p, 1024, (4096, 4), &w, 32);
+        assert_eq!(
+            in_fours.dispatches, over.dispatches,
+            "four tiles: one queue"
+        );
+        let in_twos = overlapping_tiles(&p, 1024, (4096, 2), &w, 32);
+        assert!(in_twos.dispatches > over.dispatches && in_twos.dispatches < tiled.dispatches);
         assert_eq!(over.useful_lane_steps, tiled.useful_lane_steps);
         assert!(
             (over.dispatches as f64) < 0.6 * tiled.dispatches as f64,
@@ -444,7 +452,7 @@ mod tests {
         );
         assert!(over.occupancy > 1.5 * tiled.occupancy, "{over:?}");
         let whole = work_queue(&p, 1024, 1 << 20, &w, 32);
-        let whole_over = overlapping_tiles(&p, 1024, 1 << 20, &w, 32);
+        let whole_over = overlapping_tiles(&p, 1024, (1 << 20, usize::MAX), &w, 32);
         assert_eq!(whole.dispatches, whole_over.dispatches);
         // Never below the longest point's own dispatches.
         let longest = w
