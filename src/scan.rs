@@ -116,7 +116,9 @@ pub fn default_tile_chains(plan: &Plan, engine: &dyn Engine) -> u64 {
     }
     let per_chain = chain_lane_steps(plan);
     let by_time = (TILE_SECONDS * rate / per_chain.max(1.0)) as u64;
-    by_time.clamp(
+    let hit_bytes = plan.numerics.record as u64 * 64 * (plan.n_runs() / plan.n_chains().max(1));
+    let by_memory = MAX_TILE_HIT_BYTES / hit_bytes.max(1);
+    by_time.min(by_memory).clamp(
         plan.n_starts(),
         engine.preferred_lanes().max(plan.n_starts()),
     )
@@ -852,6 +854,14 @@ mod tests {
         assert_eq!(lavapipe, want);
         // A fast engine is bounded by its lane preference, a slow one by one point's starts.
         assert_eq!(default_tile_chains(&plan, &Rated(1.0e13, "gpu")), 1 << 16);
+        // ... and by the hits a tile holds: 2^16 points of 128 hits are 512 MiB, of 1024
+        // hits 4 GiB, of 2048 hits twice what is allowed. The default is never refused.
+        plan.numerics.record = 2048;
+        let big = default_tile_chains(&plan, &Rated(1.0e13, "gpu"));
+        assert_eq!(big, 1 << 15);
+        assert!(check_tile_memory(&plan, Shard::WHOLE, big).is_ok());
+        assert!(check_tile_memory(&plan, Shard::WHOLE, big + 1).is_err());
+        plan.numerics.record = 128;
         plan.numerics.lyapunov = true;
         assert_eq!(
             default_tile_chains(&plan, &Rated(1.0e8, "gpu")),
