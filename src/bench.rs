@@ -65,10 +65,8 @@ pub fn emulate(
         work_queue(&plan, lanes, tile_points, &whole, subgroup),
     ];
     if plan.n_points() > tile_points {
-        for per_queue in [TILES_IN_FLIGHT, usize::MAX] {
-            let tiles = (tile_points, per_queue);
-            rows.push(overlapping_tiles(&plan, lanes, tiles, &whole, subgroup));
-        }
+        let tiles = (tile_points, TILES_IN_FLIGHT);
+        rows.push(overlapping_tiles(&plan, lanes, tiles, &whole, subgroup));
     }
     if let Some(k) = sample {
         let work = early_exit_work(&plan, k)?;

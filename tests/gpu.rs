@@ -664,53 +664,67 @@ fn drhs_matches_the_dual_rhs_of_model_rs() {
     );
 }
 
-#[test]
-fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
-    // Four tiles, each with a few long-N points (low Omega) among many short ones: one at a
-    // time, each tile ends with a tail of its long points on a few lanes; as one queue, the
-    // next tile's points fill the lanes those tails leave idle. Every point's run is the
-    // same bits either way (a lane's arithmetic does not depend on which lane it is).
-    let Some(mut g) = common::gpu("overlapping_tiles_hand_each_tile_over_complete") else {
-        return;
-    };
-    let gpu = g.as_mut().unwrap();
-    let mut plan = common::grid_plan(["omega=0.4:4:16", "k=0:5:64"], (24, 8, 4));
-    plan.numerics.early_exit = false;
+/// Four fresh tiles of `plan`, each with its chains' start states.
+fn four_tiles(plan: &Plan) -> Vec<(Tile, Vec<State<f64>>)> {
     let n = plan.n_chains();
-    let tiles: Vec<(Tile, Vec<State<f64>>)> = (0..4)
+    (0..4)
         .map(|t| {
             let tile = plan.whole_chains(t * n / 4..(t + 1) * n / 4);
             let starts = tile.chains.clone().map(|c| plan.chain_initial(c)).collect();
             (tile, starts)
         })
+        .collect()
+}
+
+/// Each tile run alone (its runs), and the dispatches of them all.
+fn tiles_alone(
+    gpu: &mut GpuEngine,
+    plan: &Plan,
+    tiles: &[(Tile, Vec<State<f64>>)],
+) -> (Vec<Vec<PointRun>>, u64) {
+    let mut dispatches = 0;
+    let runs = tiles
+        .iter()
+        .map(|(tile, starts)| {
+            let r = gpu.run_tile(plan, tile, starts).unwrap();
+            dispatches += gpu.dispatch_stats().unwrap().dispatches;
+            r
+        })
         .collect();
-    let steps = |i: u64| {
-        rotorsweep::integrate::rk4::steps_per_period(
-            plan.point_params(i).period(),
-            plan.numerics.max_step,
-        )
-    };
-    for (tile, _) in &tiles {
-        let ns: Vec<u32> = tile.chains.clone().map(steps).collect();
-        let (lo, hi) = (ns.iter().min().unwrap(), ns.iter().max().unwrap());
-        assert!(
-            *hi >= 8 * lo,
-            "each tile spans the Omega axis: N {lo}..{hi}"
-        );
-    }
-    let mut alone = Vec::new();
-    let mut alone_dispatches = 0;
-    for (tile, starts) in &tiles {
-        alone.push(gpu.run_tile(&plan, tile, starts).unwrap());
-        alone_dispatches += gpu.dispatch_stats().unwrap().dispatches;
-    }
+    (runs, dispatches)
+}
+
+/// The tiles through `run_tiles`: what was handed over, in order, and the dispatches.
+fn tiles_overlapped(
+    gpu: &mut GpuEngine,
+    plan: &Plan,
+    tiles: &[(Tile, Vec<State<f64>>)],
+) -> (Vec<(usize, Vec<PointRun>)>, u64) {
     let mut handed = Vec::new();
-    gpu.run_tiles(&plan, &tiles, &mut |i, runs| {
+    gpu.run_tiles(plan, tiles, &mut |i, runs| {
         handed.push((i, runs));
         Ok(())
     })
     .unwrap();
-    let overlapped = gpu.dispatch_stats().unwrap().dispatches;
+    (handed, gpu.dispatch_stats().unwrap().dispatches)
+}
+
+#[test]
+fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
+    // Four tiles of four Omega rows each (Omega the slow axis), N falling from tile to
+    // tile: one at a time, each tile ends with a tail of its longest points on a few lanes;
+    // as one queue, the next tile's points fill the lanes those tails leave idle. Every
+    // point's run is the same bits either way (a lane's arithmetic does not depend on which
+    // lane it is).
+    let Some(mut g) = common::gpu("overlapping_tiles_hand_each_tile_over_complete") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = common::grid_plan(["k=0:5:64", "omega=0.4:4:16"], (24, 8, 4));
+    plan.numerics.early_exit = false;
+    let tiles = four_tiles(&plan);
+    let (alone, alone_dispatches) = tiles_alone(gpu, &plan, &tiles);
+    let (handed, overlapped) = tiles_overlapped(gpu, &plan, &tiles);
     eprintln!("dispatches: {alone_dispatches} one tile at a time, {overlapped} overlapped");
     assert_eq!(handed.iter().map(|h| h.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
     for ((_, runs), want) in handed.iter().zip(&alone) {
@@ -719,6 +733,18 @@ fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
     assert!(
         overlapped * 10 < alone_dispatches * 8,
         "overlapping saved under 20 %: {overlapped} against {alone_dispatches} dispatches"
+    );
+    // Tiles that each span the Omega axis (Omega the fast axis) would put a tile's longest
+    // points beside the last one's shortest in a subgroup: they run one at a time.
+    let mut mixed = common::grid_plan(["omega=0.4:4:16", "k=0:5:64"], (24, 8, 4));
+    mixed.numerics.early_exit = false;
+    let tiles_mixed = four_tiles(&mixed);
+    let (alone, alone_dispatches) = tiles_alone(gpu, &mixed, &tiles_mixed);
+    let (handed, not_joined) = tiles_overlapped(gpu, &mixed, &tiles_mixed);
+    assert_eq!(handed.into_iter().map(|h| h.1).collect::<Vec<_>>(), alone);
+    assert!(
+        not_joined * 10 >= alone_dispatches * 9,
+        "not joined, yet {not_joined} dispatches against {alone_dispatches}"
     );
     // A stop after the first tile is handed over: that tile stands, the others are lost.
     let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

@@ -181,8 +181,9 @@ fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
 
 #[test]
 fn overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume() {
-    // 256 points in 8 tiles of 32, each tile spanning the Omega axis (N 5x apart): the GPU
-    // runs up to four tiles as one queue and writes each as it completes. Outputs must be
+    // 256 points in 8 tiles of 32, each two Omega rows (Omega the slow axis), so N falls
+    // from tile to tile: the GPU runs four tiles as one queue and writes each as it
+    // completes. Outputs must be
     // those of one tile at a time, and a stop after three tiles (the failpoint, which ends
     // an overlapped run there) must resume to them byte for byte.
     if common::gpu("overlapped_gpu_tiles").is_none() {

@@ -376,9 +376,9 @@ pub struct Queue {
     /// The tangent kernel, compiled on the first `--lyapunov` run.
     tangent_pipeline: Option<wgpu::ComputePipeline>,
     bufs: Option<Buffers>,
-    /// Lane-steps executed by the last [`Queue::run`].
+    /// Lane-steps executed by the last [`Queue::run`] or [`Queue::run_tiles`].
     pub lane_steps: u64,
-    /// What the last [`Queue::run`] issued.
+    /// What the last [`Queue::run`] or [`Queue::run_tiles`] issued.
     pub stats: DispatchStats,
     /// Ring slots wanted per lane in flight ([`RING_PER_LANE`]; tests lower it to make the
     /// ring wrap and lanes wait for their slots).
@@ -559,22 +559,34 @@ impl Queue {
     ) -> anyhow::Result<Vec<PointRun>> {
         self.begin(ctx, plan);
         let (jobs, len) = chain_jobs(plan, tile, starts);
-        let sorted = longest_first(&jobs, len);
-        let mut out: Vec<Option<PointRun>> = (0..jobs.len()).map(|_| None).collect();
-        for r in split_by_forcing(&sorted, len, Self::max_texels(ctx)) {
+        self.run_sorted(ctx, stop, plan, (&longest_first(&jobs, len), len))
+    }
+
+    /// [`Queue::run`] of a tile's jobs, sorted ([`longest_first`]), whole chains of `len`.
+    fn run_sorted(
+        &mut self,
+        ctx: &GpuContext,
+        stop: &Stop,
+        plan: &Plan,
+        (sorted, len): (&[PositionJob], usize),
+    ) -> anyhow::Result<Vec<PointRun>> {
+        let mut out: Vec<Option<PointRun>> = (0..sorted.len()).map(|_| None).collect();
+        for r in split_by_forcing(sorted, len, Self::max_texels(ctx)) {
             let part = &sorted[r];
+            let mut put = |_, runs: Vec<PointRun>| {
+                for (j, run) in part.iter().zip(runs) {
+                    out[j.slot] = Some(run);
+                }
+                Ok(())
+            };
+            let numerics = &plan.numerics;
             self.run_queue(
                 ctx,
                 stop,
-                &plan.numerics,
+                numerics,
                 (part, len as u32),
                 &[part.len()],
-                &mut |_, runs| {
-                    for (j, run) in part.iter().zip(runs) {
-                        out[j.slot] = Some(run);
-                    }
-                    Ok(())
-                },
+                &mut put,
             )?;
         }
         Ok(out
@@ -583,11 +595,11 @@ impl Queue {
             .collect())
     }
 
-    /// Integrate fresh tiles as one queue, each tile's chains longest first and the tiles in
-    /// order, handing each tile's runs to `done` as soon as its last point is read
-    /// ([`crate::engine::Engine::run_tiles`]): lanes that the last points of a tile would
-    /// leave idle take the next tile's points instead. Tiles whose forcing tables do not fit
-    /// one texture together run one at a time.
+    /// Integrate fresh tiles, handing each tile's runs to `done` as soon as its last point is
+    /// read ([`crate::engine::Engine::run_tiles`]). Consecutive tiles join one queue, each
+    /// tile's chains longest first and the tiles in order, where N never rises across the
+    /// join ([`joinable`]): then the lanes that a tile's last points would leave idle take the
+    /// next tile's points instead. Other tiles run one at a time.
     pub fn run_tiles(
         &mut self,
         ctx: &GpuContext,
@@ -596,44 +608,59 @@ impl Queue {
         tiles: &[(Tile, Vec<State<f64>>)],
         done: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
-        let (mut sorted, mut bounds, mut len) = (Vec::new(), Vec::new(), 1);
-        for (tile, starts) in tiles {
-            let (jobs, l) = chain_jobs(plan, tile, starts);
-            sorted.extend(longest_first(&jobs, l));
-            bounds.push(sorted.len());
-            len = l;
-        }
-        if tiles.len() < 2 || split_by_forcing(&sorted, len, Self::max_texels(ctx)).len() > 1 {
-            for (i, (tile, starts)) in tiles.iter().enumerate() {
-                let runs = self.run(ctx, stop, plan, tile, starts)?;
-                done(i, runs)?;
-            }
-            return Ok(());
-        }
+        let sorted: Vec<(Vec<PositionJob>, usize)> = tiles
+            .iter()
+            .map(|(tile, starts)| {
+                let (jobs, len) = chain_jobs(plan, tile, starts);
+                (longest_first(&jobs, len), len)
+            })
+            .collect();
         self.begin(ctx, plan);
-        let lo = |i: usize| if i == 0 { 0 } else { bounds[i - 1] };
-        self.run_queue(
-            ctx,
-            stop,
-            &plan.numerics,
-            (&sorted, len as u32),
-            &bounds,
-            &mut |i, runs| {
-                let mut out: Vec<Option<PointRun>> = (0..runs.len()).map(|_| None).collect();
-                for (j, run) in sorted[lo(i)..bounds[i]].iter().zip(runs) {
-                    out[j.slot] = Some(run);
-                }
-                done(
-                    i,
-                    out.into_iter()
-                        .map(|r| r.expect("every point ran"))
-                        .collect(),
-                )
-            },
-        )
+        let mut first = 0;
+        while first < tiles.len() {
+            let end = joinable(&sorted, first, Self::max_texels(ctx));
+            let group = &sorted[first..end];
+            if group.len() == 1 {
+                let runs = self.run_sorted(ctx, stop, plan, (&group[0].0, group[0].1))?;
+                done(first, runs)?;
+            } else {
+                self.run_joined(ctx, stop, plan, group, &mut |i, runs| done(first + i, runs))?;
+            }
+            first = end;
+        }
+        Ok(())
     }
 
-    /// Reset the counters of a run and compile what it needs.
+    /// Sorted tiles (jobs, chain length) as one queue, each tile's runs to `hand` in tile
+    /// order as soon as the tile is complete.
+    fn run_joined(
+        &mut self,
+        ctx: &GpuContext,
+        stop: &Stop,
+        plan: &Plan,
+        group: &[(Vec<PositionJob>, usize)],
+        hand: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        let (mut all, mut bounds) = (Vec::new(), Vec::new());
+        for (jobs, _) in group {
+            all.extend_from_slice(jobs);
+            bounds.push(all.len());
+        }
+        let lo = |i: usize| i.checked_sub(1).map_or(0, |i| bounds[i]);
+        let numerics = &plan.numerics;
+        let jobs = (&all[..], group[0].1 as u32);
+        self.run_queue(ctx, stop, numerics, jobs, &bounds, &mut |i, runs| {
+            let mut out: Vec<Option<PointRun>> = (0..runs.len()).map(|_| None).collect();
+            for (j, run) in all[lo(i)..bounds[i]].iter().zip(runs) {
+                out[j.slot] = Some(run);
+            }
+            let runs = out.into_iter().map(|r| r.expect("every point ran"));
+            hand(i, runs.collect())
+        })
+    }
+
+    /// Reset the counters of a run (one tile's, or `run_tiles`' all) and compile what it
+    /// needs.
     fn begin(&mut self, ctx: &GpuContext, plan: &Plan) {
         self.lane_steps = 0;
         self.stats = DispatchStats::default();
@@ -891,6 +918,33 @@ impl Queue {
         d.drained = d.drained.max(round.copied.end);
         Ok(())
     }
+}
+
+/// The end of the tiles from `first` that join one queue: while the next tile's longest
+/// chain is no longer than the last one's shortest (N never rises across a join), and their
+/// forcing tables fit one texture of `max_texels`. Lanes that claim far apart in the queue
+/// run side by side in a subgroup, which waits at each period end for its longest lane; a
+/// rise in N at a join would put a tile's longest points beside the last one's shortest.
+/// Joined anyway, map48 in four tiles that each span the Omega axis (N 63..6284) ran 1.5x
+/// slower on lavapipe than one tile at a time (`docs/performance.md`, "Tiles that
+/// overlap"); tiles cut across Omega, or of one N, join.
+fn joinable(sorted: &[(Vec<PositionJob>, usize)], first: usize, max_texels: u64) -> usize {
+    let steps = |c: &[PositionJob]| c.iter().map(|j| j.n as u64).sum::<u64>();
+    let mut end = first + 1;
+    while end < sorted.len() {
+        let ((prev, len), (next, _)) = (&sorted[end - 1], &sorted[end]);
+        let shortest = prev.rchunks(*len).next().map_or(0, steps);
+        let longest = next.chunks(*len).next().map_or(0, steps);
+        let all: Vec<PositionJob> = sorted[first..=end]
+            .iter()
+            .flat_map(|t| t.0.clone())
+            .collect();
+        if longest > shortest || split_by_forcing(&all, *len, max_texels).len() > 1 {
+            break;
+        }
+        end += 1;
+    }
+    end
 }
 
 /// `jobs` (whole chains of `len`), the chains sorted by their steps, longest first: the

@@ -276,12 +276,13 @@ pub fn work_queue(
     queues("work queue", plan, lanes_cap, &orders, work, subgroup)
 }
 
-/// Tiles that overlap (`Queue::run_tiles`): the tiles of [`work_queue`], `per_queue` at a
-/// time, as one queue (each still sorted longest N first, and each still complete, so
-/// checkpointed, as soon as its last point ends), so the lanes that a tile's tail frees take
-/// the next tile's points instead of idling until the tile's longest point ends. As built
-/// with `per_queue` = [`super::queue::TILES_IN_FLIGHT`]; `usize::MAX` is the limit of one
-/// queue for the whole map.
+/// Tiles that overlap (`Queue::run_tiles`): the tiles of [`work_queue`], up to `per_queue`
+/// at a time, join one queue (each still sorted longest N first, and each still complete,
+/// so checkpointed, as soon as its last point ends) where N does not rise across the join,
+/// so the lanes that a tile's tail frees take the next tile's points instead of idling until
+/// the tile's longest point ends. As built with `per_queue` =
+/// [`super::queue::TILES_IN_FLIGHT`]. Lanes are independent here: the subgroup hold-back
+/// that keeps tiles of mixed N apart in the engine (`queue::joinable`) is not modelled.
 pub fn overlapping_tiles(
     plan: &Plan,
     lanes_cap: u32,
@@ -289,12 +290,22 @@ pub fn overlapping_tiles(
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
-    let tiles = tile_orders(plan, tile_points);
-    let orders: Vec<Vec<usize>> = tiles.chunks(per_queue.max(1)).map(|c| c.concat()).collect();
-    let design = match per_queue {
-        usize::MAX => "overlapping tiles, all in one queue (a limit)",
-        _ => "overlapping tiles, as built",
-    };
+    let n_all = steps(plan);
+    let mut orders: Vec<Vec<usize>> = Vec::new();
+    let mut joined = 0;
+    for tile in tile_orders(plan, tile_points) {
+        match orders.last_mut() {
+            Some(q) if joined < per_queue && n_all[tile[0]] <= n_all[*q.last().unwrap()] => {
+                q.extend(tile);
+                joined += 1;
+            }
+            _ => {
+                orders.push(tile);
+                joined = 1;
+            }
+        }
+    }
+    let design = "overlapping tiles, as built";
     queues(design, plan, lanes_cap, &orders, work, subgroup)
 }
 
@@ -430,29 +441,35 @@ mod tests {
 
     #[test]
     fn overlapping_tiles_remove_all_but_the_last_tiles_tail() {
-        // Four tiles of 4096 points on 1024 lanes: each tile's longest points (Omega = 0.05)
-        // hold its queue's end while most lanes idle. Overlapped, the next tile's points
-        // fill those lanes, so the four tails become one: fewer dispatches, fuller lanes,
-        // the same work; one tile alone is the same either way.
+        // Four tiles of 4096 points on 1024 lanes, Omega the slow axis so N falls from tile
+        // to tile: each tile's longest points hold its queue's end while most lanes idle.
+        // Joined, the next tile's points fill those lanes, so the four tails become one:
+        // fewer dispatches, fuller lanes, the same work; one tile alone is the same either
+        // way.
         let p = plan(128);
-        let w = whole_work(&p);
-        let tiled = work_queue(&p, 1024, 4096, &w, 32);
-        let over = overlapping_tiles(&p, 1024, (4096, usize::MAX), &w, 32);
-        let in_fours = overlapping_tiles(&p, 1024, (4096, 4), &w, 32);
-        assert_eq!(
-            in_fours.dispatches, over.dispatches,
-            "four tiles: one queue"
-        );
-        let in_twos = overlapping_tiles(&p, 1024, (4096, 2), &w, 32);
-        assert!(in_twos.dispatches > over.dispatches && in_twos.dispatches < tiled.dispatches);
+        let slow = Plan::new(vec![p.axes[1].clone(), p.axes[0].clone()]);
+        let slow = Plan {
+            numerics: p.numerics,
+            ..slow
+        };
+        let w = whole_work(&slow);
+        let tiled = work_queue(&slow, 1024, 4096, &w, 32);
+        let over = overlapping_tiles(&slow, 1024, (4096, 4), &w, 32);
         assert_eq!(over.useful_lane_steps, tiled.useful_lane_steps);
         assert!(
-            (over.dispatches as f64) < 0.6 * tiled.dispatches as f64,
+            (over.dispatches as f64) < 0.9 * tiled.dispatches as f64,
             "{over:?} against {tiled:?}"
         );
-        assert!(over.occupancy > 1.5 * tiled.occupancy, "{over:?}");
-        let whole = work_queue(&p, 1024, 1 << 20, &w, 32);
-        let whole_over = overlapping_tiles(&p, 1024, (1 << 20, usize::MAX), &w, 32);
+        assert!(over.occupancy > 1.1 * tiled.occupancy, "{over:?}");
+        let in_twos = overlapping_tiles(&slow, 1024, (4096, 2), &w, 32);
+        assert!(in_twos.dispatches > over.dispatches && in_twos.dispatches < tiled.dispatches);
+        // Tiles that each span the Omega axis do not join (N would rise at each join).
+        let wm = whole_work(&p);
+        let mixed_tiled = work_queue(&p, 1024, 4096, &wm, 32);
+        let mixed_over = overlapping_tiles(&p, 1024, (4096, 4), &wm, 32);
+        assert_eq!(mixed_over.dispatches, mixed_tiled.dispatches);
+        let whole = work_queue(&slow, 1024, 1 << 20, &w, 32);
+        let whole_over = overlapping_tiles(&slow, 1024, (1 << 20, 4), &w, 32);
         assert_eq!(whole.dispatches, whole_over.dispatches);
         // Never below the longest point's own dispatches.
         let longest = w
