@@ -119,10 +119,11 @@ pub const RING_PER_LANE_MIN: u32 = 4;
 /// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
 /// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
 pub const RING_PER_LANE: u32 = 64;
-/// Fresh tiles one queue holds at most ([`Queue::run_tiles`]). Emulated on the 4096 x 4096
-/// map (16 tiles of 2^20 points, 2^18 lanes): 13,856 dispatches one tile at a time, 3,238
-/// as one queue; four a queue leave four tails, about 5,400. More would hold more tiles'
-/// runs in host memory while the first one's longest points run.
+/// Fresh tiles one queue holds at most ([`Queue::run_tiles`], where they may join). More
+/// would hold more tiles' runs in host memory while the first one's longest points run.
+/// Emulated (`schedule::tests::overlapping_tiles_remove_all_but_the_last_tiles_tail`: four
+/// tiles of 4096 points, Omega the slow axis, 1024 lanes): 126 dispatches joined, 155 one
+/// at a time.
 pub const TILES_IN_FLIGHT: usize = 4;
 /// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's reference and span
 /// hits and its span's two trend sums).
