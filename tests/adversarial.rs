@@ -248,6 +248,11 @@ fn cases() -> Vec<Case> {
             "--tile: allowed >= 1"
         ),
         scan!(
+            "--tiles-in-flight 0",
+            ["--axis", "k=0:5:2", "--tiles-in-flight", "0"],
+            "--tiles-in-flight 0: allowed 1..=64"
+        ),
+        scan!(
             "tile of hits over memory",
             [
                 "--axis",
