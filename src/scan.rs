@@ -75,12 +75,13 @@ struct ScanJson<'a> {
     counts: &'a ClassCounts,
 }
 
-/// Most bytes of section hits one tile may hold in memory.
-pub const MAX_TILE_HIT_BYTES: u64 = 4 << 30;
+/// Most bytes of section hits one tile may hold in memory: a discrete GPU's default tile of
+/// 2^20 points at the default 128 hits (a 1024 x 1024 map in one tile).
+pub const MAX_TILE_HIT_BYTES: u64 = 8 << 30;
 
 /// Most bytes of section hits the tiles in flight may hold together by default (a tile's
 /// runs are held until all of it is complete).
-pub const MAX_HELD_HIT_BYTES: u64 = 8 << 30;
+pub const MAX_HELD_HIT_BYTES: u64 = 16 << 30;
 
 /// Check that a tile of `lanes` chains of `plan`'s shard fits in memory: its points'
 /// recorded hits, 64 bytes each, are held until the tile is written.
@@ -854,9 +855,9 @@ mod tests {
         assert_eq!(lavapipe, want);
         // A fast engine is bounded by its lane preference, a slow one by one point's starts.
         assert_eq!(default_tile_chains(&plan, &Rated(1.0e13, "gpu")), 1 << 16);
-        // ... and by the hits a tile holds: 2^16 points of 128 hits are 512 MiB, of 1024
-        // hits 4 GiB, of 2048 hits twice what is allowed. The default is never refused.
-        plan.numerics.record = 2048;
+        // ... and by the hits a tile holds: 2^16 points of 128 hits are 512 MiB, of 2048
+        // hits 8 GiB, of 4096 hits twice what is allowed. The default is never refused.
+        plan.numerics.record = 4096;
         let big = default_tile_chains(&plan, &Rated(1.0e13, "gpu"));
         assert_eq!(big, 1 << 15);
         assert!(check_tile_memory(&plan, Shard::WHOLE, big).is_ok());

@@ -90,9 +90,8 @@ impl Engine for GpuEngine {
     fn preferred_lanes(&self) -> u64 {
         // Points per tile, not lanes in flight: the queue balances lanes only with points
         // to spare, so a discrete GPU's tile holds up to four times its 2^18 lanes in flight
-        // (`results/bench/gpu-schedule-*.md`). With the default 128 hits a point, the hits a
-        // tile may hold (`scan::MAX_TILE_HIT_BYTES`) allow half that; the tiles in flight
-        // then run as one queue (`Engine::run_tiles`).
+        // (`results/bench/gpu-schedule-*.md`), within the hits a tile may hold
+        // (`scan::MAX_TILE_HIT_BYTES`: 2^20 points at the default 128 hits).
         if self.adapter().is_software() {
             1 << 16
         } else {
