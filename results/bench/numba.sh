@@ -9,7 +9,7 @@ cargo build --release -q
 bin=$PWD/target/release/rotorsweep
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
 rec=results/bench/numba-$stamp.md
-commit="$(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+commit="$(git rev-parse --short HEAD)$(git diff --quiet -- src shaders benches Cargo.toml Cargo.lock || echo ' (with uncommitted changes)')"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 declare -A PLAN=(

@@ -18,7 +18,7 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
   echo "# Benchmark $stamp"
   echo
   echo "- command: \`$cmd\` (regenerate: \`bash results/bench/run.sh\`)"
-  echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
+  echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet -- src shaders benches Cargo.toml Cargo.lock || echo ' (with uncommitted changes)')"
   echo "- machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores, $(grep -m1 'cpu MHz' /proc/cpuinfo | cut -d: -f2 | xargs) MHz, $(grep -o -w 'avx512f' /proc/cpuinfo | head -1 || echo 'no avx512f')"
   echo "- adapters: $($bin adapters 2>/dev/null | tr '\n' ' ')"
   if $bin adapters 2>/dev/null | grep -qE ', (DiscreteGpu|IntegratedGpu|VirtualGpu)\)'; then
