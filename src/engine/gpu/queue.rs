@@ -619,45 +619,49 @@ impl Queue {
         self.begin(ctx, plan);
         let mut first = 0;
         while first < tiles.len() {
-            let end = joinable(&sorted, first, Self::max_texels(ctx));
-            let group = &sorted[first..end];
-            if group.len() == 1 {
-                let runs = self.run_sorted(ctx, stop, plan, (&group[0].0, group[0].1))?;
+            let (jobs, bounds) = joinable(&sorted, first, Self::max_texels(ctx));
+            let len = sorted[first].1;
+            if bounds.len() == 1 {
+                let runs = self.run_sorted(ctx, stop, plan, (&jobs, len))?;
                 done(first, runs)?;
             } else {
-                self.run_joined(ctx, stop, plan, group, &mut |i, runs| done(first + i, runs))?;
+                let mut hand = |i, runs| done(first + i, runs);
+                self.run_joined(ctx, stop, plan, (&jobs, len), &bounds, &mut hand)?;
             }
-            first = end;
+            first += bounds.len();
         }
         Ok(())
     }
 
-    /// Sorted tiles (jobs, chain length) as one queue, each tile's runs to `hand` in tile
-    /// order as soon as the tile is complete.
+    /// Joined sorted tiles (their jobs, whole chains of `len`, each tile ending at its
+    /// `bounds` entry) as one queue, each tile's runs to `hand` in tile order as soon as the
+    /// tile is complete.
     fn run_joined(
         &mut self,
         ctx: &GpuContext,
         stop: &Stop,
         plan: &Plan,
-        group: &[(Vec<PositionJob>, usize)],
+        (all, len): (&[PositionJob], usize),
+        bounds: &[usize],
         hand: &mut dyn FnMut(usize, Vec<PointRun>) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
-        let (mut all, mut bounds) = (Vec::new(), Vec::new());
-        for (jobs, _) in group {
-            all.extend_from_slice(jobs);
-            bounds.push(all.len());
-        }
         let lo = |i: usize| i.checked_sub(1).map_or(0, |i| bounds[i]);
         let numerics = &plan.numerics;
-        let jobs = (&all[..], group[0].1 as u32);
-        self.run_queue(ctx, stop, numerics, jobs, &bounds, &mut |i, runs| {
-            let mut out: Vec<Option<PointRun>> = (0..runs.len()).map(|_| None).collect();
-            for (j, run) in all[lo(i)..bounds[i]].iter().zip(runs) {
-                out[j.slot] = Some(run);
-            }
-            let runs = out.into_iter().map(|r| r.expect("every point ran"));
-            hand(i, runs.collect())
-        })
+        self.run_queue(
+            ctx,
+            stop,
+            numerics,
+            (all, len as u32),
+            bounds,
+            &mut |i, runs| {
+                let mut out: Vec<Option<PointRun>> = (0..runs.len()).map(|_| None).collect();
+                for (j, run) in all[lo(i)..bounds[i]].iter().zip(runs) {
+                    out[j.slot] = Some(run);
+                }
+                let runs = out.into_iter().map(|r| r.expect("every point ran"));
+                hand(i, runs.collect())
+            },
+        )
     }
 
     /// Reset the counters of a run (one tile's, or `run_tiles`' all) and compile what it
@@ -928,24 +932,31 @@ impl Queue {
 /// rise in N at a join would put a tile's longest points beside the last one's shortest.
 /// Joined anyway, map48 in four tiles that each span the Omega axis (N 63..6284) ran 1.5x
 /// slower on lavapipe than one tile at a time (`docs/performance.md`, "Tiles that
-/// overlap"); tiles cut across Omega, or of one N, join.
-fn joinable(sorted: &[(Vec<PositionJob>, usize)], first: usize, max_texels: u64) -> usize {
+/// overlap"); tiles cut across Omega, or of one N, join. Returns the joined tiles' jobs
+/// and where each tile ends in them (one entry: the tile runs alone).
+fn joinable(
+    sorted: &[(Vec<PositionJob>, usize)],
+    first: usize,
+    max_texels: u64,
+) -> (Vec<PositionJob>, Vec<usize>) {
     let steps = |c: &[PositionJob]| c.iter().map(|j| j.n as u64).sum::<u64>();
-    let mut end = first + 1;
-    while end < sorted.len() {
-        let ((prev, len), (next, _)) = (&sorted[end - 1], &sorted[end]);
-        let shortest = prev.rchunks(*len).next().map_or(0, steps);
-        let longest = next.chunks(*len).next().map_or(0, steps);
-        let all: Vec<PositionJob> = sorted[first..=end]
-            .iter()
-            .flat_map(|t| t.0.clone())
-            .collect();
-        if longest > shortest || split_by_forcing(&all, *len, max_texels).len() > 1 {
+    let len = sorted[first].1;
+    let mut all = sorted[first].0.clone();
+    let mut bounds = vec![all.len()];
+    for (next, _) in &sorted[first + 1..] {
+        let shortest = all.rchunks(len).next().map_or(0, steps);
+        let longest = next.chunks(len).next().map_or(0, steps);
+        if longest > shortest {
             break;
         }
-        end += 1;
+        all.extend_from_slice(next);
+        if split_by_forcing(&all, len, max_texels).len() > 1 {
+            all.truncate(bounds[bounds.len() - 1]);
+            break;
+        }
+        bounds.push(all.len());
     }
-    end
+    (all, bounds)
 }
 
 /// `jobs` (whole chains of `len`), the chains sorted by their steps, longest first: the
