@@ -8,11 +8,13 @@
 // host side `src/engine/gpu/queue.rs`. Appended to model.wgsl, rk4.wgsl and a stepping
 // file: it uses rk4.wgsl's `settle_jump` and the `params`, `state` and `clock` bindings (the
 // state and clock of a lane in flight; early exit's per-lane words lie where rk4.wgsl puts
-// them, with `params.lanes` lanes in flight). The stepping file supplies `advance` (a point's
-// steps within one dispatch), `point_started`, `point_finished` and `SLOT_EXTRA`:
-// `queue_step.wgsl` for plain runs, `queue_tangent.wgsl` (after tangent.wgsl) for
-// `--lyapunov`, which steps each lane's tangent vector along and puts the point's sum of
-// ln |v| in its slot. The queue logic is written once, for both.
+// them, with `params.lanes` lanes in flight). The stepping file supplies `Carry` (what a
+// lane keeps in registers from step to step) with `carry_load`, `carry_step`,
+// `carry_state`, `carry_period_end` and `carry_store`, and `point_started`,
+// `point_finished` and `SLOT_EXTRA`: `queue_step.wgsl` for plain runs,
+// `queue_tangent.wgsl` (after tangent.wgsl) for `--lyapunov`, which steps each lane's
+// tangent vector along and puts the point's sum of ln |v| in its slot. The queue logic is
+// written once, for both.
 //
 // The queue: `jobs` holds every point of the run, chain by chain: `params.chain_len`
 // consecutive jobs are one continuation chain's positions in order (1 when starting fresh).
@@ -38,17 +40,19 @@
 //
 // A dispatch gives every lane `params.steps` steps of work across as many points as that
 // covers. Mesa's software drivers silently stop a shader's loops after 65535 iterations
-// per invocation; every iteration of both loops here takes at least one step, and the host
-// keeps `steps` far below that cap.
-
-// What `advance` leaves: the state, the step within the period, 1 + the period it diverged
-// in (0 if not), and whether the period ended.
-struct Advanced {
-    s: State,
-    j: u32,
-    st: u32,
-    ended: bool,
-}
+// per invocation; every iteration of the loop here takes one step, and the host keeps
+// `steps` far below that cap.
+//
+// One loop, one step an iteration: the work of a period's end (its hit, the settling test)
+// and of a point's end (its slot, the next claim and start) are branches inside it, not
+// the exits of an inner step loop. On a SIMT device a subgroup reconverges at the end of a
+// loop, so with an inner loop to each period's end a lane that reached its own waited there
+// for its subgroup's longest N, every period (`schedule::held_slots`, docs/performance.md
+// "Lanes held at period ends"); here it waits only through the branch. A software adapter
+// (llvmpipe) runs every branch of a loop's body under a mask, taken or not, so there that
+// work would cost every step (8x slower on map48): its pipeline sets `PERIOD_LOOP`, and the
+// steps to a period's end run as an inner loop, as they did before (`queue::LoopShape`).
+override PERIOD_LOOP: bool = false;
 
 // Rust twin: `engine::gpu::queue::Job`.
 struct Job {
@@ -134,69 +138,109 @@ fn rk4_queue(
     var chain = atomicLoad(&queue[words]);
     var k = atomicLoad(&queue[words + 1u]);
     var w = atomicLoad(&queue[words + 2u]);
-    var carry = atomicLoad(&queue[words + 3u]);
+    var continues = atomicLoad(&queue[words + 3u]);
     var budget = params.steps;
+    // The running point, in registers while `live`: its job, sequence number, record, clock
+    // and continues, and the phase at its next step's start.
+    var live = false;
+    var p = 0u;
+    var job = 0u;
+    var ln: Lane;
+    var c: Carry;
+    var j = 0u;
+    var period = 0u;
+    var f0 = vec2<f32>(0.0);
+    var half_h = 0.0;
+    var sixth_h = 0.0;
     loop {
-        if (chain == 0u) {
-            chain = claim();
-            k = 0u;
-        }
-        if (chain == QUEUE_EMPTY) {
-            break;
-        }
-        if (w == 0u) {
-            w = atomicAdd(&queue[1u], 1u) + 1u;
-        }
-        let p = (w & ~RUNNING) - 1u;
-        let job = (chain - 1u) * params.chain_len + k;
-        if ((w & RUNNING) == 0u) {
-            if (p >= params.limit) {
-                break; // its ring slot is not drained yet: wait for the next round
+        if (!live) {
+            if (budget == 0u) {
+                break;
             }
-            var start = jobs[job].start;
-            if (k > 0u && carry == 1u) {
-                start = array<vec4<f32>, 2>(state[2u * lane], state[2u * lane + 1u]);
+            if (chain == 0u) {
+                chain = claim();
+                k = 0u;
             }
-            start_point(lane, start);
-            w = w | RUNNING;
-        }
-        let ln = jobs[job].lane;
-        var period = clock[lane].y;
-        // The steps, to this period's end or the budget's: `advance` of queue_step.wgsl (or
-        // of queue_tangent.wgsl, which steps the tangent vector too).
-        let a = advance(lane, ln, State(state[2u * lane], state[2u * lane + 1u]), clock[lane].x, period, &budget);
-        let s = a.s;
-        let j = a.j;
-        let st = a.st;
-        if (a.ended) {
-            if (period >= params.record_from) {
-                ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
+            if (chain == QUEUE_EMPTY) {
+                break;
             }
-            period = settle_jump(lane, period + 1u, s);
-        }
-        clock[lane].x = j;
-        clock[lane].y = period;
-        if (st == 0u) {
-            // The state carried: to the next step, or to the chain's next position.
-            state[2u * lane] = s.pos;
-            state[2u * lane + 1u] = s.vel;
-        }
-        if (st != 0u || period >= params.period_end) {
-            finish_point(lane, p, job, s, st);
-            carry = select(0u, 1u, st == 0u);
-            w = 0u;
-            k = k + 1u;
-            if (k == params.chain_len) {
-                chain = 0u;
+            if (w == 0u) {
+                w = atomicAdd(&queue[1u], 1u) + 1u;
             }
-            continue;
+            p = (w & ~RUNNING) - 1u;
+            job = (chain - 1u) * params.chain_len + k;
+            if ((w & RUNNING) == 0u) {
+                if (p >= params.limit) {
+                    break; // its ring slot is not drained yet: wait for the next round
+                }
+                var start = jobs[job].start;
+                if (k > 0u && continues == 1u) {
+                    start = array<vec4<f32>, 2>(state[2u * lane], state[2u * lane + 1u]);
+                }
+                start_point(lane, start);
+                w = w | RUNNING;
+            }
+            ln = jobs[job].lane;
+            c = carry_load(lane, State(state[2u * lane], state[2u * lane + 1u]));
+            j = clock[lane].x;
+            period = clock[lane].y;
+            f0 = forcing_start(ln.table, j);
+            half_h = ln.h / 2.0;
+            sixth_h = ln.h / 6.0;
+            live = true;
         }
-        if (budget == 0u) {
-            break;
+        // The steps: one (the rare work below is then a branch of the one loop), or with
+        // `PERIOD_LOOP` as many as reach the period's end. A step's end phase is the next
+        // one's start, so a step reads one texel (its middle and end phases), not three
+        // table entries (docs/performance.md).
+        var s: State;
+        var st = 0u;
+        loop {
+            let f = forcing_step(ln.table + j);
+            c = carry_step(ln, f0, f.xy, f.zw, half_h, sixth_h, c);
+            f0 = f.zw;
+            budget = budget - 1u;
+            j = j + 1u;
+            s = carry_state(c);
+            st = select(0u, period + 1u, is_diverged(s));
+            if (!PERIOD_LOOP || st != 0u || j == ln.n || budget == 0u) {
+                break;
+            }
+        }
+        if (st != 0u || j == ln.n || budget == 0u) {
+            // A period's end, a divergence or the dispatch's last step.
+            if (st == 0u && j == ln.n) {
+                j = 0u;
+                carry_period_end(&c, period);
+                if (period >= params.record_from) {
+                    ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
+                }
+                period = settle_jump(lane, period + 1u, s);
+            }
+            clock[lane].x = j;
+            clock[lane].y = period;
+            if (st == 0u) {
+                // The state carried: to the next dispatch, or to the chain's next position.
+                state[2u * lane] = s.pos;
+                state[2u * lane + 1u] = s.vel;
+            }
+            carry_store(lane, c);
+            if (st != 0u || period >= params.period_end) {
+                finish_point(lane, p, job, s, st);
+                continues = select(0u, 1u, st == 0u);
+                w = 0u;
+                k = k + 1u;
+                if (k == params.chain_len) {
+                    chain = 0u;
+                }
+                live = false;
+            } else if (budget == 0u) {
+                break;
+            }
         }
     }
     atomicStore(&queue[words], chain);
     atomicStore(&queue[words + 1u], k);
     atomicStore(&queue[words + 2u], w);
-    atomicStore(&queue[words + 3u], carry);
+    atomicStore(&queue[words + 3u], continues);
 }

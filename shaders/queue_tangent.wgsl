@@ -1,7 +1,8 @@
 // The stepping of the queue kernel's `--lyapunov` runs (`shaders/queue.wgsl`, appended after
-// this file; tangent.wgsl before it): a point's steps within one dispatch, RK4 of the state
-// and its tangent vector, with Benettin renormalisation at every period end, as the
-// lockstep tangent kernel `rk4_tangent` does (the same `drk4_step` and `renormalise`).
+// this file; tangent.wgsl before it): what a lane keeps in registers between its steps
+// (`Carry`: the state and its tangent vector as duals, and the sum of ln |v|), one RK4 step
+// of both, and Benettin renormalisation at every period end, as the CPU tangent runs do
+// (the same `drk4_step` and `renormalise`).
 //
 // Rust twins: `engine::cpu::TangentRk4` (`src/integrate/tangent.rs`), and the plain
 // stepping `queue_step.wgsl` for everything but the tangent.
@@ -13,6 +14,11 @@
 
 // A point's ring slot ends with its (sum of ln |v|, periods counted).
 const SLOT_EXTRA: u32 = 2u;
+
+struct Carry {
+    d: DState,
+    acc: vec2<f32>,
+}
 
 fn point_started(lane: u32) {
     tangent[2u + 2u * lane] = tangent[0];
@@ -26,43 +32,35 @@ fn point_finished(lane: u32, base: u32) {
     hits[base + 1u] = acc.y;
 }
 
-// `advance` of queue_step.wgsl on duals; the tangent renormalised (and ln |v| counted, from
-// the first recorded period on) when the period ends.
-fn advance(lane: u32, ln: Lane, s0: State, j0: u32, period: u32, budget: ptr<function, u32>) -> Advanced {
-    let half_h = ln.h / 2.0;
-    let sixth_h = ln.h / 6.0;
+// The carry of a lane whose state is `s`: its tangent and sum from its own words.
+fn carry_load(lane: u32, s: State) -> Carry {
     let t = 2u + 2u * lane;
-    var s = dual_of(s0, tangent[t], tangent[t + 1u]);
-    var acc = lnsum[lane];
-    var j = j0;
-    var st = 0u;
-    var ended = false;
-    var f0 = forcing_start(ln.table, j);
-    for (; *budget > 0u; *budget = *budget - 1u) {
-        let f = forcing_step(ln.table + j);
-        let f1 = f.xy;
-        let f2 = f.zw;
-        s = drk4_step(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, s);
-        f0 = f2;
-        if (is_diverged(values(s))) {
-            st = period + 1u;
-            *budget = *budget - 1u;
-            break;
-        }
-        j = j + 1u;
-        if (j == ln.n) {
-            j = 0u;
-            *budget = *budget - 1u;
-            ended = true;
-            break;
-        }
-    }
-    if (ended) {
-        renormalise(&s, &acc, period);
-    }
-    let tv = tangent_of(s);
+    return Carry(dual_of(s, tangent[t], tangent[t + 1u]), lnsum[lane]);
+}
+
+fn carry_state(c: Carry) -> State {
+    return values(c.d);
+}
+
+fn carry_step(ln: Lane, f0: vec2<f32>, f1: vec2<f32>, f2: vec2<f32>, half_h: f32, sixth_h: f32, c: Carry) -> Carry {
+    return Carry(drk4_step(ln.c, f0, f1, f2, ln.h, half_h, sixth_h, c.d), c.acc);
+}
+
+// At the end of period `period` (0-based): the tangent renormalised, ln |v| counted from the
+// first recorded period on.
+fn carry_period_end(c: ptr<function, Carry>, period: u32) {
+    // Through locals: naga 30's SPIR-V writer fails on pointers to a pointee's fields.
+    var d = (*c).d;
+    var acc = (*c).acc;
+    renormalise(&d, &acc, period);
+    *c = Carry(d, acc);
+}
+
+// The tangent and the sum back to the lane's words (its state the caller stores).
+fn carry_store(lane: u32, c: Carry) {
+    let t = 2u + 2u * lane;
+    let tv = tangent_of(c.d);
     tangent[t] = tv[0];
     tangent[t + 1u] = tv[1];
-    lnsum[lane] = acc;
-    return Advanced(values(s), j, st, ended);
+    lnsum[lane] = c.acc;
 }

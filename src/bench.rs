@@ -21,6 +21,7 @@ use serde::Serialize;
 use crate::attractor::{identify, Member};
 use crate::classify::{run_class, Class};
 use crate::engine::cpu::{CpuEngine, ScalarEngine};
+use crate::engine::gpu::queue::LoopShape;
 use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::rk45::Rk45Engine;
 use crate::engine::run::lane_steps;
@@ -112,17 +113,20 @@ pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
 pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> String {
     let mut s = String::from(
         "| design | work per point | lanes cap | points | dispatches | lane utilisation \
-         (subgroup slots) | occupancy (all lanes' slots) | \
+         (subgroup slots) | the same, lanes held at period ends | occupancy (all lanes' slots) | \
          mean lanes in flight | mean busy lanes | max lanes in flight | readback B / lane-step |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n",
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let sub = match r.subgroup {
             None => "(as occupancy)".to_string(),
             Some(w) => format!("({w} lanes)"),
         };
+        let held = r
+            .held_utilisation
+            .map_or("-".to_string(), |u| format!("{:.1} %", 100.0 * u));
         s += &format!(
-            "| {} | {} | {} | {} | {} | {:.1} % {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",
+            "| {} | {} | {} | {} | {} | {:.1} % {} | {} | {:.1} % | {:.0} | {:.0} | {} | {:.2e} |\n",
             r.design,
             r.work,
             r.lanes_cap,
@@ -130,6 +134,7 @@ pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> Str
             r.dispatches,
             100.0 * r.lane_utilisation,
             sub,
+            held,
             100.0 * r.occupancy,
             r.mean_lanes_in_flight,
             r.mean_busy_lanes,
@@ -138,6 +143,20 @@ pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> Str
         );
     }
     s
+}
+
+/// Pipeline compilation and first allocations, which are not the steady state: a short run
+/// of 1024 points of `plan`.
+fn warm_up(g: &mut GpuEngine, plan: &Plan) -> anyhow::Result<()> {
+    let mut small = plan.clone();
+    small.numerics.transient = 1;
+    small.numerics.record = 2;
+    small.numerics.max_period = 1;
+    g.run(
+        &small,
+        0..(1024 / small.n_starts()).max(1) * small.n_starts(),
+    )?;
+    Ok(())
 }
 
 /// One row of the table.
@@ -274,17 +293,20 @@ pub fn run(
     let mut rows = Vec::new();
     for (i, a) in crate::engine::gpu::list_adapters().iter().enumerate() {
         let ctx = GpuContext::open_index(i)?;
-        let mut g = GpuEngine::new(ctx);
-        // Warm-up: pipeline compilation and first allocations are not the steady state.
-        let mut small = plan.clone();
-        small.numerics.transient = 1;
-        small.numerics.record = 2;
-        small.numerics.max_period = 1;
-        g.run(
-            &small,
-            0..(1024 / small.n_starts()).max(1) * small.n_starts(),
-        )?;
-        rows.push(time_engine(&mut g, &plan, n, &a.label())?);
+        let shape = LoopShape::for_adapter(a.is_software())?;
+        // A hardware adapter also runs the other shape, unless the override names one: which
+        // one pays there is what `results/gpu-engine/run.sh` measures.
+        let mut shapes = vec![shape];
+        if !a.is_software() && std::env::var_os(LoopShape::ENV).is_none() {
+            shapes.push(LoopShape::PeriodLoop);
+        }
+        let mut g = GpuEngine::new(ctx, shape);
+        for shape in shapes {
+            g.set_shape(shape);
+            warm_up(&mut g, &plan)?;
+            let label = format!("{}, {} loop", a.label(), shape.name());
+            rows.push(time_engine(&mut g, &plan, n, &label)?);
+        }
     }
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     for (label, t) in [

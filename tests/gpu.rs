@@ -6,6 +6,7 @@ mod common;
 
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
+use rotorsweep::engine::gpu::queue::LoopShape;
 use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::run::{next_start, Stop, Stopped};
@@ -735,16 +736,30 @@ fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
         "overlapping saved under 20 %: {overlapped} against {alone_dispatches} dispatches"
     );
     // Tiles that each span the Omega axis (Omega the fast axis) would put a tile's longest
-    // points beside the last one's shortest in a subgroup: they run one at a time.
+    // points beside the last one's shortest in a subgroup: in the period loop (lavapipe's
+    // shape), which holds a subgroup's lanes at period ends, they run one at a time.
     let mut mixed = common::grid_plan(["omega=0.4:4:16", "k=0:5:64"], (24, 8, 4));
     mixed.numerics.early_exit = false;
     let tiles_mixed = four_tiles(&mixed);
     let (alone, alone_dispatches) = tiles_alone(gpu, &mixed, &tiles_mixed);
     let (handed, not_joined) = tiles_overlapped(gpu, &mixed, &tiles_mixed);
     assert_eq!(handed.into_iter().map(|h| h.1).collect::<Vec<_>>(), alone);
+    let shape = gpu.shape();
+    if shape == LoopShape::PeriodLoop {
+        assert!(
+            not_joined * 10 >= alone_dispatches * 9,
+            "not joined, yet {not_joined} dispatches against {alone_dispatches}"
+        );
+    }
+    // The flat loop has no such wait: there they join, to the same runs.
+    gpu.set_shape(LoopShape::Flat);
+    let (handed, joined) = tiles_overlapped(gpu, &mixed, &tiles_mixed);
+    gpu.set_shape(shape);
+    assert_eq!(handed.into_iter().map(|h| h.1).collect::<Vec<_>>(), alone);
+    eprintln!("mixed N: {alone_dispatches} one at a time, {joined} joined in the flat loop");
     assert!(
-        not_joined * 10 >= alone_dispatches * 9,
-        "not joined, yet {not_joined} dispatches against {alone_dispatches}"
+        joined * 10 < alone_dispatches * 8,
+        "the flat loop's joined tiles saved under 20 %: {joined} against {alone_dispatches}"
     );
     // A stop after the first tile is handed over: that tile stands, the others are lost.
     let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -761,4 +776,73 @@ fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
     let e = r.expect_err("stopped");
     assert!(e.downcast_ref::<Stopped>().is_some(), "{e:#}");
     assert_eq!(got, [0]);
+}
+
+#[test]
+fn both_loop_shapes_give_the_same_runs() {
+    // The flat loop (hardware adapters) and the period loop (software ones) run the same
+    // steps in the same order per lane, so every run must be the same bits: points of N
+    // over 5x ending out of order with early exit, on a ring that wraps; points that
+    // diverge; continuation chains carried in their lanes; the tangent's exponents; and
+    // periods cut by dispatch ends (2 x 10^4 steps a point, 8192 a dispatch).
+    let Some(mut g) = common::gpu("both_loop_shapes_give_the_same_runs") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plans = vec![common::grid_plan(
+        ["omega=0.6:3:30", "k=0:5:20"],
+        (60, 12, 4),
+    )];
+    let mut diverging = Plan::new(vec!["u=0.05:0.5:10".parse().unwrap()]);
+    diverging.params = Params {
+        omega: 1.0,
+        mu: 0.0,
+        k: 0.0,
+        ..Params::SEED
+    };
+    diverging.numerics.transient = 60;
+    diverging.numerics.record = 20;
+    plans.push(diverging);
+    let mut chains = Plan::new(vec![
+        "k=0:5:12".parse().unwrap(),
+        "mu=0.1:0.2:2".parse().unwrap(),
+    ]);
+    chains.start = StartMode::Continuation;
+    chains.numerics.transient = 40;
+    chains.numerics.record = 16;
+    plans.push(chains);
+    let mut tangent = common::grid_plan(["omega=0.6:3:6", "k=0:5:6"], (40, 16, 4));
+    tangent.numerics.lyapunov = true;
+    plans.push(tangent);
+    let shapes = [LoopShape::Flat, LoopShape::PeriodLoop];
+    for (k, plan) in plans.iter().enumerate() {
+        let n = plan.n_runs();
+        let runs: Vec<Vec<PointRun>> = shapes
+            .iter()
+            .map(|&shape| {
+                gpu.set_shape(shape);
+                gpu.set_ring_per_lane(1);
+                let runs = gpu.run(plan, 0..n).unwrap();
+                gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+                runs
+            })
+            .collect();
+        for (i, (a, b)) in runs[0].iter().zip(&runs[1]).enumerate() {
+            assert_eq!(a, b, "plan {k}, point {i}");
+        }
+        let diverged = runs[0].iter().filter(|r| r.diverged_at.is_some()).count();
+        let settled = runs[0].iter().filter(|r| r.settled_at.is_some()).count();
+        eprintln!("plan {k}: {n} runs, {diverged} diverged, {settled} settled early");
+        match k {
+            0 => assert!(
+                settled > 0 && settled < n as usize,
+                "{settled} of {n} settled"
+            ),
+            1 => assert!(diverged > 0 && diverged < n as usize, "{diverged} of {n}"),
+            3 => assert!(runs[0].iter().all(|r| r.lyapunov.is_some())),
+            _ => {}
+        }
+    }
+    let adapter_shape = LoopShape::for_adapter(gpu.adapter().is_software()).unwrap();
+    gpu.set_shape(adapter_shape);
 }

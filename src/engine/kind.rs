@@ -129,6 +129,10 @@ pub fn make_engine_for(
             }
         }
     }
+    if matches!(kind, EngineKind::Gpu | EngineKind::Auto) {
+        // A bad override is an input error even where `auto` would fall back to a CPU.
+        gpu::queue::LoopShape::for_adapter(false)?;
+    }
     Ok(match kind {
         EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),
         EngineKind::CpuF32 => Box::new(cpu::CpuEngine::<f32>::new()),

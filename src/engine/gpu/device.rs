@@ -46,6 +46,9 @@ pub enum GpuError {
     NoMatch { filter: String, found: String },
     #[error("opening a device on {adapter}: {msg}")]
     Device { adapter: String, msg: String },
+    /// A setting of the engine's environment is not one it knows (`queue::LoopShape::ENV`).
+    #[error("{0}")]
+    Setting(String),
 }
 
 /// An open device with what the engine needs to know about it.

@@ -326,13 +326,15 @@ pub(super) fn storage_buffer(device: &wgpu::Device, label: &str, size: u64) -> w
     })
 }
 
-/// Compile `source` and build the pipeline of its entry point `entry` on layout `layout`.
+/// Compile `source` and build the pipeline of its entry point `rk4_queue` on layout
+/// `layout`, its override constants set to `constants`.
 pub(super) fn compute_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     source: &str,
-    entry: &str,
+    constants: &[(&str, f64)],
 ) -> wgpu::ComputePipeline {
+    let entry = "rk4_queue";
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(entry),
         source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -342,7 +344,10 @@ pub(super) fn compute_pipeline(
         layout: Some(layout),
         module: &module,
         entry_point: Some(entry),
-        compilation_options: Default::default(),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
         cache: None,
     })
 }

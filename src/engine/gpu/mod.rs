@@ -42,18 +42,34 @@ pub struct GpuEngine {
 }
 
 impl GpuEngine {
-    /// Build the pipeline on an open device.
-    pub fn new(ctx: GpuContext) -> Self {
+    /// Build the pipeline on an open device, its loop in `shape`.
+    pub fn new(ctx: GpuContext, shape: queue::LoopShape) -> Self {
         GpuEngine {
-            queue: queue::Queue::new(&ctx),
+            queue: queue::Queue::new(&ctx, shape),
             ctx,
             stop: Stop::default(),
         }
     }
 
-    /// Open the best adapter (or the one matching `filter`) and build the engine.
+    /// Open the best adapter (or the one matching `filter`) and build the engine, its loop
+    /// in the adapter's shape ([`queue::LoopShape::for_adapter`]).
     pub fn open(filter: Option<&str>) -> Result<Self, GpuError> {
-        Ok(Self::new(GpuContext::open(filter)?))
+        let ctx = GpuContext::open(filter)?;
+        let shape = queue::LoopShape::for_adapter(ctx.adapter.is_software())
+            .map_err(|e| GpuError::Setting(e.0))?;
+        Ok(Self::new(ctx, shape))
+    }
+
+    /// The kernel's loop shape.
+    pub fn shape(&self) -> queue::LoopShape {
+        self.queue.shape
+    }
+
+    /// Rebuild the kernel in `shape` (tests and `bench` run both on one device).
+    pub fn set_shape(&mut self, shape: queue::LoopShape) {
+        if shape != self.queue.shape {
+            self.queue = queue::Queue::new(&self.ctx, shape);
+        }
     }
 
     pub fn adapter(&self) -> &AdapterSummary {

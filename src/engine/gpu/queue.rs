@@ -373,6 +373,8 @@ impl Watchdog {
 pub struct Queue {
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
+    /// The kernel's loop shape, which both pipelines are built with.
+    pub shape: LoopShape,
     pipeline: wgpu::ComputePipeline,
     /// The tangent kernel, compiled on the first `--lyapunov` run.
     tangent_pipeline: Option<wgpu::ComputePipeline>,
@@ -386,9 +388,60 @@ pub struct Queue {
     pub ring_per_lane: u32,
 }
 
+/// How the queue kernel's steps loop (`shaders/queue.wgsl`, its `PERIOD_LOOP` override).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopShape {
+    /// One loop of one step an iteration, a period's end and a point's end branches in it:
+    /// no lane waits at its period end for its subgroup's longest N. For hardware GPUs.
+    Flat,
+    /// The steps to each period's end as an inner loop: for software adapters, which run
+    /// every branch of a loop's body under a mask (the flat shape was 8x slower on map48 on
+    /// lavapipe, `docs/performance.md`).
+    PeriodLoop,
+}
+
+impl LoopShape {
+    /// The variable that overrides the adapter's shape (`flat` or `period`): for tests and
+    /// for measuring both shapes on one device (`results/gpu-engine/run.sh`).
+    pub const ENV: &'static str = "ROTORSWEEP_GPU_LOOP";
+
+    /// The shape for an adapter: [`LoopShape::PeriodLoop`] on a software one, else
+    /// [`LoopShape::Flat`]; [`LoopShape::ENV`] overrides it, and an unknown value of it is
+    /// an input error.
+    pub fn for_adapter(software: bool) -> Result<Self, crate::InputError> {
+        match std::env::var(Self::ENV).ok().as_deref() {
+            None | Some("") => Ok(match software {
+                true => LoopShape::PeriodLoop,
+                false => LoopShape::Flat,
+            }),
+            Some("flat") => Ok(LoopShape::Flat),
+            Some("period") => Ok(LoopShape::PeriodLoop),
+            Some(other) => Err(crate::InputError::new(format!(
+                "{} = '{other}': allowed flat, period (or unset: the adapter's)",
+                Self::ENV
+            ))),
+        }
+    }
+
+    /// The pipeline's override constants.
+    fn constants(self) -> &'static [(&'static str, f64)] {
+        match self {
+            LoopShape::Flat => &[("PERIOD_LOOP", 0.0)],
+            LoopShape::PeriodLoop => &[("PERIOD_LOOP", 1.0)],
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LoopShape::Flat => "flat",
+            LoopShape::PeriodLoop => "period",
+        }
+    }
+}
+
 impl Queue {
-    /// Compile the kernel and build its pipeline.
-    pub fn new(ctx: &GpuContext) -> Self {
+    /// Compile the kernel, in `shape`, and build its pipeline.
+    pub fn new(ctx: &GpuContext, shape: LoopShape) -> Self {
         // The storage bindings `rk4_queue` uses (numbered as rk4.wgsl, tangent.wgsl and
         // queue.wgsl declare them; the forcing texture is 2); the plain kernel leaves the
         // tangent's (7, 8) unused.
@@ -403,10 +456,12 @@ impl Queue {
             (11, false),
         ];
         let (layout, pl) = layouts(&ctx.device, "queue", &storage);
-        let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, "rk4_queue");
+        let constants = shape.constants();
+        let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, constants);
         Queue {
             layout,
             pipeline_layout: pl,
+            shape,
             pipeline,
             tangent_pipeline: None,
             bufs: None,
@@ -619,7 +674,8 @@ impl Queue {
         self.begin(ctx, plan);
         let mut first = 0;
         while first < tiles.len() {
-            let (jobs, bounds) = joinable(&sorted, first, Self::max_texels(ctx));
+            let limits = (Self::max_texels(ctx), self.shape);
+            let (jobs, bounds) = joinable(&sorted, first, limits);
             let len = sorted[first].1;
             if bounds.len() == 1 {
                 let runs = self.run_sorted(ctx, stop, plan, (&jobs, len))?;
@@ -671,7 +727,8 @@ impl Queue {
         self.stats = DispatchStats::default();
         if plan.numerics.lyapunov && self.tangent_pipeline.is_none() {
             let (pl, src) = (&self.pipeline_layout, QUEUE_TANGENT_SHADER_SOURCE);
-            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, src, "rk4_queue"));
+            let constants = self.shape.constants();
+            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, src, constants));
         }
     }
 
@@ -925,19 +982,20 @@ impl Queue {
     }
 }
 
-/// The end of the tiles from `first` that join one queue: while the next tile's longest
-/// chain is no longer than the last one's shortest (N never rises across a join), and their
-/// forcing tables fit one texture of `max_texels`. Lanes that claim far apart in the queue
-/// run side by side in a subgroup, which waits at each period end for its longest lane; a
-/// rise in N at a join would put a tile's longest points beside the last one's shortest.
-/// Joined anyway, map48 in four tiles that each span the Omega axis (N 63..6284) ran 1.5x
-/// slower on lavapipe than one tile at a time (`docs/performance.md`, "Tiles that
-/// overlap"); tiles cut across Omega, or of one N, join. Returns the joined tiles' jobs
-/// and where each tile ends in them (one entry: the tile runs alone).
+/// The end of the tiles from `first` that join one queue: while their forcing tables fit
+/// one texture of `max_texels`, and in the period-loop shape ([`LoopShape::PeriodLoop`]) only
+/// while the next tile's longest chain is no longer than the last one's shortest (N never
+/// rises across a join). There lanes that claim far apart in the queue run side by side in
+/// a subgroup, which waits at each period end for its longest lane; a rise in N at a join
+/// would put a tile's longest points beside the last one's shortest. Joined anyway, map48 in
+/// four tiles that each span the Omega axis (N 63..6284) ran 1.5x slower on lavapipe than
+/// one tile at a time (`docs/performance.md`, "Tiles that overlap"). The flat loop has no
+/// such wait, so there any tiles join. Returns the joined tiles' jobs and where each tile
+/// ends in them (one entry: the tile runs alone).
 fn joinable(
     sorted: &[(Vec<PositionJob>, usize)],
     first: usize,
-    max_texels: u64,
+    (max_texels, shape): (u64, LoopShape),
 ) -> (Vec<PositionJob>, Vec<usize>) {
     let steps = |c: &[PositionJob]| c.iter().map(|j| j.n as u64).sum::<u64>();
     let len = sorted[first].1;
@@ -946,7 +1004,7 @@ fn joinable(
     for (next, _) in &sorted[first + 1..] {
         let shortest = all.rchunks(len).next().map_or(0, steps);
         let longest = next.chunks(len).next().map_or(0, steps);
-        if longest > shortest {
+        if shape == LoopShape::PeriodLoop && longest > shortest {
             break;
         }
         all.extend_from_slice(next);

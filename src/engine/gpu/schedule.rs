@@ -44,6 +44,17 @@ pub const BUCKET_SPREAD: f64 = 1.08;
 /// Most recorded periods per readback chunk.
 pub const MAX_SLOTS: u32 = 64;
 
+/// What the work at a lane's period end costs its subgroup, in steps: in the flat loop
+/// (`shaders/queue.wgsl`) a branch that the whole subgroup is issued for while the lanes
+/// without a period end wait (the hit's store and the settling test: about 120 operations
+/// and 15 words of memory, against a step's 450 operations and one texel). An estimate from
+/// the shader, not a measurement: no GPU was lent to measure it.
+pub const PERIOD_END_STEPS: f64 = 0.3;
+
+/// The same for a point's end (its slot and done words, the next claim and its start:
+/// about 40 words of memory and two atomics), also an estimate.
+pub const POINT_END_STEPS: f64 = 2.0;
+
 /// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
 /// were and how much was read back.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
@@ -125,6 +136,10 @@ pub struct Emulated {
     pub subgroup_slots: u64,
     /// Useful lane-steps / `subgroup_slots`: the issue's lane utilisation.
     pub lane_utilisation: f64,
+    /// Useful lane-steps / the slots issued when a subgroup's lanes also wait for each other
+    /// at every period end ([`held_slots`]: the queue kernel as built on a SIMT device); none
+    /// for the buckets.
+    pub held_utilisation: Option<f64>,
     /// Useful lane-steps / `lane_slots`.
     pub occupancy: f64,
     pub mean_lanes_in_flight: f64,
@@ -159,6 +174,7 @@ impl Emulated {
             subgroup: issued.map(|(width, _)| width),
             subgroup_slots,
             lane_utilisation: useful as f64 / subgroup_slots.max(1) as f64,
+            held_utilisation: None,
             occupancy,
             mean_lanes_in_flight: s.lanes as f64 / s.dispatches.max(1) as f64,
             max_lanes_in_flight: max_lanes,
@@ -278,11 +294,12 @@ pub fn work_queue(
 
 /// Tiles that overlap (`Queue::run_tiles`): the tiles of [`work_queue`], up to `per_queue`
 /// at a time, join one queue (each still sorted longest N first, and each still complete,
-/// so checkpointed, as soon as its last point ends) where N does not rise across the join,
-/// so the lanes that a tile's tail frees take the next tile's points instead of idling until
-/// the tile's longest point ends. As built with `per_queue` =
-/// [`super::queue::TILES_IN_FLIGHT`]. Lanes are independent here: the subgroup hold-back
-/// that keeps tiles of mixed N apart in the engine (`queue::joinable`) is not modelled.
+/// so checkpointed, as soon as its last point ends), so the lanes that a tile's tail frees
+/// take the next tile's points instead of idling until the tile's longest point ends. As
+/// built for a hardware adapter, whose flat loop joins tiles whatever their N, with
+/// `per_queue` = [`super::queue::TILES_IN_FLIGHT`] (a software adapter's period loop joins
+/// only where N does not rise, `queue::joinable`; its held-lanes figure here is for joins
+/// regardless of N).
 pub fn overlapping_tiles(
     plan: &Plan,
     lanes_cap: u32,
@@ -290,21 +307,10 @@ pub fn overlapping_tiles(
     work: &[u64],
     subgroup: u32,
 ) -> Emulated {
-    let n_all = steps(plan);
-    let mut orders: Vec<Vec<usize>> = Vec::new();
-    let mut joined = 0;
-    for tile in tile_orders(plan, tile_points) {
-        match orders.last_mut() {
-            Some(q) if joined < per_queue && n_all[tile[0]] <= n_all[*q.last().unwrap()] => {
-                q.extend(tile);
-                joined += 1;
-            }
-            _ => {
-                orders.push(tile);
-                joined = 1;
-            }
-        }
-    }
+    let orders: Vec<Vec<usize>> = tile_orders(plan, tile_points)
+        .chunks(per_queue.max(1))
+        .map(|tiles| tiles.concat())
+        .collect();
     let design = "overlapping tiles, as built";
     queues(design, plan, lanes_cap, &orders, work, subgroup)
 }
@@ -334,9 +340,19 @@ fn queues(
 ) -> Emulated {
     let step = MAX_STEPS_PER_DISPATCH as u64;
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
-    let mut subgroup_slots = 0u64;
+    let (mut subgroup_slots, mut held) = (0u64, 0u64);
+    let n_all = steps(plan);
+    // The flat loop's branches, each counted as if its lane alone took it (an upper bound:
+    // lanes of one subgroup that end a period at the same step share one).
+    let period_ends: u64 = (0..work.len())
+        .map(|i| work[i] / n_all[i].max(1) as u64)
+        .sum();
+    let ends = period_ends as f64 * PERIOD_END_STEPS + work.len() as f64 * POINT_END_STEPS;
+    subgroup_slots += (ends * subgroup as f64).round() as u64;
     for order in orders {
         let lanes = (lanes_cap as usize).min(order.len()).max(1);
+        let costs = (PERIOD_END_STEPS, POINT_END_STEPS);
+        held += held_slots(order, lanes, work, &n_all, subgroup.max(1) as usize, costs);
         let mut finish = lane_finish(order, lanes, work);
         // A subgroup is issued until its last lane's work ends (the hardware allocates
         // a whole subgroup for a partial one).
@@ -367,7 +383,68 @@ fn queues(
         Some((subgroup, subgroup_slots)),
     );
     e.mean_busy_lanes = busy as f64 / total.dispatches.max(1) as f64;
+    e.held_utilisation = Some(useful as f64 / held.max(1) as f64);
     e
+}
+
+/// Slots a SIMT device issues for the queue of `order` on `lanes` lanes (`n` steps per
+/// period and `work` lane-steps per point) when the lanes of a subgroup of `width` wait for
+/// each other at every period end, as the queue kernel makes them: `advance`
+/// (`shaders/queue_step.wgsl`) returns at its point's period end, and the subgroup
+/// reconverges there before any lane starts its next period. So the subgroup's lanes are in
+/// phase, each round of one period per live lane costs the largest N among them, and a lane
+/// whose point ends takes the next one at the end of a round. Event by event: a subgroup
+/// runs rounds until one of its lanes' points ends, then those lanes claim (in time order
+/// across subgroups, in lane order within one, as [`lane_finish`] claims).
+/// `(period_end, point_end)` is what the work at those ends costs, in steps
+/// ([`PERIOD_END_STEPS`], [`POINT_END_STEPS`]).
+fn held_slots(
+    order: &[usize],
+    lanes: usize,
+    work: &[u64],
+    n: &[u32],
+    width: usize,
+    (period_end, point_end): (f64, f64),
+) -> u64 {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    // Per lane: the N and periods left of its point (None: nothing left to claim).
+    let mut held: Vec<Option<(u64, u64)>> = vec![None; lanes];
+    let mut next = order.iter();
+    let mut claim = |slot: &mut Option<(u64, u64)>| {
+        *slot = next.by_ref().find_map(|&i| {
+            let periods = work[i] / n[i].max(1) as u64;
+            (periods > 0).then_some((n[i] as u64, periods))
+        });
+    };
+    held.iter_mut().for_each(&mut claim);
+    let groups = lanes.div_ceil(width);
+    let mut events: BinaryHeap<Reverse<(u64, usize)>> =
+        (0..groups).map(|g| Reverse((0, g))).collect();
+    let mut slots = 0u64;
+    while let Some(Reverse((t, g))) = events.pop() {
+        let lanes_of = g * width..((g + 1) * width).min(lanes);
+        for slot in &mut held[lanes_of.clone()] {
+            if matches!(slot, Some((_, 0))) {
+                claim(slot);
+            }
+        }
+        let live = held[lanes_of.clone()].iter().flatten();
+        let (Some(round), Some(rounds)) = (
+            live.clone().map(|&(n, _)| n).max(),
+            live.map(|&(_, p)| p).min(),
+        ) else {
+            continue; // every lane of the subgroup has returned
+        };
+        for (_, left) in held[lanes_of].iter_mut().flatten() {
+            *left -= rounds;
+        }
+        // Each round ends in the period-end work, the subgroup's lanes together.
+        let ends = rounds as f64 * period_end;
+        slots += width as u64 * (round * rounds + ends.round() as u64);
+        events.push(Reverse((t + round * rounds, g)));
+    }
+    slots + (order.len() as f64 * point_end * width as f64).round() as u64
 }
 
 #[cfg(test)]
@@ -440,6 +517,35 @@ mod tests {
     }
 
     #[test]
+    fn lanes_held_at_period_ends_wait_for_their_subgroups_longest_n() {
+        const FREE: (f64, f64) = (0.0, 0.0);
+        // Two lanes of one subgroup: point 0 (N 200) and point 1 (N 100) start together, 10
+        // periods each, then point 2 (N 100, 10 periods). Independent lanes: lane 1 runs
+        // points 1 and 2 in the 2000 steps lane 0 runs point 0, every slot used. Held at
+        // period ends: each round costs N 200 while point 0 runs, so points 0 and 1 end
+        // together at 2000, point 2 then runs alone to 3000: 4000 useful of 6000 slots.
+        let n = [200, 100, 100];
+        let work = [2000, 1000, 1000];
+        assert_eq!(held_slots(&[0, 1, 2], 2, &work, &n, 2, FREE), 6000);
+        let finish = lane_finish(&[0, 1, 2], 2, &work);
+        assert_eq!(finish, vec![2000, 2000]);
+        // Equal N: held or not, the same slots. Subgroups of one lane are never held.
+        assert_eq!(held_slots(&[1, 2], 2, &work, &n, 2, FREE), 2000);
+        assert_eq!(held_slots(&[0, 1, 2], 2, &work, &n, 1, FREE), 4000);
+        // A point with no periods (diverged in its first) takes no round.
+        assert_eq!(
+            held_slots(&[0, 1, 2], 2, &[2000, 0, 1000], &n, 2, FREE),
+            4000
+        );
+        // With the ends' work: 20 rounds of period ends and 3 point ends, for both lanes.
+        let costs = (0.5, 2.0);
+        assert_eq!(
+            held_slots(&[0, 1, 2], 2, &work, &n, 2, costs),
+            6000 + 2 * 10 + 12
+        );
+    }
+
+    #[test]
     fn overlapping_tiles_remove_all_but_the_last_tiles_tail() {
         // Four tiles of 4096 points on 1024 lanes, Omega the slow axis so N falls from tile
         // to tile: each tile's longest points hold its queue's end while most lanes idle.
@@ -463,11 +569,27 @@ mod tests {
         assert!(over.occupancy > 1.1 * tiled.occupancy, "{over:?}");
         let in_twos = overlapping_tiles(&slow, 1024, (4096, 2), &w, 32);
         assert!(in_twos.dispatches > over.dispatches && in_twos.dispatches < tiled.dispatches);
-        // Tiles that each span the Omega axis do not join (N would rise at each join).
+        // Tiles that each span the Omega axis join too (the flat loop holds no lane at a
+        // period end), and gain as much. Held at period ends, as the period loop holds
+        // them, the joins cost a share of the slots once points end at scattered periods
+        // (early exit): a lane that ends early takes the next tile's longest points beside
+        // its subgroup's short ones.
         let wm = whole_work(&p);
         let mixed_tiled = work_queue(&p, 1024, 4096, &wm, 32);
         let mixed_over = overlapping_tiles(&p, 1024, (4096, 4), &wm, 32);
-        assert_eq!(mixed_over.dispatches, mixed_tiled.dispatches);
+        assert!(
+            (mixed_over.dispatches as f64) < 0.9 * mixed_tiled.dispatches as f64,
+            "{mixed_over:?} against {mixed_tiled:?}"
+        );
+        let settled: Vec<u64> = wm
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| if i % 7 == 0 { x } else { x / 10 })
+            .collect();
+        let early = overlapping_tiles(&p, 1024, (4096, 4), &settled, 32);
+        let (held, flat) = (early.held_utilisation.unwrap(), early.lane_utilisation);
+        eprintln!("mixed N joined, early exit: held {held:.3}, flat {flat:.3}");
+        assert!(held < flat - 0.05, "held {held} against flat {flat}");
         let whole = work_queue(&slow, 1024, 1 << 20, &w, 32);
         let whole_over = overlapping_tiles(&slow, 1024, (1 << 20, 4), &w, 32);
         assert_eq!(whole.dispatches, whole_over.dispatches);
