@@ -262,16 +262,59 @@ pub fn whole_work(plan: &Plan) -> Vec<u64> {
 /// lane-steps `work`, the next point going to the lane that frees first (the lowest-numbered
 /// one among those that free together, as a subgroup's atomics claim in lane order).
 fn lane_finish(order: &[usize], lanes: usize, work: &[u64]) -> Vec<u64> {
+    let mut finish = vec![0u64; lanes];
+    assign(order, lanes, work, |l, start, i| {
+        finish[l] = start + work[i]
+    });
+    finish
+}
+
+/// [`lane_finish`]'s schedule, each point handed to `on(lane, start step, point)` as its
+/// lane takes it.
+fn assign(order: &[usize], lanes: usize, work: &[u64], mut on: impl FnMut(usize, u64, usize)) {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
     let mut free: BinaryHeap<Reverse<(u64, usize)>> = (0..lanes).map(|l| Reverse((0, l))).collect();
-    let mut finish = vec![0u64; lanes];
     for &i in order {
         let Reverse((t, l)) = free.pop().expect("lanes");
-        finish[l] = t + work[i];
-        free.push(Reverse((finish[l], l)));
+        on(l, t, i);
+        free.push(Reverse((t + work[i], l)));
     }
-    finish
+}
+
+/// Steps at which some lane of a subgroup of `width` ends a period, summed over the
+/// subgroups, in [`lane_finish`]'s schedule of independent lanes (the flat loop): the steps
+/// its period-end branch is issued at. Lanes whose points share N and phase (started at
+/// steps equal modulo N) end their periods at the same steps and share the branch; others
+/// are counted apart (where two of them coincide by chance, once too often).
+fn period_end_steps(order: &[usize], lanes: usize, work: &[u64], n: &[u32], width: usize) -> u64 {
+    // Per subgroup, its points as (N, phase, start, end).
+    let mut runs: Vec<Vec<(u64, u64, u64, u64)>> = vec![Vec::new(); lanes.div_ceil(width)];
+    assign(order, lanes, work, |l, start, i| {
+        let n = n[i].max(1) as u64;
+        runs[l / width].push((n, start % n, start, start + work[i]));
+    });
+    let mut total = 0;
+    for mut r in runs {
+        r.sort_unstable();
+        // Within one (N, phase) the period ends lie on one lattice: count the union of the
+        // points' spans in periods.
+        let mut i = 0;
+        while i < r.len() {
+            let (n, phase, mut lo, mut hi) = r[i];
+            i += 1;
+            while i < r.len() && (r[i].0, r[i].1) == (n, phase) {
+                if r[i].2 > hi {
+                    total += (hi - lo) / n;
+                    lo = r[i].2;
+                }
+                hi = hi.max(r[i].3);
+                i += 1;
+            }
+            total += (hi - lo) / n;
+        }
+    }
+    total
 }
 
 /// The queue engine one tile at a time (`--tiles-in-flight 1`; as built where tiles do not
@@ -342,17 +385,16 @@ fn queues(
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
     let (mut subgroup_slots, mut held) = (0u64, 0u64);
     let n_all = steps(plan);
-    // The flat loop's branches, each counted as if its lane alone took it (an upper bound:
-    // lanes of one subgroup that end a period at the same step share one).
-    let period_ends: u64 = (0..work.len())
-        .map(|i| work[i] / n_all[i].max(1) as u64)
-        .sum();
-    let ends = period_ends as f64 * PERIOD_END_STEPS + work.len() as f64 * POINT_END_STEPS;
-    subgroup_slots += (ends * subgroup as f64).round() as u64;
+    let width = subgroup.max(1) as usize;
     for order in orders {
         let lanes = (lanes_cap as usize).min(order.len()).max(1);
+        // The flat loop's branches: a period end's at every step where a lane of the
+        // subgroup ends a period, a point end's for each point (as if its lane alone).
+        let ends = period_end_steps(order, lanes, work, &n_all, width) as f64 * PERIOD_END_STEPS
+            + order.len() as f64 * POINT_END_STEPS;
+        subgroup_slots += (ends * subgroup as f64).round() as u64;
         let costs = (PERIOD_END_STEPS, POINT_END_STEPS);
-        held += held_slots(order, lanes, work, &n_all, subgroup.max(1) as usize, costs);
+        held += held_slots(order, lanes, work, &n_all, width, costs);
         let mut finish = lane_finish(order, lanes, work);
         // A subgroup is issued until its last lane's work ends (the hardware allocates
         // a whole subgroup for a partial one).
@@ -537,6 +579,10 @@ mod tests {
             held_slots(&[0, 1, 2], 2, &[2000, 0, 1000], &n, 2, FREE),
             4000
         );
+        // The flat loop's period-end branches: points of one N and phase share theirs.
+        assert_eq!(period_end_steps(&[1, 2], 2, &work, &n, 2), 10);
+        assert_eq!(period_end_steps(&[0, 1, 2], 2, &work, &n, 2), 10 + 20);
+        assert_eq!(period_end_steps(&[1, 2], 2, &work, &n, 1), 20);
         // With the ends' work: 20 rounds of period ends and 3 point ends, for both lanes.
         let costs = (0.5, 2.0);
         assert_eq!(
