@@ -110,6 +110,34 @@ fn gpu_engine_without_adapter_exits_2_with_help() {
 }
 
 #[test]
+fn an_unknown_gpu_loop_shape_exits_2_before_anything_is_made() {
+    // The loop-shape override is checked before an adapter is looked for, so this holds
+    // with or without a GPU.
+    for engine in ["gpu", "auto"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out");
+        let o = Command::new(BIN)
+            .args(["scan", "--axis", "k=0:1:4096", "--engine", engine, "--out"])
+            .arg(&out)
+            .env("ROTORSWEEP_GPU_LOOP", "warp")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{engine}: {err}");
+        assert!(
+            err.contains("ROTORSWEEP_GPU_LOOP = 'warp': allowed flat, period"),
+            "{engine}: {err}"
+        );
+        assert_eq!(
+            err.matches("ROTORSWEEP_GPU_LOOP").count(),
+            1,
+            "said once: {err}"
+        );
+        assert!(!out.exists(), "{engine}");
+    }
+}
+
+#[test]
 fn existing_out_needs_force() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("keep.txt"), "x").unwrap();

@@ -12,7 +12,7 @@ if [ -n "${ROTORSWEEP_BIN:-}" ]; then bin=$ROTORSWEEP_BIN; else
   cargo build --release -q
   bin=$PWD/target/release/rotorsweep
 fi
-out=results/bench/gpu-schedule-$(date -u +%Y-%m-%d).md
+out=results/bench/gpu-schedule-$(date -u +%Y-%m-%dT%H%MZ).md
 {
   echo "# GPU schedule of the 1024 x 1024 map, emulated"
   echo
@@ -22,8 +22,11 @@ out=results/bench/gpu-schedule-$(date -u +%Y-%m-%d).md
   echo "no device is used. Tiles of 2^20 points (the whole map: a discrete GPU's tile at its"
   echo "rate for 30 s). Lane utilisation is useful lane-steps over the slots issued: each"
   echo "subgroup's width times the steps until its last lane's work ends (a subgroup whose"
-  echo "lanes have all returned issues nothing). Occupancy is useful lane-steps over every lane"
-  echo "in flight in every dispatch. Busy lanes are those with a point at a dispatch's start."
+  echo "lanes have all returned issues nothing), plus the flat loop's period-end and point-end"
+  echo "branches (a hardware adapter's kernel); beside it the same with a subgroup's lanes held"
+  echo "at every period end (the period loop of a software adapter). Occupancy is useful"
+  echo "lane-steps over every lane in flight in every dispatch. Busy lanes are those with a"
+  echo "point at a dispatch's start."
   echo
   for l in 4096 65536 262144 1048576; do
     echo "## --lanes-in-flight $l"

@@ -37,6 +37,9 @@ scan() { # name, engine, args...
 grid=(--axis omega=0.3:3:256 --axis k=0:5:256 --set mu=0.2 --transient 100 --record 64)
 scan fresh-64k gpu "${grid[@]}"
 scan fresh-64k cpu "${grid[@]}"
+# The same fresh grid in the period loop (the software adapters' shape, where a lane waits at
+# its period end for its subgroup's longest N): what the flat loop saves on this device.
+ROTORSWEEP_GPU_LOOP=period scan fresh-64k-period-loop gpu "${grid[@]}"
 # The same grid by continuation along Omega: 256 chains, each one lane's on the GPU queue.
 scan continuation-64k gpu "${grid[@]}" --continuation
 scan continuation-64k cpu-f32 "${grid[@]}" --continuation
@@ -71,7 +74,8 @@ d = [(x['k'], x['period'], y['period']) for x, y in zip(a, b) if x['period'] != 
 print(f"\ngpu vs cpu: {len(a) - len(d)} of {len(a)} points have the same class; differing (K, cpu, gpu): {d}")
 PY
 # What the dispatches used on this device (lane utilisation, lanes in flight, readback per
-# lane-step), and the 1024 x 1024 schedule emulated for 2^18 lanes (issue 14, item 6).
+# lane-step; on a hardware adapter both loop shapes), and the 1024 x 1024 schedule emulated
+# for 2^18 lanes (issue 14, item 6).
 echo >&3; echo "## Dispatch figures on this device (bench, 256k runs, 64 periods)" >&3; echo >&3
 echo '```' >&3
 echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3

@@ -86,6 +86,11 @@ pub fn make_engine_for(
     adapter: Option<&str>,
     chains: u64,
 ) -> anyhow::Result<Box<dyn Engine>> {
+    if matches!(kind, EngineKind::Gpu | EngineKind::Auto) {
+        // A bad override of the GPU's loop is an input error even where `auto` then runs on
+        // a CPU.
+        gpu::queue::LoopShape::for_adapter(false)?;
+    }
     if kind == EngineKind::Auto {
         let (min, s) = (AUTO_MIN_LANES_HARDWARE, if chains == 1 { "" } else { "s" });
         // Too few chains for any GPU: decided before looking for an adapter, because the
@@ -128,10 +133,6 @@ pub fn make_engine_for(
                 return Ok(Box::new(cpu::CpuEngine::<f32>::new()));
             }
         }
-    }
-    if matches!(kind, EngineKind::Gpu | EngineKind::Auto) {
-        // A bad override is an input error even where `auto` would fall back to a CPU.
-        gpu::queue::LoopShape::for_adapter(false)?;
     }
     Ok(match kind {
         EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),

@@ -25,6 +25,11 @@
 //! host. A queue that stops making progress (no point completes in twice the longest
 //! point's dispatches) is an error, not a hang ([`Watchdog`]).
 //!
+//! The kernel is built in one of two loop shapes ([`LoopShape`]): flat on a hardware adapter
+//! (a lane never waits at its period end for its subgroup's longest N), an inner loop to each
+//! period's end on a software one (llvmpipe runs a loop's branches under a mask). Both give
+//! the same bits.
+//!
 //! `--lyapunov` runs go through the same queue with the tangent stepping
 //! (`shaders/queue_tangent.wgsl`, compiled on first use): each lane carries its point's
 //! tangent vector and sum of ln |v| on the device, reset when it starts a point, and the sum

@@ -17,9 +17,11 @@
 //! issues an instruction for a whole subgroup (a warp of 32 on NVIDIA, a wave of 32 or 64 on
 //! AMD) while any of its lanes is live, and nothing for a subgroup whose lanes have all
 //! returned, which is what a queue lane does once the queue is empty. So the slots issued are
-//! the subgroup's width times the steps of its longest-lived lane, summed over subgroups
+//! the subgroup's width times the steps of its longest-lived lane, summed over subgroups, plus
+//! the branches the flat loop issues a subgroup for at its lanes' period and point ends
 //! (`subgroup_slots`; in the bucket engine every lane of a bucket runs to the bucket's end,
-//! so there the two counts agree). Beside it, `occupancy` = useful lane-steps over every lane
+//! so there the two counts agree). Beside it, the same with a subgroup's lanes held at every
+//! period end, as the period loop of a software adapter holds them ([`held_slots`]). Beside it, `occupancy` = useful lane-steps over every lane
 //! in flight in every dispatch: how full the device is over the whole run, which the queue
 //! cannot raise past the bound that its longest point sets (`docs/performance.md`). Also
 //! lanes in flight per dispatch, and readback bytes per useful lane-step (hits and status
@@ -131,8 +133,9 @@ pub struct Emulated {
     /// Width of a subgroup, the unit a SIMT device issues instructions for (none for the
     /// buckets, whose lanes all run to their bucket's end, so every lane slot is issued).
     pub subgroup: Option<u32>,
-    /// Slots issued: for each subgroup, its width x the steps until its last lane's work
-    /// ends.
+    /// Slots issued in the flat loop (the kernel on a hardware adapter): for each subgroup,
+    /// its width x (the steps until its last lane's work ends + what its period-end and
+    /// point-end branches cost, [`PERIOD_END_STEPS`], [`POINT_END_STEPS`]).
     pub subgroup_slots: u64,
     /// Useful lane-steps / `subgroup_slots`: the issue's lane utilisation.
     pub lane_utilisation: f64,
