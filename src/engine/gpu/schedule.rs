@@ -434,9 +434,10 @@ fn queues(
 
 /// Slots a SIMT device issues for the queue of `order` on `lanes` lanes (`n` steps per
 /// period and `work` lane-steps per point) when the lanes of a subgroup of `width` wait for
-/// each other at every period end, as the queue kernel makes them: `advance`
-/// (`shaders/queue_step.wgsl`) returns at its point's period end, and the subgroup
-/// reconverges there before any lane starts its next period. So the subgroup's lanes are in
+/// each other at every period end, as the queue kernel's period loop makes them (its shape on
+/// software adapters, and the only one before the flat loop): a lane leaves the inner loop of
+/// its steps at its point's period end, and the subgroup reconverges there before any lane
+/// starts its next period. So the subgroup's lanes are in
 /// phase, each round of one period per live lane costs the largest N among them, and a lane
 /// whose point ends takes the next one at the end of a round. Event by event: a subgroup
 /// runs rounds until one of its lanes' points ends, then those lanes claim (in time order
