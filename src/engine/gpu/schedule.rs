@@ -48,9 +48,11 @@ pub const MAX_SLOTS: u32 = 64;
 
 /// What the work at a lane's period end costs its subgroup, in steps: in the flat loop
 /// (`shaders/queue.wgsl`) a branch that the whole subgroup is issued for while the lanes
-/// without a period end wait (the hit's store and the settling test: about 120 operations
-/// and 15 words of memory, against a step's 450 operations and one texel). An estimate from
-/// the shader, not a measurement: no GPU was lent to measure it.
+/// without a period end wait (the hit's store and the settling test: 86 to 141 arithmetic
+/// expressions in naga's IR, against 322 for a step, and some 30 to 60 loads and stores where
+/// a step has one texel fetch). An estimate from the shader, not a measurement: no GPU was
+/// lent to measure it. At 1.0 instead, the 1024 x 1024 map's figure at 2^18 lanes falls from
+/// 94.8 % to 93.1 % (`docs/performance.md`, "Lanes held at period ends").
 pub const PERIOD_END_STEPS: f64 = 0.3;
 
 /// The same for a point's end (its slot and done words, the next claim and its start:
