@@ -40,8 +40,8 @@
 //
 // A dispatch gives every lane `params.steps` steps of work across as many points as that
 // covers. Mesa's software drivers silently stop a shader's loops after 65535 iterations
-// per invocation; every iteration of the loop here takes one step, and the host keeps
-// `steps` far below that cap.
+// per invocation; every iteration of either loop here takes at least one step, and the
+// host keeps `steps` far below that cap.
 //
 // One loop, one step an iteration: the work of a period's end (its hit, the settling test)
 // and of a point's end (its slot, the next claim and start) are branches inside it, not
