@@ -293,11 +293,12 @@ pub fn run(
     let mut rows = Vec::new();
     for (i, a) in crate::engine::gpu::list_adapters().iter().enumerate() {
         let ctx = GpuContext::open_index(i)?;
+        let named = LoopShape::from_env()?;
         let shape = LoopShape::for_adapter(a.is_software())?;
         // A hardware adapter also runs the other shape, unless the override names one: which
         // one pays there is what `results/gpu-engine/run.sh` measures.
         let mut shapes = vec![shape];
-        if !a.is_software() && std::env::var_os(LoopShape::ENV).is_none() {
+        if !a.is_software() && named.is_none() {
             shapes.push(LoopShape::PeriodLoop);
         }
         let mut g = GpuEngine::new(ctx, shape);

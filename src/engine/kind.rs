@@ -89,7 +89,7 @@ pub fn make_engine_for(
     if matches!(kind, EngineKind::Gpu | EngineKind::Auto) {
         // A bad override of the GPU's loop is an input error even where `auto` then runs on
         // a CPU.
-        gpu::queue::LoopShape::for_adapter(false)?;
+        gpu::queue::LoopShape::from_env()?;
     }
     if kind == EngineKind::Auto {
         let (min, s) = (AUTO_MIN_LANES_HARDWARE, if chains == 1 { "" } else { "s" });

@@ -410,22 +410,27 @@ impl LoopShape {
     /// for measuring both shapes on one device (`results/gpu-engine/run.sh`).
     pub const ENV: &'static str = "ROTORSWEEP_GPU_LOOP";
 
-    /// The shape for an adapter: [`LoopShape::PeriodLoop`] on a software one, else
-    /// [`LoopShape::Flat`]; [`LoopShape::ENV`] overrides it, and an unknown value of it is
-    /// an input error.
-    pub fn for_adapter(software: bool) -> Result<Self, crate::InputError> {
+    /// The shape [`LoopShape::ENV`] names, `None` where it is unset or empty; an unknown
+    /// value is an input error.
+    pub fn from_env() -> Result<Option<Self>, crate::InputError> {
         match std::env::var(Self::ENV).ok().as_deref() {
-            None | Some("") => Ok(match software {
-                true => LoopShape::PeriodLoop,
-                false => LoopShape::Flat,
-            }),
-            Some("flat") => Ok(LoopShape::Flat),
-            Some("period") => Ok(LoopShape::PeriodLoop),
+            None | Some("") => Ok(None),
+            Some("flat") => Ok(Some(LoopShape::Flat)),
+            Some("period") => Ok(Some(LoopShape::PeriodLoop)),
             Some(other) => Err(crate::InputError::new(format!(
                 "{} = '{other}': allowed flat, period (or unset: the adapter's)",
                 Self::ENV
             ))),
         }
+    }
+
+    /// The shape for an adapter: [`LoopShape::PeriodLoop`] on a software one, else
+    /// [`LoopShape::Flat`], unless [`LoopShape::from_env`] names one.
+    pub fn for_adapter(software: bool) -> Result<Self, crate::InputError> {
+        Ok(Self::from_env()?.unwrap_or(match software {
+            true => LoopShape::PeriodLoop,
+            false => LoopShape::Flat,
+        }))
     }
 
     /// The pipeline's override constants.
