@@ -6,7 +6,9 @@
 #   bash results/gpu-engine/run.sh
 set -euo pipefail
 cd "$(dirname "$0")/../.."
+t0=$(date +%s)
 cargo build --release -q
+t1=$(date +%s)
 bin=target/release/rotorsweep
 tmp=$(mktemp -d)
 out=results/gpu-engine/RESULTS.md
@@ -20,7 +22,11 @@ exec 3>"$out.partial"
   echo "- commit: $(git rev-parse --short HEAD)$(git diff --quiet || echo ' (with uncommitted changes)')"
   echo "- machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
   echo "- adapters: $($bin adapters 2>/dev/null | tr '\n' ' ')"
-  echo "- GPU device tool: none was lent to this session"
+  if $bin adapters 2>/dev/null | grep -qE ', (DiscreteGpu|IntegratedGpu|VirtualGpu)\)'; then
+    echo "- GPU: a hardware adapter is present (see adapters above)"
+  else
+    echo "- GPU: none on this machine; every gpu row below is the software adapter (lavapipe), which shares the CPU's cores"
+  fi
 } >&3
 
 scan() { # name, engine, args...
@@ -83,6 +89,7 @@ $bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
 echo '```' >&3
 echo >&3; echo "## 1024 x 1024 schedule at 2^18 lanes in flight (emulated)" >&3; echo >&3
 $bin bench --emulate --lanes-in-flight 262144 --sample-early-exit 128 2>/dev/null >&3
+echo >&3; echo "Wall time of this script: $(( $(date +%s) - t0 )) s, $(( t1 - t0 )) s of it building (issue 14: under 8 minutes on a GPU machine)." >&3
 exec 3>&-
 mv "$out.partial" "$out"
 rm -rf "$tmp"
