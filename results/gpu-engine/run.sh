@@ -1,9 +1,14 @@
 #!/usr/bin/env bash
-# Regenerates results/gpu-engine/RESULTS.md: GPU engine speed on a 64k-point fresh scan (and
-# the same scan on the cpu engine, by continuation, and with --lyapunov), GPU-vs-rk45 validation on the 32 x 32 acceptance map, and
-# the seed's continuation K sweep on gpu vs cpu, the dispatch figures of `bench` on this
-# device and the emulated 1024 x 1024 schedule. Run from the repository root:
+# Regenerates results/gpu-engine/RESULTS.md: GPU engine speed on a 64k-point fresh scan (in
+# both kernel loop shapes, and the same scan on the cpu engine), the dispatch figures of
+# `bench` on this device, the same grid by continuation and with --lyapunov, GPU-vs-rk45
+# validation on the 32 x 32 acceptance map, the seed's continuation K sweep (one chain) on gpu
+# vs cpu, and the emulated 1024 x 1024 schedule. Run from the repository root:
 #   bash results/gpu-engine/run.sh
+# It is the one script to run where a real GPU is lent (issue 14: under 8 minutes there), so
+# what a GPU machine measures best comes first: the loop shapes and the dispatch figures. On a
+# lent device, keep what it wrote even if the limit cuts it short:
+#   timeout 540 bash results/gpu-engine/run.sh; cp results/gpu-engine/RESULTS.md* "$OUT"/
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 t0=$(date +%s)
@@ -35,7 +40,7 @@ scan() { # name, engine, args...
   echo "## $name ($engine)" >&3
   echo >&3
   echo '```' >&3
-  echo "rotorsweep scan $* --engine $engine" >&3
+  echo "${ROTORSWEEP_GPU_LOOP:+ROTORSWEEP_GPU_LOOP=$ROTORSWEEP_GPU_LOOP }rotorsweep scan $* --engine $engine" >&3
   $bin scan "$@" --engine "$engine" --out "$tmp/$name-$engine" --force --quiet 2>/dev/null >&3
   echo '```' >&3
 }
@@ -46,6 +51,13 @@ scan fresh-64k cpu "${grid[@]}"
 # The same fresh grid in the period loop (the software adapters' shape, where a lane waits at
 # its period end for its subgroup's longest N): what the flat loop saves on this device.
 ROTORSWEEP_GPU_LOOP=period scan fresh-64k-period-loop gpu "${grid[@]}"
+# What the dispatches used on this device (lane utilisation, lanes in flight, readback per
+# lane-step; on a hardware adapter both loop shapes; issue 14, item 6).
+echo >&3; echo "## Dispatch figures on this device (bench, 256k runs, 64 periods)" >&3; echo >&3
+echo '```' >&3
+echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3
+$bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
+echo '```' >&3
 # The same grid by continuation along Omega: 256 chains, each one lane's on the GPU queue.
 scan continuation-64k gpu "${grid[@]}" --continuation
 scan continuation-64k cpu-f32 "${grid[@]}" --continuation
@@ -58,7 +70,10 @@ echo "rotorsweep validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --c
 $bin validate --axis omega=0.3:3:32 --axis k=0:5:32 --engine gpu --compare 1024 2>/dev/null >&3
 echo '```' >&3
 
-kargs=(--axis k=0:5:501 --set omega=0.75 --set mu=0.2 --continuation)
+# One chain, so one lane on the GPU queue: the case `auto` keeps off the GPU. At the numba
+# plan's 300-period transient (90M lane-steps, not 237M) since one lane of a GPU steps slowly
+# and the script must finish in 8 minutes there.
+kargs=(--axis k=0:5:501 --set omega=0.75 --set mu=0.2 --transient 300 --continuation)
 scan k-sweep cpu "${kargs[@]}"
 scan k-sweep gpu "${kargs[@]}"
 python3 - "$tmp/k-sweep-cpu/summary.csv" "$tmp/k-sweep-gpu/summary.csv" >&3 <<'PY'
@@ -79,14 +94,8 @@ for lo, hi, p in runs(a):
 d = [(x['k'], x['period'], y['period']) for x, y in zip(a, b) if x['period'] != y['period']]
 print(f"\ngpu vs cpu: {len(a) - len(d)} of {len(a)} points have the same class; differing (K, cpu, gpu): {d}")
 PY
-# What the dispatches used on this device (lane utilisation, lanes in flight, readback per
-# lane-step; on a hardware adapter both loop shapes), and the 1024 x 1024 schedule emulated
-# for 2^18 lanes (issue 14, item 6).
-echo >&3; echo "## Dispatch figures on this device (bench, 256k runs, 64 periods)" >&3; echo >&3
-echo '```' >&3
-echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3
-$bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
-echo '```' >&3
+# The 1024 x 1024 schedule emulated for 2^18 lanes (a count, the same on every machine; its
+# early-exit sample is integrated on cpu-f32, so it runs last).
 echo >&3; echo "## 1024 x 1024 schedule at 2^18 lanes in flight (emulated)" >&3; echo >&3
 $bin bench --emulate --lanes-in-flight 262144 --sample-early-exit 128 2>/dev/null >&3
 echo >&3; echo "Wall time of this script: $(( $(date +%s) - t0 )) s, $(( t1 - t0 )) s of it building (issue 14: under 8 minutes on a GPU machine)." >&3
