@@ -300,48 +300,26 @@ pub fn reclassify(
     let partial = out.join(crate::outputs::partial(SUMMARY));
     let mut csv = ::csv::Writer::from_path(&partial)?;
     csv.write_record(summary_header(&plan))?;
-    let mut counts = ClassCounts::default();
-    let mut batch: BTreeMap<u64, Vec<State<f64>>> = BTreeMap::new();
-    // Multi-start and both-way plans group runs across batches: gather them all.
-    let gather = plan.multi_start() || plan.directions() > 1;
-    let mut all: BTreeMap<u64, Vec<State<f64>>> = BTreeMap::new();
-    let mut batch_first: Option<u64> = None;
-    let mut complete_points = 0u64;
-    let mut err: Option<anyhow::Error> = None;
+    let mut reader = BatchReader {
+        plan: &plan,
+        // Multi-start and both-way plans group runs across batches: gather them all.
+        gather: plan.multi_start() || plan.directions() > 1,
+        batch: BTreeMap::new(),
+        batch_first: None,
+        all: BTreeMap::new(),
+        complete_points: 0,
+        csv,
+        counts: ClassCounts::default(),
+        err: None,
+    };
     let fs = scan_file(&bytes, |topic, schema, data| {
-        if topic == HITS_TOPIC {
-            let b = decode_hits(data, schema == HIT_SCHEMA_F64)?;
-            if batch_first != Some(b.first_point) {
-                batch.clear();
-                batch_first = Some(b.first_point);
-                for j in 0..b.count as u64 {
-                    batch.insert(b.first_point + j, Vec::new());
-                }
-            }
-            for (idx, s) in b.hits() {
-                batch
-                    .get_mut(&idx)
-                    .context("hit outside its batch")?
-                    .push(*s);
-            }
-        } else if topic == POINTS_TOPIC {
-            // A batch's /points message comes after all its hits: the batch is complete.
-            let (first, _, codes) = decode_points(data)?;
-            if batch_first == Some(first) {
-                complete_points += codes.len() as u64;
-                if gather {
-                    all.append(&mut batch);
-                } else if let Err(e) = flush_batch(&plan, &mut batch, &mut csv, &mut counts) {
-                    err.get_or_insert(e);
-                }
-            }
-        }
-        Ok(())
+        reader.message(topic, schema, data)
     });
-    if let Some(e) = err {
+    if let Some(e) = reader.err.take() {
         return Err(e);
     }
-    csv.flush()?;
+    reader.csv.flush()?;
+    let complete_points = reader.complete_points;
     if let Some(e) = &fs.error {
         anyhow::bail!(
             "{}: {e}; {complete_points} points were complete (rows left in {}). Salvage the file \
@@ -351,7 +329,7 @@ pub fn reclassify(
         );
     }
     let complete = complete_points == expected;
-    if gather && !complete {
+    if reader.gather && !complete {
         return Err(crate::InputError::new(format!(
             "{}: {complete_points} of {expected} runs; a multi-start or both-way scan is \
              reclassified only from a complete file (its points group runs across the file)",
@@ -359,39 +337,7 @@ pub fn reclassify(
         ))
         .into());
     }
-    let mut f = csv.into_inner().map_err(|e| e.into_error())?;
-    if gather {
-        let t = gathered_tables(&plan, all)?;
-        std::io::Write::write_all(&mut f, &t.summary)?;
-        if plan.multi_start() {
-            for (name, header, rows) in [
-                (ATTRACTORS, attractors_header(&plan), &t.attractors),
-                (STARTS, starts_header(&plan), &t.starts),
-            ] {
-                let mut w = ::csv::Writer::from_writer(Vec::new());
-                w.write_record(header)?;
-                let mut bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-                bytes.extend_from_slice(rows);
-                crate::checkpoint::write_durable(&out.join(name), &bytes)?;
-            }
-        }
-    }
-    f.sync_all()?;
-    drop(f);
-    std::fs::rename(
-        &partial,
-        out.join(if complete {
-            SUMMARY
-        } else {
-            SUMMARY_INCOMPLETE
-        }),
-    )?;
-    if gather {
-        counts = crate::scan::count_classes(&out.join(SUMMARY))?;
-    }
-    if complete {
-        crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
-    }
+    let counts = reader.finish(&partial, out, complete)?;
     let record = serde_json::json!({
         "source": path.display().to_string(),
         "plan": plan,
@@ -407,6 +353,96 @@ pub fn reclassify(
         write_scan_json(path, &fs.run, &plan, &counts, out)?;
     }
     Ok(counts)
+}
+
+/// A hit file's batches as [`reclassify`] reads them: each batch's hits by point, classified
+/// into `csv` (or, where the plan groups runs across batches, gathered) once the batch's
+/// `/points` message says it is complete.
+struct BatchReader<'p> {
+    plan: &'p Plan,
+    gather: bool,
+    batch: BTreeMap<u64, Vec<State<f64>>>,
+    batch_first: Option<u64>,
+    all: BTreeMap<u64, Vec<State<f64>>>,
+    complete_points: u64,
+    csv: ::csv::Writer<std::fs::File>,
+    counts: ClassCounts,
+    /// The first error writing a batch's rows (reading goes on, to report how far it got).
+    err: Option<anyhow::Error>,
+}
+
+impl BatchReader<'_> {
+    fn message(&mut self, topic: &str, schema: &str, data: &[u8]) -> anyhow::Result<()> {
+        if topic == HITS_TOPIC {
+            let b = decode_hits(data, schema == HIT_SCHEMA_F64)?;
+            if self.batch_first != Some(b.first_point) {
+                self.batch.clear();
+                self.batch_first = Some(b.first_point);
+                for j in 0..b.count as u64 {
+                    self.batch.insert(b.first_point + j, Vec::new());
+                }
+            }
+            for (idx, s) in b.hits() {
+                self.batch
+                    .get_mut(&idx)
+                    .context("hit outside its batch")?
+                    .push(*s);
+            }
+        } else if topic == POINTS_TOPIC {
+            // A batch's /points message comes after all its hits: the batch is complete.
+            let (first, _, codes) = decode_points(data)?;
+            if self.batch_first == Some(first) {
+                self.complete_points += codes.len() as u64;
+                if self.gather {
+                    self.all.append(&mut self.batch);
+                } else if let Err(e) =
+                    flush_batch(self.plan, &mut self.batch, &mut self.csv, &mut self.counts)
+                {
+                    self.err.get_or_insert(e);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Write what was gathered (a grouping plan's summary rows, attractors and starts), make
+    /// the summary durable under its final name (`SUMMARY_INCOMPLETE` for a file cut short)
+    /// and return the class counts.
+    fn finish(self, partial: &Path, out: &Path, complete: bool) -> anyhow::Result<ClassCounts> {
+        let plan = self.plan;
+        let mut f = self.csv.into_inner().map_err(|e| e.into_error())?;
+        if self.gather {
+            let t = gathered_tables(plan, self.all)?;
+            std::io::Write::write_all(&mut f, &t.summary)?;
+            if plan.multi_start() {
+                for (name, header, rows) in [
+                    (ATTRACTORS, attractors_header(plan), &t.attractors),
+                    (STARTS, starts_header(plan), &t.starts),
+                ] {
+                    let mut w = ::csv::Writer::from_writer(Vec::new());
+                    w.write_record(header)?;
+                    let mut bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+                    bytes.extend_from_slice(rows);
+                    crate::checkpoint::write_durable(&out.join(name), &bytes)?;
+                }
+            }
+        }
+        f.sync_all()?;
+        drop(f);
+        let name = if complete {
+            SUMMARY
+        } else {
+            SUMMARY_INCOMPLETE
+        };
+        std::fs::rename(partial, out.join(name))?;
+        if complete {
+            crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+        }
+        if self.gather {
+            return crate::scan::count_classes(&out.join(SUMMARY));
+        }
+        Ok(self.counts)
+    }
 }
 
 /// `scan.json` of a reclassified directory, so `plot`, `view`, `inspect` and `export` read
