@@ -316,12 +316,22 @@ pub(super) fn write_forcing(queue: &wgpu::Queue, texture: &wgpu::Texture, texels
 
 /// A storage buffer of at least `size` bytes that copies can fill and read.
 pub(super) fn storage_buffer(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    let usage =
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
+    plain_buffer(device, label, size.max(16), usage)
+}
+
+/// A buffer of `size` bytes for `usage`, not mapped at creation.
+pub(super) fn plain_buffer(
+    device: &wgpu::Device,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
     device.create_buffer(&wgpu::BufferDescriptor {
         label: Some(label),
-        size: size.max(16),
-        usage: wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_DST
-            | wgpu::BufferUsages::COPY_SRC,
+        size,
+        usage,
         mapped_at_creation: false,
     })
 }

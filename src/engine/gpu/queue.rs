@@ -39,9 +39,9 @@ use bytemuck::{Pod, Zeroable};
 
 use super::device::GpuContext;
 use super::kernel::{
-    bind_buffers, compute_pipeline, forcing_texture, lane_records, layouts, range, read_mapped,
-    split_by_forcing, storage_buffer, write_forcing, DispatchParams, Lane, FORCING_WIDTH,
-    WORKGROUP,
+    bind_buffers, compute_pipeline, forcing_texture, lane_records, layouts, plain_buffer, range,
+    read_mapped, split_by_forcing, storage_buffer, write_forcing, DispatchParams, Lane,
+    FORCING_WIDTH, WORKGROUP,
 };
 use super::schedule::{
     DispatchStats, CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
@@ -549,12 +549,12 @@ impl Queue {
         let dev = &ctx.device;
         let storage = |label, size: u64| storage_buffer(dev, label, size);
         let l = lanes as u64;
-        let uniform = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("queue params"),
-            size: std::mem::size_of::<DispatchParams>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        let uniform = plain_buffer(
+            dev,
+            "queue params",
+            std::mem::size_of::<DispatchParams>() as u64,
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        );
         let jobs_buf = storage("jobs", jobs_cap * std::mem::size_of::<Job>() as u64);
         let forcing_tex = forcing_texture(dev, (forcing_cap / FORCING_WIDTH as u64) as u32);
         let forcing_view = forcing_tex.create_view(&Default::default());
@@ -569,15 +569,10 @@ impl Queue {
         let lnsum = storage("lane ln |v| sums", l * LNSUM_BYTES);
         // A round copies at most one ring's worth of slots after the done words.
         let staging_bytes = ring as u64 * DONE_WORDS * 4 + ring_bytes;
-        let staging = || {
-            dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("queue staging"),
-                size: staging_bytes,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        let staging = [staging(), staging()];
+        let staging = [(); 2].map(|()| {
+            let usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
+            plain_buffer(dev, "queue staging", staging_bytes, usage)
+        });
         let bind_group = bind_buffers(
             dev,
             &self.layout,
