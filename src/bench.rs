@@ -49,13 +49,13 @@ pub fn emulated_plan(grid: u32) -> Plan {
 /// the map is more than one tile, the queue with tiles that overlap (a design); with
 /// `sample`, the queue again with each point's work as early exit gives it, measured on a
 /// subgrid of `sample` Omega values by all `grid` K values ([`early_exit_work`]); slots
-/// issued counted per `subgroup` lanes.
+/// issued counted for `simt`'s subgroups and branch cost.
 pub fn emulate(
     grid: u32,
     lanes: u32,
     tile_points: u64,
     sample: Option<u32>,
-    subgroup: u32,
+    simt: crate::engine::gpu::schedule::Simt,
 ) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
     use crate::engine::gpu::queue::TILES_IN_FLIGHT;
     use crate::engine::gpu::schedule::{buckets, overlapping_tiles, whole_work, work_queue};
@@ -63,15 +63,15 @@ pub fn emulate(
     let whole = whole_work(&plan);
     let mut rows = vec![
         buckets(&plan, lanes, tile_points),
-        work_queue(&plan, lanes, tile_points, &whole, subgroup),
+        work_queue(&plan, lanes, tile_points, &whole, simt),
     ];
     if plan.n_points() > tile_points {
         let tiles = (tile_points, TILES_IN_FLIGHT);
-        rows.push(overlapping_tiles(&plan, lanes, tiles, &whole, subgroup));
+        rows.push(overlapping_tiles(&plan, lanes, tiles, &whole, simt));
     }
     if let Some(k) = sample {
         let work = early_exit_work(&plan, k)?;
-        let mut q = work_queue(&plan, lanes, tile_points, &work, subgroup);
+        let mut q = work_queue(&plan, lanes, tile_points, &work, simt);
         q.work = format!("early exit, measured on a {k} x {grid} cpu-f32 subgrid");
         rows.push(q);
     }

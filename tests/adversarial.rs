@@ -918,6 +918,14 @@ fn cases() -> Vec<Case> {
             needle: "--subgroup 0: allowed 1..=128",
         },
         Case {
+            what: "bench --emulate --period-end-steps=-1",
+            on: On::Fresh,
+            args: &["bench", "--emulate", "--period-end-steps=-1"],
+            prep: nothing,
+            code: 2,
+            needle: "--period-end-steps -1: allowed 0..=100",
+        },
+        Case {
             what: "bench: --points 2",
             on: On::Fresh,
             args: &["bench", "--points", "2"],

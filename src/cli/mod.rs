@@ -153,6 +153,10 @@ pub struct BenchArgs {
     /// NVIDIA warp; 64: an AMD wave64).
     #[arg(long, default_value_t = 32, requires = "emulate")]
     pub subgroup: u32,
+    /// With --emulate: what a period end's branch costs a subgroup in the flat loop, in steps
+    /// (an estimate from the shader's operation counts; vary it to see what it moves).
+    #[arg(long, default_value_t = rotorsweep::engine::gpu::schedule::PERIOD_END_STEPS, requires = "emulate")]
+    pub period_end_steps: f64,
 }
 
 #[derive(Debug, Args)]

@@ -2,6 +2,7 @@
 
 use std::fmt::Write;
 
+use rotorsweep::engine::gpu::schedule::Simt;
 use rotorsweep::InputError;
 
 use crate::cli::BenchArgs;
@@ -52,12 +53,23 @@ fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
     if !(1..=128).contains(&a.subgroup) {
         return Err(bad("--subgroup", a.subgroup as u64, 1, 128).into());
     }
+    if !(0.0..=100.0).contains(&a.period_end_steps) {
+        return Err(InputError::new(format!(
+            "bench --period-end-steps {}: allowed 0..=100",
+            a.period_end_steps
+        ))
+        .into());
+    }
+    let simt = Simt {
+        subgroup: a.subgroup,
+        period_end_steps: a.period_end_steps,
+    };
     let rows = rotorsweep::bench::emulate(
         a.grid,
         a.lanes_in_flight,
         a.tile_points,
         a.sample_early_exit,
-        a.subgroup,
+        simt,
     )?;
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;

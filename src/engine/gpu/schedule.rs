@@ -52,12 +52,32 @@ pub const MAX_SLOTS: u32 = 64;
 /// expressions in naga's IR, against 322 for a step, and some 30 to 60 loads and stores where
 /// a step has one texel fetch). An estimate from the shader, not a measurement: no GPU was
 /// lent to measure it. At 1.0 instead, the 1024 x 1024 map's figure at 2^18 lanes falls from
-/// 94.8 % to 93.1 % (`docs/performance.md`, "Lanes held at period ends").
+/// 94.8 % to 93.1 %, at 2.0 to 90.8 %, at 3.0 to 88.6 % (`bench --emulate
+/// --period-end-steps`; `docs/performance.md`, "Lanes held at period ends").
 pub const PERIOD_END_STEPS: f64 = 0.3;
 
 /// The same for a point's end (its slot and done words, the next claim and its start:
 /// about 40 words of memory and two atomics), also an estimate.
 pub const POINT_END_STEPS: f64 = 2.0;
+
+/// The SIMT device an emulation counts slots for: its subgroup width, and what a period
+/// end's branch costs there in steps (`bench --emulate --period-end-steps`, so the
+/// sensitivity to that estimate is a command, not a rebuild).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Simt {
+    pub subgroup: u32,
+    pub period_end_steps: f64,
+}
+
+impl Simt {
+    /// Subgroups of `subgroup` lanes, a period end at [`PERIOD_END_STEPS`].
+    pub fn new(subgroup: u32) -> Self {
+        Simt {
+            subgroup,
+            period_end_steps: PERIOD_END_STEPS,
+        }
+    }
+}
 
 /// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
 /// were and how much was read back.
@@ -327,17 +347,17 @@ fn period_end_steps(order: &[usize], lanes: usize, work: &[u64], n: &[u32], widt
 /// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
 /// as its own ends ([`super::MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
 /// dispatch, a lane with nothing left returning at once); `work` is each point's lane-steps
-/// ([`whole_work`], or measured with early exit); slots issued counted per `subgroup`
-/// lanes. Readback: each point's hits and final state, and its done words.
+/// ([`whole_work`], or measured with early exit); slots issued counted for `simt`'s
+/// subgroups. Readback: each point's hits and final state, and its done words.
 pub fn work_queue(
     plan: &Plan,
     lanes_cap: u32,
     tile_points: u64,
     work: &[u64],
-    subgroup: u32,
+    simt: Simt,
 ) -> Emulated {
     let orders = tile_orders(plan, tile_points);
-    queues("work queue", plan, lanes_cap, &orders, work, subgroup)
+    queues("work queue", plan, lanes_cap, &orders, work, simt)
 }
 
 /// Tiles that overlap (`Queue::run_tiles`): the tiles of [`work_queue`], up to `per_queue`
@@ -353,14 +373,14 @@ pub fn overlapping_tiles(
     lanes_cap: u32,
     (tile_points, per_queue): (u64, usize),
     work: &[u64],
-    subgroup: u32,
+    simt: Simt,
 ) -> Emulated {
     let orders: Vec<Vec<usize>> = tile_orders(plan, tile_points)
         .chunks(per_queue.max(1))
         .map(|tiles| tiles.concat())
         .collect();
     let design = "overlapping tiles, as built";
-    queues(design, plan, lanes_cap, &orders, work, subgroup)
+    queues(design, plan, lanes_cap, &orders, work, simt)
 }
 
 /// The points of each tile of `tile_points` points, longest N first.
@@ -384,8 +404,9 @@ fn queues(
     lanes_cap: u32,
     orders: &[Vec<usize>],
     work: &[u64],
-    subgroup: u32,
+    simt: Simt,
 ) -> Emulated {
+    let (subgroup, period_end) = (simt.subgroup, simt.period_end_steps);
     let step = MAX_STEPS_PER_DISPATCH as u64;
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
     let (mut subgroup_slots, mut held) = (0u64, 0u64);
@@ -395,10 +416,10 @@ fn queues(
         let lanes = (lanes_cap as usize).min(order.len()).max(1);
         // The flat loop's branches: a period end's at every step where a lane of the
         // subgroup ends a period, a point end's for each point (as if its lane alone).
-        let ends = period_end_steps(order, lanes, work, &n_all, width) as f64 * PERIOD_END_STEPS
+        let ends = period_end_steps(order, lanes, work, &n_all, width) as f64 * period_end
             + order.len() as f64 * POINT_END_STEPS;
         subgroup_slots += (ends * subgroup as f64).round() as u64;
-        let costs = (PERIOD_END_STEPS, POINT_END_STEPS);
+        let costs = (period_end, POINT_END_STEPS);
         held += held_slots(order, lanes, work, &n_all, width, costs);
         let mut finish = lane_finish(order, lanes, work);
         // A subgroup is issued until its last lane's work ends (the hardware allocates
@@ -529,7 +550,7 @@ mod tests {
             "{b:?}"
         );
         let w = whole_work(&p);
-        let q = work_queue(&p, 256, 1 << 18, &w, 32);
+        let q = work_queue(&p, 256, 1 << 18, &w, Simt::new(32));
         assert_eq!(q.useful_lane_steps, b.useful_lane_steps);
         assert_eq!(q.max_lanes_in_flight, 256);
         assert!(q.lane_utilisation > 0.9 && q.occupancy > 0.9, "{q:?}");
@@ -537,7 +558,7 @@ mod tests {
         // times Omega = 5's) holds the dispatches while the other lanes idle, so the device
         // is mostly empty; but neighbours in a subgroup have the same N and end together,
         // so the subgroups still issued use their slots.
-        let one = work_queue(&p, 1 << 20, 1 << 18, &w, 32);
+        let one = work_queue(&p, 1 << 20, 1 << 18, &w, Simt::new(32));
         assert!(one.occupancy < 0.2, "{one:?}");
         assert!(one.lane_utilisation > 0.95, "{one:?}");
         assert!(
@@ -545,7 +566,7 @@ mod tests {
             "{one:?}"
         );
         // Tiles are queues of their own: one point a lane per tile is as bad.
-        let tiled = work_queue(&p, 256, 256, &w, 32);
+        let tiled = work_queue(&p, 256, 256, &w, Simt::new(32));
         assert!(tiled.occupancy < 0.2, "{tiled:?}");
         // Work as measured with early exit: short points fill in around long ones (with
         // points enough per lane that the longest is shorter than a lane's share).
@@ -554,14 +575,34 @@ mod tests {
             .enumerate()
             .map(|(i, &x)| if i % 7 == 0 { x } else { x / 10 })
             .collect();
-        let e = work_queue(&p, 64, 1 << 18, &settled, 32);
+        let e = work_queue(&p, 64, 1 << 18, &settled, Simt::new(32));
         // One point a lane: one long lane in seven keeps its subgroup issued while the
         // others idle, so the subgroup count sees what a count of live lanes would not.
-        let diverged = work_queue(&p, 1 << 20, 1 << 18, &settled, 32);
+        let diverged = work_queue(&p, 1 << 20, 1 << 18, &settled, Simt::new(32));
         assert!(diverged.lane_utilisation < 0.4, "{diverged:?}");
-        let lanes_only = work_queue(&p, 1 << 20, 1 << 18, &settled, 1);
+        let lanes_only = work_queue(&p, 1 << 20, 1 << 18, &settled, Simt::new(1));
         assert!(lanes_only.lane_utilisation > 0.99, "{lanes_only:?}");
         assert!(e.lane_utilisation > 0.9, "{e:?}");
+    }
+
+    #[test]
+    fn a_dearer_period_end_issues_more_slots_for_the_same_work() {
+        let p = plan(32);
+        let w = whole_work(&p);
+        let at = |period_end_steps| {
+            let simt = Simt {
+                subgroup: 32,
+                period_end_steps,
+            };
+            work_queue(&p, 256, 1 << 18, &w, simt)
+        };
+        let (free, est, dear) = (at(0.0), at(PERIOD_END_STEPS), at(3.0));
+        assert_eq!(free.useful_lane_steps, dear.useful_lane_steps);
+        assert!(free.subgroup_slots < est.subgroup_slots, "{free:?} {est:?}");
+        assert!(est.subgroup_slots < dear.subgroup_slots, "{est:?} {dear:?}");
+        assert!(dear.lane_utilisation < est.lane_utilisation);
+        // The held count charges a period end once a round, so it moves too.
+        assert!(dear.held_utilisation < free.held_utilisation);
     }
 
     #[test]
@@ -611,15 +652,15 @@ mod tests {
             ..slow
         };
         let w = whole_work(&slow);
-        let tiled = work_queue(&slow, 1024, 4096, &w, 32);
-        let over = overlapping_tiles(&slow, 1024, (4096, 4), &w, 32);
+        let tiled = work_queue(&slow, 1024, 4096, &w, Simt::new(32));
+        let over = overlapping_tiles(&slow, 1024, (4096, 4), &w, Simt::new(32));
         assert_eq!(over.useful_lane_steps, tiled.useful_lane_steps);
         assert!(
             (over.dispatches as f64) < 0.9 * tiled.dispatches as f64,
             "{over:?} against {tiled:?}"
         );
         assert!(over.occupancy > 1.1 * tiled.occupancy, "{over:?}");
-        let in_twos = overlapping_tiles(&slow, 1024, (4096, 2), &w, 32);
+        let in_twos = overlapping_tiles(&slow, 1024, (4096, 2), &w, Simt::new(32));
         assert!(in_twos.dispatches > over.dispatches && in_twos.dispatches < tiled.dispatches);
         // Tiles that each span the Omega axis join too (the flat loop holds no lane at a
         // period end), and gain as much. Held at period ends, as the period loop holds
@@ -627,8 +668,8 @@ mod tests {
         // (early exit): a lane that ends early takes the next tile's longest points beside
         // its subgroup's short ones.
         let wm = whole_work(&p);
-        let mixed_tiled = work_queue(&p, 1024, 4096, &wm, 32);
-        let mixed_over = overlapping_tiles(&p, 1024, (4096, 4), &wm, 32);
+        let mixed_tiled = work_queue(&p, 1024, 4096, &wm, Simt::new(32));
+        let mixed_over = overlapping_tiles(&p, 1024, (4096, 4), &wm, Simt::new(32));
         assert!(
             (mixed_over.dispatches as f64) < 0.9 * mixed_tiled.dispatches as f64,
             "{mixed_over:?} against {mixed_tiled:?}"
@@ -638,12 +679,12 @@ mod tests {
             .enumerate()
             .map(|(i, &x)| if i % 7 == 0 { x } else { x / 10 })
             .collect();
-        let early = overlapping_tiles(&p, 1024, (4096, 4), &settled, 32);
+        let early = overlapping_tiles(&p, 1024, (4096, 4), &settled, Simt::new(32));
         let (held, flat) = (early.held_utilisation.unwrap(), early.lane_utilisation);
         eprintln!("mixed N joined, early exit: held {held:.3}, flat {flat:.3}");
         assert!(held < flat - 0.05, "held {held} against flat {flat}");
-        let whole = work_queue(&slow, 1024, 1 << 20, &w, 32);
-        let whole_over = overlapping_tiles(&slow, 1024, (1 << 20, 4), &w, 32);
+        let whole = work_queue(&slow, 1024, 1 << 20, &w, Simt::new(32));
+        let whole_over = overlapping_tiles(&slow, 1024, (1 << 20, 4), &w, Simt::new(32));
         assert_eq!(whole.dispatches, whole_over.dispatches);
         // Never below the longest point's own dispatches.
         let longest = w
