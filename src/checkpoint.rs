@@ -17,6 +17,7 @@ use std::io::Write;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
 use crate::model::State;
@@ -146,7 +147,21 @@ pub struct Manifest {
     pub fingerprint: String,
     /// What each complete tile's files hold, checked before a resume trusts them.
     pub tile_files: Vec<TileFiles>,
+    /// Length and CRC-32 of each table and record a finished scan holds (`summary.csv`,
+    /// `scan.json`, ...; `hits.mcap` by length, its chunks carry their own CRCs), checked
+    /// by every reader ([`crate::scandir`]). Empty in directories written before it was kept.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub files: std::collections::BTreeMap<String, FileRecord>,
 }
+
+/// The outputs whose records [`Manifest::files`] keeps, and whether by CRC (else length).
+pub const RECORDED: [(&str, bool); 5] = [
+    (outputs::SUMMARY, true),
+    (ATTRACTORS, true),
+    (STARTS, true),
+    (outputs::SCAN_JSON, true),
+    (outputs::HITS, false),
+];
 
 /// The files of one durable tile: summary rows, and carried states under continuation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -244,6 +259,7 @@ impl Manifest {
             finished: false,
             fingerprint: String::new(),
             tile_files: Vec::new(),
+            files: Default::default(),
         }
         .fingerprinted()
     }
@@ -386,10 +402,30 @@ impl Manifest {
         self.n_rows() / self.plan.directions() as u64
     }
 
+    /// Record the finished outputs of `dir` in [`Manifest::files`] (before the last save).
+    pub fn record_files(&mut self, dir: &Path) -> anyhow::Result<()> {
+        for (name, by_crc) in RECORDED {
+            let p = dir.join(name);
+            let Ok(meta) = fs::symlink_metadata(&p) else {
+                continue;
+            };
+            let rec = if by_crc {
+                FileRecord::of(&fs::read(&p).with_context(|| format!("reading {}", p.display()))?)
+            } else {
+                FileRecord {
+                    bytes: meta.len(),
+                    crc32: 0,
+                }
+            };
+            self.files.insert(name.to_string(), rec);
+        }
+        Ok(())
+    }
+
     /// Write atomically: temp file, fsync, rename, fsync the directory.
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         let tmp = dir.join(outputs::tmp(MANIFEST));
-        let mut f = fs::File::create(&tmp)?;
+        let mut f = outputs::create_fresh(&tmp)?;
         f.write_all((serde_json::to_string_pretty(self)? + "\n").as_bytes())?;
         f.sync_all()?;
         drop(f);
@@ -398,26 +434,46 @@ impl Manifest {
         Ok(())
     }
 
+    /// Read and check `DIR/manifest.json` for a reader: `Ok(None)` when there is none; a
+    /// damaged or edited one is an input error naming the file and what is wrong.
+    pub fn read(dir: &Path) -> Result<Option<Manifest>, InputError> {
+        let p = dir.join(MANIFEST);
+        if fs::symlink_metadata(&p).is_err() {
+            return Ok(None);
+        }
+        let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest")?;
+        let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+            InputError::new(format!(
+                "{}: not a manifest of rotorsweep's ({e})",
+                p.display()
+            ))
+        })?;
+        m.check()
+            .map_err(|e| InputError::new(format!("{}: {e}", p.display())))?;
+        Ok(Some(m))
+    }
+
     /// Read `DIR/manifest.json`; a damaged one is an input error naming the file.
     pub fn load(dir: &Path) -> Result<Manifest, InputError> {
         let p = dir.join(MANIFEST);
-        let text = fs::read_to_string(&p).map_err(|e| {
-            // Our lock file or manifest draft, but no manifest: a run that died at its start.
-            let started =
-                dir.join(outputs::tmp(MANIFEST)).exists() || dir.join(crate::lock::LOCK).exists();
-            InputError::new(if started {
-                format!(
-                    "--resume {}: the scan was stopped before it saved anything; run it again \
+        let text =
+            outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest").map_err(|e| {
+                // Our lock file or manifest draft, but no manifest: a run that died at its start.
+                let started = dir.join(outputs::tmp(MANIFEST)).exists()
+                    || dir.join(crate::lock::LOCK).exists();
+                InputError::new(if started {
+                    format!(
+                        "--resume {}: the scan was stopped before it saved anything; run it again \
                      (with --force)",
-                    dir.display()
-                )
-            } else {
-                format!(
-                    "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
-                    dir.display()
-                )
-            })
-        })?;
+                        dir.display()
+                    )
+                } else {
+                    format!(
+                        "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
+                        dir.display()
+                    )
+                })
+            })?;
         let m: Manifest = serde_json::from_str(&text).map_err(|e| {
             InputError::new(format!(
                 "{}: corrupt manifest ({e}); start the scan again with --force",

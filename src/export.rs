@@ -84,7 +84,7 @@ impl Var {
 
 /// The dataset of a finished scan directory.
 pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
-    let plan = crate::sink::plot::read_plan(dir)?;
+    let plan = crate::scandir::ScanDir::open(dir, "export", crate::scandir::Scope::Whole)?.plan;
     let t = Columns::read(&dir.join(crate::outputs::SUMMARY))?;
     let rows = t.cols[0].len() as u64;
     anyhow::ensure!(

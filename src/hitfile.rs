@@ -98,12 +98,31 @@ pub fn recover_into(input: &Path, bytes: &[u8], out: &Path, force: bool) -> anyh
         ))
         .into());
     }
-    if out.exists() && !force {
-        return Err(crate::InputError::new(format!(
-            "--recover {}: exists (pass --force to replace it)",
-            out.display()
-        ))
-        .into());
+    if std::fs::symlink_metadata(out).is_ok() {
+        if !force {
+            return Err(crate::InputError::new(format!(
+                "--recover {}: exists (pass --force to replace it)",
+                out.display()
+            ))
+            .into());
+        }
+        // --force replaces an MCAP file only, never another kind of output.
+        let head = std::fs::File::open(out).and_then(|f| {
+            use std::io::Read;
+            let mut b = Vec::new();
+            f.take(MCAP_MAGIC.len() as u64)
+                .read_to_end(&mut b)
+                .map(|_| b)
+        });
+        let is_file = std::fs::symlink_metadata(out).is_ok_and(|m| m.is_file());
+        if !is_file || head.ok().as_deref() != Some(MCAP_MAGIC) {
+            return Err(crate::InputError::new(format!(
+                "--recover {}: exists and is not an MCAP file; --force replaces only a hits \
+                 file",
+                out.display()
+            ))
+            .into());
+        }
     }
     let name = out
         .file_name()
@@ -296,9 +315,18 @@ pub fn reclassify(
 ) -> anyhow::Result<ClassCounts> {
     let bytes = read_file(path)?;
     let (plan, expected) = reclassified_plan(&bytes, path, tol, max_period)?;
-    let _lock = prepare_out_dir(out, force, "reclassify")?;
+    // The whole input is checked before `--force` may clear anything.
+    if let Some(e) = scan_file(&bytes, |_, _, _| Ok(())).error {
+        return Err(crate::InputError::new(format!(
+            "{}: {e}; nothing was written. Salvage the file with `rotorsweep info --recover` \
+             and reclassify the recovered file",
+            path.display()
+        ))
+        .into());
+    }
+    let _lock = prepare_out_dir(out, force, "reclassify", &[path])?;
     let partial = out.join(crate::outputs::partial(SUMMARY));
-    let mut csv = ::csv::Writer::from_path(&partial)?;
+    let mut csv = ::csv::Writer::from_writer(crate::outputs::create_fresh(&partial)?);
     csv.write_record(summary_header(&plan))?;
     let mut reader = BatchReader {
         plan: &plan,

@@ -21,7 +21,8 @@
 //!    [`attractor`]: a point's starts grouped into attractors with their basin fractions.
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
 //! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
-//!    (tiles through an engine into a directory), [`merge`] (shards into one directory),
+//!    (tiles through an engine into a directory), [`scandir`] (the one reader of a
+//!    finished scan directory, which verifies it), [`merge`] (shards into one directory),
 //!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
 //!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed),
 //!    [`reduce`] (a statistic of a finished scan over some of its axes), [`export`] (a
@@ -53,6 +54,7 @@ pub mod plan;
 pub mod progress;
 pub mod reduce;
 pub mod scan;
+pub mod scandir;
 pub mod section;
 pub mod sink;
 pub mod validate;

@@ -16,9 +16,7 @@ use anyhow::Context;
 
 use crate::checkpoint::{write_durable, Manifest, Shard};
 use crate::outputs::{self, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY};
-use crate::plan::StartMode;
 use crate::scan::{count_classes, prepare_out_dir};
-use crate::sink::csv::read_summary_periods;
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
 
@@ -26,34 +24,12 @@ use crate::InputError;
 const HIT_TILE_OFFSET: usize = 4 + 8 + 4 + 4;
 const POINT_TILE_OFFSET: usize = 4 + 8;
 
-/// Check what a finished shard directory holds against its manifest: `summary.csv` with one
-/// row per point of the shard, in order; `scan.json`; and, when the shard recorded hits, a
-/// `hits.mcap` that is undamaged and holds every point.
+/// Check what a finished shard directory holds beyond what [`crate::scandir`] verifies:
+/// the multi-start tables, and, when the shard recorded hits, a `hits.mcap` that is
+/// undamaged and holds every point.
 fn check_shard(m: &Manifest, d: &Path) -> Result<(), InputError> {
     let bad = |what: String| InputError::new(format!("{}: {what}", d.display()));
-    let summary = d.join(SUMMARY);
-    let rows = read_summary_periods(&summary).map_err(|e| bad(format!("{e:#}")))?;
     let plan = &m.plan;
-    let grid_chain = m.chains.start / plan.n_starts();
-    let first = match plan.start {
-        StartMode::Fresh => grid_chain,
-        _ => grid_chain * plan.axes[0].count as u64,
-    };
-    let expected = first..first + m.n_points();
-    let dirs = plan.directions() as usize;
-    let indices_ok = rows
-        .iter()
-        .map(|r| r.0)
-        .eq(expected.clone().flat_map(|p| std::iter::repeat_n(p, dirs)));
-    if rows.len() as u64 != m.n_rows() || !indices_ok {
-        return Err(bad(format!(
-            "summary.csv has {} rows, not the {} rows of points {expected:?} of shard {}/{}",
-            rows.len(),
-            m.n_rows(),
-            m.shard.index,
-            m.shard.count
-        )));
-    }
     if plan.multi_start() {
         for name in [ATTRACTORS, STARTS] {
             if !d.join(name).is_file() {
@@ -94,7 +70,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         .expect("at least one shard")
         .0
         .clone();
-    let _lock = prepare_out_dir(out, force, "merge")?;
+    let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
+    let _lock = prepare_out_dir(out, force, "merge", &inputs)?;
     merge_table(&by_index, out, SUMMARY)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     if first.plan.multi_start() {
@@ -127,16 +104,10 @@ fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &Pat
     }
     let mut shards: Vec<(Manifest, &PathBuf)> = Vec::new();
     for d in dirs {
-        let m = Manifest::load(d)?;
-        if !m.finished {
-            return Err(InputError::new(format!(
-                "{}: shard {}/{} is not finished (resume it first)",
-                d.display(),
-                m.shard.index,
-                m.shard.count
-            ))
-            .into());
-        }
+        let sd = crate::scandir::ScanDir::open(d, "merge", crate::scandir::Scope::Shard)?;
+        let m = sd.manifest.ok_or_else(|| {
+            InputError::new(format!("merge {}: not a shard (no manifest)", d.display()))
+        })?;
         check_shard(&m, d)?;
         shards.push((m, d));
     }
@@ -160,6 +131,21 @@ fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &Pat
                 m.precision,
                 first.engine,
                 first.precision
+            ))
+            .into());
+        }
+        if m.hits.is_some() != first.hits.is_some() {
+            return Err(InputError::new(format!(
+                "{}: {} hits, {} {}; merge shards scanned alike (all with hits or all \
+                 --no-hits)",
+                d.display(),
+                if m.hits.is_some() { "has" } else { "has no" },
+                shards[0].1.display(),
+                if first.hits.is_some() {
+                    "has"
+                } else {
+                    "has none"
+                },
             ))
             .into());
         }
@@ -202,7 +188,7 @@ fn merge_table(
     name: &str,
 ) -> anyhow::Result<()> {
     let partial = out.join(outputs::partial(name));
-    let mut w = std::io::BufWriter::new(fs::File::create(&partial)?);
+    let mut w = std::io::BufWriter::new(crate::outputs::create_fresh(&partial)?);
     for (k, (_, d)) in by_index.values().enumerate() {
         let text =
             fs::read_to_string(d.join(name)).with_context(|| format!("{}/{name}", d.display()))?;
@@ -261,6 +247,7 @@ fn write_merged_meta(
     );
     man.complete = man.tiles;
     man.finished = true;
+    man.record_files(out)?;
     man.save(out)?;
     Ok(())
 }

@@ -200,7 +200,7 @@ pub struct Request<'a> {
 pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> {
     let (over, stat_text, bins, force) = (req.over, req.stat, req.bins, req.force);
     let stat: Stat = stat_text.parse()?;
-    let plan = crate::sink::plot::read_plan(dir)?;
+    let plan = crate::scandir::ScanDir::open(dir, "reduce", crate::scandir::Scope::Whole)?.plan;
     let (header, rows) = read_rows(dir)?;
     check_stat(stat, &header)?;
     let kept = kept_dims(&plan, over, bins, &rows)?;
@@ -216,7 +216,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     for r in &rows {
         groups.entry((kept.cell)(r)).or_default().push(r);
     }
-    let _lock = crate::scan::prepare_out_dir(out, force, "reduce")?;
+    let _lock = crate::scan::prepare_out_dir(out, force, "reduce", &[dir])?;
     let mut table = header_of(&kept, stat);
     let mut values: BTreeMap<Vec<u32>, f64> = BTreeMap::new();
     for (key, g) in &groups {

@@ -154,20 +154,34 @@ fn chain_lane_steps(plan: &Plan) -> f64 {
 }
 
 /// Make `out` ready for a new run of `command` and take its lock: absent or empty, or
-/// `force` (then what an earlier run wrote is removed, nothing else). Checked before
-/// anything is created; the lock is taken before anything is deleted.
-pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result<DirLock> {
-    let non_empty = if out.exists() {
-        if !out.is_dir() {
+/// `force` on a directory rotorsweep wrote ([`outputs::is_our_dir`]; then what an earlier
+/// run wrote is removed, nothing else). `out` may not be, contain or lie inside one of
+/// `inputs`. Checked before anything is created; the lock is taken before anything is
+/// deleted.
+pub fn prepare_out_dir(
+    out: &Path,
+    force: bool,
+    command: &str,
+    inputs: &[&Path],
+) -> anyhow::Result<DirLock> {
+    outputs::check_apart(out, inputs)?;
+    let non_empty = match fs::symlink_metadata(out) {
+        Ok(m) if m.file_type().is_symlink() && !out.is_dir() => {
+            return Err(InputError::new(format!(
+                "--out {}: is a link to no directory",
+                out.display()
+            ))
+            .into())
+        }
+        Ok(_) if !out.is_dir() => {
             return Err(InputError::new(format!(
                 "--out {}: exists and is not a directory",
                 out.display()
             ))
-            .into());
+            .into())
         }
-        has_files(out)?
-    } else {
-        false
+        Ok(_) => has_files(out)?,
+        Err(_) => false,
     };
     if non_empty && !force {
         return Err(InputError::new(format!(
@@ -175,6 +189,15 @@ pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result
              --resume {} to continue an interrupted scan)",
             out.display(),
             out.display()
+        ))
+        .into());
+    }
+    if non_empty && !outputs::is_our_dir(out) {
+        return Err(InputError::new(format!(
+            "--out {}: holds files rotorsweep did not write (no {} or scan record); --force \
+             replaces only rotorsweep's own outputs, so choose an empty or new directory",
+            out.display(),
+            crate::lock::LOCK
         ))
         .into());
     }
@@ -195,11 +218,11 @@ pub fn prepare_out_dir(out: &Path, force: bool, command: &str) -> anyhow::Result
         .into());
     }
     if force {
-        clear_outputs(out)?;
+        outputs::clear_ours(out)?;
     }
     // Fail now, not after hours of integration, if the directory is not writable.
     let probe = out.join(".rotorsweep-write-test");
-    fs::write(&probe, b"")
+    outputs::create_fresh(&probe)
         .map_err(|e| InputError::new(format!("--out {}: not writable: {e}", out.display())))?;
     fs::remove_file(&probe).ok();
     Ok(lock)
@@ -213,23 +236,6 @@ fn has_files(dir: &Path) -> anyhow::Result<bool> {
         }
     }
     Ok(false)
-}
-
-/// Remove what an earlier run left in `out` (for `--force`): the files
-/// [`outputs::is_ours`] names and the tile directory, nothing else.
-fn clear_outputs(out: &Path) -> anyhow::Result<()> {
-    let _ = fs::remove_dir_all(out.join(TILES));
-    for e in fs::read_dir(out)? {
-        let p = e?.path();
-        let ours = p
-            .file_name()
-            .and_then(|n| n.to_str())
-            .is_some_and(outputs::is_ours);
-        if ours && p.is_file() {
-            fs::remove_file(&p)?;
-        }
-    }
-    Ok(())
 }
 
 /// How a scan runs besides its plan.
@@ -305,7 +311,7 @@ fn assemble(
     tile_file: impl Fn(u32) -> PathBuf,
 ) -> anyhow::Result<()> {
     let partial = dir.join(outputs::partial(name));
-    let mut out = std::io::BufWriter::new(fs::File::create(&partial)?);
+    let mut out = std::io::BufWriter::new(outputs::create_fresh(&partial)?);
     let mut h = ::csv::Writer::from_writer(Vec::new());
     h.write_record(header)?;
     out.write_all(&h.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)?;
@@ -464,7 +470,7 @@ fn open_manifest(
         let mut m = Manifest::load(out)?;
         if m.finished {
             // A kill after the finished manifest, before its last step: finish that step.
-            fs::remove_dir_all(out.join(TILES)).ok();
+            outputs::clear_tiles(out).ok();
             return Err(InputError::new(format!(
                 "--resume {}: this scan is already complete",
                 out.display()
@@ -495,11 +501,11 @@ fn open_manifest(
             lanes,
             opts.mcap,
         );
-        fs::create_dir_all(out.join(TILES))?;
+        outputs::real_dir(&out.join(TILES))?;
         m.save(out)?;
         m
     };
-    fs::create_dir_all(out.join(TILES))?;
+    outputs::real_dir(&out.join(TILES))?;
     Ok(m)
 }
 
@@ -738,8 +744,9 @@ fn finish(
         (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
     )?;
     manifest.finished = true;
+    manifest.record_files(out)?;
     manifest.save(out)?;
-    fs::remove_dir_all(out.join(TILES)).ok();
+    outputs::clear_tiles(out).ok();
     Ok(())
 }
 

@@ -52,7 +52,8 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
         None => of_flags(&a)?,
     };
     check_series_memory(&t.params, &t.numerics)?;
-    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect")?;
+    let inputs: Vec<&std::path::Path> = a.dir.iter().map(|d| d.as_path()).collect();
+    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect", &inputs)?;
     let f32 = t.cell.as_ref().is_some_and(|c| c.f32);
     let mut ins = match f32 {
         true => inspect::inspect_point::<f32>(&t.params, t.start, &t.numerics),

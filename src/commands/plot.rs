@@ -4,6 +4,7 @@ use std::fmt::Write;
 
 use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
+use rotorsweep::scandir::{ScanDir, Scope};
 use rotorsweep::sink::plot::PlotOptions;
 use rotorsweep::InputError;
 
@@ -21,8 +22,14 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         stability_class: a.stability_class.as_deref().map(parse_class).transpose()?,
         look: a.figure.look()?,
     };
-    if !a.dir.is_dir() {
-        return Err(InputError::new(format!("plot {}: not a directory", a.dir.display())).into());
+    let scan = ScanDir::open(&a.dir, "plot", Scope::Whole)?;
+    if opts.stability_class.is_some() && !scan.plan.multi_start() {
+        return Err(InputError::new(format!(
+            "--stability-class: only for a multi-start scan (--starts or initial-state \
+             axes); {} has one start a point",
+            a.dir.display()
+        ))
+        .into());
     }
     let _lock = DirLock::acquire(&a.dir, "plot")?;
     for f in rotorsweep::sink::plot::plot_dir(&a.dir, &opts)? {

@@ -43,7 +43,7 @@ pub struct Cell {
 
 /// Find `select` in scan directory `dir`.
 pub fn locate(dir: &Path, select: &Select) -> anyhow::Result<Cell> {
-    let plan = crate::sink::plot::read_plan(dir)?;
+    let plan = crate::scandir::ScanDir::open(dir, "inspect", crate::scandir::Scope::Whole)?.plan;
     let point = match select {
         Select::Point(p) if *p < plan.n_points() => *p,
         Select::Point(p) => {

@@ -53,6 +53,21 @@ fn param_row(plan: &Plan, point: u64) -> impl Iterator<Item = String> + '_ {
         .map(move |i| params.get(i).to_string())
 }
 
+/// The cells that identify a `summary.csv` row of `point` (its backward run under
+/// `--continuation both` if `backward`): point, direction, parameters, as the writer
+/// prints them, so a reader can check a row is the one the plan puts there.
+pub fn row_identity(plan: &Plan, point: u64, backward: bool) -> Vec<String> {
+    let rp = RunPoint {
+        point,
+        start: 0,
+        backward,
+    };
+    key_row(plan, &rp)
+        .into_iter()
+        .chain(param_row(plan, point))
+        .collect()
+}
+
 fn strs(names: &'static [&'static str]) -> impl Iterator<Item = String> {
     names.iter().map(|s| s.to_string())
 }

@@ -151,8 +151,7 @@ impl McapSink {
         } else {
             partial.clone()
         };
-        let file =
-            File::create(&writing).with_context(|| format!("creating {}", writing.display()))?;
+        let file = crate::outputs::create_fresh(&writing)?;
         let opts = ::mcap::WriteOptions::new()
             .compression(mcap_compression(compression))
             .profile("")
@@ -783,7 +782,7 @@ pub fn recover(bytes: &[u8], out: &Path) -> anyhow::Result<(FileScan, u64)> {
         .plan_json
         .clone()
         .context("no rotorsweep.plan metadata survived: nothing to recover against")?;
-    let file = File::create(out).with_context(|| format!("creating {}", out.display()))?;
+    let file = crate::outputs::create_fresh(out)?;
     let mut w = ::mcap::WriteOptions::new().create(BufWriter::new(file))?;
     let f64_states = first.f64_states;
     let hs = w.add_schema(

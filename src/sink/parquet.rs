@@ -64,7 +64,7 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
     ))?);
     let out = parquet_path(csv);
     let partial = PathBuf::from(format!("{}.partial", out.display()));
-    let file = std::fs::File::create(&partial)?;
+    let file = crate::outputs::create_fresh(&partial)?;
     let mut w =
         SerializedFileWriter::new(file, schema, Arc::new(WriterProperties::builder().build()))?;
     let mut rg = w.next_row_group()?;
@@ -219,7 +219,7 @@ pub fn write_hits(plan: &crate::plan::Plan, mcap: &Path, out: &Path) -> anyhow::
         fields.join(" ")
     );
     let partial = PathBuf::from(format!("{}.partial", out.display()));
-    let file = std::fs::File::create(&partial)?;
+    let file = crate::outputs::create_fresh(&partial)?;
     let props = Arc::new(WriterProperties::builder().build());
     let mut w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
     let mut cols = HitColumns::default();

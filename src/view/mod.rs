@@ -22,7 +22,7 @@ use crate::model::{Params, PARAM_NAMES, STATE_NAMES};
 use crate::outputs::{write_durable, VIEW_HTML};
 use crate::plan::{default_chaos_threshold, Numerics, Plan, StartMode};
 use crate::sink::figure::{symbol, Palette};
-use crate::sink::plot::{forward_codes, forward_column, hits_path, read_plan, read_scan_json};
+use crate::sink::plot::{forward_codes, forward_column, hits_path, read_scan_json};
 use crate::InputError;
 
 /// Most section hits embedded in one page (x_J and y_J of each, as f32).
@@ -35,7 +35,7 @@ const DATA_MARK: &str = "/*ROTORSWEEP_DATA*/";
 
 /// Write `dir/view.html` (durably) and return its path.
 pub fn write_view(dir: &Path, palette: &Palette) -> anyhow::Result<PathBuf> {
-    let plan = read_plan(dir)?;
+    let plan = crate::scandir::ScanDir::open(dir, "view", crate::scandir::Scope::Whole)?.plan;
     if plan.axes.is_empty() || plan.points.is_some() {
         return Err(InputError::new(format!(
             "view {}: a grid scan with 1 or more parameter axes is needed (this one is a {}); \
