@@ -287,6 +287,8 @@ pub fn run(
     skip_rk45: bool,
 ) -> anyhow::Result<Vec<BenchRow>> {
     let plan = workload(points, periods, starts);
+    // The workload is a plan like any other: its limits (periods, grid size) hold.
+    plan.validate()?;
     let n = plan.n_runs();
     let threads = rayon::current_num_threads();
     let cpu_name = cpu_model();

@@ -456,24 +456,24 @@ impl Manifest {
     /// Read `DIR/manifest.json`; a damaged one is an input error naming the file.
     pub fn load(dir: &Path) -> Result<Manifest, InputError> {
         let p = dir.join(MANIFEST);
-        let text =
-            outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest").map_err(|e| {
-                // Our lock file or manifest draft, but no manifest: a run that died at its start.
-                let started = dir.join(outputs::tmp(MANIFEST)).exists()
-                    || dir.join(crate::lock::LOCK).exists();
-                InputError::new(if started {
-                    format!(
-                        "--resume {}: the scan was stopped before it saved anything; run it again \
+        fs::metadata(&p).map_err(|e| {
+            // Our lock file or manifest draft, but no manifest: a run that died at its start.
+            let started =
+                dir.join(outputs::tmp(MANIFEST)).exists() || dir.join(crate::lock::LOCK).exists();
+            InputError::new(if started {
+                format!(
+                    "--resume {}: the scan was stopped before it saved anything; run it again \
                      (with --force)",
-                        dir.display()
-                    )
-                } else {
-                    format!(
-                        "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
-                        dir.display()
-                    )
-                })
-            })?;
+                    dir.display()
+                )
+            } else {
+                format!(
+                    "--resume {}: no readable {MANIFEST} ({e}): not a scan directory",
+                    dir.display()
+                )
+            })
+        })?;
+        let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest")?;
         let m: Manifest = serde_json::from_str(&text).map_err(|e| {
             InputError::new(format!(
                 "{}: corrupt manifest ({e}); start the scan again with --force",

@@ -82,6 +82,100 @@ impl Var {
     }
 }
 
+/// What `export` writes at its `--out`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutKind {
+    Zarr,
+    NetCdf,
+    HitsParquet,
+}
+
+impl OutKind {
+    fn what(self) -> &'static str {
+        match self {
+            OutKind::Zarr => "a Zarr store rotorsweep exported",
+            OutKind::NetCdf => "a NetCDF file",
+            OutKind::HitsParquet => "a hits Parquet file",
+        }
+    }
+
+    /// Is the existing `out` an output of this kind (so `--force` may replace it)?
+    fn holds(self, out: &Path) -> bool {
+        let meta = std::fs::symlink_metadata(out);
+        let head = || -> Vec<u8> {
+            use std::io::Read;
+            let mut b = Vec::new();
+            let _ = std::fs::File::open(out).map(|f| f.take(8).read_to_end(&mut b));
+            b
+        };
+        match self {
+            OutKind::Zarr => meta.is_ok_and(|m| m.is_dir()) && crate::outputs::is_our_zarr(out),
+            OutKind::NetCdf => {
+                meta.is_ok_and(|m| m.is_file())
+                    && (head().starts_with(b"\x89HDF\r\n\x1a\n") || head().starts_with(b"CDF"))
+            }
+            OutKind::HitsParquet => meta.is_ok_and(|m| m.is_file()) && is_hits_parquet(out),
+        }
+    }
+}
+
+/// A Parquet file whose schema is `hits` (what [`crate::sink::parquet::write_hits`] writes),
+/// not `summary.parquet` or a user's table.
+fn is_hits_parquet(path: &Path) -> bool {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    std::fs::File::open(path)
+        .ok()
+        .and_then(|f| SerializedFileReader::new(f).ok())
+        .is_some_and(|r| r.metadata().file_metadata().schema().name() == "hits")
+}
+
+/// Check the `--out` of an export of `dir` as `kind` before anything is read or written:
+/// it may not be, or contain, one of the scan's files, and where it exists it is replaced
+/// only with `force` and only if it is an output of the same kind; never a directory of
+/// anything else (a parent directory, the scan itself) and never a link.
+pub fn check_out(
+    dir: &Path,
+    out: &Path,
+    kind: OutKind,
+    force: bool,
+) -> Result<(), crate::InputError> {
+    let inputs: Vec<PathBuf> = [
+        crate::outputs::SUMMARY,
+        crate::outputs::SCAN_JSON,
+        crate::outputs::MANIFEST,
+        crate::outputs::HITS,
+    ]
+    .iter()
+    .map(|n| dir.join(n))
+    .collect();
+    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    crate::outputs::check_apart(out, &refs)?;
+    let meta = std::fs::symlink_metadata(out);
+    if meta.as_ref().is_ok_and(|m| m.file_type().is_symlink()) {
+        return Err(crate::InputError::new(format!(
+            "--out {}: is a symbolic link; rotorsweep never writes through a link (remove it)",
+            out.display()
+        )));
+    }
+    if meta.is_err() {
+        return Ok(());
+    }
+    if !force {
+        return Err(crate::InputError::new(format!(
+            "--out {}: exists; pass --force to overwrite it",
+            out.display()
+        )));
+    }
+    if !kind.holds(out) {
+        return Err(crate::InputError::new(format!(
+            "--out {}: exists and is not {}; --force replaces only an output of the same kind",
+            out.display(),
+            kind.what()
+        )));
+    }
+    Ok(())
+}
+
 /// The dataset of a finished scan directory.
 pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
     let plan = crate::scandir::ScanDir::open(dir, "export", crate::scandir::Scope::Whole)?.plan;
@@ -258,6 +352,7 @@ fn global_attributes(plan: &Plan, dir: &Path) -> anyhow::Result<Vec<(String, Att
 pub fn export_netcdf(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
     let ds = dataset(dir)?;
     let partial = PathBuf::from(format!("{}.partial", out.display()));
+    crate::outputs::refuse_link_or_dir(&partial)?;
     let _ = std::fs::remove_file(&partial);
     {
         let mut f = netcdf::create(&partial)?;
@@ -336,10 +431,16 @@ pub fn export_zarr(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
     use zarrs::array::{data_type, ArrayBuilder};
     let ds = dataset(dir)?;
     let partial = PathBuf::from(format!("{}.partial", out.display()));
-    if partial.exists() {
-        std::fs::remove_dir_all(&partial)?;
+    match std::fs::symlink_metadata(&partial) {
+        // A stale store of a killed export: ours by its name; remove_dir_all never follows
+        // links inside it.
+        Ok(m) if m.is_dir() => std::fs::remove_dir_all(&partial)?,
+        Ok(_) => crate::outputs::refuse_link_or_dir(&partial)
+            .map_err(anyhow::Error::from)
+            .and_then(|()| Ok(std::fs::remove_file(&partial)?))?,
+        Err(_) => {}
     }
-    std::fs::create_dir_all(&partial)?;
+    std::fs::create_dir(&partial)?;
     let store = Arc::new(zarrs::filesystem::FilesystemStore::new(&partial)?);
     let mut g = zarrs::group::GroupBuilder::new().build(store.clone(), "/")?;
     *g.attributes_mut() = json_map(&ds.attrs);
@@ -377,7 +478,9 @@ pub fn export_zarr(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
         }
     }
     sync_tree(&partial)?;
-    if out.exists() {
+    // check_out let only a store of ours stand here.
+    if std::fs::symlink_metadata(out).is_ok_and(|m| m.is_dir()) && crate::outputs::is_our_zarr(out)
+    {
         std::fs::remove_dir_all(out)?;
     }
     std::fs::rename(&partial, out)?;

@@ -26,10 +26,18 @@ use crate::sink::mcap::{
 /// The 8 bytes every MCAP file starts with.
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
-/// Read a hits file; anything that does not start as MCAP is an input error.
-fn read_file(path: &Path) -> anyhow::Result<Vec<u8>> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| crate::InputError::new(format!("{}: {e}", path.display())))?;
+/// Map a hits file into memory (the kernel pages it in and out as it is read, so a file
+/// larger than memory is read in bounded memory); anything but a regular file that starts
+/// as MCAP is an input error.
+fn read_file(path: &Path) -> anyhow::Result<memmap2::Mmap> {
+    let bad = |e: String| crate::InputError::new(format!("{}: {e}", path.display()));
+    let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
+    if !file.metadata().map_err(|e| bad(e.to_string()))?.is_file() {
+        return Err(bad("not a regular file".into()).into());
+    }
+    // SAFETY: the map is read-only and only read as bytes; a file truncated by another
+    // process meanwhile is outside what rotorsweep guards (as for any reader).
+    let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bad(e.to_string()))?;
     if !bytes.starts_with(MCAP_MAGIC) {
         return Err(crate::InputError::new(format!(
             "{}: not an MCAP file (a scan's hits.mcap starts with the MCAP magic bytes)",
@@ -55,7 +63,7 @@ pub struct FileInfo {
 
 /// Read a hits file once, every CRC checked. Returns its report and its bytes (for
 /// [`recover`]); a damaged file is a report with [`FileScan::error`] set, not an error.
-pub fn file_info(path: &Path) -> anyhow::Result<(FileInfo, Vec<u8>)> {
+pub fn file_info(path: &Path) -> anyhow::Result<(FileInfo, memmap2::Mmap)> {
     let bytes = read_file(path)?;
     let mut hits = 0u64;
     let mut points = 0u64;

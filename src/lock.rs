@@ -15,8 +15,7 @@ use std::path::{Path, PathBuf};
 
 use crate::InputError;
 
-/// The lock file's name in a directory.
-pub const LOCK: &str = ".rotorsweep.lock";
+pub use crate::outputs::LOCK;
 
 /// Most bytes of a lock file's text read: one line of ours is under 100.
 const HOLDER_LIMIT: u64 = 512;
@@ -101,6 +100,8 @@ impl DirLock {
                 dir.display(),
             ));
         }
+        // The owner's first check, before it writes anything: no planted link where it will.
+        crate::outputs::refuse_links(dir)?;
         let me = format!(
             "pid {} (started {}, rotorsweep {command})\n",
             std::process::id(),

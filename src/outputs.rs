@@ -47,6 +47,8 @@ pub const MANIFEST: &str = "manifest.json";
 pub const HITS: &str = "hits.mcap";
 /// Durable per-tile files of a running scan.
 pub const TILES: &str = "tiles";
+/// The lock file of a directory ([`crate::lock`]), also its ownership record.
+pub const LOCK: &str = ".rotorsweep.lock";
 /// What `reclassify` did, beside its `summary.csv`.
 pub const RECLASSIFY_JSON: &str = "reclassify.json";
 /// `reclassify`'s summary of a damaged file (points missing).
@@ -197,6 +199,28 @@ pub fn echo(text: &str) -> String {
         end -= 1;
     }
     format!("{}... ({} bytes in all)", &text[..end], text.len())
+}
+
+/// Refuse a directory holding a link where rotorsweep writes: an output's name (or its
+/// `.partial`), the tile directory, or the lock. Every writing command checks this as it
+/// takes the directory ([`crate::lock::DirLock::acquire`]), before it creates or deletes
+/// anything, so a planted link is named at once rather than found hours later.
+pub fn refuse_links(dir: &Path) -> Result<(), InputError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let ours = is_ours(name) || name == TILES || name == LOCK || name.starts_with(LOCK);
+        if ours && e.file_type().is_ok_and(|t| t.is_symlink()) {
+            return Err(InputError::new(format!(
+                "{}: is a symbolic link; rotorsweep never writes through a link (remove it)",
+                e.path().display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The in-progress name of `name`: written, fsync'd, then renamed to `name`.
@@ -364,7 +388,7 @@ pub fn clear_ours(out: &Path) -> anyhow::Result<()> {
 /// such a directory is cleared by `--force`.
 pub fn is_our_dir(dir: &Path) -> bool {
     let regular = |p: &Path| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file());
-    if regular(&dir.join(crate::lock::LOCK)) {
+    if regular(&dir.join(LOCK)) {
         return true;
     }
     [SCAN_JSON, MANIFEST].iter().any(|name| {

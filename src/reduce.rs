@@ -202,7 +202,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     let stat: Stat = stat_text.parse()?;
     let plan = crate::scandir::ScanDir::open(dir, "reduce", crate::scandir::Scope::Whole)?.plan;
     let (header, rows) = read_rows(dir)?;
-    check_stat(stat, &header)?;
+    check_stat(stat, &header, plan.numerics.max_period)?;
     let kept = kept_dims(&plan, over, bins, &rows)?;
     if let Stat::Window(_) = stat {
         if over.len() != 1 || plan.points.is_some() {
@@ -274,7 +274,15 @@ fn fmt(v: f64) -> String {
     }
 }
 
-fn check_stat(stat: Stat, header: &[String]) -> Result<(), ReduceError> {
+fn check_stat(stat: Stat, header: &[String], max_period: u32) -> Result<(), ReduceError> {
+    if let Stat::Fraction(ClassSel::Period(p)) | Stat::Window(ClassSel::Period(p)) = stat {
+        if !(1..=max_period).contains(&p) {
+            return Err(crate::InputError::new(format!(
+                "--stat P{p}: allowed P1 ..= P{max_period} (the scan looked for periods up to \
+                 its --max-period {max_period})"
+            )));
+        }
+    }
     let has = |c: &str| header.iter().any(|h| h == c);
     let needs = |col: &str, flag: &str| {
         if has(col) {

@@ -50,8 +50,19 @@ impl ScanDir {
             return Err(bad("not a directory".into()));
         }
         let manifest = Manifest::read(dir)?;
-        if manifest.is_none() {
-            check_reclassified(dir, command)?;
+        match &manifest {
+            None => check_reclassified(dir, command)?,
+            Some(m) if !m.finished => {
+                return Err(InputError::new(format!(
+                    "{command} {}: the scan is unfinished ({} of {} tiles); finish it with \
+                     `rotorsweep scan --resume {}`",
+                    dir.display(),
+                    m.complete,
+                    m.tiles,
+                    dir.display()
+                )))
+            }
+            Some(_) => {}
         }
         let record = read_record(dir)?;
         let plan: Plan = serde_json::from_value(record["plan"].clone()).map_err(|e| {
@@ -103,16 +114,6 @@ fn check_manifest(
     scope: Scope,
 ) -> Result<(), InputError> {
     let mp = dir.join(outputs::MANIFEST);
-    if !m.finished {
-        return Err(InputError::new(format!(
-            "{command} {}: the scan is unfinished ({} of {} tiles); finish it with \
-             `rotorsweep scan --resume {}`",
-            dir.display(),
-            m.complete,
-            m.tiles,
-            dir.display()
-        )));
-    }
     if m.plan != *plan {
         return Err(InputError::new(format!(
             "{}: its plan differs from {}'s (one of them was edited)",

@@ -179,6 +179,30 @@ pub struct Thresholds {
     pub allowed_outliers: Option<u64>,
 }
 
+impl Thresholds {
+    /// Each bound is a number in its range: `--compare` >= 1, `--min-agreement` in 0 ..= 1,
+    /// `--max-distance` finite and >= 0 (a NaN bound would pass everything).
+    pub fn check(&self) -> Result<(), crate::InputError> {
+        let bad = |m: String| Err(crate::InputError::new(m));
+        if self.sample == 0 {
+            return bad("--compare = 0: allowed >= 1 points".into());
+        }
+        if !(0.0..=1.0).contains(&self.min_agreement) {
+            return bad(format!(
+                "--min-agreement = {}: allowed 0 ..= 1",
+                self.min_agreement
+            ));
+        }
+        if !(self.max_distance.is_finite() && self.max_distance >= 0.0) {
+            return bad(format!(
+                "--max-distance = {}: allowed a finite number >= 0",
+                self.max_distance
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What a validation found; [`std::fmt::Display`] is the report `validate` prints.
 #[derive(Debug, Clone)]
 pub struct Report {

@@ -702,7 +702,7 @@ fn cases() -> Vec<Case> {
             args: &["merge", "{s0}", "{s1}", "--out", "{out}"],
             prep: |d| drop_last_row(&d.join("shard-0001-of-0002")),
             code: 2,
-            needle: "summary.csv has 5 rows, not the 6 rows of points 6..12",
+            needle: "changed after the scan (552 bytes, the manifest records 653)",
         },
         Case {
             what: "merge: a shard without hits.mcap",
@@ -722,7 +722,7 @@ fn cases() -> Vec<Case> {
                 })
             },
             code: 2,
-            needle: "is not finished",
+            needle: "the scan is unfinished",
         },
         Case {
             what: "info: not an MCAP file",

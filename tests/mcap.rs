@@ -30,7 +30,7 @@ fn plan() -> Plan {
 }
 
 fn scan(engine: &mut dyn Engine, plan: &Plan, dir: &Path, c: Compression) {
-    let _lock = prepare_out_dir(dir, false, "test").unwrap();
+    let _lock = prepare_out_dir(dir, false, "test", &[]).unwrap();
     // Tiles of 128 points: several batches and chunks in the file.
     let opts = ScanOptions {
         mcap: Some(c),
@@ -106,7 +106,7 @@ fn overhead_is_small_and_info_reports_it() {
     let mut plan = plan();
     plan.axes[1] = "k=0:5:32".parse().unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let _lock = prepare_out_dir(dir.path(), false, "test").unwrap();
+    let _lock = prepare_out_dir(dir.path(), false, "test", &[]).unwrap();
     let opts = ScanOptions {
         mcap: Some(Compression::None),
         ..Default::default()

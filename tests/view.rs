@@ -306,7 +306,7 @@ fn view_of_the_results_map_omega_k_in_a_real_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("map-omega-k");
     std::fs::create_dir(&dir).unwrap();
-    for f in ["scan.json", "summary.csv"] {
+    for f in ["scan.json", "summary.csv", "manifest.json"] {
         std::fs::copy(src.join(f), dir.join(f)).unwrap();
     }
     common::rotorsweep_ok(&["view", dir.to_str().unwrap()]);
@@ -352,5 +352,102 @@ fn view_of_the_results_map_omega_k_in_a_real_browser() {
     assert!(
         cmd.contains("--engine gpu") && !cmd.contains("--set"),
         "{cmd}"
+    );
+}
+
+/// Hostile data cannot script the page or the shell: a directory name with `<!--`, a tag
+/// and a command substitution, an engine string edited into `scan.json` (in a directory
+/// without file records, as older versions wrote), a listed axis, and an output directory
+/// typed into the page. No element is injected, no script runs, and the printed rescan
+/// command, read back by bash, runs nothing and names the listed values as a list.
+#[test]
+fn hostile_names_inject_nothing_in_a_real_browser() {
+    let Some(driver) = browser("hostile_names_inject_nothing_in_a_real_browser") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp
+        .path()
+        .join("v<!--<script>window.PWNED=1<img src=x onerror=window.PWNED=2>'$(touch PWNED)");
+    let d = dir.to_str().unwrap();
+    common::rotorsweep_ok(&[
+        "scan",
+        "--axis",
+        "k=0,1,3",
+        "--axis",
+        "mu=0.1:0.3:3",
+        "--set",
+        "omega=0.9",
+        "--transient",
+        "20",
+        "--record",
+        "8",
+        "--max-period",
+        "4",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--out",
+        d,
+    ]);
+    let man = dir.join("manifest.json");
+    let mut m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&man).unwrap()).unwrap();
+    m.as_object_mut().unwrap().remove("files");
+    std::fs::write(&man, m.to_string()).unwrap();
+    let sj = dir.join("scan.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sj).unwrap()).unwrap();
+    v["engine"]["name"] = "cpu $(touch PWNED)<img src=x onerror=window.PWNED=3>".into();
+    std::fs::write(&sj, v.to_string()).unwrap();
+    common::rotorsweep_ok(&["view", d]);
+    let typed = "o'; touch PWNED2; echo '$(touch PWNED3)";
+    let out = drive(
+        &driver,
+        &dir.join("view.html"),
+        &screens("hostile"),
+        serde_json::json!({ "hover": [[0, 0]], "outdir": typed }),
+    );
+    let inj = &out["injected"];
+    assert_eq!(inj["pwned"], serde_json::Value::Null, "a script ran: {out}");
+    assert_eq!(inj["img"], 0, "an element was injected: {out}");
+    assert_eq!(inj["scripts"], 2, "{out}");
+    assert!(
+        inj["title"].as_str().unwrap().contains("<!--<script>"),
+        "{out}"
+    );
+    assert_eq!(out["errors"], serde_json::json!([]), "{out}");
+    // bash reads the command back as its words, running nothing.
+    let cmd = out["command"].as_str().unwrap();
+    let sh = tmp.path().join("sh");
+    std::fs::create_dir(&sh).unwrap();
+    let o = std::process::Command::new("bash")
+        .arg("-c")
+        .arg(format!("printf '%s\\n' {cmd}"))
+        .current_dir(&sh)
+        .output()
+        .unwrap();
+    let words: Vec<String> = String::from_utf8(o.stdout)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(
+        std::fs::read_dir(&sh).unwrap().count(),
+        0,
+        "the command ran something: {cmd}"
+    );
+    assert!(!tmp.path().join("PWNED").exists());
+    let at = |flag: &str| {
+        words
+            .iter()
+            .position(|w| w == flag)
+            .map(|i| words[i + 1].as_str())
+    };
+    assert_eq!(at("--engine"), Some("auto"), "{words:?}");
+    assert_eq!(at("--out"), Some(typed), "{words:?}");
+    assert!(
+        words.iter().any(|w| w == "k=0,1,3"),
+        "the listed axis: {words:?}"
     );
 }

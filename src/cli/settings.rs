@@ -21,7 +21,7 @@ use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{
-    default_chaos_threshold, parse_initial, parse_set, Axis, Numerics, Plan, PointSet, Sample,
+    default_chaos_threshold, parse_initial, parse_sets, Axis, Numerics, Plan, PointSet, Sample,
     SampleMethod, SampleRange, StartMode, StartRange, Starts,
 };
 use rotorsweep::InputError;
@@ -268,8 +268,7 @@ impl RunSettings {
             plan.params.k = 0.0;
         }
         plan.axes = axes;
-        for s in &self.set {
-            let (idx, v) = parse_set(s)?;
+        for (s, (idx, v)) in self.set.iter().zip(parse_sets(&self.set)?) {
             if let Some(a) = plan.axes.iter().find(|a| a.name == PARAM_NAMES[idx]) {
                 return Err(InputError::new(format!(
                     "--set '{s}': {} is also swept by --axis {a}; a parameter is either an axis or fixed",
@@ -637,12 +636,14 @@ pub struct ConfigFile {
     output: toml::Table,
 }
 
+/// Most bytes of a config file: a real one is a few hundred.
+const CONFIG_LIMIT: u64 = 1 << 20;
+
 impl ConfigFile {
     /// Read and parse `path`; a syntax error, an unknown key or a value of the wrong type is
     /// an input error naming the file and the line.
     pub fn load(path: &Path) -> Result<ConfigFile, InputError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| InputError::new(format!("--config {}: {e}", path.display())))?;
+        let text = rotorsweep::outputs::read_bounded_text(path, CONFIG_LIMIT, "--config")?;
         Self::from_text(path, text)
     }
 

@@ -11,8 +11,15 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
     if a.emulate {
         return emulate(&a, out);
     }
-    if a.points < 4 || a.periods < 4 {
-        return Err(InputError::new("bench: --points >= 4 and --periods >= 4").into());
+    // Half the periods are recorded, so --record's limit bounds them.
+    let max_periods = 2 * rotorsweep::plan::MAX_RECORD;
+    if a.points < 4 || !(4..=max_periods).contains(&a.periods) {
+        return Err(InputError::new(format!(
+            "bench: --points = {}, --periods = {}: allowed --points >= 4 and --periods 4 ..= \
+             {max_periods}",
+            a.points, a.periods
+        ))
+        .into());
     }
     if a.starts == 0 || a.starts as u64 > a.points / 4 {
         return Err(InputError::new(format!(

@@ -2,7 +2,9 @@
 
 use std::fmt::Write;
 
+use rotorsweep::export::OutKind;
 use rotorsweep::outputs::{HITS, HITS_PARQUET, SCAN_NC, SCAN_ZARR};
+use rotorsweep::scandir::{ScanDir, Scope};
 use rotorsweep::InputError;
 
 use crate::cli::ExportArgs;
@@ -14,13 +16,8 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
     let zarr = a.format == "zarr";
     let default = if zarr { SCAN_ZARR } else { SCAN_NC };
     let path = a.out.clone().unwrap_or_else(|| a.dir.join(default));
-    if path.exists() && !a.force {
-        let m = format!(
-            "--out {}: exists; pass --force to overwrite it",
-            path.display()
-        );
-        return Err(InputError::new(m).into());
-    }
+    let kind = if zarr { OutKind::Zarr } else { OutKind::NetCdf };
+    rotorsweep::export::check_out(&a.dir, &path, kind, a.force)?;
     let ds = if zarr {
         rotorsweep::export::export_zarr(&a.dir, &path)?
     } else {
@@ -38,13 +35,7 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
 /// `--hits parquet`: DIR/hits.mcap as one Parquet row per hit.
 fn hits(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
     let path = a.out.clone().unwrap_or_else(|| a.dir.join(HITS_PARQUET));
-    if path.exists() && !a.force {
-        let m = format!(
-            "--out {}: exists; pass --force to overwrite it",
-            path.display()
-        );
-        return Err(InputError::new(m).into());
-    }
+    rotorsweep::export::check_out(&a.dir, &path, OutKind::HitsParquet, a.force)?;
     let mcap = a.dir.join(HITS);
     if !mcap.exists() {
         let m = format!(
@@ -53,7 +44,7 @@ fn hits(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
         );
         return Err(InputError::new(m).into());
     }
-    let plan = rotorsweep::sink::plot::read_plan(&a.dir)?;
+    let plan = ScanDir::open(&a.dir, "export", Scope::Whole)?.plan;
     let n = rotorsweep::sink::parquet::write_hits(&plan, &mcap, &path)?;
     writeln!(out, "hits:     {} ({n} rows)", path.display())?;
     writeln!(out, "open:     pandas.read_parquet(\"{}\")", path.display())?;

@@ -9,7 +9,7 @@ use rotorsweep::inspect::cell::{locate, Cell, Select};
 use rotorsweep::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::integrate::rk4::steps_per_period;
 use rotorsweep::model::{Params, State};
-use rotorsweep::plan::{check_initial, parse_initial, parse_set, Numerics, Plan};
+use rotorsweep::plan::{check_initial, parse_initial, Numerics, Plan};
 use rotorsweep::{engine, scan, InputError};
 
 use crate::cli::settings::{PeriodSettings, DEFAULT_INITIAL};
@@ -94,8 +94,7 @@ fn of_flags(a: &InspectArgs) -> anyhow::Result<Target> {
     }
     .validate()?;
     let mut p = Plan::new(Vec::new()).params;
-    for s in &a.sets {
-        let (idx, v) = parse_set(s)?;
+    for (idx, v) in rotorsweep::plan::parse_sets(&a.sets)? {
         p.set(idx, v);
     }
     if periods < 2 {

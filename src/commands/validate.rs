@@ -12,9 +12,13 @@ use crate::cli::ValidateArgs;
 pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     let plan = a.run.to_plan()?;
     a.run.check_engine()?;
-    if !(0.0..=1.0).contains(&a.min_agreement) {
-        return Err(InputError::new("--min-agreement: allowed 0 ..= 1").into());
-    }
+    let thresholds = Thresholds {
+        sample: a.compare,
+        min_agreement: a.min_agreement,
+        max_distance: a.max_distance,
+        allowed_outliers: a.allowed_outliers,
+    };
+    thresholds.check()?;
     if plan.axes.is_empty() {
         return Err(InputError::new(
             "validate needs a parameter --axis (it compares engines over parameter points)",
@@ -30,12 +34,6 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
         );
     }
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
-    let thresholds = Thresholds {
-        sample: a.compare,
-        min_agreement: a.min_agreement,
-        max_distance: a.max_distance,
-        allowed_outliers: a.allowed_outliers,
-    };
     let info = eng.info();
     rotorsweep::say(format_args!(
         "validating {} ({}) against rk45 on {} points",

@@ -108,7 +108,12 @@ fn nearest(plan: &Plan, values: &[(String, f64)]) -> Result<u64, InputError> {
         ));
     }
     let names: Vec<&str> = plan.axes.iter().map(|a| a.name.as_str()).collect();
-    for (n, _) in values {
+    for (k, (n, _)) in values.iter().enumerate() {
+        if values[..k].iter().any(|(m, _)| m == n) {
+            return Err(InputError::new(format!(
+                "--at {n}: given twice; each axis takes one value"
+            )));
+        }
         if !names.contains(&n.as_str()) {
             return Err(InputError::new(format!(
                 "--at {n}: not an axis of this scan (its axes: {})",
@@ -125,6 +130,16 @@ fn nearest(plan: &Plan, values: &[(String, f64)]) -> Result<u64, InputError> {
                 names.join(", ")
             )));
         };
+        let (lo, hi) = (
+            a.value(0).min(a.value(a.count - 1)),
+            a.value(0).max(a.value(a.count - 1)),
+        );
+        if !(lo..=hi).contains(v) {
+            return Err(InputError::new(format!(
+                "--at {}={v}: outside the scan's grid ({} runs {lo} ..= {hi})",
+                a.name, a.name
+            )));
+        }
         let at = |x: f64| match a.scale {
             Scale::Log => x.ln(),
             Scale::Linear => x,

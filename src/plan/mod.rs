@@ -66,6 +66,8 @@ pub enum PlanError {
     },
     #[error("--axis '{0}': COUNT must be an integer >= 1")]
     AxisCount(String),
+    #[error("--set {0}: given twice; a parameter takes one value")]
+    SetTwice(String),
     #[error("--set '{0}': expected NAME=VALUE, e.g. mu=0.2")]
     SetSyntax(String),
     #[error("--set '{text}': '{value}' is not a number")]
@@ -391,6 +393,19 @@ pub fn parse_set(text: &str) -> Result<(usize, f64), PlanError> {
         })?;
     Params::check_value(PARAM_NAMES[idx], v)?;
     Ok((idx, v))
+}
+
+/// Parse every `--set`: each parameter at most once.
+pub fn parse_sets(texts: &[String]) -> Result<Vec<(usize, f64)>, PlanError> {
+    let mut out: Vec<(usize, f64)> = Vec::new();
+    for t in texts {
+        let (idx, v) = parse_set(t)?;
+        if out.iter().any(|(i, _)| *i == idx) {
+            return Err(PlanError::SetTwice(PARAM_NAMES[idx].into()));
+        }
+        out.push((idx, v));
+    }
+    Ok(out)
 }
 
 /// Two numbers `A<sep>B` (`--shard 2/4`, `--range 0:2.5`); `None` if malformed.

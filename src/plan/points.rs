@@ -70,6 +70,10 @@ pub struct PointSet {
     pub rows: Vec<Vec<f64>>,
 }
 
+/// Most bytes of a `--points` file: 1 GiB, about 2^25 rows of 8 parameters, far above what
+/// a scan runs in a night, far below what exhausts memory.
+pub const POINTS_FILE_LIMIT: u64 = 1 << 30;
+
 fn bad(field: &str, value: impl std::fmt::Display, allowed: &str) -> PlanError {
     PlanError::Points(format!("{field} = {value}: allowed {allowed}"))
 }
@@ -199,14 +203,16 @@ impl PointSet {
         }
     }
 
-    /// Read a point list: a CSV header of column names, one row of numbers per point.
+    /// Read a point list: a CSV header of column names, one row of numbers per point; at
+    /// most [`POINTS_FILE_LIMIT`] bytes, checked before it is read.
     pub fn read_csv(path: &std::path::Path) -> Result<Self, PlanError> {
         let field = format!("--points {}", path.display());
+        let bytes = crate::outputs::read_bounded(path, POINTS_FILE_LIMIT, "--points")
+            .map_err(|e| PlanError::Points(e.0))?;
         let mut r = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .comment(Some(b'#'))
-            .from_path(path)
-            .map_err(|e| bad(&field, "the file", &format!("a readable CSV file ({e})")))?;
+            .from_reader(bytes.as_slice());
         let names: Vec<String> = r
             .headers()
             .map_err(|e| bad(&field, "the header", &format!("a CSV header ({e})")))?

@@ -273,6 +273,9 @@ pub struct Look {
 /// The allowed `--dpi` and `--size` ranges.
 pub const DPI_RANGE: (u32, u32) = (50, 600);
 pub const SIZE_RANGE: (u32, u32) = (200, 8000);
+/// Most pixels of one PNG (2^26, e.g. 8192 x 8192: a journal's full page at 600 dpi is a
+/// quarter of it); an RGB canvas of more would take gigabytes.
+pub const MAX_PIXELS: u64 = 1 << 26;
 
 impl Default for Look {
     fn default() -> Self {
@@ -294,6 +297,17 @@ impl Look {
             )));
         }
         let size = size.map(parse_size).transpose()?;
+        if let Some((w, h)) = size {
+            let px = |s: u32| s as u64 * dpi as u64 / 100;
+            if px(w) * px(h) > MAX_PIXELS {
+                return Err(InputError::new(format!(
+                    "--size {w}x{h} at --dpi {dpi}: a {} x {} pixel PNG; allowed at most \
+                     {MAX_PIXELS} pixels (lower --size or --dpi)",
+                    px(w),
+                    px(h)
+                )));
+            }
+        }
         Ok(Look { size, dpi, palette })
     }
 }

@@ -50,12 +50,22 @@ pub fn write_view(dir: &Path, palette: &Palette) -> anyhow::Result<PathBuf> {
         .into());
     }
     let data = page_data(dir, &plan, palette)?;
-    // `</` cannot occur in the JSON's strings unescaped inside a <script>.
-    let text = serde_json::to_string(&data)?.replace("</", "<\\/");
-    let html = PAGE.replacen(DATA_MARK, &text, 1);
+    let html = PAGE.replacen(DATA_MARK, &script_json(&data)?, 1);
     let path = dir.join(VIEW_HTML);
     write_durable(&path, html.as_bytes())?;
     Ok(path)
+}
+
+/// `data` as JSON that is inert inside a `<script>` element whatever its strings hold:
+/// `<`, `>` and `&` (which only occur inside strings) are written as `\u003c`, `\u003e`,
+/// `\u0026`, so no `</script>`, `<!--` or entity can end or change the element; the page
+/// reads it with `JSON.parse`, which restores them.
+pub fn script_json(data: &Value) -> anyhow::Result<String> {
+    let text = serde_json::to_string(data)?;
+    Ok(text
+        .replace('<', "\\u003c")
+        .replace('>', "\\u003e")
+        .replace('&', "\\u0026"))
 }
 
 fn b64(bytes: &[u8]) -> String {
@@ -91,6 +101,7 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
             "name": a.name,
             "symbol": symbol(&a.name),
             "log": a.scale == crate::plan::Scale::Log,
+            "listed": !a.values.is_empty(),
             "values": (0..a.count).map(|i| a.value(i)).collect::<Vec<_>>(),
         })).collect::<Vec<_>>(),
         "fixed": fixed_params(plan),
@@ -129,12 +140,14 @@ fn palette_json(p: &Palette, max_period: u32) -> Value {
     })
 }
 
-/// The engine that made the scan, from `scan.json`.
+/// The engine that made the scan, from `scan.json`: one of `--engine`'s names, else
+/// `auto` (an edited record cannot put other words into the rescan command).
 fn engine_of(dir: &Path) -> String {
+    use crate::names::Named;
     read_scan_json(dir)
         .ok()
         .and_then(|v| v["engine"]["name"].as_str().map(str::to_string))
-        .filter(|s| !s.is_empty())
+        .filter(|s| crate::engine::kind::EngineKind::names().contains(&s.as_str()))
         .unwrap_or_else(|| "auto".into())
 }
 
@@ -188,47 +201,55 @@ fn hits_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
 
 /// The `rotorsweep scan` flags that reproduce everything of `plan` but its first two axes
 /// (first axis only for a 1-axis scan) and the values of its further axes, which the page
-/// writes for the visible region and slice. Flags at their defaults are left out.
-pub fn rescan_flags(plan: &Plan, engine: &str) -> Vec<String> {
+/// writes for the visible region and slice. Flags at their defaults are left out. Each flag
+/// is its words (`["--set", "mu=0.2"]`); the page shell-quotes every word.
+pub fn rescan_flags(plan: &Plan, engine: &str) -> Vec<Vec<String>> {
     let mut f = Vec::new();
     let seed = Params::default();
     for (i, name) in PARAM_NAMES.iter().enumerate() {
         let on_axis = plan.axes.iter().any(|a| a.name == *name);
         if !on_axis && plan.params.get(i) != seed.get(i) {
-            f.push(format!("--set {name}={}", plan.params.get(i)));
+            f.push(words("--set", format!("{name}={}", plan.params.get(i))));
         }
     }
     for a in &plan.state_axes {
-        f.push(format!("--axis {a}"));
+        f.push(words("--axis", a.to_string()));
     }
     if plan.initial != crate::plan::Plan::new(Vec::new()).initial {
         let s: Vec<String> = plan.initial.iter().map(|x| x.to_string()).collect();
-        f.push(format!("--initial {}", s.join(",")));
+        f.push(words("--initial", s.join(",")));
     }
     if let Some(st) = &plan.starts {
-        f.push(format!("--starts {}", st.count));
+        f.push(words("--starts", st.count.to_string()));
         for r in &st.ranges {
-            f.push(format!("--start-range {}={}:{}", r.name, r.lo, r.hi));
+            f.push(words(
+                "--start-range",
+                format!("{}={}:{}", r.name, r.lo, r.hi),
+            ));
         }
-        f.push(format!("--start-seed {}", st.seed));
+        f.push(words("--start-seed", st.seed.to_string()));
     }
     match plan.start {
         StartMode::Fresh => {}
-        StartMode::Continuation => f.push("--continuation".into()),
-        StartMode::Both => f.push("--continuation both".into()),
+        StartMode::Continuation => f.push(vec!["--continuation".into()]),
+        StartMode::Both => f.push(words("--continuation", "both".into())),
     }
     f.extend(numerics_flags(&plan.numerics, plan.start));
-    f.push(format!("--engine {engine}"));
+    f.push(words("--engine", engine.to_string()));
     f
 }
 
+fn words(flag: &str, value: String) -> Vec<String> {
+    vec![flag.to_string(), value]
+}
+
 /// The numerics flags that differ from their defaults.
-fn numerics_flags(n: &Numerics, start: StartMode) -> Vec<String> {
+fn numerics_flags(n: &Numerics, start: StartMode) -> Vec<Vec<String>> {
     let d = Numerics::default();
     let mut f = Vec::new();
     let mut num = |flag: &str, v: f64, dv: f64| {
         if v != dv {
-            f.push(format!("--{flag} {v}"));
+            f.push(words(&format!("--{flag}"), v.to_string()));
         }
     };
     num("transient", n.transient as f64, d.transient as f64);
@@ -239,15 +260,15 @@ fn numerics_flags(n: &Numerics, start: StartMode) -> Vec<String> {
     num("rtol", n.rtol, d.rtol);
     num("atol", n.atol, d.atol);
     if n.lyapunov {
-        f.push("--lyapunov".into());
+        f.push(vec!["--lyapunov".into()]);
         if n.chaos_threshold != default_chaos_threshold() {
-            f.push(format!("--chaos-threshold {}", n.chaos_threshold));
+            f.push(words("--chaos-threshold", n.chaos_threshold.to_string()));
         }
     }
     // Early exit is on by default for fresh starts, off for continuation.
     match (start == StartMode::Fresh && !n.lyapunov, n.early_exit) {
-        (true, false) => f.push("--no-early-exit".into()),
-        (false, true) => f.push("--early-exit".into()),
+        (true, false) => f.push(vec!["--no-early-exit".into()]),
+        (false, true) => f.push(vec!["--early-exit".into()]),
         _ => {}
     }
     f

@@ -2,7 +2,7 @@
 // protocol (puppeteer-core), and prints what the page showed as JSON on stdout; the Rust
 // test (tests/view.rs) checks it against the scan's files.
 //
-//   node view_check.mjs PAGE.html SCREENSHOT_DIR '{"hover":[[i,j],...],"click":[i,j],"zoom":[i,j]}'
+//   node view_check.mjs PAGE.html SCREENSHOT_DIR '{"hover":[[i,j],...],"click":[i,j],"zoom":[i,j],"outdir":"..."}'
 //
 // CHROMIUM names the browser (default /usr/bin/chromium).
 import puppeteer from "puppeteer-core";
@@ -31,6 +31,17 @@ try {
   await page.goto("file://" + resolve(page_path), { waitUntil: "load", timeout: 120000 });
   await page.waitForFunction(() => window.rsView && window.rsView.ready, { timeout: 120000 });
   out.ready_ms = Date.now() - t0;
+  // What hostile data could have done: run a script (window.PWNED) or add an element.
+  out.injected = await page.evaluate(() => ({
+    pwned: window.PWNED === undefined ? null : String(window.PWNED),
+    img: document.querySelectorAll("img, iframe, object, embed").length,
+    scripts: document.scripts.length,
+    title: document.getElementById("title").textContent,
+  }));
+  if (plan.outdir !== undefined) {
+    await page.$eval("#outdir", (e, v) => { e.value = v; e.dispatchEvent(new Event("input")); }, plan.outdir);
+    out.command = await page.$eval("#command", e => e.textContent);
+  }
   await page.screenshot({ path: join(shots, "view.png") });
   const at = async ([i, j]) => page.evaluate((i, j) => window.rsView.cellCenter(i, j), i, j);
   for (const cell of plan.hover) {
