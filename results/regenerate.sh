@@ -29,16 +29,19 @@ run() { # study, then one command line per argument (each a quoted string)
   if [ "$REDRAW" = 1 ]; then redraw "$@"; return; fi
   local study=$1; shift
   rm -rf "results/$study"
-  mkdir -p "results/$study"
-  : > "results/$study/COMMAND"
+  # COMMAND and stdout.txt are written beside the study and moved in at the end: `--force`
+  # clears only a directory rotorsweep wrote, so the first command must find none of ours.
+  local log; log=$(mktemp -d)
   for cmd in "$@"; do
-    echo "rotorsweep $cmd" >> "results/$study/COMMAND"
+    echo "rotorsweep $cmd" >> "$log/COMMAND"
     echo "== $study: rotorsweep $cmd" >&2
     # shellcheck disable=SC2086
-    eval "$bin $cmd" > "results/$study/stdout.txt.part" 2> >(grep -v XDG_RUNTIME >&2)
-    cat "results/$study/stdout.txt.part" >> "results/$study/stdout.txt"
-    rm "results/$study/stdout.txt.part"
+    eval "$bin $cmd" > "$log/stdout.part" 2> >(grep -v XDG_RUNTIME >&2)
+    cat "$log/stdout.part" >> "$log/stdout.txt"
   done
+  mkdir -p "results/$study"
+  mv "$log/COMMAND" "$log/stdout.txt" "results/$study/"
+  rm -rf "$log"
 }
 
 want() { [ ${#STUDIES[@]} -eq 0 ] || [[ " ${STUDIES[*]} " == *" $1 "* ]]; }

@@ -64,7 +64,10 @@ impl Shard {
     }
 
     pub fn new(index: u32, count: u32) -> Result<Shard, InputError> {
-        if count == 0 || index >= count {
+        if count == 0 {
+            return Err(InputError::new("shard count 0: allowed at least 1 shard"));
+        }
+        if index >= count {
             return Err(InputError::new(format!(
                 "shard index {index} out of range: allowed 0 ..= {} for {count} shards",
                 count.saturating_sub(1)
@@ -99,12 +102,20 @@ impl Shard {
                 InputError::new("SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_COUNT is not")
             })?;
             let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let index = id.checked_sub(min).ok_or_else(|| {
+            // A stepped array (`--array=0-8:2`) numbers its tasks min, min+step, ...
+            let step = num("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+            let offset = id.checked_sub(min).ok_or_else(|| {
                 InputError::new(format!(
                     "SLURM_ARRAY_TASK_ID {id} < SLURM_ARRAY_TASK_MIN {min}"
                 ))
             })?;
-            return Shard::new(index, count);
+            if offset % step != 0 {
+                return Err(InputError::new(format!(
+                    "SLURM_ARRAY_TASK_ID {id} is not SLURM_ARRAY_TASK_MIN {min} plus a multiple \
+                     of SLURM_ARRAY_TASK_STEP {step}"
+                )));
+            }
+            return Shard::new(offset / step, count);
         }
         if let Some(index) = num("JOB_COMPLETION_INDEX")? {
             let count = shard_count.ok_or_else(|| {
@@ -363,10 +374,14 @@ impl Manifest {
                 }
             }
             if found != *rec || rec.rows != self.plan.tile_rows(&tile) {
-                return Some((
-                    t,
-                    format!("files differ from the record ({found:?} vs {rec:?})"),
-                ));
+                let what = match (found.rows, found.bytes) {
+                    (r, b) if (r, b) != (rec.rows, rec.bytes) => format!(
+                        "{r} rows in {b} bytes, the manifest records {} rows in {} bytes",
+                        rec.rows, rec.bytes
+                    ),
+                    _ => "a CRC-32 differs from the manifest's record".to_string(),
+                };
+                return Some((t, format!("its files differ from the record ({what})")));
             }
         }
         None
@@ -569,6 +584,16 @@ mod tests {
         assert_eq!(
             Shard::resolve(Some("1/2"), None, slurm).unwrap(),
             Shard::new(1, 2).unwrap()
+        );
+        let stepped = env(&[
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+        ]);
+        assert_eq!(
+            Shard::resolve(None, None, stepped).unwrap(),
+            Shard::new(2, 3).unwrap()
         );
         let k8s = env(&[("JOB_COMPLETION_INDEX", "3")]);
         assert!(Shard::resolve(None, None, k8s).is_err());

@@ -71,7 +71,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         .0
         .clone();
     let inputs: Vec<&Path> = dirs.iter().map(PathBuf::as_path).collect();
-    let _lock = prepare_out_dir(out, force, "merge", &inputs)?;
+    // Merging the same shards again replaces that merge's own output (a re-run job).
+    let again = merged_from(out).is_some_and(|from| same_dirs(&from, dirs));
+    let _lock = prepare_out_dir(out, force || again, "merge", &inputs)?;
     merge_table(&by_index, out, SUMMARY)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     if first.plan.multi_start() {
@@ -94,6 +96,23 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
         written.extend(crate::sink::plot::plot_dir(out, &Default::default())?);
     }
     Ok(written)
+}
+
+/// The shard directories an earlier merge into `out` read, from its `scan.json`.
+fn merged_from(out: &Path) -> Option<Vec<PathBuf>> {
+    let p = out.join(SCAN_JSON);
+    let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "scan record").ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let from = v["merged_from"].as_array()?;
+    from.iter().map(|d| d.as_str().map(PathBuf::from)).collect()
+}
+
+/// The same directories, in any order, after resolving links and `..`.
+fn same_dirs(a: &[PathBuf], b: &[PathBuf]) -> bool {
+    let canon = |v: &[PathBuf]| -> Option<std::collections::BTreeSet<PathBuf>> {
+        v.iter().map(|d| d.canonicalize().ok()).collect()
+    };
+    a.len() == b.len() && canon(a).is_some_and(|x| Some(x) == canon(b))
 }
 
 /// The shards by index, each checked ([`check_shard`]) and all of one plan and engine, none

@@ -598,7 +598,13 @@ impl TileRun<'_> {
             Err(e) if e.downcast_ref::<Stopped>().is_some() => Ok(false),
             r => r
                 .with_context(|| {
-                    format!("engine {name} on tiles {t}..{} ({:?})", t + k, tiles[0].0)
+                    let c = &tiles[0].0.chains;
+                    format!(
+                        "engine {name} on tiles {t}..{} (chains {}..{})",
+                        t + k,
+                        c.start,
+                        c.end
+                    )
                 })
                 .map(|_| true),
         }

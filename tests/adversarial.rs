@@ -577,14 +577,6 @@ fn cases() -> Vec<Case> {
             needle: "no readable manifest.json",
         },
         Case {
-            what: "resume a finished scan",
-            on: On::Finished,
-            args: &["scan", "--resume", "{dir}"],
-            prep: nothing,
-            code: 2,
-            needle: "already complete",
-        },
-        Case {
             what: "resume with another --set",
             on: On::Partial,
             args: &["scan", "--resume", "{dir}", "--set", "u=0.1"],
@@ -1313,8 +1305,7 @@ fn concurrent_runs_on_one_directory_never_mix() {
         let results = [a.wait_with_output().unwrap(), b.wait_with_output().unwrap()];
         for r in &results {
             let err = String::from_utf8_lossy(&r.stderr);
-            let refused = r.status.code() == Some(2)
-                && (err.contains("in use by") || err.contains("already complete"));
+            let refused = r.status.code() == Some(2) && err.contains("in use by");
             assert!(r.status.success() || refused, "resume rep {rep}: {err}");
         }
         assert!(results.iter().any(|r| r.status.success()));

@@ -431,6 +431,51 @@ fn cases() -> Vec<Case> {
                 "taking over from a process whose record is unreadable",
             )
         },
+        // Idempotent steps, for a re-submitted job array.
+        Case {
+            may_change: &["scan"],
+            ..c(
+                "resume a finished scan",
+                none,
+                &["scan", "--resume", "{w}/scan"],
+                0,
+                "already complete; nothing to resume",
+            )
+        },
+        c(
+            "--resume with another --out",
+            none,
+            &["scan", "--resume", "{w}/partial", "--out", "{w}/elsewhere"],
+            2,
+            "a resumed scan continues in its own directory",
+        ),
+        Case {
+            may_change: &["merged"],
+            after: |w, _| assert!(w.join("merged/summary.csv").exists()),
+            ..c(
+                "merge again into its own output",
+                |w| {
+                    let s = w.join("shards");
+                    let o = common::rotorsweep(&[
+                        "merge",
+                        s.join("shard-0000-of-0002").to_str().unwrap(),
+                        s.join("shard-0001-of-0002").to_str().unwrap(),
+                        "--out",
+                        w.join("merged").to_str().unwrap(),
+                    ]);
+                    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+                },
+                &[
+                    "merge",
+                    "{w}/shards/shard-0000-of-0002",
+                    "{w}/shards/shard-0001-of-0002",
+                    "--out",
+                    "{w}/merged",
+                ],
+                0,
+                "",
+            )
+        },
         // Bounded reads.
         c(
             "--config /dev/zero",

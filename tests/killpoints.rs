@@ -96,8 +96,7 @@ fn a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs() {
             } else {
                 let advice = err.contains("--force");
                 assert!(!advice, "{syscall} #{n}: resume advises --force: {err}");
-                let done = resumed.status.success()
-                    || resumed.status.code() == Some(2) && err.contains("already complete");
+                let done = resumed.status.success();
                 assert!(done, "{syscall} #{n}: resume failed: {err}");
             }
             let got = std::fs::read(out.join("summary.csv")).unwrap();

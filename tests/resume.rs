@@ -98,14 +98,15 @@ fn sigkill_at_random_moments_then_resume_equals_uninterrupted() {
     // Finish it.
     let before = complete_tiles(&out);
     let res = run(&["scan", "--resume", o, "--quiet"]);
-    if res.status.success() {
+    let complete = String::from_utf8_lossy(&res.stderr).contains("already complete");
+    if res.status.success() && !complete {
         let (ran, total) = computed(&res.stdout).expect("resume reports its tiles");
         // Only the missing tiles were computed.
         assert_eq!(ran, total - before, "trials {trials:?}");
     } else {
-        // The last killed run happened to finish the scan already.
+        // The last killed run happened to finish the scan already: said, and exit 0.
         assert!(
-            String::from_utf8_lossy(&res.stderr).contains("already complete"),
+            complete && res.status.success(),
             "{}",
             String::from_utf8_lossy(&res.stderr)
         );

@@ -29,6 +29,15 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         (a.run, a.output) = file.apply(a.run, a.output, m)?;
     }
     if let Some(dir) = a.resume.clone() {
+        if explicit(m, "out") && a.output.out != dir {
+            return Err(InputError::new(format!(
+                "--resume {} --out {}: a resumed scan continues in its own directory; omit \
+                 --out",
+                dir.display(),
+                a.output.out.display()
+            ))
+            .into());
+        }
         a.output.out = dir;
     }
     let resume = a.resume.is_some();
@@ -41,6 +50,16 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         _ => None,
     };
     let (plan, shard, kind) = resolve(&a, m)?;
+    if resume && Manifest::load(&a.output.out).is_ok_and(|man| man.finished) {
+        // Idempotent, so a job array re-submitted after a partial failure finishes.
+        rotorsweep::outputs::clear_tiles(&a.output.out)?;
+        rotorsweep::notice(format_args!(
+            "{}: the scan is already complete; nothing to resume",
+            a.output.out.display()
+        ));
+        writeln!(text, "complete: {}", a.output.out.display())?;
+        return Ok(());
+    }
     if a.print_config {
         let run = RunSettings::resolved(&plan, kind, a.run.adapter.clone());
         text.push_str(&to_toml(&run, &a.output));
@@ -261,15 +280,29 @@ fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
     ));
 }
 
-/// SIGINT/SIGTERM set the returned flag (the scan stops at the next tile boundary); a
-/// second signal while the first is pending exits at once (the directory stays resumable:
-/// only durable tiles are in the manifest).
+/// SIGINT/SIGTERM set the returned flag (the engines give up the tile in flight within a
+/// period, and the scan stops keeping every finished tile), and a notice says so at once,
+/// from a watcher thread (printing in a signal handler is not safe); a second signal while
+/// the first is pending exits at once (the directory stays resumable: only durable tiles
+/// are in the manifest).
 fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&stop))?;
         signal_hook::flag::register(sig, Arc::clone(&stop))?;
     }
+    let seen = Arc::clone(&stop);
+    std::thread::Builder::new()
+        .name("stop-notice".into())
+        .spawn(move || {
+            while !seen.load(std::sync::atomic::Ordering::SeqCst) {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            rotorsweep::notice(
+                "stopping: the tile in flight is given up, every finished tile is kept (a \
+                 second signal stops at once; the directory stays resumable)",
+            );
+        })?;
     Ok(stop)
 }
 

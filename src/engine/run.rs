@@ -152,6 +152,12 @@ pub trait PeriodStepper {
     fn exponent(&self, _lane: usize) -> Option<f64> {
         None
     }
+    /// Whether a stop was requested: [`drive`] then gives the stepper up between two
+    /// periods, so a signal is answered within one period rather than a whole point (the
+    /// caller discards the unfinished tile).
+    fn stopped(&self) -> bool {
+        false
+    }
 }
 
 /// Run `transient + record` periods of every point of `stepper` and return one run per
@@ -235,7 +241,7 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
         .collect();
     let mut alive = vec![true; lanes];
     let mut recorded = vec![false; lanes];
-    while slots.iter().any(Option::is_some) {
+    while slots.iter().any(Option::is_some) && !stepper.stopped() {
         let mut all_recorded = true;
         for (lane, slot) in slots.iter_mut().enumerate() {
             if let Some(s) = slot {

@@ -294,6 +294,9 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
         lane(&self.s, i)
     }
     const F32: bool = T::F32;
+    fn stopped(&self) -> bool {
+        self.queue.stop.is_set()
+    }
     fn refill(&mut self, i: usize) -> Option<usize> {
         let p = self.queue.claim()?;
         let job = self.queue.job(p);

@@ -50,7 +50,7 @@ fn param_row(plan: &Plan, point: u64) -> impl Iterator<Item = String> + '_ {
     let params = plan.point_params(point);
     plan.summary_params()
         .into_iter()
-        .map(move |i| params.get(i).to_string())
+        .map(move |i| num(params.get(i)))
 }
 
 /// The cells that identify a `summary.csv` row of `point` (its backward run under
@@ -66,6 +66,17 @@ pub fn row_identity(plan: &Plan, point: u64, backward: bool) -> Vec<String> {
         .into_iter()
         .chain(param_row(plan, point))
         .collect()
+}
+
+/// A float as a CSV cell: the shortest text that reads back to the same f64, in exponent
+/// form from 1e16 up (`1e308`, not a 309-digit integer that pandas and polars misread as an
+/// integer column); below that as plain decimals, as before.
+pub fn num(x: f64) -> String {
+    if x.abs() >= 1e16 && x.is_finite() {
+        format!("{x:e}")
+    } else {
+        x.to_string()
+    }
 }
 
 fn strs(names: &'static [&'static str]) -> impl Iterator<Item = String> {
@@ -95,7 +106,7 @@ pub fn summary_header(plan: &Plan) -> Vec<String> {
 fn outcome_cells(plan: &Plan, class: Class, lyapunov: Option<f64>) -> Vec<String> {
     let mut row = vec![class.code().to_string(), class.status().to_string()];
     if plan.numerics.lyapunov {
-        row.push(lyapunov.map(|l| l.to_string()).unwrap_or_default());
+        row.push(lyapunov.map(num).unwrap_or_default());
         row.push(refined_class(class, lyapunov, plan.numerics.chaos_threshold).to_string());
     }
     row
@@ -104,7 +115,7 @@ fn outcome_cells(plan: &Plan, class: Class, lyapunov: Option<f64>) -> Vec<String
 fn section_cells(class: Class, section: Option<[f64; 4]>) -> Vec<String> {
     match (class, section) {
         (Class::Diverged, _) | (_, None) => vec![String::new(); 4],
-        (_, Some(h)) => h.iter().map(|v| v.to_string()).collect(),
+        (_, Some(h)) => h.iter().map(|&v| num(v)).collect(),
     }
 }
 
@@ -165,7 +176,7 @@ pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<St
         row.push(a.fraction_stderr.to_string());
         row.extend(section_cells(a.class, a.section));
         row.push(a.rep_start.to_string());
-        row.extend(a.final_state.iter().map(|v| v.to_string()));
+        row.extend(a.final_state.iter().map(|&v| num(v)));
         rows.push(row);
     }
     rows
@@ -213,11 +224,7 @@ pub fn start_row(plan: &Plan, rp: &RunPoint, m: &Member, attractor: i32) -> Vec<
     row.push(m.start.to_string());
     row.extend(param_row(plan, rp.point));
     let s = plan.start_state(m.start);
-    row.extend(
-        varied_components(plan)
-            .into_iter()
-            .map(|(i, _)| s[i].to_string()),
-    );
+    row.extend(varied_components(plan).into_iter().map(|(i, _)| num(s[i])));
     row.extend(outcome_cells(plan, m.class, m.run.lyapunov));
     row.push(attractor.to_string());
     row
@@ -341,5 +348,28 @@ impl Columns {
     pub fn numbers(&self, name: &str) -> Option<Vec<f64>> {
         self.get(name)
             .map(|c| c.iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn large_floats_are_written_short_and_read_back_exactly() {
+        for x in [
+            1e308,
+            -2.5e19,
+            1e16,
+            f64::MAX,
+            123456789.125,
+            0.1,
+            -3e-7,
+            0.0,
+        ] {
+            let t = super::num(x);
+            assert!(t.len() <= 24, "{t}");
+            assert_eq!(t.parse::<f64>().unwrap(), x, "{t}");
+        }
+        assert_eq!(super::num(1e308), "1e308");
+        assert_eq!(super::num(0.25), "0.25");
     }
 }
