@@ -645,6 +645,15 @@ impl FileScan {
 /// error and records it in [`FileScan::error`]; a file that just ends early (no end magic,
 /// a killed scan's partial file) is read up to its last complete record and reported as
 /// truncated there.
+/// The longest record (compressed or not) a file of `len` bytes is read with: a damaged
+/// length field must not make the reader allocate terabytes. The largest real record is
+/// one hit message of a whole tile (2^24 runs x 64 bytes at most, 1 GiB) or a chunk of
+/// 8 MiB; zstd packs these states at most a few times, so 16 times the file (at least
+/// 256 MiB) bounds it, under 2 GiB in any case.
+fn record_limit(len: usize) -> usize {
+    len.saturating_mul(16).clamp(256 << 20, 2 << 30)
+}
+
 pub fn scan_file(
     bytes: &[u8],
     mut on_message: impl FnMut(&str, &str, &[u8]) -> anyhow::Result<()>,
@@ -655,6 +664,7 @@ pub fn scan_file(
     let mut fs = FileScan::default();
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
+            .with_record_length_limit(record_limit(bytes.len()))
             .with_prevalidate_chunk_crcs(true)
             .with_validate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
