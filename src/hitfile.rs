@@ -14,7 +14,7 @@ use crate::engine::PointRun;
 use crate::model::State;
 use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
 use crate::plan::Plan;
-use crate::scan::prepare_out_dir;
+use crate::scandir::prepare_out_dir;
 use crate::sink::csv::{
     attractors_header, starts_header, summary_header, summary_row, tile_tables, Tables,
 };

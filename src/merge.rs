@@ -16,7 +16,8 @@ use anyhow::Context;
 
 use crate::checkpoint::{write_durable, Manifest, Shard};
 use crate::outputs::{self, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY};
-use crate::scan::{count_classes, prepare_out_dir};
+use crate::scan::count_classes;
+use crate::scandir::prepare_out_dir;
 use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
 

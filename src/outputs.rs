@@ -1,7 +1,15 @@
-//! The files rotorsweep writes into an output directory, named in one place.
+//! The files rotorsweep writes into an output directory, named in one place, and the rules
+//! of writing and reading them that every command shares.
 //!
-//! Writers take their names from here, and `--force` clears exactly what [`is_ours`] says
-//! (so a rescan leaves no stale figure of an earlier one, and never touches a user's file).
+//! - Writers take their names from here, and `--force` clears exactly what [`clear_ours`]
+//!   says, in a directory [`is_our_dir`] says rotorsweep wrote (so a rescan leaves no stale
+//!   output of an earlier one, and never touches a user's file); [`check_apart`] keeps an
+//!   `--out` away from the inputs.
+//! - No write follows a link: [`create_fresh`] makes every `.partial`, [`real_dir`] every
+//!   directory, and [`refuse_links`] checks a directory as it is taken.
+//! - Every read of a user's file is bounded ([`read_bounded`]) and every echo of a user's
+//!   value is cut ([`echo`]).
+//!
 //! Also here: [`Compression`], the one output option that the manifest, the config file and
 //! the MCAP sink all need.
 
@@ -155,7 +163,8 @@ pub fn real_dir(path: &Path) -> anyhow::Result<()> {
 /// error naming it and the limit, found before anything is read into memory.
 pub fn read_bounded(path: &Path, limit: u64, what: &str) -> Result<Vec<u8>, InputError> {
     use std::io::Read as _;
-    let bad = |m: String| InputError::new(format!("{what} {}: {m}", path.display()));
+    let shown = echo(&path.display().to_string());
+    let bad = |m: String| InputError::new(format!("{what} {shown}: {m}"));
     let meta = std::fs::metadata(path).map_err(|e| bad(e.to_string()))?;
     if !meta.is_file() {
         return Err(bad("not a regular file".into()));

@@ -216,7 +216,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     for r in &rows {
         groups.entry((kept.cell)(r)).or_default().push(r);
     }
-    let _lock = crate::scan::prepare_out_dir(out, force, "reduce", &[dir])?;
+    let _lock = crate::scandir::prepare_out_dir(out, force, "reduce", &[dir])?;
     let mut table = header_of(&kept, stat);
     let mut values: BTreeMap<Vec<u32>, f64> = BTreeMap::new();
     for (key, g) in &groups {

@@ -26,7 +26,6 @@ use crate::checkpoint::{
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo, PointRun};
-use crate::lock::{DirLock, LOCK};
 use crate::model::State;
 use crate::outputs::{self, Compression, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
@@ -151,91 +150,6 @@ fn chain_lane_steps(plan: &Plan) -> f64 {
     };
     let periods = (plan.numerics.transient + plan.numerics.record) as f64;
     mean_n * periods * plan.chain_len() as f64
-}
-
-/// Make `out` ready for a new run of `command` and take its lock: absent or empty, or
-/// `force` on a directory rotorsweep wrote ([`outputs::is_our_dir`]; then what an earlier
-/// run wrote is removed, nothing else). `out` may not be, contain or lie inside one of
-/// `inputs`. Checked before anything is created; the lock is taken before anything is
-/// deleted.
-pub fn prepare_out_dir(
-    out: &Path,
-    force: bool,
-    command: &str,
-    inputs: &[&Path],
-) -> anyhow::Result<DirLock> {
-    outputs::check_apart(out, inputs)?;
-    let non_empty = match fs::symlink_metadata(out) {
-        Ok(m) if m.file_type().is_symlink() && !out.is_dir() => {
-            return Err(InputError::new(format!(
-                "--out {}: is a link to no directory",
-                out.display()
-            ))
-            .into())
-        }
-        Ok(_) if !out.is_dir() => {
-            return Err(InputError::new(format!(
-                "--out {}: exists and is not a directory",
-                out.display()
-            ))
-            .into())
-        }
-        Ok(_) => has_files(out)?,
-        Err(_) => false,
-    };
-    if non_empty && !force {
-        return Err(InputError::new(format!(
-            "--out {}: directory exists and is not empty (pass --force to overwrite, or \
-             --resume {} to continue an interrupted scan)",
-            out.display(),
-            out.display()
-        ))
-        .into());
-    }
-    if non_empty && !outputs::is_our_dir(out) {
-        return Err(InputError::new(format!(
-            "--out {}: holds files rotorsweep did not write (no {} or scan record); --force \
-             replaces only rotorsweep's own outputs, so choose an empty or new directory",
-            out.display(),
-            crate::lock::LOCK
-        ))
-        .into());
-    }
-    fs::create_dir_all(out).map_err(|e| {
-        InputError::new(format!(
-            "--out {}: cannot create directory: {e}",
-            out.display()
-        ))
-    })?;
-    let lock = DirLock::acquire(out, command)?;
-    // Again under the lock: another run may have filled the directory since the check.
-    if !force && has_files(out)? {
-        return Err(InputError::new(format!(
-            "--out {}: another run wrote into the directory meanwhile (pass --force to \
-             overwrite)",
-            out.display()
-        ))
-        .into());
-    }
-    if force {
-        outputs::clear_ours(out)?;
-    }
-    // Fail now, not after hours of integration, if the directory is not writable.
-    let probe = out.join(".rotorsweep-write-test");
-    outputs::create_fresh(&probe)
-        .map_err(|e| InputError::new(format!("--out {}: not writable: {e}", out.display())))?;
-    fs::remove_file(&probe).ok();
-    Ok(lock)
-}
-
-/// Does `dir` hold anything besides its lock file?
-fn has_files(dir: &Path) -> anyhow::Result<bool> {
-    for e in fs::read_dir(dir).with_context(|| format!("reading --out {}", dir.display()))? {
-        if e?.file_name() != LOCK {
-            return Ok(true);
-        }
-    }
-    Ok(false)
 }
 
 /// How a scan runs besides its plan.
@@ -379,7 +293,7 @@ fn batches(plan: &Plan, tile: &Tile) -> Vec<(usize, u64, usize)> {
 }
 
 /// Run (or resume) a validated plan through an engine into `out`, which
-/// [`prepare_out_dir`] prepared (or which holds the scan to resume).
+/// [`crate::scandir::prepare_out_dir`] prepared (or which holds the scan to resume).
 pub fn run_scan(
     plan: &Plan,
     engine: &mut dyn Engine,

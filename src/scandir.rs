@@ -1,7 +1,9 @@
-//! One owner of reading a scan directory: [`ScanDir::open`] verifies what a finished scan
-//! holds before any command draws, reduces, exports, views, inspects or merges it, so a
-//! damaged, edited, unfinished or partial directory is refused by name, never read as if
-//! whole ("never report success on damaged data").
+//! One owner of a scan directory's life: [`prepare_out_dir`] makes an output directory ready
+//! for a command (absent, empty, or one of ours cleared by `--force`, apart from the inputs,
+//! locked), and [`ScanDir::open`] verifies what a finished scan holds before any command
+//! draws, reduces, exports, views, inspects or merges it, so a damaged, edited, unfinished
+//! or partial directory is refused by name, never read as if whole ("never report success
+//! on damaged data").
 //!
 //! Opening checks, in order, each failure an input error naming the file, the line where
 //! there is one, and what is wrong:
@@ -16,7 +18,12 @@
 
 use std::path::{Path, PathBuf};
 
+use std::fs;
+
+use anyhow::Context as _;
+
 use crate::checkpoint::{Manifest, RECORDED};
+use crate::lock::{DirLock, LOCK};
 use crate::outputs::{self, RECLASSIFY_JSON, SCAN_JSON, SUMMARY};
 use crate::plan::Plan;
 use crate::sink::csv::{row_identity, summary_header};
@@ -89,6 +96,91 @@ impl ScanDir {
             record,
         })
     }
+}
+
+/// Make `out` ready for a new run of `command` and take its lock: absent or empty, or
+/// `force` on a directory rotorsweep wrote ([`outputs::is_our_dir`]; then what an earlier
+/// run wrote is removed, nothing else). `out` may not be, contain or lie inside one of
+/// `inputs`. Checked before anything is created; the lock is taken before anything is
+/// deleted.
+pub fn prepare_out_dir(
+    out: &Path,
+    force: bool,
+    command: &str,
+    inputs: &[&Path],
+) -> anyhow::Result<DirLock> {
+    outputs::check_apart(out, inputs)?;
+    let non_empty = match fs::symlink_metadata(out) {
+        Ok(m) if m.file_type().is_symlink() && !out.is_dir() => {
+            return Err(InputError::new(format!(
+                "--out {}: is a link to no directory",
+                out.display()
+            ))
+            .into())
+        }
+        Ok(_) if !out.is_dir() => {
+            return Err(InputError::new(format!(
+                "--out {}: exists and is not a directory",
+                out.display()
+            ))
+            .into())
+        }
+        Ok(_) => has_files(out)?,
+        Err(_) => false,
+    };
+    if non_empty && !force {
+        return Err(InputError::new(format!(
+            "--out {}: directory exists and is not empty (pass --force to overwrite, or \
+             --resume {} to continue an interrupted scan)",
+            out.display(),
+            out.display()
+        ))
+        .into());
+    }
+    if non_empty && !outputs::is_our_dir(out) {
+        return Err(InputError::new(format!(
+            "--out {}: holds files rotorsweep did not write (no {} or scan record); --force \
+             replaces only rotorsweep's own outputs, so choose an empty or new directory",
+            out.display(),
+            LOCK
+        ))
+        .into());
+    }
+    fs::create_dir_all(out).map_err(|e| {
+        InputError::new(format!(
+            "--out {}: cannot create directory: {e}",
+            out.display()
+        ))
+    })?;
+    let lock = DirLock::acquire(out, command)?;
+    // Again under the lock: another run may have filled the directory since the check.
+    if !force && has_files(out)? {
+        return Err(InputError::new(format!(
+            "--out {}: another run wrote into the directory meanwhile (pass --force to \
+             overwrite)",
+            out.display()
+        ))
+        .into());
+    }
+    if force {
+        outputs::clear_ours(out)?;
+    }
+    // Fail now, not after hours of integration, if the directory is not writable.
+    let probe = out.join(".rotorsweep-write-test");
+    outputs::create_fresh(&probe)
+        .map_err(|e| InputError::new(format!("--out {}: not writable: {e}", out.display())))?;
+    fs::remove_file(&probe).ok();
+    Ok(lock)
+}
+
+/// Does `dir` hold anything besides its lock file?
+fn has_files(dir: &Path) -> anyhow::Result<bool> {
+    for e in fs::read_dir(dir).with_context(|| format!("reading --out {}", dir.display()))? {
+        if e?.file_name() != LOCK {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 /// `scan.json`, bounded and parsed; it must be a record of ours.

@@ -12,7 +12,8 @@ use rotorsweep::engine::Engine;
 use rotorsweep::model::State;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::Plan;
-use rotorsweep::scan::{prepare_out_dir, run_scan, ScanOptions, ScanOutcome};
+use rotorsweep::scan::{run_scan, ScanOptions, ScanOutcome};
+use rotorsweep::scandir::prepare_out_dir;
 use rotorsweep::sink::mcap::read_batches;
 
 /// A plan of 512 points (several CPU tiles), with diverging points among them.

@@ -10,7 +10,7 @@ use rotorsweep::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::integrate::rk4::steps_per_period;
 use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{check_initial, parse_initial, Numerics, Plan};
-use rotorsweep::{engine, scan, InputError};
+use rotorsweep::{engine, InputError};
 
 use crate::cli::settings::{PeriodSettings, DEFAULT_INITIAL};
 use crate::cli::InspectArgs;
@@ -53,7 +53,7 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
     };
     check_series_memory(&t.params, &t.numerics)?;
     let inputs: Vec<&std::path::Path> = a.dir.iter().map(|d| d.as_path()).collect();
-    let _lock = scan::prepare_out_dir(&a.out, a.force, "inspect", &inputs)?;
+    let _lock = rotorsweep::scandir::prepare_out_dir(&a.out, a.force, "inspect", &inputs)?;
     let f32 = t.cell.as_ref().is_some_and(|c| c.f32);
     let mut ins = match f32 {
         true => inspect::inspect_point::<f32>(&t.params, t.start, &t.numerics),

@@ -85,7 +85,12 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             .tile
             .unwrap_or_else(|| scanning::default_tile_chains(&plan, engine.as_ref()));
         scanning::check_tile_memory(&plan, shard, lanes)?;
-        Some(scanning::prepare_out_dir(&dir, a.force, "scan", &[])?)
+        Some(rotorsweep::scandir::prepare_out_dir(
+            &dir,
+            a.force,
+            "scan",
+            &[],
+        )?)
     };
     announce(&plan, shard, engine.info(), resume);
     let opts = options(&a, shard, resume)?;
