@@ -25,7 +25,7 @@ fn engines(c: &mut Criterion) {
     let plan = workload(points, periods, 1);
     let n = plan.n_points();
     let lane_steps: u64 = {
-        let runs = ScalarEngine.run(&plan, 0..n).unwrap();
+        let runs = ScalarEngine::default().run(&plan, 0..n).unwrap();
         runs.iter()
             .enumerate()
             .map(|(i, r)| rotorsweep::engine::run::lane_steps(&plan, i as u64, r))
@@ -35,7 +35,7 @@ fn engines(c: &mut Criterion) {
     g.sample_size(10);
     g.throughput(Throughput::Elements(lane_steps));
     g.bench_function("cpu-scalar", |b| {
-        b.iter(|| ScalarEngine.run(&plan, 0..n).unwrap())
+        b.iter(|| ScalarEngine::default().run(&plan, 0..n).unwrap())
     });
     g.bench_function("cpu", |b| {
         b.iter(|| CpuEngine::<f64>::new().run(&plan, 0..n).unwrap())

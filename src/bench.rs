@@ -326,7 +326,7 @@ pub fn run(
         rows.push(run_in(&mut CpuEngine::<f64>::new())?);
         rows.push(run_in(&mut CpuEngine::<f32>::new())?);
         if t == threads {
-            rows.push(run_in(&mut ScalarEngine)?);
+            rows.push(run_in(&mut ScalarEngine::default())?);
         }
     }
     if !skip_rk45 {
@@ -334,7 +334,7 @@ pub fn run(
         let s = plan.n_starts();
         let sub = ((n / 16).div_ceil(s) * s).clamp(s, n);
         rows.push(time_engine(
-            &mut Rk45Engine,
+            &mut Rk45Engine::default(),
             &plan,
             sub,
             &format!("{cpu_name}, {threads} threads"),

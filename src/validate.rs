@@ -118,7 +118,8 @@ pub fn confirmed_by_reference(plan: &Plan, index: u64, run: &PointRun, max_dista
     // Long enough for the f32-to-f64 offset (~1e-6) to decay on a stable orbit.
     p.numerics.transient = 200;
     let params = plan.point_params(index);
-    let (r, _) = crate::engine::rk45::run_point_rk45(&p, &params, run.final_state);
+    let (r, _) =
+        crate::engine::rk45::run_point_rk45(&p, &params, run.final_state, &Default::default());
     let rc = run_class(&r, &p.numerics);
     match (class, rc) {
         (Class::Periodic(a), Class::Periodic(b)) if a == b => {
@@ -240,7 +241,7 @@ pub fn validate(plan: &Plan, engine: &mut dyn Engine, t: Thresholds) -> anyhow::
     let runs = engine.run(&thin, 0..n)?;
     let engine_s = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
-    let reference = Rk45Engine.run(&thin, 0..n)?;
+    let reference = Rk45Engine::default().run(&thin, 0..n)?;
     let reference_s = t1.elapsed().as_secs_f64();
     let comparison = compare(&thin, 0, &runs, &reference);
     let allowed = t

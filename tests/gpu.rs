@@ -50,7 +50,9 @@ fn gpu_matches_cpu_f32_twin_over_50_periods() {
         plan.params = params;
         plan.numerics.transient = 999;
         plan.numerics.record = 2;
-        plan.initial = run_point_rk45(&plan, &params, plan.initial).0.final_state;
+        plan.initial = run_point_rk45(&plan, &params, plan.initial, &Default::default())
+            .0
+            .final_state;
         plan.numerics.transient = 0;
         plan.numerics.record = 50;
         let a = gpu.run(&plan, 0..1).unwrap();
@@ -333,7 +335,7 @@ fn gpu_agrees_with_rk45_on_a_32x32_map() {
     plan.validate().unwrap();
     let n = plan.n_points();
     let a = gpu.run(&plan, 0..n).unwrap();
-    let r = Rk45Engine.run(&plan, 0..n).unwrap();
+    let r = Rk45Engine::default().run(&plan, 0..n).unwrap();
     let c = compare(&plan, 0, &a, &r);
     let allowed = (c.distances.len() as f64 * 0.02).ceil() as u64;
     eprintln!(

@@ -240,3 +240,62 @@ fn overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume() {
         assert!(!dir.exists(), "validated before creating {}", dir.display());
     }
 }
+
+/// Every CPU engine answers a signal within a period, not a point: two points of a transient
+/// that would take hours (`cpu` and `cpu-f32` lane groups, `cpu-scalar`, `rk45`, and the
+/// tangent path of `--lyapunov`) stop within 5 s of SIGINT, with exit 130 and a notice
+/// printed at once.
+#[test]
+fn sigint_stops_every_cpu_engine_within_seconds_even_mid_point() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    for (engine, extra) in [
+        ("cpu", &[][..]),
+        ("cpu-f32", &[][..]),
+        ("cpu-scalar", &[][..]),
+        ("rk45", &[][..]),
+        ("cpu", &["--lyapunov"][..]),
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut child = Command::new(common::BIN)
+            .args([
+                "scan",
+                "--axis",
+                "k=1:2:2",
+                "--transient",
+                "100000000",
+                "--no-hits",
+            ])
+            .arg("--no-early-exit")
+            .args(["--no-plots", "--quiet", "--engine", engine])
+            .args(extra)
+            .arg("--out")
+            .arg(tmp.path().join("o"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "{engine}: finished early"
+        );
+        let t0 = Instant::now();
+        let kill = Command::new("kill")
+            .args(["-INT", &child.id().to_string()])
+            .status();
+        assert!(kill.unwrap().success());
+        let out = child.wait_with_output().unwrap();
+        let took = t0.elapsed();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(130), "{engine} {extra:?}: {err}");
+        assert!(
+            took < Duration::from_secs(5),
+            "{engine} {extra:?}: stopped after {took:?}"
+        );
+        assert!(
+            err.contains("notice: stopping"),
+            "{engine}: no notice: {err}"
+        );
+        eprintln!("{engine} {extra:?}: stopped {took:?} after SIGINT");
+    }
+}

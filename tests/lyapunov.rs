@@ -78,7 +78,7 @@ fn cpu_and_rk45_exponents_agree() {
     p.numerics.lyapunov = true;
     p.numerics.transient = 300;
     let a = CpuEngine::<f64>::new().run(&p, 0..5).unwrap();
-    let b = Rk45Engine.run(&p, 0..5).unwrap();
+    let b = Rk45Engine::default().run(&p, 0..5).unwrap();
     for (i, (x, y)) in a.iter().zip(&b).enumerate() {
         let (lx, ly) = (x.lyapunov.unwrap(), y.lyapunov.unwrap());
         let (cx, cy) = (run_class(x, &p.numerics), run_class(y, &p.numerics));

@@ -14,7 +14,9 @@ fn on_attractor(plan: &Plan, params: &Params) -> [f64; 8] {
     let mut p = plan.clone();
     p.numerics.transient = 998;
     p.numerics.record = 2;
-    run_point_rk45(&p, params, plan.initial).0.final_state
+    run_point_rk45(&p, params, plan.initial, &Default::default())
+        .0
+        .final_state
 }
 
 /// Largest RK4-vs-DOPRI section difference over 64 periods from a state on the attractor.
@@ -29,7 +31,7 @@ fn rk4_vs_dopri(omega: f64, mu: f64, k: f64, max_step: f64) -> f64 {
     let s0 = on_attractor(&plan, &params);
     plan.numerics.transient = 0;
     plan.numerics.record = 64;
-    let (reference, stats) = run_point_rk45(&plan, &params, s0);
+    let (reference, stats) = run_point_rk45(&plan, &params, s0, &Default::default());
     assert_eq!(
         run_class(&reference, &plan.numerics),
         Class::Periodic(1),
@@ -37,7 +39,7 @@ fn rk4_vs_dopri(omega: f64, mu: f64, k: f64, max_step: f64) -> f64 {
     );
     assert!(stats.rejected < stats.accepted / 5, "{stats:?}");
     plan.numerics.max_step = max_step;
-    let rk4 = run_point::<f64>(&plan, &params, s0);
+    let rk4 = run_point::<f64>(&plan, &params, s0, &Default::default());
     common::max_position_diff(&rk4.hits, &reference.hits)
 }
 
@@ -133,7 +135,8 @@ fn continuation_carries_the_state() {
     // Later points start from the previous point's final state, not from the initial one.
     for i in 1..3 {
         let params = plan.point_params(i as u64);
-        let from_prev = run_point::<f64>(&plan, &params, cont[i - 1].final_state);
+        let from_prev =
+            run_point::<f64>(&plan, &params, cont[i - 1].final_state, &Default::default());
         assert_eq!(
             cont[i],
             from_prev,
@@ -180,7 +183,7 @@ fn simd_engines_match_scalar_bit_for_bit() {
         plan.start = start;
         let n = plan.n_points();
         let a = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
-        let b = ScalarEngine.run(&plan, 0..n).unwrap();
+        let b = ScalarEngine::default().run(&plan, 0..n).unwrap();
         assert!(
             a.iter().any(|r| r.diverged_at.is_some()) && a.iter().any(|r| r.diverged_at.is_none())
         );
@@ -214,7 +217,7 @@ fn simd_lane_queues_refill_and_match_scalar_bit_for_bit() {
     plan.numerics.max_period = 4;
     let n = plan.n_points();
     let a = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
-    let b = ScalarEngine.run(&plan, 0..n).unwrap();
+    let b = ScalarEngine::default().run(&plan, 0..n).unwrap();
     let diverged = a.iter().filter(|r| r.diverged_at.is_some()).count();
     let settled = a.iter().filter(|r| r.settled_at.is_some()).count();
     let full = a.len() - diverged - settled;

@@ -66,7 +66,9 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
             lyapunov: true,
             ..t.numerics
         };
-        ins.lyapunov = Some(engine::cpu::run_point_tangent(&lp, &t.params, t.start).lyapunov);
+        let stop = engine::Stop::default();
+        ins.lyapunov =
+            Some(engine::cpu::run_point_tangent(&lp, &t.params, t.start, &stop).lyapunov);
     }
     let opts = OutputOptions {
         timeseries: a.timeseries,

@@ -286,28 +286,27 @@ fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
 }
 
 /// SIGINT/SIGTERM set the returned flag (the engines give up the tile in flight within a
-/// period, and the scan stops keeping every finished tile), and a notice says so at once,
-/// from a watcher thread (printing in a signal handler is not safe); a second signal while
-/// the first is pending exits at once (the directory stays resumable: only durable tiles
-/// are in the manifest).
+/// period, and the scan stops keeping every finished tile), and the first one says so at
+/// once, from the handler itself with one `write(2)` (async-signal-safe, unlike any
+/// formatting); a second signal while the first is pending exits at once (the directory
+/// stays resumable: only durable tiles are in the manifest).
 fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
+    const NOTICE: &[u8] = b"rotorsweep: notice: stopping: the tile in flight is given up, every \
+finished tile is kept (a second signal stops at once; the directory stays resumable)\n";
+    static SAID: AtomicBool = AtomicBool::new(false);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&stop))?;
         signal_hook::flag::register(sig, Arc::clone(&stop))?;
+        // SAFETY: the action only swaps an atomic and calls write(2), both async-signal-safe.
+        unsafe {
+            signal_hook::low_level::register(sig, || {
+                if !SAID.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                    libc::write(2, NOTICE.as_ptr().cast(), NOTICE.len());
+                }
+            })?;
+        }
     }
-    let seen = Arc::clone(&stop);
-    std::thread::Builder::new()
-        .name("stop-notice".into())
-        .spawn(move || {
-            while !seen.load(std::sync::atomic::Ordering::SeqCst) {
-                std::thread::sleep(std::time::Duration::from_millis(50));
-            }
-            rotorsweep::notice(
-                "stopping: the tile in flight is given up, every finished tile is kept (a \
-                 second signal stops at once; the directory stays resumable)",
-            );
-        })?;
     Ok(stop)
 }
 

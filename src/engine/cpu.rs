@@ -15,7 +15,7 @@ use rayon::prelude::*;
 
 use super::run::{
     drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, PositionJob,
-    StepObserver,
+    StepObserver, Stoppable,
 };
 use super::simd::{run_group, LaneFloat, PointQueue};
 use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
@@ -167,29 +167,39 @@ pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRu
         c,
         positions,
         plan.chain_initial(c),
-        |params, start| scalar_point::<T>(plan, params, start),
+        |params, start| scalar_point::<T>(plan, params, start, &Stop::default()),
     )
 }
 
 /// One point with the tangent equations ([`TangentRk4`]).
-pub fn run_point_tangent(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
-    let mut t = TangentRk4::new(params, plan.numerics.max_step, start);
-    drive_one(&plan.numerics, &mut t)
+pub fn run_point_tangent(plan: &Plan, params: &Params, start: State<f64>, stop: &Stop) -> PointRun {
+    let t = TangentRk4::new(params, plan.numerics.max_step, start);
+    drive_one(&plan.numerics, &mut Stoppable::new(t, stop))
 }
 
 /// One point with plain RK4 in precision `T` ([`ScalarRk4`]).
-pub fn run_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
-    let mut s = ScalarRk4::<T>::new(params, plan.numerics.max_step, start);
-    drive_one(&plan.numerics, &mut s)
+pub fn run_point<T: Float + Real>(
+    plan: &Plan,
+    params: &Params,
+    start: State<f64>,
+    stop: &Stop,
+) -> PointRun {
+    let s = ScalarRk4::<T>::new(params, plan.numerics.max_step, start);
+    drive_one(&plan.numerics, &mut Stoppable::new(s, stop))
 }
 
 /// One point on the scalar path: the tangent run with `--lyapunov` (f64 whatever `T`: its
 /// hits are the f64 plain run's), else plain RK4 in `T`.
-pub fn scalar_point<T: Float + Real>(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
+pub fn scalar_point<T: Float + Real>(
+    plan: &Plan,
+    params: &Params,
+    start: State<f64>,
+    stop: &Stop,
+) -> PointRun {
     if plan.numerics.lyapunov {
-        run_point_tangent(plan, params, start)
+        run_point_tangent(plan, params, start, stop)
     } else {
-        run_point::<T>(plan, params, start)
+        run_point::<T>(plan, params, start, stop)
     }
 }
 
@@ -285,7 +295,7 @@ fn run_queue<T: LaneFloat, const L: usize>(
         std::iter::from_fn(|| queue.claim())
             .map(|i| {
                 let j = queue.job(i);
-                (i, scalar_point::<T>(plan, &j.params, j.start))
+                (i, scalar_point::<T>(plan, &j.params, j.start, queue.stop()))
             })
             .collect()
     } else {
@@ -330,7 +340,9 @@ simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 6.2e7);
 /// The straightforward engine: one point at a time per thread, scalar f64 (`cpu-scalar`).
 /// The baseline the SIMD engines are measured against, and their bit-for-bit reference.
 #[derive(Debug, Default)]
-pub struct ScalarEngine;
+pub struct ScalarEngine {
+    pub stop: Stop,
+}
 
 impl PointEngine for ScalarEngine {
     const NAME: &'static str = "cpu-scalar";
@@ -339,6 +351,9 @@ impl PointEngine for ScalarEngine {
     // (`results/bench/2026-12-17T0636Z.md`).
     const RATE_PER_THREAD: f64 = 5.3e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
-        scalar_point::<f64>(plan, params, start)
+        scalar_point::<f64>(plan, params, start, &self.stop)
+    }
+    fn stop(&mut self) -> &mut Stop {
+        &mut self.stop
     }
 }

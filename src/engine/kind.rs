@@ -137,8 +137,8 @@ pub fn make_engine_for(
     Ok(match kind {
         EngineKind::Cpu => Box::new(cpu::CpuEngine::<f64>::new()),
         EngineKind::CpuF32 => Box::new(cpu::CpuEngine::<f32>::new()),
-        EngineKind::CpuScalar => Box::new(cpu::ScalarEngine),
-        EngineKind::Rk45 => Box::new(rk45::Rk45Engine),
+        EngineKind::CpuScalar => Box::new(cpu::ScalarEngine::default()),
+        EngineKind::Rk45 => Box::new(rk45::Rk45Engine::default()),
         EngineKind::Gpu => Box::new(
             gpu::GpuEngine::open(adapter)
                 .map_err(|e| crate::InputError::new(format!("--engine gpu: {e}")))?,

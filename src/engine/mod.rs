@@ -133,8 +133,11 @@ pub trait PointEngine: Sync {
     const CHAINS_PER_THREAD: u64;
     /// Lane-steps per second per thread (see [`Engine::rate_hint`]).
     const RATE_PER_THREAD: f64;
-    /// Integrate one point from `start`.
+    /// Integrate one point from `start`, giving it up between periods once a stop is
+    /// requested ([`run::Stoppable`]).
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun;
+    /// The engine's stop request.
+    fn stop(&mut self) -> &mut Stop;
 }
 
 impl<E: PointEngine> Engine for E {
@@ -147,11 +150,16 @@ impl<E: PointEngine> Engine for E {
     fn preferred_lanes(&self) -> u64 {
         rayon::current_num_threads() as u64 * E::CHAINS_PER_THREAD
     }
+    fn set_stop(&mut self, stop: Stop) {
+        *PointEngine::stop(self) = stop;
+    }
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
         let this = &*self;
-        Ok(run::par_chains(tile, starts, |c, positions, start| {
+        let runs = run::par_chains(tile, starts, |c, positions, start| {
             run::run_chain_with(plan, c, positions, start, |p, s| this.point(plan, p, s))
-        }))
+        });
+        PointEngine::stop(self).check()?;
+        Ok(runs)
     }
 }
 

@@ -6,8 +6,9 @@
 //! controller cannot step over a whole forcing cycle. A point diverges at the first accepted
 //! state with the journal at a pole, or when the integrator gives up (step underflow).
 
-use super::run::{drive_one, PeriodStepper, PointRun, StepObserver};
+use super::run::{drive_one, PeriodStepper, PointRun, StepObserver, Stoppable};
 use super::PointEngine;
+use super::Stop;
 use crate::integrate::dopri5::{Dopri5, Options, Stats};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, State};
@@ -15,7 +16,9 @@ use crate::plan::Plan;
 
 /// Dormand–Prince reference engine.
 #[derive(Debug, Default)]
-pub struct Rk45Engine;
+pub struct Rk45Engine {
+    pub stop: Stop,
+}
 
 /// The reference solver for one point: the plan's tolerances, steps of at most `T / 16`.
 fn solver<const N: usize>(plan: &Plan, period: f64) -> Dopri5<N> {
@@ -120,18 +123,26 @@ impl<const N: usize> PeriodStepper for Rk45Point<N> {
 
 /// One point with Dormand–Prince on the state and its tangent: the largest Lyapunov exponent
 /// as in the fixed-step engines.
-pub fn run_point_rk45_tangent(plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
-    drive_one(
-        &plan.numerics,
-        &mut Rk45Point::<16>::new(plan, params, start),
-    )
+pub fn run_point_rk45_tangent(
+    plan: &Plan,
+    params: &Params,
+    start: State<f64>,
+    stop: &Stop,
+) -> PointRun {
+    let p = Rk45Point::<16>::new(plan, params, start);
+    drive_one(&plan.numerics, &mut Stoppable::new(p, stop))
 }
 
 /// Integrate one point from `start` with Dormand–Prince; also returns the solver's counters.
-pub fn run_point_rk45(plan: &Plan, params: &Params, start: State<f64>) -> (PointRun, Stats) {
-    let mut p = Rk45Point::<8>::new(plan, params, start);
+pub fn run_point_rk45(
+    plan: &Plan,
+    params: &Params,
+    start: State<f64>,
+    stop: &Stop,
+) -> (PointRun, Stats) {
+    let mut p = Stoppable::new(Rk45Point::<8>::new(plan, params, start), stop);
     let run = drive_one(&plan.numerics, &mut p);
-    (run, p.stats())
+    (run, p.inner().stats())
 }
 
 impl PointEngine for Rk45Engine {
@@ -142,9 +153,12 @@ impl PointEngine for Rk45Engine {
     const RATE_PER_THREAD: f64 = 4.0e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         if plan.numerics.lyapunov {
-            run_point_rk45_tangent(plan, params, start)
+            run_point_rk45_tangent(plan, params, start, &self.stop)
         } else {
-            run_point_rk45(plan, params, start).0
+            run_point_rk45(plan, params, start, &self.stop).0
         }
+    }
+    fn stop(&mut self) -> &mut Stop {
+        &mut self.stop
     }
 }

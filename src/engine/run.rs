@@ -68,6 +68,19 @@ pub struct PointRun {
 }
 
 impl PointRun {
+    /// What a driver stopped by a signal hands back for a point it did not finish: no hits,
+    /// its start as its final state. It never reaches an output: every engine checks the
+    /// stop after its tile ([`Stop::check`]) and the scan discards the tile.
+    pub fn stopped(start: State<f64>) -> PointRun {
+        PointRun {
+            hits: Vec::new(),
+            diverged_at: None,
+            final_state: start,
+            lyapunov: None,
+            settled_at: None,
+        }
+    }
+
     /// A run with no hits yet, room for `record`.
     pub fn empty(record: u32) -> Self {
         PointRun {
@@ -294,9 +307,64 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
         .collect()
 }
 
-/// Drive a single point (the scalar steppers) and return its run.
+/// Drive a single point (the scalar steppers) and return its run; a stopped stepper's is
+/// [`PointRun::stopped`].
 pub fn drive_one<S: PeriodStepper>(numerics: &Numerics, stepper: &mut S) -> PointRun {
-    drive(numerics, stepper).pop().expect("one lane").1
+    let start = stepper.state(0);
+    drive(numerics, stepper)
+        .pop()
+        .map_or_else(|| PointRun::stopped(start), |r| r.1)
+}
+
+/// A stepper that [`drive`] gives up between periods once `stop` is set: how the scalar
+/// paths (`cpu-scalar`, `rk45`, tangent points) answer a signal within a period instead of
+/// a whole point. Everything else is the inner stepper's.
+pub struct Stoppable<'a, S> {
+    inner: S,
+    stop: &'a Stop,
+}
+
+impl<'a, S> Stoppable<'a, S> {
+    pub fn new(inner: S, stop: &'a Stop) -> Self {
+        Stoppable { inner, stop }
+    }
+
+    pub fn inner(&self) -> &S {
+        &self.inner
+    }
+}
+
+impl<S: PeriodStepper> PeriodStepper for Stoppable<'_, S> {
+    fn lanes(&self) -> usize {
+        self.inner.lanes()
+    }
+    #[inline(always)]
+    fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
+        self.inner.advance(alive, observer)
+    }
+    fn state(&self, lane: usize) -> State<f64> {
+        self.inner.state(lane)
+    }
+    const F32: bool = S::F32;
+    fn points(&self) -> usize {
+        self.inner.points()
+    }
+    fn first_point(&self, lane: usize) -> usize {
+        self.inner.first_point(lane)
+    }
+    fn refill(&mut self, lane: usize) -> Option<usize> {
+        self.inner.refill(lane)
+    }
+    #[inline(always)]
+    fn end_period(&mut self, recorded: &[bool]) {
+        self.inner.end_period(recorded)
+    }
+    fn exponent(&self, lane: usize) -> Option<f64> {
+        self.inner.exponent(lane)
+    }
+    fn stopped(&self) -> bool {
+        self.stop.is_set() || self.inner.stopped()
+    }
 }
 
 /// Fixed-step RK4 lane-steps of point `index`'s run: its integrated periods times N (for

@@ -141,6 +141,11 @@ impl<'a> PointQueue<'a> {
         }
     }
 
+    /// The stop request the queue's lanes answer.
+    pub fn stop(&self) -> &Stop {
+        self.stop
+    }
+
     /// Points in the queue, claimed or not.
     pub fn len(&self) -> usize {
         self.jobs.len()
