@@ -102,4 +102,20 @@ assert all(np.array_equal(x, y) for x, y in zip(a, b)), "merged hits differ"
 print(f"slurm: merged hits equal the one-process scan's ({len(a[0])} hits, bit for bit)")
 PY
 echo "slurm: 3 shards with one requeued mid-run, merged summary.csv identical to one process"
+
+# The usual habit after a partial failure: submit the whole array (and its merge) again. Every
+# step is idempotent: a complete shard's task exits 0 with a notice, so the merge's afterok
+# fires, and the merge replaces its own earlier output.
+cp "$OUT/merged/summary.csv" "$work/merged-first.csv"
+again=$(bash docs/slurm/scan-array.sh)
+merge2=$(echo "$again" | awk '/^merge job/ {print $3}')
+for _ in $(seq 600); do
+  state=$(scontrol show job "$merge2" 2>/dev/null | grep -o 'JobState=[A-Z_]*' | cut -d= -f2 || true)
+  case "$state" in COMPLETED) break ;; FAILED|CANCELLED|TIMEOUT|NODE_FAIL|DEPENDENCY*) echo "re-submitted merge job $state"; cat "$OUT"/logs/*.log; exit 1 ;; esac
+  sleep 1
+done
+[ "$state" = COMPLETED ] || { echo "re-submitted merge did not finish: $state"; cat "$OUT"/logs/*.log; exit 1; }
+grep -q "already complete" "$OUT"/logs/*.log || { echo "no task said its shard was complete"; exit 1; }
+cmp "$work/merged-first.csv" "$OUT/merged/summary.csv"
+echo "slurm: the whole array re-submitted after it finished: every task exits 0, the merge replaces its own output"
 scancel "$array" "$merge" 2>/dev/null || true

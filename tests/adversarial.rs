@@ -993,26 +993,7 @@ struct Fixtures {
     shards: PathBuf,
 }
 
-const PLAN: &[&str] = &[
-    "--axis",
-    "k=0:2:6",
-    "--axis",
-    "mu=0.1:0.2:2",
-    "--set",
-    "omega=0.9",
-    "--transient",
-    "30",
-    "--record",
-    "8",
-    "--max-period",
-    "4",
-    "--engine",
-    "cpu",
-    "--tile",
-    "4",
-    "--quiet",
-    "--no-plots",
-];
+use common::SMALL_PLAN as PLAN;
 
 fn fixtures() -> &'static Fixtures {
     static F: OnceLock<Fixtures> = OnceLock::new();

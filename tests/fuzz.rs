@@ -27,27 +27,8 @@ fn seed() -> &'static (tempfile::TempDir, PathBuf) {
         let root = tempfile::tempdir().unwrap();
         let dir = root.path().join("scan");
         let o = Command::new(common::BIN)
-            .args([
-                "scan",
-                "--axis",
-                "k=0:2:6",
-                "--axis",
-                "mu=0.1:0.2:2",
-                "--set",
-                "omega=0.9",
-                "--transient",
-                "30",
-                "--record",
-                "8",
-                "--max-period",
-                "4",
-                "--engine",
-                "cpu",
-                "--tile",
-                "4",
-                "--quiet",
-                "--no-plots",
-            ])
+            .arg("scan")
+            .args(common::SMALL_PLAN)
             .arg("--out")
             .arg(&dir)
             .output()

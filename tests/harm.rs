@@ -15,26 +15,7 @@ use std::sync::OnceLock;
 mod common;
 
 /// A plan small enough to scan in a second: 6 x 2 points, 3 tiles.
-const PLAN: &[&str] = &[
-    "--axis",
-    "k=0:2:6",
-    "--axis",
-    "mu=0.1:0.2:2",
-    "--set",
-    "omega=0.9",
-    "--transient",
-    "30",
-    "--record",
-    "8",
-    "--max-period",
-    "4",
-    "--engine",
-    "cpu",
-    "--tile",
-    "4",
-    "--quiet",
-    "--no-plots",
-];
+use common::SMALL_PLAN as PLAN;
 
 struct Fixtures {
     _root: tempfile::TempDir,
@@ -518,6 +499,39 @@ fn cases() -> Vec<Case> {
             &["plot", "{w}/scan", "--stability-class", "P1"],
             2,
             "only for a multi-start scan",
+        ),
+        c(
+            "inspect --direction backward on a one-way scan",
+            none,
+            &[
+                "inspect",
+                "{w}/scan",
+                "--point",
+                "1",
+                "--direction",
+                "backward",
+                "--out",
+                "{w}/i",
+            ],
+            2,
+            "only a --continuation both scan has a backward run",
+        ),
+        c(
+            "--range with --points",
+            |w| std::fs::write(w.join("pts.csv"), "omega,k\n1,2\n").unwrap(),
+            &[
+                "scan",
+                "--points",
+                "{w}/pts.csv",
+                "--range",
+                "mu=0:1",
+                "--engine",
+                "cpu",
+                "--out",
+                "{w}/o",
+            ],
+            2,
+            "a --points file gives its points",
         ),
         // Readers refuse what is not one whole finished scan.
         c(

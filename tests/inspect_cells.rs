@@ -188,3 +188,51 @@ fn inspect_cell_flags_are_checked() {
         assert!(!out.exists(), "{args:?} created the output directory");
     }
 }
+
+/// `inspect --direction` reruns either sweep of a `--continuation both` scan from the state
+/// that run started from: every cell of both sweeps (over the hysteresis window K 2.5..4.9,
+/// where the sweeps end on different branches) reruns to the class its own row gives.
+#[test]
+fn inspect_reruns_either_sweep_of_a_both_way_scan() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("both");
+    common::rotorsweep_ok(&[
+        "scan",
+        "--axis",
+        "k=2.5:4.9:7",
+        "--set",
+        "omega=0.75",
+        "--set",
+        "mu=0.2",
+        "--continuation",
+        "both",
+        "--transient",
+        "200",
+        "--record",
+        "40",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--no-plots",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    for dir in ["forward", "backward"] {
+        for p in 0..7 {
+            let out = tmp.path().join(format!("i-{dir}-{p}"));
+            let o = common::rotorsweep_ok(&[
+                "inspect",
+                d.to_str().unwrap(),
+                "--point",
+                &p.to_string(),
+                "--direction",
+                dir,
+                "--out",
+                out.to_str().unwrap(),
+            ]);
+            let text = String::from_utf8_lossy(&o.stdout);
+            assert!(text.contains(&format!("{dir} sweep")), "{text}");
+            assert!(text.contains("(same)"), "{dir} point {p}: {text}");
+        }
+    }
+}

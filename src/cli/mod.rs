@@ -181,6 +181,9 @@ pub struct InspectArgs {
     /// With DIR: the cell nearest to these axis values, e.g. omega=2.31,k=1.2.
     #[arg(long, value_name = "NAME=V,...", requires = "dir")]
     pub at: Option<String>,
+    /// With DIR of a `--continuation both` scan: which sweep's run of the cell to rerun.
+    #[arg(long, value_parser = ["forward", "backward"], default_value = "forward", requires = "dir")]
+    pub direction: String,
     /// Parameter values NAME=VALUE (repeatable); seed values otherwise.
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub sets: Vec<String>,

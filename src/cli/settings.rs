@@ -330,6 +330,12 @@ impl RunSettings {
                 );
                 return Err(InputError::new(m).into());
             }
+            if let Some(r) = self.range.first() {
+                let m = format!(
+                    "--range {r}: a --points file gives its points; --range bounds a --sample"
+                );
+                return Err(InputError::new(m).into());
+            }
             return Ok(Some(PointSet::read_csv(path)?));
         }
         let ranges: Vec<SampleRange> = self

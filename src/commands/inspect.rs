@@ -143,7 +143,7 @@ fn of_cell(a: &InspectArgs, dir: &Path) -> anyhow::Result<Target> {
             .into())
         }
     };
-    let cell = locate(dir, &select)?;
+    let cell = locate(dir, &select, a.direction == "backward")?;
     Ok(Target {
         params: cell.params,
         start: cell.start,

@@ -41,8 +41,9 @@ pub struct Cell {
     pub origin: String,
 }
 
-/// Find `select` in scan directory `dir`.
-pub fn locate(dir: &Path, select: &Select) -> anyhow::Result<Cell> {
+/// Find `select` in scan directory `dir`: its forward run, or with `backward` its run of the
+/// backward sweep of a `--continuation both` scan.
+pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cell> {
     let plan = crate::scandir::ScanDir::open(dir, "inspect", crate::scandir::Scope::Whole)?.plan;
     let point = match select {
         Select::Point(p) if *p < plan.n_points() => *p,
@@ -56,12 +57,27 @@ pub fn locate(dir: &Path, select: &Select) -> anyhow::Result<Cell> {
         }
         Select::At(values) => nearest(&plan, values)?,
     };
-    let run = forward_run(&plan, point);
+    if backward && plan.start != StartMode::Both {
+        return Err(InputError::new(format!(
+            "--direction backward: {} swept one way ({} starts); only a --continuation \
+             both scan has a backward run",
+            dir.display(),
+            match plan.start {
+                StartMode::Fresh => "fresh",
+                _ => "continuation",
+            }
+        ))
+        .into());
+    }
+    let run = match backward {
+        true => backward_run(&plan, point),
+        false => forward_run(&plan, point),
+    };
     let start = match plan.start {
         StartMode::Fresh => plan.chain_initial(run / plan.chain_len()),
         _ => start_from_hits(dir, run)?,
     };
-    let code = map_code(dir, point)?;
+    let code = map_code(dir, point, backward)?;
     let f32 = scan_precision(dir)? == "f32";
     let coords: Vec<String> = plan
         .axes
@@ -75,6 +91,13 @@ pub fn locate(dir: &Path, select: &Select) -> anyhow::Result<Cell> {
     }
     if plan.multi_start() {
         origin += &format!(", start 0 of {}", plan.n_starts());
+    }
+    if plan.start == StartMode::Both {
+        origin += if backward {
+            ", backward sweep"
+        } else {
+            ", forward sweep"
+        };
     }
     Ok(Cell {
         point,
@@ -98,6 +121,14 @@ fn forward_run(plan: &Plan, point: u64) -> u64 {
             plan.run_of((point / n0) * s, (point % n0) as u32)
         }
     }
+}
+
+/// The run index of a point's run on the backward sweep (positions `n0..2 n0` of its chain
+/// run the first axis back down, [`Plan::run_point`]).
+fn backward_run(plan: &Plan, point: u64) -> u64 {
+    let (s, n0) = (plan.n_starts(), plan.axes[0].count as u64);
+    let i0 = point % n0;
+    plan.run_of((point / n0) * s, (2 * n0 - 1 - i0) as u32)
 }
 
 /// The grid point nearest to `values` (in each axis's own scale: log axes by ratio).
@@ -195,11 +226,13 @@ fn start_from_hits(dir: &Path, run: u64) -> anyhow::Result<State<f64>> {
     }
 }
 
-/// The period code of a point's first (forward) row in `summary.csv`.
-fn map_code(dir: &Path, point: u64) -> anyhow::Result<i32> {
+/// The period code of a point's forward row in `summary.csv` (its first), or of its
+/// backward row (its second, under `--continuation both`).
+fn map_code(dir: &Path, point: u64, backward: bool) -> anyhow::Result<i32> {
     let rows = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
     rows.iter()
-        .find(|(p, _)| *p == point)
+        .filter(|(p, _)| *p == point)
+        .nth(backward as usize)
         .map(|r| r.1)
         .ok_or_else(|| anyhow::anyhow!("summary.csv has no row of point {point}"))
 }

@@ -65,6 +65,29 @@ pub fn max_position_diff(a: &[[f64; 8]], b: &[[f64; 8]]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A plan small enough to scan in a second, with every output a reader checks: 6 x 2
+/// points in 3 tiles, hits recorded (the adversarial, harm and fuzz fixtures).
+pub const SMALL_PLAN: &[&str] = &[
+    "--axis",
+    "k=0:2:6",
+    "--axis",
+    "mu=0.1:0.2:2",
+    "--set",
+    "omega=0.9",
+    "--transient",
+    "30",
+    "--record",
+    "8",
+    "--max-period",
+    "4",
+    "--engine",
+    "cpu",
+    "--tile",
+    "4",
+    "--quiet",
+    "--no-plots",
+];
+
 /// The `rotorsweep` binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_rotorsweep");
 
