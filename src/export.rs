@@ -102,17 +102,11 @@ impl OutKind {
     /// Is the existing `out` an output of this kind (so `--force` may replace it)?
     fn holds(self, out: &Path) -> bool {
         let meta = std::fs::symlink_metadata(out);
-        let head = || -> Vec<u8> {
-            use std::io::Read;
-            let mut b = Vec::new();
-            let _ = std::fs::File::open(out).map(|f| f.take(8).read_to_end(&mut b));
-            b
-        };
         match self {
             OutKind::Zarr => meta.is_ok_and(|m| m.is_dir()) && crate::outputs::is_our_zarr(out),
             OutKind::NetCdf => {
-                meta.is_ok_and(|m| m.is_file())
-                    && (head().starts_with(b"\x89HDF\r\n\x1a\n") || head().starts_with(b"CDF"))
+                let magic = crate::outputs::starts_with_magic;
+                magic(out, b"\x89HDF\r\n\x1a\n") || magic(out, b"CDF")
             }
             OutKind::HitsParquet => meta.is_ok_and(|m| m.is_file()) && is_hits_parquet(out),
         }
@@ -152,8 +146,8 @@ pub fn check_out(
     crate::outputs::check_apart(out, &refs)?;
     let meta = std::fs::symlink_metadata(out);
     if meta.as_ref().is_ok_and(|m| m.file_type().is_symlink()) {
-        return Err(crate::InputError::new(format!(
-            "--out {}: is a symbolic link; rotorsweep never writes through a link (remove it)",
+        return Err(crate::outputs::link_refused(format_args!(
+            "--out {}",
             out.display()
         )));
     }

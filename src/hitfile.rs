@@ -115,15 +115,7 @@ pub fn recover_into(input: &Path, bytes: &[u8], out: &Path, force: bool) -> anyh
             .into());
         }
         // --force replaces an MCAP file only, never another kind of output.
-        let head = std::fs::File::open(out).and_then(|f| {
-            use std::io::Read;
-            let mut b = Vec::new();
-            f.take(MCAP_MAGIC.len() as u64)
-                .read_to_end(&mut b)
-                .map(|_| b)
-        });
-        let is_file = std::fs::symlink_metadata(out).is_ok_and(|m| m.is_file());
-        if !is_file || head.ok().as_deref() != Some(MCAP_MAGIC) {
+        if !crate::outputs::starts_with_magic(out, MCAP_MAGIC) {
             return Err(crate::InputError::new(format!(
                 "--recover {}: exists and is not an MCAP file; --force replaces only a hits \
                  file",

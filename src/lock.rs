@@ -70,10 +70,7 @@ impl DirLock {
             .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
             .open(&path)
             .map_err(|e| match e.raw_os_error() {
-                Some(libc::ELOOP) => InputError::new(format!(
-                    "{}: is a symbolic link; rotorsweep never writes through a link (remove it)",
-                    path.display()
-                )),
+                Some(libc::ELOOP) => crate::outputs::link_refused(path.display()),
                 _ => bad(e),
             })?;
         if !file.metadata().map_err(bad)?.is_file() {

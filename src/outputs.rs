@@ -123,13 +123,30 @@ pub fn create_fresh(path: &Path) -> anyhow::Result<File> {
         })
 }
 
+/// The error for a link found where rotorsweep writes, naming it (`shown` as the path is
+/// to be said, e.g. `--out DIR`).
+pub fn link_refused(shown: impl std::fmt::Display) -> InputError {
+    InputError::new(format!(
+        "{shown}: is a symbolic link; rotorsweep never writes through a link (remove it)"
+    ))
+}
+
+/// Does the regular file `path` start with `magic` (a format's first bytes)?
+pub fn starts_with_magic(path: &Path, magic: &[u8]) -> bool {
+    use std::io::Read as _;
+    let regular = std::fs::symlink_metadata(path).is_ok_and(|m| m.is_file());
+    let mut head = Vec::new();
+    regular
+        && File::open(path)
+            .and_then(|f| f.take(magic.len() as u64).read_to_end(&mut head))
+            .is_ok()
+        && head == magic
+}
+
 /// Refuse a symbolic link or a directory at `path` (nothing there is fine).
 pub fn refuse_link_or_dir(path: &Path) -> Result<(), InputError> {
     match std::fs::symlink_metadata(path) {
-        Ok(m) if m.file_type().is_symlink() => Err(InputError::new(format!(
-            "{}: is a symbolic link; rotorsweep never writes through a link (remove it)",
-            path.display()
-        ))),
+        Ok(m) if m.file_type().is_symlink() => Err(link_refused(path.display())),
         Ok(m) if m.is_dir() => Err(InputError::new(format!(
             "{}: is a directory where rotorsweep writes a file (remove it)",
             path.display()
@@ -142,11 +159,7 @@ pub fn refuse_link_or_dir(path: &Path) -> Result<(), InputError> {
 /// there is refused, so no write goes through it.
 pub fn real_dir(path: &Path) -> anyhow::Result<()> {
     match std::fs::symlink_metadata(path) {
-        Ok(m) if m.file_type().is_symlink() => Err(InputError::new(format!(
-            "{}: is a symbolic link; rotorsweep never writes through a link (remove it)",
-            path.display()
-        ))
-        .into()),
+        Ok(m) if m.file_type().is_symlink() => Err(link_refused(path.display()).into()),
         Ok(m) if m.is_dir() => Ok(()),
         Ok(_) => Err(InputError::new(format!(
             "{}: is a file where rotorsweep needs a directory",
@@ -221,12 +234,10 @@ pub fn refuse_links(dir: &Path) -> Result<(), InputError> {
     for e in entries.flatten() {
         let name = e.file_name();
         let Some(name) = name.to_str() else { continue };
-        let ours = is_ours(name) || name == TILES || name == LOCK || name.starts_with(LOCK);
+        // The lock itself is opened with O_NOFOLLOW by its taker.
+        let ours = is_ours(name) || name == TILES;
         if ours && e.file_type().is_ok_and(|t| t.is_symlink()) {
-            return Err(InputError::new(format!(
-                "{}: is a symbolic link; rotorsweep never writes through a link (remove it)",
-                e.path().display()
-            )));
+            return Err(link_refused(e.path().display()));
         }
     }
     Ok(())
