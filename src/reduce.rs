@@ -174,6 +174,9 @@ struct Kept {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Reduced {
     pub source: String,
+    /// A `--partial` view's "partial: N of M points".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial: Option<String>,
     pub over: Vec<String>,
     pub stat: String,
     pub kept: Vec<String>,
@@ -194,13 +197,21 @@ pub struct Request<'a> {
     pub force: bool,
     /// How its figures look.
     pub look: &'a crate::sink::figure::Look,
+    /// [`Scope::Partial`](crate::scandir::Scope::Partial) reduces one shard's points.
+    pub scope: crate::scandir::Scope,
 }
 
 /// Reduce `dir` as `req` says into `out` (absent or empty, or `force`).
 pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> {
     let (over, stat_text, bins, force) = (req.over, req.stat, req.bins, req.force);
     let stat: Stat = stat_text.parse()?;
-    let plan = crate::scandir::ScanDir::open(dir, "reduce", crate::scandir::Scope::Whole)?.plan;
+    let scan = crate::scandir::ScanDir::open(dir, "reduce", req.scope)?;
+    let partial = scan.coverage.label();
+    let look = &crate::sink::figure::Look {
+        coverage: partial.as_ref().map(|_| scan.coverage.clone()),
+        ..req.look.clone()
+    };
+    let plan = scan.plan;
     let (header, rows) = read_rows(dir)?;
     check_stat(stat, &header, plan.numerics.max_period)?;
     let kept = kept_dims(&plan, over, bins, &rows)?;
@@ -238,17 +249,11 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     let map = match kept.axes.len() {
         2 => {
             let title = format!("{stat_text} over {}", over.join(", "));
-            Some(draw_map(
-                &plan,
-                &kept.axes,
-                &values,
-                (&title, req.look),
-                out,
-            )?)
+            Some(draw_map(&plan, &kept.axes, &values, (&title, look), out)?)
         }
         _ => None,
     };
-    let figures = sample_figures(&plan, &rows, (bins, req.look), out)?;
+    let figures = sample_figures(&plan, &rows, (bins, look), out)?;
     let reduced = Reduced {
         figures,
         source: dir.display().to_string(),
@@ -258,6 +263,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
         cells: groups.len(),
         rows: rows.len(),
         map: map.clone(),
+        partial,
     };
     crate::checkpoint::write_durable(
         &out.join(crate::outputs::REDUCE_JSON),

@@ -10,7 +10,8 @@
 //! - the manifest (fingerprint, layout, version: [`Manifest::read`]) is there and
 //!   finished, or the directory is a complete `reclassify` output;
 //! - `scan.json` is a record of ours whose plan is the manifest's;
-//! - a shard is refused with a pointer to `merge`, unless [`Scope::Shard`] asks for one;
+//! - a shard is refused with a pointer to `merge`, unless [`Scope::Shard`] (merge) or
+//!   [`Scope::Partial`] (`--partial`: a view of its points alone) asks for one;
 //! - the recorded lengths and CRC-32s of the tables and records match
 //!   ([`Manifest::files`]);
 //! - `summary.csv` has the plan's header and exactly the plan's rows in point order, each
@@ -25,7 +26,7 @@ use anyhow::Context as _;
 use crate::checkpoint::{Manifest, RECORDED};
 use crate::lock::{DirLock, LOCK};
 use crate::outputs::{self, RECLASSIFY_JSON, SCAN_JSON, SUMMARY};
-use crate::plan::Plan;
+use crate::plan::{Coverage, Plan};
 use crate::sink::csv::{row_identity, summary_header};
 use crate::InputError;
 
@@ -36,6 +37,9 @@ pub enum Scope {
     Whole,
     /// One finished shard (what `merge` reads): its own rows only.
     Shard,
+    /// A whole scan or one finished shard (`--partial`): the view says which points it
+    /// holds ([`ScanDir::coverage`]).
+    Partial,
 }
 
 /// A verified scan directory.
@@ -47,6 +51,8 @@ pub struct ScanDir {
     pub manifest: Option<Manifest>,
     /// `scan.json`, parsed.
     pub record: serde_json::Value,
+    /// The plan's points its rows hold: all, or a shard's.
+    pub coverage: Coverage,
 }
 
 impl ScanDir {
@@ -85,12 +91,16 @@ impl ScanDir {
             check_manifest(dir, m, &plan, command, scope)?;
         }
         let rows = match (&manifest, scope) {
-            (Some(m), Scope::Shard) => shard_points(m),
+            (Some(m), Scope::Shard | Scope::Partial) => shard_points(m),
             _ => 0..plan.n_points(),
         };
-        check_summary(&dir.join(SUMMARY), &plan, rows)?;
+        check_summary(&dir.join(SUMMARY), &plan, rows.clone())?;
         Ok(ScanDir {
             path: dir.to_path_buf(),
+            coverage: Coverage {
+                points: rows,
+                total: plan.n_points(),
+            },
             plan,
             manifest,
             record,
@@ -216,7 +226,8 @@ fn check_manifest(
     if m.shard.count > 1 && scope == Scope::Whole {
         return Err(InputError::new(format!(
             "{command} {}: shard {} of {} holds {} of the plan's {} points; merge the shards \
-             first (`rotorsweep merge SHARD... --out DIR`)",
+             first (`rotorsweep merge SHARD... --out DIR`), or see this one alone with \
+             `plot`, `view` or `reduce` and --partial",
             dir.display(),
             m.shard.index + 1,
             m.shard.count,

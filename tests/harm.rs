@@ -815,3 +815,84 @@ fn every_reader_refuses_every_damaged_scan() {
         READERS.len()
     );
 }
+
+/// `--partial` reads one shard on purpose: every output says so (stdout, each figure's
+/// pixels via its SVG twin and the PNG's `Comment`, view.html, reduce.json), and a command
+/// without the flag, or one that makes a dataset, still refuses the shard.
+#[test]
+fn a_partial_view_of_a_shard_says_so_in_every_output() {
+    let w = workspace();
+    let shard = w.path().join("shards/shard-0001-of-0002");
+    let s = shard.to_str().unwrap();
+    let red = w.path().join("red");
+    let label = "partial: 6 of 12 points (points 6-11)";
+    let runs: [&[&str]; 3] = [
+        &["plot", s, "--partial"],
+        &["view", s, "--partial"],
+        &[
+            "reduce",
+            s,
+            "--partial",
+            "--over",
+            "mu",
+            "--stat",
+            "fraction:P1",
+            "--out",
+            red.to_str().unwrap(),
+        ],
+    ];
+    for args in runs {
+        let o = Command::new(common::BIN).args(args).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(text.contains(label), "{args:?}: {text}");
+    }
+    let mut figures = 0;
+    for dir in [&shard, &red] {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            let bytes = std::fs::read(&p).unwrap();
+            let has = |needle: &[u8]| bytes.windows(needle.len()).any(|x| x == needle);
+            match p.extension().and_then(|x| x.to_str()) {
+                Some("png") => {
+                    let chunk = [b"tEXtComment\0".as_slice(), label.as_bytes()].concat();
+                    assert!(has(&chunk), "{}: no Comment chunk", p.display());
+                    figures += 1;
+                }
+                Some("svg") | Some("html") => {
+                    assert!(has(label.as_bytes()), "{}", p.display());
+                }
+                _ => {}
+            }
+        }
+    }
+    assert!(figures >= 1, "{figures} figures");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(red.join("reduce.json")).unwrap()).unwrap();
+    assert_eq!(r["partial"], label);
+    for args in [
+        vec!["export", s, "--partial", "--out", "x"],
+        vec!["inspect", s, "--partial", "--point", "6"],
+        vec![
+            "reduce",
+            s,
+            "--over",
+            "mu",
+            "--stat",
+            "fraction:P1",
+            "--out",
+            "y",
+        ],
+    ] {
+        let o = Command::new(common::BIN)
+            .args(&args)
+            .current_dir(w.path())
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+    }
+}

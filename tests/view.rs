@@ -451,3 +451,55 @@ fn hostile_names_inject_nothing_in_a_real_browser() {
         "the listed axis: {words:?}"
     );
 }
+
+#[test]
+fn partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser() {
+    let Some(driver) = browser("partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser")
+    else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("shards");
+    let mut args: Vec<&str> = vec!["scan"];
+    args.extend(common::SMALL_PLAN);
+    args.extend(["--shard", "1/2", "--out", root.to_str().unwrap()]);
+    common::rotorsweep_ok(&args);
+    let shard = root.join("shard-0001-of-0002");
+    let s = shard.to_str().unwrap();
+    let refused = common::rotorsweep(&["view", s]);
+    assert_eq!(refused.status.code(), Some(2));
+    let o = common::rotorsweep_ok(&["view", s, "--partial"]);
+    let label = "partial: 6 of 12 points (points 6-11)";
+    assert!(String::from_utf8_lossy(&o.stdout).contains(label));
+    // Shard 1 of the 6 x 2 grid holds its second row (mu = 0.2): points 6-11.
+    let rows = summary(&shard);
+    let out = drive(
+        &driver,
+        &shard.join("view.html"),
+        &screens("partial"),
+        serde_json::json!({ "hover": [[0, 0], [5, 0], [0, 1], [5, 1]] }),
+    );
+    let shown = out["partial"]
+        .as_str()
+        .expect("the page says it is partial");
+    assert!(shown.starts_with(label), "{shown}");
+    for (h, point) in out["hover"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip([0u64, 5, 6, 11])
+    {
+        assert_eq!(h["point"], point, "{out}");
+        let period = h["rows"]["period"].as_str().unwrap();
+        match point {
+            0..6 => assert_eq!(period, "not in this shard", "{out}"),
+            _ => {
+                let row = rows
+                    .iter()
+                    .find(|r| r["point"] == point.to_string())
+                    .unwrap();
+                assert_eq!(h["period"].to_string(), row["period"], "{out}");
+            }
+        }
+    }
+}

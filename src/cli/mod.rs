@@ -56,6 +56,26 @@ pub struct ViewArgs {
     /// Periods with a colour of their own, as for `plot --classes`.
     #[arg(long, value_name = "LIST")]
     pub classes: Option<String>,
+    #[command(flatten)]
+    pub scope: ScopeArgs,
+}
+
+/// Which directories a reading command accepts (plot, view, reduce).
+#[derive(Debug, Args)]
+pub struct ScopeArgs {
+    /// Accept one finished shard and show its points alone: every output says
+    /// "partial: N of M points", and the other points are left blank.
+    #[arg(long)]
+    pub partial: bool,
+}
+
+impl ScopeArgs {
+    pub fn scope(&self) -> rotorsweep::scandir::Scope {
+        match self.partial {
+            true => rotorsweep::scandir::Scope::Partial,
+            false => rotorsweep::scandir::Scope::Whole,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -240,6 +260,8 @@ pub struct PlotArgs {
     pub stability_class: Option<String>,
     #[command(flatten)]
     pub figure: FigureArgs,
+    #[command(flatten)]
+    pub scope: ScopeArgs,
 }
 
 /// How figures look: size, resolution, which periods get their own colour.
@@ -305,6 +327,8 @@ pub struct ReduceArgs {
     pub bins: u32,
     #[command(flatten)]
     pub figure: FigureArgs,
+    #[command(flatten)]
+    pub scope: ScopeArgs,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,

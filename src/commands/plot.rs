@@ -4,7 +4,7 @@ use std::fmt::Write;
 
 use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
-use rotorsweep::scandir::{ScanDir, Scope};
+use rotorsweep::scandir::ScanDir;
 use rotorsweep::sink::plot::PlotOptions;
 use rotorsweep::InputError;
 
@@ -12,7 +12,7 @@ use crate::cli::settings::parse_class;
 use crate::cli::PlotArgs;
 
 pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
-    let opts = PlotOptions {
+    let mut opts = PlotOptions {
         coord: a.coord.clone(),
         ranges: a
             .range
@@ -22,7 +22,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         stability_class: a.stability_class.as_deref().map(parse_class).transpose()?,
         look: a.figure.look()?,
     };
-    let scan = ScanDir::open(&a.dir, "plot", Scope::Whole)?;
+    let scan = ScanDir::open(&a.dir, "plot", a.scope.scope())?;
     if opts.stability_class.is_some() && !scan.plan.multi_start() {
         return Err(InputError::new(format!(
             "--stability-class: only for a multi-start scan (--starts or initial-state \
@@ -32,6 +32,10 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         .into());
     }
     let _lock = DirLock::acquire(&a.dir, "plot")?;
+    if let Some(label) = scan.coverage.label() {
+        writeln!(out, "{label}: the other points are left blank")?;
+        opts.look.coverage = Some(scan.coverage);
+    }
     for f in rotorsweep::sink::plot::plot_dir(&a.dir, &opts)? {
         writeln!(out, "wrote {}", f.display())?;
     }

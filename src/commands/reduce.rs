@@ -16,6 +16,7 @@ pub fn run(a: ReduceArgs, out: &mut String) -> anyhow::Result<()> {
         bins: a.bins,
         force: a.force,
         look: &look,
+        scope: a.scope.scope(),
     };
     let r = reduce(&a.dir, &req, &a.out)?;
     writeln!(
@@ -31,6 +32,9 @@ pub fn run(a: ReduceArgs, out: &mut String) -> anyhow::Result<()> {
         }
     )?;
     writeln!(out, "stat:     {}", r.stat)?;
+    if let Some(p) = &r.partial {
+        writeln!(out, "view:     {p}")?;
+    }
     writeln!(out, "table:    {}", a.out.join(REDUCED).display())?;
     if let Some(m) = &r.map {
         writeln!(out, "map:      {}", a.out.join(m).display())?;

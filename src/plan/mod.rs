@@ -21,9 +21,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::{ParamError, Params, State, DEFAULT_INITIAL, PARAM_NAMES};
 
+pub mod coverage;
 pub mod points;
 pub mod starts;
 
+pub use coverage::Coverage;
 pub use points::{PointSet, Sample, SampleMethod, SampleRange};
 pub use starts::{StartRange, Starts, STATE_NAMES};
 

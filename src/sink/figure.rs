@@ -16,8 +16,10 @@ use std::sync::Once;
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::outputs::write_durable;
+use crate::plan::Coverage;
 use crate::InputError;
 
 static FONTS: Once = Once::new();
@@ -268,6 +270,9 @@ pub struct Look {
     /// Resolution of the PNG: its pixels are `size x dpi / 100`.
     pub dpi: u32,
     pub palette: Palette,
+    /// The points a `--partial` view holds: every figure says so in a red banner (and the
+    /// PNG in a `Comment` text chunk), and maps leave the other points' cells blank.
+    pub coverage: Option<Coverage>,
 }
 
 /// The allowed `--dpi` and `--size` ranges.
@@ -283,11 +288,17 @@ impl Default for Look {
             size: None,
             dpi: 100,
             palette: Palette::default(),
+            coverage: None,
         }
     }
 }
 
 impl Look {
+    /// The `--partial` label every figure carries, if any.
+    pub fn banner(&self) -> Option<String> {
+        self.coverage.as_ref().and_then(|c| c.label())
+    }
+
     /// `--size WxH` and `--dpi`, checked.
     pub fn new(size: Option<&str>, dpi: u32, palette: Palette) -> Result<Look, InputError> {
         if !(DPI_RANGE.0..=DPI_RANGE.1).contains(&dpi) {
@@ -308,7 +319,12 @@ impl Look {
                 )));
             }
         }
-        Ok(Look { size, dpi, palette })
+        Ok(Look {
+            size,
+            dpi,
+            palette,
+            coverage: None,
+        })
     }
 }
 
@@ -392,6 +408,9 @@ where
         .map_err(err)
 }
 
+/// The cell colour of a point a `--partial` view does not hold.
+pub const NOT_IN_VIEW: RGBColor = RGBColor(0xF2, 0xF2, 0xF2);
+
 /// A drawing error as an `anyhow` error.
 pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow::anyhow!("drawing: {e:?}")
@@ -409,23 +428,49 @@ pub fn save(fig: &impl Figure, look: &Look, png: &Path) -> anyhow::Result<Vec<Pa
         let root = BitMapBackend::with_buffer(&mut rgb, (pw, ph)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         fig.draw(&root, px)?;
+        draw_banner(&root, px, look)?;
         root.present().map_err(err)?;
     }
-    write_durable(png, &encode_png(&rgb, (pw, ph), look.dpi)?)?;
+    write_durable(png, &encode_png(&rgb, (pw, ph), look)?)?;
     let svg_path = png.with_extension("svg");
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         fig.draw(&root, Px(1.0))?;
+        draw_banner(&root, Px(1.0), look)?;
         root.present().map_err(err)?;
     }
     write_durable(&svg_path, svg.as_bytes())?;
     Ok(vec![png.to_path_buf(), svg_path])
 }
 
-/// An RGB buffer as PNG bytes, with the resolution in `pHYs` (pixels per metre).
-fn encode_png(rgb: &[u8], (w, h): (u32, u32), dpi: u32) -> anyhow::Result<Vec<u8>> {
+/// The `--partial` label, in red in the bottom right corner (empty in every figure).
+fn draw_banner<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    px: Px,
+    look: &Look,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let Some(text) = look.banner() else {
+        return Ok(());
+    };
+    let (w, h) = root.dim_in_pixel();
+    let style = TextStyle::from(px.font(14.0))
+        .color(&RED)
+        .pos(Pos::new(HPos::Right, VPos::Bottom));
+    let text = format!("{text}; other points blank");
+    let at = (w as i32 - px.i(16), h as i32 - px.i(4));
+    root.draw(&Text::new(text, at, style)).map_err(err)?;
+    Ok(())
+}
+
+/// An RGB buffer as PNG bytes, with the resolution in `pHYs` (pixels per metre) and a
+/// `--partial` label as a `Comment`.
+fn encode_png(rgb: &[u8], (w, h): (u32, u32), look: &Look) -> anyhow::Result<Vec<u8>> {
+    let dpi = look.dpi;
     let mut bytes = Vec::new();
     let mut enc = png::Encoder::new(&mut bytes, w, h);
     enc.set_color(png::ColorType::Rgb);
@@ -436,6 +481,9 @@ fn encode_png(rgb: &[u8], (w, h): (u32, u32), dpi: u32) -> anyhow::Result<Vec<u8
         yppu: ppm,
         unit: png::Unit::Meter,
     }));
+    if let Some(text) = look.banner() {
+        enc.add_text_chunk("Comment".into(), text)?;
+    }
     let mut w = enc.write_header()?;
     w.write_image_data(rgb)?;
     w.finish()?;

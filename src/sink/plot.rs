@@ -42,20 +42,27 @@ pub fn forward_codes(dir: &Path, plan: &Plan) -> anyhow::Result<Vec<i32>> {
     Ok(codes)
 }
 
-/// A numeric column of `summary.csv` at each point's forward row; `None` without it.
+/// A numeric column of `summary.csv` at each point's forward row (`None` for an empty cell
+/// or a point without a row); `None` without the column.
 pub fn forward_column(
     dir: &Path,
     plan: &Plan,
     name: &str,
 ) -> anyhow::Result<Option<Vec<Option<f64>>>> {
-    let col = crate::sink::csv::read_summary_column(&dir.join(outputs::SUMMARY), name)?;
-    Ok(col.map(|v| {
-        v.into_iter()
-            .enumerate()
-            .filter(|(r, _)| is_forward(plan, *r))
-            .map(|(_, x)| x)
-            .collect()
-    }))
+    let path = dir.join(outputs::SUMMARY);
+    let Some(col) = crate::sink::csv::read_summary_column(&path, name)? else {
+        return Ok(None);
+    };
+    let points = crate::sink::csv::read_summary_periods(&path)?;
+    let mut out = vec![None; plan.n_points() as usize];
+    for (r, (&(i, _), x)) in points.iter().zip(col).enumerate() {
+        if is_forward(plan, r) {
+            if let Some(slot) = out.get_mut(i as usize) {
+                *slot = x;
+            }
+        }
+    }
+    Ok(Some(out))
 }
 
 /// Is row `r` of `summary.csv` a point's forward (or only) row?
@@ -228,7 +235,9 @@ impl Diagram<'_> {
         if let Some(e) = fs.error {
             anyhow::bail!("{}: {e}", mcap.display());
         }
+        let held = |i: &u64| self.look.coverage.as_ref().is_none_or(|c| c.holds(*i));
         let band: Vec<(f64, i32)> = (0..plan.n_points())
+            .filter(held)
             .map(|i| (axis.value(i as u32), self.codes[i as usize]))
             .collect();
         let path = self

@@ -17,6 +17,7 @@ use plotters::prelude::*;
 
 use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px, Swatch,
+    NOT_IN_VIEW,
 };
 use crate::model::{PARAM_NAMES, STATE_NAMES};
 use crate::plan::{Axis, Plan, StartMode};
@@ -383,6 +384,9 @@ pub struct Grid<'a> {
     /// The indices shown along each axis: all of them, or those `--range` keeps.
     pub xs: Range<u32>,
     pub ys: Range<u32>,
+    /// Cell indices are the plan's points (a parameter map), so a `--partial` view blanks
+    /// those it does not hold.
+    pub by_point: bool,
 }
 
 impl<'a> Grid<'a> {
@@ -395,6 +399,7 @@ impl<'a> Grid<'a> {
             title,
             xs: 0..ax.count,
             ys: 0..ay.count,
+            by_point: false,
         }
     }
 
@@ -411,7 +416,10 @@ impl<'a> Grid<'a> {
             title += &format!("{sep} {} = {v}", symbol(&a.name));
         }
         let base = slice as u64 * ax.count as u64 * ay.count as u64;
-        Ok(Grid::new(ax, ay, base, title))
+        Ok(Grid {
+            by_point: true,
+            ..Grid::new(ax, ay, base, title)
+        })
     }
 
     /// Only the cells whose values lie in `ranges` (axis name, low, high); an axis not
@@ -526,10 +534,11 @@ pub fn grid_figure(
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let nx = g.ax.count as u64;
+    let held = |k: u64| !g.by_point || look.coverage.as_ref().is_none_or(|c| c.holds(k));
     let colors =
         g.ys.clone()
-            .flat_map(|j| g.xs.clone().map(move |i| (i, j)))
-            .map(|(i, j)| color(g.base + j as u64 * nx + i as u64))
+            .flat_map(|j| g.xs.clone().map(move |i| g.base + j as u64 * nx + i as u64))
+            .map(|k| if held(k) { color(k) } else { NOT_IN_VIEW })
             .collect();
     let fig = MapFigure {
         grid: g,
@@ -665,7 +674,9 @@ pub fn period_map(
     for j in grid.ys.clone() {
         for i in grid.xs.clone() {
             let k = grid.base + j as u64 * nx + i as u64;
-            counts[palette.bucket(codes[k as usize])] += 1;
+            if look.coverage.as_ref().is_none_or(|c| c.holds(k)) {
+                counts[palette.bucket(codes[k as usize])] += 1;
+            }
         }
     }
     let side = SidePanel {

@@ -20,7 +20,9 @@ use serde_json::{json, Value};
 
 use crate::model::{Params, PARAM_NAMES, STATE_NAMES};
 use crate::outputs::{write_durable, VIEW_HTML};
+use crate::plan::Coverage;
 use crate::plan::{default_chaos_threshold, Numerics, Plan, StartMode};
+use crate::scandir::Scope;
 use crate::sink::figure::{symbol, Palette};
 use crate::sink::plot::{forward_codes, forward_column, hits_path, read_scan_json};
 use crate::InputError;
@@ -33,9 +35,15 @@ pub const MAX_HITS_PER_POINT: u64 = 32;
 const PAGE: &str = include_str!("page.html");
 const DATA_MARK: &str = "/*ROTORSWEEP_DATA*/";
 
-/// Write `dir/view.html` (durably) and return its path.
-pub fn write_view(dir: &Path, palette: &Palette) -> anyhow::Result<PathBuf> {
-    let plan = crate::scandir::ScanDir::open(dir, "view", crate::scandir::Scope::Whole)?.plan;
+/// Write `dir/view.html` (durably) and return its path and the points it shows. `scope`
+/// [`Scope::Partial`] accepts a shard; the page then says which points it holds.
+pub fn write_view(
+    dir: &Path,
+    palette: &Palette,
+    scope: Scope,
+) -> anyhow::Result<(PathBuf, Coverage)> {
+    let scan = crate::scandir::ScanDir::open(dir, "view", scope)?;
+    let plan = scan.plan;
     if plan.axes.is_empty() || plan.points.is_some() {
         return Err(InputError::new(format!(
             "view {}: a grid scan with 1 or more parameter axes is needed (this one is a {}); \
@@ -49,11 +57,15 @@ pub fn write_view(dir: &Path, palette: &Palette) -> anyhow::Result<PathBuf> {
         ))
         .into());
     }
-    let data = page_data(dir, &plan, palette)?;
+    let mut data = page_data(dir, &plan, palette)?;
+    if let Some(label) = scan.coverage.label() {
+        let p = &scan.coverage.points;
+        data["partial"] = json!({"label": label, "points": [p.start, p.end]});
+    }
     let html = PAGE.replacen(DATA_MARK, &script_json(&data)?, 1);
     let path = dir.join(VIEW_HTML);
     write_durable(&path, html.as_bytes())?;
-    Ok(path)
+    Ok((path, scan.coverage))
 }
 
 /// `data` as JSON that is inert inside a `<script>` element whatever its strings hold:

@@ -38,6 +38,7 @@ try {
     scripts: document.scripts.length,
     title: document.getElementById("title").textContent,
   }));
+  out.partial = await page.evaluate(() => document.getElementById("partial")?.textContent ?? null);
   if (plan.outdir !== undefined) {
     await page.$eval("#outdir", (e, v) => { e.value = v; e.dispatchEvent(new Event("input")); }, plan.outdir);
     out.command = await page.$eval("#command", e => e.textContent);
