@@ -299,3 +299,146 @@ fn sigint_stops_every_cpu_engine_within_seconds_even_mid_point() {
         eprintln!("{engine} {extra:?}: stopped {took:?} after SIGINT");
     }
 }
+
+/// Every reading command stopped at any moment (SIGINT, SIGTERM or SIGKILL at a tenth to
+/// nine tenths of its run) leaves nothing that looks complete: a single-file output is there
+/// only after a clean finish, a directory output's completion record (`reduce.json`,
+/// `reclassify.json`, a finished `manifest.json`) is absent, and every other file under its
+/// final name is the uninterrupted run's, byte for byte (the rest is `.partial`).
+#[test]
+fn a_stopped_reader_leaves_nothing_that_looks_complete() {
+    let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let tmp = tempfile::tempdir().unwrap();
+    let t = |p: &str| tmp.path().join(p).to_str().unwrap().to_string();
+    let grid = [
+        "--axis",
+        "omega=0.6:1.6:100",
+        "--axis",
+        "k=1:4:60",
+        "--transient",
+        "60",
+        "--record",
+        "128",
+        "--max-period",
+        "32",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--no-plots",
+    ];
+    let scan = |extra: &[&str], out: &str| {
+        let mut a = vec!["scan"];
+        a.extend(grid);
+        a.extend(extra);
+        a.extend(["--out", out]);
+        common::rotorsweep_ok(&a);
+    };
+    scan(&[], &t("s"));
+    for s in ["0/2", "1/2"] {
+        scan(&["--shard", s], &t("sh"));
+    }
+    let (s, hits) = (t("s"), t("s/hits.mcap"));
+    let (sh0, sh1) = (t("sh/shard-0000-of-0002"), t("sh/shard-0001-of-0002"));
+    // (command, its output, the file that says it is complete: None for a one-file output)
+    let jobs: Vec<(Vec<&str>, &str, Option<&str>)> = vec![
+        (vec!["export", &s, "--out"], "out.nc", None),
+        (
+            vec!["export", &s, "--hits", "parquet", "--out"],
+            "out.parquet",
+            None,
+        ),
+        (
+            vec![
+                "reduce",
+                &s,
+                "--over",
+                "k",
+                "--stat",
+                "fraction:P1",
+                "--out",
+            ],
+            "out",
+            Some("reduce.json"),
+        ),
+        (
+            vec!["merge", &sh0, &sh1, "--out"],
+            "out",
+            Some("manifest.json"),
+        ),
+        (
+            vec!["reclassify", &hits, "--tol", "1e-3", "--out"],
+            "out",
+            Some("reclassify.json"),
+        ),
+        (vec!["info", &hits, "--recover"], "out.mcap", None),
+    ];
+    let mut stopped = 0;
+    for (j, (args, name, marker)) in jobs.iter().enumerate() {
+        let reference = tmp.path().join(format!("ref-{j}"));
+        std::fs::create_dir(&reference).unwrap();
+        let run = |dir: &Path| {
+            let mut c = Command::new(common::BIN);
+            c.args(args).arg(dir.join(name));
+            c.stdout(Stdio::null()).stderr(Stdio::null());
+            c
+        };
+        let t0 = Instant::now();
+        assert!(run(&reference).status().unwrap().success(), "{args:?}");
+        let took = t0.elapsed();
+        for (k, signal) in ["INT", "TERM", "KILL", "INT", "TERM"].iter().enumerate() {
+            let cut = tmp.path().join(format!("cut-{j}-{k}"));
+            std::fs::create_dir(&cut).unwrap();
+            let mut child = run(&cut).spawn().unwrap();
+            std::thread::sleep(took.mul_f64(0.1 + 0.2 * k as f64));
+            let _ = Command::new("kill")
+                .args([&format!("-{signal}"), &child.id().to_string()])
+                .status();
+            if child.wait().unwrap().success() {
+                continue;
+            }
+            stopped += 1;
+            eprintln!(
+                "{} -{signal} after {:?}",
+                args[0],
+                took.mul_f64(0.1 + 0.2 * k as f64)
+            );
+            let out = cut.join(name);
+            let whole = reference.join(name);
+            match marker {
+                None => assert!(
+                    !out.exists(),
+                    "{args:?} -{signal}: {} exists",
+                    out.display()
+                ),
+                Some(m) if out.is_dir() => {
+                    let looks_done = std::fs::read_to_string(out.join(m)).is_ok_and(|t| {
+                        !m.starts_with("manifest") || t.contains("\"finished\": true")
+                    });
+                    assert!(!looks_done, "{args:?} -{signal}: {m} says complete");
+                    for e in std::fs::read_dir(&out).unwrap() {
+                        let f = e.unwrap().file_name().into_string().unwrap();
+                        if f.ends_with(".partial")
+                            || f.starts_with('.')
+                            || f == *m
+                            || f.ends_with(".json")
+                        {
+                            continue;
+                        }
+                        let same =
+                            std::fs::read(out.join(&f)).ok() == std::fs::read(whole.join(&f)).ok();
+                        assert!(same, "{args:?} -{signal}: {f} differs from the whole run's");
+                    }
+                }
+                Some(_) => {}
+            }
+        }
+    }
+    eprintln!(
+        "{stopped} of {} runs stopped part-way; none left a complete-looking output",
+        jobs.len() * 5
+    );
+    assert!(
+        stopped >= jobs.len(),
+        "too few runs were stopped part-way: {stopped}"
+    );
+}
