@@ -941,6 +941,48 @@ fn cases() -> Vec<Case> {
             code: 2,
             needle: "--min-agreement",
         },
+        Case {
+            what: "export: --format with --hits",
+            on: On::Finished,
+            args: &["export", "{dir}", "--format", "netcdf", "--hits", "parquet"],
+            prep: nothing,
+            code: 2,
+            needle: "cannot be used with",
+        },
+        Case {
+            what: "validate: --continuation",
+            on: On::Fresh,
+            args: &[
+                "validate",
+                "--axis",
+                "k=0:1:4",
+                "--engine",
+                "cpu",
+                "--continuation",
+                "forward",
+            ],
+            prep: nothing,
+            code: 2,
+            needle: "validate compares fresh starts",
+        },
+        Case {
+            what: "validate: --starts",
+            on: On::Fresh,
+            args: &[
+                "validate",
+                "--axis",
+                "k=0:1:4",
+                "--engine",
+                "cpu",
+                "--starts",
+                "4",
+                "--start-range",
+                "xj=-0.1:0.1",
+            ],
+            prep: nothing,
+            code: 2,
+            needle: "validate compares the runs from --initial",
+        },
     ];
     // Config files (the case's `needle` names the key and its line).
     for (what, _, needle) in CONFIGS {

@@ -297,7 +297,7 @@ pub struct ExportArgs {
     pub dir: PathBuf,
     /// The format: zarr (DIR/scan.zarr, a directory; xarray.open_zarr) or netcdf
     /// (DIR/scan.nc; xarray.open_dataset; a build with --features netcdf).
-    #[arg(long, default_value = "zarr", value_parser = ["zarr", "netcdf"])]
+    #[arg(long, default_value = "zarr", value_parser = ["zarr", "netcdf"], conflicts_with = "hits")]
     pub format: String,
     /// Export the section hits instead: `--hits parquet` writes DIR/hits.parquet (one row
     /// per hit: run, point, start, direction, period, 8 states).

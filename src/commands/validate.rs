@@ -25,13 +25,20 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
         )
         .into());
     }
+    // An engine is compared from the same fresh start at each point; a flag that would
+    // change that is refused rather than silently dropped.
     if plan.start != StartMode::Fresh {
-        rotorsweep::notice("validate compares fresh starts; --continuation ignored");
+        return Err(InputError::new(
+            "--continuation: validate compares fresh starts at each point; omit it",
+        )
+        .into());
     }
     if plan.multi_start() {
-        rotorsweep::notice(
-            "validate compares runs from --initial; --starts and state axes ignored",
-        );
+        return Err(InputError::new(
+            "--starts / initial-state axes: validate compares the runs from --initial at \
+             each point; omit them",
+        )
+        .into());
     }
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let info = eng.info();
