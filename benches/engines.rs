@@ -5,11 +5,11 @@
 //! per engine; these are criterion's repeated short runs of the same code.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use rotorsweep::bench::workload;
 use rotorsweep::engine::cpu::{CpuEngine, ScalarEngine};
 use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::Engine;
 use rotorsweep::integrate::rk4::RotorStepper;
+use rotorsweep::jobs::bench::workload;
 use rotorsweep::model::{Params, DEFAULT_INITIAL};
 
 fn sizes() -> (u64, u32) {

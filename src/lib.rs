@@ -20,45 +20,38 @@
 //! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
 //!    [`attractor`]: a point's starts grouped into attractors with their basin fractions.
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
-//! 7. Runs over sinks: [`checkpoint`] (tiles, shards, manifest), [`progress`], [`scan`]
-//!    (tiles through an engine into a directory), [`scandir`] (the one reader of a
-//!    finished scan directory, which verifies it), [`merge`] (shards into one directory),
-//!    [`hitfile`] (`info` and `reclassify` of a hits file), [`validate`] (an engine against
-//!    the reference), [`inspect`] (one point in detail), [`bench`] (every engine timed),
-//!    [`reduce`] (a statistic of a finished scan over some of its axes), [`export`] (a
-//!    finished scan as a NetCDF dataset), [`view`] (a finished scan as one interactive
-//!    HTML page).
+//! 7. [`jobs`]: the work of each command, in sub-stages (each uses only those before it and
+//!    the stages above):
+//! 8. [`jobs::checkpoint`] (tiles, shards, manifest) and [`jobs::progress`];
+//! 9. [`jobs::scandir`] (the one owner of a scan directory: prepares it, and verifies a
+//!    finished one before anything reads it) and [`jobs::plot`] (every figure a directory's
+//!    files support);
+//! 10. [`jobs::scan`] (tiles through an engine into a directory, and `--resume`),
+//!     [`jobs::validate`] (an engine against the reference) and [`jobs::bench`] (every engine
+//!     timed);
+//! 11. [`jobs::info`] (a hits file's report and salvage) and [`jobs::reclassify`];
+//! 12. [`jobs::merge`] (shards into one directory), [`jobs::reduce`] (a statistic over some
+//!     axes), [`jobs::export`] (a dataset), [`jobs::inspect`] (one point in detail) and
+//!     [`jobs::view`] (one interactive HTML page).
 //!
 //! On top, in the `rotorsweep` binary and not in this library (which knows nothing of
-//! clap): `src/cli/` (the clap types and the config file, from one settings struct) and
-//! `src/commands/`, one file per subcommand — `scan`, `validate`, `inspect`, `bench`,
-//! `info`, `merge`, `plot`, `reclassify`, `reduce`, `export`, `view`, `adapters` — each turning validated settings into
-//! calls of this library and printing its report.
+//! clap): `src/cli/` (the clap types and the config file) and `src/commands/`, one file per
+//! subcommand, each turning validated settings into calls of this library and printing its
+//! report.
 
 pub mod attractor;
-pub mod bench;
-pub mod checkpoint;
 pub mod classify;
 pub mod engine;
-pub mod export;
-pub mod hitfile;
-pub mod inspect;
 pub mod integrate;
+pub mod jobs;
 pub mod lock;
-pub mod merge;
 pub mod meta;
 pub mod model;
 pub mod names;
 pub mod outputs;
 pub mod plan;
-pub mod progress;
-pub mod reduce;
-pub mod scan;
-pub mod scandir;
 pub mod section;
 pub mod sink;
-pub mod validate;
-pub mod view;
 
 /// Say something on stderr (`rotorsweep: ...`). A full or closed stderr is not a reason to
 /// stop a scan, so a write error is ignored rather than a panic.

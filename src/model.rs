@@ -106,6 +106,21 @@ pub const DIM: usize = 8;
 /// Names of the state components, in state order (used in files and plots).
 pub const STATE_NAMES: [&str; DIM] = ["xd", "yd", "xj", "yj", "vxd", "vyd", "vxj", "vyj"];
 
+/// Index of a state component by name (`xj`).
+pub fn state_index(name: &str) -> Option<usize> {
+    STATE_NAMES.iter().position(|n| *n == name)
+}
+
+/// Index of the component an initial-state axis sets (`xj0` -> 2).
+pub fn state_axis_index(name: &str) -> Option<usize> {
+    state_index(name.strip_suffix('0')?)
+}
+
+/// The names of the initial-state axes, for messages.
+pub fn state_axis_names() -> String {
+    STATE_NAMES.map(|n| format!("{n}0")).join(", ")
+}
+
 /// A state vector.
 pub type State<T> = [T; DIM];
 

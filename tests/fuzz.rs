@@ -14,9 +14,9 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use proptest::prelude::*;
-use rotorsweep::checkpoint::Manifest;
+use rotorsweep::jobs::checkpoint::Manifest;
+use rotorsweep::jobs::scandir::{ScanDir, Scope};
 use rotorsweep::plan::{parse_set, Axis, PointSet};
-use rotorsweep::scandir::{ScanDir, Scope};
 
 mod common;
 

@@ -11,9 +11,9 @@ use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::run::{next_start, Stop, Stopped};
 use rotorsweep::engine::{Engine, PointRun};
+use rotorsweep::jobs::validate::{compare, confirmed_by_reference, mismatches};
 use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{Plan, StartMode, Tile};
-use rotorsweep::validate::{compare, confirmed_by_reference, mismatches};
 
 /// Tolerance of GPU vs the CPU f32 twin over 50 periods at periodic points. Both run the same
 /// f32 operations and fuse the same `a*b+c` (`Real::mul_add`, `fma()`), but WGSL and Vulkan

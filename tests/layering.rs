@@ -1,6 +1,8 @@
-//! The layering of `src/lib.rs`'s overview is the layering of the code: every `crate::` path
-//! in a library file names a module of the same or an earlier stage of the numbered list,
-//! and no file imports (directly or through others) a file that imports it back. The
+//! The layering of `src/lib.rs`'s overview is the layering of the code: every module path in
+//! a library file (`crate::`, `super::`, `self::` or a bare child's) names a module of the
+//! same or an earlier entry of the numbered list (entries may name sub-modules:
+//! `jobs::scan`), and no file imports (directly or through others, parent and child
+//! included, the crate root too) a file that imports it back. The
 //! command line (`main.rs`, `cli/`, `commands/`) sits on top and is left out; so are tests.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -58,36 +60,51 @@ fn code(text: &str) -> String {
 }
 
 /// The modules a file refers to: `crate::a::b::Item` resolves to the longest module path
-/// that exists (`a::b`, else `a`); `super::x` likewise from the parent.
+/// that exists (`a::b`, else `a`); `super::x` likewise from the parent; a bare `child::x` or
+/// `self::child::x` (a path starting at one of the file's own child modules, as a
+/// re-export does) from the file's own module. `mod child;` declares, it does not refer.
 fn references(module: &str, text: &str, modules: &BTreeSet<String>) -> BTreeSet<String> {
     let resolve = |path: Vec<&str>| -> Option<String> {
         (1..=path.len())
             .rev()
             .map(|n| path[..n].join("::"))
-            .find(|m| modules.contains(m))
+            .find(|m| modules.contains(m) && m != "crate")
+    };
+    let own: Vec<&str> = match module {
+        "crate" => Vec::new(),
+        m => m.split("::").collect(),
     };
     let mut out = BTreeSet::new();
     let code = code(text);
     let ident = |c: char| c.is_alphanumeric() || c == '_' || c == ':';
-    for (prefix, base) in [("crate::", Vec::new()), ("super::", parent(module))] {
-        let mut rest = code.as_str();
-        while let Some(i) = rest.find(prefix) {
-            let before = rest[..i].chars().last();
-            rest = &rest[i + prefix.len()..];
-            if before.is_some_and(|c| c.is_alphanumeric() || c == '_') {
-                continue;
-            }
-            let tail: String = rest.chars().take_while(|&c| ident(c)).collect();
-            let mut path: Vec<&str> = base.clone();
-            path.extend(tail.split("::").filter(|s| !s.is_empty()));
-            if let Some(m) = resolve(path) {
-                if m != module {
-                    out.insert(m);
-                }
+    // Every maximal run of path characters is one path (`a::b::C`), none preceded by another.
+    let tokens = code.split(|c: char| !ident(c)).filter(|t| t.contains("::"));
+    for token in tokens {
+        let segs: Vec<&str> = token.split("::").collect();
+        let (base, rest): (Vec<&str>, &[&str]) = match segs[0] {
+            "crate" => (Vec::new(), &segs[1..]),
+            "super" => (parent(module), &segs[1..]),
+            "self" => (own.clone(), &segs[1..]),
+            first if modules.contains(&child(module, first)) => (own.clone(), &segs[..]),
+            _ => continue,
+        };
+        let mut path = base;
+        path.extend(rest.iter().filter(|s| !s.is_empty()));
+        if let Some(m) = resolve(path) {
+            if m != module {
+                out.insert(m);
             }
         }
     }
     out
+}
+
+/// The module path of `module`'s child `name`.
+fn child(module: &str, name: &str) -> String {
+    match module {
+        "crate" => name.to_string(),
+        m => format!("{m}::{name}"),
+    }
 }
 
 fn parent(module: &str) -> Vec<&str> {
@@ -96,7 +113,7 @@ fn parent(module: &str) -> Vec<&str> {
     p
 }
 
-/// Stage of each top-level module, from the numbered list of `lib.rs`'s overview.
+/// Stage of each module `lib.rs`'s numbered overview names (`plan`, `jobs::scan`).
 fn stages(lib: &str) -> BTreeMap<String, usize> {
     let mut out = BTreeMap::new();
     let mut stage = None;
@@ -115,11 +132,21 @@ fn stages(lib: &str) -> BTreeMap<String, usize> {
         while let Some(i) = rest.find("[`") {
             rest = &rest[i + 2..];
             let name: String = rest.chars().take_while(|c| *c != '`').collect();
-            let top = name.split("::").next().unwrap().to_string();
-            out.entry(top).or_insert(n);
+            out.entry(name).or_insert(n);
         }
     }
     out
+}
+
+/// The overview entry a module falls under: the longest listed module path that is it or
+/// one of its ancestors.
+fn entry_of<'a>(module: &str, stage: &'a BTreeMap<String, usize>) -> Option<(&'a str, usize)> {
+    let parts: Vec<&str> = module.split("::").collect();
+    (1..=parts.len()).rev().find_map(|n| {
+        stage
+            .get_key_value(&parts[..n].join("::"))
+            .map(|(k, v)| (k.as_str(), *v))
+    })
 }
 
 #[test]
@@ -132,24 +159,21 @@ fn imports_follow_the_stages_of_the_overview() {
         if m == "crate" {
             continue;
         }
-        let top = m.split("::").next().unwrap();
-        let Some(&own) = stage.get(top) else {
-            bad.push(format!("module {top} is not in lib.rs's numbered overview"));
+        let Some((entry, own)) = entry_of(m, &stage) else {
+            bad.push(format!("module {m} is not in lib.rs's numbered overview"));
             continue;
         };
         for r in references(m, text, &modules) {
-            let rtop = r.split("::").next().unwrap();
-            if r == "crate" || rtop == top {
-                continue;
-            }
-            match stage.get(rtop) {
-                Some(&s) if s <= own => {}
-                s => bad.push(format!("{m} (stage {own}) uses {r} (stage {s:?})")),
+            match entry_of(&r, &stage) {
+                Some((e, _)) if e == entry => {}
+                // A parent holds its children's declarations: `jobs` is listed before them.
+                Some((_, s)) if s <= own || r.starts_with(&format!("{m}::")) => {}
+                s => bad.push(format!("{m} (stage {own}) uses {r} ({s:?})")),
             }
         }
     }
     assert!(bad.is_empty(), "layering violations:\n{}", bad.join("\n"));
-    assert!(stage.len() >= 15, "overview lists only {stage:?}");
+    assert!(stage.len() >= 25, "overview lists only {stage:?}");
 }
 
 #[test]
@@ -158,14 +182,7 @@ fn no_file_imports_one_that_imports_it_back() {
     let modules: BTreeSet<String> = files.keys().cloned().collect();
     let graph: BTreeMap<String, BTreeSet<String>> = files
         .iter()
-        .filter(|(m, _)| *m != "crate")
-        .map(|(m, t)| {
-            let refs = references(m, t, &modules);
-            (
-                m.clone(),
-                refs.into_iter().filter(|r| r != "crate").collect(),
-            )
-        })
+        .map(|(m, t)| (m.clone(), references(m, t, &modules)))
         .collect();
     // Depth-first search for a cycle, printing it.
     fn visit(
@@ -200,5 +217,12 @@ fn no_file_imports_one_that_imports_it_back() {
     }
     // The check sees the edges it should (a broken parser would pass vacuously).
     assert!(graph["engine::cpu"].contains("engine::simd"), "{graph:?}");
-    assert!(graph["scan"].contains("checkpoint"), "{graph:?}");
+    assert!(
+        graph["jobs::scan"].contains("jobs::checkpoint"),
+        "{graph:?}"
+    );
+    // ... and the edges of a parent to its children and back (a re-export, `super::`).
+    assert!(graph["engine"].contains("engine::run"), "{graph:?}");
+    assert!(graph["plan"].contains("plan::layout"), "{graph:?}");
+    assert!(graph["engine::gpu::queue"].contains("engine"), "{graph:?}");
 }

@@ -9,11 +9,11 @@ use std::process::Command;
 
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::Engine;
+use rotorsweep::jobs::scan::{run_scan, ScanOptions, ScanOutcome};
+use rotorsweep::jobs::scandir::prepare_out_dir;
 use rotorsweep::model::State;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::Plan;
-use rotorsweep::scan::{run_scan, ScanOptions, ScanOutcome};
-use rotorsweep::scandir::prepare_out_dir;
 use rotorsweep::sink::mcap::read_batches;
 
 /// A plan of 512 points (several CPU tiles), with diverging points among them.

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use rotorsweep::checkpoint::Manifest;
+use rotorsweep::jobs::checkpoint::Manifest;
 
 mod common;
 use common::{rotorsweep as run, BIN};

@@ -4,7 +4,7 @@
 # --emulate`): the bucket engine and the queue engine with every point's whole transient,
 # and the queue with early exit's work measured on cpu-f32 (64 Omega values by all 1024 K
 # values: neighbours in a subgroup are consecutive in K); subgroups of 32 lanes (an NVIDIA
-# warp), and of 64 (an AMD wave64) at 2^18 lanes; writes results/bench/gpu-schedule-DATE.md.
+# warp), and of 64 (an AMD wave64) at 2^18 lanes; writes results/bench/studies/gpu-schedule-DATE.md.
 # ROTORSWEEP_BIN names the binary (default: build).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -12,7 +12,7 @@ if [ -n "${ROTORSWEEP_BIN:-}" ]; then bin=$ROTORSWEEP_BIN; else
   cargo build --release -q
   bin=$PWD/target/release/rotorsweep
 fi
-out=results/bench/gpu-schedule-$(date -u +%Y-%m-%dT%H%MZ).md
+out=results/bench/studies/gpu-schedule-$(date -u +%Y-%m-%dT%H%MZ).md
 {
   echo "# GPU schedule of the 1024 x 1024 map, emulated"
   echo

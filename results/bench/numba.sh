@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
 # The numba f64 RK4 reference (benches/numba_reference.py) against rotorsweep on the same two
 # plans: the seed's fresh K sweep (501 points, 300-period transient) and a 48 x 48 Omega x K map
-# with the default transient. Writes results/bench/numba-STAMP.md; results/bench/run.sh calls
+# with the default transient. Writes numba.md and numba-raw.csv (every round's wall time) into
+# results/bench/runs/STAMP-MACHINE/ (run.sh's folder when it calls this); results/bench/run.sh calls
 # it when numba is installed (pip install numba numpy). Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 cargo build --release -q
 bin=$PWD/target/release/rotorsweep
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
-rec=results/bench/numba-$stamp.md
+# shellcheck source=results/bench/machine.sh
+. results/bench/machine.sh
+dir=${RUN_DIR:-results/bench/runs/$stamp-$(machine_slug)}
+mkdir -p "$dir"
+rec=$dir/numba.md
 commit="$(git rev-parse --short HEAD)$(git diff --quiet -- src shaders benches Cargo.toml Cargo.lock || echo ' (with uncommitted changes)')"
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
@@ -69,4 +74,13 @@ PY
   done
 } > "$rec.partial"
 mv "$rec.partial" "$rec"
-echo "wrote $rec"
+# Every round's wall time, as measured (the table above gives their medians).
+{
+  echo "plan,engine,round,wall_s"
+  for name in k-sweep map48; do
+    for e in numba "${engines[@]}"; do
+      awk -v p="$name" -v e="$e" '{ print p "," e "," NR "," $1 }' "$tmp/$name-$e.wall"
+    done
+  done
+} > "$dir/numba-raw.csv"
+echo "wrote $rec and $dir/numba-raw.csv"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Records one dated benchmark of every engine under results/bench/ (and refreshes LATEST.md,
-# which the README quotes). Run from the repository root:  bash results/bench/run.sh
+# Records one dated benchmark of every engine in results/bench/runs/STAMP-MACHINE/:
+# report.md (the tables) and raw.csv (every timing, from `rotorsweep bench --raw`), and
+# refreshes results/bench/LATEST.md, which the README quotes. Run from the repository root:  bash results/bench/run.sh
 # POINTS / PERIODS / STARTS override the workload; the second table is the same number of runs
 # as a multi-start scan (STARTS starts at each of POINTS / STARTS points, attractor grouping
 # included in the time).
@@ -12,7 +13,11 @@ POINTS=${POINTS:-65536}
 PERIODS=${PERIODS:-32}
 STARTS=${STARTS:-16}
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
-rec=results/bench/$stamp.md
+# shellcheck source=results/bench/machine.sh
+. results/bench/machine.sh
+dir=results/bench/runs/$stamp-$(machine_slug)
+mkdir -p "$dir"
+rec=$dir/report.md
 cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
 {
   echo "# Benchmark $stamp"
@@ -28,17 +33,19 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
   fi
   echo "- workload: fresh Omega x K scan, Omega 0.5..3 x K 0..5, seed parameters, $PERIODS periods per point; rk45 on 1/16 of the points"
   echo
-  $bin bench --points "$POINTS" --periods "$PERIODS" 2>/dev/null
+  $bin bench --points "$POINTS" --periods "$PERIODS" --raw "$dir/raw-1.csv" 2>/dev/null
   echo
   echo "Multi-start: \`$cmd --starts $STARTS\` ($STARTS Sobol starts in xJ, yJ = -0.4..0.4 at each of $((POINTS / STARTS)) points; the time includes grouping each point's runs into attractors)"
   echo
-  $bin bench --points "$POINTS" --periods "$PERIODS" --starts "$STARTS" 2>/dev/null
+  $bin bench --points "$POINTS" --periods "$PERIODS" --starts "$STARTS" --raw "$dir/raw-$STARTS.csv" 2>/dev/null
 } > "$rec.partial"
 mv "$rec.partial" "$rec"
+{ cat "$dir/raw-1.csv"; tail -n +2 "$dir/raw-$STARTS.csv"; } > "$dir/raw.csv"
+rm "$dir/raw-1.csv" "$dir/raw-$STARTS.csv"
 cp "$rec" results/bench/LATEST.md
 echo "wrote $rec"
 if python3 -c 'import numba' 2>/dev/null; then
-  bash results/bench/numba.sh
+  RUN_DIR=$dir bash results/bench/numba.sh
 else
   echo "numba not installed (pip install numba numpy): the numba reference was not run" >&2
 fi

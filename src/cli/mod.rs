@@ -70,10 +70,10 @@ pub struct ScopeArgs {
 }
 
 impl ScopeArgs {
-    pub fn scope(&self) -> rotorsweep::scandir::Scope {
+    pub fn scope(&self) -> rotorsweep::jobs::scandir::Scope {
         match self.partial {
-            true => rotorsweep::scandir::Scope::Partial,
-            false => rotorsweep::scandir::Scope::Whole,
+            true => rotorsweep::jobs::scandir::Scope::Partial,
+            false => rotorsweep::jobs::scandir::Scope::Whole,
         }
     }
 }

@@ -29,11 +29,11 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
         ))
         .into());
     }
-    let rows = rotorsweep::bench::run(a.points, a.periods, a.starts, a.no_rk45)?;
+    let rows = rotorsweep::jobs::bench::run(a.points, a.periods, a.starts, a.no_rk45)?;
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {
-        write!(out, "{}", rotorsweep::bench::markdown(&rows))?;
+        write!(out, "{}", rotorsweep::jobs::bench::markdown(&rows))?;
     }
     Ok(())
 }
@@ -71,7 +71,7 @@ fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
         subgroup: a.subgroup,
         period_end_steps: a.period_end_steps,
     };
-    let rows = rotorsweep::bench::emulate(
+    let rows = rotorsweep::jobs::bench::emulate(
         a.grid,
         a.lanes_in_flight,
         a.tile_points,
@@ -81,7 +81,7 @@ fn emulate(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {
-        write!(out, "{}", rotorsweep::bench::emulated_markdown(&rows))?;
+        write!(out, "{}", rotorsweep::jobs::bench::emulated_markdown(&rows))?;
     }
     Ok(())
 }

@@ -2,9 +2,9 @@
 
 use std::fmt::Write;
 
-use rotorsweep::export::OutKind;
+use rotorsweep::jobs::export::OutKind;
+use rotorsweep::jobs::scandir::{ScanDir, Scope};
 use rotorsweep::outputs::{HITS, HITS_PARQUET, SCAN_NC, SCAN_ZARR};
-use rotorsweep::scandir::{ScanDir, Scope};
 use rotorsweep::InputError;
 
 use crate::cli::ExportArgs;
@@ -17,11 +17,11 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
     let default = if zarr { SCAN_ZARR } else { SCAN_NC };
     let path = a.out.clone().unwrap_or_else(|| a.dir.join(default));
     let kind = if zarr { OutKind::Zarr } else { OutKind::NetCdf };
-    rotorsweep::export::check_out(&a.dir, &path, kind, a.force)?;
+    rotorsweep::jobs::export::check_out(&a.dir, &path, kind, a.force)?;
     let ds = if zarr {
-        rotorsweep::export::export_zarr(&a.dir, &path)?
+        rotorsweep::jobs::export::export_zarr(&a.dir, &path)?
     } else {
-        rotorsweep::export::export_netcdf(&a.dir, &path)?
+        rotorsweep::jobs::export::export_netcdf(&a.dir, &path)?
     };
     let dims: Vec<String> = ds.dims.iter().map(|(n, l)| format!("{n} {l}")).collect();
     let vars: Vec<&str> = ds.vars.iter().map(|v| v.name.as_str()).collect();
@@ -35,7 +35,7 @@ pub fn run(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
 /// `--hits parquet`: DIR/hits.mcap as one Parquet row per hit.
 fn hits(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
     let path = a.out.clone().unwrap_or_else(|| a.dir.join(HITS_PARQUET));
-    rotorsweep::export::check_out(&a.dir, &path, OutKind::HitsParquet, a.force)?;
+    rotorsweep::jobs::export::check_out(&a.dir, &path, OutKind::HitsParquet, a.force)?;
     let mcap = a.dir.join(HITS);
     if !mcap.exists() {
         let m = format!(

@@ -6,10 +6,10 @@ use std::fmt::Write;
 use crate::cli::InfoArgs;
 
 pub fn run(a: InfoArgs, out: &mut String) -> anyhow::Result<()> {
-    let (info, bytes) = rotorsweep::hitfile::file_info(&a.file)?;
+    let (info, bytes) = rotorsweep::jobs::info::file_info(&a.file)?;
     write!(out, "{info}")?;
     if let Some(to) = &a.recover {
-        let kept = rotorsweep::hitfile::recover_into(&a.file, &bytes, to, a.force)?;
+        let kept = rotorsweep::jobs::info::recover_into(&a.file, &bytes, to, a.force)?;
         writeln!(
             out,
             "recovered:   {kept} hit messages from complete chunks into {}",

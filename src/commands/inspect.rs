@@ -5,9 +5,9 @@ use std::fmt::Write;
 use std::path::Path;
 
 use rotorsweep::classify::{refined_class, Class};
-use rotorsweep::inspect::cell::{locate, Cell, Select};
-use rotorsweep::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::integrate::rk4::steps_per_period;
+use rotorsweep::jobs::inspect::cell::{locate, Cell, Select};
+use rotorsweep::jobs::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{check_initial, parse_initial, Numerics, Plan};
 use rotorsweep::{engine, InputError};
@@ -53,7 +53,7 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
     };
     check_series_memory(&t.params, &t.numerics)?;
     let inputs: Vec<&std::path::Path> = a.dir.iter().map(|d| d.as_path()).collect();
-    let _lock = rotorsweep::scandir::prepare_out_dir(&a.out, a.force, "inspect", &inputs)?;
+    let _lock = rotorsweep::jobs::scandir::prepare_out_dir(&a.out, a.force, "inspect", &inputs)?;
     let f32 = t.cell.as_ref().is_some_and(|c| c.f32);
     let mut ins = match f32 {
         true => inspect::inspect_point::<f32>(&t.params, t.start, &t.numerics),

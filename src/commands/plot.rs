@@ -2,10 +2,10 @@
 
 use std::fmt::Write;
 
+use rotorsweep::jobs::plot::PlotOptions;
+use rotorsweep::jobs::scandir::ScanDir;
 use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
-use rotorsweep::scandir::ScanDir;
-use rotorsweep::sink::plot::PlotOptions;
 use rotorsweep::InputError;
 
 use crate::cli::settings::parse_class;
@@ -36,7 +36,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         writeln!(out, "{label}: the other points are left blank")?;
         opts.look.coverage = Some(scan.coverage);
     }
-    for f in rotorsweep::sink::plot::plot_dir(&a.dir, &opts)? {
+    for f in rotorsweep::jobs::plot::plot_dir(&a.dir, &opts)? {
         writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())

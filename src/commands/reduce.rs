@@ -3,8 +3,8 @@
 
 use std::fmt::Write;
 
+use rotorsweep::jobs::reduce::{reduce, Request};
 use rotorsweep::outputs::REDUCED;
-use rotorsweep::reduce::{reduce, Request};
 
 use crate::cli::ReduceArgs;
 

@@ -9,15 +9,15 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::ArgMatches;
 
-use rotorsweep::checkpoint::{Manifest, Shard};
 use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
+use rotorsweep::jobs::checkpoint::{Manifest, Shard};
+use rotorsweep::jobs::plot;
+use rotorsweep::jobs::progress::ProgressMode;
+use rotorsweep::jobs::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport, Window};
 use rotorsweep::lock::{DirLock, LOCK};
 use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
-use rotorsweep::progress::ProgressMode;
-use rotorsweep::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport, Window};
-use rotorsweep::sink::plot;
 use rotorsweep::InputError;
 
 use crate::cli::settings::{explicit, ids, to_toml, with_flag, ConfigFile};
@@ -85,7 +85,7 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             .tile
             .unwrap_or_else(|| scanning::default_tile_chains(&plan, engine.as_ref()));
         scanning::check_tile_memory(&plan, shard, lanes)?;
-        Some(rotorsweep::scandir::prepare_out_dir(
+        Some(rotorsweep::jobs::scandir::prepare_out_dir(
             &dir,
             a.force,
             "scan",

@@ -3,8 +3,8 @@
 use std::fmt::Write;
 
 use rotorsweep::engine::kind::make_engine;
+use rotorsweep::jobs::validate::{validate, Thresholds};
 use rotorsweep::plan::StartMode;
-use rotorsweep::validate::{validate, Thresholds};
 use rotorsweep::InputError;
 
 use crate::cli::ValidateArgs;
@@ -46,7 +46,7 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
         "validating {} ({}) against rk45 on {} points",
         info.name,
         info.precision,
-        rotorsweep::validate::thin_plan(&plan, a.compare.max(1)).n_points()
+        rotorsweep::jobs::validate::thin_plan(&plan, a.compare.max(1)).n_points()
     ));
     let report = validate(&plan, eng.as_mut(), thresholds)?;
     write!(out, "{report}")?;

@@ -17,7 +17,7 @@ pub fn run(a: ViewArgs, out: &mut String) -> anyhow::Result<()> {
         return Err(InputError::new(format!("view {}: not a directory", a.dir.display())).into());
     }
     let _lock = DirLock::acquire(&a.dir, "view")?;
-    let (path, coverage) = rotorsweep::view::write_view(&a.dir, &palette, a.scope.scope())?;
+    let (path, coverage) = rotorsweep::jobs::view::write_view(&a.dir, &palette, a.scope.scope())?;
     let kb = std::fs::metadata(&path)
         .map(|m| m.len() / 1024)
         .unwrap_or(0);

@@ -333,7 +333,7 @@ macro_rules! simd_engine {
 }
 
 // Lane-steps/s per thread, measured on CI's kind of machine (a 2-core Xeon @ 2.00GHz,
-// `results/bench/2026-12-17T0636Z.md`, 1-thread rows: 2.46e7 and 6.25e7).
+// `results/bench/runs/2026-12-17T0636Z-xeon-2ghz-2c/report.md`, 1-thread rows: 2.46e7 and 6.25e7).
 simd_engine!(f64, "cpu", "f64", LANES_F64, 2.5e7);
 simd_engine!(f32, "cpu-f32", "f32", LANES_F32, 6.2e7);
 
@@ -348,7 +348,7 @@ impl PointEngine for ScalarEngine {
     const NAME: &'static str = "cpu-scalar";
     const CHAINS_PER_THREAD: u64 = 64;
     // Lane-steps/s per thread on CI's kind of machine: 1.06e7 on 2 threads
-    // (`results/bench/2026-12-17T0636Z.md`).
+    // (`results/bench/runs/2026-12-17T0636Z-xeon-2ghz-2c/report.md`).
     const RATE_PER_THREAD: f64 = 5.3e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         scalar_point::<f64>(plan, params, start, &self.stop)

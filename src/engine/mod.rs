@@ -60,6 +60,19 @@ pub struct EngineInfo {
 /// What an engine hands back for a tile: one run per point.
 pub type Runs = anyhow::Result<Vec<PointRun>>;
 
+/// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
+/// were and how much was read back.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct DispatchStats {
+    pub dispatches: u64,
+    /// Lane-step slots issued: lanes x steps of every dispatch (a lane past its period end
+    /// idles through the rest of its slots).
+    pub lane_slots: u64,
+    /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
+    pub lanes: u64,
+    pub readback_bytes: u64,
+}
+
 /// A scan engine.
 pub trait Engine {
     fn info(&self) -> EngineInfo;
@@ -70,7 +83,7 @@ pub trait Engine {
 
     /// Lane-steps per second this engine reaches on a large scan (plain RK4; the tangent
     /// runs of `--lyapunov` cost more, see [`rate_factor_lyapunov`]): what tiles are sized
-    /// by. Measured on the faster of this project's machines (`results/bench/2026-12-13T0540Z.md`
+    /// by. Measured on the faster of this project's machines (`results/bench/runs/2026-12-13T0540Z-xeon-2c/report.md`
     /// and `T0649Z.md`), rounded down; the current one runs 2-5x slower
     /// (`results/bench/LATEST.md`), so its tiles take longer than the target, and the stop
     /// check inside a tile (every engine but the scalar ones) keeps Ctrl-C within seconds.
@@ -81,7 +94,7 @@ pub trait Engine {
     fn set_stop(&mut self, _stop: Stop) {}
 
     /// What the last run's dispatches issued (GPU engine only).
-    fn dispatch_stats(&self) -> Option<gpu::DispatchStats> {
+    fn dispatch_stats(&self) -> Option<DispatchStats> {
         None
     }
 

@@ -149,7 +149,7 @@ impl PointEngine for Rk45Engine {
     const NAME: &'static str = "rk45";
     const CHAINS_PER_THREAD: u64 = 16;
     // Fixed-step equivalent: 5e6 lane-steps/s per thread measured
-    // (`results/bench/2026-12-13T0649Z.md`; 1.9e6 on the current machine, LATEST.md).
+    // (`results/bench/runs/2026-12-13T0649Z-xeon-2c/report.md`; 1.9e6 on the current machine, LATEST.md).
     const RATE_PER_THREAD: f64 = 4.0e6;
     fn point(&self, plan: &Plan, params: &Params, start: State<f64>) -> PointRun {
         if plan.numerics.lyapunov {

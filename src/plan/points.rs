@@ -17,8 +17,8 @@
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use super::starts::state_axis_index;
-use super::PlanError;
+use super::errors::PlanError;
+use crate::model::state_axis_index;
 use crate::model::{Params, State};
 
 /// Most rows a point list or sample holds (its rows live in `scan.json`).
@@ -272,7 +272,7 @@ impl PointSet {
                     &format!(
                         "a parameter ({}) or an initial-state column ({})",
                         crate::model::PARAM_NAMES.join(", "),
-                        super::starts::state_axis_names()
+                        crate::model::state_axis_names()
                     ),
                 ));
             }

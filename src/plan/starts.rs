@@ -18,30 +18,13 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{State, DIM};
+use crate::model::{state_index, State};
 
-use super::{Axis, PlanError};
-
-/// The 8 state components, in [`State`] order.
-pub const STATE_NAMES: [&str; DIM] = ["xd", "yd", "xj", "yj", "vxd", "vyd", "vxj", "vyj"];
+use super::axes::{parse_pair, Axis};
+use super::errors::PlanError;
 
 /// Most starts per point (`--starts` times the state grid's cells).
 pub const MAX_STARTS: u64 = 1 << 20;
-
-/// Index of a state component by name (`xj`).
-pub fn state_index(name: &str) -> Option<usize> {
-    STATE_NAMES.iter().position(|n| *n == name)
-}
-
-/// Index of the component an initial-state axis sets (`xj0` -> 2).
-pub fn state_axis_index(name: &str) -> Option<usize> {
-    state_index(name.strip_suffix('0')?)
-}
-
-/// The names of the initial-state axes, for messages.
-pub fn state_axis_names() -> String {
-    STATE_NAMES.map(|n| format!("{n}0")).join(", ")
-}
 
 /// One `--start-range NAME=LO:HI`: the interval a component's starts are drawn from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,7 +42,7 @@ impl FromStr for StartRange {
         let (name, range) = text.split_once('=').ok_or_else(bad)?;
         let name = name.trim();
         state_index(name).ok_or_else(|| PlanError::StartName(name.into()))?;
-        let (lo, hi) = super::parse_pair::<f64>(range, ':').ok_or_else(bad)?;
+        let (lo, hi) = parse_pair::<f64>(range, ':').ok_or_else(bad)?;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(bad());
         }
@@ -164,6 +147,7 @@ pub fn validate(state_axes: &[Axis], starts: Option<&Starts>) -> Result<(), Plan
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::state_axis_index;
 
     #[test]
     fn sobol_starts_fill_the_box_and_repeat() {

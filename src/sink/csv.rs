@@ -20,7 +20,7 @@ use crate::attractor::{identify, Identified, Member};
 use crate::classify::{refined_class, Class};
 use crate::engine::PointRun;
 use crate::model::PARAM_NAMES;
-use crate::plan::starts::{state_axis_index, state_index};
+use crate::model::{state_axis_index, state_index};
 use crate::plan::{Plan, RunPoint, Tile, STATE_NAMES};
 
 /// The identifying columns of a row: `point`, `direction` for `--continuation both`.

@@ -1,6 +1,6 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and its typed twin `summary.parquet`
 //! ([`parquet`]), and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]; a directory's figures in [`plot`]).
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]).
 
 pub mod basins;
 pub mod cdr;
@@ -8,5 +8,4 @@ pub mod csv;
 pub mod figure;
 pub mod mcap;
 pub mod parquet;
-pub mod plot;
 pub mod png;

@@ -28,10 +28,11 @@ pub mod kernel;
 pub mod queue;
 pub mod schedule;
 
+pub use crate::engine::DispatchStats;
 pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
 pub use kernel::{DispatchParams, Lane, FORCING_WIDTH, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 pub use queue::{Job, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE};
-pub use schedule::{DispatchStats, BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
+pub use schedule::{BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 
 /// The GPU engine: a device plus the compiled pipelines.
 pub struct GpuEngine {
@@ -118,7 +119,7 @@ impl Engine for GpuEngine {
     fn rate_hint(&self) -> f64 {
         if self.adapter().is_software() {
             // lavapipe on this project's 2-core machines: 9.27e7 measured on the AMD EPYC
-            // since the forcing texture (`results/bench/2026-12-17T1754Z.md`; 3.35e7 before,
+            // since the forcing texture (`results/bench/runs/2026-12-17T1754Z-epyc-2c/report.md`; 3.35e7 before,
             // on the Xeon, `2026-12-17T0636Z.md`, where the CPU rates below come from).
             9.0e7
         } else {

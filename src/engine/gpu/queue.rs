@@ -44,11 +44,11 @@ use super::kernel::{
     FORCING_WIDTH, WORKGROUP,
 };
 use super::schedule::{
-    DispatchStats, CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
-    SUBMISSION_LANE_STEPS,
+    CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
 };
 use crate::engine::run::{chain_jobs, PositionJob, Stop};
 use crate::engine::settle::SettleRule;
+use crate::engine::DispatchStats;
 use crate::engine::PointRun;
 use crate::model::{State, DIM};
 use crate::plan::{Numerics, Plan, Tile};

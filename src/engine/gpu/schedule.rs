@@ -29,6 +29,7 @@
 
 use serde::Serialize;
 
+use crate::engine::DispatchStats;
 use crate::integrate::rk4::steps_per_period;
 use crate::model::DIM;
 use crate::plan::Plan;
@@ -77,19 +78,6 @@ impl Simt {
             period_end_steps: PERIOD_END_STEPS,
         }
     }
-}
-
-/// What the dispatches of a run issued, for `rotorsweep bench --json`: how full the lanes
-/// were and how much was read back.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
-pub struct DispatchStats {
-    pub dispatches: u64,
-    /// Lane-step slots issued: lanes x steps of every dispatch (a lane past its period end
-    /// idles through the rest of its slots).
-    pub lane_slots: u64,
-    /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
-    pub lanes: u64,
-    pub readback_bytes: u64,
 }
 
 /// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds

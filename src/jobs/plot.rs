@@ -1,0 +1,326 @@
+//! `rotorsweep plot DIR`: every figure a scan directory's files support, drawn from those
+//! files (`scan.json`, `summary.csv`, `hits.mcap`, and for multi-start scans
+//! `attractors.csv` and `starts.csv`): bifurcation diagrams of 1-axis scans, period and
+//! Lyapunov maps of 2- and 3-axis scans ([`crate::sink::png`]), and the multi-start maps
+//! ([`crate::sink::basins`]).
+
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::model::STATE_NAMES;
+use crate::outputs;
+use crate::plan::Plan;
+use crate::sink::figure::Look;
+use crate::sink::png::{bifurcation, lyapunov_map, period_map, Series};
+
+/// A scan directory's `scan.json`, parsed.
+pub fn read_scan_json(dir: &Path) -> anyhow::Result<serde_json::Value> {
+    let p = dir.join(outputs::SCAN_JSON);
+    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
+}
+
+/// The plan stored in a scan directory's `scan.json`.
+pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
+    serde_json::from_value(read_scan_json(dir)?["plan"].clone())
+        .with_context(|| format!("{}: no valid plan", dir.join(outputs::SCAN_JSON).display()))
+}
+
+/// Per point, the period code of its forward row of `summary.csv` (a point's rows come
+/// forward first under `--continuation both`); -1 for a point without a row.
+pub fn forward_codes(dir: &Path, plan: &Plan) -> anyhow::Result<Vec<i32>> {
+    let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
+    let mut codes = vec![-1i32; plan.n_points() as usize];
+    for (r, &(i, c)) in periods.iter().enumerate() {
+        if is_forward(plan, r) {
+            if let Some(slot) = codes.get_mut(i as usize) {
+                *slot = c;
+            }
+        }
+    }
+    Ok(codes)
+}
+
+/// A numeric column of `summary.csv` at each point's forward row (`None` for an empty cell
+/// or a point without a row); `None` without the column.
+pub fn forward_column(
+    dir: &Path,
+    plan: &Plan,
+    name: &str,
+) -> anyhow::Result<Option<Vec<Option<f64>>>> {
+    let path = dir.join(outputs::SUMMARY);
+    let Some(col) = crate::sink::csv::read_summary_column(&path, name)? else {
+        return Ok(None);
+    };
+    let points = crate::sink::csv::read_summary_periods(&path)?;
+    let mut out = vec![None; plan.n_points() as usize];
+    for (r, (&(i, _), x)) in points.iter().zip(col).enumerate() {
+        if is_forward(plan, r) {
+            if let Some(slot) = out.get_mut(i as usize) {
+                *slot = x;
+            }
+        }
+    }
+    Ok(Some(out))
+}
+
+/// Is row `r` of `summary.csv` a point's forward (or only) row?
+fn is_forward(plan: &Plan, r: usize) -> bool {
+    plan.directions() == 1 || r.is_multiple_of(2)
+}
+
+/// The hits file of a scan directory: its own `hits.mcap`, or for a `reclassify` output
+/// the source file `scan.json` names (`hits_file`).
+pub fn hits_path(dir: &Path) -> std::path::PathBuf {
+    let own = dir.join(outputs::HITS);
+    if own.exists() {
+        return own;
+    }
+    read_scan_json(dir)
+        .ok()
+        .and_then(|v| v["hits_file"].as_str().map(std::path::PathBuf::from))
+        .unwrap_or(own)
+}
+
+/// What `plot` draws besides what the directory holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotOptions {
+    /// State coordinate of bifurcation diagrams (`xj`).
+    pub coord: String,
+    /// Enlargements: (axis name, low, high); an empty name is the first axis. They zoom the
+    /// bifurcation diagram and the period and Lyapunov maps.
+    pub ranges: Vec<(String, f64, f64)>,
+    /// Period code whose basin fraction `basin_stability_map.png` shows (default: the
+    /// dominant attractor's).
+    pub stability_class: Option<i32>,
+    /// Size, resolution and class palette of every figure.
+    pub look: Look,
+}
+
+impl Default for PlotOptions {
+    fn default() -> Self {
+        PlotOptions {
+            coord: "xj".into(),
+            ranges: Vec::new(),
+            stability_class: None,
+            look: Look::default(),
+        }
+    }
+}
+
+impl PlotOptions {
+    /// The ranges with every name resolved to one of `plan`'s axes (an empty name is the
+    /// first); a name that is no axis is an error listing the axes.
+    fn ranges_of(&self, plan: &Plan) -> Result<Vec<(String, f64, f64)>, crate::InputError> {
+        let names: Vec<&str> = plan.axes.iter().map(|a| a.name.as_str()).collect();
+        self.ranges
+            .iter()
+            .map(|(n, lo, hi)| {
+                let n = if n.is_empty() {
+                    names.first().copied().unwrap_or("")
+                } else {
+                    n
+                };
+                if names.contains(&n) {
+                    Ok((n.to_string(), *lo, *hi))
+                } else {
+                    Err(crate::InputError::new(format!(
+                        "--range {n}={lo}:{hi}: '{n}' is not an axis of this scan (its axes: {})",
+                        if names.is_empty() {
+                            "none".to_string()
+                        } else {
+                            names.join(", ")
+                        }
+                    )))
+                }
+            })
+            .collect()
+    }
+}
+
+/// Make every figure a scan directory supports; returns the files written.
+pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let coord = o.coord.as_str();
+    let coord_i = STATE_NAMES
+        .iter()
+        .position(|n| *n == coord)
+        .ok_or_else(|| {
+            crate::InputError::new(format!(
+                "--coord '{coord}': allowed {}",
+                STATE_NAMES.join(", ")
+            ))
+        })?;
+    let plan = read_plan(dir)?;
+    let ranges = o.ranges_of(&plan)?;
+    let mut written = Vec::new();
+    if plan.multi_start() {
+        written.extend(crate::sink::basins::figures(
+            dir,
+            &plan,
+            o.stability_class,
+            &o.look,
+        )?);
+    }
+    if plan.axes.is_empty() {
+        return Ok(written);
+    }
+    let codes = forward_codes(dir, &plan)?;
+    let lle = forward_column(dir, &plan, "lyapunov")?;
+    if plan.axes.len() == 1 {
+        let d = Diagram {
+            dir,
+            plan: &plan,
+            codes: &codes,
+            lle: lle.as_deref(),
+            coord_i,
+            range: ranges.first().map(|r| (r.1, r.2)),
+            look: &o.look,
+        };
+        written.extend(d.draw(coord)?);
+    } else {
+        let maps = Maps {
+            dir,
+            plan: &plan,
+            codes: &codes,
+            lle: lle.as_deref(),
+            ranges: &ranges,
+            look: &o.look,
+        };
+        written.extend(maps.draw()?);
+    }
+    Ok(written)
+}
+
+/// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every
+/// start's hits, the backward sweep of `--continuation both` in its own colour.
+struct Diagram<'a> {
+    dir: &'a Path,
+    plan: &'a Plan,
+    codes: &'a [i32],
+    lle: Option<&'a [Option<f64>]>,
+    coord_i: usize,
+    range: Option<(f64, f64)>,
+    look: &'a Look,
+}
+
+impl Diagram<'_> {
+    fn draw(&self, coord: &str) -> anyhow::Result<Vec<std::path::PathBuf>> {
+        let (plan, coord_i) = (self.plan, self.coord_i);
+        let mcap = hits_path(self.dir);
+        let bytes = std::fs::read(&mcap).with_context(|| {
+            format!(
+                "{}: a bifurcation diagram needs the section hits (scan without --no-hits)",
+                mcap.display()
+            )
+        })?;
+        let axis = plan.axes[0].clone();
+        let mut hits: Vec<(f64, f64)> = Vec::new();
+        let mut back: Vec<(f64, f64)> = Vec::new();
+        let fs = crate::sink::mcap::read_batches(
+            &bytes,
+            |b| {
+                for (i, s) in b.hits() {
+                    let rp = plan.run_point(i);
+                    let x = axis.value(plan.coords(rp.point)[0]);
+                    match rp.backward {
+                        false => hits.push((x, s[coord_i])),
+                        true => back.push((x, s[coord_i])),
+                    }
+                }
+                Ok(())
+            },
+            |_, _| Ok(()),
+        );
+        if let Some(e) = fs.error {
+            anyhow::bail!("{}: {e}", mcap.display());
+        }
+        let held = |i: &u64| self.look.coverage.as_ref().is_none_or(|c| c.holds(*i));
+        let band: Vec<(f64, i32)> = (0..plan.n_points())
+            .filter(held)
+            .map(|i| (axis.value(i as u32), self.codes[i as usize]))
+            .collect();
+        let path = self
+            .dir
+            .join(outputs::bifurcation(coord, self.range) + ".png");
+        let curve: Option<Vec<(f64, f64)>> = self.lle.map(|l| {
+            (0..plan.n_points())
+                .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
+                .collect()
+        });
+        let series = Series {
+            forward: &hits,
+            backward: &back,
+            band: &band,
+            lyapunov: curve.as_deref(),
+        };
+        bifurcation(plan, coord_i, &series, self.range, self.look, &path)
+    }
+}
+
+/// The period (and Lyapunov) maps of a scan directory of 2 or more axes, zoomed to
+/// `ranges`: one of each per combination of the axes after the first two.
+struct Maps<'a> {
+    dir: &'a Path,
+    plan: &'a Plan,
+    codes: &'a [i32],
+    lle: Option<&'a [Option<f64>]>,
+    ranges: &'a [(String, f64, f64)],
+    look: &'a Look,
+}
+
+impl Maps<'_> {
+    fn draw(&self) -> anyhow::Result<Vec<std::path::PathBuf>> {
+        let plan = self.plan;
+        let slices = slice_count(plan);
+        if slices > MAX_SLICE_MAPS {
+            eprintln!(
+                "rotorsweep: {slices} combinations of the axes after the first two; maps drawn \
+                 for the first {MAX_SLICE_MAPS} (reduce the others with `rotorsweep reduce`)"
+            );
+        }
+        let zoom = outputs::zoom_suffix(self.ranges);
+        let mut written = Vec::new();
+        for s in 0..slices.min(MAX_SLICE_MAPS) as u32 {
+            let name = (plan.axes.len() > 2).then(|| slice_name(plan, s));
+            let path = self.dir.join(outputs::period_map(name.as_deref(), &zoom));
+            written.extend(period_map(
+                plan,
+                self.codes,
+                s,
+                self.ranges,
+                self.look,
+                &path,
+            )?);
+            if let Some(l) = self.lle {
+                let path = self.dir.join(outputs::lyapunov_map(name.as_deref(), &zoom));
+                written.extend(lyapunov_map(plan, l, s, self.ranges, self.look, &path)?);
+            }
+        }
+        Ok(written)
+    }
+}
+
+/// Most maps one directory gets on plans of more than 2 axes (one per combination of the
+/// values of the axes after the first two).
+pub const MAX_SLICE_MAPS: u64 = 64;
+
+/// Combinations of the values of the axes after the first two.
+pub fn slice_count(plan: &Plan) -> u64 {
+    plan.axes[2..].iter().map(|a| a.count as u64).product()
+}
+
+/// The values of the axes after the first two at slice `s`, as `mu=0.2_u=0.1`.
+pub fn slice_name(plan: &Plan, s: u32) -> String {
+    let mut rest = s as u64;
+    let mut parts = Vec::new();
+    for a in &plan.axes[2..] {
+        parts.push(format!(
+            "{}={}",
+            a.name,
+            a.value((rest % a.count as u64) as u32)
+        ));
+        rest /= a.count as u64;
+    }
+    parts.join("_")
+}

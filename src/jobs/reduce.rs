@@ -1,0 +1,603 @@
+//! Reductions of a finished scan: one statistic over some of its axes, as a table over the
+//! others (`reduced.csv`) and a map when two remain (`reduced_map.png`).
+//!
+//! `rotorsweep reduce DIR --over omega,k --stat fraction:P1 --out DIR2` answers "for which
+//! (P, D) is the rotor period-1 over the whole Omega x K range": every combination of the
+//! remaining axes gets the fraction of its points in the class. Statistics ([`Stat`]):
+//! `fraction:CLASS` (`P4`, `periodic`, `nonsync`, `quasiperiodic`, `chaotic`, `diverged`),
+//! `max:lyapunov` / `min:lyapunov` (worst or best exponent, needs `--lyapunov`),
+//! `max:attractors` (needs `--starts`), and `window:CLASS`: the longest run of consecutive
+//! values of the one reduced axis where the class holds (`window_lo`, `window_hi`, its
+//! points; the map shows its share of the axis).
+//!
+//! A grid reduces over whole axes. A point list or sample has no axes: its remaining
+//! parameters are cut into `bins` equal bins (logarithmic for a sample's log ranges), and
+//! each bin is a cell. Rows of both directions of `--continuation both` count alike.
+//!
+//! A point list or sample also gets `pairs.png` (every pair of its varied parameters, one
+//! dot per point coloured by class) and `class_fractions.csv` (per parameter, in bins, the
+//! fraction of points in each class of the period map's legend).
+//!
+//! The inputs are what the scan wrote (`scan.json`, `summary.csv`), read and checked here.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::model::PARAM_NAMES;
+use crate::plan::{Axis, Plan, Scale};
+
+/// A class a fraction or window counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ClassSel {
+    Period(u32),
+    Periodic,
+    Nonsync,
+    Quasiperiodic,
+    Chaotic,
+    Diverged,
+}
+
+/// What `reduce` computes per cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stat {
+    Fraction(ClassSel),
+    MaxLyapunov,
+    MinLyapunov,
+    MaxAttractors,
+    Window(ClassSel),
+}
+
+/// A bad `reduce` request (exit 2), naming the flag.
+pub type ReduceError = crate::InputError;
+
+fn bad(field: &str, value: &str, allowed: &str) -> ReduceError {
+    crate::InputError::new(format!("{field} = {value}: allowed {allowed}"))
+}
+
+impl std::str::FromStr for ClassSel {
+    type Err = ReduceError;
+    fn from_str(s: &str) -> Result<Self, ReduceError> {
+        Ok(match s {
+            "periodic" => ClassSel::Periodic,
+            "nonsync" | "non-synchronous" => ClassSel::Nonsync,
+            "quasiperiodic" => ClassSel::Quasiperiodic,
+            "chaotic" => ClassSel::Chaotic,
+            "diverged" => ClassSel::Diverged,
+            p => match p.strip_prefix('P').and_then(|n| n.parse().ok()) {
+                Some(n) if n >= 1 => ClassSel::Period(n),
+                _ => {
+                    let allowed =
+                        "P1, P2, ..., periodic, nonsync, quasiperiodic, chaotic, diverged";
+                    return Err(bad("--stat class", p, allowed));
+                }
+            },
+        })
+    }
+}
+
+impl std::str::FromStr for Stat {
+    type Err = ReduceError;
+    fn from_str(s: &str) -> Result<Self, ReduceError> {
+        let allowed = "fraction:CLASS, window:CLASS, max:lyapunov, min:lyapunov or max:attractors";
+        Ok(match s.split_once(':') {
+            Some(("fraction", c)) => Stat::Fraction(c.parse()?),
+            Some(("window", c)) => Stat::Window(c.parse()?),
+            Some(("max", "lyapunov")) => Stat::MaxLyapunov,
+            Some(("min", "lyapunov")) => Stat::MinLyapunov,
+            Some(("max", "attractors")) => Stat::MaxAttractors,
+            _ => return Err(bad("--stat", s, allowed)),
+        })
+    }
+}
+
+/// One summary row as `reduce` sees it.
+#[derive(Debug, Clone)]
+struct Row {
+    point: u64,
+    params: BTreeMap<String, f64>,
+    period: u32,
+    status: String,
+    class: Option<String>,
+    lyapunov: Option<f64>,
+    attractors: Option<f64>,
+}
+
+impl Row {
+    fn is(&self, c: ClassSel) -> bool {
+        match c {
+            ClassSel::Period(p) => self.status == "periodic" && self.period == p,
+            ClassSel::Periodic => self.status == "periodic",
+            ClassSel::Nonsync => self.status == "nonsync",
+            ClassSel::Diverged => self.status == "diverged",
+            ClassSel::Quasiperiodic => self.class.as_deref() == Some("quasiperiodic"),
+            ClassSel::Chaotic => self.class.as_deref() == Some("chaotic"),
+        }
+    }
+}
+
+fn read_rows(dir: &Path) -> anyhow::Result<(Vec<String>, Vec<Row>)> {
+    let path = dir.join(crate::outputs::SUMMARY);
+    let mut r =
+        csv::Reader::from_path(&path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let header: Vec<String> = r.headers()?.iter().map(String::from).collect();
+    let col = |n: &str| header.iter().position(|h| h == n);
+    let need =
+        |n: &str| col(n).ok_or_else(|| anyhow::anyhow!("{}: no '{n}' column", path.display()));
+    let (ip, iper, ist) = (need("point")?, need("period")?, need("status")?);
+    let (icl, ily, iat) = (col("class"), col("lyapunov"), col("attractors"));
+    let params: Vec<(usize, String)> = header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| PARAM_NAMES.contains(&h.as_str()))
+        .map(|(i, h)| (i, h.clone()))
+        .collect();
+    let mut rows = Vec::new();
+    for (n, rec) in r.records().enumerate() {
+        let rec = rec?;
+        let num = |i: usize| -> anyhow::Result<f64> {
+            rec[i].parse().map_err(|_| {
+                anyhow::anyhow!(
+                    "{}: line {}: '{}' is not a number",
+                    path.display(),
+                    n + 2,
+                    &rec[i]
+                )
+            })
+        };
+        let opt = |i: Option<usize>| i.and_then(|i| rec[i].parse::<f64>().ok());
+        rows.push(Row {
+            point: num(ip)? as u64,
+            params: params
+                .iter()
+                .map(|(i, h)| Ok((h.clone(), num(*i)?)))
+                .collect::<anyhow::Result<_>>()?,
+            period: num(iper)? as u32,
+            status: rec[ist].to_string(),
+            class: icl.map(|i| rec[i].to_string()),
+            lyapunov: opt(ily),
+            attractors: opt(iat),
+        });
+    }
+    Ok((header, rows))
+}
+
+/// The cell of a row along each kept axis.
+type CellOf = Box<dyn Fn(&Row) -> Vec<u32>>;
+
+/// The remaining dimensions of a reduction: each with the axis its cells lie on.
+struct Kept {
+    axes: Vec<Axis>,
+    cell: CellOf,
+}
+
+/// What was reduced, for `reduce.json` and the report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Reduced {
+    pub source: String,
+    /// A `--partial` view's "partial: N of M points".
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub partial: Option<String>,
+    pub over: Vec<String>,
+    pub stat: String,
+    pub kept: Vec<String>,
+    pub cells: usize,
+    pub rows: usize,
+    pub map: Option<String>,
+    /// A point set's `pairs.png` and `class_fractions.csv`.
+    pub figures: Vec<String>,
+}
+
+/// Reduce `dir` over `over` by `stat` into `out` (which must be absent or empty).
+/// The request of a reduction.
+#[derive(Debug, Clone)]
+pub struct Request<'a> {
+    pub over: &'a [String],
+    pub stat: &'a str,
+    pub bins: u32,
+    pub force: bool,
+    /// How its figures look.
+    pub look: &'a crate::sink::figure::Look,
+    /// [`Scope::Partial`](crate::jobs::scandir::Scope::Partial) reduces one shard's points.
+    pub scope: crate::jobs::scandir::Scope,
+}
+
+/// Reduce `dir` as `req` says into `out` (absent or empty, or `force`).
+pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> {
+    let (over, stat_text, bins, force) = (req.over, req.stat, req.bins, req.force);
+    let stat: Stat = stat_text.parse()?;
+    let scan = crate::jobs::scandir::ScanDir::open(dir, "reduce", req.scope)?;
+    let partial = scan.coverage.label();
+    let look = &crate::sink::figure::Look {
+        coverage: partial.as_ref().map(|_| scan.coverage.clone()),
+        ..req.look.clone()
+    };
+    let plan = scan.plan;
+    let (header, rows) = read_rows(dir)?;
+    check_stat(stat, &header, plan.numerics.max_period)?;
+    let kept = kept_dims(&plan, over, bins, &rows)?;
+    if let Stat::Window(_) = stat {
+        if over.len() != 1 || plan.points.is_some() {
+            return Err(crate::InputError::new(
+                "--stat window:CLASS: reduce over exactly one axis of a grid (--over omega)",
+            )
+            .into());
+        }
+    }
+    let mut groups: BTreeMap<Vec<u32>, Vec<&Row>> = BTreeMap::new();
+    for r in &rows {
+        groups.entry((kept.cell)(r)).or_default().push(r);
+    }
+    let _lock = crate::jobs::scandir::prepare_out_dir(out, force, "reduce", &[dir])?;
+    let mut table = header_of(&kept, stat);
+    let mut values: BTreeMap<Vec<u32>, f64> = BTreeMap::new();
+    for (key, g) in &groups {
+        let (v, extra) = cell_value(stat, g, &plan, over);
+        values.insert(key.clone(), v);
+        let mut line: Vec<String> = key
+            .iter()
+            .zip(&kept.axes)
+            .map(|(&i, a)| a.value(i).to_string())
+            .collect();
+        line.push(g.len().to_string());
+        line.push(fmt(v));
+        line.extend(extra);
+        table.push('\n');
+        table.push_str(&line.join(","));
+    }
+    table.push('\n');
+    crate::jobs::checkpoint::write_durable(&out.join(crate::outputs::REDUCED), table.as_bytes())?;
+    let map = match kept.axes.len() {
+        2 => {
+            let title = format!("{stat_text} over {}", over.join(", "));
+            Some(draw_map(&plan, &kept.axes, &values, (&title, look), out)?)
+        }
+        _ => None,
+    };
+    let figures = sample_figures(&plan, &rows, (bins, look), out)?;
+    let reduced = Reduced {
+        figures,
+        source: dir.display().to_string(),
+        over: over.to_vec(),
+        stat: stat_text.into(),
+        kept: kept.axes.iter().map(|a| a.name.clone()).collect(),
+        cells: groups.len(),
+        rows: rows.len(),
+        map: map.clone(),
+        partial,
+    };
+    crate::jobs::checkpoint::write_durable(
+        &out.join(crate::outputs::REDUCE_JSON),
+        serde_json::to_string_pretty(&reduced)?.as_bytes(),
+    )?;
+    Ok(reduced)
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_nan() {
+        String::new()
+    } else {
+        v.to_string()
+    }
+}
+
+fn check_stat(stat: Stat, header: &[String], max_period: u32) -> Result<(), ReduceError> {
+    if let Stat::Fraction(ClassSel::Period(p)) | Stat::Window(ClassSel::Period(p)) = stat {
+        if !(1..=max_period).contains(&p) {
+            return Err(crate::InputError::new(format!(
+                "--stat P{p}: allowed P1 ..= P{max_period} (the scan looked for periods up to \
+                 its --max-period {max_period})"
+            )));
+        }
+    }
+    let has = |c: &str| header.iter().any(|h| h == c);
+    let needs = |col: &str, flag: &str| {
+        if has(col) {
+            Ok(())
+        } else {
+            Err(crate::InputError::new(format!(
+                "--stat needs the '{col}' column of summary.csv: scan with {flag}"
+            )))
+        }
+    };
+    match stat {
+        Stat::MaxLyapunov | Stat::MinLyapunov => needs("lyapunov", "--lyapunov"),
+        Stat::Fraction(ClassSel::Chaotic | ClassSel::Quasiperiodic)
+        | Stat::Window(ClassSel::Chaotic | ClassSel::Quasiperiodic) => needs("class", "--lyapunov"),
+        Stat::MaxAttractors => needs("attractors", "--starts"),
+        _ => Ok(()),
+    }
+}
+
+/// The dimensions left after reducing over `over`: a grid's other axes, or a point set's
+/// other parameters in `bins` bins.
+fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Kept, ReduceError> {
+    let varied = plan.varied_params();
+    for o in over {
+        if !varied.contains(o) {
+            return Err(bad(
+                "--over",
+                o,
+                &format!("a varied parameter of this scan ({})", varied.join(", ")),
+            ));
+        }
+    }
+    if over.is_empty() {
+        return Err(bad(
+            "--over",
+            "(none)",
+            "one or more varied parameters, comma-separated",
+        ));
+    }
+    if !(1..=1024).contains(&bins) {
+        return Err(bad("--bins", &bins.to_string(), "1 ..= 1024"));
+    }
+    let Some(ps) = &plan.points else {
+        let axes: Vec<(usize, Axis)> = plan
+            .axes
+            .iter()
+            .cloned()
+            .enumerate()
+            .filter(|(_, a)| !over.contains(&a.name))
+            .collect();
+        let p2 = plan.clone();
+        let idx: Vec<usize> = axes.iter().map(|(k, _)| *k).collect();
+        return Ok(Kept {
+            axes: axes.into_iter().map(|(_, a)| a).collect(),
+            cell: Box::new(move |r: &Row| {
+                let c = p2.coords(r.point);
+                idx.iter().map(|&k| c[k]).collect()
+            }),
+        });
+    };
+    let mut axes = Vec::new();
+    for name in varied.iter().filter(|v| !over.contains(v)) {
+        let log = ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+            .is_some_and(|r| r.log);
+        let (lo, hi) = match ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+        {
+            Some(r) => (r.lo, r.hi),
+            None => {
+                let v = rows.iter().map(|r| r.params[name]);
+                (
+                    v.clone().fold(f64::INFINITY, f64::min),
+                    v.fold(f64::NEG_INFINITY, f64::max),
+                )
+            }
+        };
+        axes.push(bin_axis(name, lo, hi, bins, log));
+    }
+    let ax2 = axes.clone();
+    Ok(Kept {
+        axes,
+        cell: Box::new(move |r: &Row| ax2.iter().map(|a| bin_of(a, r.params[&a.name])).collect()),
+    })
+}
+
+/// An axis whose values are the centres of `bins` equal bins of `lo..hi`.
+fn bin_axis(name: &str, lo: f64, hi: f64, bins: u32, log: bool) -> Axis {
+    let t = |x: f64| if log { x.ln() } else { x };
+    let u = |x: f64| if log { x.exp() } else { x };
+    let w = (t(hi) - t(lo)) / bins as f64;
+    let values: Vec<f64> = (0..bins).map(|i| u(t(lo) + (i as f64 + 0.5) * w)).collect();
+    Axis {
+        start: values[0],
+        stop: values[values.len() - 1],
+        count: bins,
+        scale: if log { Scale::Log } else { Scale::Linear },
+        values,
+        ..Axis::linear(name, 0.0, 0.0, 0)
+    }
+}
+
+/// The bin of value `x` on a [`bin_axis`].
+fn bin_of(a: &Axis, x: f64) -> u32 {
+    let log = a.scale == Scale::Log;
+    let t = |x: f64| if log { x.ln() } else { x };
+    let n = a.count as f64;
+    let w = if a.count > 1 {
+        t(a.value(1)) - t(a.value(0))
+    } else {
+        1.0
+    };
+    let lo = t(a.value(0)) - w / 2.0;
+    (((t(x) - lo) / w).floor().clamp(0.0, n - 1.0)) as u32
+}
+
+fn header_of(kept: &Kept, stat: Stat) -> String {
+    let mut h: Vec<String> = kept.axes.iter().map(|a| a.name.clone()).collect();
+    h.push("points".into());
+    h.push("value".into());
+    if let Stat::Window(_) = stat {
+        h.extend([
+            "window_lo".into(),
+            "window_hi".into(),
+            "window_points".into(),
+        ]);
+    }
+    h.join(",")
+}
+
+/// A cell's statistic, and for a window its ends and length.
+fn cell_value(stat: Stat, g: &[&Row], plan: &Plan, over: &[String]) -> (f64, Vec<String>) {
+    let n = g.len() as f64;
+    let fold = |f: fn(f64, f64) -> f64, init: f64, get: fn(&Row) -> Option<f64>| {
+        let v = g.iter().filter_map(|r| get(r)).fold(init, f);
+        if v.is_finite() {
+            v
+        } else {
+            f64::NAN
+        }
+    };
+    match stat {
+        Stat::Fraction(c) => (g.iter().filter(|r| r.is(c)).count() as f64 / n, vec![]),
+        Stat::MaxLyapunov => (fold(f64::max, f64::NEG_INFINITY, |r| r.lyapunov), vec![]),
+        Stat::MinLyapunov => (fold(f64::min, f64::INFINITY, |r| r.lyapunov), vec![]),
+        Stat::MaxAttractors => (fold(f64::max, f64::NEG_INFINITY, |r| r.attractors), vec![]),
+        Stat::Window(c) => window(c, g, plan, &over[0]),
+    }
+}
+
+/// The longest run of consecutive values of axis `name` where class `c` holds.
+fn window(c: ClassSel, g: &[&Row], plan: &Plan, name: &str) -> (f64, Vec<String>) {
+    let k = plan
+        .axes
+        .iter()
+        .position(|a| a.name == name)
+        .expect("checked axis");
+    let axis = &plan.axes[k];
+    let mut holds = vec![false; axis.count as usize];
+    for r in g {
+        holds[plan.coords(r.point)[k] as usize] |= r.is(c);
+    }
+    let (mut best, mut start, mut run) = ((0, 0), 0, 0);
+    for (i, &h) in holds.iter().enumerate() {
+        if h {
+            if run == 0 {
+                start = i;
+            }
+            run += 1;
+            if run > best.1 - best.0 {
+                best = (start, start + run);
+            }
+        } else {
+            run = 0;
+        }
+    }
+    let len = best.1 - best.0;
+    let share = len as f64 / axis.count as f64;
+    match len {
+        0 => (0.0, vec![String::new(), String::new(), "0".into()]),
+        _ => (
+            share,
+            vec![
+                axis.value(best.0 as u32).to_string(),
+                axis.value(best.1 as u32 - 1).to_string(),
+                len.to_string(),
+            ],
+        ),
+    }
+}
+
+fn draw_map(
+    plan: &Plan,
+    axes: &[Axis],
+    values: &BTreeMap<Vec<u32>, f64>,
+    (stat, look): (&str, &crate::sink::figure::Look),
+    out: &Path,
+) -> anyhow::Result<String> {
+    let (nx, ny) = (axes[0].count as usize, axes[1].count as usize);
+    let mut grid_values = vec![f64::NAN; nx * ny];
+    for (k, v) in values {
+        grid_values[k[1] as usize * nx + k[0] as usize] = *v;
+    }
+    let finite: Vec<f64> = grid_values
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite())
+        .collect();
+    let lo = finite
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+        .min(0.0);
+    let hi = finite
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max)
+        .max(lo + 1e-12);
+    let name = crate::outputs::REDUCED_MAP;
+    let path = out.join(name);
+    let grid = crate::sink::png::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
+    crate::sink::basins::scalar_map(plan, &grid, &grid_values, (lo, hi), look, &path)?;
+    Ok(name.to_string())
+}
+
+/// A row's period code (p, 0 non-synchronous, -1 diverged), as the period map colours it.
+fn code(r: &Row) -> i32 {
+    match r.status.as_str() {
+        "periodic" => r.period as i32,
+        "diverged" => -1,
+        _ => 0,
+    }
+}
+
+/// For a point list or sample: `pairs.png` (every pair of varied parameters, a point per
+/// row coloured by class) and `class_fractions.csv` (per parameter, in `bins` bins, the
+/// fraction of points in each class bucket of the period map).
+fn sample_figures(
+    plan: &Plan,
+    rows: &[Row],
+    (bins, look): (u32, &crate::sink::figure::Look),
+    out: &Path,
+) -> anyhow::Result<Vec<String>> {
+    let Some(ps) = &plan.points else {
+        return Ok(Vec::new());
+    };
+    let names: Vec<String> = ps
+        .param_indices()
+        .iter()
+        .map(|&i| PARAM_NAMES[i].to_string())
+        .collect();
+    // The default palette's buckets, with ASCII column names (P5-P7, other_periodic).
+    let palette = crate::sink::figure::Palette::default();
+    let mut table = String::from("parameter,bin_lo,bin_hi,points");
+    for l in palette.labels() {
+        table += &format!(",{}", l.replace(' ', "_").replace('–', "-"));
+    }
+    for name in &names {
+        let log = ps
+            .sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
+            .is_some_and(|r| r.log);
+        let v: Vec<f64> = rows.iter().map(|r| r.params[name]).collect();
+        let (lo, hi) = (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        );
+        let axis = bin_axis(name, lo, hi.max(lo * (1.0 + 1e-12) + 1e-300), bins, log);
+        let mut counts = vec![vec![0u64; palette.len()]; bins as usize];
+        for r in rows {
+            counts[bin_of(&axis, r.params[name]) as usize][palette.bucket(code(r))] += 1;
+        }
+        let t = |x: f64| if log { x.ln() } else { x };
+        let u = |x: f64| if log { x.exp() } else { x };
+        let w = (t(hi) - t(lo)) / bins as f64;
+        for (b, c) in counts.iter().enumerate() {
+            let n: u64 = c.iter().sum();
+            let (a, z) = (u(t(lo) + b as f64 * w), u(t(lo) + (b + 1) as f64 * w));
+            table += &format!("\n{name},{a},{z},{n}");
+            for k in c {
+                table += &format!(
+                    ",{}",
+                    if n == 0 {
+                        String::new()
+                    } else {
+                        (*k as f64 / n as f64).to_string()
+                    }
+                );
+            }
+        }
+    }
+    table.push('\n');
+    crate::jobs::checkpoint::write_durable(
+        &out.join(crate::outputs::CLASS_FRACTIONS),
+        table.as_bytes(),
+    )?;
+    let mut written = vec![crate::outputs::CLASS_FRACTIONS.to_string()];
+    if names.len() >= 2 {
+        let points: Vec<(Vec<f64>, i32)> = rows
+            .iter()
+            .map(|r| (names.iter().map(|n| r.params[n]).collect(), code(r)))
+            .collect();
+        crate::sink::png::pairs_figure(&names, &points, look, &out.join(crate::outputs::PAIRS))?;
+        written.push(crate::outputs::PAIRS.to_string());
+    }
+    Ok(written)
+}
