@@ -1042,6 +1042,22 @@ fn cases() -> Vec<Case> {
             needle: "cannot be used with",
         },
         Case {
+            what: "bench --raw onto an existing file",
+            on: On::Finished,
+            args: &[
+                "bench",
+                "--points",
+                "16",
+                "--periods",
+                "4",
+                "--raw",
+                "{dir}/summary.csv",
+            ],
+            prep: nothing,
+            code: 2,
+            needle: "exists; give a new file",
+        },
+        Case {
             what: "validate: --continuation",
             on: On::Fresh,
             args: &[

@@ -150,6 +150,9 @@ pub struct BenchArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also write every timing as CSV to this new file (a record's raw.csv).
+    #[arg(long, value_name = "FILE", conflicts_with = "emulate")]
+    pub raw: Option<std::path::PathBuf>,
     /// Integrate nothing: compute the GPU schedule of a GRID x GRID Omega x K map
     /// (Omega 0.05..5, the default transient and record) on a device of --lanes-in-flight
     /// lanes, as the bucket engine and the queue engine build it.

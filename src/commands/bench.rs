@@ -29,11 +29,39 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
         ))
         .into());
     }
+    if let Some(p) = &a.raw {
+        check_new(p)?;
+    }
     let rows = rotorsweep::jobs::bench::run(a.points, a.periods, a.starts, a.no_rk45)?;
+    if let Some(p) = &a.raw {
+        rotorsweep::outputs::write_durable(p, &rotorsweep::jobs::bench::raw_csv(&rows)?)?;
+    }
     if a.json {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {
         write!(out, "{}", rotorsweep::jobs::bench::markdown(&rows))?;
+    }
+    Ok(())
+}
+
+/// `--raw FILE` must be a new file in an existing directory (checked before the bench runs).
+fn check_new(p: &std::path::Path) -> Result<(), InputError> {
+    let dir = match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => std::path::Path::new("."),
+    };
+    if std::fs::symlink_metadata(p).is_ok() {
+        return Err(InputError::new(format!(
+            "--raw {}: exists; give a new file",
+            p.display()
+        )));
+    }
+    if !dir.is_dir() {
+        return Err(InputError::new(format!(
+            "--raw {}: no directory {}",
+            p.display(),
+            dir.display()
+        )));
     }
     Ok(())
 }

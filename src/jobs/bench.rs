@@ -185,6 +185,16 @@ pub struct BenchRow {
     pub dispatches: Option<u64>,
 }
 
+/// Every row as CSV, one column per field (empty where a field has no value): the raw data
+/// of a record (`bench --raw`).
+pub fn raw_csv(rows: &[BenchRow]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner()?)
+}
+
 /// The bench workload of about `points` runs: a square grid of `points / starts` points
 /// with `starts` starts each, `periods` periods.
 pub fn workload(points: u64, periods: u32, starts: u32) -> Plan {
