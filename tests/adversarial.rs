@@ -3,9 +3,9 @@
 //! nothing looks finished that is not: a fresh `--out` was not created, and a directory the
 //! case pointed at holds exactly what it held before (summary, manifest, hits).
 //!
-//! The README's error table is made from this table's real messages:
+//! The error table of docs/errors.md is made from this table's real messages:
 //! `ROTORSWEEP_BLESS=1 cargo test --release --test adversarial` rewrites it, and without the
-//! variable the test fails when the README's table differs from what the binary says.
+//! variable the test fails when the table differs from what the binary says.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -1350,21 +1350,23 @@ fn every_bad_input_is_refused_by_name_and_leaves_nothing_finished_looking() {
         "| input | exit | message |\n|---|---|---|\n{}\n",
         rows.join("\n")
     );
-    let readme_path = concat!(env!("CARGO_MANIFEST_DIR"), "/README.md");
+    let readme_path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/errors.md");
     let readme = std::fs::read_to_string(readme_path).unwrap();
     let (begin, end) = ("<!-- errors:begin -->\n", "<!-- errors:end -->");
     let i = readme
         .find(begin)
-        .expect("README has <!-- errors:begin -->")
+        .expect("docs/errors.md has <!-- errors:begin -->")
         + begin.len();
-    let j = readme.find(end).expect("README has <!-- errors:end -->");
+    let j = readme
+        .find(end)
+        .expect("docs/errors.md has <!-- errors:end -->");
     if std::env::var("ROTORSWEEP_BLESS").as_deref() == Ok("1") {
         let new = format!("{}{table}{}", &readme[..i], &readme[j..]);
         std::fs::write(readme_path, new).unwrap();
     } else {
         assert!(
             readme[i..j] == table,
-            "README's error table is out of date: ROTORSWEEP_BLESS=1 cargo test --release --test adversarial"
+            "docs/errors.md's table is out of date: ROTORSWEEP_BLESS=1 cargo test --release --test adversarial"
         );
     }
 }

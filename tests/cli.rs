@@ -395,3 +395,55 @@ fn mesa_gets_a_private_runtime_dir() {
     assert!(o.status.success(), "{err}");
     assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
 }
+
+/// The README's command block and `--help` agree: every subcommand `--help` lists is in the
+/// block, and every command and flag the block names is one that command's `--help` has.
+#[test]
+fn the_readme_names_only_commands_and_flags_the_help_has() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let start = readme.find("## Commands").expect("README has ## Commands");
+    let block = &readme[start..];
+    let block = &block[block.find("```sh").unwrap()..];
+    let block = &block[5..block[5..].find("```").unwrap() + 5];
+    let help = |args: &[&str]| String::from_utf8(common::rotorsweep_ok(args).stdout).unwrap();
+    let top = help(&["--help"]);
+    let listed: Vec<&str> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(listed.len() >= 12, "{top}");
+    let mut checked = 0;
+    for c in &listed {
+        assert!(
+            block.contains(&format!("rotorsweep {c} "))
+                || block.contains(&format!("rotorsweep {c}\n")),
+            "the README's command block lacks `rotorsweep {c}`"
+        );
+    }
+    for line in block.lines().filter(|l| l.starts_with("rotorsweep ")) {
+        let code = line.split(" # ").next().unwrap();
+        let sub = code.split_whitespace().nth(1).unwrap();
+        assert!(
+            listed.contains(&sub),
+            "README: `{sub}` is no command: {line}"
+        );
+        let sub_help = help(&[sub, "--help"]);
+        for flag in code
+            .split(|c: char| c.is_whitespace() || "[]|".contains(c))
+            .filter(|w| w.starts_with("--"))
+            .map(|w| w.split('=').next().unwrap())
+        {
+            assert!(
+                sub_help.contains(&format!("{flag} ")) || sub_help.contains(&format!("{flag}\n")),
+                "README: `rotorsweep {sub}` has no {flag}: {line}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 30, "only {checked} flags checked");
+}

@@ -35,7 +35,7 @@ pub mod simd;
 pub use run::{PointRun, Stop};
 
 /// How much slower a `--lyapunov` (tangent) run is than a plain one: about 1.5x on the GPU,
-/// 10x on the CPU, where the tangent path is scalar f64 (measured, README).
+/// 10x on the CPU, where the tangent path is scalar f64 (measured, docs/performance.md).
 pub fn rate_factor_lyapunov(gpu: bool) -> f64 {
     if gpu {
         1.5
