@@ -22,7 +22,8 @@
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
 //! 7. [`jobs`]: the work of each command, in sub-stages (each uses only those before it and
 //!    the stages above):
-//! 8. [`jobs::checkpoint`] (tiles, shards, manifest) and [`jobs::progress`];
+//! 8. [`jobs::checkpoint`] (tiles, shards, manifest), [`jobs::progress`] and [`jobs::hits`]
+//!    (`hits.mcap` read back: every CRC checked, batches decoded, salvage);
 //! 9. [`jobs::scandir`] (the one owner of a scan directory: prepares it, and verifies a
 //!    finished one before anything reads it) and [`jobs::plot`] (every figure a directory's
 //!    files support);

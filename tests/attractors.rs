@@ -383,9 +383,9 @@ fn a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte() {
         serde_json::from_value(v["plan"].clone()).unwrap()
     };
     let mut seen = 0;
-    let fs = rotorsweep::sink::mcap::scan_file(&bytes, |topic, _, data| {
+    let fs = rotorsweep::jobs::hits::scan_file(&bytes, |topic, _, data| {
         if topic == rotorsweep::sink::mcap::POINTS_TOPIC {
-            let (first, starts) = rotorsweep::sink::mcap::decode_point_starts(data)?;
+            let (first, starts) = rotorsweep::jobs::hits::decode_point_starts(data)?;
             for (j, s) in starts.iter().enumerate() {
                 assert_eq!(*s, stored.run_point(first + j as u64).start);
                 seen += 1;

@@ -172,7 +172,7 @@ proptest! {
     #[test]
     fn damaged_hit_files_never_panic(bytes in mutated(seed_file("hits.mcap"))) {
         let mut hits = 0usize;
-        let scan = rotorsweep::sink::mcap::read_batches(
+        let scan = rotorsweep::jobs::hits::read_batches(
             &bytes,
             |b| { hits += b.states.len(); Ok(()) },
             |_, _| Ok(()),
@@ -181,7 +181,7 @@ proptest! {
         if scan.error.is_none() {
             prop_assert!(hits <= 12 * 8);
         }
-        let _ = rotorsweep::sink::mcap::recover(&bytes, &tempfile::tempdir().unwrap().path().join("r.mcap"));
+        let _ = rotorsweep::jobs::hits::recover(&bytes, &tempfile::tempdir().unwrap().path().join("r.mcap"));
     }
 }
 

@@ -9,12 +9,12 @@ use std::process::Command;
 
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::Engine;
+use rotorsweep::jobs::hits::read_batches;
 use rotorsweep::jobs::scan::{run_scan, ScanOptions, ScanOutcome};
 use rotorsweep::jobs::scandir::prepare_out_dir;
 use rotorsweep::model::State;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::Plan;
-use rotorsweep::sink::mcap::read_batches;
 
 /// A plan of 512 points (several CPU tiles), with diverging points among them.
 fn plan() -> Plan {

@@ -45,7 +45,7 @@ fn hits(a: ExportArgs, out: &mut String) -> anyhow::Result<()> {
         return Err(InputError::new(m).into());
     }
     let plan = ScanDir::open(&a.dir, "export", Scope::Whole)?.plan;
-    let n = rotorsweep::sink::parquet::write_hits(&plan, &mcap, &path)?;
+    let n = rotorsweep::jobs::export::write_hits(&plan, &mcap, &path)?;
     writeln!(out, "hits:     {} ({n} rows)", path.display())?;
     writeln!(out, "open:     pandas.read_parquet(\"{}\")", path.display())?;
     Ok(())

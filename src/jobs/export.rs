@@ -113,7 +113,7 @@ impl OutKind {
     }
 }
 
-/// A Parquet file whose schema is `hits` (what [`crate::sink::parquet::write_hits`] writes),
+/// A Parquet file whose schema is `hits` (what [`write_hits`] writes),
 /// not `summary.parquet` or a user's table.
 fn is_hits_parquet(path: &Path) -> bool {
     use parquet::file::reader::{FileReader, SerializedFileReader};
@@ -494,4 +494,37 @@ fn sync_tree(dir: &Path) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// `hits.parquet` from a finished `hits.mcap` ([`crate::sink::parquet::HitsWriter`]: one row
+/// per section hit); the file is read mapped, every CRC checked, and must be complete.
+pub fn write_hits(plan: &Plan, mcap: &Path, out: &Path) -> anyhow::Result<u64> {
+    let bytes = crate::jobs::info::read_file(mcap)?;
+    let mut w = crate::sink::parquet::HitsWriter::create(out)?;
+    let mut failed: Option<anyhow::Error> = None;
+    let scan = crate::jobs::hits::read_batches(
+        &bytes,
+        |b| {
+            for (run, s) in b.hits() {
+                if let Err(e) = w.push(run, plan.run_point(run), b.period, s) {
+                    failed = Some(e);
+                    anyhow::bail!("writing hits.parquet");
+                }
+            }
+            Ok(())
+        },
+        |_, _| Ok(()),
+    );
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if let Some(e) = &scan.error {
+        anyhow::bail!("{}: {e}; see `rotorsweep info`", mcap.display());
+    }
+    anyhow::ensure!(
+        scan.complete,
+        "{}: not a finished hits file; see `rotorsweep info`",
+        mcap.display()
+    );
+    w.finish()
 }

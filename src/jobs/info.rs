@@ -1,14 +1,14 @@
 //! `info`: a finished (or damaged) `hits.mcap` read back for its report, and salvage of its
 //! complete chunks (`--recover`).
 //!
-//! The file is read once, in order, with every CRC checked ([`crate::sink::mcap::scan_file`]),
+//! The file is read once, in order, with every CRC checked ([`crate::jobs::hits::scan_file`]),
 //! holding one batch of points in memory at a time; [`super::reclassify`] reads it the same
 //! way.
 
 use std::path::Path;
 
 use crate::classify::{Class, ClassCounts};
-use crate::sink::mcap::{read_batches, recover, FileScan};
+use crate::jobs::hits::{read_batches, recover, FileScan};
 
 /// The 8 bytes every MCAP file starts with.
 const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
@@ -16,7 +16,7 @@ const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 /// Map a hits file into memory (the kernel pages it in and out as it is read, so a file
 /// larger than memory is read in bounded memory); anything but a regular file that starts
 /// as MCAP is an input error.
-pub(super) fn read_file(path: &Path) -> anyhow::Result<memmap2::Mmap> {
+pub fn read_file(path: &Path) -> anyhow::Result<memmap2::Mmap> {
     let bad = |e: String| crate::InputError::new(format!("{}: {e}", path.display()));
     let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
     if !file.metadata().map_err(|e| bad(e.to_string()))?.is_file() {

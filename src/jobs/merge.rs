@@ -15,10 +15,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 
 use crate::jobs::checkpoint::{write_durable, Manifest, Shard};
+use crate::jobs::hits::scan_file;
 use crate::jobs::scan::count_classes;
 use crate::jobs::scandir::prepare_out_dir;
 use crate::outputs::{self, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY};
-use crate::sink::mcap::{scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
+use crate::sink::mcap::{HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
 
 /// Byte offsets of the `tile` field in the CDR messages (after the 4-byte header).
@@ -301,13 +302,17 @@ fn merge_hits(
                 );
                 let mut v = data.to_vec();
                 shift_tile(&mut v, HIT_TILE_OFFSET, tile_base)?;
-                if let Err(e) = sink.copy_message(true, &v) {
+                let copied = crate::jobs::hits::decode_hits(&v, first.precision == "f64")
+                    .and_then(|b| sink.copy_hits(b.period, b.states.len() as u64, &v));
+                if let Err(e) = copied {
                     err.get_or_insert(e);
                 }
             } else if topic == POINTS_TOPIC {
                 let mut v = data.to_vec();
                 shift_tile(&mut v, POINT_TILE_OFFSET, tile_base)?;
-                if let Err(e) = sink.copy_message(false, &v) {
+                let copied =
+                    crate::jobs::hits::decode_points(&v).and_then(|_| sink.copy_points(&v));
+                if let Err(e) = copied {
                     err.get_or_insert(e);
                 }
             }

@@ -6,6 +6,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod export;
+pub mod hits;
 pub mod info;
 pub mod inspect;
 pub mod merge;

@@ -217,7 +217,7 @@ impl Diagram<'_> {
         let axis = plan.axes[0].clone();
         let mut hits: Vec<(f64, f64)> = Vec::new();
         let mut back: Vec<(f64, f64)> = Vec::new();
-        let fs = crate::sink::mcap::read_batches(
+        let fs = crate::jobs::hits::read_batches(
             &bytes,
             |b| {
                 for (i, s) in b.hits() {

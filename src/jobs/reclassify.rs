@@ -5,6 +5,7 @@
 use super::info::read_file;
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::PointRun;
+use crate::jobs::hits::{decode_hits, decode_points, scan_file};
 use crate::jobs::scandir::prepare_out_dir;
 use crate::model::State;
 use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
@@ -12,9 +13,7 @@ use crate::plan::Plan;
 use crate::sink::csv::{
     attractors_header, starts_header, summary_header, summary_row, tile_tables, Tables,
 };
-use crate::sink::mcap::{
-    decode_hits, decode_points, scan_file, HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC,
-};
+use crate::sink::mcap::{HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -454,7 +454,10 @@ fn open_hits(
             from.display()
         ))
     })?;
-    let mut sink = McapSink::create(out, plan, engine_info, c, Some((&bytes, first_tile)))?;
+    let f64_states = engine_info.precision == "f64";
+    let periods = (plan.numerics.transient + plan.numerics.record) as u64;
+    let carried = crate::jobs::hits::carried(&bytes, first_tile, f64_states, periods)?;
+    let mut sink = McapSink::create(out, plan, engine_info, c, Some(carried))?;
     sink.set_points(manifest.n_runs());
     Ok(Some(sink))
 }

@@ -37,7 +37,8 @@
 //!
 //! **Crash tolerance.** The file is written as `hits.mcap.partial`; every batch ends its chunk
 //! ([`::mcap::Writer::flush`]), so a killed scan leaves a file whose complete chunks hold every
-//! finished batch (`rotorsweep info --recover` salvages them). It is renamed to `hits.mcap`
+//! finished batch (`rotorsweep info --recover` salvages them; reading is
+//! [`crate::jobs::hits`]: a sink only writes). It is renamed to `hits.mcap`
 //! after [`::mcap::Writer::finish`] succeeded (its `Drop` would discard errors).
 
 use std::collections::BTreeMap;
@@ -77,14 +78,14 @@ uint32 tile            # the scan tile (checkpoint unit) the batch belongs to
 uint32[] missing       # batch offsets j of points without a hit at this period
 ";
 
-fn hit_schema_text(f64_states: bool) -> String {
+pub fn hit_schema_text(f64_states: bool) -> String {
     format!(
         "{HIT_FIELDS}{} states\n",
         if f64_states { "float64[]" } else { "float32[]" }
     )
 }
 
-const POINT_SCHEMA_TEXT: &str = "\
+pub const POINT_SCHEMA_TEXT: &str = "\
 # Period class of each point of a batch: p >= 1 period-p, 0 non-synchronous, -1 diverged.
 uint64 first_point
 uint32 tile
@@ -102,6 +103,26 @@ fn mcap_compression(c: Compression) -> Option<::mcap::Compression> {
         Compression::Lz4 => Some(::mcap::Compression::Lz4),
         Compression::Zstd => Some(::mcap::Compression::Zstd),
     }
+}
+
+/// The complete batches of an earlier partial file, as its messages, for a resumed scan's
+/// new file to start with.
+#[derive(Debug, Default)]
+pub struct Carried {
+    pub messages: Vec<CarriedMessage>,
+    /// Batches they make up (the new file's batch count starts there).
+    pub batches: u64,
+    pub hits: u64,
+    pub hit_messages: u64,
+    pub hit_payload_bytes: u64,
+}
+
+/// One message carried over: its channel, its time in the new file and its payload.
+#[derive(Debug)]
+pub struct CarriedMessage {
+    pub hits: bool,
+    pub log_time: u64,
+    pub data: Vec<u8>,
 }
 
 /// Figures about what a sink wrote.
@@ -132,15 +153,15 @@ pub struct McapSink {
 }
 
 impl McapSink {
-    /// Start `DIR/hits.mcap.partial`. With `carry = Some((bytes, tiles))`, first copy from
-    /// `bytes` (an interrupted scan's partial file) every batch of the tiles below `tiles`:
-    /// what a resumed scan keeps. Fails if one of those tiles is not complete in `bytes`.
+    /// Start `DIR/hits.mcap.partial`. With `carry`, first write the complete batches an
+    /// interrupted scan's partial file held (read back by `jobs::hits::carried`): what a
+    /// resumed scan keeps.
     pub fn create(
         dir: &Path,
         plan: &Plan,
         engine: &EngineInfo,
         compression: Compression,
-        carry: Option<(&[u8], u32)>,
+        carry: Option<Carried>,
     ) -> anyhow::Result<Self> {
         let path = dir.join(outputs::HITS);
         let partial = dir.join(outputs::partial(outputs::HITS));
@@ -203,8 +224,8 @@ impl McapSink {
             run_meta,
             stats: McapStats::default(),
         };
-        if let Some((bytes, tiles)) = carry {
-            sink.carry_over(bytes, tiles)?;
+        if let Some(carried) = carry {
+            sink.carry_over(carried)?;
             // The copy is durable: swap it in (the open handle follows the rename).
             File::open(&writing)?.sync_all()?;
             std::fs::rename(&writing, &sink.partial)?;
@@ -218,65 +239,20 @@ impl McapSink {
         self.run_meta.insert("points".into(), points.to_string());
     }
 
-    /// Copy the complete batches of tiles `0..tiles` from an earlier partial file.
-    fn carry_over(&mut self, bytes: &[u8], tiles: u32) -> anyhow::Result<()> {
-        let mut pending: Vec<Vec<u8>> = Vec::new();
-        let mut complete_tiles = std::collections::BTreeSet::new();
-        let mut msgs: Vec<(u16, u64, Vec<u8>)> = Vec::new();
-        let f64_states = self.f64_states;
-        let periods = self.periods;
-        let mut batch = 0u64;
-        let fs = scan_file(bytes, |topic, schema, data| {
-            if topic == HITS_TOPIC {
-                anyhow::ensure!(
-                    (schema == HIT_SCHEMA_F64) == f64_states,
-                    "precision differs from this run"
-                );
-                let b = decode_hits(data, f64_states)?;
-                if b.tile < tiles {
-                    pending.push(data.to_vec());
-                    msgs.push((0, b.period as u64, Vec::new()));
-                }
-            } else if topic == POINTS_TOPIC {
-                let (_, tile, _) = decode_points(data)?;
-                if tile < tiles {
-                    // The batch is complete: its hits are final.
-                    let hits = std::mem::take(&mut pending);
-                    let n = hits.len();
-                    let first = msgs.len() - n;
-                    for (k, h) in hits.into_iter().enumerate() {
-                        msgs[first + k].2 = h;
-                        msgs[first + k].1 += batch * periods;
-                    }
-                    msgs.push((1, batch * periods + periods - 1, data.to_vec()));
-                    batch += 1;
-                    complete_tiles.insert(tile);
-                }
-            }
-            Ok(())
-        });
-        if let Some(e) = &fs.error {
-            // Truncation after the kept tiles is expected; anything before them is checked below.
-            crate::notice(format_args!("earlier hits.mcap.partial ends with: {e}"));
-        }
-        if let Some(t) = (0..tiles).find(|t| !complete_tiles.contains(t)) {
-            anyhow::bail!("the earlier hits.mcap.partial lacks complete tile {t}");
-        }
-        for (ch, t, data) in msgs.into_iter().filter(|m| !m.2.is_empty()) {
-            let channel = if ch == 0 {
-                self.hits_channel
-            } else {
-                self.points_channel
+    /// Write the messages an earlier partial file's complete batches hold ([`Carried`]),
+    /// under their times in this file.
+    fn carry_over(&mut self, carried: Carried) -> anyhow::Result<()> {
+        for m in carried.messages {
+            let channel = match m.hits {
+                true => self.hits_channel,
+                false => self.points_channel,
             };
-            if ch == 0 {
-                let b = decode_hits(&data, f64_states)?;
-                self.stats.hits += b.states.len() as u64;
-                self.stats.hit_messages += 1;
-                self.stats.hit_payload_bytes += data.len() as u64;
-            }
-            self.write(channel, t, &data)?;
+            self.write(channel, m.log_time, &m.data)?;
         }
-        self.batches = batch;
+        self.stats.hits += carried.hits;
+        self.stats.hit_messages += carried.hit_messages;
+        self.stats.hit_payload_bytes += carried.hit_payload_bytes;
+        self.batches = carried.batches;
         self.writer.flush()?;
         Ok(())
     }
@@ -370,29 +346,28 @@ impl McapSink {
         Ok(())
     }
 
-    /// Append an already encoded `/hits` (`hits = true`) or `/points` message of another
-    /// file, giving it this file's batch time (a `/points` message ends a batch).
-    pub fn copy_message(&mut self, hits: bool, data: &[u8]) -> anyhow::Result<()> {
-        if hits {
-            let b = decode_hits(data, self.f64_states)?;
-            self.stats.hits += b.states.len() as u64;
-            self.stats.hit_messages += 1;
-            self.stats.hit_payload_bytes += data.len() as u64;
-            self.write(
-                self.hits_channel,
-                self.batches * self.periods + b.period as u64,
-                data,
-            )
-        } else {
-            decode_points(data)?;
-            self.write(
-                self.points_channel,
-                self.batches * self.periods + self.periods - 1,
-                data,
-            )?;
-            self.batches += 1;
-            Ok(())
-        }
+    /// Append an already encoded `/hits` message of another file (read back: it holds
+    /// `hits` states of forcing period `period`), at this file's batch time.
+    pub fn copy_hits(&mut self, period: u32, hits: u64, data: &[u8]) -> anyhow::Result<()> {
+        self.stats.hits += hits;
+        self.stats.hit_messages += 1;
+        self.stats.hit_payload_bytes += data.len() as u64;
+        self.write(
+            self.hits_channel,
+            self.batches * self.periods + period as u64,
+            data,
+        )
+    }
+
+    /// Append an already encoded `/points` message of another file: it ends a batch.
+    pub fn copy_points(&mut self, data: &[u8]) -> anyhow::Result<()> {
+        self.write(
+            self.points_channel,
+            self.batches * self.periods + self.periods - 1,
+            data,
+        )?;
+        self.batches += 1;
+        Ok(())
     }
 
     /// End the current chunk and make everything written so far durable (fsync): called
@@ -473,397 +448,3 @@ impl<I: Iterator> Iterator for ExactIter<I> {
 }
 
 impl<I: Iterator> ExactSizeIterator for ExactIter<I> {}
-
-// ---------------------------------------------------------------------------------------
-// Reading
-
-/// One decoded `/hits` message.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HitBatch {
-    pub first_point: u64,
-    pub count: u32,
-    pub period: u32,
-    pub tile: u32,
-    pub missing: Vec<u32>,
-    /// States of the present points, in point order (f32 values widened exactly).
-    pub states: Vec<State<f64>>,
-}
-
-impl HitBatch {
-    /// `(point index, state)` of every hit in the message.
-    pub fn hits(&self) -> impl Iterator<Item = (u64, &State<f64>)> + '_ {
-        let mut missing = self.missing.iter().peekable();
-        let present = (0..self.count).filter(move |j| {
-            if missing.peek() == Some(&j) {
-                missing.next();
-                false
-            } else {
-                true
-            }
-        });
-        present
-            .zip(&self.states)
-            .map(|(j, s)| (self.first_point + j as u64, s))
-    }
-}
-
-pub fn decode_hits(data: &[u8], f64_states: bool) -> anyhow::Result<HitBatch> {
-    let mut r = cdr::Reader::new(data)?;
-    let first_point = r.u64()?;
-    let count = r.u32()?;
-    let period = r.u32()?;
-    let tile = r.u32()?;
-    let missing = r.seq_u32()?;
-    let flat: Vec<f64> = if f64_states {
-        r.seq_f64()?
-    } else {
-        r.seq_f32()?.into_iter().map(f64::from).collect()
-    };
-    anyhow::ensure!(
-        flat.len().is_multiple_of(DIM),
-        "states length {} is not a multiple of 8",
-        flat.len()
-    );
-    anyhow::ensure!(
-        flat.len() / DIM + missing.len() == count as usize,
-        "hit batch: {} states + {} missing != count {count}",
-        flat.len() / DIM,
-        missing.len()
-    );
-    let states = flat
-        .chunks_exact(DIM)
-        .map(|c| std::array::from_fn(|i| c[i]))
-        .collect();
-    Ok(HitBatch {
-        first_point,
-        count,
-        period,
-        tile,
-        missing,
-        states,
-    })
-}
-
-/// The start index of each run of a `/points` message: (first run, starts); empty for
-/// single-start scans and files written before starts were recorded.
-pub fn decode_point_starts(data: &[u8]) -> anyhow::Result<(u64, Vec<u32>)> {
-    let mut r = cdr::Reader::new(data)?;
-    let first = r.u64()?;
-    r.u32()?;
-    r.seq_i32()?;
-    r.seq_f64()?;
-    let starts = if r.remaining() >= 4 {
-        r.seq_u32()?
-    } else {
-        Vec::new()
-    };
-    Ok((first, starts))
-}
-
-/// The start and final state of each run of a `/points` message, from its first run;
-/// `None` for files written before states were recorded.
-pub struct PointStates {
-    pub first: u64,
-    pub start: Vec<State<f64>>,
-    pub last: Vec<State<f64>>,
-}
-
-/// Decode the states of a `/points` message (see [`PointStates`]).
-pub fn decode_point_states(data: &[u8]) -> anyhow::Result<Option<PointStates>> {
-    let mut r = cdr::Reader::new(data)?;
-    let first = r.u64()?;
-    r.u32()?;
-    r.seq_i32()?;
-    r.seq_f64()?;
-    if r.remaining() < 4 {
-        return Ok(None);
-    }
-    r.seq_u32()?;
-    if r.remaining() < 4 {
-        return Ok(None);
-    }
-    let chunk = |v: Vec<f64>| -> anyhow::Result<Vec<State<f64>>> {
-        anyhow::ensure!(
-            v.len().is_multiple_of(DIM),
-            "/points: {} state numbers",
-            v.len()
-        );
-        Ok(v.chunks(DIM)
-            .map(|c| std::array::from_fn(|k| c[k]))
-            .collect())
-    };
-    let start = chunk(r.seq_f64()?)?;
-    let last = chunk(r.seq_f64()?)?;
-    anyhow::ensure!(
-        start.len() == last.len(),
-        "/points: {} start states, {} final states",
-        start.len(),
-        last.len()
-    );
-    Ok(Some(PointStates { first, start, last }))
-}
-
-/// Decode a `/points` message: (first point, tile, period codes).
-pub fn decode_points(data: &[u8]) -> anyhow::Result<(u64, u32, Vec<i32>)> {
-    let mut r = cdr::Reader::new(data)?;
-    Ok((r.u64()?, r.u32()?, r.seq_i32()?))
-}
-
-/// What a pass over a file found.
-#[derive(Debug, Clone, Default)]
-pub struct FileScan {
-    pub plan: Option<Plan>,
-    pub plan_json: Option<String>,
-    pub run: BTreeMap<String, String>,
-    /// topic -> (schema name, message encoding, message count)
-    pub channels: BTreeMap<String, (String, String, u64)>,
-    pub f64_states: bool,
-    pub hits: u64,
-    pub hit_messages: u64,
-    pub chunks: u64,
-    pub compressed_bytes: u64,
-    pub uncompressed_bytes: u64,
-    pub compression: String,
-    /// The data section ended cleanly and the footer was read.
-    pub complete: bool,
-    /// The first error met (corruption or truncation), if any.
-    pub error: Option<String>,
-}
-
-impl FileScan {
-    /// Points the file should hold: its run's (`points`, a scan's or shard's), else its
-    /// plan's.
-    pub fn expected_points(&self) -> Option<u64> {
-        let run = self.run.get("points").and_then(|p| p.parse().ok());
-        run.or_else(|| self.plan.as_ref().map(|p| p.n_points()))
-    }
-}
-
-/// Read every record of an MCAP file in order, checking chunk CRCs (before a chunk's
-/// messages are handed out), the data section CRC and the summary CRC. Calls `on_message`
-/// for each message of a valid chunk with (topic, schema name, data). Stops at the first
-/// error and records it in [`FileScan::error`]; a file that just ends early (no end magic,
-/// a killed scan's partial file) is read up to its last complete record and reported as
-/// truncated there.
-/// The longest record (compressed or not) a file of `len` bytes is read with: a damaged
-/// length field must not make the reader allocate terabytes. The largest real record is
-/// one hit message of a whole tile (2^24 runs x 64 bytes at most, 1 GiB) or a chunk of
-/// 8 MiB; zstd packs these states at most a few times, so 16 times the file (at least
-/// 256 MiB) bounds it, under 2 GiB in any case.
-fn record_limit(len: usize) -> usize {
-    len.saturating_mul(16).clamp(256 << 20, 2 << 30)
-}
-
-pub fn scan_file(
-    bytes: &[u8],
-    mut on_message: impl FnMut(&str, &str, &[u8]) -> anyhow::Result<()>,
-) -> FileScan {
-    use ::mcap::records::Record;
-    use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-
-    let mut fs = FileScan::default();
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_record_length_limit(record_limit(bytes.len()))
-            .with_prevalidate_chunk_crcs(true)
-            .with_validate_chunk_crcs(true)
-            .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true),
-    );
-    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
-    let mut channels: BTreeMap<u16, (String, String)> = BTreeMap::new();
-    let mut pos = 0usize;
-    let mut seen_footer = false;
-    while let Some(ev) = reader.next_event() {
-        match ev {
-            Ok(LinearReadEvent::ReadRequest(n)) => {
-                let n = n.min(bytes.len() - pos);
-                reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
-                reader.notify_read(n);
-                pos += n;
-            }
-            Ok(LinearReadEvent::Record { data, opcode }) => {
-                let rec = match ::mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        fs.error = Some(format!("bad record (opcode {opcode:#x}): {e}"));
-                        break;
-                    }
-                };
-                match rec {
-                    Record::Schema { header, .. } => {
-                        schemas.insert(header.id, header.name.clone());
-                    }
-                    Record::Channel(c) => {
-                        let sname = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                        fs.channels.entry(c.topic.clone()).or_insert((
-                            sname.clone(),
-                            c.message_encoding.clone(),
-                            0,
-                        ));
-                        channels.insert(c.id, (c.topic.clone(), sname));
-                    }
-                    Record::Message { header, data } => {
-                        let Some((topic, sname)) = channels.get(&header.channel_id) else {
-                            fs.error =
-                                Some(format!("message on unknown channel {}", header.channel_id));
-                            break;
-                        };
-                        if let Some(e) = fs.channels.get_mut(topic) {
-                            e.2 += 1;
-                        }
-                        if topic == HITS_TOPIC {
-                            fs.hit_messages += 1;
-                            fs.f64_states = sname == HIT_SCHEMA_F64;
-                        }
-                        if let Err(e) = on_message(topic, sname, &data) {
-                            fs.error = Some(format!("message {}: {e:#}", header.sequence));
-                            break;
-                        }
-                    }
-                    Record::Metadata(m) => {
-                        if m.name == PLAN_METADATA {
-                            if let Some(j) = m.metadata.get("plan") {
-                                fs.plan = serde_json::from_str(j).ok();
-                                fs.plan_json = Some(j.clone());
-                            }
-                        } else if m.name == RUN_METADATA {
-                            fs.run = m.metadata.clone();
-                        }
-                    }
-                    Record::ChunkIndex(ci) => {
-                        fs.chunks += 1;
-                        fs.compressed_bytes += ci.compressed_size;
-                        fs.uncompressed_bytes += ci.uncompressed_size;
-                        fs.compression = if ci.compression.is_empty() {
-                            "none".into()
-                        } else {
-                            ci.compression.clone()
-                        };
-                    }
-                    Record::Footer(_) => seen_footer = true,
-                    _ => {}
-                }
-            }
-            Err(e) => {
-                fs.error = Some(match e {
-                    ::mcap::McapError::UnexpectedEof => {
-                        "file is truncated (unexpected end of file)".to_string()
-                    }
-                    e => e.to_string(),
-                });
-                break;
-            }
-        }
-    }
-    fs.complete = seen_footer && fs.error.is_none();
-    if !seen_footer && fs.error.is_none() {
-        fs.error = Some("file is truncated (no footer)".into());
-    }
-    fs
-}
-
-/// Read a finished or partial file: the [`FileScan`] plus every hit batch and point batch,
-/// through callbacks (memory stays bounded by one message).
-pub fn read_batches(
-    bytes: &[u8],
-    mut on_hits: impl FnMut(HitBatch) -> anyhow::Result<()>,
-    mut on_points: impl FnMut(u64, Vec<i32>) -> anyhow::Result<()>,
-) -> FileScan {
-    scan_file(bytes, |topic, schema, data| {
-        if topic == HITS_TOPIC {
-            on_hits(decode_hits(data, schema == HIT_SCHEMA_F64)?)
-        } else if topic == POINTS_TOPIC {
-            let (first, _, periods) = decode_points(data)?;
-            on_points(first, periods)
-        } else {
-            Ok(())
-        }
-    })
-}
-
-/// Salvage a damaged or truncated file: copy its plan, and the messages of its complete,
-/// CRC-valid chunks, into a new file at `out`. Returns the scan of the damaged file and the
-/// number of hit messages kept.
-pub fn recover(bytes: &[u8], out: &Path) -> anyhow::Result<(FileScan, u64)> {
-    // First pass: find the plan and which schemas were used.
-    let first = scan_file(bytes, |_, _, _| Ok(()));
-    let plan_json = first
-        .plan_json
-        .clone()
-        .context("no rotorsweep.plan metadata survived: nothing to recover against")?;
-    let file = crate::outputs::create_fresh(out)?;
-    let mut w = ::mcap::WriteOptions::new().create(BufWriter::new(file))?;
-    let f64_states = first.f64_states;
-    let hs = w.add_schema(
-        if f64_states {
-            HIT_SCHEMA_F64
-        } else {
-            HIT_SCHEMA_F32
-        },
-        "ros2msg",
-        hit_schema_text(f64_states).as_bytes(),
-    )?;
-    let ps = w.add_schema(POINT_SCHEMA, "ros2msg", POINT_SCHEMA_TEXT.as_bytes())?;
-    let hc = w.add_channel(hs, HITS_TOPIC, "cdr", &BTreeMap::new())?;
-    let pc = w.add_channel(ps, POINTS_TOPIC, "cdr", &BTreeMap::new())?;
-    let mut pm = BTreeMap::new();
-    pm.insert("plan".to_string(), plan_json);
-    w.write_metadata(&::mcap::records::Metadata {
-        name: PLAN_METADATA.into(),
-        metadata: pm,
-    })?;
-    let mut kept = 0u64;
-    let mut seq = 0u32;
-    let mut write_err: Option<anyhow::Error> = None;
-    let periods = first
-        .plan
-        .as_ref()
-        .map(|p| (p.numerics.transient + p.numerics.record) as u64)
-        .unwrap_or(1);
-    let mut batch = 0u64;
-    let scan = scan_file(bytes, |topic, _, data| {
-        let (ch, t) = if topic == HITS_TOPIC {
-            let b = decode_hits(data, f64_states)?;
-            kept += 1;
-            (hc, batch * periods + b.period as u64)
-        } else if topic == POINTS_TOPIC {
-            decode_points(data)?;
-            batch += 1;
-            (pc, (batch - 1) * periods + periods - 1)
-        } else {
-            return Ok(());
-        };
-        seq += 1;
-        if let Err(e) = w.write_to_known_channel(
-            &::mcap::records::MessageHeader {
-                channel_id: ch,
-                sequence: seq,
-                log_time: t,
-                publish_time: t,
-            },
-            data,
-        ) {
-            write_err.get_or_insert(e.into());
-        }
-        Ok(())
-    });
-    if let Some(e) = write_err {
-        return Err(e);
-    }
-    let mut rm = first.run.clone();
-    rm.insert(
-        "recovered_from_error".into(),
-        scan.error.clone().unwrap_or_else(|| "none".into()),
-    );
-    w.write_metadata(&::mcap::records::Metadata {
-        name: RUN_METADATA.into(),
-        metadata: rm,
-    })?;
-    w.finish()?;
-    w.into_inner()
-        .into_inner()
-        .map_err(|e| e.into_error())?
-        .sync_all()?;
-    Ok((scan, kept))
-}

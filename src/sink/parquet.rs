@@ -8,7 +8,7 @@
 //! The `parquet` crate (Apache Arrow's Rust implementation), its low-level column writer,
 //! no compression codec: the file stays readable by any Parquet reader.
 //!
-//! `rotorsweep export DIR --hits parquet` writes `hits.parquet` the same way ([`write_hits`]):
+//! `rotorsweep export DIR --hits parquet` writes `hits.parquet` the same way ([`HitsWriter`]):
 //! one row per section hit, for `pd.read_parquet` / `pl.read_parquet` with no MCAP reader.
 
 use std::path::{Path, PathBuf};
@@ -204,69 +204,74 @@ impl HitColumns {
     }
 }
 
-/// `hits.parquet` from a finished `hits.mcap`: one row per section hit, with its run, point,
-/// start, direction (0 forward, 1 backward), forcing period and the 8 state components
-/// (f32 engines' values widened exactly). Row groups of 2^20 hits, so memory stays bounded.
-pub fn write_hits(plan: &crate::plan::Plan, mcap: &Path, out: &Path) -> anyhow::Result<u64> {
-    let bytes = std::fs::read(mcap).map_err(|e| anyhow::anyhow!("{}: {e}", mcap.display()))?;
-    let names = crate::plan::STATE_NAMES;
-    let fields: Vec<String> = names
-        .iter()
-        .map(|n| format!("REQUIRED DOUBLE {n};"))
-        .collect();
-    let schema = format!(
-        "message hits {{ REQUIRED INT64 run; REQUIRED INT64 point; REQUIRED INT32 start; REQUIRED INT32 direction; REQUIRED INT32 period; {} }}",
-        fields.join(" ")
-    );
-    let partial = PathBuf::from(format!("{}.partial", out.display()));
-    let file = crate::outputs::create_fresh(&partial)?;
-    let props = Arc::new(WriterProperties::builder().build());
-    let mut w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
-    let mut cols = HitColumns::default();
-    let mut total = 0u64;
-    let mut failed: Option<anyhow::Error> = None;
-    let scan = crate::sink::mcap::read_batches(
-        &bytes,
-        |b| {
-            for (run, s) in b.hits() {
-                let rp = plan.run_point(run);
-                cols.run.push(run as i64);
-                cols.point.push(rp.point as i64);
-                cols.start.push(rp.start as i32);
-                cols.direction.push(rp.backward as i32);
-                cols.period.push(b.period as i32);
-                for (c, x) in cols.states.iter_mut().zip(s) {
-                    c.push(*x);
-                }
-                total += 1;
-            }
-            if cols.len() >= HIT_ROW_GROUP {
-                if let Err(e) = cols.write(&mut w) {
-                    failed = Some(e);
-                    anyhow::bail!("writing hits.parquet");
-                }
-            }
-            Ok(())
-        },
-        |_, _| Ok(()),
-    );
-    if let Some(e) = failed {
-        return Err(e);
+/// `hits.parquet` being written: one row per section hit, with its run, point, start,
+/// direction (0 forward, 1 backward), forcing period and the 8 state components (f32
+/// engines' values widened exactly), in row groups of 2^20 hits so memory stays bounded;
+/// through `.partial`, fsync'd and renamed by [`HitsWriter::finish`].
+pub struct HitsWriter {
+    w: SerializedFileWriter<std::fs::File>,
+    cols: HitColumns,
+    partial: PathBuf,
+    out: PathBuf,
+    total: u64,
+}
+
+impl HitsWriter {
+    pub fn create(out: &Path) -> anyhow::Result<HitsWriter> {
+        let fields: Vec<String> = crate::model::STATE_NAMES
+            .iter()
+            .map(|n| format!("REQUIRED DOUBLE {n};"))
+            .collect();
+        let schema = format!(
+            "message hits {{ REQUIRED INT64 run; REQUIRED INT64 point; REQUIRED INT32 start; REQUIRED INT32 direction; REQUIRED INT32 period; {} }}",
+            fields.join(" ")
+        );
+        let partial = PathBuf::from(format!("{}.partial", out.display()));
+        let file = crate::outputs::create_fresh(&partial)?;
+        let props = Arc::new(WriterProperties::builder().build());
+        let w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
+        Ok(HitsWriter {
+            w,
+            cols: HitColumns::default(),
+            partial,
+            out: out.to_path_buf(),
+            total: 0,
+        })
     }
-    if let Some(e) = &scan.error {
-        anyhow::bail!("{}: {e}; see `rotorsweep info`", mcap.display());
+
+    /// One hit of run `run` (which is `rp`) at forcing period `period`.
+    pub fn push(
+        &mut self,
+        run: u64,
+        rp: crate::plan::RunPoint,
+        period: u32,
+        state: &crate::model::State<f64>,
+    ) -> anyhow::Result<()> {
+        let c = &mut self.cols;
+        c.run.push(run as i64);
+        c.point.push(rp.point as i64);
+        c.start.push(rp.start as i32);
+        c.direction.push(rp.backward as i32);
+        c.period.push(period as i32);
+        for (col, x) in c.states.iter_mut().zip(state) {
+            col.push(*x);
+        }
+        self.total += 1;
+        if c.len() >= HIT_ROW_GROUP {
+            c.write(&mut self.w)?;
+        }
+        Ok(())
     }
-    anyhow::ensure!(
-        scan.complete,
-        "{}: not a finished hits file; see `rotorsweep info`",
-        mcap.display()
-    );
-    if cols.len() > 0 {
-        cols.write(&mut w)?;
+
+    /// Write what is buffered, fsync and rename; returns the rows written.
+    pub fn finish(mut self) -> anyhow::Result<u64> {
+        if self.cols.len() > 0 {
+            self.cols.write(&mut self.w)?;
+        }
+        let file = self.w.into_inner()?;
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&self.partial, &self.out)?;
+        Ok(self.total)
     }
-    let file = w.into_inner()?;
-    file.sync_all()?;
-    drop(file);
-    std::fs::rename(&partial, out)?;
-    Ok(total)
 }

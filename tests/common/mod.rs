@@ -114,7 +114,7 @@ pub fn rotorsweep_ok(args: &[&str]) -> std::process::Output {
 pub fn stored_hits(path: &std::path::Path) -> std::collections::BTreeMap<(u64, u32), Vec<u64>> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut m = std::collections::BTreeMap::new();
-    let fs = rotorsweep::sink::mcap::read_batches(
+    let fs = rotorsweep::jobs::hits::read_batches(
         &bytes,
         |b| {
             for (i, s) in b.hits() {

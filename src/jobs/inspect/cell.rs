@@ -5,14 +5,15 @@
 //!
 //! A fresh start follows from the plan. A continuation run starts where the run before it
 //! left off, so its start state is read from `hits.mcap`'s `/points` messages, which record
-//! every run's start and final state ([`crate::sink::mcap::decode_point_states`]).
+//! every run's start and final state ([`crate::jobs::hits::decode_point_states`]).
 
 use std::path::Path;
 
+use crate::jobs::hits::{decode_point_states, scan_file};
 use crate::model::{Params, State};
 use crate::outputs;
 use crate::plan::{Numerics, Plan, Scale, StartMode};
-use crate::sink::mcap::{decode_point_states, scan_file, POINTS_TOPIC};
+use crate::sink::mcap::POINTS_TOPIC;
 use crate::InputError;
 
 /// Which cell.

@@ -177,7 +177,7 @@ fn hits_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
     let mut count = vec![0u8; n as usize];
     let mut xy = vec![f32::NAN; n as usize * k * 2];
     let (ix, iy) = (2, 3);
-    let fs = crate::sink::mcap::read_batches(
+    let fs = crate::jobs::hits::read_batches(
         &bytes,
         |b| {
             for (run, s) in b.hits() {
