@@ -21,7 +21,7 @@ use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
 use rotorsweep::plan::{
-    default_chaos_threshold, parse_initial, parse_sets, Axis, Numerics, Plan, PointSet, Sample,
+    default_chaos_threshold, parse_initial, Numerics, Plan, PlanRequest, PointSet, Sample,
     SampleMethod, SampleRange, StartMode, StartRange, Starts,
 };
 use rotorsweep::InputError;
@@ -250,73 +250,36 @@ pub fn ids<T: Args>() -> Vec<String> {
 }
 
 impl RunSettings {
-    /// Turn the settings into a validated plan.
+    /// Turn the settings into a validated plan: the flags copied into a request, whose rules
+    /// are the plan's ([`Plan::resolve`]).
     pub fn to_plan(&self) -> anyhow::Result<Plan> {
-        let all: Vec<Axis> = self
-            .axis
-            .iter()
-            .map(|a| a.parse())
-            .collect::<Result<_, _>>()?;
-        let (state_axes, mut axes): (Vec<Axis>, Vec<Axis>) =
-            all.into_iter().partition(Axis::is_state);
-        let mut plan = Plan::new(Vec::new());
-        plan.state_axes = state_axes;
-        plan.points = self.point_set()?;
-        if axes.is_empty() && plan.state_axes.is_empty() && plan.points.is_none() {
-            axes.push("omega=0.05:5:496".parse()?);
-            plan.params.mu = 0.0;
-            plan.params.k = 0.0;
-        }
-        plan.axes = axes;
-        for (s, (idx, v)) in self.set.iter().zip(parse_sets(&self.set)?) {
-            if let Some(a) = plan.axes.iter().find(|a| a.name == PARAM_NAMES[idx]) {
-                return Err(InputError::new(format!(
-                    "--set '{s}': {} is also swept by --axis {a}; a parameter is either an axis or fixed",
-                    a.name
-                ))
-                .into());
-            }
-            if let Some(ps) = plan
-                .points
-                .as_ref()
-                .filter(|p| p.param_indices().contains(&idx))
-            {
-                let from = if ps.file.is_some() {
-                    "--points"
-                } else {
-                    "--range"
-                };
-                return Err(InputError::new(format!(
-                    "--set '{s}': {} is also given by {from}; a parameter is either varied or fixed",
-                    PARAM_NAMES[idx]
-                ))
-                .into());
-            }
-            plan.params.set(idx, v);
-        }
-        plan.initial = parse_initial(&self.initial)?;
-        plan.start = match self.continuation.as_deref() {
-            None => StartMode::Fresh,
-            Some("both") => StartMode::Both,
-            Some(_) => StartMode::Continuation,
-        };
-        plan.starts = self.sobol_starts()?;
-        plan.numerics = self.numerics();
         if self.early_exit && self.no_early_exit {
             let m = "--early-exit and --no-early-exit: give one of them";
             return Err(InputError::new(m.to_string()).into());
         }
-        if self.early_exit && self.lyapunov {
-            let m = "--early-exit: not with --lyapunov (the tangent vector needs the whole \
-                     transient to align with the leading direction)";
-            return Err(InputError::new(m.to_string()).into());
-        }
-        plan.numerics.early_exit = match plan.start {
-            StartMode::Fresh => !self.no_early_exit,
-            StartMode::Continuation | StartMode::Both => self.early_exit,
-        } && !self.lyapunov;
-        plan.validate()?;
-        Ok(plan)
+        let request = PlanRequest {
+            axes: self
+                .axis
+                .iter()
+                .map(|a| a.parse())
+                .collect::<Result<_, _>>()?,
+            points: self.point_set()?,
+            sets: self.set.clone(),
+            initial: parse_initial(&self.initial)?,
+            start: match self.continuation.as_deref() {
+                None => StartMode::Fresh,
+                Some("both") => StartMode::Both,
+                Some(_) => StartMode::Continuation,
+            },
+            starts: self.sobol_starts()?,
+            numerics: self.numerics(),
+            early_exit: match (self.early_exit, self.no_early_exit) {
+                (true, _) => Some(true),
+                (_, true) => Some(false),
+                _ => None,
+            },
+        };
+        Ok(Plan::resolve(request)?)
     }
 
     /// `--points FILE` or `--sample` with its ranges and seed; a range without `--sample`

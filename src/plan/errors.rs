@@ -31,6 +31,22 @@ pub enum PlanError {
     },
     #[error("--axis '{0}': COUNT must be an integer >= 1")]
     AxisCount(String),
+    #[error("--set '{text}': {name} is also swept by --axis {axis}; a parameter is either an axis or fixed")]
+    SetSwept {
+        text: String,
+        name: String,
+        axis: String,
+    },
+    #[error(
+        "--set '{text}': {name} is also given by {from}; a parameter is either varied or fixed"
+    )]
+    SetListed {
+        text: String,
+        name: String,
+        from: &'static str,
+    },
+    #[error("--early-exit: not with --lyapunov (the tangent vector needs the whole transient to align with the leading direction)")]
+    EarlyExitLyapunov,
     #[error("--set {0}: given twice; a parameter takes one value")]
     SetTwice(String),
     #[error("--set '{0}': expected NAME=VALUE, e.g. mu=0.2")]

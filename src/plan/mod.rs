@@ -20,6 +20,7 @@ pub mod errors;
 pub mod layout;
 pub mod numerics;
 pub mod points;
+pub mod request;
 pub mod starts;
 
 pub use crate::model::STATE_NAMES;
@@ -33,6 +34,7 @@ pub use errors::{
 pub use layout::{Plan, RunPoint, StartMode, Tile};
 pub use numerics::{default_chaos_threshold, Numerics, DEFAULT_TOL, EARLY_EXIT_MAX_PERIOD};
 pub use points::{PointSet, Sample, SampleMethod, SampleRange};
+pub use request::{PlanRequest, DEFAULT_SWEEP};
 pub use starts::{StartRange, Starts};
 
 #[cfg(test)]
