@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::engine::PointRun;
 use crate::model::{is_diverged, State};
-use crate::plan::Numerics;
+use crate::plan::{Numerics, Plan};
 use crate::section::position_distance;
 
 /// A point's response class.
@@ -126,6 +126,63 @@ impl std::fmt::Display for ClassCounts {
         parts.push(format!("diverged: {}", self.diverged));
         write!(f, "{}", parts.join(", "))
     }
+}
+
+/// A window of the first axis where the forward and backward sweeps of `--continuation
+/// both` end on different classes.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Window {
+    /// First-axis values of the window's first and last point.
+    pub from: f64,
+    pub to: f64,
+    /// Points in the window.
+    pub points: u64,
+    /// The other axes' values of its chain (`mu=0.2`), empty for a 1-axis sweep.
+    pub at: String,
+}
+
+/// The windows of a both-way scan where the directions disagree, chain by chain along the
+/// first axis, from its rows `(point, period code)` (a point's forward row, then its
+/// backward one, as `summary.csv` holds them).
+pub fn hysteresis_windows(plan: &Plan, rows: &[(u64, i32)]) -> Vec<Window> {
+    let axis = &plan.axes[0];
+    let n0 = axis.count as usize;
+    let mut out: Vec<Window> = Vec::new();
+    for (p, pair) in rows.chunks(2).enumerate() {
+        let i0 = (p % n0) as u32;
+        if pair[0].1 == pair[1].1 {
+            continue;
+        }
+        let at = plan.axes[1..]
+            .iter()
+            .zip(&plan.coords(p as u64)[1..])
+            .map(|(a, &c)| format!("{}={}", a.name, a.value(c)))
+            .collect::<Vec<_>>()
+            .join(" ");
+        let x = axis.value(i0);
+        match out.last_mut() {
+            Some(w)
+                if w.at == at
+                    && i0 > 0
+                    && pair_differs(rows, p - 1)
+                    && w.to == axis.value(i0 - 1) =>
+            {
+                w.to = x;
+                w.points += 1;
+            }
+            _ => out.push(Window {
+                from: x,
+                to: x,
+                points: 1,
+                at,
+            }),
+        }
+    }
+    out
+}
+
+fn pair_differs(rows: &[(u64, i32)], p: usize) -> bool {
+    rows[2 * p].1 != rows[2 * p + 1].1
 }
 
 #[cfg(test)]

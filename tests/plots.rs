@@ -216,10 +216,10 @@ fn lyapunov_map_and_curve_render() {
         .unwrap();
     let (w, _, hist) = decode(&out.join("lyapunov_map.png"));
     assert!(w > 300);
-    let lim = rotorsweep::sink::png::lyapunov_limit(&lle);
+    let lim = rotorsweep::sink::map::lyapunov_limit(&lle);
     // Every cell's colour is in the picture.
     for l in &lle {
-        let c = rotorsweep::sink::png::lyapunov_color(*l, lim);
+        let c = rotorsweep::sink::map::lyapunov_color(*l, lim);
         assert!(
             hist.contains_key(&[c.0, c.1, c.2]),
             "colour of exponent {l:?} missing"

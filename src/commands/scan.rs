@@ -9,12 +9,13 @@ use std::sync::Arc;
 use anyhow::Context;
 use clap::ArgMatches;
 
+use rotorsweep::classify::Window;
 use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
 use rotorsweep::jobs::checkpoint::{Manifest, Shard};
 use rotorsweep::jobs::plot;
 use rotorsweep::jobs::progress::ProgressMode;
-use rotorsweep::jobs::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport, Window};
+use rotorsweep::jobs::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
 use rotorsweep::lock::{DirLock, LOCK};
 use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;

@@ -12,7 +12,8 @@ use crate::model::STATE_NAMES;
 use crate::outputs;
 use crate::plan::Plan;
 use crate::sink::figure::Look;
-use crate::sink::png::{bifurcation, lyapunov_map, period_map, Series};
+use crate::sink::map::{lyapunov_map, period_map};
+use crate::sink::png::{bifurcation, Series};
 
 /// A scan directory's `scan.json`, parsed.
 pub fn read_scan_json(dir: &Path) -> anyhow::Result<serde_json::Value> {

@@ -513,7 +513,7 @@ fn draw_map(
         .max(lo + 1e-12);
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
-    let grid = crate::sink::png::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
+    let grid = crate::sink::map::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
     crate::sink::basins::scalar_map(plan, &grid, &grid_values, (lo, hi), look, &path)?;
     Ok(name.to_string())
 }

@@ -19,7 +19,7 @@ use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use crate::classify::{run_class, Class, ClassCounts};
+use crate::classify::{run_class, Class, ClassCounts, Window};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo, PointRun};
 use crate::jobs::checkpoint::{
@@ -351,7 +351,7 @@ pub fn run_scan(
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
     let counts = count_classes(&out.join(SUMMARY))?;
     let hysteresis = (plan.directions() == 2)
-        .then(|| disagreements(plan, &out.join(SUMMARY)))
+        .then(|| hysteresis_windows(plan, &out.join(SUMMARY)))
         .transpose()?;
     let report = ScanReport {
         points: manifest.n_points(),
@@ -677,66 +677,15 @@ fn completed_runs(m: &Manifest) -> u64 {
     (0..m.complete).map(|t| m.tile(t).n_runs()).sum()
 }
 
-/// A window of the first axis where the forward and backward sweeps of `--continuation
-/// both` end on different classes.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Window {
-    /// First-axis values of the window's first and last point.
-    pub from: f64,
-    pub to: f64,
-    /// Points in the window.
-    pub points: u64,
-    /// The other axes' values of its chain (`mu=0.2`), empty for a 1-axis sweep.
-    pub at: String,
-}
-
-/// The windows of a both-way scan's `summary.csv` where the directions disagree, chain by
-/// chain along the first axis.
-pub fn disagreements(plan: &Plan, summary: &Path) -> anyhow::Result<Vec<Window>> {
+/// The windows of a both-way scan's `summary.csv` where the directions disagree.
+fn hysteresis_windows(plan: &Plan, summary: &Path) -> anyhow::Result<Vec<Window>> {
     let rows = read_summary_periods(summary)?;
     anyhow::ensure!(
         rows.len() as u64 == plan.n_rows(),
         "{}: rows missing",
         summary.display()
     );
-    let axis = &plan.axes[0];
-    let n0 = axis.count as usize;
-    let mut out: Vec<Window> = Vec::new();
-    for (p, pair) in rows.chunks(2).enumerate() {
-        let i0 = (p % n0) as u32;
-        if pair[0].1 == pair[1].1 {
-            continue;
-        }
-        let at = plan.axes[1..]
-            .iter()
-            .zip(&plan.coords(p as u64)[1..])
-            .map(|(a, &c)| format!("{}={}", a.name, a.value(c)))
-            .collect::<Vec<_>>()
-            .join(" ");
-        let x = axis.value(i0);
-        match out.last_mut() {
-            Some(w)
-                if w.at == at
-                    && i0 > 0
-                    && pair_differs(&rows, p - 1)
-                    && w.to == axis.value(i0 - 1) =>
-            {
-                w.to = x;
-                w.points += 1;
-            }
-            _ => out.push(Window {
-                from: x,
-                to: x,
-                points: 1,
-                at,
-            }),
-        }
-    }
-    Ok(out)
-}
-
-fn pair_differs(rows: &[(u64, i32)], p: usize) -> bool {
-    rows[2 * p].1 != rows[2 * p + 1].1
+    Ok(crate::classify::hysteresis_windows(plan, &rows))
 }
 
 /// Class counts of a `summary.csv`.

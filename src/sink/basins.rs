@@ -18,7 +18,8 @@ use crate::outputs::{self, ATTRACTORS, BASIN_MAP, BASIN_STABILITY_MAP, COEXISTEN
 use crate::plan::Plan;
 
 use super::figure::{symbol, Look, Swatch};
-use super::png::{fixed_params_caption, grid_figure, Grid, SidePanel};
+use super::map::{grid_figure, Grid, SidePanel};
+use super::png::fixed_params_caption;
 
 /// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
 /// from the last (grey) on share it, and the legend groups them.

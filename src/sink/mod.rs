@@ -1,11 +1,13 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and its typed twin `summary.parquet`
 //! ([`parquet`]), and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]; multi-start maps in [`basins`]).
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]: bifurcation diagrams; [`map`]: period and Lyapunov maps;
+//! multi-start maps in [`basins`]).
 
 pub mod basins;
 pub mod cdr;
 pub mod csv;
 pub mod figure;
+pub mod map;
 pub mod mcap;
 pub mod parquet;
 pub mod png;

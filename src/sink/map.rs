@@ -1,0 +1,401 @@
+//! Maps over two axes: the grid of cells ([`Grid`], zoomed by `--range`), a figure of it
+//! with its side panel (swatches or a colour bar, notes, the fixed parameters), and the
+//! period and Lyapunov maps of 2- and more-axis scans; the multi-start maps
+//! ([`super::basins`]) and `reduce`'s map are drawn on the same grid.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use super::figure::{
+    draw_axes, draw_swatches, draw_wrapped, err, save, symbol, Figure, Look, Px, Swatch,
+    NOT_IN_VIEW,
+};
+use super::png::fixed_params_caption;
+use crate::plan::{Axis, Plan};
+
+/// The cells of a map: two axes, the index of its first cell (cell `(i, j)` is
+/// `base + j nx + i`), its title, and the window of cells shown.
+pub struct Grid<'a> {
+    pub ax: &'a Axis,
+    pub ay: &'a Axis,
+    pub base: u64,
+    pub title: String,
+    /// The indices shown along each axis: all of them, or those `--range` keeps.
+    pub xs: Range<u32>,
+    pub ys: Range<u32>,
+    /// Cell indices are the plan's points (a parameter map), so a `--partial` view blanks
+    /// those it does not hold.
+    pub by_point: bool,
+}
+
+impl<'a> Grid<'a> {
+    /// Every cell of `ax` x `ay`.
+    pub fn new(ax: &'a Axis, ay: &'a Axis, base: u64, title: String) -> Grid<'a> {
+        Grid {
+            ax,
+            ay,
+            base,
+            title,
+            xs: 0..ax.count,
+            ys: 0..ay.count,
+            by_point: false,
+        }
+    }
+
+    /// The map of a plan's first two parameter axes (slice `slice` of the others).
+    pub fn of_plan(plan: &'a Plan, slice: u32, title: &str) -> anyhow::Result<Grid<'a>> {
+        anyhow::ensure!(plan.axes.len() >= 2, "a map needs at least 2 axes");
+        let (ax, ay) = (&plan.axes[0], &plan.axes[1]);
+        let mut title = format!("{title}: {} × {}", symbol(&ax.name), symbol(&ay.name));
+        let mut rest = slice as u64;
+        for (k, a) in plan.axes[2..].iter().enumerate() {
+            let v = a.value((rest % a.count as u64) as u32);
+            rest /= a.count as u64;
+            let sep = if k == 0 { " at" } else { "," };
+            title += &format!("{sep} {} = {v}", symbol(&a.name));
+        }
+        let base = slice as u64 * ax.count as u64 * ay.count as u64;
+        Ok(Grid {
+            by_point: true,
+            ..Grid::new(ax, ay, base, title)
+        })
+    }
+
+    /// Only the cells whose values lie in `ranges` (axis name, low, high); an axis not
+    /// named keeps all its cells. A range holding no value of its axis is an error naming
+    /// the data's span.
+    pub fn zoom(mut self, ranges: &[(String, f64, f64)]) -> Result<Self, crate::InputError> {
+        for (name, lo, hi) in ranges {
+            let (axis, window) = if *name == self.ax.name {
+                (self.ax, &mut self.xs)
+            } else if *name == self.ay.name {
+                (self.ay, &mut self.ys)
+            } else {
+                continue;
+            };
+            *window = index_window(axis, *lo, *hi)?;
+        }
+        Ok(self)
+    }
+
+    fn shown(&self) -> (u32, u32) {
+        (self.xs.len() as u32, self.ys.len() as u32)
+    }
+}
+
+/// The indices of `axis` whose values lie in `lo..=hi` (a contiguous run: values are
+/// monotone), or an error naming the axis's span.
+pub fn index_window(axis: &Axis, lo: f64, hi: f64) -> Result<Range<u32>, crate::InputError> {
+    let slack = (hi - lo).abs() * 1e-9;
+    let inside: Vec<u32> = (0..axis.count)
+        .filter(|&i| {
+            let v = axis.value(i);
+            v >= lo - slack && v <= hi + slack
+        })
+        .collect();
+    match (inside.first(), inside.last()) {
+        (Some(&a), Some(&b)) => Ok(a..b + 1),
+        _ => {
+            let (s0, s1) = axis.extent();
+            Err(crate::InputError::new(format!(
+                "--range {}={lo}:{hi}: no value of {} in it (the data span {s0}..{s1})",
+                axis.name, axis.name
+            )))
+        }
+    }
+}
+
+/// Where a map draws an axis's values: log10 of them on a log axis.
+fn map_coord(a: &Axis, v: f64) -> f64 {
+    match a.scale {
+        crate::plan::Scale::Log => v.log10(),
+        crate::plan::Scale::Linear => v,
+    }
+}
+
+/// The label of a map axis (`log₁₀ Ω` on a log axis).
+fn axis_label(a: &Axis) -> String {
+    match a.scale {
+        crate::plan::Scale::Log => format!("log₁₀ {}", symbol(&a.name)),
+        crate::plan::Scale::Linear => symbol(&a.name),
+    }
+}
+
+/// The `count + 1` cell edges of an axis in map coordinates: midway between neighbouring
+/// values (lists and log axes are not evenly spaced), half a gap beyond the ends, and a unit
+/// cell around a single value.
+fn cell_edges(a: &Axis) -> Vec<f64> {
+    let c: Vec<f64> = (0..a.count).map(|i| map_coord(a, a.value(i))).collect();
+    if c.len() == 1 {
+        return vec![c[0] - 0.5, c[0] + 0.5];
+    }
+    let mut e = Vec::with_capacity(c.len() + 1);
+    e.push(c[0] - (c[1] - c[0]) / 2.0);
+    e.extend(c.windows(2).map(|w| (w[0] + w[1]) / 2.0));
+    let n = c.len();
+    e.push(c[n - 1] + (c[n - 1] - c[n - 2]) / 2.0);
+    e
+}
+
+/// A colour bar: `+lim` on top, 0 in the middle, `-lim` at the bottom.
+pub struct ColorBar {
+    pub lim: f64,
+    pub label: String,
+    pub color: fn(Option<f64>, f64) -> RGBColor,
+}
+
+/// What a map's side panel shows, top to bottom: swatches or a colour bar, notes, then the
+/// fixed parameters.
+pub struct SidePanel {
+    pub swatches: Vec<Swatch>,
+    pub bar: Option<ColorBar>,
+    pub notes: Vec<String>,
+    pub caption: String,
+}
+
+/// A grid figure: the cells shown, coloured, and a side panel.
+struct MapFigure<'a> {
+    grid: &'a Grid<'a>,
+    /// Colours of the cells shown, row by row.
+    colors: Vec<RGBColor>,
+    side: SidePanel,
+    side_width: u32,
+}
+
+/// A figure of a grid: one cell per index coloured by `color(index)`, axes at the real
+/// values, and a side panel `side_width` pixels wide; written as `path` and its SVG.
+pub fn grid_figure(
+    g: &Grid,
+    side_width: u32,
+    color: impl Fn(u64) -> RGBColor,
+    side: SidePanel,
+    look: &Look,
+    path: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let nx = g.ax.count as u64;
+    let held = |k: u64| !g.by_point || look.coverage.as_ref().is_none_or(|c| c.holds(k));
+    let colors =
+        g.ys.clone()
+            .flat_map(|j| g.xs.clone().map(move |i| g.base + j as u64 * nx + i as u64))
+            .map(|k| if held(k) { color(k) } else { NOT_IN_VIEW })
+            .collect();
+    let fig = MapFigure {
+        grid: g,
+        colors,
+        side,
+        side_width,
+    };
+    save(&fig, look, path)
+}
+
+impl Figure for MapFigure<'_> {
+    fn size(&self) -> (u32, u32) {
+        let (nx, ny) = self.grid.shown();
+        let cell = (900 / nx.max(ny)).clamp(1, 24);
+        // At least 420 pixels of map, so a title fits over a few wide cells.
+        (
+            (cell * nx + 110).max(420) + self.side_width,
+            (cell * ny + 150).max(520),
+        )
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, px: Px) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let g = self.grid;
+        let w = root.dim_in_pixel().0;
+        let (main, panel) = root.split_horizontally(w.saturating_sub(px.n(self.side_width)));
+        let (ex, ey) = (cell_edges(g.ax), cell_edges(g.ay));
+        let span = |e: &[f64], r: &Range<u32>| {
+            let (a, b) = (e[r.start as usize], e[r.end as usize]);
+            a.min(b)..a.max(b)
+        };
+        let mut chart = ChartBuilder::on(&main)
+            .caption(g.title.as_str(), px.font(21.0))
+            .margin(px.n(12))
+            .x_label_area_size(px.n(44))
+            .y_label_area_size(px.n(64))
+            .build_cartesian_2d(span(&ex, &g.xs), span(&ey, &g.ys))
+            .map_err(err)?;
+        draw_axes(&mut chart, px, (&axis_label(g.ax), &axis_label(g.ay)), 14.0)?;
+        let nx = g.xs.len();
+        let (ex, ey) = (&ex, &ey);
+        chart
+            .draw_series(self.colors.iter().enumerate().map(|(k, c)| {
+                let (i, j) = (g.xs.start as usize + k % nx, g.ys.start as usize + k / nx);
+                Rectangle::new([(ex[i], ey[j]), (ex[i + 1], ey[j + 1])], c.filled())
+            }))
+            .map_err(err)?;
+        draw_side(&panel, px, &self.side)
+    }
+}
+
+/// The side panel of a map.
+fn draw_side<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    side: &SidePanel,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let mut y = draw_swatches(area, px, &side.swatches, 60)?;
+    if let Some(bar) = &side.bar {
+        y = draw_bar(area, px, bar, y)?;
+    }
+    for note in &side.notes {
+        y = draw_wrapped(area, px, note, " ", (10, y + 4), (30, 12.0))?;
+    }
+    draw_wrapped(area, px, &side.caption, "  ", (10, y + 20), (28, 12.0))?;
+    Ok(())
+}
+
+/// A vertical colour bar from height `top`; returns the height below it.
+fn draw_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    bar: &ColorBar,
+    top: i32,
+) -> anyhow::Result<i32>
+where
+    DB::ErrorType: 'static,
+{
+    let lim = bar.lim;
+    let (top, height) = (top + 10, 340i32);
+    area.draw(&Text::new(
+        bar.label.clone(),
+        (px.i(14), px.i(top - 30)),
+        px.font(15.0),
+    ))
+    .map_err(err)?;
+    for k in 0..height {
+        let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
+        area.draw(&Rectangle::new(
+            [(px.i(20), px.i(top + k)), (px.i(50), px.i(top + k + 1))],
+            (bar.color)(Some(v), lim).filled(),
+        ))
+        .map_err(err)?;
+    }
+    area.draw(&Rectangle::new(
+        [(px.i(20), px.i(top)), (px.i(50), px.i(top + height))],
+        BLACK.stroke_width(px.n(1)),
+    ))
+    .map_err(err)?;
+    for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
+        let y = top + (frac * (height - 1) as f64) as i32;
+        let text = if v == 0.0 {
+            "0".to_string()
+        } else {
+            format!("{v:+.4}")
+        };
+        area.draw(&Text::new(text, (px.i(56), px.i(y - 7)), px.font(14.0)))
+            .map_err(err)?;
+    }
+    Ok(top + height + 16)
+}
+
+/// A period map of a 2-axis grid (or one slice of a bigger one, at index `slice` of the
+/// other axes' combinations), zoomed to `ranges`: one cell per point coloured by class, with
+/// a legend of class counts in the cells shown.
+pub fn period_map(
+    plan: &Plan,
+    codes: &[i32],
+    slice: u32,
+    ranges: &[(String, f64, f64)],
+    look: &Look,
+    path: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let grid = Grid::of_plan(plan, slice, "Period map")?.zoom(ranges)?;
+    let palette = &look.palette;
+    let nx = grid.ax.count as u64;
+    let mut counts = vec![0u64; palette.len()];
+    for j in grid.ys.clone() {
+        for i in grid.xs.clone() {
+            let k = grid.base + j as u64 * nx + i as u64;
+            if look.coverage.as_ref().is_none_or(|c| c.holds(k)) {
+                counts[palette.bucket(codes[k as usize])] += 1;
+            }
+        }
+    }
+    let side = SidePanel {
+        swatches: palette.legend(Some(&counts)),
+        bar: None,
+        notes: vec![format!(
+            "other periodic: {} (choose with --classes)",
+            palette.others(plan.numerics.max_period)
+        )],
+        caption: fixed_params_caption(plan),
+    };
+    let color = |i: u64| palette.color(codes[i as usize]);
+    grid_figure(&grid, 240, color, side, look, path)
+}
+/// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
+/// magnitude of full saturation.
+pub fn lyapunov_color(l: Option<f64>, lim: f64) -> RGBColor {
+    let Some(l) = l.filter(|l| l.is_finite()) else {
+        return RGBColor(0x99, 0x99, 0x99);
+    };
+    let t = (l / lim).clamp(-1.0, 1.0);
+    let mix = |a: u8, b: u8, f: f64| (a as f64 + (b as f64 - a as f64) * f).round() as u8;
+    if t < 0.0 {
+        let f = -t;
+        RGBColor(mix(255, 0x21, f), mix(255, 0x66, f), mix(255, 0xAC, f))
+    } else {
+        RGBColor(mix(255, 0xB2, t), mix(255, 0x18, t), mix(255, 0x2B, t))
+    }
+}
+
+/// Symmetric colour limit: the 98th percentile of |exponent| (robust to a few outliers).
+pub fn lyapunov_limit(values: &[Option<f64>]) -> f64 {
+    let mut a: Vec<f64> = values
+        .iter()
+        .flatten()
+        .filter(|x| x.is_finite())
+        .map(|x| x.abs())
+        .collect();
+    if a.is_empty() {
+        return 1.0;
+    }
+    a.sort_by(f64::total_cmp);
+    a[(a.len() * 98 / 100).min(a.len() - 1)].max(1e-6)
+}
+
+/// A Lyapunov map of a 2-axis grid (slice `slice` of a bigger one), zoomed to `ranges`,
+/// with a colour bar.
+pub fn lyapunov_map(
+    plan: &Plan,
+    lle: &[Option<f64>],
+    slice: u32,
+    ranges: &[(String, f64, f64)],
+    look: &Look,
+    path: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
+    let grid = Grid::of_plan(plan, slice, "Largest Lyapunov exponent")?.zoom(ranges)?;
+    let nx = grid.ax.count as usize;
+    let shown: Vec<Option<f64>> = grid
+        .ys
+        .clone()
+        .flat_map(|j| grid.xs.clone().map(move |i| (i, j)))
+        .map(|(i, j)| lle[grid.base as usize + j as usize * nx + i as usize])
+        .collect();
+    let lim = lyapunov_limit(&shown);
+    let side = SidePanel {
+        swatches: Vec::new(),
+        bar: Some(ColorBar {
+            lim,
+            label: "λ₁ (1/τ)".into(),
+            color: lyapunov_color,
+        }),
+        notes: vec![
+            "grey: diverged".into(),
+            "colour limit: 98th percentile of |λ₁|".into(),
+        ],
+        caption: fixed_params_caption(plan),
+    };
+    let color = |i: u64| lyapunov_color(lle[i as usize], lim);
+    grid_figure(&grid, 200, color, side, look, path)
+}
