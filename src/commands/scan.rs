@@ -25,22 +25,7 @@ use crate::cli::settings::{explicit, ids, to_toml, with_flag, ConfigFile};
 use crate::cli::{RunSettings, ScanArgs};
 
 pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow::Result<()> {
-    if let Some(path) = &a.config {
-        let file = ConfigFile::load(path)?;
-        (a.run, a.output) = file.apply(a.run, a.output, m)?;
-    }
-    if let Some(dir) = a.resume.clone() {
-        if explicit(m, "out") && a.output.out != dir {
-            return Err(InputError::new(format!(
-                "--resume {} --out {}: a resumed scan continues in its own directory; omit \
-                 --out",
-                dir.display(),
-                a.output.out.display()
-            ))
-            .into());
-        }
-        a.output.out = dir;
-    }
+    settle(&mut a, m)?;
     let resume = a.resume.is_some();
     // A resumed directory is locked before its manifest is read (only a scan directory:
     // anything else gets its error from the manifest, with no lock file left in it).
@@ -103,6 +88,39 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
             e.context(format!("scan into {}", dir.display()))
         }
     })?;
+    finish(&a, &plan, outcome, text)
+}
+
+/// The config file applied under the command line, and `--resume DIR`'s directory as the
+/// output (another `--out` is an error).
+fn settle(a: &mut ScanArgs, m: Option<&ArgMatches>) -> anyhow::Result<()> {
+    if let Some(path) = &a.config {
+        let file = ConfigFile::load(path)?;
+        (a.run, a.output) = file.apply(a.run.clone(), a.output.clone(), m)?;
+    }
+    if let Some(dir) = a.resume.clone() {
+        if explicit(m, "out") && a.output.out != dir {
+            return Err(InputError::new(format!(
+                "--resume {} --out {}: a resumed scan continues in its own directory; omit \
+                 --out",
+                dir.display(),
+                a.output.out.display()
+            ))
+            .into());
+        }
+        a.output.out = dir;
+    }
+    Ok(())
+}
+
+/// A finished scan's figures and report, or the interruption as an error (exit 130).
+fn finish(
+    a: &ScanArgs,
+    plan: &Plan,
+    outcome: ScanOutcome,
+    text: &mut String,
+) -> anyhow::Result<()> {
+    let dir = &a.output.out;
     let report = match outcome {
         ScanOutcome::Finished(r) => r,
         ScanOutcome::Interrupted { complete, tiles } => {
@@ -115,8 +133,8 @@ pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow
         }
     };
     // Figures first: they never depend on stdout being writable.
-    let figures = figures(&a, &plan, &dir)?;
-    write_report(text, &report, &dir, resume)?;
+    let figures = figures(a, plan, dir)?;
+    write_report(text, &report, dir, a.resume.is_some())?;
     for f in figures {
         writeln!(text, "figure:   {}", f.display())?;
     }
