@@ -108,7 +108,7 @@ impl Engine for GpuEngine {
         // Points per tile, not lanes in flight: the queue balances lanes only with points
         // to spare, so a discrete GPU's tile holds up to four times its 2^18 lanes in flight
         // (`results/bench/gpu-schedule-*.md`), within the hits a tile may hold
-        // (`scan::MAX_TILE_HIT_BYTES`: 2^20 points at the default 128 hits).
+        // (`jobs::scan::MAX_TILE_HIT_BYTES`: 2^20 points at the default 128 hits).
         if self.adapter().is_software() {
             1 << 16
         } else {
