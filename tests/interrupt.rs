@@ -301,10 +301,11 @@ fn sigint_stops_every_cpu_engine_within_seconds_even_mid_point() {
 }
 
 /// Every reading command stopped at any moment (SIGINT, SIGTERM or SIGKILL at a tenth to
-/// nine tenths of its run) leaves nothing that looks complete: a single-file output is there
-/// only after a clean finish, a directory output's completion record (`reduce.json`,
-/// `reclassify.json`, a finished `manifest.json`) is absent, and every other file under its
-/// final name is the uninterrupted run's, byte for byte (the rest is `.partial`).
+/// nine tenths of its run) leaves nothing that looks complete and is not: every file under
+/// its final name is the uninterrupted run's, byte for byte (the rest is `.partial`); a
+/// one-file output, or a directory output's completion record (`reduce.json`,
+/// `reclassify.json`, a finished `manifest.json`), is there only with everything the
+/// uninterrupted run wrote (a signal after the last rename, before the exit, is such a case).
 #[test]
 fn a_stopped_reader_leaves_nothing_that_looks_complete() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
@@ -404,33 +405,7 @@ fn a_stopped_reader_leaves_nothing_that_looks_complete() {
             );
             let out = cut.join(name);
             let whole = reference.join(name);
-            match marker {
-                None => assert!(
-                    !out.exists(),
-                    "{args:?} -{signal}: {} exists",
-                    out.display()
-                ),
-                Some(m) if out.is_dir() => {
-                    let looks_done = std::fs::read_to_string(out.join(m)).is_ok_and(|t| {
-                        !m.starts_with("manifest") || t.contains("\"finished\": true")
-                    });
-                    assert!(!looks_done, "{args:?} -{signal}: {m} says complete");
-                    for e in std::fs::read_dir(&out).unwrap() {
-                        let f = e.unwrap().file_name().into_string().unwrap();
-                        if f.ends_with(".partial")
-                            || f.starts_with('.')
-                            || f == *m
-                            || f.ends_with(".json")
-                        {
-                            continue;
-                        }
-                        let same =
-                            std::fs::read(out.join(&f)).ok() == std::fs::read(whole.join(&f)).ok();
-                        assert!(same, "{args:?} -{signal}: {f} differs from the whole run's");
-                    }
-                }
-                Some(_) => {}
-            }
+            check_stopped(&out, &whole, *marker, &format!("{args:?} -{signal}"));
         }
     }
     eprintln!(
@@ -441,4 +416,53 @@ fn a_stopped_reader_leaves_nothing_that_looks_complete() {
         stopped >= jobs.len(),
         "too few runs were stopped part-way: {stopped}"
     );
+}
+
+/// What a stopped run left at `out` (the uninterrupted run's output is `whole`): see
+/// [`a_stopped_reader_leaves_nothing_that_looks_complete`].
+fn check_stopped(out: &Path, whole: &Path, marker: Option<&str>, what: &str) {
+    let listing = |d: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(d)
+            .map(|r| {
+                r.map(|e| e.unwrap().file_name().into_string().unwrap())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.retain(|f| !f.ends_with(".partial") && !f.starts_with('.') && !f.ends_with(".json"));
+        v.sort();
+        v
+    };
+    let Some(m) = marker else {
+        // One file (or an exported store), renamed into place last: all or nothing.
+        if out.is_file() {
+            let same = std::fs::read(out).unwrap() == std::fs::read(whole).unwrap();
+            assert!(
+                same,
+                "{what}: {} is there but not the whole run's",
+                out.display()
+            );
+        } else if out.is_dir() {
+            assert_eq!(listing(out), listing(whole), "{what}: {}", out.display());
+        }
+        return;
+    };
+    if !out.is_dir() {
+        return;
+    }
+    for f in listing(out) {
+        let same = std::fs::read(out.join(&f)).ok() == std::fs::read(whole.join(&f)).ok();
+        assert!(same, "{what}: {f} differs from the whole run's");
+    }
+    let says_done = std::fs::read_to_string(out.join(m))
+        .is_ok_and(|t| !m.starts_with("manifest") || t.contains("\"finished\": true"));
+    if says_done {
+        // Figures are drawn after the record (from the files it vouches for; `plot` redraws
+        // them), so a stop while drawing leaves the data complete and some figures missing.
+        let data = |d: &Path| -> Vec<String> {
+            let mut v = listing(d);
+            v.retain(|f| !f.ends_with(".png") && !f.ends_with(".svg"));
+            v
+        };
+        assert_eq!(data(out), data(whole), "{what}: {m} says complete");
+    }
 }
