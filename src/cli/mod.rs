@@ -211,7 +211,7 @@ pub struct InspectArgs {
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub sets: Vec<String>,
     /// Initial state, 8 comma-separated numbers.
-    #[arg(long, value_name = "S", default_value = settings::DEFAULT_INITIAL)]
+    #[arg(long, value_name = "S", default_value = settings::DEFAULT_INITIAL.as_str())]
     pub initial: String,
     #[command(flatten)]
     pub period: PeriodSettings,

@@ -26,8 +26,12 @@ use rotorsweep::plan::{
 };
 use rotorsweep::InputError;
 
-/// The default initial state, as `--initial` takes it.
-pub const DEFAULT_INITIAL: &str = "0,0,0.01,0,0,0,0,0";
+/// The default initial state (the model's), as `--initial` takes it: `0,0,0.01,0,0,0,0,0`.
+pub static DEFAULT_INITIAL: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    rotorsweep::model::DEFAULT_INITIAL
+        .map(|x| x.to_string())
+        .join(",")
+});
 
 /// The `--sample` spelling of a method.
 fn method_name(m: SampleMethod) -> &'static str {
@@ -100,7 +104,7 @@ pub struct RunSettings {
     #[serde(with = "set_table", skip_serializing_if = "Vec::is_empty")]
     pub set: Vec<String>,
     /// Initial state, 8 comma-separated numbers xd,yd,xj,yj,vxd,vyd,vxj,vyj.
-    #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL)]
+    #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL.as_str())]
     #[serde(with = "number_list")]
     pub initial: String,
     /// Along the first axis, start each point from the previous point's final state;

@@ -117,7 +117,7 @@ fn of_flags(a: &InspectArgs) -> anyhow::Result<Target> {
 fn of_cell(a: &InspectArgs, dir: &Path) -> anyhow::Result<Target> {
     let refused = [
         (!a.sets.is_empty(), "--set"),
-        (a.initial != DEFAULT_INITIAL, "--initial"),
+        (a.initial != *DEFAULT_INITIAL, "--initial"),
         (
             a.period != PeriodSettings::default(),
             "--transient/--max-step/--tol/--max-period",
