@@ -159,7 +159,8 @@ impl Figure for Bifurcation<'_> {
         let (legend, rest) = rest.split_vertically(px.n(STRIP_LEGEND_H));
         let (lle, footer) = rest.split_vertically(lle_h);
         self.draw_main(&main, px)?;
-        self.draw_strip(&strip, &legend, px)?;
+        self.draw_strip(&strip, px)?;
+        self.draw_strip_legend(&legend, px)?;
         if let Some(curve) = self.s.lyapunov {
             self.draw_lle(&lle, curve, px)?;
         }
@@ -237,7 +238,6 @@ impl Bifurcation<'_> {
     fn draw_strip<DB: DrawingBackend>(
         &self,
         strip: &DrawingArea<DB, Shift>,
-        legend: &DrawingArea<DB, Shift>,
         px: Px,
     ) -> anyhow::Result<()>
     where
@@ -271,6 +271,21 @@ impl Bifurcation<'_> {
                 )
             }))
             .map_err(err)?;
+        Ok(())
+    }
+
+    /// The legend row under the class strip: the classes the strip shows, then (both-way
+    /// sweeps) the sweeps' dot colours, in the legend row rather than over the data.
+    fn draw_strip_legend<DB: DrawingBackend>(
+        &self,
+        legend: &DrawingArea<DB, Shift>,
+        px: Px,
+    ) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let palette = &self.look.palette;
+        let band = self.s.band;
         let mut present = vec![0u64; palette.len()];
         for &(_, c) in band.iter().filter(|(x, _)| self.inside(*x)) {
             present[palette.bucket(c)] += 1;
@@ -305,7 +320,6 @@ impl Bifurcation<'_> {
             x += px.i(width);
         }
         if !self.s.backward.is_empty() {
-            // The sweeps' dot colours, in the legend row rather than over the data.
             for (c, label) in [(BLACK, "forward sweep"), (BACKWARD, "backward sweep")] {
                 x += px.i(12);
                 legend
