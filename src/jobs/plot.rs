@@ -236,7 +236,7 @@ impl Diagram<'_> {
         if let Some(e) = fs.error {
             anyhow::bail!("{}: {e}", mcap.display());
         }
-        let held = |i: &u64| self.look.coverage.as_ref().is_none_or(|c| c.holds(*i));
+        let held = |i: &u64| self.look.holds(*i);
         let band: Vec<(f64, i32)> = (0..plan.n_points())
             .filter(held)
             .map(|i| (axis.value(i as u32), self.codes[i as usize]))

@@ -294,6 +294,11 @@ impl Default for Look {
 }
 
 impl Look {
+    /// Does the view hold plan point `point` (every point unless `--partial`)?
+    pub fn holds(&self, point: u64) -> bool {
+        self.coverage.as_ref().is_none_or(|c| c.holds(point))
+    }
+
     /// The `--partial` label every figure carries, if any.
     pub fn banner(&self) -> Option<String> {
         self.coverage.as_ref().and_then(|c| c.label())

@@ -176,7 +176,7 @@ pub fn grid_figure(
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let nx = g.ax.count as u64;
-    let held = |k: u64| !g.by_point || look.coverage.as_ref().is_none_or(|c| c.holds(k));
+    let held = |k: u64| !g.by_point || look.holds(k);
     let colors =
         g.ys.clone()
             .flat_map(|j| g.xs.clone().map(move |i| g.base + j as u64 * nx + i as u64))
@@ -316,7 +316,7 @@ pub fn period_map(
     for j in grid.ys.clone() {
         for i in grid.xs.clone() {
             let k = grid.base + j as u64 * nx + i as u64;
-            if look.coverage.as_ref().is_none_or(|c| c.holds(k)) {
+            if look.holds(k) {
                 counts[palette.bucket(codes[k as usize])] += 1;
             }
         }
