@@ -34,10 +34,10 @@
 //! does not depend on how the starts are numbered. Attractors are numbered by basin fraction,
 //! largest first (ties in feature order).
 
-use crate::classify::Class;
+use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::PointRun;
 use crate::model::State;
-use crate::plan::Numerics;
+use crate::plan::{Numerics, Plan, RunPoint, Tile};
 use crate::section::position_distance;
 
 /// Cycles match within this many `--tol` (see the module's rules).
@@ -366,6 +366,71 @@ fn summarise(
         final_state: members[first].run.final_state,
         section,
         lyapunov: (!exps.is_empty()).then(|| exps.iter().sum::<f64>() / exps.len() as f64),
+    }
+}
+
+/// What classification made of one tile's runs: a row per point (and direction), in
+/// [`Plan::tile_groups`] order. The sinks write it; the scan keeps its codes and counts.
+#[derive(Debug)]
+pub struct TileOutcome<'a> {
+    /// Each run's own class, in [`Plan::tile_runs`] order.
+    pub classes: Vec<Class>,
+    pub rows: Vec<RowOutcome<'a>>,
+}
+
+/// One point's (and direction's) outcome: its starts' runs and, for multi-start plans,
+/// the attractors they were grouped into.
+#[derive(Debug)]
+pub struct RowOutcome<'a> {
+    pub rp: RunPoint,
+    pub members: Vec<Member<'a>>,
+    pub attractors: Option<Identified>,
+}
+
+impl RowOutcome<'_> {
+    /// The row's class: its one run's, or its dominant attractor's (diverged when none is).
+    pub fn class(&self) -> Class {
+        match &self.attractors {
+            None => self.members[0].class,
+            Some(id) => id.dominant().map_or(Class::Diverged, |a| a.class),
+        }
+    }
+}
+
+impl<'a> TileOutcome<'a> {
+    /// Classify `runs` (in [`Plan::tile_runs`] order of `tile`) and group each point's starts.
+    pub fn of(plan: &Plan, tile: &Tile, runs: &'a [PointRun]) -> Self {
+        let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
+        let rows = plan
+            .tile_groups(tile)
+            .into_iter()
+            .map(|(rp, offsets)| {
+                let members = Member::of_point(&offsets, runs, &classes);
+                let attractors = plan
+                    .multi_start()
+                    .then(|| identify(&members, &plan.numerics));
+                RowOutcome {
+                    rp,
+                    members,
+                    attractors,
+                }
+            })
+            .collect();
+        TileOutcome { classes, rows }
+    }
+
+    /// The rows' period codes, in row order.
+    pub fn codes(&self) -> Vec<i32> {
+        self.rows.iter().map(|r| r.class().code()).collect()
+    }
+
+    /// The rows' class counts.
+    pub fn counts(&self) -> ClassCounts {
+        let mut c = ClassCounts::default();
+        for r in &self.rows {
+            c.add(r.class());
+        }
+        c
     }
 }
 

@@ -93,7 +93,7 @@ pub fn refined_class(class: Class, lyapunov: Option<f64>, threshold: f64) -> &'s
 }
 
 /// Counts of points per class, keyed for display in a stable order.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ClassCounts {
     /// period -> count, for periodic points.
     pub periodic: BTreeMap<u32, u64>,
@@ -108,6 +108,15 @@ impl ClassCounts {
             Class::NonSync => self.nonsync += 1,
             Class::Diverged => self.diverged += 1,
         }
+    }
+
+    /// Add another set of counts to these.
+    pub fn merge(&mut self, other: &ClassCounts) {
+        for (p, n) in &other.periodic {
+            *self.periodic.entry(*p).or_default() += n;
+        }
+        self.nonsync += other.nonsync;
+        self.diverged += other.diverged;
     }
 
     pub fn total(&self) -> u64 {

@@ -468,3 +468,96 @@ fn bad_resume_shard_and_out_inputs_exit_2() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn a_both_way_scan_resumed_keeps_its_counts_and_hysteresis_windows() {
+    // 36 points both ways: 3 tiles of 32 chain positions, with windows where the directions
+    // disagree. The stopped scan's tiles carry their classes; the resumed scan's totals and
+    // windows are made from them and equal the uninterrupted scan's.
+    let dir = tempfile::tempdir().unwrap();
+    let args = |out: &Path| -> Vec<String> {
+        let mut v: Vec<String> = [
+            "scan",
+            "--axis",
+            "k=3.6:3.95:36",
+            "--set",
+            "mu=0.2",
+            "--set",
+            "omega=0.75",
+            "--continuation",
+            "both",
+            "--engine",
+            "cpu",
+            "--no-hits",
+            "--no-plots",
+            "--quiet",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        v.push(out.display().to_string());
+        v
+    };
+    let report = |o: &Output| -> String {
+        let s = String::from_utf8_lossy(&o.stdout);
+        let from = s.find("classes:").expect("a classes line");
+        let to = s.find("summary:").expect("a summary line");
+        s[from..to].to_string()
+    };
+    let r = dir.path().join("r");
+    let whole = Command::new(BIN).args(args(&r)).output().unwrap();
+    assert!(whole.status.success());
+    assert!(
+        report(&whole).contains("in 3 windows"),
+        "{}",
+        report(&whole)
+    );
+    for (name, strip) in [("k", false), ("old", true)] {
+        let k = dir.path().join(name);
+        let stopped = Command::new(BIN)
+            .args(args(&k))
+            .env("ROTORSWEEP_TEST_STOP_AFTER_TILES", "2")
+            .output()
+            .unwrap();
+        assert_eq!(stopped.status.code(), Some(130));
+        let mut m = Manifest::load(&k).unwrap();
+        assert_eq!((m.tiles, m.complete), (3, 2));
+        let c = m.tile_files[1].classes.clone().expect("a tile's classes");
+        assert_eq!(c.counts.total(), m.tile_files[1].rows);
+        assert_eq!(c.codes.len() as u64, m.tile_files[1].rows);
+        if strip {
+            // A manifest written before tiles kept their classes: the tile is redone.
+            m.tile_files[1].classes = None;
+            m.save(&k).unwrap();
+        }
+        let res = run(&["scan", "--resume", k.to_str().unwrap(), "--quiet"]);
+        assert!(
+            res.status.success(),
+            "{}",
+            String::from_utf8_lossy(&res.stderr)
+        );
+        let err = String::from_utf8_lossy(&res.stderr);
+        assert_eq!(
+            err.contains("tile 1 of") && err.contains("holds no classes"),
+            strip,
+            "{err}"
+        );
+        assert_eq!(report(&res), report(&whole));
+        assert_eq!(
+            std::fs::read(k.join("summary.csv")).unwrap(),
+            std::fs::read(r.join("summary.csv")).unwrap(),
+            "{name}"
+        );
+        let counts = |d: &Path| {
+            let v: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(d.join("scan.json")).unwrap()).unwrap();
+            v["counts"].clone()
+        };
+        assert_eq!(counts(&k), counts(&r));
+        // The finished manifest keeps no classes: it reads as one written straight through.
+        let tiles = Manifest::load(&k).unwrap().tile_files;
+        assert!(tiles.iter().all(|t| t.classes.is_none()));
+        assert_eq!(tiles, Manifest::load(&r).unwrap().tile_files);
+    }
+}

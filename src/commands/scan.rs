@@ -133,7 +133,7 @@ fn finish(
         }
     };
     // Figures first: they never depend on stdout being writable.
-    let figures = figures(a, plan, dir)?;
+    let figures = figures(a, plan, dir, report.mcap.is_some())?;
     write_report(text, &report, dir, a.resume.is_some())?;
     for f in figures {
         writeln!(text, "figure:   {}", f.display())?;
@@ -144,9 +144,15 @@ fn finish(
     Ok(())
 }
 
-/// The figures of a finished scan, unless `--no-plots` (or a diagram without hits).
-fn figures(a: &ScanArgs, plan: &Plan, dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
-    let can_plot = !(a.output.no_hits && plan.axes.len() == 1);
+/// The figures of a finished scan, unless `--no-plots` (or a diagram without hits: whether
+/// it has them is the scan's, as a resumed one's flags do not say).
+fn figures(
+    a: &ScanArgs,
+    plan: &Plan,
+    dir: &Path,
+    has_hits: bool,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let can_plot = has_hits || plan.axes.len() != 1;
     if a.output.no_plots || !can_plot {
         return Ok(Vec::new());
     }

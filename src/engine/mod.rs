@@ -45,7 +45,7 @@ pub fn rate_factor_lyapunov(gpu: bool) -> f64 {
 }
 
 /// What ran a scan, for `scan.json` and the human summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct EngineInfo {
     /// `cpu`, `cpu-f32`, `rk45` or `gpu`.
     pub name: String,

@@ -20,6 +20,8 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
+use crate::attractor::TileOutcome;
+use crate::classify::{hysteresis_windows, ClassCounts, Window};
 use crate::model::State;
 use crate::outputs::{self, Compression, ATTRACTORS, MANIFEST, STARTS, TILES};
 use crate::plan::{parse_pair, Plan, StartMode, Tile};
@@ -175,7 +177,7 @@ pub const RECORDED: [(&str, bool); 5] = [
 ];
 
 /// The files of one durable tile: summary rows, and carried states under continuation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TileFiles {
     pub rows: u64,
@@ -189,6 +191,34 @@ pub struct TileFiles {
     pub attractors: Option<FileRecord>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub starts: Option<FileRecord>,
+    /// What the tile's rows were classified as, kept while the scan runs; a finished
+    /// manifest drops it (the totals are in `scan.json`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub classes: Option<TileClasses>,
+}
+
+/// A durable tile's classes: its rows' class counts and, under `--continuation both`, each
+/// row's period code ([`Plan::tile_groups`] order), from which the finished scan's totals and
+/// hysteresis windows are made without reading its tables back.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TileClasses {
+    pub counts: ClassCounts,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub codes: Vec<i32>,
+}
+
+impl TileClasses {
+    /// The classes of a tile's outcome; codes only where `plan` sweeps both ways.
+    pub fn of(plan: &Plan, outcome: &TileOutcome) -> TileClasses {
+        TileClasses {
+            counts: outcome.counts(),
+            codes: match plan.directions() {
+                2 => outcome.codes(),
+                _ => Vec::new(),
+            },
+        }
+    }
 }
 
 /// Length and CRC-32 of one file.
@@ -219,6 +249,7 @@ impl TileFiles {
             state_crc32: state.map_or(0, crc32fast::hash),
             attractors: None,
             starts: None,
+            classes: None,
         }
     }
 
@@ -226,6 +257,12 @@ impl TileFiles {
     pub fn with_tables(mut self, attractors: &[u8], starts: &[u8]) -> TileFiles {
         self.attractors = Some(FileRecord::of(attractors));
         self.starts = Some(FileRecord::of(starts));
+        self
+    }
+
+    /// With the classes of its rows.
+    pub fn with_classes(mut self, classes: TileClasses) -> TileFiles {
+        self.classes = Some(classes);
         self
     }
 }
@@ -373,6 +410,10 @@ impl Manifest {
                     (Err(e), _) | (_, Err(e)) => return Some((t, e)),
                 }
             }
+            let Some(classes) = rec.classes.clone().filter(|c| c.counts.total() == rec.rows) else {
+                return Some((t, "its record holds no classes for its rows".to_string()));
+            };
+            found.classes = Some(classes);
             if found != *rec || rec.rows != self.plan.tile_rows(&tile) {
                 let what = match (found.rows, found.bytes) {
                     (r, b) if (r, b) != (rec.rows, rec.bytes) => format!(
@@ -385,6 +426,35 @@ impl Manifest {
             }
         }
         None
+    }
+
+    /// The scan's class counts and, under `--continuation both`, its hysteresis windows, from
+    /// the tiles' classes, which this drops: a finished manifest does not keep them.
+    pub fn take_classes(&mut self) -> anyhow::Result<(ClassCounts, Option<Vec<Window>>)> {
+        let mut counts = ClassCounts::default();
+        let mut rows: Vec<(u64, bool, i32)> = Vec::new();
+        for t in 0..self.complete {
+            let c = self.tile_files[t as usize].classes.take();
+            let c = c.with_context(|| format!("tile {t}: its record holds no classes"))?;
+            counts.merge(&c.counts);
+            if self.plan.directions() == 2 {
+                let groups = self.plan.tile_groups(&self.tile(t));
+                anyhow::ensure!(groups.len() == c.codes.len(), "tile {t}: codes missing");
+                rows.extend(
+                    groups
+                        .iter()
+                        .zip(&c.codes)
+                        .map(|((rp, _), &code)| (rp.point, rp.backward, code)),
+                );
+            }
+        }
+        if self.plan.directions() != 2 {
+            return Ok((counts, None));
+        }
+        rows.sort_unstable_by_key(|&(p, b, _)| (p, b));
+        anyhow::ensure!(rows.len() as u64 == self.plan.n_rows(), "rows missing");
+        let rows: Vec<(u64, i32)> = rows.into_iter().map(|(p, _, c)| (p, c)).collect();
+        Ok((counts, Some(hysteresis_windows(&self.plan, &rows))))
     }
 
     pub fn segments(&self) -> u32 {

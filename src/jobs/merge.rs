@@ -14,10 +14,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
-use crate::jobs::checkpoint::{write_durable, Manifest, Shard};
+use crate::classify::ClassCounts;
+use crate::jobs::checkpoint::{Manifest, Shard};
 use crate::jobs::hits::scan_file;
-use crate::jobs::scan::count_classes;
-use crate::jobs::scandir::prepare_out_dir;
+use crate::jobs::scandir::{prepare_out_dir, ScanRecord};
 use crate::outputs::{self, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY};
 use crate::sink::mcap::{HITS_TOPIC, HIT_SCHEMA_F64, POINTS_TOPIC};
 use crate::InputError;
@@ -102,11 +102,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
 
 /// The shard directories an earlier merge into `out` read, from its `scan.json`.
 fn merged_from(out: &Path) -> Option<Vec<PathBuf>> {
-    let p = out.join(SCAN_JSON);
-    let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "scan record").ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    let from = v["merged_from"].as_array()?;
-    from.iter().map(|d| d.as_str().map(PathBuf::from)).collect()
+    let from = ScanRecord::read(out).ok()?.merged_from?;
+    Some(from.into_iter().map(PathBuf::from).collect())
 }
 
 /// The same directories, in any order, after resolving links and `..`.
@@ -236,27 +233,26 @@ fn write_merged_meta(
     has_hits: bool,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let counts = count_classes(&out.join(SUMMARY))?;
-    let elapsed: f64 = by_index
+    // The shards' own records (verified when they were opened) hold their totals.
+    let records = by_index
         .values()
-        .filter_map(|(_, d)| fs::read_to_string(d.join(SCAN_JSON)).ok())
-        .filter_map(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .filter_map(|v| v["elapsed_s"].as_f64())
-        .sum();
-    let json = serde_json::json!({
-        "rotorsweep_version": crate::meta::VERSION,
-        "git_revision": crate::meta::git_revision(),
-        "plan": first.plan,
-        "engine": { "name": first.engine, "precision": first.precision },
-        "merged_from": by_index.values().map(|(_, d)| d.display().to_string()).collect::<Vec<_>>(),
-        "points": first.plan.n_points(),
-        "elapsed_s": elapsed,
-        "counts": counts,
-    });
-    write_durable(
-        &out.join(SCAN_JSON),
-        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
-    )?;
+        .map(|(_, d)| ScanRecord::read(d))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut counts = ClassCounts::default();
+    for r in &records {
+        counts.merge(&r.counts);
+    }
+    ScanRecord {
+        merged_from: Some(
+            by_index
+                .values()
+                .map(|(_, d)| d.display().to_string())
+                .collect(),
+        ),
+        elapsed_s: Some(records.iter().filter_map(|r| r.elapsed_s).sum()),
+        ..ScanRecord::new(&first.plan, records[0].engine.clone(), counts)
+    }
+    .write(out)?;
     // The merged directory reads as one finished scan of the whole plan.
     let hits = if has_hits { first.hits } else { None };
     let mut man = Manifest::new(

@@ -8,25 +8,13 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use crate::jobs::scandir::ScanRecord;
 use crate::model::STATE_NAMES;
 use crate::outputs;
 use crate::plan::Plan;
 use crate::sink::figure::Look;
 use crate::sink::map::{lyapunov_map, period_map};
 use crate::sink::png::{bifurcation, Series};
-
-/// A scan directory's `scan.json`, parsed.
-pub fn read_scan_json(dir: &Path) -> anyhow::Result<serde_json::Value> {
-    let p = dir.join(outputs::SCAN_JSON);
-    let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", p.display()))
-}
-
-/// The plan stored in a scan directory's `scan.json`.
-pub fn read_plan(dir: &Path) -> anyhow::Result<Plan> {
-    serde_json::from_value(read_scan_json(dir)?["plan"].clone())
-        .with_context(|| format!("{}: no valid plan", dir.join(outputs::SCAN_JSON).display()))
-}
 
 /// Per point, the period code of its forward row of `summary.csv` (a point's rows come
 /// forward first under `--continuation both`); -1 for a point without a row.
@@ -78,9 +66,9 @@ pub fn hits_path(dir: &Path) -> std::path::PathBuf {
     if own.exists() {
         return own;
     }
-    read_scan_json(dir)
+    ScanRecord::read(dir)
         .ok()
-        .and_then(|v| v["hits_file"].as_str().map(std::path::PathBuf::from))
+        .and_then(|r| r.hits_file.map(std::path::PathBuf::from))
         .unwrap_or(own)
 }
 
@@ -152,7 +140,7 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
                 STATE_NAMES.join(", ")
             ))
         })?;
-    let plan = read_plan(dir)?;
+    let plan = ScanRecord::read(dir)?.plan;
     let ranges = o.ranges_of(&plan)?;
     let mut written = Vec::new();
     if plan.multi_start() {

@@ -3,10 +3,12 @@
 //! once, in order, every CRC checked, one batch of points in memory at a time.
 
 use super::info::read_file;
-use crate::classify::{run_class, Class, ClassCounts};
+use crate::attractor::TileOutcome;
+use crate::classify::{run_class, ClassCounts};
+use crate::engine::EngineInfo;
 use crate::engine::PointRun;
 use crate::jobs::hits::{decode_hits, decode_points, scan_file};
-use crate::jobs::scandir::prepare_out_dir;
+use crate::jobs::scandir::{prepare_out_dir, ScanRecord};
 use crate::model::State;
 use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
 use crate::plan::Plan;
@@ -49,14 +51,17 @@ fn flush_batch(
 
 /// The tables of a whole multi-start or both-way plan from all its runs' hits (run order),
 /// each table's rows by point.
-fn gathered_tables(plan: &Plan, all: BTreeMap<u64, Vec<State<f64>>>) -> anyhow::Result<Tables> {
+fn gathered_tables(
+    plan: &Plan,
+    all: BTreeMap<u64, Vec<State<f64>>>,
+) -> anyhow::Result<(Tables, ClassCounts)> {
     let runs: Vec<PointRun> = all
         .into_iter()
         .map(|(idx, hits)| stored_run(plan, idx, hits))
         .collect();
-    let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
     let tile = plan.whole_chains(0..plan.n_chains());
-    let mut t = tile_tables(plan, &tile, &runs, &classes)?;
+    let outcome = TileOutcome::of(plan, &tile, &runs);
+    let mut t = tile_tables(plan, &outcome)?;
     for table in [&mut t.summary, &mut t.attractors, &mut t.starts] {
         let mut lines: Vec<&[u8]> = table.split_inclusive(|&b| b == b'\n').collect();
         let point = |l: &[u8]| -> u64 {
@@ -69,7 +74,7 @@ fn gathered_tables(plan: &Plan, all: BTreeMap<u64, Vec<State<f64>>>) -> anyhow::
         lines.sort_by_key(|l| point(l));
         *table = lines.concat();
     }
-    Ok(t)
+    Ok((t, outcome.counts()))
 }
 
 /// The plan stored in a hits file with the new `tol` and `max_period`, validated, and the
@@ -229,10 +234,11 @@ impl BatchReader<'_> {
     /// the summary durable under its final name (`SUMMARY_INCOMPLETE` for a file cut short)
     /// and return the class counts.
     fn finish(self, partial: &Path, out: &Path, complete: bool) -> anyhow::Result<ClassCounts> {
-        let plan = self.plan;
+        let (plan, mut counts) = (self.plan, self.counts);
         let mut f = self.csv.into_inner().map_err(|e| e.into_error())?;
         if self.gather {
-            let t = gathered_tables(plan, self.all)?;
+            let t;
+            (t, counts) = gathered_tables(plan, self.all)?;
             std::io::Write::write_all(&mut f, &t.summary)?;
             if plan.multi_start() {
                 for (name, header, rows) in [
@@ -258,10 +264,7 @@ impl BatchReader<'_> {
         if complete {
             crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
         }
-        if self.gather {
-            return crate::jobs::scan::count_classes(&out.join(SUMMARY));
-        }
-        Ok(self.counts)
+        Ok(counts)
     }
 }
 
@@ -276,21 +279,17 @@ fn write_scan_json(
     out: &Path,
 ) -> anyhow::Result<()> {
     let source = std::fs::canonicalize(source).unwrap_or_else(|_| source.to_path_buf());
-    let json = serde_json::json!({
-        "rotorsweep_version": crate::meta::VERSION,
-        "git_revision": crate::meta::git_revision(),
-        "plan": plan,
-        "engine": {
-            "name": run.get("engine").cloned().unwrap_or_default(),
-            "precision": run.get("precision").cloned().unwrap_or_default(),
-        },
-        "reclassified_from": source.display().to_string(),
-        "hits_file": source.display().to_string(),
-        "points": plan.n_points(),
-        "counts": counts,
-    });
-    crate::jobs::checkpoint::write_durable(
-        &out.join(crate::outputs::SCAN_JSON),
-        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
-    )
+    let field = |k: &str| run.get(k).cloned().unwrap_or_default();
+    let engine = EngineInfo {
+        name: field("engine"),
+        precision: field("precision"),
+        adapter: None,
+        threads: None,
+    };
+    ScanRecord {
+        reclassified_from: Some(source.display().to_string()),
+        hits_file: Some(source.display().to_string()),
+        ..ScanRecord::new(plan, engine, counts.clone())
+    }
+    .write(out)
 }

@@ -19,20 +19,20 @@ use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use crate::classify::{run_class, Class, ClassCounts, Window};
+use crate::attractor::TileOutcome;
+use crate::classify::{Class, ClassCounts, Window};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo, PointRun};
 use crate::jobs::checkpoint::{
     decode_states, encode_states, sync_dir, tile_csv, tile_state, tile_table, write_durable,
-    Manifest, Shard, TileFiles,
+    Manifest, Shard, TileClasses, TileFiles,
 };
 use crate::jobs::progress::{Progress, ProgressMode};
+use crate::jobs::scandir::ScanRecord;
 use crate::model::State;
-use crate::outputs::{self, Compression, ATTRACTORS, HITS, SCAN_JSON, STARTS, SUMMARY, TILES};
+use crate::outputs::{self, Compression, ATTRACTORS, HITS, STARTS, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
-use crate::sink::csv::{
-    attractors_header, read_summary_periods, starts_header, summary_header, tile_tables,
-};
+use crate::sink::csv::{attractors_header, starts_header, summary_header, tile_tables};
 use crate::sink::mcap::{McapSink, McapStats};
 use crate::InputError;
 
@@ -58,20 +58,6 @@ pub struct ScanReport {
     /// Tiles this invocation computed, of all the scan's tiles.
     pub tiles_run: u32,
     pub tiles: u32,
-}
-
-/// The resolved plan and run facts, as written to `scan.json`.
-#[derive(Serialize)]
-struct ScanJson<'a> {
-    rotorsweep_version: &'static str,
-    git_revision: &'static str,
-    plan: &'a Plan,
-    engine: &'a EngineInfo,
-    shard: Shard,
-    points: u64,
-    elapsed_s: f64,
-    lane_steps: u64,
-    counts: &'a ClassCounts,
 }
 
 /// Most bytes of section hits one tile may hold in memory: a discrete GPU's default tile of
@@ -349,10 +335,7 @@ pub fn run_scan(
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
-    let counts = count_classes(&out.join(SUMMARY))?;
-    let hysteresis = (plan.directions() == 2)
-        .then(|| hysteresis_windows(plan, &out.join(SUMMARY)))
-        .transpose()?;
+    let (counts, hysteresis) = manifest.take_classes()?;
     let report = ScanReport {
         points: manifest.n_points(),
         rows: manifest.n_rows(),
@@ -545,11 +528,11 @@ impl TileRun<'_> {
             tile.n_runs()
         );
         let ts = Instant::now();
-        let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
+        let outcome = TileOutcome::of(plan, tile, runs);
         for (idx, run) in plan.tile_runs(tile).zip(runs) {
             self.lane_steps += lane_steps(plan, idx, run);
         }
-        let tables = tile_tables(plan, tile, runs, &classes)?;
+        let tables = tile_tables(plan, &outcome)?;
         write_durable(&tile_csv(out, t), &tables.summary)?;
         if plan.multi_start() {
             write_durable(&tile_table(out, t, ATTRACTORS), &tables.attractors)?;
@@ -568,10 +551,11 @@ impl TileRun<'_> {
             self.carried = Some((t, next));
         }
         if let Some(m) = mcap {
-            self.write_hits(m, t, tile, (starts, runs), &classes)?;
+            self.write_hits(m, t, tile, (starts, runs), &outcome.classes)?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
-        let files = TileFiles::of(&tables.summary, state.as_deref());
+        let files = TileFiles::of(&tables.summary, state.as_deref())
+            .with_classes(TileClasses::of(plan, &outcome));
         Ok(match plan.multi_start() {
             true => files.with_tables(&tables.attractors, &tables.starts),
             false => files,
@@ -651,21 +635,14 @@ fn finish(
     manifest: &mut Manifest,
     report: &ScanReport,
 ) -> anyhow::Result<()> {
-    let json = ScanJson {
-        rotorsweep_version: crate::meta::VERSION,
-        git_revision: crate::meta::git_revision(),
-        plan,
-        engine: &report.engine,
-        shard: manifest.shard,
+    let record = ScanRecord {
+        shard: Some(manifest.shard),
+        elapsed_s: Some(report.elapsed_s),
+        lane_steps: Some(report.lane_steps),
         points: manifest.n_points(),
-        elapsed_s: report.elapsed_s,
-        lane_steps: report.lane_steps,
-        counts: &report.counts,
+        ..ScanRecord::new(plan, report.engine.clone(), report.counts.clone())
     };
-    write_durable(
-        &out.join(SCAN_JSON),
-        (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
-    )?;
+    record.write(out)?;
     manifest.finished = true;
     manifest.record_files(out)?;
     manifest.save(out)?;
@@ -675,26 +652,6 @@ fn finish(
 
 fn completed_runs(m: &Manifest) -> u64 {
     (0..m.complete).map(|t| m.tile(t).n_runs()).sum()
-}
-
-/// The windows of a both-way scan's `summary.csv` where the directions disagree.
-fn hysteresis_windows(plan: &Plan, summary: &Path) -> anyhow::Result<Vec<Window>> {
-    let rows = read_summary_periods(summary)?;
-    anyhow::ensure!(
-        rows.len() as u64 == plan.n_rows(),
-        "{}: rows missing",
-        summary.display()
-    );
-    Ok(crate::classify::hysteresis_windows(plan, &rows))
-}
-
-/// Class counts of a `summary.csv`.
-pub fn count_classes(path: &Path) -> anyhow::Result<ClassCounts> {
-    let mut c = ClassCounts::default();
-    for (_, code) in read_summary_periods(path)? {
-        c.add(Class::from_code(code));
-    }
-    Ok(c)
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@
 //! there is one, and what is wrong:
 //! - the manifest (fingerprint, layout, version: [`Manifest::read`]) is there and
 //!   finished, or the directory is a complete `reclassify` output;
-//! - `scan.json` is a record of ours whose plan is the manifest's;
+//! - `scan.json` is a record of ours ([`ScanRecord`]) whose plan is the manifest's;
 //! - a shard is refused with a pointer to `merge`, unless [`Scope::Shard`] (merge) or
 //!   [`Scope::Partial`] (`--partial`: a view of its points alone) asks for one;
 //! - the recorded lengths and CRC-32s of the tables and records match
@@ -23,7 +23,11 @@ use std::fs;
 
 use anyhow::Context as _;
 
-use crate::jobs::checkpoint::{Manifest, RECORDED};
+use serde::{Deserialize, Serialize};
+
+use crate::classify::ClassCounts;
+use crate::engine::EngineInfo;
+use crate::jobs::checkpoint::{write_durable, Manifest, Shard, RECORDED};
 use crate::lock::{DirLock, LOCK};
 use crate::outputs::{self, RECLASSIFY_JSON, SCAN_JSON, SUMMARY};
 use crate::plan::{Coverage, Plan};
@@ -49,8 +53,8 @@ pub struct ScanDir {
     pub plan: Plan,
     /// `None` for a `reclassify` output, which has no manifest.
     pub manifest: Option<Manifest>,
-    /// `scan.json`, parsed.
-    pub record: serde_json::Value,
+    /// `scan.json`.
+    pub record: ScanRecord,
     /// The plan's points its rows hold: all, or a shard's.
     pub coverage: Coverage,
 }
@@ -77,16 +81,8 @@ impl ScanDir {
             }
             Some(_) => {}
         }
-        let record = read_record(dir)?;
-        let plan: Plan = serde_json::from_value(record["plan"].clone()).map_err(|e| {
-            InputError::new(format!(
-                "{}: no valid plan ({e})",
-                dir.join(SCAN_JSON).display()
-            ))
-        })?;
-        plan.validate().map_err(|e| {
-            InputError::new(format!("{}: its plan: {e}", dir.join(SCAN_JSON).display()))
-        })?;
+        let record = ScanRecord::read(dir)?;
+        let plan = record.plan.clone();
         if let Some(m) = &manifest {
             check_manifest(dir, m, &plan, command, scope)?;
         }
@@ -193,19 +189,75 @@ fn has_files(dir: &Path) -> anyhow::Result<bool> {
     Ok(false)
 }
 
-/// `scan.json`, bounded and parsed; it must be a record of ours.
-fn read_record(dir: &Path) -> Result<serde_json::Value, InputError> {
-    let p = dir.join(SCAN_JSON);
-    let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "scan record")?;
-    let v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| InputError::new(format!("{}: not valid JSON ({e})", p.display())))?;
-    if !v["rotorsweep_version"].is_string() {
-        return Err(InputError::new(format!(
-            "{}: not a scan record of rotorsweep's (no rotorsweep_version)",
-            p.display()
-        )));
+/// `scan.json`: what a finished directory holds and what made it, written by `scan`,
+/// `merge` and `reclassify` and read only through [`ScanRecord::read`] (bounded, checked).
+/// Optional fields are absent, not null, where a writer has nothing to say.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScanRecord {
+    pub rotorsweep_version: String,
+    pub git_revision: String,
+    pub plan: Plan,
+    pub engine: EngineInfo,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    /// `merge`: the shard directories it read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merged_from: Option<Vec<String>>,
+    /// `reclassify`: the hits file it read, where the hits stay (`hits_file`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reclassified_from: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hits_file: Option<String>,
+    pub points: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub elapsed_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lane_steps: Option<u64>,
+    pub counts: ClassCounts,
+}
+
+impl ScanRecord {
+    /// A record of this build with nothing optional said.
+    pub fn new(plan: &Plan, engine: EngineInfo, counts: ClassCounts) -> ScanRecord {
+        ScanRecord {
+            rotorsweep_version: crate::meta::VERSION.into(),
+            git_revision: crate::meta::git_revision().into(),
+            plan: plan.clone(),
+            engine,
+            shard: None,
+            merged_from: None,
+            reclassified_from: None,
+            hits_file: None,
+            points: plan.n_points(),
+            elapsed_s: None,
+            lane_steps: None,
+            counts,
+        }
     }
-    Ok(v)
+
+    /// `dir`'s record, bounded and parsed; it must be one of ours with a valid plan.
+    pub fn read(dir: &Path) -> Result<ScanRecord, InputError> {
+        let p = dir.join(SCAN_JSON);
+        let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "scan record")?;
+        let bad = |what: String| InputError::new(format!("{}: {what}", p.display()));
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("not valid JSON ({e})")))?;
+        if !v["rotorsweep_version"].is_string() {
+            return Err(bad(
+                "not a scan record of rotorsweep's (no rotorsweep_version)".into(),
+            ));
+        }
+        let plan: Plan = serde_json::from_value(v["plan"].clone())
+            .map_err(|e| bad(format!("no valid plan ({e})")))?;
+        plan.validate().map_err(|e| bad(format!("its plan: {e}")))?;
+        serde_json::from_value(v).map_err(|e| bad(format!("not a valid scan record ({e})")))
+    }
+
+    /// Write it into `dir`, durably.
+    pub fn write(&self, dir: &Path) -> anyhow::Result<()> {
+        let text = serde_json::to_string_pretty(self)? + "\n";
+        write_durable(&dir.join(SCAN_JSON), text.as_bytes())
+    }
 }
 
 fn check_manifest(

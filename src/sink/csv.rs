@@ -16,12 +16,12 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::attractor::{identify, Identified, Member};
+use crate::attractor::{Identified, Member, TileOutcome};
 use crate::classify::{refined_class, Class};
 use crate::engine::PointRun;
 use crate::model::PARAM_NAMES;
 use crate::model::{state_axis_index, state_index};
-use crate::plan::{Plan, RunPoint, Tile, STATE_NAMES};
+use crate::plan::{Plan, RunPoint, STATE_NAMES};
 
 /// The identifying columns of a row: `point`, `direction` for `--continuation both`.
 fn key_header(plan: &Plan) -> Vec<String> {
@@ -249,29 +249,23 @@ fn bytes(w: ::csv::Writer<Vec<u8>>) -> anyhow::Result<Vec<u8>> {
     w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-/// Classify `runs` (in [`Plan::tile_runs`] order of `tile`), group each point's starts into
-/// attractors, and serialise the rows.
-pub fn tile_tables(
-    plan: &Plan,
-    tile: &Tile,
-    runs: &[PointRun],
-    classes: &[Class],
-) -> anyhow::Result<Tables> {
+/// The rows of a tile's outcome, serialised: `summary.csv` rows, and for multi-start plans
+/// `attractors.csv` and `starts.csv` rows.
+pub fn tile_tables(plan: &Plan, outcome: &TileOutcome) -> anyhow::Result<Tables> {
     let (mut sw, mut aw, mut tw) = (writer(), writer(), writer());
-    for (rp, offsets) in plan.tile_groups(tile) {
-        if !plan.multi_start() {
-            let o = offsets[0];
-            sw.write_record(summary_row(plan, &rp, classes[o], &runs[o]))?;
+    for row in &outcome.rows {
+        let rp = &row.rp;
+        let Some(id) = &row.attractors else {
+            let m = &row.members[0];
+            sw.write_record(summary_row(plan, rp, m.class, m.run))?;
             continue;
+        };
+        sw.write_record(summary_row_multi(plan, rp, id))?;
+        for r in attractor_rows(plan, rp, id) {
+            aw.write_record(r)?;
         }
-        let members = Member::of_point(&offsets, runs, classes);
-        let id = identify(&members, &plan.numerics);
-        sw.write_record(summary_row_multi(plan, &rp, &id))?;
-        for row in attractor_rows(plan, &rp, &id) {
-            aw.write_record(row)?;
-        }
-        for (m, a) in members.iter().zip(&id.of_member) {
-            tw.write_record(start_row(plan, &rp, m, *a))?;
+        for (m, a) in row.members.iter().zip(&id.of_member) {
+            tw.write_record(start_row(plan, rp, m, *a))?;
         }
     }
     Ok(Tables {

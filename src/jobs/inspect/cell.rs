@@ -10,6 +10,7 @@
 use std::path::Path;
 
 use crate::jobs::hits::{decode_point_states, scan_file};
+use crate::jobs::scandir::{ScanDir, Scope};
 use crate::model::{Params, State};
 use crate::outputs;
 use crate::plan::{Numerics, Plan, Scale, StartMode};
@@ -45,9 +46,8 @@ pub struct Cell {
 /// Find `select` in scan directory `dir`: its forward run, or with `backward` its run of the
 /// backward sweep of a `--continuation both` scan.
 pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cell> {
-    let plan =
-        crate::jobs::scandir::ScanDir::open(dir, "inspect", crate::jobs::scandir::Scope::Whole)?
-            .plan;
+    let scan = ScanDir::open(dir, "inspect", Scope::Whole)?;
+    let plan = scan.plan;
     let point = match select {
         Select::Point(p) if *p < plan.n_points() => *p,
         Select::Point(p) => {
@@ -81,7 +81,7 @@ pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cel
         _ => start_from_hits(dir, run)?,
     };
     let code = map_code(dir, point, backward)?;
-    let f32 = scan_precision(dir)? == "f32";
+    let f32 = scan.record.engine.precision == "f32";
     let coords: Vec<String> = plan
         .axes
         .iter()
@@ -238,14 +238,4 @@ fn map_code(dir: &Path, point: u64, backward: bool) -> anyhow::Result<i32> {
         .nth(backward as usize)
         .map(|r| r.1)
         .ok_or_else(|| anyhow::anyhow!("summary.csv has no row of point {point}"))
-}
-
-/// The precision the scan integrated in, from `scan.json`'s engine record.
-fn scan_precision(dir: &Path) -> anyhow::Result<String> {
-    let p = dir.join(outputs::SCAN_JSON);
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&p)?)?;
-    Ok(v["engine"]["precision"]
-        .as_str()
-        .unwrap_or("f64")
-        .to_string())
 }

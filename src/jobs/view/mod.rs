@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 use base64::Engine as _;
 use serde_json::{json, Value};
 
-use crate::jobs::plot::{forward_codes, forward_column, hits_path, read_scan_json};
+use crate::jobs::plot::{forward_codes, forward_column, hits_path};
+use crate::jobs::scandir::ScanRecord;
 use crate::jobs::scandir::Scope;
 use crate::model::{Params, PARAM_NAMES, STATE_NAMES};
 use crate::outputs::{write_durable, VIEW_HTML};
@@ -156,9 +157,9 @@ fn palette_json(p: &Palette, max_period: u32) -> Value {
 /// `auto` (an edited record cannot put other words into the rescan command).
 fn engine_of(dir: &Path) -> String {
     use crate::names::Named;
-    read_scan_json(dir)
+    ScanRecord::read(dir)
         .ok()
-        .and_then(|v| v["engine"]["name"].as_str().map(str::to_string))
+        .map(|r| r.engine.name)
         .filter(|s| crate::engine::kind::EngineKind::names().contains(&s.as_str()))
         .unwrap_or_else(|| "auto".into())
 }
