@@ -60,8 +60,8 @@ want fig4a && run fig4a \
 want fig4b && run fig4b \
   "scan --axis k=0:5:501 --set mu=0.2 --set omega=0.75 --continuation --engine cpu --out $O/fig4b --force --quiet" \
   "plot $O/fig4b" \
-  "plot $O/fig4b --range 0:2.5" \
-  "plot $O/fig4b --range 2.5:5"
+  "plot $O/fig4b --zoom 0:2.5" \
+  "plot $O/fig4b --zoom 2.5:5"
 want inspect-k1.75 && run inspect-k1.75 \
   "inspect --set omega=0.75 --set mu=0.2 --set k=1.75 --lyapunov --out $O/inspect-k1.75 --force"
 want inspect-k2.75 && run inspect-k2.75 \

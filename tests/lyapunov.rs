@@ -217,7 +217,7 @@ fn inspect_reports_the_exponent() {
             "k=0.5",
             "--transient",
             "200",
-            "--periods",
+            "--record",
             "64",
             "--lyapunov",
         ])

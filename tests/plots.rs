@@ -72,7 +72,7 @@ fn bifurcation_diagram_renders() {
     }
     assert!(out.join("bifurcation_xj.svg").exists());
     // Re-made from the files, with an enlargement and another coordinate.
-    rotorsweep(&["plot", o, "--coord", "yd", "--range", "1:2.5"]);
+    rotorsweep(&["plot", o, "--coord", "yd", "--zoom", "1:2.5"]);
     let (w2, _, _) = decode(&out.join("bifurcation_yd_1_2.5.png"));
     assert_eq!(w2, 1400);
 }
@@ -173,7 +173,7 @@ fn inspect_renders_and_writes_the_series() {
         "k=1.75",
         "--transient",
         "200",
-        "--periods",
+        "--record",
         "64",
         "--timeseries",
         "--out",
@@ -315,7 +315,7 @@ fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
     );
     assert_eq!(palette.bucket(6), 5);
     // A zoomed map: its own file, fewer cells.
-    rotorsweep(&["plot", o, "--range", "omega=1:2", "--range", "k=1:3"]);
+    rotorsweep(&["plot", o, "--zoom", "omega=1:2", "--zoom", "k=1:3"]);
     let (wz, _, _) = decode(&out.join("period_map_omega_1_2_k_1_3.png"));
     assert!(wz > 300);
     // An empty range is an error naming the data's span, and draws nothing.
@@ -323,7 +323,7 @@ fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
         .unwrap()
         .modified()
         .unwrap();
-    let r = common::rotorsweep(&["plot", o, "--range", "k=7:9"]);
+    let r = common::rotorsweep(&["plot", o, "--zoom", "k=7:9"]);
     let err = String::from_utf8_lossy(&r.stderr);
     assert_eq!(r.status.code(), Some(2), "{err}");
     assert!(

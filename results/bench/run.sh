@@ -9,7 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 cargo build --release -q
 bin=target/release/rotorsweep
-POINTS=${POINTS:-65536}
+RUNS=${POINTS:-65536}
 PERIODS=${PERIODS:-32}
 STARTS=${STARTS:-16}
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
@@ -18,7 +18,7 @@ stamp=$(date -u +%Y-%m-%dT%H%MZ)
 dir=results/bench/runs/$stamp-$(machine_slug)
 mkdir -p "$dir"
 rec=$dir/report.md
-cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
+cmd="rotorsweep bench --runs $RUNS --periods $PERIODS"
 {
   echo "# Benchmark $stamp"
   echo
@@ -33,11 +33,11 @@ cmd="rotorsweep bench --points $POINTS --periods $PERIODS"
   fi
   echo "- workload: fresh Omega x K scan, Omega 0.5..3 x K 0..5, seed parameters, $PERIODS periods per point; rk45 on 1/16 of the points"
   echo
-  $bin bench --points "$POINTS" --periods "$PERIODS" --raw "$dir/raw-1.csv" 2>/dev/null
+  $bin bench --runs "$RUNS" --periods "$PERIODS" --raw "$dir/raw-1.csv" 2>/dev/null
   echo
   echo "Multi-start: \`$cmd --starts $STARTS\` ($STARTS Sobol starts in xJ, yJ = -0.4..0.4 at each of $((POINTS / STARTS)) points; the time includes grouping each point's runs into attractors)"
   echo
-  $bin bench --points "$POINTS" --periods "$PERIODS" --starts "$STARTS" --raw "$dir/raw-$STARTS.csv" 2>/dev/null
+  $bin bench --runs "$RUNS" --periods "$PERIODS" --starts "$STARTS" --raw "$dir/raw-$STARTS.csv" 2>/dev/null
 } > "$rec.partial"
 mv "$rec.partial" "$rec"
 { cat "$dir/raw-1.csv"; tail -n +2 "$dir/raw-$STARTS.csv"; } > "$dir/raw.csv"

@@ -55,8 +55,8 @@ ROTORSWEEP_GPU_LOOP=period scan fresh-64k-period-loop gpu "${grid[@]}"
 # lane-step; on a hardware adapter both loop shapes; issue 14, item 6).
 echo >&3; echo "## Dispatch figures on this device (bench, 256k runs, 64 periods)" >&3; echo >&3
 echo '```' >&3
-echo "rotorsweep bench --no-rk45 --points 262144 --periods 64" >&3
-$bin bench --no-rk45 --points 262144 --periods 64 2>/dev/null >&3
+echo "rotorsweep bench --no-rk45 --runs 262144 --periods 64" >&3
+$bin bench --no-rk45 --runs 262144 --periods 64 2>/dev/null >&3
 echo '```' >&3
 # The same grid by continuation along Omega: 256 chains, each one lane's on the GPU queue.
 scan continuation-64k gpu "${grid[@]}" --continuation

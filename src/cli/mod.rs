@@ -6,9 +6,10 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
+pub mod config;
 pub mod settings;
 
-pub use settings::{OutputSettings, PeriodSettings, RunSettings};
+pub use settings::{DrawSettings, ModelSettings, NumericsSettings, OutputSettings, RunSettings};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -136,11 +137,11 @@ pub struct ValidateArgs {
 pub struct BenchArgs {
     /// Runs: points times starts (the points rounded to a square grid).
     #[arg(long, default_value_t = 16384)]
-    pub points: u64,
+    pub runs: u64,
     /// Forcing periods per point (half transient, half recorded).
     #[arg(long, default_value_t = 64)]
     pub periods: u32,
-    /// Starts per point: --points runs as points/starts grid points (a multi-start scan,
+    /// Starts per point: --runs runs as runs/starts grid points (a multi-start scan,
     /// attractor grouping included in the time).
     #[arg(long, default_value_t = 1)]
     pub starts: u32,
@@ -207,21 +208,14 @@ pub struct InspectArgs {
     /// With DIR of a `--continuation both` scan: which sweep's run of the cell to rerun.
     #[arg(long, value_parser = ["forward", "backward"], default_value = "forward", requires = "dir")]
     pub direction: String,
-    /// Parameter values NAME=VALUE (repeatable); seed values otherwise.
-    #[arg(long = "set", value_name = "NAME=VALUE")]
-    pub sets: Vec<String>,
-    /// Initial state, 8 comma-separated numbers.
-    #[arg(long, value_name = "S", default_value = settings::DEFAULT_INITIAL.as_str())]
-    pub initial: String,
     #[command(flatten)]
-    pub period: PeriodSettings,
+    pub model: ModelSettings,
+    #[command(flatten)]
+    pub numerics: NumericsSettings,
     /// Forcing periods recorded (every step) after the transient (default 256; with DIR,
     /// the scan's --record).
     #[arg(long)]
-    pub periods: Option<u32>,
-    /// Also compute the largest Lyapunov exponent over the recorded periods.
-    #[arg(long)]
-    pub lyapunov: bool,
+    pub record: Option<u32>,
     /// Also write timeseries.csv: every recorded step (tens of MB at the defaults).
     #[arg(long)]
     pub timeseries: bool,
@@ -250,17 +244,12 @@ pub struct MergeArgs {
 #[derive(Debug, Args)]
 pub struct PlotArgs {
     pub dir: PathBuf,
-    /// State coordinate of the bifurcation diagram: xd yd xj yj vxd vyd vxj vyj.
-    #[arg(long, default_value = "xj")]
-    pub coord: String,
+    #[command(flatten)]
+    pub draw: DrawSettings,
     /// Enlargement: START:STOP of the first axis, or NAME=START:STOP of any map axis
     /// (repeatable); zooms bifurcation diagrams and period and Lyapunov maps.
     #[arg(long, value_name = "[NAME=]START:STOP")]
-    pub range: Vec<String>,
-    /// basin_stability_map.png: the fraction of starts reaching this class (P1, P2, ...,
-    /// nonsync) instead of the dominant attractor.
-    #[arg(long, value_name = "CLASS")]
-    pub stability_class: Option<String>,
+    pub zoom: Vec<String>,
     #[command(flatten)]
     pub figure: FigureArgs,
     #[command(flatten)]

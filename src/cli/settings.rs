@@ -1,22 +1,20 @@
 //! The settings of a scan, defined once: each field is a command-line flag (clap) and a key
-//! of the `--config` TOML file (serde), under the same name, with the same default.
+//! of the `--config` TOML file (serde, [`super::config`]), under the same name, with the same
+//! default.
 //!
 //! [`RunSettings`] is what a run integrates (plan, numerics, engine; `scan` and `validate`
-//! take it), [`OutputSettings`] what `scan` writes. A config file is one flat table of both
-//! structs' keys. Merging a file and the command line is generic: both are turned into TOML
-//! tables, the file's keys fill in every flag not typed on the command line (`set` is the one
-//! list that concatenates: file first, so a later `--set` wins), and the table is turned back
-//! into the structs. `--print-config` serialises the resolved structs, so a printed config
-//! reproduces the scan (tested for every flag).
+//! take it), [`OutputSettings`] what `scan` writes. The flag groups other commands share are
+//! defined here once: [`NumericsSettings`] (`scan`, `validate`, `inspect`), [`ModelSettings`]
+//! (`--set` and `--initial`: the same three) and [`DrawSettings`] (`scan` and `plot`).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use clap::parser::ValueSource;
-use clap::{ArgMatches, Args, FromArgMatches};
+use clap::{Args, FromArgMatches};
 use serde::{Deserialize, Serialize};
 
 use rotorsweep::engine::kind::EngineKind;
+use rotorsweep::jobs::plot::PlotOptions;
 use rotorsweep::model::{PARAM_NAMES, STATE_NAMES};
 use rotorsweep::names::Named;
 use rotorsweep::outputs::Compression;
@@ -53,7 +51,7 @@ fn named_parser<T: Named + Send + Sync + Clone>() -> impl clap::builder::TypedVa
 /// How each point is integrated and classified, for `scan`, `validate` and `inspect` alike.
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 #[serde(default)]
-pub struct PeriodSettings {
+pub struct NumericsSettings {
     /// Forcing periods discarded before recording.
     #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().transient)]
     pub transient: u32,
@@ -66,16 +64,23 @@ pub struct PeriodSettings {
     /// Largest period looked for.
     #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().max_period)]
     pub max_period: u32,
+    /// Also compute each point's largest Lyapunov exponent over its recorded periods
+    /// (tangent equations; all engines).
+    #[arg(long)]
+    pub lyapunov: bool,
+    /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
+    #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
+    pub chaos_threshold: f64,
 }
 
-impl Default for PeriodSettings {
+impl Default for NumericsSettings {
     fn default() -> Self {
         clap_defaults()
     }
 }
 
-impl PeriodSettings {
-    /// These settings with the rest of the numerics.
+impl NumericsSettings {
+    /// These settings with `record` recorded periods and the rest of the numerics' defaults.
     pub fn numerics(&self, record: u32) -> Numerics {
         Numerics {
             transient: self.transient,
@@ -83,8 +88,85 @@ impl PeriodSettings {
             max_step: self.max_step,
             tol: self.tol,
             max_period: self.max_period,
+            lyapunov: self.lyapunov,
+            chaos_threshold: self.chaos_threshold,
             ..Numerics::default()
         }
+    }
+
+    /// The flags that give `n` (the rest of it is not theirs).
+    pub fn of(n: &Numerics) -> NumericsSettings {
+        NumericsSettings {
+            transient: n.transient,
+            max_step: n.max_step,
+            tol: n.tol,
+            max_period: n.max_period,
+            lyapunov: n.lyapunov,
+            chaos_threshold: n.chaos_threshold,
+        }
+    }
+}
+
+/// The model's point: parameter values and the initial state, for `scan`, `validate` and
+/// `inspect` alike.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ModelSettings {
+    /// Fix a parameter NAME=VALUE (repeatable); seed values otherwise.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    #[serde(with = "set_table", skip_serializing_if = "Vec::is_empty")]
+    pub set: Vec<String>,
+    /// Initial state, 8 comma-separated numbers xd,yd,xj,yj,vxd,vyd,vxj,vyj.
+    #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL.as_str())]
+    #[serde(with = "number_list")]
+    pub initial: String,
+}
+
+impl Default for ModelSettings {
+    fn default() -> Self {
+        clap_defaults()
+    }
+}
+
+/// How a scan's figures show it, for `scan` and `plot` alike.
+#[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DrawSettings {
+    /// State coordinate of the bifurcation diagram: xd yd xj yj vxd vyd vxj vyj.
+    #[arg(long, default_value = "xj")]
+    pub coord: String,
+    /// basin_stability_map.png shows the fraction of starts reaching this class (P1, P2, ...,
+    /// nonsync) instead of the dominant attractor.
+    #[arg(long, value_name = "CLASS")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stability_class: Option<String>,
+}
+
+impl Default for DrawSettings {
+    fn default() -> Self {
+        clap_defaults()
+    }
+}
+
+impl DrawSettings {
+    /// The figures' options these flags ask for, checked.
+    pub fn options(&self) -> Result<PlotOptions, InputError> {
+        if !STATE_NAMES.contains(&self.coord.as_str()) {
+            return Err(InputError::new(format!(
+                "--coord '{}': allowed {}",
+                self.coord,
+                STATE_NAMES.join(", ")
+            )));
+        }
+        Ok(PlotOptions {
+            coord: self.coord.clone(),
+            stability_class: self
+                .stability_class
+                .as_deref()
+                .map(parse_class)
+                .transpose()?,
+            ..Default::default()
+        })
     }
 }
 
@@ -99,14 +181,9 @@ pub struct RunSettings {
     #[arg(long = "axis", value_name = "NAME=START:STOP:COUNT")]
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub axis: Vec<String>,
-    /// Fix a parameter NAME=VALUE (repeatable); seed values otherwise.
-    #[arg(long = "set", value_name = "NAME=VALUE")]
-    #[serde(with = "set_table", skip_serializing_if = "Vec::is_empty")]
-    pub set: Vec<String>,
-    /// Initial state, 8 comma-separated numbers xd,yd,xj,yj,vxd,vyd,vxj,vyj.
-    #[arg(long, value_name = "S", default_value = DEFAULT_INITIAL.as_str())]
-    #[serde(with = "number_list")]
-    pub initial: String,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub model: ModelSettings,
     /// Along the first axis, start each point from the previous point's final state;
     /// `--continuation both` sweeps forward, then back from the forward sweep's last state.
     #[arg(long, value_name = "both", num_args = 0..=1, default_missing_value = "forward",
@@ -153,7 +230,7 @@ pub struct RunSettings {
     pub seed: u32,
     #[command(flatten)]
     #[serde(flatten)]
-    pub period: PeriodSettings,
+    pub numerics: NumericsSettings,
     /// Section hits recorded per point.
     #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().record)]
     pub record: u32,
@@ -163,12 +240,6 @@ pub struct RunSettings {
     /// Absolute tolerance of the rk45 engine.
     #[arg(long, allow_negative_numbers = true, default_value_t = Numerics::default().atol)]
     pub atol: f64,
-    /// Also compute each point's largest Lyapunov exponent (tangent equations; all engines).
-    #[arg(long)]
-    pub lyapunov: bool,
-    /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
-    #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
-    pub chaos_threshold: f64,
     /// Run every point's full --transient: no early exit once its section hits repeat
     /// (docs/performance.md, "Early exit"). Early exit is on by default for fresh starts
     /// (never with --lyapunov: the tangent vector needs the whole transient).
@@ -206,14 +277,9 @@ pub struct OutputSettings {
     /// Do not draw figures.
     #[arg(long)]
     pub no_plots: bool,
-    /// State coordinate of the bifurcation diagram.
-    #[arg(long, default_value = "xj")]
-    pub coord: String,
-    /// basin_stability_map.png shows the fraction of starts reaching this class (P1, P2, ...,
-    /// nonsync) instead of the dominant attractor.
-    #[arg(long, value_name = "CLASS")]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub stability_class: Option<String>,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub draw: DrawSettings,
     /// Chains (points, when starting fresh) per tile, the checkpoint unit (default: the
     /// engine's preference).
     #[arg(long, value_name = "N", allow_negative_numbers = true)]
@@ -268,8 +334,8 @@ impl RunSettings {
                 .map(|a| a.parse())
                 .collect::<Result<_, _>>()?,
             points: self.point_set()?,
-            sets: self.set.clone(),
-            initial: parse_initial(&self.initial)?,
+            sets: self.model.set.clone(),
+            initial: parse_initial(&self.model.initial)?,
             start: match self.continuation.as_deref() {
                 None => StartMode::Fresh,
                 Some("both") => StartMode::Both,
@@ -383,10 +449,8 @@ impl RunSettings {
         Numerics {
             rtol: self.rtol,
             atol: self.atol,
-            lyapunov: self.lyapunov,
-            chaos_threshold: self.chaos_threshold,
             early_exit: !self.no_early_exit,
-            ..self.period.numerics(self.record)
+            ..self.numerics.numerics(self.record)
         }
     }
 
@@ -410,8 +474,10 @@ impl RunSettings {
                 .chain(&plan.state_axes)
                 .map(|x| x.to_string())
                 .collect(),
-            set,
-            initial: plan.initial.map(|x| x.to_string()).join(","),
+            model: ModelSettings {
+                set,
+                initial: plan.initial.map(|x| x.to_string()).join(","),
+            },
             continuation: match plan.start {
                 StartMode::Fresh => None,
                 StartMode::Continuation => Some("forward".into()),
@@ -444,17 +510,10 @@ impl RunSettings {
                 })
                 .collect(),
             seed: sample.map_or(0, |s| s.seed),
-            period: PeriodSettings {
-                transient: n.transient,
-                max_step: n.max_step,
-                tol: n.tol,
-                max_period: n.max_period,
-            },
+            numerics: NumericsSettings::of(&n),
             record: n.record,
             rtol: n.rtol,
             atol: n.atol,
-            lyapunov: n.lyapunov,
-            chaos_threshold: n.chaos_threshold,
             no_early_exit: plan.start == StartMode::Fresh && !n.early_exit,
             early_exit: plan.start != StartMode::Fresh && n.early_exit,
             engine,
@@ -467,15 +526,9 @@ impl RunSettings {
 pub const MAX_TILES_IN_FLIGHT: i64 = 64;
 
 impl OutputSettings {
-    /// Check what the plan does not: the coordinate name and the tile size.
+    /// Check what the plan does not: the figures' flags and the tile size.
     pub fn validate(&self) -> Result<(), InputError> {
-        if !STATE_NAMES.contains(&self.coord.as_str()) {
-            return Err(InputError::new(format!(
-                "--coord '{}': allowed {}",
-                self.coord,
-                STATE_NAMES.join(", ")
-            )));
-        }
+        self.draw.options()?;
         if self.tile == Some(0) {
             return Err(InputError::new("--tile: allowed >= 1 chains per tile"));
         }
@@ -487,13 +540,7 @@ impl OutputSettings {
                 "--tiles-in-flight {k}: allowed 1..={MAX_TILES_IN_FLIGHT}"
             )));
         }
-        self.stability_code()?;
         Ok(())
-    }
-
-    /// `--stability-class` as a period code.
-    pub fn stability_code(&self) -> Result<Option<i32>, InputError> {
-        self.stability_class.as_deref().map(parse_class).transpose()
     }
 }
 
@@ -579,291 +626,5 @@ mod number_list {
             .map(|x| x.to_string())
             .collect::<Vec<_>>()
             .join(","))
-    }
-}
-
-/// Was flag `id` typed on the command line (not defaulted)?
-pub fn explicit(m: Option<&ArgMatches>, id: &str) -> bool {
-    m.is_some_and(|m| {
-        m.try_get_raw(id).is_ok() && m.value_source(id) == Some(ValueSource::CommandLine)
-    })
-}
-
-/// The 1-based line of `text` that sets `key`, for error messages.
-fn line_of(text: &str, key: &str) -> Option<usize> {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.strip_prefix(key)
-                .is_some_and(|rest| rest.trim_start().starts_with('=') || rest.starts_with(']'))
-                || l.starts_with('[') && l[1..].trim_start().starts_with(key)
-        })
-        .map(|i| i + 1)
-}
-
-/// A config file read and checked: its keys split between the two settings structs.
-pub struct ConfigFile {
-    path: PathBuf,
-    text: String,
-    run: toml::Table,
-    output: toml::Table,
-}
-
-/// Most bytes of a config file: a real one is a few hundred.
-const CONFIG_LIMIT: u64 = 1 << 20;
-
-impl ConfigFile {
-    /// Read and parse `path`; a syntax error, an unknown key or a value of the wrong type is
-    /// an input error naming the file and the line.
-    pub fn load(path: &Path) -> Result<ConfigFile, InputError> {
-        let text = rotorsweep::outputs::read_bounded_text(path, CONFIG_LIMIT, "--config")?;
-        Self::from_text(path, text)
-    }
-
-    /// [`ConfigFile::load`] of `text`, as read from `path`.
-    pub fn from_text(path: &Path, text: String) -> Result<ConfigFile, InputError> {
-        let bad = |e: String| InputError::new(format!("--config {}: {e}", path.display()));
-        let table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| bad(e.to_string()))?;
-        let (run_ids, out_ids) = (ids::<RunSettings>(), ids::<OutputSettings>());
-        let mut c = ConfigFile {
-            path: path.to_path_buf(),
-            text,
-            run: toml::Table::new(),
-            output: toml::Table::new(),
-        };
-        for (k, v) in table {
-            if run_ids.contains(&k) {
-                c.run.insert(k, v);
-            } else if out_ids.contains(&k) {
-                c.output.insert(k, v);
-            } else {
-                let mut known = [run_ids.clone(), out_ids.clone()].concat();
-                known.sort();
-                return Err(c.error(
-                    &k,
-                    format!("unknown key '{k}' (known: {})", known.join(", ")),
-                ));
-            }
-        }
-        // Type errors now, key by key so the error names the key and its line.
-        for (k, v) in c.run.iter().chain(&c.output) {
-            let one = toml::Table::from_iter([(k.clone(), v.clone())]);
-            let typed = if c.run.contains_key(k) {
-                c.merge(RunSettings::default(), None, &one).map(drop)
-            } else {
-                c.merge(OutputSettings::default(), None, &one).map(drop)
-            };
-            typed.map_err(|e| c.error(k, format!("{k}: {e}")))?;
-        }
-        Ok(c)
-    }
-
-    fn error(&self, key: &str, what: String) -> InputError {
-        let at = line_of(&self.text, key)
-            .map(|l| format!("line {l}: "))
-            .unwrap_or_default();
-        InputError::new(format!("--config {}: {at}{what}", self.path.display()))
-    }
-
-    /// `base` (the command line's values) with every key of `file` not typed on the command
-    /// line (per `m`) taken from the file.
-    fn merge<T: Serialize + serde::de::DeserializeOwned>(
-        &self,
-        base: T,
-        m: Option<&ArgMatches>,
-        file: &toml::Table,
-    ) -> Result<T, InputError> {
-        let mut t = toml::Table::try_from(&base).expect("settings serialise");
-        for (k, v) in file {
-            if k == "set" {
-                // File sets first, command-line sets after them (a later --set wins).
-                let mut merged = v
-                    .as_table()
-                    .cloned()
-                    .ok_or_else(|| InputError::new("expected a table of NAME = value (`[set]`)"))?;
-                if let (true, Some(cli)) = (explicit(m, "set"), t.get("set")) {
-                    merged.extend(cli.as_table().cloned().unwrap_or_default());
-                }
-                t.insert(k.clone(), toml::Value::Table(merged));
-            } else if !explicit(m, k) {
-                t.insert(k.clone(), v.clone());
-            }
-        }
-        T::deserialize(toml::Value::Table(t)).map_err(|e| InputError::new(e.to_string()))
-    }
-
-    /// The command line's settings with this file filled in.
-    pub fn apply(
-        &self,
-        run: RunSettings,
-        output: OutputSettings,
-        m: Option<&ArgMatches>,
-    ) -> Result<(RunSettings, OutputSettings), InputError> {
-        Ok((
-            self.merge(run, m, &self.run)?,
-            self.merge(output, m, &self.output)?,
-        ))
-    }
-}
-
-/// `base` with flag `id` as `cli` has it (for `set`: `cli`'s values over `base`'s).
-pub fn with_flag<T: Serialize + serde::de::DeserializeOwned>(base: &T, cli: &T, id: &str) -> T {
-    let mut t = toml::Table::try_from(base).expect("settings serialise");
-    let c = toml::Table::try_from(cli).expect("settings serialise");
-    match (id, c.get(id)) {
-        ("set", Some(toml::Value::Table(sets))) => {
-            let mut merged = t
-                .get("set")
-                .and_then(|v| v.as_table())
-                .cloned()
-                .unwrap_or_default();
-            merged.extend(sets.clone());
-            t.insert(id.into(), toml::Value::Table(merged));
-        }
-        (_, Some(v)) => {
-            t.insert(id.into(), v.clone());
-        }
-        (_, None) => {
-            t.remove(id);
-        }
-    }
-    T::deserialize(toml::Value::Table(t)).expect("a flag of the same settings deserialises")
-}
-
-/// The resolved configuration as a TOML document (`--print-config`).
-pub fn to_toml(run: &RunSettings, output: &OutputSettings) -> String {
-    let mut t = toml::Table::try_from(run).expect("settings serialise");
-    t.extend(toml::Table::try_from(output).expect("settings serialise"));
-    toml::to_string(&t).expect("a table serialises")
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use clap::Parser;
-
-    /// Settings parsed from `scan` flags.
-    fn parse(flags: &[&str]) -> (RunSettings, OutputSettings, ArgMatches) {
-        use clap::CommandFactory;
-        let argv: Vec<&str> = ["rotorsweep", "scan"]
-            .iter()
-            .chain(flags)
-            .copied()
-            .collect();
-        let m = crate::cli::Cli::command().get_matches_from(&argv);
-        let crate::cli::Command::Scan(a) = crate::cli::Cli::parse_from(&argv).command else {
-            panic!("not scan")
-        };
-        let sm = m.subcommand_matches("scan").unwrap().clone();
-        (a.run, a.output, sm)
-    }
-
-    /// A non-default value for every setting; the test fails when a flag has none here.
-    const EVERY_FLAG: &[(&str, &[&str])] = &[
-        ("axis", &["--axis", "k=0:5:11", "--axis", "mu=0:0.4:3"]),
-        ("set", &["--set", "omega=0.9", "--set", "u=0.1"]),
-        ("initial", &["--initial", "0,0,0.02,-0.01,0,0,0.5,0"]),
-        ("continuation", &["--continuation", "both"]),
-        ("starts", &["--starts", "8"]),
-        (
-            "start_range",
-            &["--start-range", "xj=-0.4:0.4", "--start-range", "vyj=-1:1"],
-        ),
-        ("start_seed", &["--start-seed", "5"]),
-        ("points", &["--points", "chosen.csv"]),
-        ("sample", &["--sample", "lhs:64"]),
-        ("range", &["--range", "p=1.5:3", "--range", "d=0.1:1:log"]),
-        ("seed", &["--seed", "9"]),
-        ("transient", &["--transient", "123"]),
-        ("record", &["--record", "77"]),
-        ("max_step", &["--max-step", "0.015"]),
-        ("tol", &["--tol", "3e-5"]),
-        ("max_period", &["--max-period", "12"]),
-        ("rtol", &["--rtol", "1e-9"]),
-        ("atol", &["--atol", "1e-11"]),
-        ("lyapunov", &["--lyapunov"]),
-        ("chaos_threshold", &["--chaos-threshold", "0.01"]),
-        ("no_early_exit", &["--no-early-exit"]),
-        ("early_exit", &["--early-exit"]),
-        ("engine", &["--engine", "cpu-f32"]),
-        ("adapter", &["--adapter", "llvmpipe"]),
-        ("out", &["--out", "elsewhere/x"]),
-        ("compression", &["--compression", "lz4"]),
-        ("no_hits", &["--no-hits"]),
-        ("no_plots", &["--no-plots"]),
-        ("coord", &["--coord", "vyj"]),
-        ("stability_class", &["--stability-class", "P2"]),
-        ("tile", &["--tile", "9"]),
-        ("tiles_in_flight", &["--tiles-in-flight", "2"]),
-    ];
-
-    #[test]
-    fn every_flag_round_trips_through_a_printed_config() {
-        let (run0, out0, _) = parse(&[]);
-        let mut all_ids = ids::<RunSettings>();
-        all_ids.extend(ids::<OutputSettings>());
-        for id in &all_ids {
-            let (_, flags) = EVERY_FLAG
-                .iter()
-                .find(|(i, _)| i == id)
-                .unwrap_or_else(|| panic!("setting '{id}' has no entry in EVERY_FLAG"));
-            let (run, out, _) = parse(flags);
-            assert!(run != run0 || out != out0, "{id}: {flags:?} is the default");
-            let text = to_toml(&run, &out);
-            let file = ConfigFile::from_text(Path::new("printed.toml"), text.clone())
-                .unwrap_or_else(|e| panic!("{id}: {e}\n{text}"));
-            let (r2, o2) = file.apply(run0.clone(), out0.clone(), None).unwrap();
-            assert_eq!(
-                (&r2, &o2),
-                (&run, &out),
-                "{id} does not round-trip:\n{text}"
-            );
-        }
-        // All at once, with the flags typed again on top of the file.
-        let flags: Vec<&str> = EVERY_FLAG
-            .iter()
-            .flat_map(|(_, f)| f.iter().copied())
-            .collect();
-        let (run, out, m) = parse(&flags);
-        let file = ConfigFile::from_text(Path::new("all.toml"), to_toml(&run, &out)).unwrap();
-        assert_eq!(
-            file.apply(run.clone(), out.clone(), Some(&m)).unwrap(),
-            (run, out)
-        );
-    }
-
-    #[test]
-    fn typed_flags_win_and_sets_concatenate() {
-        let file = ConfigFile::from_text(
-            Path::new("f.toml"),
-            "axis = [\"k=0:5:11\"]\nrecord = 40\ntransient = 120\n[set]\nomega = 0.9\nmu = 0.1\n"
-                .into(),
-        )
-        .unwrap();
-        let (run, out, m) = parse(&["--record", "48", "--set", "mu=0.3"]);
-        let (run, _) = file.apply(run, out, Some(&m)).unwrap();
-        assert_eq!((run.record, run.period.transient), (48, 120));
-        let plan = run.to_plan().unwrap();
-        assert_eq!((plan.params.omega, plan.params.mu), (0.9, 0.3));
-    }
-
-    #[test]
-    fn bad_files_name_the_line_and_key() {
-        let bad = |text: &str| {
-            ConfigFile::from_text(Path::new("c.toml"), text.into())
-                .err()
-                .expect("rejected")
-                .to_string()
-        };
-        let e = bad("transient = 10\nrecrod = 5\n");
-        assert!(e.contains("line 2") && e.contains("recrod"), "{e}");
-        let e = bad("transient = \"long\"\n");
-        assert!(e.contains("line 1") && e.contains("transient"), "{e}");
-        let e = bad("axis = [\"k=0:1:3\"]\nengine = \"warp\"\n");
-        assert!(e.contains("line 2") && e.contains("warp"), "{e}");
-        let e = bad("transient = 10\ntransient = 11\n");
-        assert!(e.contains("line 2"), "{e}");
     }
 }

@@ -13,26 +13,26 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
     }
     // Half the periods are recorded, so --record's limit bounds them.
     let max_periods = 2 * rotorsweep::plan::MAX_RECORD;
-    if a.points < 4 || !(4..=max_periods).contains(&a.periods) {
+    if a.runs < 4 || !(4..=max_periods).contains(&a.periods) {
         return Err(InputError::new(format!(
-            "bench: --points = {}, --periods = {}: allowed --points >= 4 and --periods 4 ..= \
+            "bench: --runs = {}, --periods = {}: allowed --runs >= 4 and --periods 4 ..= \
              {max_periods}",
-            a.points, a.periods
+            a.runs, a.periods
         ))
         .into());
     }
-    if a.starts == 0 || a.starts as u64 > a.points / 4 {
+    if a.starts == 0 || a.starts as u64 > a.runs / 4 {
         return Err(InputError::new(format!(
-            "bench: --starts = {}: allowed 1 ..= points / 4 ({})",
+            "bench: --starts = {}: allowed 1 ..= runs / 4 ({})",
             a.starts,
-            a.points / 4
+            a.runs / 4
         ))
         .into());
     }
     if let Some(p) = &a.raw {
         check_new(p)?;
     }
-    let rows = rotorsweep::jobs::bench::run(a.points, a.periods, a.starts, a.no_rk45)?;
+    let rows = rotorsweep::jobs::bench::run(a.runs, a.periods, a.starts, a.no_rk45)?;
     if let Some(p) = &a.raw {
         rotorsweep::outputs::write_durable(p, &rotorsweep::jobs::bench::raw_csv(&rows)?)?;
     }

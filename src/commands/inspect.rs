@@ -12,13 +12,13 @@ use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{check_initial, parse_initial, Numerics, Plan};
 use rotorsweep::{engine, InputError};
 
-use crate::cli::settings::{PeriodSettings, DEFAULT_INITIAL};
+use crate::cli::settings::{NumericsSettings, DEFAULT_INITIAL};
 use crate::cli::InspectArgs;
 
 /// Most bytes of the every-step time series `inspect` holds.
 const MAX_SERIES_BYTES: u64 = 4 << 30;
 
-/// Recorded periods when neither `--periods` nor a scan says.
+/// Recorded periods when neither `--record` nor a scan says.
 const DEFAULT_PERIODS: u32 = 256;
 
 /// The time series holds every recorded step: N x periods states of 64 bytes.
@@ -27,8 +27,8 @@ fn check_series_memory(p: &Params, n: &Numerics) -> Result<(), InputError> {
     let bytes = steps * 64;
     if bytes > MAX_SERIES_BYTES as u128 {
         return Err(InputError::new(format!(
-            "--periods = {}: the time series of {steps} steps would take {:.1} GiB; at most {} \
-             GiB allowed (lower --periods, or raise --max-step)",
+            "--record = {}: the time series of {steps} steps would take {:.1} GiB; at most {} \
+             GiB allowed (lower --record, or raise --max-step)",
             n.record,
             bytes as f64 / (1u64 << 30) as f64,
             MAX_SERIES_BYTES >> 30
@@ -59,7 +59,7 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
         true => inspect::inspect_point::<f32>(&t.params, t.start, &t.numerics),
         false => inspect::inspect_point::<f64>(&t.params, t.start, &t.numerics),
     };
-    if a.lyapunov {
+    if a.numerics.lyapunov {
         // The tangent run repeats the integration with dual numbers (same hits, bit for bit).
         let mut lp = Plan::new(Vec::new());
         lp.numerics = Numerics {
@@ -85,22 +85,22 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
 
 /// The point of `--set` and `--initial`.
 fn of_flags(a: &InspectArgs) -> anyhow::Result<Target> {
-    let initial = parse_initial(&a.initial)?;
+    let initial = parse_initial(&a.model.initial)?;
     check_initial(&initial)?;
-    let periods = a.periods.unwrap_or(DEFAULT_PERIODS);
-    let n = a.period.numerics(periods);
+    let periods = a.record.unwrap_or(DEFAULT_PERIODS);
+    let n = a.numerics.numerics(periods);
     // Periods above the recorded ones are simply not found, as a scan's would not be.
     Numerics {
-        record: periods.max(a.period.max_period + 1),
+        record: periods.max(a.numerics.max_period + 1),
         ..n
     }
     .validate()?;
     let mut p = Plan::new(Vec::new()).params;
-    for (idx, v) in rotorsweep::plan::parse_sets(&a.sets)? {
+    for (idx, v) in rotorsweep::plan::parse_sets(&a.model.set)? {
         p.set(idx, v);
     }
     if periods < 2 {
-        return Err(InputError::new("--periods: allowed >= 2").into());
+        return Err(InputError::new("--record: allowed >= 2").into());
     }
     p.validate()?;
     n.check_steps(p.omega)?;
@@ -115,14 +115,18 @@ fn of_flags(a: &InspectArgs) -> anyhow::Result<Target> {
 /// A cell of scan `dir`: its parameters, start and numerics come from the scan, so the
 /// flags that would set them are refused rather than silently ignored.
 fn of_cell(a: &InspectArgs, dir: &Path) -> anyhow::Result<Target> {
+    let d = NumericsSettings::default();
+    let n = &a.numerics;
     let refused = [
-        (!a.sets.is_empty(), "--set"),
-        (a.initial != *DEFAULT_INITIAL, "--initial"),
+        (!a.model.set.is_empty(), "--set"),
+        (a.model.initial != *DEFAULT_INITIAL, "--initial"),
         (
-            a.period != PeriodSettings::default(),
+            (n.transient, n.max_step, n.tol, n.max_period)
+                != (d.transient, d.max_step, d.tol, d.max_period),
             "--transient/--max-step/--tol/--max-period",
         ),
-        (a.periods.is_some(), "--periods"),
+        (n.chaos_threshold != d.chaos_threshold, "--chaos-threshold"),
+        (a.record.is_some(), "--record"),
     ];
     if let Some((_, flag)) = refused.iter().find(|(given, _)| *given) {
         return Err(InputError::new(format!(

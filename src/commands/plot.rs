@@ -8,19 +8,17 @@ use rotorsweep::lock::DirLock;
 use rotorsweep::plan::parse_pair;
 use rotorsweep::InputError;
 
-use crate::cli::settings::parse_class;
 use crate::cli::PlotArgs;
 
 pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
     let mut opts = PlotOptions {
-        coord: a.coord.clone(),
         ranges: a
-            .range
+            .zoom
             .iter()
             .map(|r| parse_named_range(r))
             .collect::<Result<_, _>>()?,
-        stability_class: a.stability_class.as_deref().map(parse_class).transpose()?,
         look: a.figure.look()?,
+        ..a.draw.options()?
     };
     let scan = ScanDir::open(&a.dir, "plot", a.scope.scope())?;
     if opts.stability_class.is_some() && !scan.plan.multi_start() {
@@ -42,7 +40,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `[NAME=]START:STOP` for `--range` (no name: the first axis).
+/// `[NAME=]START:STOP` for `--zoom` (no name: the first axis).
 fn parse_named_range(text: &str) -> Result<(String, f64, f64), InputError> {
     let (name, range) = match text.split_once('=') {
         Some((n, r)) => (n.trim().to_string(), r),
@@ -50,17 +48,17 @@ fn parse_named_range(text: &str) -> Result<(String, f64, f64), InputError> {
     };
     let (a, b) = parse_range(range).map_err(|_| {
         InputError::new(format!(
-            "--range '{text}': expected START:STOP or NAME=START:STOP with START < STOP"
+            "--zoom '{text}': expected START:STOP or NAME=START:STOP with START < STOP"
         ))
     })?;
     Ok((name, a, b))
 }
 
-/// `START:STOP` for `--range`.
+/// `START:STOP` for `--zoom`.
 fn parse_range(text: &str) -> Result<(f64, f64), InputError> {
     let bad = || {
         InputError::new(format!(
-            "--range '{text}': expected START:STOP with START < STOP"
+            "--zoom '{text}': expected START:STOP with START < STOP"
         ))
     };
     let (a, b) = parse_pair::<f64>(text, ':').ok_or_else(bad)?;

@@ -21,7 +21,8 @@ use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::InputError;
 
-use crate::cli::settings::{explicit, ids, to_toml, with_flag, ConfigFile};
+use crate::cli::config::{explicit, to_toml, with_flag, ConfigFile};
+use crate::cli::settings::ids;
 use crate::cli::{RunSettings, ScanArgs};
 
 pub fn run(mut a: ScanArgs, m: Option<&ArgMatches>, text: &mut String) -> anyhow::Result<()> {
@@ -156,11 +157,7 @@ fn figures(
     if a.output.no_plots || !can_plot {
         return Ok(Vec::new());
     }
-    let opts = plot::PlotOptions {
-        coord: a.output.coord.clone(),
-        stability_class: a.output.stability_code()?,
-        ..Default::default()
-    };
+    let opts = a.output.draw.options()?;
     plot::plot_dir(dir, &opts)
 }
 

@@ -115,7 +115,7 @@ impl PlotOptions {
                     Ok((n.to_string(), *lo, *hi))
                 } else {
                     Err(crate::InputError::new(format!(
-                        "--range {n}={lo}:{hi}: '{n}' is not an axis of this scan (its axes: {})",
+                        "--zoom {n}={lo}:{hi}: '{n}' is not an axis of this scan (its axes: {})",
                         if names.is_empty() {
                             "none".to_string()
                         } else {

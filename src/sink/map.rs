@@ -1,4 +1,4 @@
-//! Maps over two axes: the grid of cells ([`Grid`], zoomed by `--range`), a figure of it
+//! Maps over two axes: the grid of cells ([`Grid`], zoomed by `--zoom`), a figure of it
 //! with its side panel (swatches or a colour bar, notes, the fixed parameters), and the
 //! period and Lyapunov maps of 2- and more-axis scans; the multi-start maps
 //! ([`super::basins`]) and `reduce`'s map are drawn on the same grid.
@@ -23,7 +23,7 @@ pub struct Grid<'a> {
     pub ay: &'a Axis,
     pub base: u64,
     pub title: String,
-    /// The indices shown along each axis: all of them, or those `--range` keeps.
+    /// The indices shown along each axis: all of them, or those `--zoom` keeps.
     pub xs: Range<u32>,
     pub ys: Range<u32>,
     /// Cell indices are the plan's points (a parameter map), so a `--partial` view blanks
@@ -101,7 +101,7 @@ pub fn index_window(axis: &Axis, lo: f64, hi: f64) -> Result<Range<u32>, crate::
         _ => {
             let (s0, s1) = axis.extent();
             Err(crate::InputError::new(format!(
-                "--range {}={lo}:{hi}: no value of {} in it (the data span {s0}..{s1})",
+                "--zoom {}={lo}:{hi}: no value of {} in it (the data span {s0}..{s1})",
                 axis.name, axis.name
             )))
         }

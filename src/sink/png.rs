@@ -89,7 +89,7 @@ pub fn bifurcation(
     if let Some((a, b)) = range {
         if !series.band.iter().any(|(x, _)| *x >= a && *x <= b) {
             return Err(crate::InputError::new(format!(
-                "--range {a}:{b}: no point of {} in it (the data span {lo}..{hi})",
+                "--zoom {a}:{b}: no point of {} in it (the data span {lo}..{hi})",
                 axis.name
             ))
             .into());
