@@ -2,14 +2,14 @@
 # Records one dated benchmark of every engine in results/bench/runs/STAMP-MACHINE/:
 # report.md (the tables) and raw.csv (every timing, from `rotorsweep bench --raw`), and
 # refreshes results/bench/LATEST.md, which the README quotes. Run from the repository root:  bash results/bench/run.sh
-# POINTS / PERIODS / STARTS override the workload; the second table is the same number of runs
-# as a multi-start scan (STARTS starts at each of POINTS / STARTS points, attractor grouping
+# RUNS / PERIODS / STARTS override the workload; the second table is the same number of runs
+# as a multi-start scan (STARTS starts at each of RUNS / STARTS points, attractor grouping
 # included in the time).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 cargo build --release -q
 bin=target/release/rotorsweep
-RUNS=${POINTS:-65536}
+RUNS=${RUNS:-65536}
 PERIODS=${PERIODS:-32}
 STARTS=${STARTS:-16}
 stamp=$(date -u +%Y-%m-%dT%H%MZ)
@@ -35,7 +35,7 @@ cmd="rotorsweep bench --runs $RUNS --periods $PERIODS"
   echo
   $bin bench --runs "$RUNS" --periods "$PERIODS" --raw "$dir/raw-1.csv" 2>/dev/null
   echo
-  echo "Multi-start: \`$cmd --starts $STARTS\` ($STARTS Sobol starts in xJ, yJ = -0.4..0.4 at each of $((POINTS / STARTS)) points; the time includes grouping each point's runs into attractors)"
+  echo "Multi-start: \`$cmd --starts $STARTS\` ($STARTS Sobol starts in xJ, yJ = -0.4..0.4 at each of $((RUNS / STARTS)) points; the time includes grouping each point's runs into attractors)"
   echo
   $bin bench --runs "$RUNS" --periods "$PERIODS" --starts "$STARTS" --raw "$dir/raw-$STARTS.csv" 2>/dev/null
 } > "$rec.partial"
