@@ -5,7 +5,7 @@
 // Rust twin: the point driver `src/engine/run.rs` (`drive_observed`, `Slot`: per-lane clocks,
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
 // `cpu-f32` engine, and `engine::run::next_start` for where a chain's next point starts;
-// host side `src/engine/gpu/queue.rs`. Appended to model.wgsl, rk4.wgsl and a stepping
+// host side `src/engine/gpu/queue/` (its memory `buffers.rs`, its submissions `rounds.rs`). Appended to model.wgsl, rk4.wgsl and a stepping
 // file: it uses rk4.wgsl's `settle_jump` and the `params`, `state` and `clock` bindings (the
 // state and clock of a lane in flight; early exit's per-lane words lie where rk4.wgsl puts
 // them, with `params.lanes` lanes in flight). The stepping file supplies `Carry` (what a

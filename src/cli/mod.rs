@@ -179,7 +179,7 @@ pub struct BenchArgs {
     pub subgroup: u32,
     /// With --emulate: what a period end's branch costs a subgroup in the flat loop, in steps
     /// (an estimate from the shader's operation counts; vary it to see what it moves).
-    #[arg(long, default_value_t = rotorsweep::engine::gpu::schedule::PERIOD_END_STEPS, requires = "emulate")]
+    #[arg(long, default_value_t = rotorsweep::jobs::bench::emulate::PERIOD_END_STEPS, requires = "emulate")]
     pub period_end_steps: f64,
 }
 

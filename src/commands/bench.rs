@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use rotorsweep::engine::gpu::schedule::Simt;
+use rotorsweep::jobs::bench::emulate::Simt;
 use rotorsweep::InputError;
 
 use crate::cli::BenchArgs;

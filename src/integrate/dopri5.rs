@@ -194,31 +194,9 @@ impl<const N: usize> Dopri5<N> {
                 return Err(Error::StepTooSmall { t, h: hs });
             }
 
-            let y2: [f64; N] = std::array::from_fn(|i| y[i] + hs * A21 * k1[i]);
-            let k2 = f(t + C2 * hs, &y2);
-            let y3: [f64; N] = std::array::from_fn(|i| y[i] + hs * (A31 * k1[i] + A32 * k2[i]));
-            let k3 = f(t + C3 * hs, &y3);
-            let y4: [f64; N] =
-                std::array::from_fn(|i| y[i] + hs * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]));
-            let k4 = f(t + C4 * hs, &y4);
-            let y5: [f64; N] = std::array::from_fn(|i| {
-                y[i] + hs * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-            });
-            let k5 = f(t + C5 * hs, &y5);
-            let y6: [f64; N] = std::array::from_fn(|i| {
-                y[i] + hs * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
-            });
-            let k6 = f(t + hs, &y6);
-            let y_new: [f64; N] = std::array::from_fn(|i| {
-                y[i] + hs * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
-            });
             let t_new = if last { t1 } else { t + hs };
-            let k7 = f(t_new, &y_new);
+            let (y_new, k7, err) = trial(&mut f, (t, t_new, hs), y, &k1);
             self.stats.evaluations += 6;
-
-            let err: [f64; N] = std::array::from_fn(|i| {
-                hs * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
-            });
             let en = self.error_norm(y, &y_new, &err);
             if !en.is_finite() {
                 // A non-finite error estimate: shrink hard, or give up if the state itself blew up.
@@ -254,6 +232,42 @@ impl<const N: usize> Dopri5<N> {
         self.h = Some(h);
         Ok(None)
     }
+}
+
+/// One trial step of the tableau from `(t, y)` with slope `k1`, of size `hs`, ending at
+/// `t_new` (`t1` exactly on a clipped last step): the 5th-order state, its slope (the next
+/// step's `k1`, first same as last) and the embedded error estimate. The step-size control
+/// is the caller's.
+#[inline(always)]
+fn trial<const N: usize>(
+    f: &mut impl FnMut(f64, &[f64; N]) -> [f64; N],
+    (t, t_new, hs): (f64, f64, f64),
+    y: &[f64; N],
+    k1: &[f64; N],
+) -> ([f64; N], [f64; N], [f64; N]) {
+    let y2: [f64; N] = std::array::from_fn(|i| y[i] + hs * A21 * k1[i]);
+    let k2 = f(t + C2 * hs, &y2);
+    let y3: [f64; N] = std::array::from_fn(|i| y[i] + hs * (A31 * k1[i] + A32 * k2[i]));
+    let k3 = f(t + C3 * hs, &y3);
+    let y4: [f64; N] =
+        std::array::from_fn(|i| y[i] + hs * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i]));
+    let k4 = f(t + C4 * hs, &y4);
+    let y5: [f64; N] = std::array::from_fn(|i| {
+        y[i] + hs * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+    });
+    let k5 = f(t + C5 * hs, &y5);
+    let y6: [f64; N] = std::array::from_fn(|i| {
+        y[i] + hs * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i])
+    });
+    let k6 = f(t + hs, &y6);
+    let y_new: [f64; N] = std::array::from_fn(|i| {
+        y[i] + hs * (B1 * k1[i] + B3 * k3[i] + B4 * k4[i] + B5 * k5[i] + B6 * k6[i])
+    });
+    let k7 = f(t_new, &y_new);
+    let err: [f64; N] = std::array::from_fn(|i| {
+        hs * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+    });
+    (y_new, k7, err)
 }
 
 #[cfg(test)]

@@ -180,12 +180,6 @@ impl FileScan {
     }
 }
 
-/// Read every record of an MCAP file in order, checking chunk CRCs (before a chunk's
-/// messages are handed out), the data section CRC and the summary CRC. Calls `on_message`
-/// for each message of a valid chunk with (topic, schema name, data). Stops at the first
-/// error and records it in [`FileScan::error`]; a file that just ends early (no end magic,
-/// a killed scan's partial file) is read up to its last complete record and reported as
-/// truncated there.
 /// The longest record (compressed or not) a file of `len` bytes is read with: a damaged
 /// length field must not make the reader allocate terabytes. The largest real record is
 /// one hit message of a whole tile (2^24 runs x 64 bytes at most, 1 GiB) or a chunk of
@@ -195,14 +189,18 @@ fn record_limit(len: usize) -> usize {
     len.saturating_mul(16).clamp(256 << 20, 2 << 30)
 }
 
+/// Read every record of an MCAP file in order, checking chunk CRCs (before a chunk's
+/// messages are handed out), the data section CRC and the summary CRC. Calls `on_message`
+/// for each message of a valid chunk with (topic, schema name, data). Stops at the first
+/// error and records it in [`FileScan::error`]; a file that just ends early (no end magic,
+/// a killed scan's partial file) is read up to its last complete record and reported as
+/// truncated there.
 pub fn scan_file(
     bytes: &[u8],
     mut on_message: impl FnMut(&str, &str, &[u8]) -> anyhow::Result<()>,
 ) -> FileScan {
-    use ::mcap::records::Record;
     use ::mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 
-    let mut fs = FileScan::default();
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_record_length_limit(record_limit(bytes.len()))
@@ -211,97 +209,106 @@ pub fn scan_file(
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true),
     );
-    let mut schemas: BTreeMap<u16, String> = BTreeMap::new();
-    let mut channels: BTreeMap<u16, (String, String)> = BTreeMap::new();
+    let mut records = Records::default();
     let mut pos = 0usize;
-    let mut seen_footer = false;
     while let Some(ev) = reader.next_event() {
-        match ev {
+        let step = match ev {
             Ok(LinearReadEvent::ReadRequest(n)) => {
                 let n = n.min(bytes.len() - pos);
                 reader.insert(n).copy_from_slice(&bytes[pos..pos + n]);
                 reader.notify_read(n);
                 pos += n;
+                Ok(())
             }
             Ok(LinearReadEvent::Record { data, opcode }) => {
-                let rec = match ::mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        fs.error = Some(format!("bad record (opcode {opcode:#x}): {e}"));
-                        break;
-                    }
-                };
-                match rec {
-                    Record::Schema { header, .. } => {
-                        schemas.insert(header.id, header.name.clone());
-                    }
-                    Record::Channel(c) => {
-                        let sname = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-                        fs.channels.entry(c.topic.clone()).or_insert((
-                            sname.clone(),
-                            c.message_encoding.clone(),
-                            0,
-                        ));
-                        channels.insert(c.id, (c.topic.clone(), sname));
-                    }
-                    Record::Message { header, data } => {
-                        let Some((topic, sname)) = channels.get(&header.channel_id) else {
-                            fs.error =
-                                Some(format!("message on unknown channel {}", header.channel_id));
-                            break;
-                        };
-                        if let Some(e) = fs.channels.get_mut(topic) {
-                            e.2 += 1;
-                        }
-                        if topic == HITS_TOPIC {
-                            fs.hit_messages += 1;
-                            fs.f64_states = sname == HIT_SCHEMA_F64;
-                        }
-                        if let Err(e) = on_message(topic, sname, &data) {
-                            fs.error = Some(format!("message {}: {e:#}", header.sequence));
-                            break;
-                        }
-                    }
-                    Record::Metadata(m) => {
-                        if m.name == PLAN_METADATA {
-                            if let Some(j) = m.metadata.get("plan") {
-                                fs.plan = serde_json::from_str(j).ok();
-                                fs.plan_json = Some(j.clone());
-                            }
-                        } else if m.name == RUN_METADATA {
-                            fs.run = m.metadata.clone();
-                        }
-                    }
-                    Record::ChunkIndex(ci) => {
-                        fs.chunks += 1;
-                        fs.compressed_bytes += ci.compressed_size;
-                        fs.uncompressed_bytes += ci.uncompressed_size;
-                        fs.compression = if ci.compression.is_empty() {
-                            "none".into()
-                        } else {
-                            ci.compression.clone()
-                        };
-                    }
-                    Record::Footer(_) => seen_footer = true,
-                    _ => {}
+                match ::mcap::parse_record(opcode, data) {
+                    Ok(rec) => records.take(rec, &mut on_message),
+                    Err(e) => Err(format!("bad record (opcode {opcode:#x}): {e}")),
                 }
             }
-            Err(e) => {
-                fs.error = Some(match e {
-                    ::mcap::McapError::UnexpectedEof => {
-                        "file is truncated (unexpected end of file)".to_string()
-                    }
-                    e => e.to_string(),
-                });
-                break;
+            Err(::mcap::McapError::UnexpectedEof) => {
+                Err("file is truncated (unexpected end of file)".to_string())
             }
+            Err(e) => Err(e.to_string()),
+        };
+        if let Err(e) = step {
+            records.scan.error = Some(e);
+            break;
         }
     }
-    fs.complete = seen_footer && fs.error.is_none();
-    if !seen_footer && fs.error.is_none() {
+    let mut fs = records.scan;
+    fs.complete = records.footer && fs.error.is_none();
+    if !records.footer && fs.error.is_none() {
         fs.error = Some("file is truncated (no footer)".into());
     }
     fs
+}
+
+/// What [`scan_file`] has learnt from the records read so far: the report, and the schemas
+/// and channels that later messages name.
+#[derive(Default)]
+struct Records {
+    scan: FileScan,
+    schemas: BTreeMap<u16, String>,
+    /// Channel id: (topic, schema name).
+    channels: BTreeMap<u16, (String, String)>,
+    footer: bool,
+}
+
+impl Records {
+    /// Take in one record; a message goes to `on_message`. An error ends the read.
+    fn take(
+        &mut self,
+        rec: ::mcap::records::Record,
+        on_message: &mut impl FnMut(&str, &str, &[u8]) -> anyhow::Result<()>,
+    ) -> Result<(), String> {
+        use ::mcap::records::Record;
+        let fs = &mut self.scan;
+        match rec {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name.clone());
+            }
+            Record::Channel(c) => {
+                let sname = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                let entry = (sname.clone(), c.message_encoding.clone(), 0);
+                fs.channels.entry(c.topic.clone()).or_insert(entry);
+                self.channels.insert(c.id, (c.topic.clone(), sname));
+            }
+            Record::Message { header, data } => {
+                let Some((topic, sname)) = self.channels.get(&header.channel_id) else {
+                    return Err(format!("message on unknown channel {}", header.channel_id));
+                };
+                if let Some(e) = fs.channels.get_mut(topic) {
+                    e.2 += 1;
+                }
+                if topic == HITS_TOPIC {
+                    fs.hit_messages += 1;
+                    fs.f64_states = sname == HIT_SCHEMA_F64;
+                }
+                on_message(topic, sname, &data)
+                    .map_err(|e| format!("message {}: {e:#}", header.sequence))?;
+            }
+            Record::Metadata(m) if m.name == PLAN_METADATA => {
+                if let Some(j) = m.metadata.get("plan") {
+                    fs.plan = serde_json::from_str(j).ok();
+                    fs.plan_json = Some(j.clone());
+                }
+            }
+            Record::Metadata(m) if m.name == RUN_METADATA => fs.run = m.metadata.clone(),
+            Record::ChunkIndex(ci) => {
+                fs.chunks += 1;
+                fs.compressed_bytes += ci.compressed_size;
+                fs.uncompressed_bytes += ci.uncompressed_size;
+                fs.compression = match ci.compression.is_empty() {
+                    true => "none".into(),
+                    false => ci.compression.clone(),
+                };
+            }
+            Record::Footer(_) => self.footer = true,
+            _ => {}
+        }
+        Ok(())
+    }
 }
 
 /// Read a finished or partial file: the [`FileScan`] plus every hit batch and point batch,
@@ -323,6 +330,32 @@ pub fn read_batches(
     })
 }
 
+/// The salvage file's head, as a scan writes its own: the two schemas and channels (hits of
+/// `f64_states` or f32) and the plan's metadata. Returns the writer and the hits' and
+/// points' channel ids.
+fn salvage_writer(
+    out: &Path,
+    plan_json: String,
+    f64_states: bool,
+) -> anyhow::Result<(::mcap::Writer<BufWriter<std::fs::File>>, u16, u16)> {
+    let file = crate::outputs::create_fresh(out)?;
+    let mut w = ::mcap::WriteOptions::new().create(BufWriter::new(file))?;
+    let hit_schema = match f64_states {
+        true => HIT_SCHEMA_F64,
+        false => HIT_SCHEMA_F32,
+    };
+    let text = hit_schema_text(f64_states);
+    let hs = w.add_schema(hit_schema, "ros2msg", text.as_bytes())?;
+    let ps = w.add_schema(POINT_SCHEMA, "ros2msg", POINT_SCHEMA_TEXT.as_bytes())?;
+    let hc = w.add_channel(hs, HITS_TOPIC, "cdr", &BTreeMap::new())?;
+    let pc = w.add_channel(ps, POINTS_TOPIC, "cdr", &BTreeMap::new())?;
+    w.write_metadata(&::mcap::records::Metadata {
+        name: PLAN_METADATA.into(),
+        metadata: BTreeMap::from([("plan".to_string(), plan_json)]),
+    })?;
+    Ok((w, hc, pc))
+}
+
 /// Salvage a damaged or truncated file: copy its plan, and the messages of its complete,
 /// CRC-valid chunks, into a new file at `out`. Returns the scan of the damaged file and the
 /// number of hit messages kept.
@@ -333,27 +366,8 @@ pub fn recover(bytes: &[u8], out: &Path) -> anyhow::Result<(FileScan, u64)> {
         .plan_json
         .clone()
         .context("no rotorsweep.plan metadata survived: nothing to recover against")?;
-    let file = crate::outputs::create_fresh(out)?;
-    let mut w = ::mcap::WriteOptions::new().create(BufWriter::new(file))?;
     let f64_states = first.f64_states;
-    let hs = w.add_schema(
-        if f64_states {
-            HIT_SCHEMA_F64
-        } else {
-            HIT_SCHEMA_F32
-        },
-        "ros2msg",
-        hit_schema_text(f64_states).as_bytes(),
-    )?;
-    let ps = w.add_schema(POINT_SCHEMA, "ros2msg", POINT_SCHEMA_TEXT.as_bytes())?;
-    let hc = w.add_channel(hs, HITS_TOPIC, "cdr", &BTreeMap::new())?;
-    let pc = w.add_channel(ps, POINTS_TOPIC, "cdr", &BTreeMap::new())?;
-    let mut pm = BTreeMap::new();
-    pm.insert("plan".to_string(), plan_json);
-    w.write_metadata(&::mcap::records::Metadata {
-        name: PLAN_METADATA.into(),
-        metadata: pm,
-    })?;
+    let (mut w, hc, pc) = salvage_writer(out, plan_json, f64_states)?;
     let mut kept = 0u64;
     let mut seq = 0u32;
     let mut write_err: Option<anyhow::Error> = None;

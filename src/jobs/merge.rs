@@ -130,52 +130,10 @@ fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &Pat
         check_shard(&m, d)?;
         shards.push((m, d));
     }
-    let first = shards[0].0.clone();
+    let (first, first_dir) = (shards[0].0.clone(), shards[0].1);
     for (m, d) in &shards {
-        if m.plan != first.plan {
-            return Err(InputError::new(format!(
-                "{}: a different plan from {}",
-                d.display(),
-                shards[0].1.display()
-            ))
-            .into());
-        }
-        if (m.engine.as_str(), m.precision.as_str())
-            != (first.engine.as_str(), first.precision.as_str())
-        {
-            return Err(InputError::new(format!(
-                "{}: engine {} ({}) differs from {} ({})",
-                d.display(),
-                m.engine,
-                m.precision,
-                first.engine,
-                first.precision
-            ))
-            .into());
-        }
-        if m.hits.is_some() != first.hits.is_some() {
-            return Err(InputError::new(format!(
-                "{}: {} hits, {} {}; merge shards scanned alike (all with hits or all \
-                 --no-hits)",
-                d.display(),
-                if m.hits.is_some() { "has" } else { "has no" },
-                shards[0].1.display(),
-                if first.hits.is_some() {
-                    "has"
-                } else {
-                    "has none"
-                },
-            ))
-            .into());
-        }
-        if m.shard.count != first.shard.count {
-            return Err(InputError::new(format!(
-                "{}: one of {} shards, not {}",
-                d.display(),
-                m.shard.count,
-                first.shard.count
-            ))
-            .into());
+        if let Some(why) = unlike(m, &first, first_dir) {
+            return Err(InputError::new(format!("{}: {why}", d.display())).into());
         }
     }
     let n = first.shard.count;
@@ -197,6 +155,31 @@ fn load_shards(dirs: &[PathBuf]) -> anyhow::Result<BTreeMap<u32, (Manifest, &Pat
         return Err(InputError::new(format!("shards missing: {missing:?} of 0..{n}")).into());
     }
     Ok(by_index)
+}
+
+/// Why shard `m` cannot merge with `first` (of directory `first_dir`): a different plan,
+/// engine, hits or shard count; `None` when they are alike.
+fn unlike(m: &Manifest, first: &Manifest, first_dir: &Path) -> Option<String> {
+    let has = |m: &Manifest| m.hits.is_some();
+    if m.plan != first.plan {
+        return Some(format!("a different plan from {}", first_dir.display()));
+    }
+    if (&m.engine, &m.precision) != (&first.engine, &first.precision) {
+        return Some(format!(
+            "engine {} ({}) differs from {} ({})",
+            m.engine, m.precision, first.engine, first.precision
+        ));
+    }
+    if has(m) != has(first) {
+        return Some(format!(
+            "{} hits, {} {}; merge shards scanned alike (all with hits or all --no-hits)",
+            if has(m) { "has" } else { "has no" },
+            first_dir.display(),
+            if has(first) { "has" } else { "has none" },
+        ));
+    }
+    (m.shard.count != first.shard.count)
+        .then(|| format!("one of {} shards, not {}", m.shard.count, first.shard.count))
 }
 
 /// A table (`summary.csv`, `attractors.csv`, `starts.csv`): the header once, the shards'

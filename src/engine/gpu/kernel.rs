@@ -1,7 +1,7 @@
 //! What the GPU kernels share on the host: the shader sources, the structs the WGSL
 //! declares ([`Lane`], [`DispatchParams`]), the per-job records and forcing tables, and the
 //! wgpu plumbing of layouts, pipelines, buffers and mapped reads. The one kernel that runs
-//! is the queue's (`queue.rs`); this is the part of it that is not about the queue.
+//! is the queue's (`queue/`); this is the part of it that is not about the queue.
 //!
 //! Buffer sizes come from the device's limits (`max_storage_buffer_binding_size`,
 //! `max_buffer_size`, `max_compute_workgroups_per_dimension`, and the forcing texture's
@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 use super::device::GpuContext;
 use crate::engine::run::PositionJob;
 use crate::integrate::rk4::ForcingTable;
-use crate::model::Coeffs;
+use crate::model::{Coeffs, DIM};
 
 /// The model and the stepping helpers every kernel is built on (`shaders/model.wgsl` +
 /// `shaders/rk4.wgsl`).
@@ -361,6 +361,28 @@ pub(super) fn compute_pipeline(
         cache: None,
     })
 }
+
+// What a dispatch and a submission hold, and the bytes per lane of the per-lane buffers, as
+// the shaders declare them.
+
+/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
+/// shader's loops after 65535 iterations per invocation, so this must stay well below that
+/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
+pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
+
+/// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
+/// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
+pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
+
+// Bytes per lane of the per-lane buffers that cross to the host, as the shaders declare
+// them.
+/// A lane's state: two vec4<f32> (early exit keeps two more after all lanes' states: its
+/// reference hit and the hit its verified span started at).
+pub const STATE_BYTES: u64 = DIM as u64 * 4;
+/// vec4<u32>: step within the period, period, early exit's two words.
+pub const CLOCK_BYTES: u64 = 16;
+/// vec2<f32>: sum of ln |v|, periods counted.
+pub const LNSUM_BYTES: u64 = 8;
 
 #[cfg(test)]
 mod tests {

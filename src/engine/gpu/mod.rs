@@ -1,6 +1,6 @@
 //! The GPU engine: fixed-step RK4 in a WGSL compute shader, f32, on any wgpu adapter.
 //!
-//! This is the only module that imports wgpu. It is split in four:
+//! This is the only module that imports wgpu. It is split in three:
 //!
 //! - [`device`]: finding adapters and opening a device ([`GpuContext`]), separate from the
 //!   work so tests and benches can open one device and pass it in;
@@ -8,11 +8,10 @@
 //!   every run (`--lyapunov` too, with the tangent stepping): a fixed number of lanes in
 //!   flight, sized from the adapter, each running a whole continuation chain (one point when
 //!   starting fresh) and taking the next chain as soon as its own ends, hits drained through
-//!   a ring;
+//!   a ring; its sizing, buffers and rounds in files of their own;
 //! - [`kernel`]: what the kernel's host side needs that is not about the queue (shader
-//!   sources, the WGSL structs' Rust twins, forcing tables, pipelines, buffers, reads);
-//! - [`schedule`]: the schedules computed without a device, for any number of lanes in
-//!   flight (`bench --emulate`), and the constants both hosts share;
+//!   sources, the WGSL structs' Rust twins, forcing tables, pipelines, buffers, reads, and
+//!   what a dispatch holds);
 //! - here: [`GpuEngine`], the device and the queue behind the [`Engine`] trait.
 //!
 //! The shader is `shaders/model.wgsl` (the twin of `src/model.rs`) followed by
@@ -26,13 +25,12 @@ use crate::plan::{Plan, Tile};
 pub mod device;
 pub mod kernel;
 pub mod queue;
-pub mod schedule;
 
 pub use crate::engine::DispatchStats;
 pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
+pub use kernel::MAX_STEPS_PER_DISPATCH;
 pub use kernel::{DispatchParams, Lane, FORCING_WIDTH, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
 pub use queue::{Job, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE};
-pub use schedule::{BUCKET_SPREAD, MAX_STEPS_PER_DISPATCH};
 
 /// The GPU engine: a device plus the compiled pipelines.
 pub struct GpuEngine {

@@ -1,5 +1,8 @@
 //! What the GPU engine's dispatches would be on a device with a given number of lanes in
 //! flight, computed without a device: `rotorsweep bench --emulate --lanes-in-flight L`.
+//! A model of schedules (which lane runs which point when, and the lane-step slots a SIMT
+//! device issues for them), not an engine: nothing integrates here but the early-exit sample,
+//! and nothing but `bench --emulate` runs it, so it lives under `bench`.
 //!
 //! Lavapipe fills its two cores with 64 lanes, so it cannot show how a discrete GPU (about
 //! 270,000 resident threads on an H100) would be used. [`buckets`] replays the bucketed
@@ -7,10 +10,11 @@
 //! commit 40451f2; kept here as the baseline the queue is measured against). Its schedule is
 //! a function of the plan alone when every point runs its whole transient (early exit off):
 //! sort each tile's points by steps per period N, cut buckets within
-//! [`super::BUCKET_SPREAD`] of at most `L` lanes, and issue each bucket's periods as
-//! dispatches of [`super::MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the accounting
-//! that engine kept while it ran). [`work_queue`] replays the queue engine (`queue.rs`: each of `L` lanes takes the next point, longest N first, when
-//! its point ends), for work per point either the whole transient or as measured with
+//! [`BUCKET_SPREAD`] of at most `L` lanes, and issue each bucket's periods as
+//! dispatches of [`MAX_STEPS_PER_DISPATCH`] steps ([`submission`], the accounting
+//! that engine kept while it ran). [`work_queue`] replays the queue engine
+//! (`engine::gpu::queue`: each of `L` lanes takes the next point, longest N first, when its
+//! point ends), for work per point either the whole transient or as measured with
 //! early exit (by `bench --emulate --sample-early-exit`).
 //!
 //! Figures: lane utilisation = useful lane-steps / lane-step slots issued. A SIMT device
@@ -29,15 +33,13 @@
 
 use serde::Serialize;
 
+use crate::engine::gpu::kernel::{
+    CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
+};
 use crate::engine::DispatchStats;
 use crate::integrate::rk4::steps_per_period;
 use crate::model::DIM;
 use crate::plan::Plan;
-
-/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
-/// shader's loops after 65535 iterations per invocation, so this must stay well below that
-/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
-pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
 
 /// Lanes whose N differ by up to this factor share a bucket (the faster ones idle at most
 /// `1 - 1/BUCKET_SPREAD` of the time at chunk ends). Exact-N buckets would leave a 256-value
@@ -80,21 +82,8 @@ impl Simt {
     }
 }
 
-/// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
-/// on a discrete GPU): the granularity of the stop check, and of the waits on the device.
-pub const SUBMISSION_LANE_STEPS: u64 = 1 << 27;
-
-// Bytes per lane of the per-lane buffers that cross to the host, as the shaders declare
-// them.
-/// A lane's state: two vec4<f32> (early exit keeps two more after all lanes' states: its
-/// reference hit and the hit its verified span started at).
-pub const STATE_BYTES: u64 = DIM as u64 * 4;
-/// vec4<u32>: step within the period, period, early exit's two words.
-pub const CLOCK_BYTES: u64 = 16;
 /// u32: 0 live, 1 + the period it diverged in.
 pub const STATUS_BYTES: u64 = 4;
-/// vec2<f32>: sum of ln |v|, periods counted.
-pub const LNSUM_BYTES: u64 = 8;
 /// Bytes of one lane's hit in one slot.
 pub const HIT_BYTES: u64 = DIM as u64 * 4;
 
@@ -331,9 +320,9 @@ fn period_end_steps(order: &[usize], lanes: usize, work: &[u64], n: &[u32], widt
 }
 
 /// The queue engine one tile at a time (`--tiles-in-flight 1`; as built where tiles do not
-/// start fresh, `queue.rs`): each tile of `tile_points` points one queue,
+/// start fresh, `engine::gpu::queue`): each tile of `tile_points` points one queue,
 /// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
-/// as its own ends ([`super::MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
+/// as its own ends ([`MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
 /// dispatch, a lane with nothing left returning at once); `work` is each point's lane-steps
 /// ([`whole_work`], or measured with early exit); slots issued counted for `simt`'s
 /// subgroups. Readback: each point's hits and final state, and its done words.
@@ -353,7 +342,7 @@ pub fn work_queue(
 /// so checkpointed, as soon as its last point ends), so the lanes that a tile's tail frees
 /// take the next tile's points instead of idling until the tile's longest point ends. As
 /// built for a hardware adapter, whose flat loop joins tiles whatever their N, with
-/// `per_queue` = [`super::queue::TILES_IN_FLIGHT`] (a software adapter's period loop joins
+/// `per_queue` = [`crate::engine::gpu::queue::TILES_IN_FLIGHT`] (a software adapter's period loop joins
 /// only where N does not rise, `queue::joinable`; its held-lanes figure here is for joins
 /// regardless of N).
 pub fn overlapping_tiles(

@@ -1,9 +1,9 @@
 //! `rotorsweep bench`: the same fixed workload on every engine, timed, in one table.
 //!
 //! Workload: a fresh Omega x K scan (Omega 0.5..3, K 0..5, the seed's other parameters),
-//! `--points` runs, `--periods` forcing periods each (half transient, half recorded), hits
+//! `--runs` runs, `--periods` forcing periods each (half transient, half recorded), hits
 //! kept in memory and classified but not written, so the figure is the engine's. With
-//! `--starts S` the runs are `points / S` grid points of S starts each (Sobol in
+//! `--starts S` the runs are `runs / S` grid points of S starts each (Sobol in
 //! xj, yj = -0.4..0.4), and the timed work includes grouping each point's starts into
 //! attractors ([`crate::attractor`]): the rate of a multi-start scan. Engines:
 //! every wgpu adapter present, `cpu` and `cpu-f32` (SIMD lanes) on 1 thread and all threads,
@@ -27,6 +27,8 @@ use crate::engine::rk45::Rk45Engine;
 use crate::engine::run::lane_steps;
 use crate::engine::{Engine, PointRun};
 use crate::plan::{Axis, Plan, StartRange, Starts};
+
+pub mod emulate;
 
 /// Floating-point operations of one RK4 step of the rotor (450; derivation in
 /// `docs/performance.md`).
@@ -55,10 +57,10 @@ pub fn emulate(
     lanes: u32,
     tile_points: u64,
     sample: Option<u32>,
-    simt: crate::engine::gpu::schedule::Simt,
-) -> anyhow::Result<Vec<crate::engine::gpu::schedule::Emulated>> {
+    simt: emulate::Simt,
+) -> anyhow::Result<Vec<emulate::Emulated>> {
     use crate::engine::gpu::queue::TILES_IN_FLIGHT;
-    use crate::engine::gpu::schedule::{buckets, overlapping_tiles, whole_work, work_queue};
+    use emulate::{buckets, overlapping_tiles, whole_work, work_queue};
     let plan = emulated_plan(grid);
     let whole = whole_work(&plan);
     let mut rows = vec![
@@ -110,7 +112,7 @@ pub fn early_exit_work(plan: &Plan, k: u32) -> anyhow::Result<Vec<u64>> {
 }
 
 /// The emulated schedules as a Markdown table.
-pub fn emulated_markdown(rows: &[crate::engine::gpu::schedule::Emulated]) -> String {
+pub fn emulated_markdown(rows: &[emulate::Emulated]) -> String {
     let mut s = String::from(
         "| design | work per point | lanes cap | points | dispatches | lane utilisation \
          (subgroup slots) | the same, lanes held at period ends | occupancy (all lanes' slots) | \

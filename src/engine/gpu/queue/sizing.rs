@@ -1,0 +1,177 @@
+//! How big a queue is on a device: lanes in flight (the adapter's kind sets the target, its
+//! limits cap it, never the plan's structure), the ring of finished points' slots, and how
+//! many dispatches a round issues ([`RoundSizer`]).
+
+use crate::engine::gpu::device::GpuContext;
+use crate::engine::gpu::kernel::{FORCING_WIDTH, WORKGROUP};
+use crate::engine::gpu::kernel::{
+    LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
+};
+use crate::plan::Numerics;
+
+/// Lanes in flight on a software adapter, per core: lavapipe runs a workgroup of 64 on one
+/// core, and the fewer lanes beyond that, the sooner a lane refills and the shorter the
+/// queue's tail. Measured on the 48 x 48 map (2 cores): 128 lanes 29.7 s, 256 34.8 s, 512
+/// 36.0 s, all 2304 at once 39.0 s (`docs/performance.md`).
+pub const LANES_SOFTWARE_PER_CORE: u32 = 64;
+
+/// Cores a software adapter runs workgroups on.
+pub(super) fn cores() -> u32 {
+    std::thread::available_parallelism().map_or(1, |n| n.get()) as u32
+}
+
+/// Lanes in flight on a software adapter: one workgroup per core.
+pub(super) fn software_lanes() -> u32 {
+    LANES_SOFTWARE_PER_CORE * cores()
+}
+
+/// Live lanes per workgroup for `lanes` lanes in flight. A software adapter runs a
+/// workgroup on one core, so fewer lanes than a workgroup per core (a few continuation
+/// chains) are spread over all cores; a hardware one takes full workgroups.
+pub(super) fn group_lanes(software: bool, lanes: u32) -> u32 {
+    match software {
+        true => lanes.div_ceil(cores()).clamp(1, WORKGROUP),
+        false => WORKGROUP,
+    }
+}
+/// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
+pub const LANES_DISCRETE: u32 = 1 << 18;
+/// Ring slots per lane in flight, at least: fewer lanes run where the binding cannot hold
+/// this many.
+pub const RING_PER_LANE_MIN: u32 = 4;
+/// Ring slots per lane in flight wanted. A finished point's slot is free again about four
+/// rounds later (seen complete, copied, read, the new limit submitted), so a lane whose
+/// points take less than a round each needs several rounds' worth or it waits. Measured on
+/// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
+/// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
+pub const RING_PER_LANE: u32 = 64;
+/// Fresh tiles one queue holds at most ([`super::Queue::run_tiles`], where they may join). More
+/// would hold more tiles' runs in host memory while the first one's longest points run.
+/// Emulated (`schedule::tests::overlapping_tiles_remove_all_but_the_last_tiles_tail`: four
+/// tiles of 4096 points, Omega the slow axis, 1024 lanes): 126 dispatches joined, 155 one
+/// at a time.
+pub const TILES_IN_FLIGHT: usize = 4;
+/// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's reference and span
+/// hits and its span's two trend sums).
+pub(super) const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES;
+/// Target seconds of one round: the latency of the stop check and of a point's hits.
+pub(super) const ROUND_S: f64 = 0.5;
+/// Rounds of points the ring must hold. A slot is free again about four rounds after its
+/// point ends (above), and its point was claimed a round or more before that; with fewer
+/// slots lanes wait for theirs while the dispatches are counted in full, and a round of
+/// waiting lanes is quick, so the time rule grew such rounds further. Measured on lavapipe
+/// (128 lanes, ring 8192, 65,536 points of 32 periods, 455 dispatches at 99.5 % lane
+/// utilisation with a ring of every point): uncapped 699 dispatches at 64.7 %; a cap of
+/// 1/4 of the ring 487 at 92.9 %; 1/6, 1/8 and 1/12 455 at 99.5 %; same wall time within
+/// noise, byte-identical summaries.
+pub(super) const RING_ROUNDS: f64 = 6.0;
+/// Words per ring slot in `done`.
+pub(super) const DONE_WORDS: u64 = 4;
+/// Largest binding the device allows, in bytes.
+pub(super) fn max_binding(ctx: &GpuContext) -> u64 {
+    ctx.limits
+        .max_storage_buffer_binding_size
+        .min(ctx.limits.max_buffer_size)
+}
+
+/// Texels of the largest forcing texture.
+pub(super) fn max_texels(ctx: &GpuContext) -> u64 {
+    FORCING_WIDTH as u64 * ctx.limits.max_texture_dimension_2d as u64
+}
+
+/// Lanes in flight on this device for a queue of `chains` chains and `points` points
+/// of `numerics` (its hits and Lyapunov sums in the ring), and the ring's slots: the
+/// adapter's kind sets the target, its limits (workgroups per dispatch, binding sizes) cap it, a chain is one lane's, and
+/// the ring must hold [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot)
+/// and holds up to `ring_per_lane` ([`RING_PER_LANE`]) where the binding allows.
+pub fn lanes_in_flight(
+    ctx: &GpuContext,
+    ring_per_lane: u32,
+    (chains, points): (u32, u32),
+    numerics: &Numerics,
+) -> (u32, u32) {
+    let target = match ctx.adapter.is_software() {
+        true => software_lanes(),
+        false => LANES_DISCRETE,
+    };
+    let max = max_binding(ctx);
+    let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
+    let by_state = max / LANE_STATE_BYTES;
+    let slot_bytes = slot_bytes(numerics);
+    let ring_max = (max / slot_bytes).min(max / (DONE_WORDS * 4)).max(1);
+    let lanes = (target as u64)
+        .min(by_dispatch)
+        .min(by_state)
+        .min(chains as u64)
+        .min((ring_max / RING_PER_LANE_MIN as u64).max(1))
+        .max(1);
+    let ring = (lanes * ring_per_lane as u64)
+        .min(ring_max)
+        .min(points as u64);
+    (lanes as u32, ring.max(1) as u32)
+}
+
+/// Dispatches a round. Sized by time: doubled while a round takes under [`ROUND_S`] / 2,
+/// halved over 2 [`ROUND_S`], so the stop flag is seen within seconds on any device. Capped
+/// so that the points a round completes fill at most 1 / [`RING_ROUNDS`] of the ring.
+#[derive(Debug)]
+pub(super) struct RoundSizer {
+    size: u64,
+    /// A submission's worth of dispatches ([`SUBMISSION_LANE_STEPS`]).
+    budget: u64,
+    ring: u64,
+    /// Points a dispatch completes: at first every point running its whole transient, then
+    /// the latest round's count where that is higher (early exit, short points).
+    per_dispatch: f64,
+    whole: f64,
+    last: std::time::Instant,
+}
+
+impl RoundSizer {
+    /// For dispatches of `slots` lane-step slots, a ring of `ring` slots, and a queue of
+    /// `points` points of `work` lane-steps in all when none exits early.
+    pub(super) fn new(slots: u64, ring: u32, (points, work): (u32, u64)) -> Self {
+        let whole = slots as f64 * points as f64 / work.max(1) as f64;
+        RoundSizer {
+            size: 1,
+            budget: (SUBMISSION_LANE_STEPS / slots).max(1),
+            ring: ring as u64,
+            per_dispatch: whole,
+            whole,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    /// Dispatches the next round may issue.
+    pub(super) fn size(&self) -> u64 {
+        let cap = (self.ring as f64 / (RING_ROUNDS * self.per_dispatch)).floor() as u64;
+        self.size.min(cap).max(1)
+    }
+
+    /// After reading a round of `dispatches` dispatches in which `completed` more points
+    /// became known complete.
+    pub(super) fn read(&mut self, dispatches: u64, completed: u32) {
+        let took = self.last.elapsed().as_secs_f64();
+        self.last = std::time::Instant::now();
+        if took < ROUND_S / 2.0 {
+            self.size = (self.size * 2).min(self.budget);
+        } else if took > 2.0 * ROUND_S {
+            self.size = (self.size / 2).max(1);
+        }
+        if dispatches > 0 {
+            self.per_dispatch = self.whole.max(completed as f64 / dispatches as f64);
+        }
+    }
+}
+
+/// Bytes of one ring slot: `record` hits and the final state, then with `--lyapunov` the
+/// sum of ln |v| and the periods it counts (`SLOT_EXTRA` of the stepping shader).
+pub(super) fn slot_bytes(numerics: &Numerics) -> u64 {
+    let extra = if numerics.lyapunov { LNSUM_BYTES } else { 0 };
+    (numerics.record as u64 + 1) * STATE_BYTES + extra
+}
+
+/// Lane-step slots of one dispatch of `lanes` lanes.
+pub(super) fn per_dispatch_slots(lanes: u32) -> u64 {
+    lanes as u64 * MAX_STEPS_PER_DISPATCH as u64
+}
