@@ -196,27 +196,12 @@ fn inspect_cell_flags_are_checked() {
 fn inspect_reruns_either_sweep_of_a_both_way_scan() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path().join("both");
-    common::rotorsweep_ok(&[
-        "scan",
-        "--axis",
-        "k=2.5:4.9:7",
-        "--set",
-        "omega=0.75",
-        "--set",
-        "mu=0.2",
-        "--continuation",
-        "both",
-        "--transient",
-        "200",
-        "--record",
-        "40",
-        "--engine",
-        "cpu",
-        "--quiet",
-        "--no-plots",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    common::Scan::over(&["k=2.5:4.9:7"])
+        .set(&["omega=0.75", "mu=0.2"])
+        .with("--continuation", "both")
+        .periods(200, 40)
+        .switch("--no-plots")
+        .run(&d);
     for dir in ["forward", "backward"] {
         for p in 0..7 {
             let out = tmp.path().join(format!("i-{dir}-{p}"));

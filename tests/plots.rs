@@ -7,6 +7,7 @@ use std::path::Path;
 use rotorsweep::sink::figure::Palette;
 
 mod common;
+use common::Scan;
 
 /// Run the binary; it must succeed.
 fn rotorsweep(args: &[&str]) {
@@ -41,23 +42,10 @@ fn bifurcation_diagram_renders() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("b");
     let o = out.to_str().unwrap();
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "k=0:5:40",
-        "--set",
-        "omega=0.75",
-        "--continuation",
-        "--transient",
-        "150",
-        "--record",
-        "48",
-        "--engine",
-        "cpu",
-        "--out",
-        o,
-        "--quiet",
-    ]);
+    Scan::over(&["k=0:5:40"])
+        .set(&["omega=0.75"])
+        .switch("--continuation")
+        .run(&out);
     let (w, h, hist) = decode(&out.join("bifurcation_xj.png"));
     assert_eq!((w, h), (1400, 850));
     let white = hist.get(&[255, 255, 255]).copied().unwrap_or(0);
@@ -81,23 +69,7 @@ fn bifurcation_diagram_renders() {
 fn period_map_colours_are_the_summary_classes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m");
-    let o = out.to_str().unwrap();
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "omega=0.3:3:24",
-        "--axis",
-        "k=0:5:20",
-        "--transient",
-        "150",
-        "--record",
-        "48",
-        "--engine",
-        "cpu",
-        "--out",
-        o,
-        "--quiet",
-    ]);
+    Scan::over(&["omega=0.3:3:24", "k=0:5:20"]).run(&out);
     let (w, h, hist) = decode(&out.join("period_map.png"));
     assert!(w > 400 && h > 400);
     let palette = Palette::default();
@@ -128,26 +100,9 @@ fn period_map_colours_are_the_summary_classes() {
 fn period_maps_for_each_slice_of_a_4_axis_scan_named_by_value() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m4");
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "omega=0.5:2:6",
-        "--axis",
-        "k=0:4:5",
-        "--axis",
-        "mu=0:0.4:2",
-        "--axis",
-        "u=0.05,0.1",
-        "--transient",
-        "50",
-        "--record",
-        "40",
-        "--engine",
-        "cpu",
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    Scan::over(&["omega=0.5:2:6", "k=0:4:5", "mu=0:0.4:2", "u=0.05,0.1"])
+        .periods(50, 40)
+        .run(&out);
     for (mu, u) in [("0", "0.05"), ("0.4", "0.05"), ("0", "0.1"), ("0.4", "0.1")] {
         let (w, _, _) = decode(&out.join(format!("period_map_mu={mu}_u={u}.png")));
         assert!(w > 300);
@@ -193,24 +148,9 @@ fn inspect_renders_and_writes_the_series() {
 fn lyapunov_map_and_curve_render() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("l");
-    let o = out.to_str().unwrap();
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "omega=0.6:2.2:8",
-        "--axis",
-        "k=0:5:6",
-        "--transient",
-        "150",
-        "--record",
-        "48",
-        "--lyapunov",
-        "--engine",
-        "cpu",
-        "--out",
-        o,
-        "--quiet",
-    ]);
+    Scan::over(&["omega=0.6:2.2:8", "k=0:5:6"])
+        .switch("--lyapunov")
+        .run(&out);
     let lle = rotorsweep::sink::csv::read_summary_column(&out.join("summary.csv"), "lyapunov")
         .unwrap()
         .unwrap();
@@ -231,23 +171,11 @@ fn lyapunov_map_and_curve_render() {
     );
     // A 1-axis scan with exponents draws the curve panel under the diagram.
     let b = dir.path().join("b");
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "k=0:5:12",
-        "--set",
-        "omega=0.75",
-        "--transient",
-        "100",
-        "--record",
-        "40",
-        "--lyapunov",
-        "--engine",
-        "cpu",
-        "--out",
-        b.to_str().unwrap(),
-        "--quiet",
-    ]);
+    Scan::over(&["k=0:5:12"])
+        .set(&["omega=0.75"])
+        .periods(100, 40)
+        .switch("--lyapunov")
+        .run(&b);
     let (w, h, _) = decode(&b.join("bifurcation_xj.png"));
     assert_eq!((w, h), (1400, 1060));
 }
@@ -266,22 +194,7 @@ fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m");
     let o = out.to_str().unwrap();
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "omega=0.3:3:24",
-        "--axis",
-        "k=0:5:20",
-        "--transient",
-        "150",
-        "--record",
-        "48",
-        "--engine",
-        "cpu",
-        "--out",
-        o,
-        "--quiet",
-    ]);
+    Scan::over(&["omega=0.3:3:24", "k=0:5:20"]).run(&out);
     // Every figure has its SVG.
     let svg = std::fs::read_to_string(out.join("period_map.svg")).unwrap();
     assert!(
@@ -341,22 +254,10 @@ fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
 fn plot_works_on_a_reclassify_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("b");
-    let o = out.to_str().unwrap();
-    rotorsweep(&[
-        "scan",
-        "--axis",
-        "k=0:5:20",
-        "--continuation",
-        "--transient",
-        "100",
-        "--record",
-        "40",
-        "--engine",
-        "cpu",
-        "--out",
-        o,
-        "--quiet",
-    ]);
+    Scan::over(&["k=0:5:20"])
+        .switch("--continuation")
+        .periods(100, 40)
+        .run(&out);
     let again = dir.path().join("re");
     let hits = out.join("hits.mcap");
     rotorsweep(&[

@@ -475,30 +475,13 @@ fn a_both_way_scan_resumed_keeps_its_counts_and_hysteresis_windows() {
     // disagree. The stopped scan's tiles carry their classes; the resumed scan's totals and
     // windows are made from them and equal the uninterrupted scan's.
     let dir = tempfile::tempdir().unwrap();
-    let args = |out: &Path| -> Vec<String> {
-        let mut v: Vec<String> = [
-            "scan",
-            "--axis",
-            "k=3.6:3.95:36",
-            "--set",
-            "mu=0.2",
-            "--set",
-            "omega=0.75",
-            "--continuation",
-            "both",
-            "--engine",
-            "cpu",
-            "--no-hits",
-            "--no-plots",
-            "--quiet",
-            "--out",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        v.push(out.display().to_string());
-        v
-    };
+    let scan = common::Scan::over(&["k=3.6:3.95:36"])
+        .set(&["mu=0.2", "omega=0.75"])
+        .with("--continuation", "both")
+        .periods(1000, 128)
+        .switch("--no-hits")
+        .switch("--no-plots");
+    let args = |out: &Path| scan.args(out);
     let report = |o: &Output| -> String {
         let s = String::from_utf8_lossy(&o.stdout);
         let from = s.find("classes:").expect("a classes line");

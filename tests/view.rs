@@ -12,6 +12,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 mod common;
+use common::Scan;
 
 const BROWSER_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/browser");
 
@@ -142,23 +143,9 @@ fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("m");
     let d = dir.to_str().unwrap();
-    common::rotorsweep_ok(&[
-        "scan",
-        "--axis",
-        "omega=0.3:3:24",
-        "--axis",
-        "k=0:5:20",
-        "--transient",
-        "150",
-        "--record",
-        "48",
-        "--lyapunov",
-        "--engine",
-        "cpu",
-        "--out",
-        d,
-        "--quiet",
-    ]);
+    Scan::over(&["omega=0.3:3:24", "k=0:5:20"])
+        .switch("--lyapunov")
+        .run(&dir);
     common::rotorsweep_ok(&["view", d]);
     let html = std::fs::read_to_string(dir.join("view.html")).unwrap();
     assert!(!html.contains("src=\"http") && !html.contains("href=\"http"));
@@ -254,25 +241,12 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("b");
     let d = dir.to_str().unwrap();
-    common::rotorsweep_ok(&[
-        "scan",
-        "--axis",
-        "k=0:5:30",
-        "--set",
-        "omega=0.75",
-        "--continuation",
-        "--transient",
-        "150",
-        "--record",
-        "20",
-        "--max-period",
-        "8",
-        "--engine",
-        "cpu",
-        "--out",
-        d,
-        "--quiet",
-    ]);
+    Scan::over(&["k=0:5:30"])
+        .set(&["omega=0.75"])
+        .switch("--continuation")
+        .periods(150, 20)
+        .with("--max-period", "8")
+        .run(&dir);
     common::rotorsweep_ok(&["view", d]);
     let rows = summary(&dir);
     let plan = serde_json::json!({ "hover": [[3, 0], [17, 0]], "click": [17, 0], "zoom": [10, 0] });
@@ -370,26 +344,11 @@ fn hostile_names_inject_nothing_in_a_real_browser() {
         .path()
         .join("v<!--<script>window.PWNED=1<img src=x onerror=window.PWNED=2>'$(touch PWNED)");
     let d = dir.to_str().unwrap();
-    common::rotorsweep_ok(&[
-        "scan",
-        "--axis",
-        "k=0,1,3",
-        "--axis",
-        "mu=0.1:0.3:3",
-        "--set",
-        "omega=0.9",
-        "--transient",
-        "20",
-        "--record",
-        "8",
-        "--max-period",
-        "4",
-        "--engine",
-        "cpu",
-        "--quiet",
-        "--out",
-        d,
-    ]);
+    Scan::over(&["k=0,1,3", "mu=0.1:0.3:3"])
+        .set(&["omega=0.9"])
+        .periods(20, 8)
+        .with("--max-period", "4")
+        .run(&dir);
     let man = dir.join("manifest.json");
     let mut m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&man).unwrap()).unwrap();

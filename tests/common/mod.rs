@@ -154,3 +154,82 @@ pub fn grid_plan(axes: [&str; 2], (transient, record, max_period): (u32, u32, u3
     plan.numerics.max_period = max_period;
     plan
 }
+
+/// A `scan` command line: the axes, sets and flags a test varies over the tests' usual small
+/// numerics (`--transient 150 --record 48 --engine cpu --quiet`, each replaced where the
+/// test gives its own), so a test states only what its scan is about.
+#[derive(Debug, Clone)]
+pub struct Scan {
+    flags: Vec<(String, Option<String>)>,
+}
+
+impl Scan {
+    /// A scan over these axes (`NAME=START:STOP:COUNT`).
+    pub fn over(axes: &[&str]) -> Scan {
+        let mut s = Scan { flags: Vec::new() };
+        for a in axes {
+            s = s.add("--axis", a);
+        }
+        s
+    }
+
+    /// With `--set` for each `NAME=VALUE`.
+    pub fn set(mut self, sets: &[&str]) -> Scan {
+        for v in sets {
+            self = self.add("--set", v);
+        }
+        self
+    }
+
+    /// With `flag value` (replacing a default of the same flag; `--axis` and `--set` add).
+    pub fn with(mut self, flag: &str, value: &str) -> Scan {
+        if !matches!(flag, "--axis" | "--set") {
+            self.flags.retain(|(f, _)| f != flag);
+        }
+        self.add(flag, value)
+    }
+
+    /// With a switch (`--continuation`, `--lyapunov`, ...).
+    pub fn switch(mut self, flag: &str) -> Scan {
+        self.flags.push((flag.to_string(), None));
+        self
+    }
+
+    /// `--transient` and `--record`.
+    pub fn periods(self, transient: u32, record: u32) -> Scan {
+        self.with("--transient", &transient.to_string())
+            .with("--record", &record.to_string())
+    }
+
+    fn add(mut self, flag: &str, value: &str) -> Scan {
+        self.flags.push((flag.to_string(), Some(value.to_string())));
+        self
+    }
+
+    /// The command line writing into `out`.
+    pub fn args(&self, out: &std::path::Path) -> Vec<String> {
+        let mut v = vec!["scan".to_string()];
+        let given = |f: &str| self.flags.iter().any(|(g, _)| g == f);
+        for (flag, value) in [
+            ("--transient", "150"),
+            ("--record", "48"),
+            ("--engine", "cpu"),
+        ] {
+            if !given(flag) {
+                v.extend([flag.to_string(), value.to_string()]);
+            }
+        }
+        for (flag, value) in &self.flags {
+            v.push(flag.clone());
+            v.extend(value.clone());
+        }
+        v.extend(["--quiet".into(), "--out".into(), out.display().to_string()]);
+        v
+    }
+
+    /// Run it into `out`; it must succeed.
+    pub fn run(&self, out: &std::path::Path) -> std::process::Output {
+        let args = self.args(out);
+        rotorsweep_ok(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    }
+}
