@@ -64,7 +64,6 @@ fn members<'a>(runs: &'a [PointRun], classes: &'a [Class]) -> Vec<Member<'a>> {
         .collect()
 }
 
-#[test]
 fn the_bistable_duffing_oscillator_has_one_attractor_per_well() {
     let numerics = Numerics::default();
     let box_ = Starts {
@@ -125,7 +124,6 @@ fn identified(plan: &Plan, runs: &[PointRun], order: impl Fn(usize) -> usize) ->
     identify(&permuted, &plan.numerics)
 }
 
-#[test]
 fn rotor_attractors_do_not_depend_on_start_order() {
     // K = 3.6: four coexisting P4 cycles (the rotor's symmetric family).
     let plan = rotor_plan(3.6, 24);
@@ -187,7 +185,6 @@ fn cpu_scan(out: &Path, args: &[&str]) -> std::process::Output {
     rotorsweep_ok(&a)
 }
 
-#[test]
 fn basin_map_cells_rerun_alone_reach_the_same_attractor() {
     let tmp = tempfile::tempdir().unwrap();
     let map = tmp.path().join("map");
@@ -224,7 +221,6 @@ fn basin_map_cells_rerun_alone_reach_the_same_attractor() {
     }
 }
 
-#[test]
 fn gpu_and_cpu_find_the_same_periodic_attractors() {
     let Some(mut guard) = common::gpu("gpu_and_cpu_find_the_same_periodic_attractors") else {
         return;
@@ -257,7 +253,6 @@ fn gpu_and_cpu_find_the_same_periodic_attractors() {
     }
 }
 
-#[test]
 fn forward_and_backward_sweeps_disagree_where_stdout_says() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("both");
@@ -312,7 +307,6 @@ fn tables(d: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
-#[test]
 fn a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
     let p = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
@@ -407,4 +401,40 @@ fn a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(!Path::new(&p("never")).exists());
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "the_bistable_duffing_oscillator_has_one_attractor_per_well",
+            needs: Need::Nothing,
+            run: the_bistable_duffing_oscillator_has_one_attractor_per_well,
+        },
+        Test {
+            name: "rotor_attractors_do_not_depend_on_start_order",
+            needs: Need::Nothing,
+            run: rotor_attractors_do_not_depend_on_start_order,
+        },
+        Test {
+            name: "basin_map_cells_rerun_alone_reach_the_same_attractor",
+            needs: Need::Nothing,
+            run: basin_map_cells_rerun_alone_reach_the_same_attractor,
+        },
+        Test {
+            name: "gpu_and_cpu_find_the_same_periodic_attractors",
+            needs: Need::Gpu,
+            run: gpu_and_cpu_find_the_same_periodic_attractors,
+        },
+        Test {
+            name: "forward_and_backward_sweeps_disagree_where_stdout_says",
+            needs: Need::Nothing,
+            run: forward_and_backward_sweeps_disagree_where_stdout_says,
+        },
+        Test {
+            name: "a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte",
+            needs: Need::Nothing,
+            run: a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte,
+        },
+    ])
 }

@@ -1,6 +1,6 @@
 //! The GPU engine against its CPU f32 twin and against the f64 rk45 reference, on the real
-//! adapter (lavapipe in CI). Without an adapter each test says SKIPPED loudly; with
-//! `ROTORSWEEP_REQUIRE_GPU=1` that is a failure.
+//! adapter (lavapipe in CI). Without an adapter the tests are reported ignored, with the
+//! reason (`common::harness`); with `ROTORSWEEP_REQUIRE_GPU=1` that is a failure.
 
 mod common;
 
@@ -26,7 +26,6 @@ const REF_TOL: f64 = 1e-4;
 /// Least period-class agreement of GPU and rk45 on a map.
 const MIN_AGREEMENT: f64 = 0.98;
 
-#[test]
 fn gpu_matches_cpu_f32_twin_over_50_periods() {
     let Some(mut g) = common::gpu("gpu_matches_cpu_f32_twin_over_50_periods") else {
         return;
@@ -72,7 +71,6 @@ fn gpu_matches_cpu_f32_twin_over_50_periods() {
     }
 }
 
-#[test]
 fn no_silent_loop_cap_over_many_dispatches() {
     // Omega = 0.05: N = 6284 steps per period; 12 periods are 75408 steps per lane, more than
     // the 65535 loop iterations after which Mesa's software drivers silently stop a shader.
@@ -108,7 +106,6 @@ fn no_silent_loop_cap_over_many_dispatches() {
     }
 }
 
-#[test]
 fn early_exit_settles_where_the_cpu_twin_does() {
     // A patch of the seed's Omega x K map with periodic and non-synchronous points.
     let Some(mut g) = common::gpu("early_exit_settles_where_the_cpu_twin_does") else {
@@ -195,7 +192,6 @@ fn diverging_plan(transient: u32, record: u32) -> Plan {
     plan
 }
 
-#[test]
 fn diverged_lanes_do_not_disturb_others() {
     let Some(mut g) = common::gpu("diverged_lanes_do_not_disturb_others") else {
         return;
@@ -238,7 +234,6 @@ fn runs_unchanged_by_a_wrapping_ring(gpu: &mut GpuEngine, plan: &Plan) -> Vec<Po
     whole
 }
 
-#[test]
 fn a_ring_that_wraps_gives_the_same_runs() {
     // Points wait for their ring slot and slots are reused many times over when the ring
     // holds one slot per lane in flight: the runs must be those of a ring that holds every
@@ -259,7 +254,6 @@ fn a_ring_that_wraps_gives_the_same_runs() {
     );
 }
 
-#[test]
 fn a_ring_smaller_than_the_queue_keeps_the_lanes_busy() {
     // 8192 short points of one N on a ring of 16 slots per lane in flight: each lane runs
     // dozens of points, so slots are reused round after round. Rounds must stay short
@@ -297,7 +291,6 @@ fn a_ring_smaller_than_the_queue_keeps_the_lanes_busy() {
     );
 }
 
-#[test]
 fn lyapunov_runs_survive_a_wrapping_ring() {
     // The tangent queue's slots end in each point's sum of ln |v|: with one slot per lane in
     // flight, points wait and slots are reused, and every exponent must still come back
@@ -321,7 +314,6 @@ fn lyapunov_runs_survive_a_wrapping_ring() {
     assert!(exponents.len() as u64 >= n * 9 / 10 && spread > 1e-3);
 }
 
-#[test]
 fn gpu_agrees_with_rk45_on_a_32x32_map() {
     // The acceptance map: Omega 0.3..3 x K 0..5, mu = 0.2, fresh starts.
     let Some(mut g) = common::gpu("gpu_agrees_with_rk45_on_a_32x32_map") else {
@@ -373,7 +365,6 @@ fn gpu_agrees_with_rk45_on_a_32x32_map() {
     );
 }
 
-#[test]
 fn continuation_on_gpu_matches_cpu() {
     // A coarse version of the seed's K sweep (Omega 0.75, mu 0.2) by continuation, and two
     // chains at once (mu = 0.1, 0.2) so lanes are chains.
@@ -443,7 +434,6 @@ fn run_position_by_position(
     out.into_iter().map(Option::unwrap).collect()
 }
 
-#[test]
 fn chains_as_lanes_carry_their_state_as_the_host_would() {
     // Each continuation chain is one lane's, its state carried on the device. It must give
     // the bits of the same chains run one position per tile, their starts carried by the
@@ -560,7 +550,6 @@ fn drhs_cases() -> Vec<DrhsCase> {
     out
 }
 
-#[test]
 fn drhs_matches_the_dual_rhs_of_model_rs() {
     use rotorsweep::engine::gpu::{Lane, TANGENT_SHADER_SOURCE};
     use rotorsweep::integrate::tangent::Dual;
@@ -717,7 +706,6 @@ fn tiles_overlapped(
     (handed, gpu.dispatch_stats().unwrap().dispatches)
 }
 
-#[test]
 fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
     // Four tiles of four Omega rows each (Omega the slow axis), N falling from tile to
     // tile: one at a time, each tile ends with a tail of its longest points on a few lanes;
@@ -785,7 +773,6 @@ fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
     assert_eq!(got, [0]);
 }
 
-#[test]
 fn both_loop_shapes_give_the_same_runs() {
     // The flat loop (hardware adapters) and the period loop (software ones) run the same
     // steps in the same order per lane, so every run must be the same bits: points of N
@@ -843,4 +830,75 @@ fn both_loop_shapes_give_the_same_runs() {
     }
     let adapter_shape = LoopShape::for_adapter(gpu.adapter().is_software()).unwrap();
     gpu.set_shape(adapter_shape);
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "gpu_matches_cpu_f32_twin_over_50_periods",
+            needs: Need::Gpu,
+            run: gpu_matches_cpu_f32_twin_over_50_periods,
+        },
+        Test {
+            name: "no_silent_loop_cap_over_many_dispatches",
+            needs: Need::Gpu,
+            run: no_silent_loop_cap_over_many_dispatches,
+        },
+        Test {
+            name: "early_exit_settles_where_the_cpu_twin_does",
+            needs: Need::Gpu,
+            run: early_exit_settles_where_the_cpu_twin_does,
+        },
+        Test {
+            name: "diverged_lanes_do_not_disturb_others",
+            needs: Need::Gpu,
+            run: diverged_lanes_do_not_disturb_others,
+        },
+        Test {
+            name: "a_ring_that_wraps_gives_the_same_runs",
+            needs: Need::Gpu,
+            run: a_ring_that_wraps_gives_the_same_runs,
+        },
+        Test {
+            name: "a_ring_smaller_than_the_queue_keeps_the_lanes_busy",
+            needs: Need::Gpu,
+            run: a_ring_smaller_than_the_queue_keeps_the_lanes_busy,
+        },
+        Test {
+            name: "lyapunov_runs_survive_a_wrapping_ring",
+            needs: Need::Gpu,
+            run: lyapunov_runs_survive_a_wrapping_ring,
+        },
+        Test {
+            name: "gpu_agrees_with_rk45_on_a_32x32_map",
+            needs: Need::Gpu,
+            run: gpu_agrees_with_rk45_on_a_32x32_map,
+        },
+        Test {
+            name: "continuation_on_gpu_matches_cpu",
+            needs: Need::Gpu,
+            run: continuation_on_gpu_matches_cpu,
+        },
+        Test {
+            name: "chains_as_lanes_carry_their_state_as_the_host_would",
+            needs: Need::Gpu,
+            run: chains_as_lanes_carry_their_state_as_the_host_would,
+        },
+        Test {
+            name: "drhs_matches_the_dual_rhs_of_model_rs",
+            needs: Need::Gpu,
+            run: drhs_matches_the_dual_rhs_of_model_rs,
+        },
+        Test {
+            name: "overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches",
+            needs: Need::Gpu,
+            run: overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches,
+        },
+        Test {
+            name: "both_loop_shapes_give_the_same_runs",
+            needs: Need::Gpu,
+            run: both_loop_shapes_give_the_same_runs,
+        },
+    ])
 }

@@ -79,7 +79,6 @@ fn interrupt_and_resume(engine: &str) {
     eprintln!("{engine}: SIGINT inside a tile stopped the scan in {took:?}");
 }
 
-#[test]
 fn sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte() {
     // The shared device is not used here, but its check says whether an adapter exists.
     if common::gpu("sigint_inside_a_gpu_tile").is_none() {
@@ -88,12 +87,10 @@ fn sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte() {
     interrupt_and_resume("gpu");
 }
 
-#[test]
 fn sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte() {
     interrupt_and_resume("cpu");
 }
 
-#[test]
 fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("k");
@@ -123,7 +120,6 @@ fn auto_runs_a_continuation_sweep_on_the_cpu_and_says_why() {
     assert_eq!(why, 1, "{err}");
 }
 
-#[test]
 fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
     // Below AUTO_MIN_LANES_HARDWARE chains `auto` runs cpu-f32 whatever adapters exist, so
     // it must not pay for looking: the lookup loads every Vulkan driver (80-100 ms here,
@@ -139,13 +135,11 @@ fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
     let loaded = |err: &str| err.contains("Vulkan Loader");
-    if !loaded(&debug(&["adapters"])) {
-        if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
-            panic!("ROTORSWEEP_REQUIRE_GPU=1 but no Vulkan loader logs a lookup");
-        }
-        eprintln!("\n==== SKIPPED auto_decides_a_small_plan_without_loading_the_gpu_drivers: no Vulkan loader ====\n");
-        return;
-    }
+    // The control: the harness runs this test only where the loader logs a lookup.
+    assert!(
+        loaded(&debug(&["adapters"])),
+        "no Vulkan loader logs a lookup"
+    );
     let tmp = tempfile::tempdir().unwrap();
     let out = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
     let small = out("small");
@@ -179,7 +173,6 @@ fn auto_decides_a_small_plan_without_loading_the_gpu_drivers() {
     assert!(loaded(&debug(&with)), "--adapter was not looked up");
 }
 
-#[test]
 fn overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume() {
     // 256 points in 8 tiles of 32, each two Omega rows (Omega the slow axis), so N falls
     // from tile to tile: the GPU runs four tiles as one queue and writes each as it
@@ -245,7 +238,6 @@ fn overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume() {
 /// that would take hours (`cpu` and `cpu-f32` lane groups, `cpu-scalar`, `rk45`, and the
 /// tangent path of `--lyapunov`) stop within 5 s of SIGINT, with exit 130 and a notice
 /// printed at once.
-#[test]
 fn sigint_stops_every_cpu_engine_within_seconds_even_mid_point() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     for (engine, extra) in [
@@ -306,7 +298,6 @@ fn sigint_stops_every_cpu_engine_within_seconds_even_mid_point() {
 /// one-file output, or a directory output's completion record (`reduce.json`,
 /// `reclassify.json`, a finished `manifest.json`), is there only with everything the
 /// uninterrupted run wrote (a signal after the last rename, before the exit, is such a case).
-#[test]
 fn a_stopped_reader_leaves_nothing_that_looks_complete() {
     let _one = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let tmp = tempfile::tempdir().unwrap();
@@ -465,4 +456,45 @@ fn check_stopped(out: &Path, whole: &Path, marker: Option<&str>, what: &str) {
         };
         assert_eq!(data(out), data(whole), "{what}: {m} says complete");
     }
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte",
+            needs: Need::Gpu,
+            run: sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
+        },
+        Test {
+            name: "sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte",
+            needs: Need::Nothing,
+            run: sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
+        },
+        Test {
+            name: "auto_runs_a_continuation_sweep_on_the_cpu_and_says_why",
+            needs: Need::Nothing,
+            run: auto_runs_a_continuation_sweep_on_the_cpu_and_says_why,
+        },
+        Test {
+            name: "auto_decides_a_small_plan_without_loading_the_gpu_drivers",
+            needs: Need::VulkanLoader,
+            run: auto_decides_a_small_plan_without_loading_the_gpu_drivers,
+        },
+        Test {
+            name: "overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume",
+            needs: Need::Gpu,
+            run: overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume,
+        },
+        Test {
+            name: "sigint_stops_every_cpu_engine_within_seconds_even_mid_point",
+            needs: Need::Nothing,
+            run: sigint_stops_every_cpu_engine_within_seconds_even_mid_point,
+        },
+        Test {
+            name: "a_stopped_reader_leaves_nothing_that_looks_complete",
+            needs: Need::Nothing,
+            run: a_stopped_reader_leaves_nothing_that_looks_complete,
+        },
+    ])
 }

@@ -3,8 +3,8 @@
 //! uninterrupted scan's outputs, or one that is already complete and says so. Never one
 //! whose advice is to start again.
 //!
-//! Without strace this says SKIPPED loudly; `ROTORSWEEP_REQUIRE_STRACE=1` (CI) makes that a
-//! failure.
+//! Without strace the test is reported ignored, with the reason (`common::harness`);
+//! `ROTORSWEEP_REQUIRE_STRACE=1` (CI) makes that a failure.
 
 use std::path::Path;
 use std::process::Command;
@@ -41,25 +41,7 @@ fn scan(out: &Path) -> Vec<String> {
     v
 }
 
-fn have_strace() -> bool {
-    let ok = Command::new("strace")
-        .arg("-V")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        if std::env::var("ROTORSWEEP_REQUIRE_STRACE").as_deref() == Ok("1") {
-            panic!("ROTORSWEEP_REQUIRE_STRACE=1 but strace is not installed");
-        }
-        eprintln!("\n==== SKIPPED killpoints: no strace (apt-get install strace) ====\n");
-    }
-    ok
-}
-
-#[test]
 fn a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs() {
-    if !have_strace() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let reference = dir.path().join("reference");
     let args = scan(&reference);
@@ -120,4 +102,13 @@ fn a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs() {
     }
     assert!(kills >= 20, "only {kills} kill points were tried");
     eprintln!("killpoints: {kills} kills, every one resumed to the reference outputs");
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![Test {
+        name: "a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs",
+        needs: Need::Strace,
+        run: a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs,
+    }])
 }

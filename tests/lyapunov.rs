@@ -26,7 +26,6 @@ fn plan() -> Plan {
     p
 }
 
-#[test]
 fn periodic_points_are_negative_and_the_chaotic_band_positive() {
     let p = plan();
     let runs = CpuEngine::<f64>::new().run(&p, 0..p.n_points()).unwrap();
@@ -56,7 +55,6 @@ fn periodic_points_are_negative_and_the_chaotic_band_positive() {
     );
 }
 
-#[test]
 fn tangent_run_keeps_the_plain_hits_bit_for_bit() {
     let mut p = plan();
     p.axes = vec!["k=1:2:3".parse().unwrap()];
@@ -71,7 +69,6 @@ fn tangent_run_keeps_the_plain_hits_bit_for_bit() {
     }
 }
 
-#[test]
 fn cpu_and_rk45_exponents_agree() {
     let mut p = Plan::new(vec!["k=0.5:4.5:5".parse().unwrap()]);
     p.params.omega = 0.75;
@@ -98,7 +95,6 @@ fn cpu_and_rk45_exponents_agree() {
     }
 }
 
-#[test]
 fn summary_has_lyapunov_and_class_columns() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("l");
@@ -136,7 +132,6 @@ fn summary_has_lyapunov_and_class_columns() {
     }
 }
 
-#[test]
 fn gpu_and_cpu_exponents_agree() {
     // f32 tangent kernel against the f64 dual-number CPU path: periodic points within
     // PERIODIC_TOL (measured: 2e-7 at P1, 3e-5 at P8), non-synchronous ones on the same side
@@ -205,7 +200,6 @@ fn exponents_agree(p: &Plan, a: &[PointRun], b: &[PointRun]) -> (u32, u32) {
     (compared, sided)
 }
 
-#[test]
 fn inspect_reports_the_exponent() {
     let dir = tempfile::tempdir().unwrap();
     let o = std::process::Command::new(common::BIN)
@@ -232,4 +226,40 @@ fn inspect_reports_the_exponent() {
         .expect("an exponent line");
     let l: f64 = line.split_whitespace().nth(1).unwrap().parse().unwrap();
     assert!(l < 0.0 && line.contains("(periodic)"), "{line}");
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "periodic_points_are_negative_and_the_chaotic_band_positive",
+            needs: Need::Nothing,
+            run: periodic_points_are_negative_and_the_chaotic_band_positive,
+        },
+        Test {
+            name: "tangent_run_keeps_the_plain_hits_bit_for_bit",
+            needs: Need::Nothing,
+            run: tangent_run_keeps_the_plain_hits_bit_for_bit,
+        },
+        Test {
+            name: "cpu_and_rk45_exponents_agree",
+            needs: Need::Nothing,
+            run: cpu_and_rk45_exponents_agree,
+        },
+        Test {
+            name: "summary_has_lyapunov_and_class_columns",
+            needs: Need::Nothing,
+            run: summary_has_lyapunov_and_class_columns,
+        },
+        Test {
+            name: "gpu_and_cpu_exponents_agree",
+            needs: Need::Gpu,
+            run: gpu_and_cpu_exponents_agree,
+        },
+        Test {
+            name: "inspect_reports_the_exponent",
+            needs: Need::Nothing,
+            run: inspect_reports_the_exponent,
+        },
+    ])
 }

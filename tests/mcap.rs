@@ -85,13 +85,11 @@ fn round_trip(engine: &mut dyn Engine, c: Compression) {
     );
 }
 
-#[test]
 fn round_trip_f64_zstd_and_f32_lz4() {
     round_trip(&mut CpuEngine::<f64>::new(), Compression::Zstd);
     round_trip(&mut CpuEngine::<f32>::new(), Compression::Lz4);
 }
 
-#[test]
 fn round_trip_gpu_uncompressed() {
     let Some(mut g) = common::gpu("round_trip_gpu_uncompressed") else {
         return;
@@ -101,7 +99,6 @@ fn round_trip_gpu_uncompressed() {
 
 use common::rotorsweep;
 
-#[test]
 fn overhead_is_small_and_info_reports_it() {
     // No diverged points here: their `missing` entries are the only per-point overhead.
     let mut plan = plan();
@@ -128,7 +125,6 @@ fn overhead_is_small_and_info_reports_it() {
     assert!(s.contains("rotorsweep/msg/HitBatch32"), "{s}");
 }
 
-#[test]
 fn corruption_and_truncation_are_detected_and_recovered() {
     let plan = plan();
     let dir = tempfile::tempdir().unwrap();
@@ -220,7 +216,6 @@ fn corruption_and_truncation_are_detected_and_recovered() {
     assert!(rc.join("summary.incomplete.csv").exists() && !rc.join("summary.csv").exists());
 }
 
-#[test]
 fn reclassify_reproduces_summary_and_honours_new_tolerance() {
     let plan = plan();
     let dir = tempfile::tempdir().unwrap();
@@ -263,13 +258,8 @@ fn reclassify_reproduces_summary_and_honours_new_tolerance() {
     assert!(changed > 0, "a 500x looser tolerance changed nothing");
 }
 
-#[test]
 fn python_loader_reads_the_file() {
     // docs/python/load_hits.py, as documented, against a file written here.
-    let (modules, pip) = ("mcap, mcap_ros2, numpy", "mcap mcap-ros2-support numpy");
-    if !common::python_has("python_loader_reads_the_file", modules, pip) {
-        return;
-    }
     for precision_f32 in [false, true] {
         let dir = tempfile::tempdir().unwrap();
         let plan = plan();
@@ -304,4 +294,40 @@ fn python_loader_reads_the_file() {
         );
         assert!(String::from_utf8_lossy(&o.stdout).starts_with("ok: "));
     }
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "round_trip_f64_zstd_and_f32_lz4",
+            needs: Need::Nothing,
+            run: round_trip_f64_zstd_and_f32_lz4,
+        },
+        Test {
+            name: "round_trip_gpu_uncompressed",
+            needs: Need::Gpu,
+            run: round_trip_gpu_uncompressed,
+        },
+        Test {
+            name: "overhead_is_small_and_info_reports_it",
+            needs: Need::Nothing,
+            run: overhead_is_small_and_info_reports_it,
+        },
+        Test {
+            name: "corruption_and_truncation_are_detected_and_recovered",
+            needs: Need::Nothing,
+            run: corruption_and_truncation_are_detected_and_recovered,
+        },
+        Test {
+            name: "reclassify_reproduces_summary_and_honours_new_tolerance",
+            needs: Need::Nothing,
+            run: reclassify_reproduces_summary_and_honours_new_tolerance,
+        },
+        Test {
+            name: "python_loader_reads_the_file",
+            needs: Need::Python("mcap, mcap_ros2, numpy", "mcap mcap-ros2-support numpy"),
+            run: python_loader_reads_the_file,
+        },
+    ])
 }

@@ -1,20 +1,15 @@
 //! The README's Python recipes against a real scan: pandas and pyarrow read
 //! `summary.parquet`, polars too, and xarray opens `export`'s Zarr store (and the NetCDF file
 //! in a build with `--features netcdf`); `docs/python/check_outputs.py` checks every value
-//! against `summary.csv`. Without the modules the test says SKIPPED (CI requires them).
+//! against `summary.csv`. Without the modules the test is reported ignored, with the
+//! reason (`common::harness`; CI requires them).
 
 use std::process::Command;
 
 mod common;
 use common::rotorsweep_ok;
 
-#[test]
 fn pandas_polars_and_xarray_read_the_outputs() {
-    let modules = "pandas, pyarrow, polars, xarray, zarr, mcap";
-    let pip = "pandas pyarrow polars xarray zarr mcap";
-    if !common::python_has("pandas_polars_and_xarray_read_the_outputs", modules, pip) {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("scan");
     let o = out.to_str().unwrap();
@@ -51,4 +46,16 @@ fn pandas_polars_and_xarray_read_the_outputs() {
     assert!(text.starts_with("ok: 108 rows"), "{text}");
     assert_eq!(text.contains("netcdf"), cfg!(feature = "netcdf"), "{text}");
     assert!(text.contains("hits.parquet"), "{text}");
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![Test {
+        name: "pandas_polars_and_xarray_read_the_outputs",
+        needs: Need::Python(
+            "pandas, pyarrow, polars, xarray, zarr, mcap",
+            "pandas pyarrow polars xarray zarr mcap",
+        ),
+        run: pandas_polars_and_xarray_read_the_outputs,
+    }])
 }

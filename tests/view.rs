@@ -5,8 +5,8 @@
 //! kept under `target/tmp/view-screens/` (test artefacts).
 //!
 //! Needs node, `npm ci` in tests/browser and /usr/bin/chromium (or `CHROMIUM`); without
-//! them the test says SKIPPED loudly, and `ROTORSWEEP_REQUIRE_BROWSER=1` (CI) makes that a
-//! failure.
+//! them the tests are reported ignored, with the reason (`common::harness`), and
+//! `ROTORSWEEP_REQUIRE_BROWSER=1` (CI) makes that a failure.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,31 +16,9 @@ use common::Scan;
 
 const BROWSER_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/browser");
 
-/// The browser and the driver, or `None` after a loud skip notice.
-fn browser(test: &str) -> Option<PathBuf> {
-    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
-    let node = std::process::Command::new("node").arg("--version").output();
-    let missing = if !Path::new(&chromium).exists() {
-        Some(format!(
-            "no browser at {chromium} (apt-get install chromium)"
-        ))
-    } else if !node.is_ok_and(|o| o.status.success()) {
-        Some("no node".to_string())
-    } else if !Path::new(BROWSER_DIR)
-        .join("node_modules/puppeteer-core")
-        .exists()
-    {
-        Some("no puppeteer-core (npm ci in tests/browser)".to_string())
-    } else {
-        None
-    };
-    if let Some(why) = missing {
-        if std::env::var("ROTORSWEEP_REQUIRE_BROWSER").as_deref() == Ok("1") {
-            panic!("{test}: ROTORSWEEP_REQUIRE_BROWSER=1 but {why}");
-        }
-        eprintln!("\n==== SKIPPED {test}: {why} ====\n");
-        return None;
-    }
+/// The page driver; the harness runs these tests only where chromium, node and
+/// puppeteer-core are there ([`common::harness::Need::Browser`]).
+fn browser(_test: &str) -> Option<PathBuf> {
     Some(Path::new(BROWSER_DIR).join("view_check.mjs"))
 }
 
@@ -135,7 +113,6 @@ fn run_printed(command: &str, out: &Path) {
     common::rotorsweep_ok(&refs);
 }
 
-#[test]
 fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
     let Some(driver) = browser("view_of_a_map_reads_like_its_files_in_a_real_browser") else {
         return;
@@ -232,7 +209,6 @@ fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
     }
 }
 
-#[test]
 fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     let test = "view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser";
     let Some(driver) = browser(test) else {
@@ -270,7 +246,6 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
 /// The committed 256 x 256 map of `results/map-omega-k` (scanned with --no-hits): its page
 /// opens, every hovered cell reads as summary.csv says, the click panel says there are no
 /// hits, and the zoomed command covers the zoomed cell.
-#[test]
 fn view_of_the_results_map_omega_k_in_a_real_browser() {
     let test = "view_of_the_results_map_omega_k_in_a_real_browser";
     let Some(driver) = browser(test) else {
@@ -334,7 +309,6 @@ fn view_of_the_results_map_omega_k_in_a_real_browser() {
 /// without file records, as older versions wrote), a listed axis, and an output directory
 /// typed into the page. No element is injected, no script runs, and the printed rescan
 /// command, read back by bash, runs nothing and names the listed values as a list.
-#[test]
 fn hostile_names_inject_nothing_in_a_real_browser() {
     let Some(driver) = browser("hostile_names_inject_nothing_in_a_real_browser") else {
         return;
@@ -411,7 +385,6 @@ fn hostile_names_inject_nothing_in_a_real_browser() {
     );
 }
 
-#[test]
 fn partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser() {
     let Some(driver) = browser("partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser")
     else {
@@ -461,4 +434,35 @@ fn partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser() {
             }
         }
     }
+}
+
+fn main() -> std::process::ExitCode {
+    use common::harness::{Need, Test};
+    common::harness::main(vec![
+        Test {
+            name: "view_of_a_map_reads_like_its_files_in_a_real_browser",
+            needs: Need::Browser,
+            run: view_of_a_map_reads_like_its_files_in_a_real_browser,
+        },
+        Test {
+            name: "view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser",
+            needs: Need::Browser,
+            run: view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser,
+        },
+        Test {
+            name: "view_of_the_results_map_omega_k_in_a_real_browser",
+            needs: Need::Browser,
+            run: view_of_the_results_map_omega_k_in_a_real_browser,
+        },
+        Test {
+            name: "hostile_names_inject_nothing_in_a_real_browser",
+            needs: Need::Browser,
+            run: hostile_names_inject_nothing_in_a_real_browser,
+        },
+        Test {
+            name: "partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser",
+            needs: Need::Browser,
+            run: partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser,
+        },
+    ])
 }

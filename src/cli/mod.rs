@@ -1,5 +1,6 @@
-//! The command line's types: the subcommands and their flags (clap), and the settings shared
-//! with the `--config` file ([`settings`]). Nothing here runs anything: `src/commands/` turns
+//! The command line's types: the subcommands and their flags (clap), the settings shared
+//! with the `--config` file and the flag groups commands share ([`settings`]), and the file
+//! itself ([`config`]). Nothing here runs anything: `src/commands/` turns
 //! these into calls of the library.
 
 use std::path::PathBuf;

@@ -6,40 +6,41 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::plan::Plan;
 
-/// One GPU engine for the whole test binary, behind a lock: lavapipe shares the two cores
-/// with the test threads, and one device keeps its buffers warm across tests.
-static GPU: OnceLock<Mutex<Option<GpuEngine>>> = OnceLock::new();
+pub mod harness;
 
-/// The shared GPU engine, or `None` with a loud skip notice when no adapter exists. With
-/// `ROTORSWEEP_REQUIRE_GPU=1` (CI sets it) a missing adapter is a test failure instead.
-pub fn gpu(test: &str) -> Option<MutexGuard<'static, Option<GpuEngine>>> {
-    let cell = GPU.get_or_init(|| {
+/// One GPU engine for the whole test binary, behind a lock: lavapipe shares the two cores
+/// with the test threads, and one device keeps its buffers warm across tests. Beside it,
+/// why none opened.
+type SharedGpu = (Mutex<Option<GpuEngine>>, Option<String>);
+static GPU: OnceLock<SharedGpu> = OnceLock::new();
+
+fn gpu_cell() -> &'static SharedGpu {
+    GPU.get_or_init(|| {
         quiet_mesa();
-        Mutex::new(match GpuEngine::open(None) {
+        match GpuEngine::open(None) {
             Ok(e) => {
                 eprintln!("GPU tests use adapter {}", e.adapter().label());
-                Some(e)
+                (Mutex::new(Some(e)), None)
             }
-            Err(err) => {
-                if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
-                    panic!("ROTORSWEEP_REQUIRE_GPU=1 but no GPU adapter: {err}");
-                }
-                None
-            }
-        })
-    });
-    let guard = cell.lock().unwrap_or_else(|e| e.into_inner());
-    if guard.is_none() {
-        if std::env::var("ROTORSWEEP_REQUIRE_GPU").as_deref() == Ok("1") {
-            panic!("{test}: ROTORSWEEP_REQUIRE_GPU=1 but no GPU adapter");
+            Err(e) => (Mutex::new(None), Some(e.to_string())),
         }
-        eprintln!(
-            "\n==== SKIPPED {test}: no GPU adapter (install mesa-vulkan-drivers for the \
-             software one; set ROTORSWEEP_REQUIRE_GPU=1 to make this a failure) ====\n"
-        );
-        return None;
+    })
+}
+
+/// Why no GPU adapter opened, or `None` when one did ([`harness::Need::Gpu`]).
+pub fn gpu_missing() -> Option<String> {
+    gpu_cell().1.clone()
+}
+
+/// The shared GPU engine. The tests that call it run under [`harness`] with
+/// [`harness::Need::Gpu`], which ignores them (or, with `ROTORSWEEP_REQUIRE_GPU=1`, fails
+/// them) where no adapter exists, so here a missing adapter is a failure.
+pub fn gpu(test: &str) -> Option<MutexGuard<'static, Option<GpuEngine>>> {
+    let (engine, missing) = gpu_cell();
+    if let Some(e) = missing {
+        panic!("{test}: no GPU adapter ({e})");
     }
-    Some(guard)
+    Some(engine.lock().unwrap_or_else(|e| e.into_inner()))
 }
 
 /// Mesa complains on stderr without `XDG_RUNTIME_DIR`; the binary gives itself a private one
@@ -126,23 +127,6 @@ pub fn stored_hits(path: &std::path::Path) -> std::collections::BTreeMap<(u64, u
     );
     assert!(fs.error.is_none(), "{}: {:?}", path.display(), fs.error);
     m
-}
-
-/// Can python3 import `modules` (comma-separated)? Without them a test says SKIPPED loudly,
-/// naming the pip packages; with `ROTORSWEEP_REQUIRE_PYTHON=1` (CI sets it) that fails.
-pub fn python_has(test: &str, modules: &str, pip: &str) -> bool {
-    let have = std::process::Command::new("python3")
-        .args(["-c", &format!("import {modules}")])
-        .output()
-        .map(|o| o.status.success())
-        .unwrap_or(false);
-    if !have {
-        if std::env::var("ROTORSWEEP_REQUIRE_PYTHON").as_deref() == Ok("1") {
-            panic!("ROTORSWEEP_REQUIRE_PYTHON=1 but python3 cannot import {modules}: pip install {pip}");
-        }
-        eprintln!("\n==== SKIPPED {test}: pip install {pip} ====\n");
-    }
-    have
 }
 
 /// A fresh-start map over two axes (`NAME=LO:HI:COUNT` each), seed parameters, with
