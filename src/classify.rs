@@ -49,6 +49,15 @@ impl Class {
         }
     }
 
+    /// The class as outputs name it: `P2`, `non-synchronous`, `diverged`.
+    pub fn label(self) -> String {
+        match self {
+            Class::Periodic(p) => format!("P{p}"),
+            Class::NonSync => "non-synchronous".into(),
+            Class::Diverged => "diverged".into(),
+        }
+    }
+
     /// The `status` column of `summary.csv`.
     pub fn status(self) -> &'static str {
         match self {
@@ -121,6 +130,12 @@ impl ClassCounts {
 
     pub fn total(&self) -> u64 {
         self.periodic.values().sum::<u64>() + self.nonsync + self.diverged
+    }
+}
+
+impl std::fmt::Display for Class {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.label())
     }
 }
 

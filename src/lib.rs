@@ -61,6 +61,14 @@ pub fn say(msg: impl std::fmt::Display) {
     let _ = writeln!(std::io::stderr(), "rotorsweep: {msg}");
 }
 
+/// `n` and its noun, plural unless `n` is 1: `1 point`, `256 runs`.
+pub fn counted(n: u64, noun: &str) -> String {
+    match n {
+        1 => format!("1 {noun}"),
+        _ => format!("{n} {noun}s"),
+    }
+}
+
 /// A notice on stderr (`rotorsweep: notice: ...`), as [`say`].
 pub fn notice(msg: impl std::fmt::Display) {
     say(format_args!("notice: {msg}"));

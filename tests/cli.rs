@@ -447,3 +447,105 @@ fn the_readme_names_only_commands_and_flags_the_help_has() {
     }
     assert!(checked >= 30, "only {checked} flags checked");
 }
+
+#[test]
+fn outputs_name_classes_and_counts_in_plain_words() {
+    // Classes as summary.csv names them, plural forms right, no Rust names: every command that
+    // reports classes or counts, on a scan with several classes and one of a single point.
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("m");
+    let scan = common::Scan::over(&["omega=0.5:3:8", "k=0:5:8"])
+        .set(&["mu=0.2"])
+        .periods(300, 64);
+    let mut text = String::from_utf8_lossy(&scan.run(&map).stdout).into_owned();
+    let one = dir.path().join("one");
+    let o = common::Scan::over(&["k=2.75,3"])
+        .set(&["omega=0.75", "mu=0.2"])
+        .with("--starts", "3")
+        .with("--start-range", "xj=-0.4:0.4")
+        .run(&one);
+    text += &String::from_utf8_lossy(&o.stdout);
+    text += &String::from_utf8_lossy(&o.stderr);
+    let hits = map.join("hits.mcap");
+    let m = map.to_str().unwrap();
+    for args in [
+        vec!["info", hits.to_str().unwrap()],
+        vec!["inspect", m, "--point", "5", "--out", "/dev/null/x"],
+        vec![
+            "validate",
+            "--engine",
+            "cpu-f32",
+            "--axis",
+            "omega=0.5:3:16",
+            "--axis",
+            "k=0:5:16",
+            "--transient",
+            "300",
+            "--record",
+            "64",
+        ],
+    ] {
+        let o = rotorsweep(&args);
+        text += &String::from_utf8_lossy(&o.stdout);
+        text += &String::from_utf8_lossy(&o.stderr);
+    }
+    let ins = dir.path().join("ins");
+    let o = common::rotorsweep_ok(&["inspect", m, "--point", "5", "--out", ins.to_str().unwrap()]);
+    text += &String::from_utf8_lossy(&o.stdout);
+    for rust in [
+        "Periodic(",
+        "NonSync",
+        "Diverged",
+        "Fresh",
+        "Continuation",
+        " 1 points",
+        " 1 runs",
+    ] {
+        assert!(!text.contains(rust), "{rust:?} in the output:\n{text}");
+    }
+    assert!(
+        text.contains("class:    P") || text.contains("class:    non-synchronous"),
+        "{text}"
+    );
+    assert!(text.contains(" of another class + "), "{text}");
+}
+
+/// `docs/cli.md` is every command's `--help`, as the binary prints it: the flag reference has
+/// one source, the clap docs. `ROTORSWEEP_BLESS=1 cargo test --release --test cli` rewrites it.
+#[test]
+fn docs_cli_md_is_the_help_text() {
+    let help = |args: &[&str]| String::from_utf8(common::rotorsweep_ok(args).stdout).unwrap();
+    let top = help(&["--help"]);
+    let subs: Vec<String> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|s| *s != "help")
+        .map(String::from)
+        .collect();
+    let mut doc = String::from(
+        "# Command reference\n\nEvery command's `--help`, generated from the binary (`ROTORSWEEP_BLESS=1 \
+         cargo test --release --test cli` rewrites this file; the test fails when it is out of \
+         date).\n\n```text\n",
+    );
+    doc += &top;
+    doc += "```\n";
+    for sub in &subs {
+        doc += &format!(
+            "\n## rotorsweep {sub}\n\n```text\n{}```\n",
+            help(&[sub, "--help"])
+        );
+    }
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/cli.md");
+    if std::env::var("ROTORSWEEP_BLESS").as_deref() == Ok("1") {
+        std::fs::write(path, &doc).unwrap();
+    }
+    let have = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        have == doc,
+        "docs/cli.md is out of date: ROTORSWEEP_BLESS=1 cargo test --release --test cli"
+    );
+    assert!(subs.len() >= 12, "{subs:?}");
+}

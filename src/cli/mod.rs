@@ -45,7 +45,7 @@ pub enum Command {
     Reclassify(ReclassifyArgs),
     /// A statistic of a finished scan over some of its axes: a table and a map.
     Reduce(ReduceArgs),
-    /// A finished scan as a dataset (NetCDF: xarray.open_dataset).
+    /// A finished scan as a dataset (Zarr by default: xarray.open_zarr; or NetCDF).
     Export(ExportArgs),
     /// An interactive page of a finished scan: DIR/view.html (no server, no network).
     View(ViewArgs),

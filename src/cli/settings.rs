@@ -174,7 +174,7 @@ impl DrawSettings {
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 #[serde(default)] // unknown keys: `ConfigFile` checks them against the flags
 pub struct RunSettings {
-    /// A grid axis NAME=START:STOP:COUNT (inclusive; up to 3 parameter axes, the first is the
+    /// A grid axis NAME=START:STOP:COUNT (inclusive; up to 8 axes in all, the first is the
     /// continuation axis), or an initial-state axis (xd0 yd0 xj0 yj0 vxd0 vyd0 vxj0 vyj0): a
     /// grid of starts at every point. Without any: the seed's Figure 3(a) sweep,
     /// omega=0.05:5:496 with mu=0 and k=0 unless --set says otherwise.
@@ -250,7 +250,8 @@ pub struct RunSettings {
     /// the start does; results/early-exit/REPORT.md).
     #[arg(long)]
     pub early_exit: bool,
-    /// Engine: auto (GPU if an adapter exists, else cpu), gpu (WGSL, f32), cpu (SIMD f64),
+    /// Engine: auto (gpu on a hardware adapter for 4096 chains and more, else cpu-f32, or cpu
+    /// without any adapter), gpu (WGSL, f32), cpu (SIMD f64),
     /// cpu-f32 (SIMD f32, the shader's CPU twin), cpu-scalar (the baseline), rk45 (adaptive
     /// Dormand-Prince, the reference).
     #[arg(long, value_parser = named_parser::<EngineKind>(), default_value_t = EngineKind::Auto)]

@@ -180,7 +180,7 @@ fn report(out: &mut String, t: &Target, ins: &Inspection) -> anyhow::Result<()> 
     }
     writeln!(
         out,
-        "class:    {:?} ({} hits after {} transient periods, {} RK4)",
+        "class:    {} ({} hits after {} transient periods, {} RK4)",
         ins.class,
         ins.hits.len(),
         t.numerics.transient,
@@ -189,7 +189,7 @@ fn report(out: &mut String, t: &Target, ins: &Inspection) -> anyhow::Result<()> 
     if let Some(c) = &t.cell {
         let same = Class::from_code(c.code) == ins.class;
         let verdict = if same { "same" } else { "DIFFERENT" };
-        writeln!(out, "scan:     {:?} ({verdict})", Class::from_code(c.code))?;
+        writeln!(out, "scan:     {} ({verdict})", Class::from_code(c.code))?;
     }
     match ins.lyapunov {
         Some(Some(l)) => writeln!(

@@ -10,6 +10,7 @@ use anyhow::Context;
 use clap::ArgMatches;
 
 use rotorsweep::classify::Window;
+use rotorsweep::counted;
 use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
 use rotorsweep::jobs::checkpoint::{Manifest, Shard};
@@ -287,11 +288,11 @@ fn announce(plan: &Plan, shard: Shard, info: EngineInfo, resume: bool) {
     }
     let runs = match how.is_empty() {
         true => String::new(),
-        false => format!(" ({} runs: {})", plan.n_runs(), how.join(", ")),
+        false => format!(" ({}: {})", counted(plan.n_runs(), "run"), how.join(", ")),
     };
     rotorsweep::say(format_args!(
-        "{} points{runs}{}, engine {} ({}{}){}",
-        plan.n_points(),
+        "{}{runs}{}, engine {} ({}{}){}",
+        counted(plan.n_points(), "point"),
         if shard.count > 1 {
             format!(" (shard {}/{})", shard.index, shard.count)
         } else {
@@ -394,11 +395,16 @@ fn write_report(
         .unwrap_or_default();
     match (report.runs == report.points, report.rows == report.points) {
         (true, _) => writeln!(text, "points:   {}", report.points)?,
-        (false, true) => writeln!(text, "points:   {} ({} runs)", report.points, report.runs)?,
+        (false, true) => {
+            let runs = counted(report.runs, "run");
+            writeln!(text, "points:   {} ({runs})", report.points)?
+        }
         (false, false) => writeln!(
             text,
-            "points:   {} ({} rows forward and backward, {} runs)",
-            report.points, report.rows, report.runs
+            "points:   {} ({} forward and backward, {})",
+            report.points,
+            counted(report.rows, "row"),
+            counted(report.runs, "run")
         )?,
     }
     writeln!(text, "engine:   {} ({}{adapter})", e.name, e.precision)?;

@@ -43,10 +43,13 @@ pub fn run(a: ValidateArgs, out: &mut String) -> anyhow::Result<()> {
     let mut eng = make_engine(a.run.engine, a.run.adapter.as_deref())?;
     let info = eng.info();
     rotorsweep::say(format_args!(
-        "validating {} ({}) against rk45 on {} points",
+        "validating {} ({}) against rk45 on {}",
         info.name,
         info.precision,
-        rotorsweep::jobs::validate::thin_plan(&plan, a.compare.max(1)).n_points()
+        rotorsweep::counted(
+            rotorsweep::jobs::validate::thin_plan(&plan, a.compare.max(1)).n_points(),
+            "point"
+        )
     ));
     let report = validate(&plan, eng.as_mut(), thresholds)?;
     write!(out, "{report}")?;

@@ -152,14 +152,18 @@ impl std::fmt::Display for FileInfo {
                     .collect();
                 let runs = match p.n_runs() == p.n_points() {
                     true => String::new(),
-                    false => format!(" ({} runs, {} starts a point)", p.n_runs(), p.n_starts()),
+                    false => format!(
+                        " ({}, {} a point)",
+                        crate::counted(p.n_runs(), "run"),
+                        crate::counted(p.n_starts(), "start")
+                    ),
                 };
                 writeln!(
                     f,
-                    "plan:        {} points{runs}, axes {}, {:?} start, transient {}, record {}",
-                    p.n_points(),
+                    "plan:        {}{runs}, axes {}, {} start, transient {}, record {}",
+                    crate::counted(p.n_points(), "point"),
                     axes.join(" "),
-                    p.start,
+                    p.start.label(),
                     p.numerics.transient,
                     p.numerics.record
                 )?;
@@ -179,7 +183,12 @@ impl std::fmt::Display for FileInfo {
             fs.hit_messages,
             if fs.f64_states { 64 } else { 32 }
         )?;
-        writeln!(f, "classified:  {} points ({})", self.points, self.counts)?;
+        writeln!(
+            f,
+            "classified:  {} ({})",
+            crate::counted(self.points, "point"),
+            self.counts
+        )?;
         if fs.compressed_bytes > 0 {
             writeln!(
                 f,

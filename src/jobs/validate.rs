@@ -316,22 +316,32 @@ impl std::fmt::Display for Report {
             "above {:.1e}:      {} (allowed {})",
             t.max_distance, self.outliers, self.allowed
         )?;
+        let n = self.mismatches.len();
         writeln!(
             f,
-            "mismatches:        {} ({} coexisting: rk45 from the engine's final state stays on \
-             the engine's orbit; {} unconfirmed, allowed {})",
-            self.mismatches.len(),
-            self.mismatches.len() - self.unconfirmed.len(),
+            "mismatches:        {n} = {} of another class + {} with cycles over {:.1e} apart; {} \
+             coexisting (rk45 from the engine's final state stays on the engine's orbit), {} \
+             unconfirmed (allowed {})",
+            c.disagreements.len(),
+            self.outliers,
+            t.max_distance,
+            n - self.unconfirmed.len(),
             self.unconfirmed.len(),
             self.allowed
         )?;
+        let at = |i: u64| {
+            let p = self.plan.point_params(i);
+            format!("point {i} (omega {}, mu {}, k {})", p.omega, p.mu, p.k)
+        };
         for (i, ca, cr) in c.disagreements.iter().take(20) {
-            let p = self.plan.point_params(*i);
-            writeln!(
-                f,
-                "  differs at point {i} (omega {}, mu {}, k {}): engine {:?}, rk45 {:?}",
-                p.omega, p.mu, p.k, ca, cr
-            )?;
+            writeln!(f, "  class differs at {}: engine {ca}, rk45 {cr}", at(*i))?;
+        }
+        let far = self
+            .mismatches
+            .iter()
+            .filter(|i| !c.disagreements.iter().any(|(j, ..)| j == *i));
+        for i in far.take(20) {
+            writeln!(f, "  cycles apart at {}", at(*i))?;
         }
         for i in &self.unconfirmed {
             writeln!(f, "  unconfirmed: point {i}")?;

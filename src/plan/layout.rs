@@ -40,6 +40,17 @@ pub enum StartMode {
     Both,
 }
 
+impl StartMode {
+    /// How outputs name it: `fresh`, `continuation`, `continuation both ways`.
+    pub fn label(self) -> &'static str {
+        match self {
+            StartMode::Fresh => "fresh",
+            StartMode::Continuation => "continuation",
+            StartMode::Both => "continuation both ways",
+        }
+    }
+}
+
 /// Which start and direction of which point a run is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RunPoint {
