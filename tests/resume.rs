@@ -532,12 +532,13 @@ fn a_both_way_scan_resumed_keeps_its_counts_and_hysteresis_windows() {
             std::fs::read(r.join("summary.csv")).unwrap(),
             "{name}"
         );
-        let counts = |d: &Path| {
-            let v: serde_json::Value =
-                serde_json::from_slice(&std::fs::read(d.join("scan.json")).unwrap()).unwrap();
-            v["counts"].clone()
+        let record = |d: &Path| -> serde_json::Value {
+            serde_json::from_slice(&std::fs::read(d.join("scan.json")).unwrap()).unwrap()
         };
-        assert_eq!(counts(&k), counts(&r));
+        let (resumed, whole) = (record(&k), record(&r));
+        assert_eq!(resumed["counts"], whole["counts"]);
+        // Its work counts the tiles of the stopped run too: the same lane-steps in all.
+        assert_eq!(resumed["lane_steps"], whole["lane_steps"], "{name}");
         // The finished manifest keeps no classes: it reads as one written straight through.
         let tiles = Manifest::load(&k).unwrap().tile_files;
         assert!(tiles.iter().all(|t| t.classes.is_none()));

@@ -177,7 +177,7 @@ pub const RECORDED: [(&str, bool); 5] = [
 ];
 
 /// The files of one durable tile: summary rows, and carried states under continuation.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TileFiles {
     pub rows: u64,
@@ -200,23 +200,32 @@ pub struct TileFiles {
 /// A durable tile's classes: its rows' class counts and, under `--continuation both`, each
 /// row's period code ([`Plan::tile_groups`] order), from which the finished scan's totals and
 /// hysteresis windows are made without reading its tables back.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TileClasses {
     pub counts: ClassCounts,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub codes: Vec<i32>,
+    /// The tile's RK4 lane-steps, and the seconds from the previous tile's write (or the
+    /// run's start) to its own: what a resumed scan adds to its own run's figures.
+    #[serde(default)]
+    pub lane_steps: u64,
+    #[serde(default)]
+    pub elapsed_s: f64,
 }
 
 impl TileClasses {
-    /// The classes of a tile's outcome; codes only where `plan` sweeps both ways.
-    pub fn of(plan: &Plan, outcome: &TileOutcome) -> TileClasses {
+    /// The classes of a tile's outcome (codes only where `plan` sweeps both ways), and the
+    /// `(lane_steps, elapsed_s)` it took.
+    pub fn of(plan: &Plan, outcome: &TileOutcome, (lane_steps, elapsed_s): (u64, f64)) -> Self {
         TileClasses {
             counts: outcome.counts(),
             codes: match plan.directions() {
                 2 => outcome.codes(),
                 _ => Vec::new(),
             },
+            lane_steps,
+            elapsed_s,
         }
     }
 }
@@ -426,6 +435,16 @@ impl Manifest {
             }
         }
         None
+    }
+
+    /// The lane-steps and seconds of tiles `0..first` (run before this process resumed).
+    pub fn work_before(&self, first: u32) -> (u64, f64) {
+        let done = self.tile_files[..first as usize].iter();
+        let c: Vec<&TileClasses> = done.filter_map(|t| t.classes.as_ref()).collect();
+        (
+            c.iter().map(|c| c.lane_steps).sum(),
+            c.iter().map(|c| c.elapsed_s).sum(),
+        )
     }
 
     /// The scan's class counts and, under `--continuation both`, its hysteresis windows, from

@@ -299,6 +299,7 @@ pub fn run_scan(
         lane_steps: 0,
         sink_s: 0.0,
         carried: None,
+        last_tile: t0,
     };
     if let Some(flag) = &opts.stop {
         engine.set_stop(Stop::new(flag.clone()));
@@ -335,15 +336,17 @@ pub fn run_scan(
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
+    // A resumed scan's figures count the earlier runs' tiles too.
+    let (prior_steps, prior_s) = manifest.work_before(first_tile);
     let (counts, hysteresis) = manifest.take_classes()?;
     let report = ScanReport {
         points: manifest.n_points(),
         rows: manifest.n_rows(),
         runs: manifest.n_runs(),
         hysteresis,
-        lane_steps: run.lane_steps,
+        lane_steps: prior_steps + run.lane_steps,
         counts,
-        elapsed_s: t0.elapsed().as_secs_f64(),
+        elapsed_s: prior_s + t0.elapsed().as_secs_f64(),
         sink_s,
         mcap: mcap_stats,
         engine: engine_info,
@@ -455,6 +458,8 @@ struct TileRun<'a> {
     sink_s: f64,
     /// The last tile's carried continuation states, to spare a read of its state file.
     carried: Option<(u32, Vec<State<f64>>)>,
+    /// When the last tile was written (or the run started): a tile's time is from then.
+    last_tile: Instant,
 }
 
 impl TileRun<'_> {
@@ -529,9 +534,12 @@ impl TileRun<'_> {
         );
         let ts = Instant::now();
         let outcome = TileOutcome::of(plan, tile, runs);
-        for (idx, run) in plan.tile_runs(tile).zip(runs) {
-            self.lane_steps += lane_steps(plan, idx, run);
-        }
+        let tile_steps: u64 = plan
+            .tile_runs(tile)
+            .zip(runs)
+            .map(|(idx, run)| lane_steps(plan, idx, run))
+            .sum();
+        self.lane_steps += tile_steps;
         let tables = tile_tables(plan, &outcome)?;
         write_durable(&tile_csv(out, t), &tables.summary)?;
         if plan.multi_start() {
@@ -554,8 +562,10 @@ impl TileRun<'_> {
             self.write_hits(m, t, tile, (starts, runs), &outcome.classes)?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
+        let work = (tile_steps, self.last_tile.elapsed().as_secs_f64());
+        self.last_tile = Instant::now();
         let files = TileFiles::of(&tables.summary, state.as_deref())
-            .with_classes(TileClasses::of(plan, &outcome));
+            .with_classes(TileClasses::of(plan, &outcome, work));
         Ok(match plan.multi_start() {
             true => files.with_tables(&tables.attractors, &tables.starts),
             false => files,
