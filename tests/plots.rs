@@ -275,3 +275,46 @@ fn plot_works_on_a_reclassify_output() {
     rotorsweep(&["view", again.to_str().unwrap()]);
     assert!(again.join("view.html").exists());
 }
+
+#[test]
+fn a_design_study_draws_its_pairs_or_says_why_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let two = dir.path().join("two");
+    let o = Scan::over(&[])
+        .with("--sample", "sobol:64")
+        .with("--range", "omega=0.5:3")
+        .with("--range", "k=0:5")
+        .switch("--no-hits")
+        .periods(100, 40)
+        .run(&two);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("figure:   ") && stdout.contains("pairs.png"),
+        "{stdout}"
+    );
+    let (w, h, hist) = decode(&two.join("pairs.png"));
+    assert!(
+        w > 300 && h > 200 && hist.len() > 3,
+        "{w}x{h}, {} colours",
+        hist.len()
+    );
+    // One varied parameter: nothing to pair, and both scan and plot say so.
+    let one = dir.path().join("one");
+    let o = Scan::over(&[])
+        .with("--sample", "sobol:16")
+        .with("--range", "k=0:5")
+        .switch("--no-hits")
+        .periods(100, 40)
+        .run(&one);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("figure:   none (a point set varying k"),
+        "{stdout}"
+    );
+    let o = common::rotorsweep_ok(&["plot", one.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.starts_with("no figure: a point set varying k"),
+        "{stdout}"
+    );
+}

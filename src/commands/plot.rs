@@ -34,7 +34,11 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         writeln!(out, "{label}: the other points are left blank")?;
         opts.look.coverage = Some(scan.coverage);
     }
-    for f in rotorsweep::jobs::plot::plot_dir(&a.dir, &opts)? {
+    let written = rotorsweep::jobs::plot::plot_dir(&a.dir, &opts)?;
+    if let Some(why) = rotorsweep::jobs::plot::nothing_to_draw(&scan.plan) {
+        writeln!(out, "no figure: {why}")?;
+    }
+    for f in written {
         writeln!(out, "wrote {}", f.display())?;
     }
     Ok(())

@@ -137,8 +137,20 @@ fn finish(
     // Figures first: they never depend on stdout being writable.
     let figures = figures(a, plan, dir, report.mcap.is_some())?;
     write_report(text, &report, dir, a.resume.is_some())?;
-    for f in figures {
+    for f in &figures {
         writeln!(text, "figure:   {}", f.display())?;
+    }
+    // Said unless the user asked for none.
+    if figures.is_empty() && !a.output.no_plots {
+        let why = match rotorsweep::jobs::plot::nothing_to_draw(plan) {
+            None if plan.axes.len() == 1 => {
+                Some("--no-hits: a bifurcation diagram needs the section hits".into())
+            }
+            why => why,
+        };
+        if let Some(why) = why {
+            writeln!(text, "figure:   none ({why})")?;
+        }
     }
     if report.counts.total() != report.rows {
         return Err(InputError::new("internal: class counts do not add up").into());

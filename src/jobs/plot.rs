@@ -152,6 +152,7 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
         )?);
     }
     if plan.axes.is_empty() {
+        written.extend(pairs(dir, &plan, &o.look)?);
         return Ok(written);
     }
     let codes = forward_codes(dir, &plan)?;
@@ -179,6 +180,44 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
         written.extend(maps.draw()?);
     }
     Ok(written)
+}
+
+/// Why [`plot_dir`] draws nothing for `plan`, or `None` when it draws something.
+pub fn nothing_to_draw(plan: &Plan) -> Option<String> {
+    let varied = plan.varied_params();
+    (plan.axes.is_empty() && !plan.multi_start() && varied.len() < 2).then(|| {
+        format!(
+            "a point set varying {} has no pair of parameters to draw; `rotorsweep reduce DIR \
+             --over {}` tabulates it",
+            varied.join(", "),
+            varied.first().map_or("NAME", |s| s.as_str())
+        )
+    })
+}
+
+/// A point list's or sample's `pairs.png` (PNG and SVG): every pair of its varied
+/// parameters, a point per row coloured by its class; nothing for fewer than two.
+fn pairs(dir: &Path, plan: &Plan, look: &Look) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    let names = plan.varied_params();
+    if plan.points.is_none() || names.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let path = dir.join(outputs::SUMMARY);
+    let cols = crate::sink::csv::Columns::read(&path)?;
+    let values = names
+        .iter()
+        .map(|n| {
+            cols.numbers(n)
+                .with_context(|| format!("{}: no '{n}' column", path.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let codes = forward_codes(dir, plan)?;
+    let points: Vec<(Vec<f64>, i32)> = codes
+        .iter()
+        .enumerate()
+        .map(|(i, &c)| (values.iter().map(|v| v[i]).collect(), c))
+        .collect();
+    crate::sink::png::pairs_figure(&names, &points, look, &dir.join(outputs::PAIRS))
 }
 
 /// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every

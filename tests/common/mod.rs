@@ -165,9 +165,10 @@ impl Scan {
         self
     }
 
-    /// With `flag value` (replacing a default of the same flag; `--axis` and `--set` add).
+    /// With `flag value` (replacing an earlier value of the same flag, except for the flags
+    /// that repeat: `--axis`, `--set`, `--range`, `--start-range`).
     pub fn with(mut self, flag: &str, value: &str) -> Scan {
-        if !matches!(flag, "--axis" | "--set") {
+        if !matches!(flag, "--axis" | "--set" | "--range" | "--start-range") {
             self.flags.retain(|(f, _)| f != flag);
         }
         self.add(flag, value)
