@@ -318,3 +318,35 @@ fn a_design_study_draws_its_pairs_or_says_why_not() {
         "{stdout}"
     );
 }
+
+#[test]
+fn plot_out_writes_elsewhere_and_leaves_the_scans_figures_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let scan = dir.path().join("m");
+    Scan::over(&["omega=0.3:3:12", "k=0:5:10"]).run(&scan);
+    let own = std::fs::read(scan.join("period_map.png")).unwrap();
+    let s = scan.to_str().unwrap();
+    let big = dir.path().join("big");
+    let b = big.to_str().unwrap();
+    let o = common::rotorsweep_ok(&["plot", s, "--dpi", "300", "--out", b]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(b),
+        "wrote elsewhere"
+    );
+    let (_, _, ppm) = resolution(&big.join("period_map.png"));
+    assert_eq!(ppm, (300.0f64 / 0.0254).round() as u32);
+    assert_eq!(std::fs::read(scan.join("period_map.png")).unwrap(), own);
+    // Again into it: refused without --force, replaced with it; never into the scan itself.
+    let again = common::rotorsweep(&["plot", s, "--out", b]);
+    assert_eq!(again.status.code(), Some(2));
+    common::rotorsweep_ok(&["plot", s, "--out", b, "--force"]);
+    let onto = common::rotorsweep(&["plot", s, "--out", s, "--force"]);
+    assert_eq!(
+        onto.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&onto.stderr)
+    );
+    assert!(scan.join("summary.csv").exists() && scan.join("hits.mcap").exists());
+    assert_eq!(std::fs::read(scan.join("period_map.png")).unwrap(), own);
+}

@@ -255,6 +255,13 @@ pub struct PlotArgs {
     pub figure: FigureArgs,
     #[command(flatten)]
     pub scope: ScopeArgs,
+    /// Write the figures into this new (or empty) directory instead of beside the scan's
+    /// files, whose own figures stay as they are.
+    #[arg(long, value_name = "DIR2")]
+    pub out: Option<PathBuf>,
+    /// With --out: clear a directory of ours there first.
+    #[arg(long, requires = "out")]
+    pub force: bool,
 }
 
 /// How figures look: size, resolution, which periods get their own colour.

@@ -30,11 +30,20 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         .into());
     }
     let _lock = DirLock::acquire(&a.dir, "plot")?;
+    // Validated above; the other directory is made ready only now.
+    let (to, _out_lock) = match &a.out {
+        Some(o) => {
+            let inputs = [a.dir.as_path()];
+            let lock = rotorsweep::jobs::scandir::prepare_out_dir(o, a.force, "plot", &inputs)?;
+            (o.as_path(), Some(lock))
+        }
+        None => (a.dir.as_path(), None),
+    };
     if let Some(label) = scan.coverage.label() {
         writeln!(out, "{label}: the other points are left blank")?;
         opts.look.coverage = Some(scan.coverage);
     }
-    let written = rotorsweep::jobs::plot::plot_dir(&a.dir, &opts)?;
+    let written = rotorsweep::jobs::plot::plot_into(&a.dir, to, &opts)?;
     if let Some(why) = rotorsweep::jobs::plot::nothing_to_draw(&scan.plan) {
         writeln!(out, "no figure: {why}")?;
     }

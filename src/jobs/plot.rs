@@ -128,8 +128,17 @@ impl PlotOptions {
     }
 }
 
-/// Make every figure a scan directory supports; returns the files written.
+/// Make every figure a scan directory supports, beside its files; returns the files written.
 pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    plot_into(dir, dir, o)
+}
+
+/// [`plot_dir`] of scan directory `dir` into directory `out`.
+pub fn plot_into(
+    dir: &Path,
+    out: &Path,
+    o: &PlotOptions,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
     let coord = o.coord.as_str();
     let coord_i = STATE_NAMES
         .iter()
@@ -145,14 +154,14 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
     let mut written = Vec::new();
     if plan.multi_start() {
         written.extend(crate::sink::basins::figures(
-            dir,
+            (dir, out),
             &plan,
             o.stability_class,
             &o.look,
         )?);
     }
     if plan.axes.is_empty() {
-        written.extend(pairs(dir, &plan, &o.look)?);
+        written.extend(pairs((dir, out), &plan, &o.look)?);
         return Ok(written);
     }
     let codes = forward_codes(dir, &plan)?;
@@ -160,6 +169,7 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
     if plan.axes.len() == 1 {
         let d = Diagram {
             dir,
+            out,
             plan: &plan,
             codes: &codes,
             lle: lle.as_deref(),
@@ -170,7 +180,7 @@ pub fn plot_dir(dir: &Path, o: &PlotOptions) -> anyhow::Result<Vec<std::path::Pa
         written.extend(d.draw(coord)?);
     } else {
         let maps = Maps {
-            dir,
+            out,
             plan: &plan,
             codes: &codes,
             lle: lle.as_deref(),
@@ -197,7 +207,11 @@ pub fn nothing_to_draw(plan: &Plan) -> Option<String> {
 
 /// A point list's or sample's `pairs.png` (PNG and SVG): every pair of its varied
 /// parameters, a point per row coloured by its class; nothing for fewer than two.
-fn pairs(dir: &Path, plan: &Plan, look: &Look) -> anyhow::Result<Vec<std::path::PathBuf>> {
+fn pairs(
+    (dir, out): (&Path, &Path),
+    plan: &Plan,
+    look: &Look,
+) -> anyhow::Result<Vec<std::path::PathBuf>> {
     let names = plan.varied_params();
     if plan.points.is_none() || names.len() < 2 {
         return Ok(Vec::new());
@@ -217,13 +231,15 @@ fn pairs(dir: &Path, plan: &Plan, look: &Look) -> anyhow::Result<Vec<std::path::
         .enumerate()
         .map(|(i, &c)| (values.iter().map(|v| v[i]).collect(), c))
         .collect();
-    crate::sink::png::pairs_figure(&names, &points, look, &dir.join(outputs::PAIRS))
+    crate::sink::png::pairs_figure(&names, &points, look, &out.join(outputs::PAIRS))
 }
 
 /// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every
 /// start's hits, the backward sweep of `--continuation both` in its own colour.
 struct Diagram<'a> {
     dir: &'a Path,
+    /// Where the figures go (the scan directory, or `plot --out`).
+    out: &'a Path,
     plan: &'a Plan,
     codes: &'a [i32],
     lle: Option<&'a [Option<f64>]>,
@@ -269,7 +285,7 @@ impl Diagram<'_> {
             .map(|i| (axis.value(i as u32), self.codes[i as usize]))
             .collect();
         let path = self
-            .dir
+            .out
             .join(outputs::bifurcation(coord, self.range) + ".png");
         let curve: Option<Vec<(f64, f64)>> = self.lle.map(|l| {
             (0..plan.n_points())
@@ -289,7 +305,8 @@ impl Diagram<'_> {
 /// The period (and Lyapunov) maps of a scan directory of 2 or more axes, zoomed to
 /// `ranges`: one of each per combination of the axes after the first two.
 struct Maps<'a> {
-    dir: &'a Path,
+    /// Where the maps go (the scan directory, or `plot --out`).
+    out: &'a Path,
     plan: &'a Plan,
     codes: &'a [i32],
     lle: Option<&'a [Option<f64>]>,
@@ -311,7 +328,7 @@ impl Maps<'_> {
         let mut written = Vec::new();
         for s in 0..slices.min(MAX_SLICE_MAPS) as u32 {
             let name = (plan.axes.len() > 2).then(|| slice_name(plan, s));
-            let path = self.dir.join(outputs::period_map(name.as_deref(), &zoom));
+            let path = self.out.join(outputs::period_map(name.as_deref(), &zoom));
             written.extend(period_map(
                 plan,
                 self.codes,
@@ -321,7 +338,7 @@ impl Maps<'_> {
                 &path,
             )?);
             if let Some(l) = self.lle {
-                let path = self.dir.join(outputs::lyapunov_map(name.as_deref(), &zoom));
+                let path = self.out.join(outputs::lyapunov_map(name.as_deref(), &zoom));
                 written.extend(lyapunov_map(plan, l, s, self.ranges, self.look, &path)?);
             }
         }

@@ -95,28 +95,29 @@ impl Table {
     }
 }
 
-/// Every multi-start figure `dir`'s plan supports; `stability_class` is a period code.
+/// Every multi-start figure `dir`'s plan supports, into `out`; `stability_class` is a period
+/// code.
 pub fn figures(
-    dir: &Path,
+    (dir, out_dir): (&Path, &Path),
     plan: &Plan,
     stability_class: Option<i32>,
     look: &Look,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     if plan.axes.is_empty() && plan.state_axes.len() == 2 {
-        let path = dir.join(BASIN_MAP);
+        let path = out_dir.join(BASIN_MAP);
         out.extend(basin_map(dir, plan, look, &path)?);
     }
     if plan.axes.len() == 2 {
         let summary = Table::read(&dir.join(outputs::SUMMARY))?;
         let counts: Vec<u32> = summary.by_point(plan, "attractors", 0)?;
-        let path = dir.join(COEXISTENCE_MAP);
+        let path = out_dir.join(COEXISTENCE_MAP);
         out.extend(coexistence_map(plan, &counts, look, &path)?);
         let stability = match stability_class {
             None => summary.by_point(plan, "dominant_fraction", 0.0)?,
             Some(code) => class_fractions(dir, plan, code)?,
         };
-        let path = dir.join(BASIN_STABILITY_MAP);
+        let path = out_dir.join(BASIN_STABILITY_MAP);
         out.extend(stability_map(
             plan,
             &stability,
