@@ -183,18 +183,39 @@ impl Palette {
         }
     }
 
-    /// The legend of a period map: each bucket's swatch and label, with its count when
-    /// `counts` is given.
+    /// The legend of a figure: each bucket's swatch and label; with `counts` (per bucket)
+    /// only the buckets that occur, each with its count.
     pub fn legend(&self, counts: Option<&[u64]>) -> Vec<Swatch> {
         self.colors()
             .into_iter()
             .zip(self.labels())
             .enumerate()
-            .map(|(k, (c, l))| match counts {
-                Some(n) => (c, format!("{l} ({})", n[k])),
-                None => (c, l),
+            .filter_map(|(k, (c, l))| match counts {
+                Some(n) if n[k] == 0 => None,
+                Some(n) => Some((c, format!("{l} ({})", n[k]))),
+                None => Some((c, l)),
             })
             .collect()
+    }
+
+    /// Per bucket, how many of `codes` fall in it.
+    pub fn counts(&self, codes: impl Iterator<Item = i32>) -> Vec<u64> {
+        let mut n = vec![0u64; self.len()];
+        for c in codes {
+            n[self.bucket(c)] += 1;
+        }
+        n
+    }
+
+    /// The periods among `codes` that share the grey of "other periodic", as a legend note
+    /// (`P9, P11`); `None` when none occurs.
+    pub fn other_periods(&self, codes: impl Iterator<Item = i32>) -> Option<String> {
+        let other = self.len() - 3;
+        let found: std::collections::BTreeSet<i32> = codes
+            .filter(|&c| c > 0 && self.bucket(c) == other)
+            .collect();
+        let names: Vec<String> = found.iter().map(|p| format!("P{p}")).collect();
+        (!names.is_empty()).then(|| names.join(", "))
     }
 }
 
@@ -565,6 +586,28 @@ pub fn wrap(text: &str, sep: &str, chars: usize) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_counted_legend_lists_only_what_occurs() {
+        let p: Palette = "1,2,4,8,16".parse().unwrap();
+        let codes = [1, 1, 3, 11, 3, 0, 2];
+        let counts = p.counts(codes.iter().copied());
+        assert_eq!(counts, vec![2, 1, 0, 0, 0, 3, 1, 0]);
+        let labels: Vec<String> = p.legend(Some(&counts)).into_iter().map(|s| s.1).collect();
+        assert_eq!(
+            labels,
+            [
+                "P1 (2)",
+                "P2 (1)",
+                "other periodic (3)",
+                "non-synchronous (1)"
+            ]
+        );
+        assert_eq!(p.other_periods(codes.iter().copied()).unwrap(), "P3, P11");
+        assert_eq!(p.other_periods([1, 2, 0, -1].into_iter()), None);
+        // Without counts (a key to every colour) every bucket is listed.
+        assert_eq!(p.legend(None).len(), p.len());
+    }
 
     #[test]
     fn palette_parses_groups_and_names_the_rest() {

@@ -312,22 +312,26 @@ pub fn period_map(
     let grid = Grid::of_plan(plan, slice, "Period map")?.zoom(ranges)?;
     let palette = &look.palette;
     let nx = grid.ax.count as u64;
-    let mut counts = vec![0u64; palette.len()];
-    for j in grid.ys.clone() {
-        for i in grid.xs.clone() {
-            let k = grid.base + j as u64 * nx + i as u64;
-            if look.holds(k) {
-                counts[palette.bucket(codes[k as usize])] += 1;
-            }
-        }
-    }
+    let shown = || {
+        grid.ys
+            .clone()
+            .flat_map(|j| {
+                grid.xs
+                    .clone()
+                    .map(move |i| grid.base + j as u64 * nx + i as u64)
+            })
+            .filter(|&k| look.holds(k))
+            .map(|k| codes[k as usize])
+    };
+    let counts = palette.counts(shown());
     let side = SidePanel {
         swatches: palette.legend(Some(&counts)),
         bar: None,
-        notes: vec![format!(
-            "other periodic: {} (choose with --classes)",
-            palette.others(plan.numerics.max_period)
-        )],
+        notes: palette
+            .other_periods(shown())
+            .map(|p| format!("other periodic: {p}"))
+            .into_iter()
+            .collect(),
         caption: fixed_params_caption(plan),
     };
     let color = |i: u64| palette.color(codes[i as usize]);

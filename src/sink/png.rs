@@ -302,10 +302,9 @@ impl Bifurcation<'_> {
                 .draw(&Rectangle::new(r, BLACK.stroke_width(px.n(1))))
                 .map_err(err)?;
             let label = if k == palette.len() - 3 {
-                format!(
-                    "{label} ({})",
-                    palette.others(self.plan.numerics.max_period)
-                )
+                let shown = band.iter().filter(|(x, _)| self.inside(*x)).map(|b| b.1);
+                let others = palette.other_periods(shown).unwrap_or_default();
+                format!("{label} ({others})")
             } else {
                 label
             };
@@ -469,7 +468,8 @@ impl Figure for Pairs<'_> {
                     .map_err(err)?;
             }
         }
-        draw_swatches(&legend, px, &palette.legend(None), 30)?;
+        let counts = palette.counts(points.iter().map(|(_, c)| *c));
+        draw_swatches(&legend, px, &palette.legend(Some(&counts)), 30)?;
         Ok(())
     }
 }
