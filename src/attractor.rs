@@ -388,6 +388,14 @@ pub struct RowOutcome<'a> {
 }
 
 impl RowOutcome<'_> {
+    /// The exponent of the row's class: its run's, or its dominant attractor's.
+    pub fn lyapunov(&self) -> Option<f64> {
+        match &self.attractors {
+            None => self.members[0].run.lyapunov,
+            Some(id) => id.dominant().and_then(|a| a.lyapunov),
+        }
+    }
+
     /// The row's class: its one run's, or its dominant attractor's (diverged when none is).
     pub fn class(&self) -> Class {
         match &self.attractors {
@@ -424,11 +432,15 @@ impl<'a> TileOutcome<'a> {
         self.rows.iter().map(|r| r.class().code()).collect()
     }
 
-    /// The rows' class counts.
-    pub fn counts(&self) -> ClassCounts {
-        let mut c = ClassCounts::default();
+    /// The rows' class counts; with `--lyapunov` the non-synchronous ones split by
+    /// `numerics`' chaos threshold.
+    pub fn counts(&self, numerics: &Numerics) -> ClassCounts {
+        let mut c = ClassCounts {
+            chaotic: numerics.lyapunov.then_some(0),
+            ..Default::default()
+        };
         for r in &self.rows {
-            c.add(r.class());
+            c.add_refined(r.class(), r.lyapunov(), numerics.chaos_threshold);
         }
         c
     }

@@ -108,6 +108,10 @@ pub struct ClassCounts {
     pub periodic: BTreeMap<u32, u64>,
     pub nonsync: u64,
     pub diverged: u64,
+    /// With `--lyapunov`: the non-synchronous points whose exponent is above the chaos
+    /// threshold (the rest are quasi-periodic).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chaotic: Option<u64>,
 }
 
 impl ClassCounts {
@@ -119,6 +123,15 @@ impl ClassCounts {
         }
     }
 
+    /// Add `c`, with its exponent where the counts split the non-synchronous points
+    /// (`chaotic` is `Some`).
+    pub fn add_refined(&mut self, c: Class, lyapunov: Option<f64>, threshold: f64) {
+        self.add(c);
+        if let Some(n) = &mut self.chaotic {
+            *n += (refined_class(c, lyapunov, threshold) == "chaotic") as u64;
+        }
+    }
+
     /// Add another set of counts to these.
     pub fn merge(&mut self, other: &ClassCounts) {
         for (p, n) in &other.periodic {
@@ -126,6 +139,10 @@ impl ClassCounts {
         }
         self.nonsync += other.nonsync;
         self.diverged += other.diverged;
+        self.chaotic = match (self.chaotic, other.chaotic) {
+            (None, None) => None,
+            (a, b) => Some(a.unwrap_or(0) + b.unwrap_or(0)),
+        };
     }
 
     pub fn total(&self) -> u64 {
@@ -146,7 +163,14 @@ impl std::fmt::Display for ClassCounts {
             .iter()
             .map(|(p, n)| format!("P{p}: {n}"))
             .collect();
-        parts.push(format!("non-synchronous: {}", self.nonsync));
+        parts.push(match self.chaotic {
+            None => format!("non-synchronous: {}", self.nonsync),
+            Some(c) => format!(
+                "non-synchronous: {} (chaotic: {c}, quasi-periodic: {})",
+                self.nonsync,
+                self.nonsync.saturating_sub(c)
+            ),
+        });
         parts.push(format!("diverged: {}", self.diverged));
         write!(f, "{}", parts.join(", "))
     }

@@ -112,7 +112,6 @@ fn summary_has_lyapunov_and_class_columns() {
             "--lyapunov",
             "--out",
             out.to_str().unwrap(),
-            "--quiet",
         ])
         .output()
         .unwrap();
@@ -122,6 +121,7 @@ fn summary_has_lyapunov_and_class_columns() {
         csv.starts_with("point,omega,mu,k,period,status,lyapunov,class,xd,yd,xj,yj"),
         "{csv}"
     );
+    let mut refined = std::collections::BTreeMap::<&str, u64>::new();
     for line in csv.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         assert!(
@@ -129,7 +129,21 @@ fn summary_has_lyapunov_and_class_columns() {
             "{line}"
         );
         assert!(f[6].parse::<f64>().is_ok(), "{line}");
+        *refined.entry(f[7]).or_default() += 1;
     }
+    // The report and scan.json split the non-synchronous points as the class column does.
+    let get = |k| refined.get(k).copied().unwrap_or(0);
+    let (chaotic, quasi) = (get("chaotic"), get("quasiperiodic"));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let want = format!("(chaotic: {chaotic}, quasi-periodic: {quasi})");
+    assert!(stdout.contains(&want), "{want} not in {stdout}");
+    let rec: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("scan.json")).unwrap()).unwrap();
+    assert_eq!(rec["counts"]["chaotic"], chaotic);
+    assert!(
+        chaotic > 0 || quasi > 0,
+        "want non-synchronous points: {csv}"
+    );
 }
 
 fn gpu_and_cpu_exponents_agree() {

@@ -219,7 +219,7 @@ impl TileClasses {
     /// `(lane_steps, elapsed_s)` it took.
     pub fn of(plan: &Plan, outcome: &TileOutcome, (lane_steps, elapsed_s): (u64, f64)) -> Self {
         TileClasses {
-            counts: outcome.counts(),
+            counts: outcome.counts(&plan.numerics),
             codes: match plan.directions() {
                 2 => outcome.codes(),
                 _ => Vec::new(),

@@ -74,7 +74,7 @@ fn gathered_tables(
         lines.sort_by_key(|l| point(l));
         *table = lines.concat();
     }
-    Ok((t, outcome.counts()))
+    Ok((t, outcome.counts(&plan.numerics)))
 }
 
 /// The plan stored in a hits file with the new `tol` and `max_period`, validated, and the
