@@ -32,7 +32,7 @@ pub fn fixed_params_caption(plan: &Plan) -> String {
         .iter()
         .enumerate()
         .filter(|(i, n)| !plan.axes.iter().any(|a| a.name == **n) && !listed.contains(i))
-        .map(|(i, n)| format!("{} = {}", symbol(n), plan.params.get(i)))
+        .map(|(i, n)| format!("{} = {}", symbol(n), tick(plan.params.get(i))))
         .collect();
     let sweep = |a: &Axis| {
         let (from, to) = (a.value(0), a.value(a.count - 1));

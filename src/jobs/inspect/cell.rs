@@ -86,7 +86,7 @@ pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cel
         .axes
         .iter()
         .zip(plan.coords(point))
-        .map(|(a, i)| format!("{} = {}", a.name, a.value(i)))
+        .map(|(a, i)| format!("{} = {}", a.name, crate::sink::figure::tick(a.value(i))))
         .collect();
     let mut origin = format!("cell {point} of {}", dir.display());
     if !coords.is_empty() {

@@ -13,7 +13,7 @@ use plotters::prelude::*;
 use super::point::Inspection;
 use crate::classify::Class;
 use crate::model::{Params, State, PARAM_NAMES};
-use crate::sink::figure::{draw_axes, err, symbol, Figure, Px};
+use crate::sink::figure::{draw_axes, err, symbol, tick, Figure, Px};
 
 /// The figure of one inspection.
 pub struct InspectFigure<'a> {
@@ -75,7 +75,13 @@ impl InspectFigure<'_> {
             Some(None) => ", λ₁: none (diverged)".into(),
             None => String::new(),
         };
-        let title = format!("Ω = {}, μ = {}, K = {}: {class}{lle}", p.omega, p.mu, p.k);
+        // Values to 4 significant digits, as a figure's reader reads them.
+        let title = format!(
+            "Ω = {}, μ = {}, K = {}: {class}{lle}",
+            tick(p.omega),
+            tick(p.mu),
+            tick(p.k)
+        );
         area.draw(&Text::new(title, (px.i(20), px.i(8)), px.font(22.0)))
             .map_err(err)?;
         let mut sub = format!(
@@ -125,7 +131,7 @@ fn fixed_params(p: &Params) -> String {
         .iter()
         .enumerate()
         .skip(3)
-        .map(|(i, n)| format!("{} = {}", symbol(n), p.get(i)))
+        .map(|(i, n)| format!("{} = {}", symbol(n), tick(p.get(i))))
         .collect::<Vec<_>>()
         .join("   ")
 }
