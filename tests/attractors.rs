@@ -404,37 +404,17 @@ fn a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "the_bistable_duffing_oscillator_has_one_attractor_per_well",
-            needs: Need::Nothing,
-            run: the_bistable_duffing_oscillator_has_one_attractor_per_well,
-        },
-        Test {
-            name: "rotor_attractors_do_not_depend_on_start_order",
-            needs: Need::Nothing,
-            run: rotor_attractors_do_not_depend_on_start_order,
-        },
-        Test {
-            name: "basin_map_cells_rerun_alone_reach_the_same_attractor",
-            needs: Need::Nothing,
-            run: basin_map_cells_rerun_alone_reach_the_same_attractor,
-        },
-        Test {
-            name: "gpu_and_cpu_find_the_same_periodic_attractors",
-            needs: Need::Gpu,
-            run: gpu_and_cpu_find_the_same_periodic_attractors,
-        },
-        Test {
-            name: "forward_and_backward_sweeps_disagree_where_stdout_says",
-            needs: Need::Nothing,
-            run: forward_and_backward_sweeps_disagree_where_stdout_says,
-        },
-        Test {
-            name: "a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte",
-            needs: Need::Nothing,
-            run: a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Nothing => [
+            the_bistable_duffing_oscillator_has_one_attractor_per_well,
+            rotor_attractors_do_not_depend_on_start_order,
+            basin_map_cells_rerun_alone_reach_the_same_attractor,
+            forward_and_backward_sweeps_disagree_where_stdout_says,
+            a_killed_multi_start_scan_resumes_and_shards_merge_byte_for_byte,
+        ],
+        Need::Gpu => [
+            gpu_and_cpu_find_the_same_periodic_attractors,
+        ],
     ])
 }

@@ -833,72 +833,22 @@ fn both_loop_shapes_give_the_same_runs() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "gpu_matches_cpu_f32_twin_over_50_periods",
-            needs: Need::Gpu,
-            run: gpu_matches_cpu_f32_twin_over_50_periods,
-        },
-        Test {
-            name: "no_silent_loop_cap_over_many_dispatches",
-            needs: Need::Gpu,
-            run: no_silent_loop_cap_over_many_dispatches,
-        },
-        Test {
-            name: "early_exit_settles_where_the_cpu_twin_does",
-            needs: Need::Gpu,
-            run: early_exit_settles_where_the_cpu_twin_does,
-        },
-        Test {
-            name: "diverged_lanes_do_not_disturb_others",
-            needs: Need::Gpu,
-            run: diverged_lanes_do_not_disturb_others,
-        },
-        Test {
-            name: "a_ring_that_wraps_gives_the_same_runs",
-            needs: Need::Gpu,
-            run: a_ring_that_wraps_gives_the_same_runs,
-        },
-        Test {
-            name: "a_ring_smaller_than_the_queue_keeps_the_lanes_busy",
-            needs: Need::Gpu,
-            run: a_ring_smaller_than_the_queue_keeps_the_lanes_busy,
-        },
-        Test {
-            name: "lyapunov_runs_survive_a_wrapping_ring",
-            needs: Need::Gpu,
-            run: lyapunov_runs_survive_a_wrapping_ring,
-        },
-        Test {
-            name: "gpu_agrees_with_rk45_on_a_32x32_map",
-            needs: Need::Gpu,
-            run: gpu_agrees_with_rk45_on_a_32x32_map,
-        },
-        Test {
-            name: "continuation_on_gpu_matches_cpu",
-            needs: Need::Gpu,
-            run: continuation_on_gpu_matches_cpu,
-        },
-        Test {
-            name: "chains_as_lanes_carry_their_state_as_the_host_would",
-            needs: Need::Gpu,
-            run: chains_as_lanes_carry_their_state_as_the_host_would,
-        },
-        Test {
-            name: "drhs_matches_the_dual_rhs_of_model_rs",
-            needs: Need::Gpu,
-            run: drhs_matches_the_dual_rhs_of_model_rs,
-        },
-        Test {
-            name: "overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches",
-            needs: Need::Gpu,
-            run: overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches,
-        },
-        Test {
-            name: "both_loop_shapes_give_the_same_runs",
-            needs: Need::Gpu,
-            run: both_loop_shapes_give_the_same_runs,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Gpu => [
+            gpu_matches_cpu_f32_twin_over_50_periods,
+            no_silent_loop_cap_over_many_dispatches,
+            early_exit_settles_where_the_cpu_twin_does,
+            diverged_lanes_do_not_disturb_others,
+            a_ring_that_wraps_gives_the_same_runs,
+            a_ring_smaller_than_the_queue_keeps_the_lanes_busy,
+            lyapunov_runs_survive_a_wrapping_ring,
+            gpu_agrees_with_rk45_on_a_32x32_map,
+            continuation_on_gpu_matches_cpu,
+            chains_as_lanes_carry_their_state_as_the_host_would,
+            drhs_matches_the_dual_rhs_of_model_rs,
+            overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches,
+            both_loop_shapes_give_the_same_runs,
+        ],
     ])
 }

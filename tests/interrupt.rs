@@ -459,42 +459,20 @@ fn check_stopped(out: &Path, whole: &Path, marker: Option<&str>, what: &str) {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte",
-            needs: Need::Gpu,
-            run: sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
-        },
-        Test {
-            name: "sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte",
-            needs: Need::Nothing,
-            run: sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
-        },
-        Test {
-            name: "auto_runs_a_continuation_sweep_on_the_cpu_and_says_why",
-            needs: Need::Nothing,
-            run: auto_runs_a_continuation_sweep_on_the_cpu_and_says_why,
-        },
-        Test {
-            name: "auto_decides_a_small_plan_without_loading_the_gpu_drivers",
-            needs: Need::VulkanLoader,
-            run: auto_decides_a_small_plan_without_loading_the_gpu_drivers,
-        },
-        Test {
-            name: "overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume",
-            needs: Need::Gpu,
-            run: overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume,
-        },
-        Test {
-            name: "sigint_stops_every_cpu_engine_within_seconds_even_mid_point",
-            needs: Need::Nothing,
-            run: sigint_stops_every_cpu_engine_within_seconds_even_mid_point,
-        },
-        Test {
-            name: "a_stopped_reader_leaves_nothing_that_looks_complete",
-            needs: Need::Nothing,
-            run: a_stopped_reader_leaves_nothing_that_looks_complete,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Gpu => [
+            sigint_inside_a_gpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
+            overlapped_gpu_tiles_write_what_one_at_a_time_writes_and_resume,
+        ],
+        Need::Nothing => [
+            sigint_inside_a_cpu_tile_stops_within_seconds_and_resumes_byte_for_byte,
+            auto_runs_a_continuation_sweep_on_the_cpu_and_says_why,
+            sigint_stops_every_cpu_engine_within_seconds_even_mid_point,
+            a_stopped_reader_leaves_nothing_that_looks_complete,
+        ],
+        Need::VulkanLoader => [
+            auto_decides_a_small_plan_without_loading_the_gpu_drivers,
+        ],
     ])
 }

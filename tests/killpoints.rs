@@ -105,10 +105,10 @@ fn a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![Test {
-        name: "a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs",
-        needs: Need::Strace,
-        run: a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs,
-    }])
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Strace => [
+            a_kill_at_every_rename_and_fsync_resumes_to_the_same_outputs,
+        ],
+    ])
 }

@@ -243,37 +243,17 @@ fn inspect_reports_the_exponent() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "periodic_points_are_negative_and_the_chaotic_band_positive",
-            needs: Need::Nothing,
-            run: periodic_points_are_negative_and_the_chaotic_band_positive,
-        },
-        Test {
-            name: "tangent_run_keeps_the_plain_hits_bit_for_bit",
-            needs: Need::Nothing,
-            run: tangent_run_keeps_the_plain_hits_bit_for_bit,
-        },
-        Test {
-            name: "cpu_and_rk45_exponents_agree",
-            needs: Need::Nothing,
-            run: cpu_and_rk45_exponents_agree,
-        },
-        Test {
-            name: "summary_has_lyapunov_and_class_columns",
-            needs: Need::Nothing,
-            run: summary_has_lyapunov_and_class_columns,
-        },
-        Test {
-            name: "gpu_and_cpu_exponents_agree",
-            needs: Need::Gpu,
-            run: gpu_and_cpu_exponents_agree,
-        },
-        Test {
-            name: "inspect_reports_the_exponent",
-            needs: Need::Nothing,
-            run: inspect_reports_the_exponent,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Nothing => [
+            periodic_points_are_negative_and_the_chaotic_band_positive,
+            tangent_run_keeps_the_plain_hits_bit_for_bit,
+            cpu_and_rk45_exponents_agree,
+            summary_has_lyapunov_and_class_columns,
+            inspect_reports_the_exponent,
+        ],
+        Need::Gpu => [
+            gpu_and_cpu_exponents_agree,
+        ],
     ])
 }

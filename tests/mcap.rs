@@ -297,37 +297,19 @@ fn python_loader_reads_the_file() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "round_trip_f64_zstd_and_f32_lz4",
-            needs: Need::Nothing,
-            run: round_trip_f64_zstd_and_f32_lz4,
-        },
-        Test {
-            name: "round_trip_gpu_uncompressed",
-            needs: Need::Gpu,
-            run: round_trip_gpu_uncompressed,
-        },
-        Test {
-            name: "overhead_is_small_and_info_reports_it",
-            needs: Need::Nothing,
-            run: overhead_is_small_and_info_reports_it,
-        },
-        Test {
-            name: "corruption_and_truncation_are_detected_and_recovered",
-            needs: Need::Nothing,
-            run: corruption_and_truncation_are_detected_and_recovered,
-        },
-        Test {
-            name: "reclassify_reproduces_summary_and_honours_new_tolerance",
-            needs: Need::Nothing,
-            run: reclassify_reproduces_summary_and_honours_new_tolerance,
-        },
-        Test {
-            name: "python_loader_reads_the_file",
-            needs: Need::Python("mcap, mcap_ros2, numpy", "mcap mcap-ros2-support numpy"),
-            run: python_loader_reads_the_file,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Nothing => [
+            round_trip_f64_zstd_and_f32_lz4,
+            overhead_is_small_and_info_reports_it,
+            corruption_and_truncation_are_detected_and_recovered,
+            reclassify_reproduces_summary_and_honours_new_tolerance,
+        ],
+        Need::Gpu => [
+            round_trip_gpu_uncompressed,
+        ],
+        Need::Python("mcap, mcap_ros2, numpy", "mcap mcap-ros2-support numpy") => [
+            python_loader_reads_the_file,
+        ],
     ])
 }

@@ -49,13 +49,10 @@ fn pandas_polars_and_xarray_read_the_outputs() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![Test {
-        name: "pandas_polars_and_xarray_read_the_outputs",
-        needs: Need::Python(
-            "pandas, pyarrow, polars, xarray, zarr, mcap",
-            "pandas pyarrow polars xarray zarr mcap",
-        ),
-        run: pandas_polars_and_xarray_read_the_outputs,
-    }])
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Python("pandas, pyarrow, polars, xarray, zarr, mcap", "pandas pyarrow polars xarray zarr mcap") => [
+            pandas_polars_and_xarray_read_the_outputs,
+        ],
+    ])
 }

@@ -437,32 +437,14 @@ fn partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser() {
 }
 
 fn main() -> std::process::ExitCode {
-    use common::harness::{Need, Test};
-    common::harness::main(vec![
-        Test {
-            name: "view_of_a_map_reads_like_its_files_in_a_real_browser",
-            needs: Need::Browser,
-            run: view_of_a_map_reads_like_its_files_in_a_real_browser,
-        },
-        Test {
-            name: "view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser",
-            needs: Need::Browser,
-            run: view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser,
-        },
-        Test {
-            name: "view_of_the_results_map_omega_k_in_a_real_browser",
-            needs: Need::Browser,
-            run: view_of_the_results_map_omega_k_in_a_real_browser,
-        },
-        Test {
-            name: "hostile_names_inject_nothing_in_a_real_browser",
-            needs: Need::Browser,
-            run: hostile_names_inject_nothing_in_a_real_browser,
-        },
-        Test {
-            name: "partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser",
-            needs: Need::Browser,
-            run: partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser,
-        },
+    use common::harness::Need;
+    common::harness::main(harness_tests![
+        Need::Browser => [
+            view_of_a_map_reads_like_its_files_in_a_real_browser,
+            view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser,
+            view_of_the_results_map_omega_k_in_a_real_browser,
+            hostile_names_inject_nothing_in_a_real_browser,
+            partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser,
+        ],
     ])
 }

@@ -158,3 +158,16 @@ fn trial(t: Test, missing: Option<String>, required: bool) -> Trial {
         }
     }
 }
+
+/// The tests of a binary by need: `harness_tests![Need::Gpu => [a, b], Need::Nothing => [c]]`
+/// is the [`Test`] list, each named as its function.
+#[macro_export]
+macro_rules! harness_tests {
+    ($($need:expr => [$($f:ident),* $(,)?]),* $(,)?) => {
+        vec![$($($crate::common::harness::Test {
+            name: stringify!($f),
+            needs: $need,
+            run: $f,
+        }),*),*]
+    };
+}
