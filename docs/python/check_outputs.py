@@ -6,6 +6,7 @@ against summary.csv. The README's recipes, run as a test (tests/python.rs, CI).
 """
 
 import os
+import warnings
 import sys
 
 import numpy as np
@@ -33,7 +34,13 @@ def main(d):
     assert plq.height == len(csv) and plq["omega"].to_list() == csv["omega"].tolist()
     # xarray: the map in one line, in point order when flattened.
     code = np.where(csv["status"] == "diverged", -1, csv["period"])
-    opened = [("zarr", xr.open_zarr(f"{d}/scan.zarr", consolidated=False))]
+    # The store opens as xarray expects it, consolidated, without a warning, and carries no
+    # writer-private attributes.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        zs = xr.open_zarr(f"{d}/scan.zarr")
+    assert not any(k.startswith("_zarr") for v in zs.variables.values() for k in v.attrs), zs
+    opened = [("zarr", zs)]
     if os.path.exists(f"{d}/scan.nc"):
         opened.append(("netcdf", xr.open_dataset(f"{d}/scan.nc")))
     for fmt, ds in opened:

@@ -420,8 +420,9 @@ fn json_map(attrs: &[(String, Attr)]) -> serde_json::Map<String, serde_json::Val
 }
 
 /// Write `dir`'s scan as the Zarr (v3) store `out`, one uncompressed chunk per array, each
-/// array's `dimension_names` set (what `xarray.open_zarr` reads its dimensions from): into
-/// `out.partial`, every file fsync'd, then renamed.
+/// array's `dimension_names` set (what `xarray.open_zarr` reads its dimensions from), the
+/// metadata consolidated in the root group: into `out.partial`, every file fsync'd, then
+/// renamed.
 pub fn export_zarr(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
     use std::sync::Arc;
     use zarrs::array::{data_type, ArrayBuilder};
@@ -466,13 +467,25 @@ pub fn export_zarr(dir: &Path, out: &Path) -> anyhow::Result<Dataset> {
         b.dimension_names(Some(v.dims.clone()));
         *b.attributes_mut() = json_map(&v.attrs);
         let a = b.build(store.clone(), &format!("/{}", v.name))?;
-        a.store_metadata()?;
+        // Our attributes only, no writer's private ones.
+        let opts = zarrs::array::ArrayMetadataOptions::default().with_include_zarrs_metadata(false);
+        a.store_metadata_opt(&opts)?;
         match &v.data {
             Data::F64(x) => a.store_chunk(&origin, x.as_slice())?,
             Data::I32(x) => a.store_chunk(&origin, x.as_slice())?,
             Data::I8(x) => a.store_chunk(&origin, x.as_slice())?,
         }
     }
+    // Consolidated, as xarray.open_zarr reads a store without a warning: the root group
+    // holds every array's metadata.
+    let node = zarrs::node::Node::open(&store, "/")?;
+    let metadata = node.consolidate_metadata().expect("the root is a group");
+    use zarrs::metadata_ext::group::consolidated_metadata as cm;
+    g.set_consolidated_metadata(Some(cm::ConsolidatedMetadata {
+        metadata,
+        kind: cm::ConsolidatedMetadataKind::Inline,
+    }));
+    g.store_metadata()?;
     sync_tree(&partial)?;
     // check_out let only a store of ours stand here.
     if std::fs::symlink_metadata(out).is_ok_and(|m| m.is_dir()) && crate::outputs::is_our_zarr(out)
