@@ -46,6 +46,32 @@ fn pandas_polars_and_xarray_read_the_outputs() {
     assert!(text.starts_with("ok: 108 rows"), "{text}");
     assert_eq!(text.contains("netcdf"), cfg!(feature = "netcdf"), "{text}");
     assert!(text.contains("hits.parquet"), "{text}");
+    // A design study's export: its parameters are coordinates over `point`, not data.
+    let design = dir.path().join("design");
+    common::Scan::over(&[])
+        .with("--sample", "sobol:32")
+        .with("--range", "omega=0.5:3")
+        .with("--range", "d=0.01:0.3:log")
+        .switch("--no-hits")
+        .periods(60, 40)
+        .run(&design);
+    let d = design.to_str().unwrap();
+    rotorsweep_ok(&["export", d]);
+    let check = format!(
+        "import warnings, xarray as xr\n\
+         warnings.simplefilter('error')\n\
+         ds = xr.open_zarr('{d}/scan.zarr')\n\
+         assert set(ds.coords) == {{'omega', 'd'}}, ds\n\
+         assert set(ds.data_vars) >= {{'period', 'class'}} and 'omega' not in ds.data_vars, ds\n\
+         print('ok', ds.sizes['point'])"
+    );
+    let r = Command::new("python3")
+        .args(["-c", &check])
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&r.stdout).into_owned() + &String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success() && text.starts_with("ok 32"), "{text}");
 }
 
 fn main() -> std::process::ExitCode {

@@ -4,7 +4,7 @@
 //! - Dimensions are the grid's axes, slowest first (the last axis outermost, as the point
 //!   index runs first-axis fastest), with `direction` innermost for `--continuation both`;
 //!   a point list or sample has one dimension `point`, with each varied parameter as a
-//!   coordinate variable over it.
+//!   coordinate variable over it (named in every other variable's CF `coordinates`).
 //! - Coordinates: the axis values, with CF `long_name` and the parameter's role.
 //! - Variables: `period` (int32: p periodic, 0 non-synchronous, -1 diverged), `class` (int8
 //!   with CF `flag_values` / `flag_meanings`), `lyapunov` (1/tau, NaN fill) and `attractors`
@@ -241,11 +241,27 @@ pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
             ));
         }
     }
+    mark_coordinates(&plan, &mut vars);
     Ok(Dataset {
         dims,
         vars,
         attrs: global_attributes(&plan, dir)?,
     })
+}
+
+/// A point set's parameters are coordinates over `point`, not data: CF's `coordinates`
+/// attribute on every other variable says so (xarray decodes it into `ds.coords`).
+fn mark_coordinates(plan: &Plan, vars: &mut [Var]) {
+    let Some(ps) = &plan.points else {
+        return;
+    };
+    let names: Vec<&str> = ps.param_indices().iter().map(|&i| PARAM_NAMES[i]).collect();
+    for v in vars
+        .iter_mut()
+        .filter(|v| !names.contains(&v.name.as_str()))
+    {
+        v.attrs.push(text("coordinates", names.join(" ")));
+    }
 }
 
 /// The dataset's dimensions, outermost first.
