@@ -225,11 +225,18 @@ fn pairs(
                 .with_context(|| format!("{}: no '{n}' column", path.display()))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
+    // Row by row: a shard's summary holds only its own points.
+    let rows = cols
+        .numbers("point")
+        .context("summary.csv has no point column")?;
     let codes = forward_codes(dir, plan)?;
-    let points: Vec<(Vec<f64>, i32)> = codes
+    let points: Vec<(Vec<f64>, i32)> = rows
         .iter()
         .enumerate()
-        .map(|(i, &c)| (values.iter().map(|v| v[i]).collect(), c))
+        .map(|(r, &p)| {
+            let code = codes.get(p as usize).copied().unwrap_or(-1);
+            (values.iter().map(|v| v[r]).collect(), code)
+        })
         .collect();
     crate::sink::png::pairs_figure(&names, &points, look, &out.join(outputs::PAIRS))
 }
