@@ -113,6 +113,11 @@ impl Identified {
             .count()
     }
 
+    /// The point's class: its dominant attractor's, diverged when every start diverged.
+    pub fn class(&self) -> Class {
+        self.dominant().map_or(Class::Diverged, |a| a.class)
+    }
+
     /// The most common non-diverged attractor, if any.
     pub fn dominant(&self) -> Option<&Attractor> {
         self.attractors
@@ -400,7 +405,7 @@ impl RowOutcome<'_> {
     pub fn class(&self) -> Class {
         match &self.attractors {
             None => self.members[0].class,
-            Some(id) => id.dominant().map_or(Class::Diverged, |a| a.class),
+            Some(id) => id.class(),
         }
     }
 }

@@ -225,18 +225,15 @@ fn pairs(
                 .with_context(|| format!("{}: no '{n}' column", path.display()))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    // Row by row: a shard's summary holds only its own points.
-    let rows = cols
-        .numbers("point")
-        .context("summary.csv has no point column")?;
-    let codes = forward_codes(dir, plan)?;
-    let points: Vec<(Vec<f64>, i32)> = rows
+    // Row by row from the one read: a shard's summary holds only its own points, and a
+    // point set's rows are its points (fresh starts, one direction).
+    let codes = cols
+        .numbers("period")
+        .context("summary.csv has no period column")?;
+    let points: Vec<(Vec<f64>, i32)> = codes
         .iter()
         .enumerate()
-        .map(|(r, &p)| {
-            let code = codes.get(p as usize).copied().unwrap_or(-1);
-            (values.iter().map(|v| v[r]).collect(), code)
-        })
+        .map(|(r, &c)| (values.iter().map(|v| v[r]).collect(), c as i32))
         .collect();
     crate::sink::png::pairs_figure(&names, &points, look, &out.join(outputs::PAIRS))
 }

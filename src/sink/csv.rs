@@ -134,7 +134,7 @@ pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Str
     let mut row = key_row(plan, rp);
     row.extend(param_row(plan, rp.point));
     let dom = id.dominant();
-    let class = dom.map_or(Class::Diverged, |a| a.class);
+    let class = id.class();
     row.extend(outcome_cells(plan, class, dom.and_then(|a| a.lyapunov)));
     row.push(id.count().to_string());
     row.push(id.diverged_fraction().to_string());

@@ -18,8 +18,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::attractor::{identify, Member};
-use crate::classify::{run_class, Class};
+use crate::attractor::TileOutcome;
+use crate::classify::run_class;
 use crate::engine::cpu::{CpuEngine, ScalarEngine};
 use crate::engine::gpu::queue::LoopShape;
 use crate::engine::gpu::{GpuContext, GpuEngine};
@@ -233,15 +233,13 @@ pub fn workload(points: u64, periods: u32, starts: u32) -> Plan {
 /// Group the runs of whole points into attractors (the multi-start part of a scan's work);
 /// returns the attractors found.
 fn identify_all(plan: &Plan, runs: &[PointRun]) -> usize {
-    let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
     let chains = (runs.len() as u64 / plan.chain_len()).min(plan.n_chains());
-    let tile = plan.whole_chains(0..chains);
-    plan.tile_groups(&tile)
+    let outcome = TileOutcome::of(plan, &plan.whole_chains(0..chains), runs);
+    outcome
+        .rows
         .iter()
-        .map(|(_, offsets)| {
-            let members = Member::of_point(offsets, runs, &classes);
-            identify(&members, &plan.numerics).count()
-        })
+        .filter_map(|r| r.attractors.as_ref())
+        .map(|id| id.count())
         .sum()
 }
 
