@@ -1,6 +1,6 @@
 // The rotor model's right-hand side, f32.
 //
-// Rust twin: `src/model.rs` (`Coeffs`, `magnet_pair`, `rhs`, `is_diverged`). Keep the
+// Rust twin: `src/model.rs` (`Coeffs`, `magnet_pair`, `magnet_force`, `rhs`, `is_diverged`). Keep the
 // operations and their order identical to the Rust code: the CPU f32 engine (`cpu-f32`) is
 // checked against this shader to ~1e-5 (`tests/gpu.rs`). The dual-number form of `rhs` for
 // `--lyapunov` is `drhs` in `tangent.wgsl`; change both together. Signs are MODEL.md's: keep the
@@ -46,6 +46,15 @@ fn magnet_pair(c: Coeffs, x: f32, v: f32) -> vec2<f32> {
     return vec2<f32>(c.c_mag * qp * qp, c.c_mag * qm * qm);
 }
 
+// The magnetic bearing force (FX, FY) with the X/Y coupling: the twin of `model::magnet_force`.
+fn magnet_force(c: Coeffs, xj: f32, yj: f32, vxj: f32, vyj: f32) -> vec2<f32> {
+    let fxpm = magnet_pair(c, xj, vxj);
+    let fypm = magnet_pair(c, yj, vyj);
+    let fx = fma(c.alpha * xj, fypm.x + fypm.y, fxpm.x - fxpm.y);
+    let fy = fma(c.alpha * yj, fxpm.x + fxpm.y, fypm.x - fypm.y);
+    return vec2<f32>(fx, fy);
+}
+
 // s' = f(s) at forcing phase cs = (cos, sin) of Omega tau.
 fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
     let xd = s.pos.x;
@@ -57,10 +66,9 @@ fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
     let vxj = s.vel.z;
     let vyj = s.vel.w;
 
-    let fxpm = magnet_pair(c, xj, vxj);
-    let fypm = magnet_pair(c, yj, vyj);
-    let fx = fma(c.alpha * xj, fypm.x + fypm.y, fxpm.x - fxpm.y);
-    let fy = fma(c.alpha * yj, fxpm.x + fxpm.y, fypm.x - fypm.y);
+    let fxy = magnet_force(c, xj, yj, vxj, vyj);
+    let fx = fxy.x;
+    let fy = fxy.y;
 
     // Auxiliary bearing contact; direction cosines from x/rho, y/rho (never atan(y/x)).
     // Branch-free as the Rust twin's `contact`: penetration clamped at zero, rho kept off

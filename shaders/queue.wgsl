@@ -34,7 +34,7 @@
 // and 1 when the next position continues from the lane's state.
 //
 // In a slot: in `hits`, the point's `record` section hits then its final state (8 floats
-// each), then `SLOT_EXTRA` floats; in `done`, four words: seq + 1 (written last: the host's sign that the slot is
+// each), its `METRIC_WORDS` metric words (metrics.wgsl), then `SLOT_EXTRA` floats; in `done`, four words: seq + 1 (written last: the host's sign that the slot is
 // complete), 1 + the period it diverged in (0 if not), 1 + the period it settled at (0 if
 // it ran the whole transient), and the job's index.
 //
@@ -86,6 +86,8 @@ fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
     state[2u * l + 2u * lane + 1u] = s[1];
     settle_restart_span(lane, State(s[0], s[1]));
     clock[lane] = vec4<u32>(0u);
+    // With no transient the recorded periods begin here (else at the transient's end).
+    metrics_save(lane, metrics_begin(State(s[0], s[1])));
     point_started(lane);
 }
 
@@ -93,7 +95,7 @@ fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
 // `SLOT_EXTRA` floats of the stepping file's own).
 fn ring_base(p: u32) -> u32 {
     let record = params.period_end - params.record_from;
-    return (p % params.hit_slots) * ((record + 1u) * 8u + SLOT_EXTRA);
+    return (p % params.hit_slots) * ((record + 1u) * 8u + METRIC_WORDS + SLOT_EXTRA);
 }
 
 fn ring_store(base: u32, s: State) {
@@ -107,14 +109,15 @@ fn ring_store(base: u32, s: State) {
     hits[base + 7u] = s.vel.w;
 }
 
-// Job `job`, sequence number `p`, ended with state `s` (the diverged one when st != 0):
-// its final state and the stepping file's floats (`point_finished`), then its done words,
-// the tag last.
-fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32) {
+// Job `job`, sequence number `p`, ended with state `s` (the diverged one when st != 0) and
+// metrics `m`: its final state, its metric words and the stepping file's floats
+// (`point_finished`), then its done words, the tag last.
+fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32, m: Metrics) {
     let record = params.period_end - params.record_from;
     let base = ring_base(p) + record * 8u;
     ring_store(base, s);
-    point_finished(lane, base + 8u);
+    metrics_store(base + 8u, m);
+    point_finished(lane, base + 8u + METRIC_WORDS);
     let c = clock[lane];
     let d = 4u * (p % params.hit_slots);
     done[d + 1u] = st;
@@ -147,6 +150,7 @@ fn rk4_queue(
     var job = 0u;
     var ln: Lane;
     var c: Carry;
+    var m: Metrics;
     var j = 0u;
     var period = 0u;
     var f0 = vec2<f32>(0.0);
@@ -182,6 +186,7 @@ fn rk4_queue(
             }
             ln = jobs[job].lane;
             c = carry_load(lane, State(state[2u * lane], state[2u * lane + 1u]));
+            m = metrics_load(lane);
             j = clock[lane].x;
             period = clock[lane].y;
             f0 = forcing_start(ln.table, j);
@@ -203,6 +208,9 @@ fn rk4_queue(
             j = j + 1u;
             s = carry_state(c);
             st = select(0u, period + 1u, is_diverged(s));
+            if (period >= params.record_from) {
+                m = metrics_step(ln.c, f.zw, s, m);
+            }
             if (!PERIOD_LOOP || st != 0u || j == ln.n || budget == 0u) {
                 break;
             }
@@ -212,10 +220,14 @@ fn rk4_queue(
             if (st == 0u && j == ln.n) {
                 j = 0u;
                 carry_period_end(&c, period);
+                m = metrics_fold(m);
                 if (period >= params.record_from) {
                     ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
                 }
                 period = settle_jump(lane, period + 1u, s);
+                if (period == params.record_from) {
+                    m = metrics_begin(s);
+                }
             }
             clock[lane].x = j;
             clock[lane].y = period;
@@ -225,8 +237,9 @@ fn rk4_queue(
                 state[2u * lane + 1u] = s.vel;
             }
             carry_store(lane, c);
+            metrics_save(lane, m);
             if (st != 0u || period >= params.period_end) {
-                finish_point(lane, p, job, s, st);
+                finish_point(lane, p, job, s, st, m);
                 continues = select(0u, 1u, st == 0u);
                 w = 0u;
                 k = k + 1u;

@@ -35,6 +35,7 @@
 //! largest first (ties in feature order).
 
 use crate::classify::{run_class, Class, ClassCounts};
+use crate::engine::metrics::Metrics;
 use crate::engine::PointRun;
 use crate::model::State;
 use crate::plan::{Numerics, Plan, RunPoint, Tile};
@@ -93,6 +94,8 @@ pub struct Attractor {
     pub section: Option<[f64; 4]>,
     /// Mean largest Lyapunov exponent of its runs, with `--lyapunov`.
     pub lyapunov: Option<f64>,
+    /// The orbit metrics of its representative run (`rep_start`'s); none when diverged.
+    pub metrics: Option<Metrics>,
 }
 
 /// A point's attractors and which one each start reached.
@@ -371,6 +374,7 @@ fn summarise(
         final_state: members[first].run.final_state,
         section,
         lyapunov: (!exps.is_empty()).then(|| exps.iter().sum::<f64>() / exps.len() as f64),
+        metrics: members[first].run.metrics,
     }
 }
 

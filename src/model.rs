@@ -423,6 +423,18 @@ fn magnet_pair<T: Real>(c: &Coeffs<T>, x: T, v: T) -> (T, T) {
     (c.c_mag * qp * qp, c.c_mag * qm * qm)
 }
 
+/// The magnetic bearing force `(FX, FY)` on the journal, with the X/Y coupling (MODEL.md).
+/// Each `a * b + c` is one fused multiply-add (`Real::mul_add`), here and in the shader's
+/// `fma()`: one rounding fewer, and the hardware's single instruction.
+#[inline(always)]
+pub fn magnet_force<T: Real>(c: &Coeffs<T>, xj: T, yj: T, vxj: T, vyj: T) -> (T, T) {
+    let (fxp, fxm) = magnet_pair(c, xj, vxj);
+    let (fyp, fym) = magnet_pair(c, yj, vyj);
+    let fx = (c.alpha * xj).mul_add(fyp + fym, fxp - fxm);
+    let fy = (c.alpha * yj).mul_add(fxp + fxm, fyp - fym);
+    (fx, fy)
+}
+
 /// Whether any lane at `rho2 = xJ^2 + yJ^2` may be in contact with a nonzero force: false
 /// only where [`contact`] gives exactly zero in every lane (K = 0, or rho well inside c_a).
 #[inline(always)]
@@ -458,12 +470,7 @@ fn contact<T: Real>(c: &Coeffs<T>, xj: T, yj: T, rho2: T) -> (T, T) {
 pub fn rhs<T: Real>(c: &Coeffs<T>, cos_ph: T, sin_ph: T, s: &State<T>) -> State<T> {
     let [xd, yd, xj, yj, vxd, vyd, vxj, vyj] = *s;
 
-    let (fxp, fxm) = magnet_pair(c, xj, vxj);
-    let (fyp, fym) = magnet_pair(c, yj, vyj);
-    // Each `a * b + c` below is one fused multiply-add (`Real::mul_add`), here and in the
-    // shader's `fma()`: one rounding fewer, and the hardware's single instruction.
-    let fx = (c.alpha * xj).mul_add(fyp + fym, fxp - fxm);
-    let fy = (c.alpha * yj).mul_add(fxp + fxm, fyp - fym);
+    let (fx, fy) = magnet_force(c, xj, yj, vxj, vyj);
 
     // Auxiliary bearing: piecewise-linear contact with Coulomb friction, whose forces are
     // exactly zero out of contact or where K = 0, so the contact's square root and division

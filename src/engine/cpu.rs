@@ -10,18 +10,18 @@ use std::marker::PhantomData;
 use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use num_traits::Float;
 use rayon::prelude::*;
 
+use super::metrics::{Metrics, Recorder};
 use super::run::{
     drive_one, group_by_n, run_by_position, run_chain_with, PeriodStepper, PointRun, PositionJob,
     StepObserver, Stoppable,
 };
 use super::simd::{run_group, LaneFloat, PointQueue};
 use super::{Engine, EngineInfo, PointEngine, Runs, Stop};
-use crate::integrate::rk4::{period_steps, RotorStepper};
+use crate::integrate::rk4::{period_steps, RotorStepper, Stage};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
-use crate::model::{self, Coeffs, Params, Real, State};
+use crate::model::{self, Coeffs, Params, State};
 use crate::plan::{Plan, Tile};
 
 /// Fixed-step RK4 over all cores in precision `T`.
@@ -44,13 +44,17 @@ impl<T> CpuEngine<T> {
 pub struct ScalarRk4<T> {
     rotor: RotorStepper<T>,
     s: State<T>,
+    params: Params,
+    recorder: Recorder<T>,
 }
 
-impl<T: Float + Real> ScalarRk4<T> {
+impl<T: LaneFloat> ScalarRk4<T> {
     pub fn new(params: &Params, max_step: f64, start: State<f64>) -> Self {
         ScalarRk4 {
             rotor: RotorStepper::new(params, max_step),
             s: start.map(|x| T::from(x).expect("f64 converts")),
+            params: *params,
+            recorder: Recorder::new(params),
         }
     }
 
@@ -65,29 +69,38 @@ impl<T: Float + Real> ScalarRk4<T> {
     }
 }
 
-impl<T: Float + Real> PeriodStepper for ScalarRk4<T> {
+impl<T: LaneFloat> PeriodStepper for ScalarRk4<T> {
     fn lanes(&self) -> usize {
         1
     }
     #[inline]
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
         let to_f64 = |s: &State<T>| s.map(|x| x.to_f64().expect("converts"));
-        let (rotor, state) = (&self.rotor, &mut self.s);
+        let (rotor, state, rec) = (&self.rotor, &mut self.s, &mut self.recorder);
         alive[0] = model::with_fma(
             #[inline(always)]
             || {
-                rotor.period_observed(state, |s| {
+                rotor.period_observed(state, |phase, s| {
+                    rec.step(phase, s);
                     if O::ACTIVE {
                         observer.step(0, &to_f64(s));
                     }
                 })
             },
         );
+        rec.end_period();
     }
     fn state(&self, _lane: usize) -> State<f64> {
         self.s.map(|x| x.to_f64().expect("converts"))
     }
-    const F32: bool = std::mem::size_of::<T>() == 4;
+    const F32: bool = T::F32;
+    fn record_start(&mut self, _lane: usize, s: &State<f64>) {
+        self.recorder.start(s);
+    }
+    fn metrics(&self, _lane: usize, record: u32) -> Option<Metrics> {
+        let steps = record as u64 * self.rotor.n() as u64;
+        self.recorder.finish(steps, &self.params)
+    }
 }
 
 /// One point's fixed-step RK4 of the state and its tangent (dual numbers, f64), with
@@ -98,7 +111,8 @@ pub struct TangentRk4 {
     coeffs: Coeffs<Dual<f64>>,
     s: [Dual<f64>; 8],
     benettin: Benettin,
-    period: f64,
+    params: Params,
+    recorder: Recorder<f64>,
 }
 
 impl TangentRk4 {
@@ -110,7 +124,8 @@ impl TangentRk4 {
             rotor,
             s: std::array::from_fn(|i| Dual::new(start[i], v0[i])),
             benettin: Benettin::default(),
-            period: params.period(),
+            params: *params,
+            recorder: Recorder::new(params),
         }
     }
 }
@@ -127,14 +142,16 @@ impl PeriodStepper for TangentRk4 {
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
         let h = constant(self.rotor.h);
         let (table, coeffs, state) = (&self.rotor.table, &self.coeffs, &mut self.s);
+        let rec = &mut self.recorder;
         alive[0] = model::with_fma(
             #[inline(always)]
             || {
-                period_steps(table, coeffs, h, constant, state, |s| {
+                period_steps(table, coeffs, h, constant, state, |j, s| {
                     let v = s.map(|x| x.v);
                     if model::is_diverged(&v) {
                         return false;
                     }
+                    rec.step(table.at(j, Stage::End), &v);
                     if O::ACTIVE {
                         observer.step(0, &v);
                     }
@@ -142,6 +159,7 @@ impl PeriodStepper for TangentRk4 {
                 })
             },
         );
+        rec.end_period();
     }
     fn state(&self, _lane: usize) -> State<f64> {
         self.s.map(|x| x.v)
@@ -151,13 +169,20 @@ impl PeriodStepper for TangentRk4 {
         self.benettin.renormalise(&mut self.s, recorded);
     }
     fn exponent(&self, _lane: usize) -> Option<f64> {
-        self.benettin.exponent(self.period)
+        self.benettin.exponent(self.params.period())
+    }
+    fn record_start(&mut self, _lane: usize, s: &State<f64>) {
+        self.recorder.start(s);
+    }
+    fn metrics(&self, _lane: usize, record: u32) -> Option<Metrics> {
+        let steps = record as u64 * self.rotor.n() as u64;
+        self.recorder.finish(steps, &self.params)
     }
 }
 
 /// Integrate the points `chain` of one chain (a single point when starting fresh) on the
 /// scalar path, from the chain's initial state.
-pub fn run_chain<T: Float + Real>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
+pub fn run_chain<T: LaneFloat>(plan: &Plan, chain: Range<u64>) -> Vec<PointRun> {
     let len = plan.chain_len();
     let c = chain.start / len;
     let first = (chain.start % len) as u32;
@@ -178,7 +203,7 @@ pub fn run_point_tangent(plan: &Plan, params: &Params, start: State<f64>, stop: 
 }
 
 /// One point with plain RK4 in precision `T` ([`ScalarRk4`]).
-pub fn run_point<T: Float + Real>(
+pub fn run_point<T: LaneFloat>(
     plan: &Plan,
     params: &Params,
     start: State<f64>,
@@ -190,7 +215,7 @@ pub fn run_point<T: Float + Real>(
 
 /// One point on the scalar path: the tangent run with `--lyapunov` (f64 whatever `T`: its
 /// hits are the f64 plain run's), else plain RK4 in `T`.
-pub fn scalar_point<T: Float + Real>(
+pub fn scalar_point<T: LaneFloat>(
     plan: &Plan,
     params: &Params,
     start: State<f64>,

@@ -6,10 +6,12 @@
 //! controller cannot step over a whole forcing cycle. A point diverges at the first accepted
 //! state with the journal at a pole, or when the integrator gives up (step underflow).
 
+use super::metrics::{Metrics, Recorder};
 use super::run::{drive_one, PeriodStepper, PointRun, StepObserver, Stoppable};
 use super::PointEngine;
 use super::Stop;
 use crate::integrate::dopri5::{Dopri5, Options, Stats};
+use crate::integrate::rk4::{steps_per_period, ForcingTable, Stage};
 use crate::integrate::tangent::{start_vector, Benettin, Dual};
 use crate::model::{self, Coeffs, Params, State};
 use crate::plan::Plan;
@@ -41,6 +43,11 @@ pub struct Rk45Point<const N: usize> {
     solver: Dopri5<N>,
     y: [f64; N],
     benettin: Benettin,
+    params: Params,
+    /// The fixed-step grid of the recorded periods' metrics (the RK4 engines' `N` steps of
+    /// `T / N`), sampled from each accepted step's dense output.
+    grid: ForcingTable<f64>,
+    recorder: Recorder<f64>,
 }
 
 impl<const N: usize> Rk45Point<N> {
@@ -54,6 +61,9 @@ impl<const N: usize> Rk45Point<N> {
             solver: solver::<N>(plan, period),
             y: std::array::from_fn(|i| if i < 8 { start[i] } else { v0[i - 8] }),
             benettin: Benettin::default(),
+            params: *params,
+            grid: ForcingTable::new(steps_per_period(period, plan.numerics.max_step)),
+            recorder: Recorder::new(params),
         }
     }
 
@@ -87,17 +97,42 @@ impl<const N: usize> PeriodStepper for Rk45Point<N> {
                 std::array::from_fn(|i| if i < 8 { f[i].v } else { f[i - 8].d })
             }
         };
-        let (solver, y) = (&mut self.solver, &mut self.y);
+        let (solver, y, rec, grid) = (
+            &mut self.solver,
+            &mut self.y,
+            &mut self.recorder,
+            &self.grid,
+        );
+        // The next grid step whose end the metrics sample.
+        let mut next = 0u32;
         // The whole integration in the FMA build: `integrate_until` is inlined into it.
         let res = model::with_fma(
             #[inline(always)]
             || {
-                solver.integrate_until(f, 0.0, period, y, |y| {
-                    model::is_diverged(&std::array::from_fn(|i| y[i]))
+                solver.integrate_until(f, 0.0, period, y, |step| {
+                    while rec.recording() && next < grid.n {
+                        let last = next + 1 == grid.n;
+                        let t = period * (next + 1) as f64 / grid.n as f64;
+                        if !last && t > step.t1 || last && step.t1 < period {
+                            break;
+                        }
+                        let s: State<f64> = step.at(if last { period } else { t });
+                        rec.step(grid.at(next, Stage::End), &s);
+                        next += 1;
+                    }
+                    model::is_diverged(&std::array::from_fn(|i| step.y1[i]))
                 })
             },
         );
+        rec.end_period();
         alive[0] = matches!(res, Ok(None));
+    }
+    fn record_start(&mut self, _lane: usize, s: &State<f64>) {
+        self.recorder.start(s);
+    }
+    fn metrics(&self, _lane: usize, record: u32) -> Option<Metrics> {
+        let steps = record as u64 * self.grid.n as u64;
+        self.recorder.finish(steps, &self.params)
     }
     fn state(&self, _lane: usize) -> State<f64> {
         std::array::from_fn(|i| self.y[i])

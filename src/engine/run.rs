@@ -15,6 +15,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use super::metrics::Metrics;
 use super::settle::{Settle, SettleRule};
 use crate::integrate::rk4::steps_per_period;
 use crate::model::{Params, State, DIM};
@@ -65,6 +66,9 @@ pub struct PointRun {
     /// With early exit: the period count at which the point settled and its transient
     /// ended ([`super::settle`]); `None` when it ran the whole transient.
     pub settled_at: Option<u32>,
+    /// The orbit metrics of its recorded periods ([`super::metrics`]); `None` when it
+    /// diverged.
+    pub metrics: Option<Metrics>,
 }
 
 impl PointRun {
@@ -78,6 +82,7 @@ impl PointRun {
             final_state: start,
             lyapunov: None,
             settled_at: None,
+            metrics: None,
         }
     }
 
@@ -89,6 +94,7 @@ impl PointRun {
             final_state: [0.0; DIM],
             lyapunov: None,
             settled_at: None,
+            metrics: None,
         }
     }
 
@@ -165,6 +171,11 @@ pub trait PeriodStepper {
     fn exponent(&self, _lane: usize) -> Option<f64> {
         None
     }
+    /// `lane`'s point begins its recorded periods now, at state `s`: its orbit metrics
+    /// ([`super::metrics`]) start here.
+    fn record_start(&mut self, lane: usize, s: &State<f64>);
+    /// The orbit metrics of `lane`'s point at the end of its `record` recorded periods.
+    fn metrics(&self, lane: usize, record: u32) -> Option<Metrics>;
     /// Whether a stop was requested: [`drive`] then gives the stepper up between two
     /// periods, so a signal is answered within one period rather than a whole point (the
     /// caller discards the unfinished tile).
@@ -261,6 +272,9 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
                 s.before = stepper.state(lane);
                 recorded[lane] = s.recording(numerics);
                 all_recorded &= recorded[lane];
+                if s.period == numerics.transient {
+                    stepper.record_start(lane, &s.before);
+                }
             }
         }
         if all_recorded && O::ACTIVE {
@@ -292,6 +306,7 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
             if alive[lane] {
                 s.run.final_state = stepper.state(lane);
                 s.run.lyapunov = stepper.exponent(lane);
+                s.run.metrics = stepper.metrics(lane, numerics.record);
             }
             let s = slots[lane].take().expect("busy lane");
             runs[s.point] = Some(s.run);
@@ -361,6 +376,12 @@ impl<S: PeriodStepper> PeriodStepper for Stoppable<'_, S> {
     }
     fn exponent(&self, lane: usize) -> Option<f64> {
         self.inner.exponent(lane)
+    }
+    fn record_start(&mut self, lane: usize, s: &State<f64>) {
+        self.inner.record_start(lane, s)
+    }
+    fn metrics(&self, lane: usize, record: u32) -> Option<Metrics> {
+        self.inner.metrics(lane, record)
     }
     fn stopped(&self) -> bool {
         self.stop.is_set() || self.inner.stopped()

@@ -22,9 +22,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use num_traits::Float;
 
+use super::metrics::{Accum, Metrics};
 use super::run::{drive, PeriodStepper, PointRun, PositionJob, StepObserver, Stop};
-use crate::integrate::rk4::{period_steps, ForcingTable};
-use crate::model::{self, Coeffs, Real, State, DIM};
+use crate::integrate::rk4::{period_steps, ForcingTable, Stage};
+use crate::model::{self, Coeffs, Params, Real, State, DIM};
 use crate::plan::Numerics;
 
 /// `L` values of `T`, operated on element-wise.
@@ -189,6 +190,10 @@ struct LaneGroup<'a, T, const L: usize> {
     queue: &'a PointQueue<'a>,
     /// The point each of the first `lanes` lanes started with.
     first: [usize; L],
+    /// Each lane's point's parameters, and whether its recorded periods have begun.
+    params: [Params; L],
+    recording: [bool; L],
+    metrics: Accum<T, L>,
 }
 
 impl<'a, T: LaneFloat, const L: usize> LaneGroup<'a, T, L> {
@@ -220,6 +225,9 @@ impl<'a, T: LaneFloat, const L: usize> LaneGroup<'a, T, L> {
             n,
             queue,
             first,
+            params: std::array::from_fn(|i| job(i).params),
+            recording: [false; L],
+            metrics: Accum::default(),
         })
     }
 }
@@ -273,17 +281,29 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
     #[inline(always)]
     fn advance<O: StepObserver>(&mut self, alive: &mut [bool], observer: &mut O) {
         self.alive[..self.lanes].copy_from_slice(alive);
-        let lane_alive = &mut self.alive;
         let lanes = self.lanes;
+        // The metrics run in a period where some live lane records (the others' words are
+        // cleared when they begin: `Accum::start`).
+        let observe = (0..lanes).any(|i| self.recording[i] && alive[i]);
+        let LaneGroup {
+            table,
+            coeffs,
+            metrics,
+            ..
+        } = self;
+        let lane_alive = &mut self.alive;
         period_steps(
-            &self.table,
-            &self.coeffs,
+            table,
+            coeffs,
             self.h,
             Lanes::splat_t,
             &mut self.s,
             #[inline(always)]
-            |s| {
+            |j, s| {
                 let any = check_lanes(s, lane_alive);
+                if observe {
+                    metrics.step(coeffs, table.at(j, Stage::End), s);
+                }
                 if O::ACTIVE {
                     for i in (0..lanes).filter(|&i| lane_alive[i]) {
                         observer.step(i, &lane(s, i));
@@ -292,7 +312,19 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
                 any
             },
         );
+        if observe {
+            self.metrics.end_period();
+        }
         alive.copy_from_slice(&self.alive[..self.lanes]);
+    }
+    fn record_start(&mut self, lane: usize, s: &State<f64>) {
+        self.recording[lane] = true;
+        self.metrics.start(lane, s);
+    }
+    fn metrics(&self, lane: usize, record: u32) -> Option<Metrics> {
+        let steps = record as u64 * self.n as u64;
+        let words = self.metrics.words(lane);
+        self.recording[lane].then(|| Metrics::finish(&words, steps, &self.params[lane]))
     }
     #[inline(always)]
     fn state(&self, i: usize) -> State<f64> {
@@ -319,6 +351,8 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
             c.0[i] = <T as Real>::splat(*x);
         }
         self.alive[i] = true;
+        self.params[i] = job.params;
+        self.recording[i] = false;
         Some(p)
     }
 }

@@ -161,8 +161,9 @@ impl<const N: usize> Dopri5<N> {
         self.integrate_until(f, t0, t1, y, |_| false).map(|_| ())
     }
 
-    /// As [`Dopri5::integrate`], but stop after the first accepted step whose state satisfies
-    /// `stop`; returns `Ok(Some(t))` then, `Ok(None)` when `t1` was reached.
+    /// As [`Dopri5::integrate`], calling `accepted` with each accepted step; stop after the
+    /// first one for which it returns true: `Ok(Some(t))` then, `Ok(None)` when `t1` was
+    /// reached.
     #[inline(always)] // into the caller's FMA build (`engine::rk45`)
     pub fn integrate_until(
         &mut self,
@@ -170,7 +171,7 @@ impl<const N: usize> Dopri5<N> {
         t0: f64,
         t1: f64,
         y: &mut [f64; N],
-        stop: impl Fn(&[f64; N]) -> bool,
+        mut accepted: impl FnMut(Accepted<'_, N>) -> bool,
     ) -> Result<Option<f64>, Error> {
         let mut t = t0;
         let mut k1 = f(t, y);
@@ -211,6 +212,15 @@ impl<const N: usize> Dopri5<N> {
             let fac = (0.9 * en.powf(-0.2)).clamp(0.2, 10.0);
             if en <= 1.0 {
                 self.stats.accepted += 1;
+                let step = Accepted {
+                    t0: t,
+                    y0: y,
+                    f0: &k1,
+                    t1: t_new,
+                    y1: &y_new,
+                    f1: &k7,
+                };
+                let stop = accepted(step);
                 t = t_new;
                 *y = y_new;
                 k1 = k7;
@@ -219,7 +229,7 @@ impl<const N: usize> Dopri5<N> {
                 let h_next = (hs * grow).min(self.opts.h_max);
                 h = if last { h.max(h_next) } else { h_next };
                 just_rejected = false;
-                if stop(y) {
+                if stop {
                     self.h = Some(h);
                     return Ok(Some(t));
                 }
@@ -231,6 +241,33 @@ impl<const N: usize> Dopri5<N> {
         }
         self.h = Some(h);
         Ok(None)
+    }
+}
+
+/// An accepted step from `(t0, y0)` to `(t1, y1)`, with the slopes at both ends.
+#[derive(Debug, Clone, Copy)]
+pub struct Accepted<'a, const N: usize> {
+    pub t0: f64,
+    pub y0: &'a [f64; N],
+    pub f0: &'a [f64; N],
+    pub t1: f64,
+    pub y1: &'a [f64; N],
+    pub f1: &'a [f64; N],
+}
+
+impl<const N: usize> Accepted<'_, N> {
+    /// The cubic Hermite interpolant through both ends and their slopes at `t` in
+    /// `[t0, t1]`, its first `M` components: the step's dense output, accurate to
+    /// O(h^4), which is below the step's own error for the tolerances used here.
+    pub fn at<const M: usize>(&self, t: f64) -> [f64; M] {
+        let h = self.t1 - self.t0;
+        let th = (t - self.t0) / h;
+        let (t2, t3) = (th * th, th * th * th);
+        let (a0, b0) = (2.0 * t3 - 3.0 * t2 + 1.0, (t3 - 2.0 * t2 + th) * h);
+        let (a1, b1) = (3.0 * t2 - 2.0 * t3, (t3 - t2) * h);
+        std::array::from_fn(|i| {
+            a0 * self.y0[i] + b0 * self.f0[i] + a1 * self.y1[i] + b1 * self.f1[i]
+        })
     }
 }
 

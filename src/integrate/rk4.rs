@@ -181,24 +181,29 @@ impl<T: Real + Float> RotorStepper<T> {
     /// state diverges (MODEL.md: journal at a pole or non-finite state).
     #[inline]
     pub fn period(&self, s: &mut State<T>) -> bool {
-        self.period_observed(s, |_| {})
+        self.period_observed(s, |_, _| {})
     }
 
-    /// [`RotorStepper::period`], calling `on_step` with the state after every step that did
-    /// not diverge.
+    /// [`RotorStepper::period`], calling `on_step` with the phase at its end and the state
+    /// after every step that did not diverge.
     #[inline(always)]
-    pub fn period_observed(&self, s: &mut State<T>, mut on_step: impl FnMut(&State<T>)) -> bool {
+    pub fn period_observed(
+        &self,
+        s: &mut State<T>,
+        mut on_step: impl FnMut((T, T), &State<T>),
+    ) -> bool {
+        let table = &self.table;
         period_steps(
-            &self.table,
+            table,
             &self.coeffs,
             self.h,
             |x| x,
             s,
-            |s| {
+            |j, s| {
                 if model::is_diverged(s) {
                     return false;
                 }
-                on_step(s);
+                on_step(table.at(j, Stage::End), s);
                 true
             },
         )
@@ -207,8 +212,9 @@ impl<T: Real + Float> RotorStepper<T> {
 
 /// The steps of one forcing period: `table.n` RK4 steps of `h` of the rotor's right-hand side
 /// with coefficients `coeffs`, in any arithmetic `U` that the table's entries `lift` into
-/// (f32/f64 as they are, dual numbers for tangents, SIMD lanes). After each step
-/// `after_step(&mut state)` decides whether to go on; it returns `false` to stop (diverged).
+/// (f32/f64 as they are, dual numbers for tangents, SIMD lanes). After step `j` (0-based
+/// within the period, so its end's phase is `table.at(j, Stage::End)`)
+/// `after_step(j, &mut state)` decides whether to go on; it returns `false` to stop (diverged).
 /// Every fixed-step CPU path steps through this one loop. Returns whether it went on to the
 /// end of the period.
 #[inline(always)]
@@ -218,7 +224,7 @@ pub fn period_steps<T: Real, U: Real>(
     h: U,
     lift: impl Fn(T) -> U,
     s: &mut State<U>,
-    mut after_step: impl FnMut(&mut State<U>) -> bool,
+    mut after_step: impl FnMut(u32, &mut State<U>) -> bool,
 ) -> bool {
     let size = StepSize::new(h);
     for j in 0..table.n {
@@ -231,7 +237,7 @@ pub fn period_steps<T: Real, U: Real>(
             s,
             size,
         );
-        if !after_step(s) {
+        if !after_step(j, s) {
             return false;
         }
     }

@@ -30,6 +30,7 @@ fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
         hits,
         lyapunov: None,
         settled_at: None,
+        metrics: None,
     }
 }
 

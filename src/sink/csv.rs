@@ -8,7 +8,10 @@
 //! exponent `lyapunov` (1/tau) and the refined `class` (periodic, quasiperiodic, chaotic,
 //! diverged), for multi-start plans `attractors`, `diverged_fraction` and
 //! `dominant_fraction` (then period, status, exponent and section point are the dominant
-//! attractor's), and the last recorded section point `xd, yd, xj, yj` (empty when diverged).
+//! attractor's), the last recorded section point `xd, yd, xj, yj` (empty when diverged),
+//! and the orbit metrics of `crate::engine::metrics` with the `rub` label (empty when
+//! diverged; of the dominant attractor's representative run for multi-start plans).
+//! `attractors.csv` ends with its representative run's metrics too.
 //! Numbers are written in Rust's shortest round-trip form, so equal runs give byte-identical
 //! files.
 
@@ -18,6 +21,7 @@ use anyhow::Context;
 
 use crate::attractor::{Identified, Member, TileOutcome};
 use crate::classify::{refined_class, Class};
+use crate::engine::metrics::{Metrics, METRIC_NAMES};
 use crate::engine::PointRun;
 use crate::model::PARAM_NAMES;
 use crate::model::{state_axis_index, state_index};
@@ -99,7 +103,29 @@ pub fn summary_header(plan: &Plan) -> Vec<String> {
         ]));
     }
     h.extend(strs(&["xd", "yd", "xj", "yj"]));
+    h.extend(metric_header());
     h
+}
+
+/// The orbit-metric columns that end a row ([`crate::engine::metrics`]), then `rub`.
+pub fn metric_header() -> impl Iterator<Item = String> {
+    METRIC_NAMES.iter().chain(&["rub"]).map(|s| s.to_string())
+}
+
+/// A row's metric cells: empty when the run diverged (NaN, an undefined whirl, empty too).
+pub fn metric_cells(m: Option<&Metrics>) -> Vec<String> {
+    match m {
+        None => vec![String::new(); METRIC_NAMES.len() + 1],
+        Some(m) => {
+            let mut row: Vec<String> = m
+                .values()
+                .iter()
+                .map(|&v| if v.is_nan() { String::new() } else { num(v) })
+                .collect();
+            row.push(m.rub_label());
+            row
+        }
+    }
 }
 
 /// What a row says of its outcome: class, exponent and a section point.
@@ -126,6 +152,7 @@ pub fn summary_row(plan: &Plan, rp: &RunPoint, class: Class, run: &PointRun) -> 
     row.extend(outcome_cells(plan, class, run.lyapunov));
     let last = run.last_hit().map(|h| [h[0], h[1], h[2], h[3]]);
     row.extend(section_cells(class, last));
+    row.extend(metric_cells(run.metrics.as_ref()));
     row
 }
 
@@ -140,6 +167,7 @@ pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Str
     row.push(id.diverged_fraction().to_string());
     row.push(dom.map_or(0.0, |a| a.fraction).to_string());
     row.extend(section_cells(class, dom.and_then(|a| a.section)));
+    row.extend(metric_cells(dom.and_then(|a| a.metrics.as_ref())));
     row
 }
 
@@ -155,6 +183,7 @@ pub fn attractors_header(plan: &Plan) -> Vec<String> {
     h.extend(strs(&["starts", "fraction", "fraction_stderr"]));
     h.extend(strs(&["xd", "yd", "xj", "yj", "rep_start"]));
     h.extend(STATE_NAMES.iter().map(|n| format!("final_{n}")));
+    h.extend(metric_header());
     h
 }
 
@@ -177,6 +206,7 @@ pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<St
         row.extend(section_cells(a.class, a.section));
         row.push(a.rep_start.to_string());
         row.extend(a.final_state.iter().map(|&v| num(v)));
+        row.extend(metric_cells(a.metrics.as_ref()));
         rows.push(row);
     }
     rows

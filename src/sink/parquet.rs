@@ -32,7 +32,7 @@ fn kind(name: &str) -> Kind {
     match name {
         "point" => Kind::Int64,
         "period" | "attractors" => Kind::Int32,
-        "status" | "class" | "direction" => Kind::Text,
+        "status" | "class" | "direction" | "rub" => Kind::Text,
         _ => Kind::Double,
     }
 }

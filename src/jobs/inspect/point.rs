@@ -6,10 +6,10 @@ use rustfft::{num_complex::Complex, FftPlanner};
 
 use crate::classify::{run_class, Class};
 use crate::engine::cpu::ScalarRk4;
+use crate::engine::metrics::Metrics;
 use crate::engine::run::{drive_observed, StepObserver};
-use num_traits::Float;
 
-use crate::model::{Params, Real, State};
+use crate::model::{Params, State};
 use crate::plan::Numerics;
 
 /// What an inspection found.
@@ -31,6 +31,9 @@ pub struct Inspection {
     pub lyapunov: Option<Option<f64>>,
     /// The precision integrated in ("f64", "f32").
     pub precision: &'static str,
+    /// The orbit metrics of the recorded periods, as a scan's row has them; none when
+    /// diverged.
+    pub metrics: Option<Metrics>,
 }
 
 /// The time series of the recorded periods: their first state, then every step's.
@@ -50,7 +53,7 @@ impl StepObserver for Series {
 /// Integrate one point through the point driver in precision `T`: `numerics.transient`
 /// periods unrecorded, then `numerics.record` periods recorded at every step; classified
 /// with `numerics`.
-pub fn inspect_point<T: Float + Real>(
+pub fn inspect_point<T: crate::engine::simd::LaneFloat>(
     params: &Params,
     initial: State<f64>,
     numerics: &Numerics,
@@ -70,6 +73,7 @@ pub fn inspect_point<T: Float + Real>(
     };
     Inspection {
         class: run_class(&run, numerics),
+        metrics: run.metrics,
         n,
         hits: run.hits,
         series,

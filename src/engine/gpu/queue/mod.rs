@@ -56,11 +56,13 @@ pub use sizing::{
 };
 
 /// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +
-/// the plain stepping + `shaders/queue.wgsl`.
+/// the orbit metrics + the plain stepping + `shaders/queue.wgsl`.
 pub const QUEUE_SHADER_SOURCE: &str = concat!(
     include_str!("../../../../shaders/model.wgsl"),
     "\n",
     include_str!("../../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../../shaders/metrics.wgsl"),
     "\n",
     include_str!("../../../../shaders/queue_step.wgsl"),
     "\n",
@@ -68,11 +70,13 @@ pub const QUEUE_SHADER_SOURCE: &str = concat!(
 );
 
 /// The same queue with the tangent stepping (`--lyapunov`): model + stepping kernel +
-/// `shaders/tangent.wgsl` + `shaders/queue_tangent.wgsl` + `shaders/queue.wgsl`.
+/// metrics + `shaders/tangent.wgsl` + `shaders/queue_tangent.wgsl` + `shaders/queue.wgsl`.
 pub const QUEUE_TANGENT_SHADER_SOURCE: &str = concat!(
     include_str!("../../../../shaders/model.wgsl"),
     "\n",
     include_str!("../../../../shaders/rk4.wgsl"),
+    "\n",
+    include_str!("../../../../shaders/metrics.wgsl"),
     "\n",
     include_str!("../../../../shaders/tangent.wgsl"),
     "\n",

@@ -11,6 +11,7 @@ use crate::engine::gpu::queue::buffers::{params, Buffers};
 use crate::engine::gpu::queue::sizing::{
     group_lanes, per_dispatch_slots, slot_bytes, RoundSizer, DONE_WORDS,
 };
+use crate::engine::metrics::{Metrics, WORDS as METRIC_WORDS};
 use crate::engine::run::{PositionJob, Stop};
 use crate::engine::DispatchStats;
 use crate::engine::PointRun;
@@ -318,7 +319,7 @@ impl Rounds<'_> {
             let slot = &slots[i * per..(i + 1) * per];
             let (diverged, settled, job) = d.done[p as usize].expect("copied when complete");
             let j = &jobs[job as usize];
-            let run = point_run(numerics, (diverged, settled), slot, j.params.period());
+            let run = point_run(numerics, (diverged, settled), slot, j);
             *self.lane_steps += run.periods(numerics) * j.n as u64;
             d.runs[job as usize] = Some(run);
             d.groups.read(job as usize);
@@ -329,13 +330,13 @@ impl Rounds<'_> {
 }
 
 /// A point's run from its done words (1 + diverged period, 1 + settled period) and its ring
-/// slot (the recorded hits, the final state, then with `--lyapunov` the sum of ln |v| and
-/// the periods it counts); `period` is the point's forcing period, for the exponent.
+/// slot (the recorded hits, the final state, the metric words, then with `--lyapunov` the
+/// sum of ln |v| and the periods it counts), for job `job`.
 fn point_run(
     numerics: &Numerics,
     (diverged, settled): (u32, u32),
     slot: &[f32],
-    period: f64,
+    job: &PositionJob,
 ) -> PointRun {
     let diverged_at = (diverged != 0).then(|| diverged - 1);
     let recorded = match diverged_at {
@@ -343,19 +344,25 @@ fn point_run(
         None => numerics.record,
     } as usize;
     let state = |i: usize| -> State<f64> { std::array::from_fn(|c| slot[i * DIM + c] as f64) };
-    let sums = (numerics.record as usize + 1) * DIM;
+    let words = (numerics.record as usize + 1) * DIM;
+    let sums = words + METRIC_WORDS;
     let lyapunov = match slot.get(sums..sums + 2) {
         Some(&[ln, counted]) if numerics.lyapunov && diverged_at.is_none() && counted > 0.0 => {
-            Some(ln as f64 / (counted as f64 * period))
+            Some(ln as f64 / (counted as f64 * job.params.period()))
         }
         _ => None,
     };
+    let metrics = diverged_at.is_none().then(|| {
+        let w: [f64; METRIC_WORDS] = std::array::from_fn(|k| slot[words + k] as f64);
+        Metrics::finish(&w, numerics.record as u64 * job.n as u64, &job.params)
+    });
     PointRun {
         hits: (0..recorded).map(state).collect(),
         diverged_at,
         final_state: state(numerics.record as usize),
         lyapunov,
         settled_at: (settled != 0).then(|| settled - 1),
+        metrics,
     }
 }
 

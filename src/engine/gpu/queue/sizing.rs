@@ -7,6 +7,7 @@ use crate::engine::gpu::kernel::{FORCING_WIDTH, WORKGROUP};
 use crate::engine::gpu::kernel::{
     LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
 };
+use crate::engine::metrics::WORDS as METRIC_WORDS;
 use crate::plan::Numerics;
 
 /// Lanes in flight on a software adapter, per core: lavapipe runs a workgroup of 64 on one
@@ -51,9 +52,9 @@ pub const RING_PER_LANE: u32 = 64;
 /// tiles of 4096 points, Omega the slow axis, 1024 lanes): 126 dispatches joined, 155 one
 /// at a time.
 pub const TILES_IN_FLIGHT: usize = 4;
-/// Per-lane state bytes as `rk4.wgsl` lays them out (state, early exit's reference and span
-/// hits and its span's two trend sums).
-pub(super) const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES;
+/// Per-lane state bytes as `rk4.wgsl` and `metrics.wgsl` lay them out (state, early exit's
+/// reference and span hits and its span's two trend sums; the metrics' ten vec4s).
+pub(super) const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES + 10 * 16;
 /// Target seconds of one round: the latency of the stop check and of a point's hits.
 pub(super) const ROUND_S: f64 = 0.5;
 /// Rounds of points the ring must hold. A slot is free again about four rounds after its
@@ -164,11 +165,12 @@ impl RoundSizer {
     }
 }
 
-/// Bytes of one ring slot: `record` hits and the final state, then with `--lyapunov` the
-/// sum of ln |v| and the periods it counts (`SLOT_EXTRA` of the stepping shader).
+/// Bytes of one ring slot: `record` hits and the final state, the metric words, then with
+/// `--lyapunov` the sum of ln |v| and the periods it counts (`SLOT_EXTRA` of the stepping
+/// shader).
 pub(super) fn slot_bytes(numerics: &Numerics) -> u64 {
     let extra = if numerics.lyapunov { LNSUM_BYTES } else { 0 };
-    (numerics.record as u64 + 1) * STATE_BYTES + extra
+    (numerics.record as u64 + 1) * STATE_BYTES + METRIC_WORDS as u64 * 4 + extra
 }
 
 /// Lane-step slots of one dispatch of `lanes` lanes.
