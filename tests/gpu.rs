@@ -8,6 +8,7 @@ use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::gpu::queue::LoopShape;
 use rotorsweep::engine::gpu::GpuEngine;
+use rotorsweep::engine::metrics::METRIC_NAMES;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::run::{next_start, Stop, Stopped};
 use rotorsweep::engine::{Engine, PointRun};
@@ -68,6 +69,16 @@ fn gpu_matches_cpu_f32_twin_over_50_periods() {
             matches!(class, Class::Periodic(_)),
             "omega {omega} k {k}: {class:?} is not a periodic point"
         );
+        // The orbit metrics: the same f32 words as the twin's, up to the same tolerance.
+        let (ma, mb) = (a[0].metrics.unwrap(), b[0].metrics.unwrap());
+        for (name, (x, y)) in METRIC_NAMES.iter().zip(ma.values().iter().zip(mb.values())) {
+            let d = (x - y).abs() / y.abs().max(1.0);
+            assert!(
+                d < TWIN_TOL,
+                "omega {omega} k {k}: {name} GPU {x} cpu-f32 {y}"
+            );
+        }
+        assert_eq!(ma.rub_label(), mb.rub_label());
     }
 }
 

@@ -277,6 +277,27 @@ pub const METRIC_HELP: [&str; 8] = [
     "largest disk radius rho_D",
 ];
 
+/// The metrics' units, for datasets: lengths in air gaps g0, forces in m_J omega_n^2 g0.
+pub const METRIC_UNITS: [&str; 8] = [
+    "air gap",
+    "1",
+    "m_J omega_n^2 g0",
+    "1",
+    "air gap",
+    "1",
+    "m_J omega_n^2 g0",
+    "air gap",
+];
+
+/// The `rub` labels as a dataset's flag meanings, in flag order 0..5.
+pub const RUB_FLAGS: [&str; 5] = [
+    "none",
+    "partial",
+    "full",
+    "partial backward",
+    "full backward",
+];
+
 impl Metrics {
     /// The columns of a run whose `steps` recorded steps left `words`, at `params`.
     pub fn finish(words: &[f64; WORDS], steps: u64, params: &Params) -> Metrics {

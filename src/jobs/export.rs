@@ -8,7 +8,8 @@
 //! - Coordinates: the axis values, with CF `long_name` and the parameter's role.
 //! - Variables: `period` (int32: p periodic, 0 non-synchronous, -1 diverged), `class` (int8
 //!   with CF `flag_values` / `flag_meanings`), `lyapunov` (1/tau, NaN fill) and `attractors`
-//!   where the scan has them, and the last section hit `xd yd xj yj`.
+//!   where the scan has them, the last section hit `xd yd xj yj`, the orbit metrics
+//!   (`crate::engine::metrics`, NaN fill where diverged) and `rub` (int8 CF flags).
 //! - Global attributes: `Conventions = CF-1.8`, `title`, `source`, `history`, every fixed
 //!   parameter (`mu = 0.2`) and the whole plan as JSON (`rotorsweep_plan`).
 //!
@@ -18,6 +19,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::engine::metrics::{METRIC_HELP, METRIC_NAMES, METRIC_UNITS, RUB_FLAGS};
 use crate::model::PARAM_NAMES;
 use crate::plan::Plan;
 use crate::sink::csv::Columns;
@@ -241,12 +243,50 @@ pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
             ));
         }
     }
+    vars.extend(metric_vars(&t, &all));
     mark_coordinates(&plan, &mut vars);
     Ok(Dataset {
         dims,
         vars,
         attrs: global_attributes(&plan, dir)?,
     })
+}
+
+/// The orbit metrics (NaN where a point diverged) and `rub` as CF flags (-1: diverged).
+fn metric_vars(t: &Columns, all: &[&str]) -> Vec<Var> {
+    let mut vars = Vec::new();
+    for (k, name) in METRIC_NAMES.iter().enumerate() {
+        if let Some(x) = t.numbers(name) {
+            let attrs = vec![
+                text("long_name", METRIC_HELP[k]),
+                text("units", METRIC_UNITS[k]),
+            ];
+            vars.push(Var::new(name, all, Data::F64(x), attrs));
+        }
+    }
+    if let Some(rub) = t.get("rub") {
+        let code = |r: &String| {
+            RUB_FLAGS
+                .iter()
+                .position(|f| f == r)
+                .map_or(-1, |i| i as i8)
+        };
+        let meanings = format!(
+            "diverged {}",
+            RUB_FLAGS.map(|f| f.replace(' ', "_")).join(" ")
+        );
+        vars.push(Var::new(
+            "rub",
+            all,
+            Data::I8(rub.iter().map(code).collect()),
+            vec![
+                text("long_name", "how the journal meets the catcher bearing"),
+                ("flag_values".into(), Attr::I8s(vec![-1, 0, 1, 2, 3, 4])),
+                text("flag_meanings", &meanings),
+            ],
+        ));
+    }
+    vars
 }
 
 /// A point set's parameters are coordinates over `point`, not data: CF's `coordinates`

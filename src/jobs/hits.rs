@@ -4,6 +4,7 @@
 //! [`recover`] salvages the complete chunks of a damaged or truncated file. Readers of a
 //! scan directory (plot, view, inspect, info, reclassify, merge, export) read hits here.
 
+use crate::engine::metrics::{Metrics, METRIC_NAMES};
 use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::Path;
@@ -107,6 +108,9 @@ pub struct PointStates {
     pub first: u64,
     pub start: Vec<State<f64>>,
     pub last: Vec<State<f64>>,
+    /// Each run's orbit metrics (none where it diverged); empty for files written before
+    /// metrics were recorded.
+    pub metrics: Vec<Option<Metrics>>,
 }
 
 /// Decode the states of a `/points` message (see [`PointStates`]).
@@ -141,7 +145,30 @@ pub fn decode_point_states(data: &[u8]) -> anyhow::Result<Option<PointStates>> {
         start.len(),
         last.len()
     );
-    Ok(Some(PointStates { first, start, last }))
+    let mut metrics = Vec::new();
+    if r.remaining() >= 4 {
+        let v = r.seq_f64()?;
+        let per = METRIC_NAMES.len();
+        anyhow::ensure!(
+            v.len() == start.len() * per,
+            "/points: {} metric numbers for {} runs",
+            v.len(),
+            start.len()
+        );
+        metrics = v
+            .chunks(per)
+            .map(|c| {
+                let m = Metrics::from_values(std::array::from_fn(|k| c[k]));
+                (!m.journal_radius_max.is_nan()).then_some(m)
+            })
+            .collect();
+    }
+    Ok(Some(PointStates {
+        first,
+        start,
+        last,
+        metrics,
+    }))
 }
 
 /// Decode a `/points` message: (first point, tile, period codes).

@@ -5,9 +5,10 @@
 use super::info::read_file;
 use crate::attractor::TileOutcome;
 use crate::classify::{run_class, ClassCounts};
+use crate::engine::metrics::Metrics;
 use crate::engine::EngineInfo;
 use crate::engine::PointRun;
-use crate::jobs::hits::{decode_hits, decode_points, scan_file};
+use crate::jobs::hits::{decode_hits, decode_point_states, decode_points, scan_file};
 use crate::jobs::scandir::{prepare_out_dir, ScanRecord};
 use crate::model::State;
 use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
@@ -20,8 +21,14 @@ use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// A run rebuilt from its stored hits (fewer than `record`: it diverged).
-fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
+/// A run rebuilt from its stored hits (fewer than `record`: it diverged) and its stored
+/// metrics (which the hits cannot give back).
+fn stored_run(
+    plan: &Plan,
+    idx: u64,
+    hits: Vec<State<f64>>,
+    metrics: &mut BTreeMap<u64, Metrics>,
+) -> PointRun {
     let diverged = (hits.len() as u32) < plan.numerics.record;
     let chain = idx / plan.chain_len();
     PointRun {
@@ -30,7 +37,7 @@ fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
         hits,
         lyapunov: None,
         settled_at: None,
-        metrics: None,
+        metrics: metrics.remove(&idx),
     }
 }
 
@@ -38,11 +45,12 @@ fn stored_run(plan: &Plan, idx: u64, hits: Vec<State<f64>>) -> PointRun {
 fn flush_batch(
     plan: &Plan,
     batch: &mut BTreeMap<u64, Vec<State<f64>>>,
+    metrics: &mut BTreeMap<u64, Metrics>,
     csv: &mut ::csv::Writer<std::fs::File>,
     counts: &mut ClassCounts,
 ) -> anyhow::Result<()> {
     for (idx, hits) in std::mem::take(batch) {
-        let run = stored_run(plan, idx, hits);
+        let run = stored_run(plan, idx, hits, metrics);
         let class = run_class(&run, &plan.numerics);
         counts.add(class);
         csv.write_record(summary_row(plan, &plan.run_point(idx), class, &run))?;
@@ -55,10 +63,11 @@ fn flush_batch(
 fn gathered_tables(
     plan: &Plan,
     all: BTreeMap<u64, Vec<State<f64>>>,
+    mut metrics: BTreeMap<u64, Metrics>,
 ) -> anyhow::Result<(Tables, ClassCounts)> {
     let runs: Vec<PointRun> = all
         .into_iter()
-        .map(|(idx, hits)| stored_run(plan, idx, hits))
+        .map(|(idx, hits)| stored_run(plan, idx, hits, &mut metrics))
         .collect();
     let tile = plan.whole_chains(0..plan.n_chains());
     let outcome = TileOutcome::of(plan, &tile, &runs);
@@ -130,6 +139,7 @@ pub fn reclassify(
         plan: &plan,
         // Multi-start and both-way plans group runs across batches: gather them all.
         gather: plan.multi_start() || plan.directions() > 1,
+        metrics: BTreeMap::new(),
         batch: BTreeMap::new(),
         batch_first: None,
         all: BTreeMap::new(),
@@ -188,6 +198,8 @@ struct BatchReader<'p> {
     plan: &'p Plan,
     gather: bool,
     batch: BTreeMap<u64, Vec<State<f64>>>,
+    /// The stored metrics of the runs not written yet, by run.
+    metrics: BTreeMap<u64, Metrics>,
     batch_first: Option<u64>,
     all: BTreeMap<u64, Vec<State<f64>>>,
     complete_points: u64,
@@ -217,13 +229,24 @@ impl BatchReader<'_> {
         } else if topic == POINTS_TOPIC {
             // A batch's /points message comes after all its hits: the batch is complete.
             let (first, _, codes) = decode_points(data)?;
+            if let Some(states) = decode_point_states(data)? {
+                for (j, m) in states.metrics.into_iter().enumerate() {
+                    if let Some(m) = m {
+                        self.metrics.insert(first + j as u64, m);
+                    }
+                }
+            }
             if self.batch_first == Some(first) {
                 self.complete_points += codes.len() as u64;
                 if self.gather {
                     self.all.append(&mut self.batch);
-                } else if let Err(e) =
-                    flush_batch(self.plan, &mut self.batch, &mut self.csv, &mut self.counts)
-                {
+                } else if let Err(e) = flush_batch(
+                    self.plan,
+                    &mut self.batch,
+                    &mut self.metrics,
+                    &mut self.csv,
+                    &mut self.counts,
+                ) {
                     self.err.get_or_insert(e);
                 }
             }
@@ -239,7 +262,7 @@ impl BatchReader<'_> {
         let mut f = self.csv.into_inner().map_err(|e| e.into_error())?;
         if self.gather {
             let t;
-            (t, counts) = gathered_tables(plan, self.all)?;
+            (t, counts) = gathered_tables(plan, self.all, self.metrics)?;
             std::io::Write::write_all(&mut f, &t.summary)?;
             if plan.multi_start() {
                 for (name, header, rows) in [

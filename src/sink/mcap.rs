@@ -41,6 +41,7 @@
 //! [`crate::jobs::hits`]: a sink only writes). It is renamed to `hits.mcap`
 //! after [`::mcap::Writer::finish`] succeeded (its `Drop` would discard errors).
 
+use crate::engine::metrics::METRIC_NAMES;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
@@ -94,6 +95,7 @@ float64[] lyapunov     # largest Lyapunov exponent (1/tau) per point with --lyap
 uint32[] start         # multi-start scans: the start index of each run of the batch, else empty
 float64[] start_state  # the state each run started from, 8 numbers per run in state order
 float64[] final_state  # the state each run ended in (the last good one if it diverged)
+float64[] metrics      # the orbit metrics of each run, 8 per run as summary.csv orders them (NaN: diverged)
 ";
 
 /// The MCAP library's value for a chunk compression.
@@ -337,6 +339,11 @@ impl McapSink {
             runs.iter().flat_map(|r| r.final_state),
             runs.len() * DIM,
         ));
+        let metrics = runs.iter().flat_map(|r| match r.metrics {
+            Some(m) => m.values(),
+            None => [f64::NAN; METRIC_NAMES.len()],
+        });
+        w.seq_f64(ExactIter::new(metrics, runs.len() * METRIC_NAMES.len()));
         self.write(
             self.points_channel,
             self.batches * self.periods + self.periods - 1,
