@@ -278,7 +278,8 @@ pub fn lyapunov_map(slice: Option<&str>, zoom: &str) -> String {
     map_name("lyapunov_map", slice, zoom)
 }
 
-fn map_name(stem: &str, slice: Option<&str>, zoom: &str) -> String {
+/// File name of a map named `stem`, like [`period_map`] (the metric maps).
+pub fn map_name(stem: &str, slice: Option<&str>, zoom: &str) -> String {
     match slice {
         Some(s) => format!("{stem}_{s}{zoom}.png"),
         None => format!("{stem}{zoom}.png"),
@@ -294,7 +295,8 @@ pub fn zoom_suffix(ranges: &[(String, f64, f64)]) -> String {
         .collect()
 }
 
-/// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name.
+/// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name (the
+/// metric maps' stems are `sink::metric_map::METRIC_MAPS`'s).
 const FIGURE_PREFIXES: [&str; 3] = ["bifurcation_", "period_map", "lyapunov_map"];
 
 /// Is `name` a file some rotorsweep command writes into an output directory?
@@ -333,7 +335,10 @@ pub fn is_ours(name: &str) -> bool {
     fixed.contains(&base)
         || png_of_svg.is_some_and(|p| fixed.contains(&p.as_str()))
         || (base.ends_with(".png") || base.ends_with(".svg"))
-            && FIGURE_PREFIXES.iter().any(|p| base.starts_with(p))
+            && FIGURE_PREFIXES
+                .iter()
+                .chain(crate::sink::metric_map::METRIC_MAPS.iter().map(|m| &m.stem))
+                .any(|p| base.starts_with(p))
 }
 
 /// Is `name` a file of a scan's tile directory (`000012.csv`, `000012.state`,

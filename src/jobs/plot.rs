@@ -14,6 +14,7 @@ use crate::outputs;
 use crate::plan::Plan;
 use crate::sink::figure::Look;
 use crate::sink::map::{lyapunov_map, period_map};
+use crate::sink::metric_map::{metric_map, MetricMap, METRIC_MAPS};
 use crate::sink::png::{bifurcation, Series};
 
 /// Per point, the period code of its forward row of `summary.csv` (a point's rows come
@@ -179,11 +180,23 @@ pub fn plot_into(
         };
         written.extend(d.draw(coord)?);
     } else {
+        let mut metrics = Vec::new();
+        for m in &METRIC_MAPS {
+            if let Some(v) = forward_column(dir, &plan, m.column)? {
+                metrics.push((m, v));
+            }
+        }
+        let reversed = match metrics.iter().find(|(m, _)| m.column == "coil_current_min") {
+            Some((_, v)) => v.iter().map(|c| c.is_some_and(|c| c < 0.0)).collect(),
+            None => vec![false; codes.len()],
+        };
         let maps = Maps {
             out,
             plan: &plan,
             codes: &codes,
             lle: lle.as_deref(),
+            metrics,
+            reversed,
             ranges: &ranges,
             look: &o.look,
         };
@@ -314,6 +327,10 @@ struct Maps<'a> {
     plan: &'a Plan,
     codes: &'a [i32],
     lle: Option<&'a [Option<f64>]>,
+    /// The metric maps a scan's summary has columns for, with their values by point.
+    metrics: Vec<(&'static MetricMap, Vec<Option<f64>>)>,
+    /// By point: whether the coil current reverses there (hatched on every map).
+    reversed: Vec<bool>,
     ranges: &'a [(String, f64, f64)],
     look: &'a Look,
 }
@@ -333,9 +350,10 @@ impl Maps<'_> {
         for s in 0..slices.min(MAX_SLICE_MAPS) as u32 {
             let name = (plan.axes.len() > 2).then(|| slice_name(plan, s));
             let path = self.out.join(outputs::period_map(name.as_deref(), &zoom));
+            let reversed = &self.reversed;
             written.extend(period_map(
                 plan,
-                self.codes,
+                (self.codes, reversed),
                 s,
                 self.ranges,
                 self.look,
@@ -344,6 +362,20 @@ impl Maps<'_> {
             if let Some(l) = self.lle {
                 let path = self.out.join(outputs::lyapunov_map(name.as_deref(), &zoom));
                 written.extend(lyapunov_map(plan, l, s, self.ranges, self.look, &path)?);
+            }
+            for (m, values) in &self.metrics {
+                let path = self
+                    .out
+                    .join(outputs::map_name(m.stem, name.as_deref(), &zoom));
+                let data = (values.as_slice(), reversed.as_slice());
+                written.extend(metric_map(
+                    plan,
+                    m,
+                    data,
+                    (s, self.ranges),
+                    self.look,
+                    &path,
+                )?);
             }
         }
         Ok(written)

@@ -6,9 +6,14 @@
 //! remaining axes gets the fraction of its points in the class. Statistics ([`Stat`]):
 //! `fraction:CLASS` (`P4`, `periodic`, `nonsync`, `quasiperiodic`, `chaotic`, `diverged`),
 //! `max:lyapunov` / `min:lyapunov` (worst or best exponent, needs `--lyapunov`),
-//! `max:attractors` (needs `--starts`), and `window:CLASS`: the longest run of consecutive
+//! `max:attractors` (needs `--starts`), `window:CLASS`: the longest run of consecutive
 //! values of the one reduced axis where the class holds (`window_lo`, `window_hi`, its
-//! points; the map shows its share of the axis).
+//! points; the map shows its share of the axis), and over the orbit metrics
+//! (`crate::engine::metrics`) `max:METRIC`, `min:METRIC`, `mean:METRIC` and fractions of
+//! points where a metric compares with a value, conditions joined by `&`:
+//! `fraction:bending_reversal<0.01&coil_current_min>=0` answers "which (P, D) keep the
+//! bending reversal below 0.01 with no current reversal over the whole Omega range" in one
+//! reduction (1 where every point does).
 //!
 //! A grid reduces over whole axes. A point list or sample has no axes: its remaining
 //! parameters are cut into `bins` equal bins (logarithmic for a sample's log ranges), and
@@ -23,6 +28,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use crate::engine::metrics::METRIC_NAMES;
 use crate::model::PARAM_NAMES;
 use crate::plan::{Axis, Plan, Scale};
 
@@ -37,14 +43,99 @@ pub enum ClassSel {
     Diverged,
 }
 
-/// What `reduce` computes per cell.
+/// A comparison of a metric condition.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Op {
+    Lt,
+    Le,
+    Gt,
+    Ge,
+}
+
+/// What a point must satisfy to count in a fraction: a class, or an orbit metric compared
+/// with a value (`coil_current_min<0`). A point without metrics (diverged) satisfies no
+/// metric comparison.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cond {
+    Class(ClassSel),
+    Metric { metric: usize, op: Op, value: f64 },
+}
+
+/// How the orbit metrics of a cell's points reduce.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Agg {
+    Max,
+    Min,
+    Mean,
+}
+
+/// Most conditions one fraction joins with `&`.
+pub const MAX_CONDS: usize = 4;
+
+/// What `reduce` computes per cell.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Stat {
-    Fraction(ClassSel),
+    /// The share of points satisfying every condition.
+    Fraction([Option<Cond>; MAX_CONDS]),
     MaxLyapunov,
     MinLyapunov,
     MaxAttractors,
     Window(ClassSel),
+    /// An orbit metric's largest, smallest or mean value over the points that have it.
+    Metric(Agg, usize),
+}
+
+impl std::str::FromStr for Cond {
+    type Err = ReduceError;
+    fn from_str(s: &str) -> Result<Self, ReduceError> {
+        let ops = [("<=", Op::Le), (">=", Op::Ge), ("<", Op::Lt), (">", Op::Gt)];
+        let Some((i, (text, op))) = ops.iter().find_map(|o| s.find(o.0).map(|i| (i, *o))) else {
+            return Ok(Cond::Class(s.parse()?));
+        };
+        let (name, value) = (&s[..i], &s[i + text.len()..]);
+        let metric = metric_index(name, s)?;
+        let value: f64 = value
+            .parse()
+            .ok()
+            .filter(|v: &f64| v.is_finite())
+            .ok_or_else(|| bad("--stat", s, &format!("a number after '{text}'")))?;
+        Ok(Cond::Metric { metric, op, value })
+    }
+}
+
+/// The index of metric `name` in `METRIC_NAMES`, or an error naming them.
+fn metric_index(name: &str, stat: &str) -> Result<usize, ReduceError> {
+    METRIC_NAMES.iter().position(|m| *m == name).ok_or_else(|| {
+        bad(
+            "--stat",
+            stat,
+            &format!("an orbit metric ({})", METRIC_NAMES.join(", ")),
+        )
+    })
+}
+
+fn fraction(conds: &str) -> Result<Stat, ReduceError> {
+    let parts: Vec<&str> = conds.split('&').collect();
+    if parts.len() > MAX_CONDS {
+        let allowed = format!("at most {MAX_CONDS} conditions joined by &");
+        return Err(bad("--stat", conds, &allowed));
+    }
+    let mut out = [None; MAX_CONDS];
+    for (o, p) in out.iter_mut().zip(parts) {
+        *o = Some(p.parse()?);
+    }
+    Ok(Stat::Fraction(out))
+}
+
+impl Stat {
+    /// The conditions of a fraction.
+    fn conds(&self) -> impl Iterator<Item = Cond> + '_ {
+        let c: &[Option<Cond>] = match self {
+            Stat::Fraction(c) => c,
+            _ => &[],
+        };
+        c.iter().flatten().copied()
+    }
 }
 
 /// A bad `reduce` request (exit 2), naming the flag.
@@ -78,13 +169,23 @@ impl std::str::FromStr for ClassSel {
 impl std::str::FromStr for Stat {
     type Err = ReduceError;
     fn from_str(s: &str) -> Result<Self, ReduceError> {
-        let allowed = "fraction:CLASS, window:CLASS, max:lyapunov, min:lyapunov or max:attractors";
+        let allowed = "fraction:CLASS, fraction:METRIC<VALUE (or >, <=, >=; conditions joined \
+                       by &), window:CLASS, max:METRIC, min:METRIC, mean:METRIC, max:lyapunov, \
+                       min:lyapunov or max:attractors";
         Ok(match s.split_once(':') {
-            Some(("fraction", c)) => Stat::Fraction(c.parse()?),
+            Some(("fraction", c)) => fraction(c)?,
             Some(("window", c)) => Stat::Window(c.parse()?),
             Some(("max", "lyapunov")) => Stat::MaxLyapunov,
             Some(("min", "lyapunov")) => Stat::MinLyapunov,
             Some(("max", "attractors")) => Stat::MaxAttractors,
+            Some((agg @ ("max" | "min" | "mean"), m)) if METRIC_NAMES.contains(&m) => {
+                let agg = match agg {
+                    "max" => Agg::Max,
+                    "min" => Agg::Min,
+                    _ => Agg::Mean,
+                };
+                Stat::Metric(agg, metric_index(m, s)?)
+            }
             _ => return Err(bad("--stat", s, allowed)),
         })
     }
@@ -100,9 +201,23 @@ struct Row {
     class: Option<String>,
     lyapunov: Option<f64>,
     attractors: Option<f64>,
+    /// The orbit metrics, in `METRIC_NAMES` order (none where diverged or not recorded).
+    metrics: [Option<f64>; METRIC_NAMES.len()],
 }
 
 impl Row {
+    fn holds(&self, c: Cond) -> bool {
+        match c {
+            Cond::Class(c) => self.is(c),
+            Cond::Metric { metric, op, value } => self.metrics[metric].is_some_and(|v| match op {
+                Op::Lt => v < value,
+                Op::Le => v <= value,
+                Op::Gt => v > value,
+                Op::Ge => v >= value,
+            }),
+        }
+    }
+
     fn is(&self, c: ClassSel) -> bool {
         match c {
             ClassSel::Period(p) => self.status == "periodic" && self.period == p,
@@ -125,6 +240,7 @@ fn read_rows(dir: &Path) -> anyhow::Result<(Vec<String>, Vec<Row>)> {
         |n: &str| col(n).ok_or_else(|| anyhow::anyhow!("{}: no '{n}' column", path.display()));
     let (ip, iper, ist) = (need("point")?, need("period")?, need("status")?);
     let (icl, ily, iat) = (col("class"), col("lyapunov"), col("attractors"));
+    let imetric = METRIC_NAMES.map(col);
     let params: Vec<(usize, String)> = header
         .iter()
         .enumerate()
@@ -156,6 +272,7 @@ fn read_rows(dir: &Path) -> anyhow::Result<(Vec<String>, Vec<Row>)> {
             class: icl.map(|i| rec[i].to_string()),
             lyapunov: opt(ily),
             attractors: opt(iat),
+            metrics: imetric.map(opt),
         });
     }
     Ok((header, rows))
@@ -281,12 +398,22 @@ fn fmt(v: f64) -> String {
 }
 
 fn check_stat(stat: Stat, header: &[String], max_period: u32) -> Result<(), ReduceError> {
-    if let Stat::Fraction(ClassSel::Period(p)) | Stat::Window(ClassSel::Period(p)) = stat {
-        if !(1..=max_period).contains(&p) {
-            return Err(crate::InputError::new(format!(
-                "--stat P{p}: allowed P1 ..= P{max_period} (the scan looked for periods up to \
-                 its --max-period {max_period})"
-            )));
+    let classes = stat.conds().filter_map(|c| match c {
+        Cond::Class(c) => Some(c),
+        Cond::Metric { .. } => None,
+    });
+    let classes: Vec<ClassSel> = match stat {
+        Stat::Window(c) => vec![c],
+        _ => classes.collect(),
+    };
+    for c in &classes {
+        if let ClassSel::Period(p) = *c {
+            if !(1..=max_period).contains(&p) {
+                return Err(crate::InputError::new(format!(
+                    "--stat P{p}: allowed P1 ..= P{max_period} (the scan looked for periods up \
+                     to its --max-period {max_period})"
+                )));
+            }
         }
     }
     let has = |c: &str| header.iter().any(|h| h == c);
@@ -299,11 +426,20 @@ fn check_stat(stat: Stat, header: &[String], max_period: u32) -> Result<(), Redu
             )))
         }
     };
+    let refined = |c: &ClassSel| matches!(c, ClassSel::Chaotic | ClassSel::Quasiperiodic);
+    if classes.iter().any(refined) {
+        needs("class", "--lyapunov")?;
+    }
+    let rescan = "a build that records orbit metrics (rescan)";
+    for c in stat.conds() {
+        if let Cond::Metric { metric, .. } = c {
+            needs(METRIC_NAMES[metric], rescan)?;
+        }
+    }
     match stat {
         Stat::MaxLyapunov | Stat::MinLyapunov => needs("lyapunov", "--lyapunov"),
-        Stat::Fraction(ClassSel::Chaotic | ClassSel::Quasiperiodic)
-        | Stat::Window(ClassSel::Chaotic | ClassSel::Quasiperiodic) => needs("class", "--lyapunov"),
         Stat::MaxAttractors => needs("attractors", "--starts"),
+        Stat::Metric(_, m) => needs(METRIC_NAMES[m], rescan),
         _ => Ok(()),
     }
 }
@@ -434,8 +570,25 @@ fn cell_value(stat: Stat, g: &[&Row], plan: &Plan, over: &[String]) -> (f64, Vec
             f64::NAN
         }
     };
+    let metric = |m: usize| g.iter().filter_map(move |r| r.metrics[m]);
     match stat {
-        Stat::Fraction(c) => (g.iter().filter(|r| r.is(c)).count() as f64 / n, vec![]),
+        Stat::Fraction(_) => {
+            let all = |r: &&&Row| stat.conds().all(|c| r.holds(c));
+            (g.iter().filter(all).count() as f64 / n, vec![])
+        }
+        Stat::Metric(agg, m) => {
+            let (count, v) = match agg {
+                Agg::Max => (1, metric(m).fold(f64::NEG_INFINITY, f64::max)),
+                Agg::Min => (1, metric(m).fold(f64::INFINITY, f64::min)),
+                Agg::Mean => (metric(m).count(), metric(m).sum::<f64>()),
+            };
+            let v = if agg == Agg::Mean {
+                v / count as f64
+            } else {
+                v
+            };
+            (if v.is_finite() { v } else { f64::NAN }, vec![])
+        }
         Stat::MaxLyapunov => (fold(f64::max, f64::NEG_INFINITY, |r| r.lyapunov), vec![]),
         Stat::MinLyapunov => (fold(f64::min, f64::INFINITY, |r| r.lyapunov), vec![]),
         Stat::MaxAttractors => (fold(f64::max, f64::NEG_INFINITY, |r| r.attractors), vec![]),

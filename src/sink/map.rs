@@ -140,11 +140,21 @@ fn cell_edges(a: &Axis) -> Vec<f64> {
     e
 }
 
-/// A colour bar: `+lim` on top, 0 in the middle, `-lim` at the bottom.
+/// A colour bar: `hi` on top, `lo` at the bottom, `color(value, lo, hi)` along it.
 pub struct ColorBar {
-    pub lim: f64,
+    pub lo: f64,
+    pub hi: f64,
     pub label: String,
-    pub color: fn(Option<f64>, f64) -> RGBColor,
+    pub color: fn(Option<f64>, f64, f64) -> RGBColor,
+}
+
+/// What a map draws over its cells: hatching on the cells `hatched` says (of the cells
+/// shown, row by row), and the cell edges between neighbours on either side of 0 of
+/// `contour` (a value per cell shown).
+#[derive(Default)]
+pub struct Marks {
+    pub hatched: Vec<bool>,
+    pub contour: Vec<Option<f64>>,
 }
 
 /// What a map's side panel shows, top to bottom: swatches or a colour bar, notes, then the
@@ -163,6 +173,7 @@ struct MapFigure<'a> {
     colors: Vec<RGBColor>,
     side: SidePanel,
     side_width: u32,
+    marks: Marks,
 }
 
 /// A figure of a grid: one cell per index coloured by `color(index)`, axes at the real
@@ -175,18 +186,36 @@ pub fn grid_figure(
     look: &Look,
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
+    marked_grid_figure(g, side_width, color, Marks::default(), side, look, path)
+}
+
+/// The indices of the cells a grid shows, row by row.
+pub fn shown_cells<'a>(g: &'a Grid) -> impl Iterator<Item = u64> + 'a {
     let nx = g.ax.count as u64;
+    g.ys.clone()
+        .flat_map(move |j| g.xs.clone().map(move |i| g.base + j as u64 * nx + i as u64))
+}
+
+/// [`grid_figure`] with `marks` drawn over the cells.
+pub fn marked_grid_figure(
+    g: &Grid,
+    side_width: u32,
+    color: impl Fn(u64) -> RGBColor,
+    marks: Marks,
+    side: SidePanel,
+    look: &Look,
+    path: &Path,
+) -> anyhow::Result<Vec<PathBuf>> {
     let held = |k: u64| !g.by_point || look.holds(k);
-    let colors =
-        g.ys.clone()
-            .flat_map(|j| g.xs.clone().map(move |i| g.base + j as u64 * nx + i as u64))
-            .map(|k| if held(k) { color(k) } else { NOT_IN_VIEW })
-            .collect();
+    let colors = shown_cells(g)
+        .map(|k| if held(k) { color(k) } else { NOT_IN_VIEW })
+        .collect();
     let fig = MapFigure {
         grid: g,
         colors,
         side,
         side_width,
+        marks,
     };
     save(&fig, look, path)
 }
@@ -230,8 +259,57 @@ impl Figure for MapFigure<'_> {
                 Rectangle::new([(ex[i], ey[j]), (ex[i + 1], ey[j + 1])], c.filled())
             }))
             .map_err(err)?;
+        let cell = |k: usize| (g.xs.start as usize + k % nx, g.ys.start as usize + k / nx);
+        let ink = BLACK.stroke_width(px.n(1));
+        // Hatching: three diagonals across each flagged cell.
+        let hatch = self.marks.hatched.iter().enumerate().filter(|(_, h)| **h);
+        chart
+            .draw_series(hatch.flat_map(|(k, _)| {
+                let (i, j) = cell(k);
+                let (x0, x1, y0, y1) = (ex[i], ex[i + 1], ey[j], ey[j + 1]);
+                let (w, h) = (x1 - x0, y1 - y0);
+                [0.5, 1.0, 1.5].map(|f: f64| {
+                    let seg = match f <= 1.0 {
+                        true => vec![(x0 + f * w, y0), (x0, y0 + f * h)],
+                        false => vec![(x1, y0 + (f - 1.0) * h), (x0 + (f - 1.0) * w, y1)],
+                    };
+                    PathElement::new(seg, ink)
+                })
+            }))
+            .map_err(err)?;
+        chart
+            .draw_series(
+                contour_edges(&self.marks.contour, nx)
+                    .into_iter()
+                    .map(|(b, vertical)| {
+                        let (i, j) = cell(b);
+                        let seg = match vertical {
+                            true => vec![(ex[i], ey[j]), (ex[i], ey[j + 1])],
+                            false => vec![(ex[i], ey[j]), (ex[i + 1], ey[j])],
+                        };
+                        PathElement::new(seg, BLACK.stroke_width(px.n(2)))
+                    }),
+            )
+            .map_err(err)?;
         draw_side(&panel, px, &self.side)
     }
+}
+
+/// The neighbouring cells (of `nx` to a row) on either side of 0 of `v`, as `(b, vertical)`
+/// with `b` the right or upper one, whose left (vertical) or lower edge they share.
+fn contour_edges(v: &[Option<f64>], nx: usize) -> Vec<(usize, bool)> {
+    let side = |k: usize| v[k].map(|x| x < 0.0);
+    let mut out = Vec::new();
+    for b in 0..v.len() {
+        let differs = |a: usize| matches!((side(a), side(b)), (Some(p), Some(q)) if p != q);
+        if b % nx > 0 && differs(b - 1) {
+            out.push((b, true));
+        }
+        if b >= nx && differs(b - nx) {
+            out.push((b, false));
+        }
+    }
+    out
 }
 
 /// The side panel of a map.
@@ -264,7 +342,7 @@ fn draw_bar<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let lim = bar.lim;
+    let (lo, hi) = (bar.lo, bar.hi);
     let (top, height) = (top + 10, 340i32);
     area.draw(&Text::new(
         bar.label.clone(),
@@ -273,10 +351,10 @@ where
     ))
     .map_err(err)?;
     for k in 0..height {
-        let v = lim * (1.0 - 2.0 * k as f64 / (height - 1) as f64);
+        let v = hi + (lo - hi) * k as f64 / (height - 1) as f64;
         area.draw(&Rectangle::new(
             [(px.i(20), px.i(top + k)), (px.i(50), px.i(top + k + 1))],
-            (bar.color)(Some(v), lim).filled(),
+            (bar.color)(Some(v), lo, hi).filled(),
         ))
         .map_err(err)?;
     }
@@ -285,12 +363,13 @@ where
         BLACK.stroke_width(px.n(1)),
     ))
     .map_err(err)?;
-    for (frac, v) in [(0.0, lim), (0.5, 0.0), (1.0, -lim)] {
+    for frac in [0.0, 0.5, 1.0] {
+        let v = hi + (lo - hi) * frac;
         let y = top + (frac * (height - 1) as f64) as i32;
-        let text = if v == 0.0 {
-            "0".to_string()
-        } else {
-            format!("{v:+.4}")
+        let text = match (v == 0.0, lo == -hi) {
+            (true, _) => "0".to_string(),
+            (false, true) => format!("{v:+.4}"),
+            (false, false) => super::figure::tick(v),
         };
         area.draw(&Text::new(text, (px.i(56), px.i(y - 7)), px.font(14.0)))
             .map_err(err)?;
@@ -300,10 +379,11 @@ where
 
 /// A period map of a 2-axis grid (or one slice of a bigger one, at index `slice` of the
 /// other axes' combinations), zoomed to `ranges`: one cell per point coloured by class, with
-/// a legend of class counts in the cells shown.
+/// a legend of class counts in the cells shown; cells where the coil current reverses
+/// (`reversed[point]`) hatched.
 pub fn period_map(
     plan: &Plan,
-    codes: &[i32],
+    (codes, reversed): (&[i32], &[bool]),
     slice: u32,
     ranges: &[(String, f64, f64)],
     look: &Look,
@@ -335,7 +415,15 @@ pub fn period_map(
         caption: fixed_params_caption(plan),
     };
     let color = |i: u64| palette.color(codes[i as usize]);
-    grid_figure(&grid, 240, color, side, look, path)
+    let marks = Marks {
+        hatched: shown_cells(&grid).map(|k| reversed[k as usize]).collect(),
+        contour: Vec::new(),
+    };
+    let mut side = side;
+    if marks.hatched.iter().any(|h| *h) {
+        side.notes.push("hatched: the coil current reverses".into());
+    }
+    marked_grid_figure(&grid, 240, color, marks, side, look, path)
 }
 /// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
 /// magnitude of full saturation.
@@ -390,9 +478,10 @@ pub fn lyapunov_map(
     let side = SidePanel {
         swatches: Vec::new(),
         bar: Some(ColorBar {
-            lim,
+            lo: -lim,
+            hi: lim,
             label: "λ₁ (1/τ)".into(),
-            color: lyapunov_color,
+            color: |v, _, hi| lyapunov_color(v, hi),
         }),
         notes: vec![
             "grey: diverged".into(),

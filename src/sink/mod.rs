@@ -1,6 +1,6 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and its typed twin `summary.parquet`
 //! ([`parquet`]), and every section hit in
-//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]: bifurcation diagrams; [`map`]: period and Lyapunov maps;
+//! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]: bifurcation diagrams; [`map`]: period and Lyapunov maps; [`metric_map`]: the orbit metrics' maps;
 //! multi-start maps in [`basins`]).
 
 pub mod basins;
@@ -9,5 +9,6 @@ pub mod csv;
 pub mod figure;
 pub mod map;
 pub mod mcap;
+pub mod metric_map;
 pub mod parquet;
 pub mod png;
