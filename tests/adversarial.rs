@@ -699,7 +699,7 @@ fn cases() -> Vec<Case> {
             args: &["merge", "{s0}", "{s1}", "--out", "{out}"],
             prep: |d| drop_last_row(&d.join("shard-0001-of-0002")),
             code: 2,
-            needle: "changed after the scan (552 bytes, the manifest records 653)",
+            needle: "changed after the scan (1430 bytes, the manifest records 1693)",
         },
         Case {
             what: "merge: a shard without hits.mcap",

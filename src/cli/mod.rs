@@ -319,7 +319,9 @@ pub struct ReduceArgs {
     #[arg(long, value_delimiter = ',', required = true)]
     pub over: Vec<String>,
     /// fraction:CLASS (P1, periodic, nonsync, quasiperiodic, chaotic, diverged),
-    /// window:CLASS, max:lyapunov, min:lyapunov or max:attractors.
+    /// window:CLASS, max:lyapunov, min:lyapunov, max:attractors, or over the orbit metrics
+    /// max:METRIC, min:METRIC, mean:METRIC and fraction:METRIC<VALUE (<, <=, >, >=;
+    /// conditions joined by &: fraction:bending_reversal<0.01&coil_current_min>=0).
     #[arg(long)]
     pub stat: String,
     /// Bins per remaining parameter of a point list or sample.
