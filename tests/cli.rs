@@ -191,13 +191,22 @@ fn scan_writes_summary_and_plan() {
     );
     let csv = read(&out.join("summary.csv"));
     let lines: Vec<&str> = csv.lines().collect();
-    assert_eq!(lines[0], "point,omega,mu,k,u,period,status,xd,yd,xj,yj");
+    assert_eq!(
+        lines[0],
+        "point,omega,mu,k,u,period,status,xd,yd,xj,yj,journal_radius_max,contact_share,\
+         contact_force_max,whirl_ratio,bending_reversal,coil_current_min,magnet_force_max,\
+         disk_radius_max,rub"
+    );
     assert_eq!(lines.len(), 9);
     // First axis fastest: row 1 is omega 0.5 / u 0.05, row 5 is omega 0.5 / u 0.45.
     assert!(lines[1].starts_with("0,0.5,0,0,0.05,"), "{}", lines[1]);
     assert!(lines[5].starts_with("4,0.5,0,0,0.45,"), "{}", lines[5]);
     // u = 0.45 without the auxiliary bearing reaches a pole: diverged rows have no section.
-    assert!(csv.lines().any(|l| l.contains(",-1,diverged,,,,")), "{csv}");
+    // Nor metrics.
+    assert!(
+        csv.lines().any(|l| l.ends_with(",-1,diverged,,,,,,,,,,,,,")),
+        "{csv}"
+    );
     assert!(csv.lines().any(|l| l.contains(",1,periodic,")), "{csv}");
     let json: serde_json::Value = serde_json::from_str(&read(&out.join("scan.json"))).unwrap();
     assert_eq!(json["plan"]["numerics"]["record"], 40);
