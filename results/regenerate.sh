@@ -93,6 +93,11 @@ want hysteresis-k && run hysteresis-k \
   "plot $O/hysteresis-k" \
   "view $O/hysteresis-k"
 
+want design-metrics && run design-metrics \
+  "scan --axis p=1.05:2.5:24 --axis d=0:0.6:24 --axis omega=0.3:3:12 --set mu=0.2 --set k=2.5 --engine cpu-f32 --no-hits --no-plots --out $O/design-metrics/grid --force --quiet" \
+  "reduce $O/design-metrics/grid --over omega --stat 'fraction:bending_reversal<0.01&coil_current_min>=0' --out $O/design-metrics/safe-over-omega --force" \
+  "reduce $O/design-metrics/grid --over omega --stat max:bending_reversal --out $O/design-metrics/bending-over-omega --force" \
+  "reduce $O/design-metrics/grid --over omega --stat min:coil_current_min --out $O/design-metrics/coil-over-omega --force"
 want design-pd && run design-pd \
   "scan --axis omega=0.5:3:12 --axis k=0:5:12 --axis p=1.05:2:8 --axis d=0.01:0.3:8:log --set mu=0.2 --engine cpu-f32 --no-hits --no-plots --out $O/design-pd/grid --force --quiet" \
   "reduce $O/design-pd/grid --over omega,k --stat fraction:P1 --out $O/design-pd/p1-over-omega-k --force" \

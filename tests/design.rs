@@ -133,7 +133,10 @@ fn a_5_axis_grid_resumes_shards_and_merges() {
     let summary = read(&reference.join("summary.csv"));
     assert_eq!(summary.lines().count(), 1 + 108);
     let header = summary.lines().next().unwrap();
-    assert_eq!(header, "point,omega,mu,k,p,d,period,status,xd,yd,xj,yj");
+    assert!(
+        header.starts_with("point,omega,mu,k,p,d,period,status,xd,yd,xj,yj,journal_radius_max,"),
+        "{header}"
+    );
     // The log axis's values are geometric and print exactly.
     let mut d: Vec<f64> = summary
         .lines()

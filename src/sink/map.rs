@@ -224,9 +224,11 @@ impl Figure for MapFigure<'_> {
     fn size(&self) -> (u32, u32) {
         let (nx, ny) = self.grid.shown();
         let cell = (900 / nx.max(ny)).clamp(1, 24);
-        // At least 420 pixels of map, so a title fits over a few wide cells.
+        // At least 420 pixels of map, and as wide as the title needs (about 11 pixels a
+        // character at its 21-pixel font), so a title fits over a few wide cells.
+        let title = 11 * self.grid.title.chars().count() as u32 + 40;
         (
-            (cell * nx + 110).max(420) + self.side_width,
+            (cell * nx + 110).max(420).max(title) + self.side_width,
             (cell * ny + 150).max(520),
         )
     }
