@@ -204,7 +204,8 @@ fn scan_writes_summary_and_plan() {
     // u = 0.45 without the auxiliary bearing reaches a pole: diverged rows have no section.
     // Nor metrics.
     assert!(
-        csv.lines().any(|l| l.ends_with(",-1,diverged,,,,,,,,,,,,,")),
+        csv.lines()
+            .any(|l| l.ends_with(",-1,diverged,,,,,,,,,,,,,")),
         "{csv}"
     );
     assert!(csv.lines().any(|l| l.contains(",1,periodic,")), "{csv}");

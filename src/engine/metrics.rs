@@ -21,6 +21,8 @@
 //! by at most 1 - cos(11.25 degrees) = 1.9 % (tested against every direction of an f64
 //! series, `tests/metrics.rs`).
 
+use std::f64::consts::FRAC_1_SQRT_2;
+
 use serde::{Deserialize, Serialize};
 
 use super::simd::{LaneFloat, Lanes};
@@ -35,11 +37,11 @@ pub const FIBRES: usize = 8;
 pub const FIBRE_DIRS: [(f64, f64); FIBRES] = [
     (1.0, 0.0),
     (0.923_879_532_511_286_7, 0.382_683_432_365_089_8),
-    (0.707_106_781_186_547_6, 0.707_106_781_186_547_6),
+    (FRAC_1_SQRT_2, FRAC_1_SQRT_2),
     (0.382_683_432_365_089_8, 0.923_879_532_511_286_7),
     (0.0, 1.0),
     (-0.382_683_432_365_089_8, 0.923_879_532_511_286_7),
-    (-0.707_106_781_186_547_6, 0.707_106_781_186_547_6),
+    (-FRAC_1_SQRT_2, FRAC_1_SQRT_2),
     (-0.923_879_532_511_286_7, 0.382_683_432_365_089_8),
 ];
 
@@ -93,7 +95,7 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
     /// about `s`'s journal position.
     pub fn start(&mut self, i: usize, s: &State<f64>) {
         let fresh = Self::default();
-        for (w, f) in self.fields_mut().into_iter().zip(fresh.fields()) {
+        for (w, f) in self.fields_mut().zip(fresh.fields()) {
             w.0[i] = f.0[i];
         }
         self.origin[0].0[i] = <T as Real>::splat(s[2]);
@@ -174,11 +176,10 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         let (bx, by) = (xd - xj, yd - yj);
         let rx = cos.mul_add(bx, sin * by);
         let ry = cos.mul_add(by, -(sin * bx));
-        for k in 0..FIBRES {
-            let (dc, ds) = FIBRE_DIRS[k];
+        for ((&(dc, ds), high), low) in FIBRE_DIRS.iter().zip(&mut self.high).zip(&mut self.low) {
             let f = Lanes::<T, L>::splat(dc).mul_add(rx, Lanes::splat(ds) * ry);
-            self.high[k] = self.high[k].max(f);
-            self.low[k] = min(self.low[k], f);
+            *high = high.max(f);
+            *low = min(*low, f);
         }
     }
 

@@ -87,6 +87,9 @@ const VIRIDIS: [(u8, u8, u8); 5] = [
     (0xFD, 0xE7, 0x25),
 ];
 
+/// A colour bar's colour of a value between its ends.
+type ColorFn = fn(Option<f64>, f64, f64) -> RGBColor;
+
 /// Grey: a diverged point (no metrics).
 const NO_VALUE: RGBColor = RGBColor(0x99, 0x99, 0x99);
 
@@ -131,7 +134,7 @@ pub fn metric_map(
     let grid = Grid::of_plan(plan, slice, m.title)?.zoom(ranges)?;
     let cells: Vec<u64> = shown_cells(&grid).collect();
     let shown: Vec<Option<f64>> = cells.iter().map(|&k| values[k as usize]).collect();
-    let (lo, hi, color): (f64, f64, fn(Option<f64>, f64, f64) -> RGBColor) = match m.scale {
+    let (lo, hi, color): (f64, f64, ColorFn) = match m.scale {
         Scale::Share => (0.0, 1.0, sequential),
         Scale::Magnitude => (0.0, percentile98(&shown), sequential),
         Scale::Diverging => {
