@@ -270,6 +270,7 @@ fn merge_hits(
     let mut sink = crate::sink::mcap::McapSink::create(out, plan, &info, compression, None)?;
     sink.set_points(plan.n_points());
     let mut tile_base = 0u32;
+    let mut span: Option<(String, String)> = None;
     for (m, d) in by_index.values() {
         let bytes = fs::read(d.join(HITS))?;
         let mut err: Option<anyhow::Error> = None;
@@ -303,8 +304,17 @@ fn merge_hits(
         if let Some(e) = fs_.error {
             anyhow::bail!("{}/hits.mcap: {e}", d.display());
         }
+        if let (Some(a), Some(b)) = (fs_.run.get("start_time"), fs_.run.get("end_time")) {
+            span = Some(match span {
+                None => (a.clone(), b.clone()),
+                Some((s, e)) => (s.min(a.clone()), e.max(b.clone())),
+            });
+        }
         tile_base += m.tiles;
         sink.sync()?;
+    }
+    if let Some((start, end)) = span {
+        sink.set_run_span(start, end);
     }
     sink.finish()?;
     Ok(())

@@ -151,6 +151,8 @@ pub struct McapSink {
     /// Batches written so far (the `batch` of the time convention).
     batches: u64,
     run_meta: BTreeMap<String, String>,
+    /// The run's end time when it is not this process's (a merge's is its shards').
+    end_time: Option<String>,
     pub stats: McapStats,
 }
 
@@ -224,6 +226,7 @@ impl McapSink {
             sequence: 0,
             batches: 0,
             run_meta,
+            end_time: None,
             stats: McapStats::default(),
         };
         if let Some(carried) = carry {
@@ -239,6 +242,14 @@ impl McapSink {
     /// complete file from a part.
     pub fn set_points(&mut self, points: u64) {
         self.run_meta.insert("points".into(), points.to_string());
+    }
+
+    /// The run's time span when it is not this process's: a merged file's is its shards'
+    /// (the earliest start, the latest end), so merging the same shards twice gives the
+    /// same bytes.
+    pub fn set_run_span(&mut self, start: String, end: String) {
+        self.run_meta.insert("start_time".into(), start);
+        self.end_time = Some(end);
     }
 
     /// Write the messages an earlier partial file's complete batches hold ([`Carried`]),
@@ -406,7 +417,8 @@ impl McapSink {
 
     /// Finish the file (summary, footer), check every error, and rename it into place.
     pub fn finish(mut self) -> anyhow::Result<McapStats> {
-        self.run_meta.insert("end_time".into(), now_rfc3339());
+        let end = self.end_time.take().unwrap_or_else(now_rfc3339);
+        self.run_meta.insert("end_time".into(), end);
         self.run_meta
             .insert("hits".into(), self.stats.hits.to_string());
         self.writer.write_metadata(&::mcap::records::Metadata {
