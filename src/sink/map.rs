@@ -393,15 +393,8 @@ pub fn period_map(
 ) -> anyhow::Result<Vec<PathBuf>> {
     let grid = Grid::of_plan(plan, slice, "Period map")?.zoom(ranges)?;
     let palette = &look.palette;
-    let nx = grid.ax.count as u64;
     let shown = || {
-        grid.ys
-            .clone()
-            .flat_map(|j| {
-                grid.xs
-                    .clone()
-                    .map(move |i| grid.base + j as u64 * nx + i as u64)
-            })
+        shown_cells(&grid)
             .filter(|&k| look.holds(k))
             .map(|k| codes[k as usize])
     };
@@ -445,6 +438,12 @@ pub fn lyapunov_color(l: Option<f64>, lim: f64) -> RGBColor {
 
 /// Symmetric colour limit: the 98th percentile of |exponent| (robust to a few outliers).
 pub fn lyapunov_limit(values: &[Option<f64>]) -> f64 {
+    abs_percentile98(values, 1e-6)
+}
+
+/// The 98th percentile of `|v|` over the finite values, at least `floor`; 1 for none: a
+/// colour limit robust to a few outliers.
+pub fn abs_percentile98(values: &[Option<f64>], floor: f64) -> f64 {
     let mut a: Vec<f64> = values
         .iter()
         .flatten()
@@ -455,7 +454,7 @@ pub fn lyapunov_limit(values: &[Option<f64>]) -> f64 {
         return 1.0;
     }
     a.sort_by(f64::total_cmp);
-    a[(a.len() * 98 / 100).min(a.len() - 1)].max(1e-6)
+    a[(a.len() * 98 / 100).min(a.len() - 1)].max(floor)
 }
 
 /// A Lyapunov map of a 2-axis grid (slice `slice` of a bigger one), zoomed to `ranges`,
@@ -469,13 +468,7 @@ pub fn lyapunov_map(
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
     let grid = Grid::of_plan(plan, slice, "Largest Lyapunov exponent")?.zoom(ranges)?;
-    let nx = grid.ax.count as usize;
-    let shown: Vec<Option<f64>> = grid
-        .ys
-        .clone()
-        .flat_map(|j| grid.xs.clone().map(move |i| (i, j)))
-        .map(|(i, j)| lle[grid.base as usize + j as usize * nx + i as usize])
-        .collect();
+    let shown: Vec<Option<f64>> = shown_cells(&grid).map(|k| lle[k as usize]).collect();
     let lim = lyapunov_limit(&shown);
     let side = SidePanel {
         swatches: Vec::new(),

@@ -10,7 +10,8 @@ use plotters::prelude::RGBColor;
 
 use super::figure::Look;
 use super::map::{
-    lyapunov_color, marked_grid_figure, shown_cells, ColorBar, Grid, Marks, SidePanel,
+    abs_percentile98, lyapunov_color, marked_grid_figure, shown_cells, ColorBar, Grid, Marks,
+    SidePanel,
 };
 use super::png::fixed_params_caption;
 use crate::plan::Plan;
@@ -106,19 +107,9 @@ pub fn sequential(v: Option<f64>, lo: f64, hi: f64) -> RGBColor {
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
 }
 
-/// The 98th percentile of `|v|` over the finite values (robust to a few outliers).
+/// A metric's colour limit (the 98th percentile of its |values|).
 fn percentile98(values: &[Option<f64>]) -> f64 {
-    let mut a: Vec<f64> = values
-        .iter()
-        .flatten()
-        .filter(|x| x.is_finite())
-        .map(|x| x.abs())
-        .collect();
-    if a.is_empty() {
-        return 1.0;
-    }
-    a.sort_by(f64::total_cmp);
-    a[(a.len() * 98 / 100).min(a.len() - 1)].max(1e-9)
+    abs_percentile98(values, 1e-9)
 }
 
 /// One metric's map of a 2-axis grid (slice `slice` of a bigger one), zoomed to `ranges`:
