@@ -190,25 +190,12 @@ fn early_exit_settles_where_the_cpu_twin_does() {
 
 /// Ten points, u from 0.05 to 0.5 without the auxiliary bearing: the larger unbalances
 /// drive the journal into a pole.
-fn diverging_plan(transient: u32, record: u32) -> Plan {
-    let mut plan = Plan::new(vec!["u=0.05:0.5:10".parse().unwrap()]);
-    plan.params = Params {
-        omega: 1.0,
-        mu: 0.0,
-        k: 0.0,
-        ..Params::SEED
-    };
-    plan.numerics.transient = transient;
-    plan.numerics.record = record;
-    plan
-}
-
 fn diverged_lanes_do_not_disturb_others() {
     let Some(mut g) = common::gpu("diverged_lanes_do_not_disturb_others") else {
         return;
     };
     let gpu = g.as_mut().unwrap();
-    let plan = diverging_plan(200, 40);
+    let plan = common::diverging_plan(200, 40);
     let all = gpu.run(&plan, 0..10).unwrap();
     let cpu = CpuEngine::<f64>::new().run(&plan, 0..10).unwrap();
     let classes: Vec<Class> = all.iter().map(|r| run_class(r, &plan.numerics)).collect();
@@ -798,7 +785,7 @@ fn both_loop_shapes_give_the_same_runs() {
         ["omega=0.6:3:30", "k=0:5:20"],
         (60, 12, 4),
     )];
-    plans.push(diverging_plan(60, 20));
+    plans.push(common::diverging_plan(60, 20));
     let mut chains = Plan::new(vec![
         "k=0:5:12".parse().unwrap(),
         "mu=0.1:0.2:2".parse().unwrap(),

@@ -280,16 +280,7 @@ fn every_cpu_engine_agrees_with_the_every_step_reference() {
 }
 
 fn a_diverged_point_has_no_metrics() {
-    // Unbalance 0.05 .. 0.5 at Omega 1 without a catcher bearing: the large ones reach a pole.
-    let mut plan = Plan::new(vec!["u=0.05:0.5:10".parse().unwrap()]);
-    plan.params = Params {
-        omega: 1.0,
-        mu: 0.0,
-        k: 0.0,
-        ..Params::SEED
-    };
-    plan.numerics.transient = 50;
-    plan.numerics.record = 8;
+    let mut plan = common::diverging_plan(50, 8);
     plan.numerics.max_period = 4;
     let runs = CpuEngine::<f64>::new().run(&plan, 0..10).unwrap();
     assert!(

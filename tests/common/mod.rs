@@ -129,6 +129,21 @@ pub fn stored_hits(path: &std::path::Path) -> std::collections::BTreeMap<(u64, u
     m
 }
 
+/// Unbalance 0.05 .. 0.5 in 10 points at Omega 1 without a catcher bearing: the large ones
+/// reach a magnet pole (diverge), the small ones do not.
+pub fn diverging_plan(transient: u32, record: u32) -> Plan {
+    let mut plan = Plan::new(vec!["u=0.05:0.5:10".parse().unwrap()]);
+    plan.params = rotorsweep::model::Params {
+        omega: 1.0,
+        mu: 0.0,
+        k: 0.0,
+        ..rotorsweep::model::Params::SEED
+    };
+    plan.numerics.transient = transient;
+    plan.numerics.record = record;
+    plan
+}
+
 /// A fresh-start map over two axes (`NAME=LO:HI:COUNT` each), seed parameters, with
 /// `transient`, `record` and `max_period`.
 pub fn grid_plan(axes: [&str; 2], (transient, record, max_period): (u32, u32, u32)) -> Plan {
