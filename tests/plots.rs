@@ -350,3 +350,41 @@ fn plot_out_writes_elsewhere_and_leaves_the_scans_figures_alone() {
     assert!(scan.join("summary.csv").exists() && scan.join("hits.mcap").exists());
     assert_eq!(std::fs::read(scan.join("period_map.png")).unwrap(), own);
 }
+
+#[test]
+fn metric_maps_show_the_summary_values_and_panels_stack_under_a_diagram() {
+    use rotorsweep::sink::metric_map::{sequential, METRIC_MAPS};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    Scan::over(&["omega=0.6:3:8", "k=0:5:6"]).run(&out);
+    for m in &METRIC_MAPS {
+        let (w, _, _) = decode(&out.join(format!("{}.png", m.stem)));
+        assert!(w > 300, "{}", m.stem);
+        assert!(out.join(format!("{}.svg", m.stem)).exists());
+    }
+    // The contact share's 0..1 colours: every cell's is in the picture.
+    let share =
+        rotorsweep::sink::csv::read_summary_column(&out.join("summary.csv"), "contact_share")
+            .unwrap()
+            .unwrap();
+    let (_, _, hist) = decode(&out.join("contact_share_map.png"));
+    for v in &share {
+        let c = sequential(*v, 0.0, 1.0);
+        assert!(hist.contains_key(&[c.0, c.1, c.2]), "share {v:?} missing");
+    }
+    assert!(share.iter().flatten().any(|&s| s == 0.0) && share.iter().flatten().any(|&s| s > 0.5));
+    // Two --metric panels under a 1-axis diagram: two panel heights more.
+    let b = dir.path().join("b");
+    Scan::over(&["omega=0.5:2:12"]).periods(100, 40).run(&b);
+    let bs = b.to_str().unwrap();
+    rotorsweep(&[
+        "plot",
+        bs,
+        "--metric",
+        "whirl_ratio",
+        "--metric",
+        "contact_share",
+    ]);
+    let (w, h, _) = decode(&b.join("bifurcation_xj.png"));
+    assert_eq!((w, h), (1400, 850 + 2 * 210));
+}

@@ -251,6 +251,10 @@ pub struct PlotArgs {
     /// (repeatable); zooms bifurcation diagrams and period and Lyapunov maps.
     #[arg(long, value_name = "[NAME=]START:STOP")]
     pub zoom: Vec<String>,
+    /// An orbit metric (whirl_ratio, contact_share, ...) drawn as a panel under a 1-axis
+    /// scan's bifurcation diagram (repeatable).
+    #[arg(long, value_name = "NAME")]
+    pub metric: Vec<String>,
     #[command(flatten)]
     pub figure: FigureArgs,
     #[command(flatten)]

@@ -18,6 +18,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
             .map(|r| parse_named_range(r))
             .collect::<Result<_, _>>()?,
         look: a.figure.look()?,
+        metrics: a.metric.clone(),
         ..a.draw.options()?
     };
     let scan = ScanDir::open(&a.dir, "plot", a.scope.scope())?;
@@ -29,6 +30,7 @@ pub fn run(a: PlotArgs, out: &mut String) -> anyhow::Result<()> {
         ))
         .into());
     }
+    rotorsweep::jobs::plot::check_metrics(&a.dir, &scan.plan, &opts.metrics)?;
     let _lock = DirLock::acquire(&a.dir, "plot")?;
     // Validated above; the other directory is made ready only now.
     let (to, _out_lock) = match &a.out {

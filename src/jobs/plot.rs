@@ -8,6 +8,7 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use crate::engine::metrics::METRIC_NAMES;
 use crate::jobs::scandir::ScanRecord;
 use crate::model::STATE_NAMES;
 use crate::outputs;
@@ -15,7 +16,7 @@ use crate::plan::Plan;
 use crate::sink::figure::Look;
 use crate::sink::map::{lyapunov_map, period_map};
 use crate::sink::metric_map::{metric_map, MetricMap, METRIC_MAPS};
-use crate::sink::png::{bifurcation, Series};
+use crate::sink::png::{bifurcation, Panel, Series};
 
 /// Per point, the period code of its forward row of `summary.csv` (a point's rows come
 /// forward first under `--continuation both`); -1 for a point without a row.
@@ -86,6 +87,8 @@ pub struct PlotOptions {
     pub stability_class: Option<i32>,
     /// Size, resolution and class palette of every figure.
     pub look: Look,
+    /// Orbit metrics drawn as panels under a bifurcation diagram (`plot --metric`).
+    pub metrics: Vec<String>,
 }
 
 impl Default for PlotOptions {
@@ -95,6 +98,7 @@ impl Default for PlotOptions {
             ranges: Vec::new(),
             stability_class: None,
             look: Look::default(),
+            metrics: Vec::new(),
         }
     }
 }
@@ -167,6 +171,7 @@ pub fn plot_into(
     }
     let codes = forward_codes(dir, &plan)?;
     let lle = forward_column(dir, &plan, "lyapunov")?;
+    let metrics = metric_panels(dir, &plan, &o.metrics)?;
     if plan.axes.len() == 1 {
         let d = Diagram {
             dir,
@@ -174,6 +179,7 @@ pub fn plot_into(
             plan: &plan,
             codes: &codes,
             lle: lle.as_deref(),
+            metrics,
             coord_i,
             range: ranges.first().map(|r| (r.1, r.2)),
             look: &o.look,
@@ -203,6 +209,50 @@ pub fn plot_into(
         written.extend(maps.draw()?);
     }
     Ok(written)
+}
+
+/// Check `plot --metric` names against a plan: each a metric's name, and a bifurcation
+/// diagram to draw it under.
+pub fn check_metrics(dir: &Path, plan: &Plan, names: &[String]) -> Result<(), crate::InputError> {
+    for name in names {
+        if !METRIC_NAMES.contains(&name.as_str()) {
+            let allowed = METRIC_NAMES.join(", ");
+            return Err(crate::InputError::new(format!(
+                "--metric '{name}': allowed {allowed}"
+            )));
+        }
+        if plan.axes.len() != 1 {
+            return Err(crate::InputError::new(format!(
+                "--metric {name}: a panel under a bifurcation diagram, and {} is no 1-axis \
+                 scan (its maps show the metrics already)",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The `--metric` columns of a scan by point ([`check_metrics`]), from a summary that has
+/// them.
+fn metric_panels(
+    dir: &Path,
+    plan: &Plan,
+    names: &[String],
+) -> anyhow::Result<Vec<(&'static str, Vec<Option<f64>>)>> {
+    check_metrics(dir, plan, names)?;
+    let mut out = Vec::new();
+    for name in names {
+        let m = METRIC_NAMES.iter().find(|m| *m == name).expect("checked");
+        let Some(v) = forward_column(dir, plan, m)? else {
+            let e = format!(
+                "--metric {m}: {} has no '{m}' column (rescan)",
+                dir.display()
+            );
+            return Err(crate::InputError::new(e).into());
+        };
+        out.push((*m, v));
+    }
+    Ok(out)
 }
 
 /// Why [`plot_dir`] draws nothing for `plan`, or `None` when it draws something.
@@ -260,6 +310,8 @@ struct Diagram<'a> {
     plan: &'a Plan,
     codes: &'a [i32],
     lle: Option<&'a [Option<f64>]>,
+    /// `--metric` panels: each metric's name and values by point.
+    metrics: Vec<(&'static str, Vec<Option<f64>>)>,
     coord_i: usize,
     range: Option<(f64, f64)>,
     look: &'a Look,
@@ -304,16 +356,26 @@ impl Diagram<'_> {
         let path = self
             .out
             .join(outputs::bifurcation(coord, self.range) + ".png");
-        let curve: Option<Vec<(f64, f64)>> = self.lle.map(|l| {
+        let curve = |l: &[Option<f64>]| -> Vec<(f64, f64)> {
             (0..plan.n_points())
+                .filter(held)
                 .filter_map(|i| l[i as usize].map(|v| (axis.value(i as u32), v)))
                 .collect()
+        };
+        let lle = self.lle.map(|l| Panel {
+            label: "λ₁ (1/τ)".into(),
+            curve: curve(l),
         });
+        let metrics = self.metrics.iter().map(|(name, v)| Panel {
+            label: name.to_string(),
+            curve: curve(v),
+        });
+        let panels: Vec<Panel> = lle.into_iter().chain(metrics).collect();
         let series = Series {
             forward: &hits,
             backward: &back,
             band: &band,
-            lyapunov: curve.as_deref(),
+            panels: &panels,
         };
         bifurcation(plan, coord_i, &series, self.range, self.look, &path)
     }

@@ -56,12 +56,20 @@ pub fn fixed_params_caption(plan: &Plan) -> String {
 
 /// What a bifurcation diagram plots: (swept value, coordinate value) pairs of the forward
 /// (or only) sweep and of the backward sweep of `--continuation both`, the (swept value,
-/// period code) of each point for the class strip, and the exponent curve.
+/// period code) of each point for the class strip, and the curve panels under it (the
+/// exponent with `--lyapunov`, each `plot --metric`).
 pub struct Series<'a> {
     pub forward: &'a [(f64, f64)],
     pub backward: &'a [(f64, f64)],
     pub band: &'a [(f64, i32)],
-    pub lyapunov: Option<&'a [(f64, f64)]>,
+    pub panels: &'a [Panel],
+}
+
+/// A curve under a bifurcation diagram, on its x scale: (swept value, value) of each point
+/// that has one, and the y label.
+pub struct Panel {
+    pub label: String,
+    pub curve: Vec<(f64, f64)>,
 }
 
 /// Colour of the backward sweep's hits (the forward ones are black).
@@ -70,7 +78,7 @@ const BACKWARD: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
 /// Heights (100 dpi) of the bifurcation figure's fixed rows.
 const STRIP_H: u32 = 34;
 const STRIP_LEGEND_H: u32 = 30;
-const LLE_H: u32 = 210;
+const PANEL_H: u32 = 210;
 const FOOTER_H: u32 = 48;
 
 /// A bifurcation diagram of `series`, optionally enlarged to `range` of the swept axis;
@@ -140,7 +148,7 @@ struct Bifurcation<'a> {
 
 impl Figure for Bifurcation<'_> {
     fn size(&self) -> (u32, u32) {
-        (1400, if self.s.lyapunov.is_some() { 1060 } else { 850 })
+        (1400, 850 + PANEL_H * self.s.panels.len() as u32)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, px: Px) -> anyhow::Result<()>
@@ -148,22 +156,21 @@ impl Figure for Bifurcation<'_> {
         DB::ErrorType: 'static,
     {
         let h = root.dim_in_pixel().1;
-        let lle_h = if self.s.lyapunov.is_some() {
-            px.n(LLE_H)
-        } else {
-            0
-        };
-        let fixed = px.n(STRIP_H) + px.n(STRIP_LEGEND_H) + lle_h + px.n(FOOTER_H);
+        let panel_h = px.n(PANEL_H);
+        let panels_h = panel_h * self.s.panels.len() as u32;
+        let fixed = px.n(STRIP_H) + px.n(STRIP_LEGEND_H) + panels_h + px.n(FOOTER_H);
         let (main, rest) = root.split_vertically(h.saturating_sub(fixed).max(px.n(200)));
         let (strip, rest) = rest.split_vertically(px.n(STRIP_H));
-        let (legend, rest) = rest.split_vertically(px.n(STRIP_LEGEND_H));
-        let (lle, footer) = rest.split_vertically(lle_h);
+        let (legend, mut rest) = rest.split_vertically(px.n(STRIP_LEGEND_H));
         self.draw_main(&main, px)?;
         self.draw_strip(&strip, px)?;
         self.draw_strip_legend(&legend, px)?;
-        if let Some(curve) = self.s.lyapunov {
-            self.draw_lle(&lle, curve, px)?;
+        for panel in self.s.panels {
+            let (area, below) = rest.split_vertically(panel_h);
+            self.draw_panel(&area, panel, px)?;
+            rest = below;
         }
+        let footer = rest;
         draw_wrapped(
             &footer,
             px,
@@ -341,16 +348,17 @@ impl Bifurcation<'_> {
         Ok(())
     }
 
-    /// The largest exponent under the diagram, on the same x scale, with its zero line.
-    fn draw_lle<DB: DrawingBackend>(
+    /// A curve panel on the diagram's x scale, its y range holding 0 (drawn as a line).
+    fn draw_panel<DB: DrawingBackend>(
         &self,
         area: &DrawingArea<DB, Shift>,
-        curve: &[(f64, f64)],
+        panel: &Panel,
         px: Px,
     ) -> anyhow::Result<()>
     where
         DB::ErrorType: 'static,
     {
+        let curve = &panel.curve;
         let ys: Vec<f64> = curve
             .iter()
             .filter(|(x, _)| self.inside(*x))
@@ -370,7 +378,7 @@ impl Bifurcation<'_> {
         draw_axes(
             &mut lc,
             px,
-            (&symbol(&self.plan.axes[0].name), "λ₁ (1/τ)"),
+            (&symbol(&self.plan.axes[0].name), &panel.label),
             12.0,
         )?;
         let (x0, x1) = (self.x.start, self.x.end);
