@@ -26,6 +26,7 @@ use std::f64::consts::FRAC_1_SQRT_2;
 use serde::{Deserialize, Serialize};
 
 use super::simd::{LaneFloat, Lanes};
+use crate::integrate::rk4::each;
 use crate::model::{self, Coeffs, Params, Real, State, DIM};
 
 /// Fibre directions of `bending_reversal`: k pi / 8, k = 0..8 (the opposite ones see the
@@ -149,9 +150,13 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         let cy = c.p.mul_add(yj, c.d * vyj);
         let ctrl = cx.max(-cx).max(cy.max(-cy));
         let peaks = [rho, xd.mul_add(xd, yd * yd), fx.mul_add(fx, fy * fy), ctrl];
-        for (p, v) in self.peak.iter_mut().zip(peaks) {
-            *p = p.max(v);
-        }
+        // Written out with `each` (not a loop over the fields), so that each field's update
+        // stays a whole-bundle vector operation: as a loop LLVM vectorised across the fields,
+        // with gathers, and the metrics doubled a scan's time.
+        each::<4>(
+            #[inline(always)]
+            |k| self.peak[k] = self.peak[k].max(peaks[k]),
+        );
         let (one, zero) = (T::one(), T::zero());
         for i in 0..L {
             let touch = if rho.0[i] > c.clearance.0[i] {
@@ -176,11 +181,16 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         let (bx, by) = (xd - xj, yd - yj);
         let rx = cos.mul_add(bx, sin * by);
         let ry = cos.mul_add(by, -(sin * bx));
-        for ((&(dc, ds), high), low) in FIBRE_DIRS.iter().zip(&mut self.high).zip(&mut self.low) {
-            let f = Lanes::<T, L>::splat(dc).mul_add(rx, Lanes::splat(ds) * ry);
-            *high = high.max(f);
-            *low = min(*low, f);
-        }
+        let (high, low) = (&mut self.high, &mut self.low);
+        each::<FIBRES>(
+            #[inline(always)]
+            |k| {
+                let (dc, ds) = FIBRE_DIRS[k];
+                let f = Lanes::<T, L>::splat(dc).mul_add(rx, Lanes::splat(ds) * ry);
+                high[k] = high[k].max(f);
+                low[k] = min(low[k], f);
+            },
+        );
     }
 
     /// A period ended: its sums go into the totals.
@@ -189,10 +199,14 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         let z = Lanes::splat(0.0);
         self.origin[3] = self.origin[3] + self.origin[2];
         self.origin[2] = z;
-        for (t, p) in self.total.iter_mut().zip(&mut self.period) {
-            *t = *t + *p;
-            *p = z;
-        }
+        let (total, period) = (&mut self.total, &mut self.period);
+        each::<8>(
+            #[inline(always)]
+            |k| {
+                total[k] = total[k] + period[k];
+                period[k] = z;
+            },
+        );
     }
 
     /// Lane `i`'s words at a period's end, in [`WORDS`] order, as f64 (exact from f32).

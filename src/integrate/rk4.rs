@@ -101,7 +101,7 @@ fn axpy<T: Real, const N: usize>(y: &[T; N], a: T, k: &[T; N]) -> [T; N] {
 /// and scatters, and the 16-lane SIMD group ran 13x slower (`docs/performance.md`). Written
 /// out, each component's operations stay whole-bundle vector instructions.
 #[inline(always)]
-fn each<const N: usize>(mut f: impl FnMut(usize)) {
+pub fn each<const N: usize>(mut f: impl FnMut(usize)) {
     let mut i = 0;
     while i + 8 <= N {
         f(i);
