@@ -232,13 +232,12 @@ pub fn check_metrics(dir: &Path, plan: &Plan, names: &[String]) -> Result<(), cr
     Ok(())
 }
 
+/// A metric's name and its values by point.
+type MetricColumn = (&'static str, Vec<Option<f64>>);
+
 /// The `--metric` columns of a scan by point ([`check_metrics`]), from a summary that has
 /// them.
-fn metric_panels(
-    dir: &Path,
-    plan: &Plan,
-    names: &[String],
-) -> anyhow::Result<Vec<(&'static str, Vec<Option<f64>>)>> {
+fn metric_panels(dir: &Path, plan: &Plan, names: &[String]) -> anyhow::Result<Vec<MetricColumn>> {
     check_metrics(dir, plan, names)?;
     let mut out = Vec::new();
     for name in names {
@@ -311,7 +310,7 @@ struct Diagram<'a> {
     codes: &'a [i32],
     lle: Option<&'a [Option<f64>]>,
     /// `--metric` panels: each metric's name and values by point.
-    metrics: Vec<(&'static str, Vec<Option<f64>>)>,
+    metrics: Vec<MetricColumn>,
     coord_i: usize,
     range: Option<(f64, f64)>,
     look: &'a Look,
