@@ -135,7 +135,7 @@ fn inspect_renders_and_writes_the_series() {
         out.to_str().unwrap(),
     ]);
     let (w, h, hist) = decode(&out.join("inspect.png"));
-    assert_eq!((w, h), (1400, 1300));
+    assert_eq!((w, h), (1400, 104 + 3 * 598));
     assert!(out.join("inspect.svg").exists());
     assert!(hist.len() > 20, "too few colours: blank?");
     let series = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();

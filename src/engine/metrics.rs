@@ -177,10 +177,7 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         p[5] = v.mul_add(vxj, p[5]);
         p[6] = u.mul_add(u, p[6]);
         p[7] = v.mul_add(v, p[7]);
-        let (cos, sin) = (Lanes([cos; L]), Lanes([sin; L]));
-        let (bx, by) = (xd - xj, yd - yj);
-        let rx = cos.mul_add(bx, sin * by);
-        let ry = cos.mul_add(by, -(sin * bx));
+        let (rx, ry) = rotating_bending(&[xd, yd, xj, yj], (Lanes([cos; L]), Lanes([sin; L])));
         let (high, low) = (&mut self.high, &mut self.low);
         each::<FIBRES>(
             #[inline(always)]
@@ -231,6 +228,15 @@ impl<T: LaneFloat, const L: usize> Accum<T, L> {
         }
         out
     }
+}
+
+/// The shaft's bending b = (xD - xJ, yD - yJ) of positions `p = [xD, yD, xJ, yJ]` turned
+/// into the frame rotating with the shaft, whose angle has `(cos, sin)`: what
+/// `bending_reversal` measures and `inspect` draws.
+#[inline(always)]
+pub fn rotating_bending<R: Real>(p: &[R; 4], (cos, sin): (R, R)) -> (R, R) {
+    let (bx, by) = (p[0] - p[2], p[1] - p[3]);
+    (cos.mul_add(bx, sin * by), cos.mul_add(by, -(sin * bx)))
 }
 
 /// How the journal meets the auxiliary bearing over the recorded periods.

@@ -1,6 +1,7 @@
 //! `inspect.png` / `inspect.svg`: a title with the class and the exponent, a legend row,
-//! and four panels: the journal and disk orbits and the Poincaré map at equal aspect (a
-//! circle stays a circle), and the spectrum of xJ.
+//! and six panels: the journal and disk orbits and the Poincaré map at equal aspect (a
+//! circle stays a circle), the spectrum of xJ, the contact force over the recorded periods
+//! and the shaft's bending in the frame rotating with it (with the orbit metrics).
 //!
 //! Each orbit panel is fitted to its data, padded, then widened along the shorter side so
 //! that one unit is as many pixels across as up; the clearance circle is drawn where it
@@ -12,6 +13,7 @@ use plotters::prelude::*;
 
 use super::point::Inspection;
 use crate::classify::Class;
+use crate::engine::metrics::rotating_bending;
 use crate::model::{Params, State, PARAM_NAMES};
 use crate::sink::figure::{draw_axes, err, symbol, tick, Figure, Px};
 
@@ -27,12 +29,13 @@ pub struct InspectFigure<'a> {
 const ORANGE: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
 /// Orbit lines: dark grey, so the clearance circle stands out.
 const ORBIT: RGBColor = RGBColor(0x55, 0x55, 0x55);
-/// Height (100 dpi) of the title rows.
+/// Height (100 dpi) of the title rows, and of a row of two panels.
 const HEAD_H: u32 = 104;
+const ROW_H: u32 = 598;
 
 impl Figure for InspectFigure<'_> {
     fn size(&self) -> (u32, u32) {
-        (1400, 1300)
+        (1400, HEAD_H + 3 * ROW_H)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, px: Px) -> anyhow::Result<()>
@@ -41,17 +44,121 @@ impl Figure for InspectFigure<'_> {
     {
         let (top, bottom) = root.split_vertically(px.n(HEAD_H));
         self.draw_head(&top, px)?;
-        let panels = bottom.split_evenly((2, 2));
+        let panels = bottom.split_evenly((3, 2));
         let (ins, c) = (self.ins, self.params.clearance);
         let j = "Journal orbit (x_J, y_J)";
-        orbit_panel(&panels[0], px, j, (2, 3), &ins.series, false, Some(c))?;
+        orbit_panel(
+            &panels[0],
+            px,
+            j,
+            &coords(&ins.series, 2, 3),
+            false,
+            Some(c),
+        )?;
         // The clearance bounds the journal, not the disk: no circle there.
         let d = "Disk orbit (x_D, y_D)";
-        orbit_panel(&panels[1], px, d, (0, 1), &ins.series, false, None)?;
+        orbit_panel(&panels[1], px, d, &coords(&ins.series, 0, 1), false, None)?;
         let p = "Poincaré map: section hits (x_J, y_J)";
-        orbit_panel(&panels[2], px, p, (2, 3), &ins.hits, true, Some(c))?;
-        spectrum_panel(&panels[3], px, &ins.spectrum)
+        orbit_panel(&panels[2], px, p, &coords(&ins.hits, 2, 3), true, Some(c))?;
+        spectrum_panel(&panels[3], px, &ins.spectrum)?;
+        contact_panel(&panels[4], px, self.params, ins)?;
+        let bent = bending_series(ins);
+        let r = ins.metrics.map_or(String::new(), |m| {
+            format!(", reversal {}", tick(m.bending_reversal))
+        });
+        let b = format!("Shaft bending, rotating frame (b_x, b_y){r}");
+        let bent = Orbit {
+            xy: bent,
+            axes: ("b_x (rotating)".into(), "b_y (rotating)".into()),
+        };
+        orbit_panel(&panels[5], px, &b, &bent, false, None)
     }
+}
+
+/// Points of an orbit panel and its axis labels.
+struct Orbit {
+    xy: Vec<(f64, f64)>,
+    axes: (String, String),
+}
+
+/// State components `(ix, iy)` of `pts`, labelled by their symbols.
+fn coords(pts: &[State<f64>], ix: usize, iy: usize) -> Orbit {
+    let name = |i: usize| symbol(crate::model::STATE_NAMES[i]);
+    Orbit {
+        xy: pts.iter().map(|s| (s[ix], s[iy])).collect(),
+        axes: (name(ix), name(iy)),
+    }
+}
+
+/// The bending of every state of the series in the rotating frame: state `i` is `i` steps
+/// after a section, at shaft angle 2 pi i / N.
+fn bending_series(ins: &Inspection) -> Vec<(f64, f64)> {
+    let n = ins.n as usize;
+    ins.series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let a = std::f64::consts::TAU * (i % n) as f64 / n as f64;
+            rotating_bending(&[s[0], s[1], s[2], s[3]], (a.cos(), a.sin()))
+        })
+        .collect()
+}
+
+/// Recorded periods the contact panel shows.
+const CONTACT_PERIODS: usize = 8;
+
+/// The normal contact force K (rho_J - c_a)^+ over the last recorded periods, with the
+/// metrics in its title.
+fn contact_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    p: &Params,
+    ins: &Inspection,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    // The last CONTACT_PERIODS periods: over hundreds the curve is a solid band.
+    let n = ins.n as usize;
+    let from = ins.series.len().saturating_sub(CONTACT_PERIODS * n + 1);
+    let first = (from / n.max(1)) as f64;
+    let force: Vec<(f64, f64)> = (ins.series.iter().enumerate().skip(from))
+        .map(|(i, s)| {
+            (
+                i as f64 / n as f64,
+                p.k * (s[2].hypot(s[3]) - p.clearance).max(0.0),
+            )
+        })
+        .collect();
+    let top = force.iter().map(|f| f.1).fold(0.0, f64::max).max(1e-6) * 1.08;
+    let end = force.last().map_or(1.0, |f| f.0.max(1e-9));
+    let title = match ins.metrics {
+        Some(m) => format!(
+            "Contact force: share {}, whirl {}, rub {}",
+            tick(m.contact_share),
+            tick(m.whirl_ratio),
+            m.rub_label()
+        ),
+        None => "Contact force (diverged: no metrics)".into(),
+    };
+    let (head, body) = area.split_vertically(px.n(TITLE_H));
+    head.draw(&Text::new(
+        title,
+        (px.i(Y_LABELS as i32), px.i(6)),
+        px.font(17.0),
+    ))
+    .map_err(err)?;
+    let mut ch = ChartBuilder::on(&body)
+        .margin(px.n(MARGIN))
+        .x_label_area_size(px.n(X_LABELS))
+        .y_label_area_size(px.n(Y_LABELS))
+        .build_cartesian_2d(first..end, 0.0..top)
+        .map_err(err)?;
+    let x = format!("forcing periods recorded (the last {CONTACT_PERIODS})");
+    draw_axes(&mut ch, px, (&x, "K (ρ_J − c_a)⁺"), 13.0)?;
+    ch.draw_series(LineSeries::new(force, ORANGE.stroke_width(px.n(1))))
+        .map_err(err)?;
+    Ok(())
 }
 
 impl InspectFigure<'_> {
@@ -168,14 +275,13 @@ pub fn equal_aspect(pts: &[(f64, f64)], c: f64, (w, h): (u32, u32)) -> ((f64, f6
     (widen(x, w), widen(y, h))
 }
 
-/// An orbit (a line through `pts`, or dots) in state coordinates `(ix, iy)` at equal
-/// aspect, with the auxiliary bearing's clearance circle of radius `c` if given.
+/// An orbit (a line through its points, or dots) at equal aspect, with the auxiliary
+/// bearing's clearance circle of radius `c` if given.
 fn orbit_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     px: Px,
     title: &str,
-    (ix, iy): (usize, usize),
-    pts: &[State<f64>],
+    orbit: &Orbit,
     dots: bool,
     clearance: Option<f64>,
 ) -> anyhow::Result<()>
@@ -195,23 +301,15 @@ where
         w.saturating_sub(2 * px.n(MARGIN) + px.n(Y_LABELS)),
         h.saturating_sub(2 * px.n(MARGIN) + px.n(X_LABELS)),
     );
-    let xy: Vec<(f64, f64)> = pts.iter().map(|s| (s[ix], s[iy])).collect();
-    let (xr, yr) = equal_aspect(&xy, c, plot);
+    let xy = &orbit.xy;
+    let (xr, yr) = equal_aspect(xy, c, plot);
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
         .x_label_area_size(px.n(X_LABELS))
         .y_label_area_size(px.n(Y_LABELS))
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
         .map_err(err)?;
-    draw_axes(
-        &mut ch,
-        px,
-        (
-            &symbol(crate::model::STATE_NAMES[ix]),
-            &symbol(crate::model::STATE_NAMES[iy]),
-        ),
-        13.0,
-    )?;
+    draw_axes(&mut ch, px, (&orbit.axes.0, &orbit.axes.1), 13.0)?;
     let circle = (0..=720).map(|d| {
         let a = (d as f64 / 2.0).to_radians();
         (c * a.cos(), c * a.sin())
