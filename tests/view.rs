@@ -156,6 +156,11 @@ fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
             close(shown("λ₁"), r["lyapunov"].parse().unwrap(), 1e-5),
             "{h}"
         );
+        // The orbit metrics, every one, as summary.csv has them (f32 in the page).
+        for m in rotorsweep::engine::metrics::METRIC_NAMES {
+            let want: f64 = r[m].parse().unwrap();
+            assert!(close(shown(m), want, 1e-5), "{m}: {h}");
+        }
     }
     // The click panel: the first 32 of 48 hits, the first one as hits.mcap has it.
     let c = &out["click"];
@@ -204,6 +209,8 @@ fn view_of_a_map_reads_like_its_files_in_a_real_browser() {
         "view-click.png",
         "view-zoom.png",
         "view-lyapunov.png",
+        "view-whirl_ratio.png",
+        "view-coil_current_min.png",
     ] {
         assert!(shots.join(shot).exists(), "{shot}");
     }

@@ -79,8 +79,18 @@ pub const METRIC_MAPS: [MetricMap; 4] = [
     },
 ];
 
-/// Viridis at five stops: sequential and readable with any colour vision.
-const VIRIDIS: [(u8, u8, u8); 5] = [
+/// How a metric's values are coloured: its map's scale, or by magnitude for the metrics
+/// without a map (`view` colours every metric).
+pub fn scale_of(column: &str) -> Scale {
+    METRIC_MAPS
+        .iter()
+        .find(|m| m.column == column)
+        .map_or(Scale::Magnitude, |m| m.scale)
+}
+
+/// Viridis at five stops: sequential and readable with any colour vision (`view`'s
+/// `VIRIDIS` is its twin).
+pub const VIRIDIS: [(u8, u8, u8); 5] = [
     (0x44, 0x01, 0x54),
     (0x3B, 0x52, 0x8B),
     (0x21, 0x91, 0x8C),

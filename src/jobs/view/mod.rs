@@ -13,6 +13,8 @@
 //! The page (`page.html`) draws the map from an offscreen image of one pixel per cell, so
 //! zoom and pan redraw one image, not a million rectangles.
 
+use crate::engine::metrics::METRIC_NAMES;
+use crate::sink::metric_map::{scale_of, Scale, VIRIDIS};
 use std::path::{Path, PathBuf};
 
 use base64::Engine as _;
@@ -107,6 +109,21 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         }),
         false => None,
     };
+    // Every orbit metric the summary has: a layer each, and the readout's rows.
+    let mut metrics = Vec::new();
+    for name in METRIC_NAMES {
+        if let Some(v) = column(name)? {
+            let f: Vec<f32> = v.iter().map(|x| x.map_or(f32::NAN, |x| x as f32)).collect();
+            let scale = match scale_of(name) {
+                Scale::Share => "share",
+                Scale::Magnitude => "magnitude",
+                Scale::Diverging => "diverging",
+                Scale::Unit => "unit",
+            };
+            let values = b64(bytemuck::cast_slice(&f));
+            metrics.push(json!({"name": name, "scale": scale, "values": values}));
+        }
+    }
     let engine = engine_of(dir);
     Ok(json!({
         "dir": dir.display().to_string(),
@@ -125,6 +142,8 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         "codes": b64(bytemuck::cast_slice(&codes)),
         "lyapunov": lle,
         "attractors": attractors,
+        "metrics": metrics,
+        "viridis": VIRIDIS,
         "hits": hits_json(dir, plan)?,
         "rescan": rescan_flags(plan, &engine),
         "engine": engine,
