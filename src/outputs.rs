@@ -295,8 +295,17 @@ pub fn zoom_suffix(ranges: &[(String, f64, f64)]) -> String {
         .collect()
 }
 
-/// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name (the
-/// metric maps' stems are `sink::metric_map::METRIC_MAPS`'s).
+/// Stems of the orbit metrics' maps ([`map_name`]; `sink::metric_map::METRIC_MAPS` draws
+/// them): the contact share, whirl, bending reversal and coil current.
+pub const METRIC_MAP_STEMS: [&str; 4] = [
+    "contact_share_map",
+    "whirl_map",
+    "bending_reversal_map",
+    "coil_current_map",
+];
+
+/// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name (and
+/// the metric maps, [`METRIC_MAP_STEMS`]).
 const FIGURE_PREFIXES: [&str; 3] = ["bifurcation_", "period_map", "lyapunov_map"];
 
 /// Is `name` a file some rotorsweep command writes into an output directory?
@@ -337,7 +346,7 @@ pub fn is_ours(name: &str) -> bool {
         || (base.ends_with(".png") || base.ends_with(".svg"))
             && FIGURE_PREFIXES
                 .iter()
-                .chain(crate::sink::metric_map::METRIC_MAPS.iter().map(|m| &m.stem))
+                .chain(&METRIC_MAP_STEMS)
                 .any(|p| base.starts_with(p))
 }
 

@@ -25,7 +25,7 @@ use std::f64::consts::FRAC_1_SQRT_2;
 
 use serde::{Deserialize, Serialize};
 
-use super::simd::{LaneFloat, Lanes};
+use super::lanes::{LaneFloat, Lanes};
 use crate::integrate::rk4::each;
 use crate::model::{self, Coeffs, Params, Real, State, DIM};
 

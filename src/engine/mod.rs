@@ -27,6 +27,7 @@ use crate::plan::{Plan, Tile};
 pub mod cpu;
 pub mod gpu;
 pub mod kind;
+pub mod lanes;
 pub mod metrics;
 pub mod rk45;
 pub mod run;

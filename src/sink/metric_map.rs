@@ -14,6 +14,7 @@ use super::map::{
     SidePanel,
 };
 use super::png::fixed_params_caption;
+use crate::outputs::METRIC_MAP_STEMS;
 use crate::plan::Plan;
 
 /// How a metric's values map to colours.
@@ -47,7 +48,7 @@ pub struct MetricMap {
 pub const METRIC_MAPS: [MetricMap; 4] = [
     MetricMap {
         column: "contact_share",
-        stem: "contact_share_map",
+        stem: METRIC_MAP_STEMS[0],
         title: "Share of time in catcher-bearing contact",
         label: "contact share",
         scale: Scale::Share,
@@ -55,7 +56,7 @@ pub const METRIC_MAPS: [MetricMap; 4] = [
     },
     MetricMap {
         column: "whirl_ratio",
-        stem: "whirl_map",
+        stem: METRIC_MAP_STEMS[1],
         title: "Whirl ratio (+ forward, − backward)",
         label: "whirl ratio",
         scale: Scale::Diverging,
@@ -63,7 +64,7 @@ pub const METRIC_MAPS: [MetricMap; 4] = [
     },
     MetricMap {
         column: "bending_reversal",
-        stem: "bending_reversal_map",
+        stem: METRIC_MAP_STEMS[2],
         title: "Shaft bending reversal, rotating frame",
         label: "bending reversal (g₀)",
         scale: Scale::Magnitude,
@@ -71,7 +72,7 @@ pub const METRIC_MAPS: [MetricMap; 4] = [
     },
     MetricMap {
         column: "coil_current_min",
-        stem: "coil_current_map",
+        stem: METRIC_MAP_STEMS[3],
         title: "Smallest coil-current factor",
         label: "1 − |P x + D x′|",
         scale: Scale::Unit,
