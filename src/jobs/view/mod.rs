@@ -87,6 +87,9 @@ fn b64(bytes: &[u8]) -> String {
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
+/// Most points whose orbit metrics the page embeds.
+pub const METRIC_BUDGET_POINTS: u64 = 1 << 18;
+
 /// The JSON object the page reads.
 fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value> {
     let n = plan.n_points() as usize;
@@ -109,9 +112,17 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         }),
         false => None,
     };
-    // Every orbit metric the summary has: a layer each, and the readout's rows.
+    // Every orbit metric the summary has: a layer each, and the readout's rows; up to a
+    // budget of points (each costs 8 f32s, 43 bytes of base64: 2.9 MB at 65,536 points).
     let mut metrics = Vec::new();
-    for name in METRIC_NAMES {
+    let embed = n as u64 <= METRIC_BUDGET_POINTS;
+    let note = (!embed).then(|| {
+        format!(
+            "orbit metrics: not embedded above {METRIC_BUDGET_POINTS} points (their maps are \
+             beside the scan)"
+        )
+    });
+    for name in METRIC_NAMES.iter().filter(|_| embed) {
         if let Some(v) = column(name)? {
             let f: Vec<f32> = v.iter().map(|x| x.map_or(f32::NAN, |x| x as f32)).collect();
             let scale = match scale_of(name) {
@@ -143,6 +154,7 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         "lyapunov": lle,
         "attractors": attractors,
         "metrics": metrics,
+        "metrics_note": note,
         "viridis": VIRIDIS,
         "hits": hits_json(dir, plan)?,
         "rescan": rescan_flags(plan, &engine),
