@@ -141,13 +141,7 @@ where
         ),
         None => "Contact force (diverged: no metrics)".into(),
     };
-    let (head, body) = area.split_vertically(px.n(TITLE_H));
-    head.draw(&Text::new(
-        title,
-        (px.i(Y_LABELS as i32), px.i(6)),
-        px.font(17.0),
-    ))
-    .map_err(err)?;
+    let body = titled(area, px, &title)?;
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
         .x_label_area_size(px.n(X_LABELS))
@@ -243,6 +237,22 @@ fn fixed_params(p: &Params) -> String {
         .join("   ")
 }
 
+/// A panel's title row drawn; the area under it.
+fn titled<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    px: Px,
+    title: &str,
+) -> anyhow::Result<DrawingArea<DB, Shift>>
+where
+    DB::ErrorType: 'static,
+{
+    let (head, body) = area.split_vertically(px.n(TITLE_H));
+    let at = (px.i(Y_LABELS as i32), px.i(6));
+    head.draw(&Text::new(title, at, px.font(17.0)))
+        .map_err(err)?;
+    Ok(body)
+}
+
 /// Chart layout of a panel (100 dpi): title row, margin, label areas.
 const TITLE_H: u32 = 30;
 const MARGIN: u32 = 10;
@@ -289,13 +299,7 @@ where
     DB::ErrorType: 'static,
 {
     let c = clearance.unwrap_or(0.5);
-    let (head, body) = area.split_vertically(px.n(TITLE_H));
-    head.draw(&Text::new(
-        title,
-        (px.i(Y_LABELS as i32), px.i(6)),
-        px.font(17.0),
-    ))
-    .map_err(err)?;
+    let body = titled(area, px, title)?;
     let (w, h) = body.dim_in_pixel();
     let plot = (
         w.saturating_sub(2 * px.n(MARGIN) + px.n(Y_LABELS)),
@@ -362,13 +366,7 @@ where
     } else {
         (-12.0, 0.0)
     };
-    let (head, body) = area.split_vertically(px.n(TITLE_H));
-    head.draw(&Text::new(
-        "Spectrum of x_J (Hann window)",
-        (px.i(Y_LABELS as i32), px.i(6)),
-        px.font(17.0),
-    ))
-    .map_err(err)?;
+    let body = titled(area, px, "Spectrum of x_J (Hann window)")?;
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
         .x_label_area_size(px.n(X_LABELS))
