@@ -2,7 +2,8 @@
 # Regenerates every study under results/ and results/SUMMARY.md (period ranges, timings).
 # Each study folder gets COMMAND (the exact command lines), scan.json (engine, adapter,
 # time), summary.csv and the figures. Run from anywhere:  bash results/regenerate.sh [STUDY...]
-# (hits.mcap and SVG files are left out of git: they are large and regenerated here.)
+# (hits.mcap, SVG files and the largest studies' summary.csv, whose summary.parquet is kept, are
+# left out of git: they are large and regenerated here; `--redraw` needs them.)
 # `--redraw` reruns only the `plot`, `view` and `inspect` lines of each study, on its existing files
 # (new figure defaults without rescanning); ROTORSWEEP_BIN names the binary (default: build).
 set -euo pipefail

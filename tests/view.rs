@@ -61,6 +61,21 @@ fn summary(dir: &Path) -> Vec<BTreeMap<String, String>> {
         .collect()
 }
 
+/// A summary.parquet's rows, each cell as text.
+fn summary_parquet(path: &Path) -> Vec<BTreeMap<String, String>> {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let r = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    r.get_row_iter(None)
+        .unwrap()
+        .map(|row| {
+            row.unwrap()
+                .get_column_iter()
+                .map(|(name, v)| (name.clone(), v.to_string()))
+                .collect()
+        })
+        .collect()
+}
+
 fn close(a: f64, b: f64, rel: f64) -> bool {
     (a - b).abs() <= rel * b.abs() + 1e-7
 }
@@ -250,23 +265,17 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     run_printed(cmd, &tmp.path().join("zoom"));
 }
 
-/// The committed 256 x 256 map of `results/map-omega-k` (scanned with --no-hits): its page
-/// opens, every hovered cell reads as summary.csv says, the click panel says there are no
+/// The committed 256 x 256 map of `results/map-omega-k` (scanned with --no-hits): its
+/// committed page opens, every hovered cell reads as its summary says (`summary.parquet`: git
+/// keeps only the parquet twin of this study's table), the click panel says there are no
 /// hits, and the zoomed command covers the zoomed cell.
 fn view_of_the_results_map_omega_k_in_a_real_browser() {
     let test = "view_of_the_results_map_omega_k_in_a_real_browser";
     let Some(driver) = browser(test) else {
         return;
     };
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/map-omega-k");
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join("map-omega-k");
-    std::fs::create_dir(&dir).unwrap();
-    for f in ["scan.json", "summary.csv", "manifest.json"] {
-        std::fs::copy(src.join(f), dir.join(f)).unwrap();
-    }
-    common::rotorsweep_ok(&["view", dir.to_str().unwrap()]);
-    let rows = summary(&dir);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/map-omega-k");
+    let rows = summary_parquet(&dir.join("summary.parquet"));
     assert_eq!(rows.len(), 256 * 256);
     let mut cells: BTreeMap<String, u64> = BTreeMap::new();
     for (p, r) in rows.iter().enumerate() {

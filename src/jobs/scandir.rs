@@ -311,6 +311,15 @@ fn check_manifest(
                     p.display()
                 )));
             }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(InputError::new(format!(
+                    "{}: missing, though the scan wrote it ({} bytes); a copy without it (the \
+                     largest studies under results/ keep only summary.parquet in git) is read \
+                     again after rerunning its scan",
+                    p.display(),
+                    rec.bytes
+                )))
+            }
             Err(e) => return Err(InputError::new(format!("{}: {e}", p.display()))),
         }
     }
