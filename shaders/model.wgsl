@@ -97,11 +97,15 @@ fn rhs(c: Coeffs, cs: vec2<f32>, s: State) -> State {
     return State(vec4<f32>(vxd, vyd, vxj, vyj), vec4<f32>(axd, ayd, axj, ayj));
 }
 
-// Journal at a magnet pole, or a non-finite state (MODEL.md, "Validity and failure").
-// Written with comparisons only: `x < 1.0` is false for NaN, and |inf| < 1e30 is false.
+// Journal at a magnet pole, or a non-finite state (MODEL.md, "Validity and failure"),
+// tested on the bits, not with float comparisons, which a Vulkan compiler may fold by
+// assuming no NaN or Inf: |xJ| >= 1 (or NaN) is a magnitude of 1.0's bits or more, and a
+// non-finite value has every exponent bit set. The same answer as the Rust twin's for every
+// f32, denormals included.
 fn is_diverged(s: State) -> bool {
-    let ok_pole = abs(s.pos.z) < 1.0 && abs(s.pos.w) < 1.0;
-    let big = vec4<f32>(1e30);
-    let ok_finite = all(abs(s.pos) < big) && all(abs(s.vel) < big);
-    return !(ok_pole && ok_finite);
+    let j = bitcast<vec2<u32>>(s.pos.zw) & vec2<u32>(0x7fffffffu);
+    let at_pole = any(j >= vec2<u32>(0x3f800000u));
+    let e = vec4<u32>(0x7f800000u);
+    let finite = all((bitcast<vec4<u32>>(s.pos) & e) != e) && all((bitcast<vec4<u32>>(s.vel) & e) != e);
+    return at_pole || !finite;
 }

@@ -190,8 +190,8 @@ fn rk4_queue(
             j = clock[lane].x;
             period = clock[lane].y;
             f0 = forcing_start(ln.table, j);
-            half_h = ln.h / 2.0;
-            sixth_h = ln.h / 6.0;
+            half_h = ln.h * 0.5;
+            sixth_h = ln.sixth_h;
             live = true;
         }
         // The steps: one (the rare work below is then a branch of the one loop), or with

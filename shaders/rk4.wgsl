@@ -21,7 +21,8 @@ struct Lane {
     h: f32,
     n: u32,
     table: u32,
-    _pad: u32,
+    // h / 6 from the host (the cpu-f32 twin's correctly rounded f32 division).
+    sixth_h: f32,
 }
 
 // Rust twin: `engine::gpu::DispatchParams`.

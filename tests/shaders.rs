@@ -144,7 +144,7 @@ fn struct_layouts_match_wgsl() {
         ("h", offset_of!(Lane, h)),
         ("n", offset_of!(Lane, n)),
         ("table", offset_of!(Lane, table)),
-        ("_pad", offset_of!(Lane, _pad)),
+        ("sixth_h", offset_of!(Lane, sixth_h)),
     ];
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {
         assert_eq!((wn.as_str(), *wo as usize), (rn, ro), "Lane member");

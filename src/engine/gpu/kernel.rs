@@ -47,7 +47,9 @@ pub struct Lane {
     pub n: u32,
     /// The first texel of this lane's forcing table (N texels) in the forcing texture.
     pub table: u32,
-    pub _pad: u32,
+    /// h / 6, divided here in f32 as the `cpu-f32` twin does: a device's division may be
+    /// approximate (NVIDIA's allows 2.5 ULP), and this one is in every step.
+    pub sixth_h: f32,
 }
 
 /// Uniform of a queue's dispatches. WGSL twin: `DispatchParams` in `shaders/rk4.wgsl`.
@@ -135,12 +137,13 @@ pub(super) fn lane_records(jobs: &[PositionJob]) -> (Vec<Lane>, Vec<[f32; 4]>) {
             );
             off
         });
+        let h = (j.params.period() / j.n as f64) as f32;
         lanes.push(Lane {
             c: Coeffs::<f32>::new(&j.params),
-            h: (j.params.period() / j.n as f64) as f32,
+            h,
             n: j.n,
             table: offset,
-            _pad: 0,
+            sixth_h: h / 6.0,
         });
     }
     let row = FORCING_WIDTH as usize;
