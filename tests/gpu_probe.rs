@@ -376,21 +376,94 @@ fn cpu_probe<T: rotorsweep::model::Real + num_traits::Float>(
     (out, [is_diverged(&s), is_diverged(&n)])
 }
 
-fn first_contact_probe_matches_cpu_f32_and_f64() {
+/// One group of probes' figures: its worst case of each.
+#[derive(Default)]
+struct Group {
+    name: &'static str,
+    cases: usize,
+    rhs_ulps: u64,
+    step_ulps: u64,
+    /// The GPU's relative error against f64, and `cpu-f32`'s.
+    gpu_rel: f64,
+    cpu_rel: f64,
+    /// Output components finite on one side only, and divergence tests that differ.
+    finiteness_differs: usize,
+    divergence_differs: usize,
+}
+
+impl Group {
+    /// Add case `p`: the GPU's 16 outputs and 2 flags `g` against `cpu-f32`'s and f64's.
+    fn add(&mut self, g: &[f32], (w32, d32): ([f32; 16], [bool; 2]), w64: [f64; 16]) {
+        self.cases += 1;
+        for k in 0..16 {
+            let (gv, cv, fv) = (g[k], w32[k], w64[k]);
+            if gv.is_finite() != cv.is_finite() {
+                self.finiteness_differs += 1;
+                continue;
+            }
+            if !gv.is_finite() {
+                continue;
+            }
+            let u = ulps(gv, cv);
+            match k < 8 {
+                true => self.rhs_ulps = self.rhs_ulps.max(u),
+                false => self.step_ulps = self.step_ulps.max(u),
+            }
+            if fv.is_finite() {
+                let rel = |x: f32| (x as f64 - fv).abs() / fv.abs().max(1e-3);
+                self.gpu_rel = self.gpu_rel.max(rel(gv));
+                self.cpu_rel = self.cpu_rel.max(rel(cv));
+            }
+        }
+        let flags = [g[16] == 1.0, g[17] == 1.0];
+        self.divergence_differs += (0..2).filter(|&i| flags[i] != d32[i]).count();
+    }
+
+    /// The bounds: ULPs for every group; for states a scan can meet (in range, denormal,
+    /// just below a pole) the error against f64 and finite where `cpu-f32` is; and the
+    /// divergence test exactly `cpu-f32`'s everywhere, so no NaN escapes it.
+    fn check(&self) {
+        let n = self.name;
+        let (r, s) = (self.rhs_ulps, self.step_ulps);
+        assert!(
+            r <= ULP_MAX && s <= ULP_MAX,
+            "{n}: {r} / {s} ULPs over {ULP_MAX}"
+        );
+        if matches!(n, "in range" | "denormal" | "below the pole") {
+            let bound = 2.0 * self.cpu_rel + F64_TOL;
+            let e = self.gpu_rel;
+            assert!(e <= bound, "{n}: error vs f64 {e:e} over {bound:e}");
+            assert_eq!(
+                self.finiteness_differs, 0,
+                "{n}: finiteness differs from cpu-f32"
+            );
+        }
+        assert_eq!(
+            self.divergence_differs, 0,
+            "{n}: divergence tests differ from cpu-f32"
+        );
+    }
+}
+
+/// The probe kernel's outputs for `probes`, with the lanes and phases they were given.
+fn run_probes(
+    ctx: &GpuContext,
+    probes: &[Probe],
+) -> (
+    Vec<rotorsweep::engine::gpu::Lane>,
+    Vec<[[f32; 2]; 3]>,
+    Vec<f32>,
+) {
     use rotorsweep::engine::gpu::{Lane, QUEUE_SHADER_SOURCE};
     use rotorsweep::model::Coeffs;
-    let Some(g) = common::gpu("first_contact_probe_matches_cpu_f32_and_f64") else {
-        return;
-    };
-    let ctx = g.as_ref().unwrap().context();
-    let probes = probes();
     let steps = |p: &Probe| rotorsweep::integrate::rk4::steps_per_period(p.params.period(), 0.05);
     let lanes: Vec<Lane> = probes
         .iter()
         .map(|p| {
             let h = (p.params.period() / steps(p) as f64) as f32;
+            let c = Coeffs::<f32>::new(&p.params);
             Lane {
-                c: Coeffs::<f32>::new(&p.params),
+                c,
                 h,
                 n: steps(p),
                 table: 0,
@@ -420,87 +493,53 @@ fn first_contact_probe_matches_cpu_f32_and_f64() {
         ],
         probes.len() * 24,
     );
-    // Per group: cases, max ULPs of rhs and step vs cpu-f32, max relative error vs f64,
-    // components whose finiteness differs, divergence flags that differ.
-    let mut table: Vec<(&str, usize, u64, u64, f64, usize, usize, f64)> = Vec::new();
+    (lanes, phases, got)
+}
+
+fn first_contact_probe_matches_cpu_f32_and_f64() {
+    let Some(g) = common::gpu("first_contact_probe_matches_cpu_f32_and_f64") else {
+        return;
+    };
+    let gpu = g.as_ref().unwrap();
+    let probes = probes();
+    let (lanes, phases, got) = run_probes(gpu.context(), &probes);
+    let mut table: Vec<Group> = Vec::new();
     for (i, p) in probes.iter().enumerate() {
-        let g = &got[24 * i..24 * i + 18];
-        let (w32, d32) = cpu_probe::<f32>(p, lanes[i].h, phases[i]);
-        let (w64, _) = cpu_probe::<f64>(p, lanes[i].h, phases[i]);
-        if table.last().is_none_or(|r| r.0 != p.group) {
-            table.push((p.group, 0, 0, 0, 0.0, 0, 0, 0.0));
+        if table.last().is_none_or(|r| r.name != p.group) {
+            table.push(Group {
+                name: p.group,
+                ..Group::default()
+            });
         }
+        let cpu = cpu_probe::<f32>(p, lanes[i].h, phases[i]);
+        let (f64s, _) = cpu_probe::<f64>(p, lanes[i].h, phases[i]);
         let row = table.last_mut().unwrap();
-        row.1 += 1;
-        for k in 0..16 {
-            let (gv, cv, fv) = (g[k], w32[k], w64[k]);
-            if gv.is_finite() != cv.is_finite() {
-                row.5 += 1;
-                continue;
-            }
-            if !gv.is_finite() {
-                continue;
-            }
-            let u = ulps(gv, cv);
-            if k < 8 {
-                row.2 = row.2.max(u)
-            } else {
-                row.3 = row.3.max(u)
-            }
-            if fv.is_finite() {
-                let rel = |x: f32| (x as f64 - fv).abs() / fv.abs().max(1e-3);
-                row.4 = row.4.max(rel(gv));
-                row.7 = row.7.max(rel(cv));
-            }
-        }
-        let flags = [g[16] == 1.0, g[17] == 1.0];
-        row.6 += (flags[0] != d32[0]) as usize + (flags[1] != d32[1]) as usize;
-        assert!(
-            flags[0] == d32[0],
-            "case {i} ({}): is_diverged of {:?}: gpu {}, cpu {}",
-            p.group,
-            p.s,
-            flags[0],
-            d32[0]
-        );
-        assert!(
-            !d32[0] || flags[1] || d32[1] == flags[1],
-            "case {i}: a diverged state stepped to one the GPU calls sound"
-        );
+        row.add(&got[24 * i..24 * i + 18], cpu, f64s);
     }
     eprintln!(
-        "first-contact probe on {} (ULP over max(|x|, {ULP_FLOOR}); rel over max(|f64|, 1e-3)):",
-        g.as_ref().unwrap().adapter().label()
+        "first-contact probe on {} (ULPs over max(|x|, {ULP_FLOOR}); relative error over \
+         max(|f64|, 1e-3)):",
+        gpu.adapter().label()
     );
-    eprintln!("| states | cases | rhs ULP vs cpu-f32 | step ULP vs cpu-f32 | rel err vs f64 | cpu-f32's rel err vs f64 | finiteness differs | divergence differs |");
+    eprintln!(
+        "| states | cases | rhs ULPs vs cpu-f32 | step ULPs vs cpu-f32 | rel err vs f64 | \
+         cpu-f32's rel err vs f64 | finiteness differs | divergence test differs |"
+    );
     eprintln!("|---|---|---|---|---|---|---|---|");
     for r in &table {
         eprintln!(
             "| {} | {} | {} | {} | {:.2e} | {:.2e} | {} | {} |",
-            r.0, r.1, r.2, r.3, r.4, r.7, r.5, r.6
+            r.name,
+            r.cases,
+            r.rhs_ulps,
+            r.step_ulps,
+            r.gpu_rel,
+            r.cpu_rel,
+            r.finiteness_differs,
+            r.divergence_differs
         );
     }
-    for r in &table {
-        let sound = matches!(r.0, "in range" | "denormal" | "below the pole");
-        assert!(
-            r.2 <= ULP_MAX && r.3 <= ULP_MAX,
-            "{}: {} / {} ULPs over {ULP_MAX}",
-            r.0,
-            r.2,
-            r.3
-        );
-        if sound {
-            let bound = 2.0 * r.7 + F64_TOL;
-            assert!(
-                r.4 <= bound,
-                "{}: error vs f64 {:e} over {bound:e}",
-                r.0,
-                r.4
-            );
-            assert_eq!(r.5, 0, "{}: finiteness differs from cpu-f32", r.0);
-        }
-        assert_eq!(r.6, 0, "{}: divergence tests differ from cpu-f32", r.0);
-    }
+    table.iter().for_each(Group::check);
 }
 
 fn main() -> std::process::ExitCode {
