@@ -110,30 +110,42 @@ fn gpu_engine_without_adapter_exits_2_with_help() {
 }
 
 #[test]
-fn an_unknown_gpu_loop_shape_exits_2_before_anything_is_made() {
-    // The loop-shape override is checked before an adapter is looked for, so this holds
-    // with or without a GPU.
-    for engine in ["gpu", "auto"] {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("out");
-        let o = Command::new(BIN)
-            .args(["scan", "--axis", "k=0:1:4096", "--engine", engine, "--out"])
-            .arg(&out)
-            .env("ROTORSWEEP_GPU_LOOP", "warp")
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{engine}: {err}");
-        assert!(
-            err.contains("ROTORSWEEP_GPU_LOOP = 'warp': allowed flat, period"),
-            "{engine}: {err}"
-        );
-        assert_eq!(
-            err.matches("ROTORSWEEP_GPU_LOOP").count(),
-            1,
-            "said once: {err}"
-        );
-        assert!(!out.exists(), "{engine}");
+fn an_unknown_gpu_loop_shape_or_lane_count_exits_2_before_anything_is_made() {
+    // The overrides are checked before an adapter is looked for, so this holds with or
+    // without a GPU.
+    let cases = [
+        (
+            "ROTORSWEEP_GPU_LOOP",
+            "warp",
+            "ROTORSWEEP_GPU_LOOP = 'warp': allowed flat, period",
+        ),
+        (
+            "ROTORSWEEP_GPU_LANES",
+            "0",
+            "ROTORSWEEP_GPU_LANES = '0': allowed a count of lanes 1 ..= 16777216",
+        ),
+        (
+            "ROTORSWEEP_GPU_LANES",
+            "many",
+            "ROTORSWEEP_GPU_LANES = 'many': allowed a count",
+        ),
+    ];
+    for (var, value, says) in cases {
+        for engine in ["gpu", "auto"] {
+            let dir = tempfile::tempdir().unwrap();
+            let out = dir.path().join("out");
+            let o = Command::new(BIN)
+                .args(["scan", "--axis", "k=0:1:4096", "--engine", engine, "--out"])
+                .arg(&out)
+                .env(var, value)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{engine}: {err}");
+            assert!(err.contains(says), "{engine}: {err}");
+            assert_eq!(err.matches(var).count(), 1, "said once: {err}");
+            assert!(!out.exists(), "{engine}");
+        }
     }
 }
 

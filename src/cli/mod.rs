@@ -149,6 +149,25 @@ pub struct BenchArgs {
     /// Leave out the rk45 row.
     #[arg(long)]
     pub no_rk45: bool,
+    /// Leave out every CPU row (and rk45): the GPU adapters' rows and dispatch figures only.
+    #[arg(long, conflicts_with_all = ["emulate", "kernel"])]
+    pub no_cpu: bool,
+    /// Time the GPU kernel alone on every adapter, not the host: its steady-state rate is
+    /// the difference of two runs of --runs points without early exit (transients of
+    /// --periods and 5 x --periods, 2 periods recorded) over the difference of their
+    /// lane-steps, so start-up, compilation and read-back cancel; in both loop shapes, and
+    /// with --lanes at each count of lanes in flight.
+    #[arg(long, conflicts_with = "emulate")]
+    pub kernel: bool,
+    /// With --kernel: counts of lanes in flight to time, a rate against lanes curve, in the
+    /// adapter's loop shape (default: the adapter's own count alone).
+    #[arg(
+        long,
+        value_name = "N,N,...",
+        value_delimiter = ',',
+        requires = "kernel"
+    )]
+    pub lanes: Vec<u32>,
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -160,8 +179,9 @@ pub struct BenchArgs {
     /// lanes, as the bucket engine and the queue engine build it.
     #[arg(long)]
     pub emulate: bool,
-    /// With --emulate: lanes a dispatch may hold (a discrete GPU: 2^18 and more).
-    #[arg(long, default_value_t = 1 << 18, requires = "emulate")]
+    /// With --emulate: lanes a dispatch may hold (default: an H100's resident lanes, 132 SMs
+    /// x 640).
+    #[arg(long, default_value_t = 132 * rotorsweep::engine::gpu::queue::RESIDENT_PER_SM, requires = "emulate")]
     pub lanes_in_flight: u32,
     /// With --emulate: the map's side.
     #[arg(long, default_value_t = 1024, requires = "emulate")]

@@ -32,7 +32,14 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
     if let Some(p) = &a.raw {
         check_new(p)?;
     }
-    let rows = rotorsweep::jobs::bench::run(a.runs, a.periods, a.starts, a.no_rk45)?;
+    if a.kernel {
+        return kernel(&a, out);
+    }
+    let skip = rotorsweep::jobs::bench::Skip {
+        rk45: a.no_rk45,
+        cpu: a.no_cpu,
+    };
+    let rows = rotorsweep::jobs::bench::run(a.runs, a.periods, a.starts, skip)?;
     if let Some(p) = &a.raw {
         rotorsweep::outputs::write_durable(p, &rotorsweep::jobs::bench::raw_csv(&rows)?)?;
     }
@@ -40,6 +47,43 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
         writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     } else {
         write!(out, "{}", rotorsweep::jobs::bench::markdown(&rows))?;
+    }
+    Ok(())
+}
+
+/// `bench --kernel`: the GPU kernel's steady-state rate, each row printed as it is measured
+/// (on stdout at once, so a record cut short keeps the rows it has).
+fn kernel(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
+    use rotorsweep::jobs::bench::kernel;
+    if let Some(&n) = a.lanes.iter().find(|&&n| !(1..=1 << 24).contains(&n)) {
+        return Err(InputError::new(format!("bench --lanes {n}: allowed 1..=16777216")).into());
+    }
+    if a.starts != 1 {
+        return Err(
+            InputError::new("bench --kernel: --starts is not used (one start a point)").into(),
+        );
+    }
+    if rotorsweep::engine::gpu::list_adapters().is_empty() {
+        return Err(InputError::new(
+            "bench --kernel: no GPU adapter found (`rotorsweep adapters`)",
+        )
+        .into());
+    }
+    let mut stdout = std::io::stdout();
+    let json = a.json;
+    let mut each = |r: &kernel::KernelRow| {
+        use std::io::Write;
+        if !json {
+            let _ = stdout.write_all(kernel::markdown_row(r).as_bytes());
+            let _ = stdout.flush();
+        }
+    };
+    if !json {
+        print!("{}", kernel::markdown_header());
+    }
+    let rows = kernel::run(a.runs, a.periods, &a.lanes, &mut each)?;
+    if json {
+        writeln!(out, "{}", serde_json::to_string_pretty(&rows)?)?;
     }
     Ok(())
 }

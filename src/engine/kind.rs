@@ -87,9 +87,10 @@ pub fn make_engine_for(
     chains: u64,
 ) -> anyhow::Result<Box<dyn Engine>> {
     if matches!(kind, EngineKind::Gpu | EngineKind::Auto) {
-        // A bad override of the GPU's loop is an input error even where `auto` then runs on
-        // a CPU.
+        // A bad override of the GPU's loop or lanes is an input error even where `auto`
+        // then runs on a CPU.
         gpu::queue::LoopShape::from_env()?;
+        gpu::queue::lanes_from_env()?;
     }
     if kind == EngineKind::Auto {
         let (min, s) = (AUTO_MIN_LANES_HARDWARE, if chains == 1 { "" } else { "s" });

@@ -56,7 +56,10 @@ impl GpuEngine {
         let ctx = GpuContext::open(filter)?;
         let shape = queue::LoopShape::for_adapter(ctx.adapter.is_software())
             .map_err(|e| GpuError::Setting(e.0))?;
-        Ok(Self::new(ctx, shape))
+        let lanes = queue::lanes_from_env().map_err(|e| GpuError::Setting(e.0))?;
+        let mut engine = Self::new(ctx, shape);
+        engine.set_lanes_in_flight(lanes);
+        Ok(engine)
     }
 
     /// The kernel's loop shape.
@@ -67,7 +70,9 @@ impl GpuEngine {
     /// Rebuild the kernel in `shape` (tests and `bench` run both on one device).
     pub fn set_shape(&mut self, shape: queue::LoopShape) {
         if shape != self.queue.shape {
+            let (ring, lanes) = (self.queue.ring_per_lane, self.queue.lanes_wanted);
             self.queue = queue::Queue::new(&self.ctx, shape);
+            (self.queue.ring_per_lane, self.queue.lanes_wanted) = (ring, lanes);
         }
     }
 
@@ -84,6 +89,12 @@ impl GpuEngine {
     /// [`queue::RING_PER_LANE`]): a test's way to make the ring wrap and lanes wait.
     pub fn set_ring_per_lane(&mut self, slots: u32) {
         self.queue.ring_per_lane = slots.max(1);
+    }
+
+    /// Lanes in flight wanted (`None`: the adapter's, `queue::sizing::adapter_lanes`); the
+    /// device's limits and the plan's chains still cap them.
+    pub fn set_lanes_in_flight(&mut self, lanes: Option<u32>) {
+        self.queue.lanes_wanted = lanes;
     }
 
     /// Lane-steps the last [`Engine::run`] executed (for throughput figures).

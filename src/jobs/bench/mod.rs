@@ -29,6 +29,7 @@ use crate::engine::{Engine, PointRun};
 use crate::plan::{Axis, Plan, StartRange, Starts};
 
 pub mod emulate;
+pub mod kernel;
 
 /// Floating-point operations of one RK4 step of the rotor (450; derivation in
 /// `docs/performance.md`).
@@ -289,13 +290,16 @@ pub fn time_engine(
     })
 }
 
-/// Run the whole table.
-pub fn run(
-    points: u64,
-    periods: u32,
-    starts: u32,
-    skip_rk45: bool,
-) -> anyhow::Result<Vec<BenchRow>> {
+/// Which rows of the table to leave out.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Skip {
+    pub rk45: bool,
+    /// Every CPU row, rk45 too (a GPU machine's record: `bench --no-cpu`).
+    pub cpu: bool,
+}
+
+/// Run the whole table, less the rows `skip` names.
+pub fn run(points: u64, periods: u32, starts: u32, skip: Skip) -> anyhow::Result<Vec<BenchRow>> {
     let plan = workload(points, periods, starts);
     // The workload is a plan like any other: its limits (periods, grid size) hold.
     plan.validate()?;
@@ -321,6 +325,9 @@ pub fn run(
             rows.push(time_engine(&mut g, &plan, n, &label)?);
         }
     }
+    if skip.cpu {
+        return Ok(rows);
+    }
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     for (label, t) in [
         (format!("{cpu_name}, 1 thread"), 1),
@@ -339,7 +346,7 @@ pub fn run(
             rows.push(run_in(&mut ScalarEngine::default())?);
         }
     }
-    if !skip_rk45 {
+    if !skip.rk45 {
         // Whole points: a multiple of the starts.
         let s = plan.n_starts();
         let sub = ((n / 16).div_ceil(s) * s).clamp(s, n);

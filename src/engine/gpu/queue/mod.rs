@@ -48,11 +48,12 @@ use crate::model::State;
 use crate::plan::{Numerics, Plan, Tile};
 use buffers::{upload, Buffers};
 use rounds::Rounds;
-use sizing::{lanes_in_flight, max_binding, max_texels};
+use sizing::{adapter_lanes, lanes_in_flight, max_binding, max_texels};
 
 pub use buffers::Job;
 pub use sizing::{
-    LANES_DISCRETE, LANES_SOFTWARE_PER_CORE, RING_PER_LANE, RING_PER_LANE_MIN, TILES_IN_FLIGHT,
+    lanes_from_env, KNOWN_SMS, LANES_DISCRETE, LANES_ENV, LANES_SOFTWARE_PER_CORE, RESIDENT_PER_SM,
+    RING_PER_LANE, RING_PER_LANE_MIN, TILES_IN_FLIGHT,
 };
 
 /// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +
@@ -102,6 +103,9 @@ pub struct Queue {
     /// Ring slots wanted per lane in flight ([`RING_PER_LANE`]; tests lower it to make the
     /// ring wrap and lanes wait for their slots).
     pub ring_per_lane: u32,
+    /// Lanes in flight wanted, where not the adapter's ([`adapter_lanes`]): `bench --kernel`'s
+    /// curve, or [`LANES_ENV`].
+    pub lanes_wanted: Option<u32>,
 }
 
 /// How the queue kernel's steps loop (`shaders/queue.wgsl`, its `PERIOD_LOOP` override).
@@ -189,6 +193,7 @@ impl Queue {
             lane_steps: 0,
             stats: DispatchStats::default(),
             ring_per_lane: RING_PER_LANE,
+            lanes_wanted: None,
         }
     }
 
@@ -200,14 +205,23 @@ impl Queue {
     }
 
     /// Lanes in flight and ring slots for a queue ([`sizing::lanes_in_flight`] with this
-    /// queue's [`Queue::ring_per_lane`]).
+    /// queue's [`Queue::lanes_wanted`] and [`Queue::ring_per_lane`]).
     pub fn lanes_in_flight(
         &self,
         ctx: &GpuContext,
         (chains, points): (u32, u32),
         numerics: &Numerics,
     ) -> (u32, u32) {
-        lanes_in_flight(ctx, self.ring_per_lane, (chains, points), numerics)
+        let a = &ctx.adapter;
+        let target = self
+            .lanes_wanted
+            .unwrap_or_else(|| adapter_lanes(a.is_software(), &a.name));
+        lanes_in_flight(
+            ctx,
+            (target, self.ring_per_lane),
+            (chains, points),
+            numerics,
+        )
     }
 
     /// Integrate a tile: each chain one lane's, its positions one after another with the

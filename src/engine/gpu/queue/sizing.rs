@@ -35,8 +35,59 @@ pub(super) fn group_lanes(software: bool, lanes: u32) -> u32 {
         false => WORKGROUP,
     }
 }
-/// Lanes in flight on a discrete GPU: about an H100's resident threads (132 SMs x 2048).
-pub const LANES_DISCRETE: u32 = 1 << 18;
+/// Lanes in flight on a hardware adapter wgpu names but [`KNOWN_SMS`] does not: about a
+/// 100-SM part's resident lanes ([`RESIDENT_PER_SM`]).
+pub const LANES_DISCRETE: u32 = 1 << 16;
+/// Lanes of the queue kernel resident on one NVIDIA SM: at about 94-96 registers a lane
+/// (the kernel compiled for sm_90 through ptxas, issue 39), 21 warps' registers fit the SM's
+/// 64k, so 10 workgroups of 64 lanes: 640 of its 2048 threads. More lanes than the device
+/// holds run as waves, each dispatch's later lanes starting only as earlier ones end.
+pub const RESIDENT_PER_SM: u32 = 640;
+/// Streaming multiprocessors of the parts known by their adapter name (wgpu reports no
+/// count), first match wins: so `H100 PCIe` before `H100`.
+pub const KNOWN_SMS: [(&str, u32); 9] = [
+    ("H100 PCIe", 114),
+    ("H100", 132),
+    ("H200", 132),
+    ("GH200", 132),
+    ("A100", 108),
+    ("L40S", 142),
+    ("RTX 4090", 128),
+    ("A10", 72),
+    ("L4", 58),
+];
+
+/// The variable that overrides lanes in flight (a count, for `bench --kernel`'s curve and
+/// for devices [`KNOWN_SMS`] does not list).
+pub const LANES_ENV: &str = "ROTORSWEEP_GPU_LANES";
+
+/// Lanes in flight [`LANES_ENV`] names, `None` where it is unset or empty; anything but a
+/// count of 1 ..= 2^24 is an input error.
+pub fn lanes_from_env() -> Result<Option<u32>, crate::InputError> {
+    match std::env::var(LANES_ENV).ok().as_deref() {
+        None | Some("") => Ok(None),
+        Some(v) => match v.parse::<u32>() {
+            Ok(n) if (1..=1 << 24).contains(&n) => Ok(Some(n)),
+            _ => Err(crate::InputError::new(format!(
+                "{LANES_ENV} = '{v}': allowed a count of lanes 1 ..= 16777216 (or unset: the \
+                 adapter's)"
+            ))),
+        },
+    }
+}
+
+/// Lanes in flight on an adapter: one workgroup per core on a software one; on hardware the
+/// lanes resident at once ([`RESIDENT_PER_SM`] times the part's SMs from [`KNOWN_SMS`]), or
+/// [`LANES_DISCRETE`] for a part not listed.
+pub fn adapter_lanes(software: bool, name: &str) -> u32 {
+    if software {
+        return software_lanes();
+    }
+    KNOWN_SMS
+        .iter()
+        .find(|(part, _)| name.contains(part))
+        .map_or(LANES_DISCRETE, |(_, sms)| sms * RESIDENT_PER_SM)
+}
 /// Ring slots per lane in flight, at least: fewer lanes run where the binding cannot hold
 /// this many.
 pub const RING_PER_LANE_MIN: u32 = 4;
@@ -81,20 +132,17 @@ pub(super) fn max_texels(ctx: &GpuContext) -> u64 {
 }
 
 /// Lanes in flight on this device for a queue of `chains` chains and `points` points
-/// of `numerics` (its hits and Lyapunov sums in the ring), and the ring's slots: the
-/// adapter's kind sets the target, its limits (workgroups per dispatch, binding sizes) cap it, a chain is one lane's, and
-/// the ring must hold [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot)
-/// and holds up to `ring_per_lane` ([`RING_PER_LANE`]) where the binding allows.
+/// of `numerics` (its hits and Lyapunov sums in the ring), and the ring's slots: `target`
+/// lanes ([`adapter_lanes`] or an override), capped by the device's limits (workgroups per
+/// dispatch, binding sizes) and the chains (a chain is one lane's); the ring must hold
+/// [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot) and holds up to
+/// `ring_per_lane` ([`RING_PER_LANE`]) where the binding allows.
 pub fn lanes_in_flight(
     ctx: &GpuContext,
-    ring_per_lane: u32,
+    (target, ring_per_lane): (u32, u32),
     (chains, points): (u32, u32),
     numerics: &Numerics,
 ) -> (u32, u32) {
-    let target = match ctx.adapter.is_software() {
-        true => software_lanes(),
-        false => LANES_DISCRETE,
-    };
     let max = max_binding(ctx);
     let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
     let by_state = max / LANE_STATE_BYTES;

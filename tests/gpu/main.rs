@@ -1,8 +1,14 @@
 //! The GPU engine against its CPU f32 twin and against the f64 rk45 reference, on the real
 //! adapter (lavapipe in CI). Without an adapter the tests are reported ignored, with the
-//! reason (`common::harness`); with `ROTORSWEEP_REQUIRE_GPU=1` that is a failure.
+//! reason (`common::harness`); with `ROTORSWEEP_REQUIRE_GPU=1` that is a failure. The probes of
+//! single kernel functions are in [`probe`]: one binary, so a GPU machine is carried one
+//! (`results/gpu-engine/pack.sh`).
 
+#[path = "../common/mod.rs"]
 mod common;
+mod probe;
+
+use probe::{drhs_matches_the_dual_rhs_of_model_rs, first_contact_probe_matches_cpu_f32_and_f64};
 
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
@@ -679,6 +685,8 @@ fn main() -> std::process::ExitCode {
             chains_as_lanes_carry_their_state_as_the_host_would,
             overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches,
             both_loop_shapes_give_the_same_runs,
+            drhs_matches_the_dual_rhs_of_model_rs,
+            first_contact_probe_matches_cpu_f32_and_f64,
         ],
     ])
 }
