@@ -368,10 +368,26 @@ pub(super) fn compute_pipeline(
 // What a dispatch and a submission hold, and the bytes per lane of the per-lane buffers, as
 // the shaders declare them.
 
-/// Steps a lane takes in one dispatch at most. Mesa's software drivers silently end a
-/// shader's loops after 65535 iterations per invocation, so this must stay well below that
-/// (`tests/gpu.rs` runs more than 65535 steps through several dispatches to catch a cap).
+/// Steps a lane takes in one dispatch at most on a software adapter. Mesa's software drivers
+/// silently end a shader's loops after 65535 iterations per invocation, so this must stay
+/// well below that (`tests/gpu/` runs more than 65535 steps through several dispatches to
+/// catch a cap).
 pub const MAX_STEPS_PER_DISPATCH: u32 = 8192;
+/// Steps a lane takes in one dispatch at most on a hardware adapter, which has no loop cap.
+/// A dispatch costs the host a submission's share and a tail dispatch (few lanes live) lasts
+/// its steps at one lane's rate, about 2.5e6 steps/s on an H100 (issue 39): 3 ms at 8192
+/// steps, less than the 3-6 ms the host spends on each round; 13 ms at this cap, and 55 ms
+/// for a full dispatch of an H100's 84,480 resident lanes at 5e10 lane-steps/s. Rounds stay
+/// timed (`queue::sizing::ROUND_S`), so the stop check is no slower.
+pub const HARDWARE_STEPS_PER_DISPATCH: u32 = 32768;
+
+/// Steps a lane takes in one dispatch on an adapter of this kind.
+pub fn steps_per_dispatch(software: bool) -> u32 {
+    match software {
+        true => MAX_STEPS_PER_DISPATCH,
+        false => HARDWARE_STEPS_PER_DISPATCH,
+    }
+}
 
 /// Lane-step slots one submission covers at most (about a second on lavapipe, milliseconds
 /// on a discrete GPU): the granularity of the stop check, and of the waits on the device.

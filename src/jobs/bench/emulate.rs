@@ -34,7 +34,8 @@
 use serde::Serialize;
 
 use crate::engine::gpu::kernel::{
-    CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
+    CLOCK_BYTES, HARDWARE_STEPS_PER_DISPATCH, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
+    SUBMISSION_LANE_STEPS,
 };
 use crate::engine::DispatchStats;
 use crate::integrate::rk4::steps_per_period;
@@ -322,7 +323,7 @@ fn period_end_steps(order: &[usize], lanes: usize, work: &[u64], n: &[u32], widt
 /// The queue engine one tile at a time (`--tiles-in-flight 1`; as built where tiles do not
 /// start fresh, `engine::gpu::queue`): each tile of `tile_points` points one queue,
 /// longest N first, on `min(lanes_cap, points)` lanes, each taking the next point as soon
-/// as its own ends ([`MAX_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
+/// as its own ends ([`HARDWARE_STEPS_PER_DISPATCH`] steps a dispatch, every lane in every
 /// dispatch, a lane with nothing left returning at once); `work` is each point's lane-steps
 /// ([`whole_work`], or measured with early exit); slots issued counted for `simt`'s
 /// subgroups. Readback: each point's hits and final state, and its done words.
@@ -384,7 +385,7 @@ fn queues(
     simt: Simt,
 ) -> Emulated {
     let (subgroup, period_end) = (simt.subgroup, simt.period_end_steps);
-    let step = MAX_STEPS_PER_DISPATCH as u64;
+    let step = HARDWARE_STEPS_PER_DISPATCH as u64;
     let (mut total, mut busy, mut max_lanes) = (DispatchStats::default(), 0u64, 0u64);
     let (mut subgroup_slots, mut held) = (0u64, 0u64);
     let n_all = steps(plan);
@@ -631,6 +632,10 @@ mod tests {
         let w = whole_work(&slow);
         let tiled = work_queue(&slow, 1024, 4096, &w, Simt::new(32));
         let over = overlapping_tiles(&slow, 1024, (4096, 4), &w, Simt::new(32));
+        eprintln!(
+            "four tiles on 1024 lanes: {} dispatches joined, {} one at a time",
+            over.dispatches, tiled.dispatches
+        );
         assert_eq!(over.useful_lane_steps, tiled.useful_lane_steps);
         assert!(
             (over.dispatches as f64) < 0.9 * tiled.dispatches as f64,
@@ -668,7 +673,7 @@ mod tests {
             .iter()
             .max()
             .unwrap()
-            .div_ceil(MAX_STEPS_PER_DISPATCH as u64);
+            .div_ceil(HARDWARE_STEPS_PER_DISPATCH as u64);
         assert!(over.dispatches >= longest, "{over:?}");
     }
 }

@@ -9,7 +9,7 @@ use crate::engine::gpu::kernel::{
     bind_buffers, forcing_texture, lane_records, plain_buffer, storage_buffer, write_forcing,
     DispatchParams, Lane, FORCING_WIDTH,
 };
-use crate::engine::gpu::kernel::{CLOCK_BYTES, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES};
+use crate::engine::gpu::kernel::{CLOCK_BYTES, LNSUM_BYTES, STATE_BYTES};
 use crate::engine::gpu::queue::sizing::{slot_bytes, DONE_WORDS, LANE_STATE_BYTES};
 use crate::engine::run::PositionJob;
 use crate::engine::settle::SettleRule;
@@ -205,12 +205,12 @@ pub(super) fn params(
     numerics: &Numerics,
     (lanes, ring): (u32, u32),
     (points, chain_len): (u32, u32),
-    group_lanes: u32,
+    (group_lanes, steps): (u32, u32),
 ) -> DispatchParams {
     let rule = SettleRule::of(numerics, true);
     DispatchParams {
         lanes,
-        steps: MAX_STEPS_PER_DISPATCH,
+        steps,
         period_end: numerics.transient + numerics.record,
         record_from: numerics.transient,
         hit_slots: ring,

@@ -12,7 +12,7 @@
 //! **rounds**, each one submission:
 //!
 //! 1. the uniform with `limit`, the first sequence number whose ring slot is undrained;
-//! 2. dispatches of [`MAX_STEPS_PER_DISPATCH`] steps for every lane in flight (none once
+//! 2. dispatches of [`steps_per_dispatch`] steps for every lane in flight (none once
 //!    every point is known complete);
 //! 3. a copy of the ring's `done` words, and a copy of the hits and final states of the
 //!    points found complete (a contiguous run of sequence numbers) by an earlier round.
@@ -40,6 +40,8 @@ mod rounds;
 mod sizing;
 
 use crate::engine::gpu::device::GpuContext;
+#[cfg(doc)]
+use crate::engine::gpu::kernel::steps_per_dispatch;
 use crate::engine::gpu::kernel::{compute_pipeline, layouts, split_by_forcing};
 use crate::engine::run::{chain_jobs, PositionJob, Stop};
 use crate::engine::DispatchStats;

@@ -5,7 +5,7 @@
 //! turns a queue that stops making progress into an error ([`Watchdog`]).
 
 use crate::engine::gpu::device::GpuContext;
-use crate::engine::gpu::kernel::MAX_STEPS_PER_DISPATCH;
+use crate::engine::gpu::kernel::steps_per_dispatch;
 use crate::engine::gpu::kernel::{range, read_mapped, DispatchParams};
 use crate::engine::gpu::queue::buffers::{params, Buffers};
 use crate::engine::gpu::queue::sizing::{
@@ -102,7 +102,7 @@ impl Groups {
 /// Turns a queue that stops making progress into an error instead of a hang. The lowest
 /// sequence number not known complete has started (numbers are taken at a point's start),
 /// and a started point never waits, so it ends within its own steps: at most `longest`
-/// dispatches of [`MAX_STEPS_PER_DISPATCH`]. Once every started point is complete the host
+/// dispatches of its steps per dispatch. Once every started point is complete the host
 /// copies and drains within two rounds. So rounds read with neither `known` nor `drained`
 /// moving, more than twice `longest` dispatches and more than four rounds in all, mean the
 /// kernel or the driver lost a point (a slot overwritten, a done word never written).
@@ -115,10 +115,10 @@ struct Watchdog {
 }
 
 impl Watchdog {
-    /// For a queue whose longest point runs `max_steps` steps.
-    fn new(max_steps: u64) -> Self {
+    /// For a queue whose longest point runs `max_steps` steps, `per_dispatch` a dispatch.
+    fn new(max_steps: u64, per_dispatch: u32) -> Self {
         Watchdog {
-            longest: max_steps.div_ceil(MAX_STEPS_PER_DISPATCH as u64) + 1,
+            longest: max_steps.div_ceil(per_dispatch as u64) + 1,
             seen: (0, 0),
             dispatches: 0,
             rounds: 0,
@@ -179,13 +179,14 @@ impl Rounds<'_> {
     ) -> anyhow::Result<()> {
         let points = jobs.len() as u32;
         let software = self.ctx.adapter.is_software();
+        let steps = steps_per_dispatch(software);
         let mut params = params(
             numerics,
             (lanes, ring),
             (points, chain_len),
-            group_lanes(software, lanes),
+            (group_lanes(software, lanes), steps),
         );
-        let per_dispatch = per_dispatch_slots(lanes);
+        let per_dispatch = per_dispatch_slots(lanes, steps);
         let periods = (numerics.transient + numerics.record) as u64;
         let work: u64 = jobs.iter().map(|j| j.n as u64 * periods).sum();
         let mut sizer = RoundSizer::new(per_dispatch, ring, (points, work));
@@ -203,7 +204,7 @@ impl Rounds<'_> {
             groups: Groups::new(bounds),
         };
         let longest = jobs.iter().map(|j| j.n as u64).max().unwrap_or(0) * periods;
-        let mut watchdog = Watchdog::new(longest);
+        let mut watchdog = Watchdog::new(longest, steps);
         let mut pending: Option<Round> = None;
         let mut k = 0;
         while d.drained < points {
@@ -277,7 +278,7 @@ impl Rounds<'_> {
         let w = work as u64;
         self.stats.dispatches += w;
         self.stats.lanes += w * params.lanes as u64;
-        self.stats.lane_slots += w * per_dispatch_slots(params.lanes);
+        self.stats.lane_slots += w * per_dispatch_slots(params.lanes, params.steps);
         self.stats.readback_bytes += at;
         Round {
             idx: ctx.queue.submit([enc.finish()]),
@@ -369,17 +370,18 @@ fn point_run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::gpu::kernel::MAX_STEPS_PER_DISPATCH;
 
     #[test]
     fn the_watchdog_waits_out_the_longest_point_and_then_fails() {
         // A point of 3 dispatches' steps: 4 dispatches a point, 8 allowed without progress.
-        let mut w = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64);
+        let mut w = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64, MAX_STEPS_PER_DISPATCH);
         assert_eq!(w.longest, 4);
         for _ in 0..8 {
             w.read(1, (0, 0), 10).unwrap();
         }
         // Many dispatches in few rounds are not enough: the reads lag by up to two rounds.
-        let mut big = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64);
+        let mut big = Watchdog::new(3 * MAX_STEPS_PER_DISPATCH as u64, MAX_STEPS_PER_DISPATCH);
         for _ in 0..4 {
             big.read(100, (0, 0), 10).unwrap();
         }
@@ -391,7 +393,7 @@ mod tests {
 
     #[test]
     fn progress_resets_the_watchdog() {
-        let mut w = Watchdog::new(MAX_STEPS_PER_DISPATCH as u64);
+        let mut w = Watchdog::new(MAX_STEPS_PER_DISPATCH as u64, MAX_STEPS_PER_DISPATCH);
         for i in 0..100 {
             // Every third round a point completes; the count of dispatches never builds up.
             let known = i / 3;

@@ -4,9 +4,7 @@
 
 use crate::engine::gpu::device::GpuContext;
 use crate::engine::gpu::kernel::{FORCING_WIDTH, WORKGROUP};
-use crate::engine::gpu::kernel::{
-    LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES, SUBMISSION_LANE_STEPS,
-};
+use crate::engine::gpu::kernel::{LNSUM_BYTES, STATE_BYTES, SUBMISSION_LANE_STEPS};
 use crate::engine::metrics::WORDS as METRIC_WORDS;
 use crate::plan::Numerics;
 
@@ -99,9 +97,9 @@ pub const RING_PER_LANE_MIN: u32 = 4;
 pub const RING_PER_LANE: u32 = 64;
 /// Fresh tiles one queue holds at most ([`super::Queue::run_tiles`], where they may join). More
 /// would hold more tiles' runs in host memory while the first one's longest points run.
-/// Emulated (`schedule::tests::overlapping_tiles_remove_all_but_the_last_tiles_tail`: four
-/// tiles of 4096 points, Omega the slow axis, 1024 lanes): 126 dispatches joined, 155 one
-/// at a time.
+/// Emulated (`jobs::bench::emulate::tests::overlapping_tiles_remove_all_but_the_last_tiles_tail`:
+/// four tiles of 4096 points, Omega the slow axis, 1024 lanes): 126 dispatches joined, 155
+/// one at a time at 8192 steps a dispatch; 32 and 41 at the hardware's 32768.
 pub const TILES_IN_FLIGHT: usize = 4;
 /// Per-lane state bytes as `rk4.wgsl` and `metrics.wgsl` lay them out (state, early exit's
 /// reference and span hits and its span's two trend sums; the metrics' ten vec4s).
@@ -221,7 +219,7 @@ pub(super) fn slot_bytes(numerics: &Numerics) -> u64 {
     (numerics.record as u64 + 1) * STATE_BYTES + METRIC_WORDS as u64 * 4 + extra
 }
 
-/// Lane-step slots of one dispatch of `lanes` lanes.
-pub(super) fn per_dispatch_slots(lanes: u32) -> u64 {
-    lanes as u64 * MAX_STEPS_PER_DISPATCH as u64
+/// Lane-step slots of one dispatch of `lanes` lanes, `steps` each.
+pub(super) fn per_dispatch_slots(lanes: u32, steps: u32) -> u64 {
+    lanes as u64 * steps as u64
 }
