@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The GPU schedule of the 1024 x 1024 Omega x K map (Omega 0.05..5, default numerics) on
-# devices of 2^12 .. 2^20 lanes in flight, computed without a device (`rotorsweep bench
+# devices of 2^12 .. 2^20 lanes in flight (84,480: an H100's resident lanes), computed without a device (`rotorsweep bench
 # --emulate`): the bucket engine and the queue engine with every point's whole transient,
 # and the queue with early exit's work measured on cpu-f32 (64 Omega values by all 1024 K
 # values: neighbours in a subgroup are consecutive in K); subgroups of 32 lanes (an NVIDIA
@@ -28,7 +28,7 @@ out=results/bench/studies/gpu-schedule-$(date -u +%Y-%m-%dT%H%MZ).md
   echo "lane-steps over every lane in flight in every dispatch. Busy lanes are those with a"
   echo "point at a dispatch's start."
   echo
-  for l in 4096 65536 262144 1048576; do
+  for l in 4096 65536 84480 262144 1048576; do
     echo "## --lanes-in-flight $l"
     echo
     $bin bench --emulate --lanes-in-flight $l --tile-points 1048576 --sample-early-exit 64

@@ -107,9 +107,17 @@ fi
 FAILED=0
 # One step: a heading, the command line, its stdout into the record as it comes, its stderr
 # to stderr.txt, and its exit status and seconds.
+# Steps that would start after BUDGET seconds are skipped, so the record is complete within
+# the device's 600 s command limit (at the 5e10 lane-steps/s all of it takes 2-4 min).
+BUDGET=${BUDGET:-540}
 step() { # title, command...
   local title=$1 shown; shift
   local s; s=$(date +%s)
+  if [ $(( s - t0 )) -gt "$BUDGET" ]; then
+    say "" "## $title" "" "(skipped: $(( s - t0 )) s into the run, over BUDGET=$BUDGET)"
+    FAILED=1
+    return
+  fi
   case $1 in # the command as a reader would type it
     rs) shown="rotorsweep ${*:2}" ;;
     tests) shown="tests/gpu ${*:2}" ;;
@@ -134,7 +142,7 @@ if [ "$SMOKE" = 1 ]; then
   K=(--runs 256 --periods 4 --lanes 32,64) R=1024 P=8 G=16 V=8 KS=21 T=20
   ONE=(diverged_lanes_do_not_disturb_others) # one test shows the binary runs; CI runs them all
 else
-  K=(--runs 262144 --periods 200 --lanes 8192,16384,32768,65536,131072,262144,524288) R=262144 P=64 G=256 V=32 KS=501 T=300
+  K=(--runs 131072 --periods 200 --lanes 8192,16384,32768,65536,131072) R=262144 P=64 G=256 V=32 KS=501 T=300
   ONE=()
 fi
 grid=(--axis "omega=0.3:3:$G" --axis "k=0:5:$G" --set mu=0.2 --transient 100 --record 64)

@@ -141,8 +141,19 @@ pub fn lanes_in_flight(
     (chains, points): (u32, u32),
     numerics: &Numerics,
 ) -> (u32, u32) {
-    let max = max_binding(ctx);
     let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
+    let device = (max_binding(ctx), by_dispatch);
+    lanes_within(device, (target, ring_per_lane), (chains, points), numerics)
+}
+
+/// [`lanes_in_flight`] on a device whose largest binding is `max` bytes and whose dispatch
+/// holds `by_dispatch` lanes.
+fn lanes_within(
+    (max, by_dispatch): (u64, u64),
+    (target, ring_per_lane): (u32, u32),
+    (chains, points): (u32, u32),
+    numerics: &Numerics,
+) -> (u32, u32) {
     let by_state = max / LANE_STATE_BYTES;
     let slot_bytes = slot_bytes(numerics);
     let ring_max = (max / slot_bytes).min(max / (DONE_WORDS * 4)).max(1);
@@ -222,4 +233,44 @@ pub(super) fn slot_bytes(numerics: &Numerics) -> u64 {
 /// Lane-step slots of one dispatch of `lanes` lanes, `steps` each.
 pub(super) fn per_dispatch_slots(lanes: u32, steps: u32) -> u64 {
     lanes as u64 * steps as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hardware_lanes_are_the_parts_resident_lanes() {
+        assert_eq!(adapter_lanes(false, "NVIDIA H100 80GB HBM3"), 84_480);
+        assert_eq!(adapter_lanes(false, "NVIDIA H100 PCIe"), 114 * 640);
+        assert_eq!(adapter_lanes(false, "NVIDIA H200"), 84_480);
+        assert_eq!(adapter_lanes(false, "AMD Radeon Pro W7900"), LANES_DISCRETE);
+        assert_eq!(
+            adapter_lanes(true, "NVIDIA H100 (a name lavapipe never gives)"),
+            software_lanes()
+        );
+    }
+
+    #[test]
+    fn at_the_2_gib_binding_and_record_128_an_h100_keeps_its_lanes_but_few_slots_each() {
+        // A discrete GPU's binding cap (2 GiB) and dispatch size, 2^20 points of one start.
+        let device = (1u64 << 31, 65_535 * WORKGROUP as u64);
+        let mut numerics = Numerics::default();
+        numerics.record = 128;
+        let points = (1 << 20, 1 << 20);
+        let (lanes, ring) = lanes_within(device, (84_480, RING_PER_LANE), points, &numerics);
+        assert_eq!(lanes, 84_480, "an H100's resident lanes fit");
+        assert_eq!(
+            ring as u64,
+            (1u64 << 31) / slot_bytes(&numerics),
+            "the ring fills the binding"
+        );
+        assert!(
+            ring / lanes < 8,
+            "about 6 slots a lane where {RING_PER_LANE} are wanted"
+        );
+        // The 2^18 lanes launched before are capped by the ring: 4 slots each.
+        let (capped, _) = lanes_within(device, (1 << 18, RING_PER_LANE), points, &numerics);
+        assert_eq!(capped as u64, (1u64 << 31) / slot_bytes(&numerics) / 4);
+    }
 }
