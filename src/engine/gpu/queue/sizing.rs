@@ -255,8 +255,10 @@ mod tests {
     fn at_the_2_gib_binding_and_record_128_an_h100_keeps_its_lanes_but_few_slots_each() {
         // A discrete GPU's binding cap (2 GiB) and dispatch size, 2^20 points of one start.
         let device = (1u64 << 31, 65_535 * WORKGROUP as u64);
-        let mut numerics = Numerics::default();
-        numerics.record = 128;
+        let numerics = Numerics {
+            record: 128,
+            ..Numerics::default()
+        };
         let points = (1 << 20, 1 << 20);
         let (lanes, ring) = lanes_within(device, (84_480, RING_PER_LANE), points, &numerics);
         assert_eq!(lanes, 84_480, "an H100's resident lanes fit");
