@@ -3,7 +3,8 @@
 # network into .carry/ (ignored by git; the device tool's `carry`):
 #   rotorsweep.xz            the release binary, stripped and xz-compressed
 #   gpu.xz                   the prebuilt GPU test binary (tests/gpu/)
-#   *.deb                    the Vulkan loader (libvulkan1, amd64), unless --no-loaders
+#   *.deb                    the Vulkan loader and the GL dispatch libraries NVIDIA's ICD links
+#                            (the device README's set, amd64), unless --no-loaders
 # and says what the tracked tree, .carry/ and both together weigh: the working tree travels in
 # 64 MiB, and issue 39 keeps the whole under about 48 MiB (so it fails above that).
 # Run from anywhere:  bash results/gpu-engine/pack.sh [--no-loaders]
@@ -33,13 +34,14 @@ pack rotorsweep target/release/rotorsweep
 while read -r name exe; do pack "$name" "$exe"; done < "$carry.partial/tests.txt"
 rm "$carry.partial/tests.txt"
 if [ "$LOADERS" = 1 ]; then
-  # The loader alone: the NVIDIA driver there brings its own ICD. amd64 whatever this
-  # machine is (the device README's recipe).
+  # The NVIDIA driver there brings its ICD (libGLX_nvidia), which needs glvnd's dispatch
+  # libraries; amd64 whatever this machine is (the device README's recipe).
   lists=$(mktemp -d)
   mkdir -p "$lists/partial"
   o=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 "-oDir::State::Lists=$lists")
   apt-get "${o[@]}" update -qq
-  (cd "$carry.partial" && apt-get "${o[@]}" download -qq libvulkan1)
+  (cd "$carry.partial" && apt-get "${o[@]}" download -qq libvulkan1 libegl1 libglvnd0 \
+    libopengl0 libgl1 libglx0 libgles2)
   rm -rf "$lists"
 fi
 rm -rf "$carry"

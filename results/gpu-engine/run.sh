@@ -11,9 +11,9 @@
 #     bash results/gpu-engine/run.sh --carried .carry --smoke
 #
 # The tracked tree, .carry/ and the loader stay under 48 MiB (pack.sh checks: 38.4 MB of tree).
-# --carried DIR  unpack DIR's rotorsweep.xz, gpu.xz and *.deb (the loader, into a private
-#                directory on LD_LIBRARY_PATH, not into /); else BIN= and GPU_TEST= (the tests/gpu
-#                binary) name them, else target/release (built if cargo is there)
+# --carried DIR  unpack DIR's rotorsweep.xz, gpu.xz and *.deb (the Vulkan loader and glvnd, into
+#                a private directory on LD_LIBRARY_PATH, not into /); else BIN= and GPU_TEST=
+#                (the tests/gpu binary) name them, else target/release (built if cargo is there)
 # --out DIR      the record, stderr.txt and adapters.txt (default results/gpu-engine; a smoke
 #                run's default is a temporary directory)
 # --smoke        every step at a tiny size, on any adapter (lavapipe here); a failing step fails
@@ -52,7 +52,7 @@ if [ -n "$CARRIED" ]; then
   for d in "$CARRIED"/*.deb; do
     [ -e "$d" ] && dpkg -x "$d" "$work/loader"
   done
-  libs=$(find "$work/loader" -name 'libvulkan.so*' -printf '%h\n' 2>/dev/null | sort -u | tr '\n' ':')
+  libs=$(find "$work/loader" -name '*.so*' -printf '%h\n' 2>/dev/null | sort -u | tr '\n' ':')
   export LD_LIBRARY_PATH="${libs}${LD_LIBRARY_PATH:-}"
   BIN=$work/rotorsweep
   GPU_TEST=$work/gpu

@@ -214,7 +214,9 @@ impl Rounds<'_> {
             // round ahead of the reads never issues much more than the work there is.
             let left = d.unseen_work.min(d.unissued_work);
             let work = match d.known < points {
-                true => left.div_ceil(per_dispatch).clamp(1, sizer.size()) as u32,
+                true => left
+                    .div_ceil(per_dispatch)
+                    .clamp(1, sizer.size(points - d.known)) as u32,
                 false => 0,
             };
             d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);

@@ -171,7 +171,10 @@ fn lanes_within(
 
 /// Dispatches a round. Sized by time: doubled while a round takes under [`ROUND_S`] / 2,
 /// halved over 2 [`ROUND_S`], so the stop flag is seen within seconds on any device. Capped
-/// so that the points a round completes fill at most 1 / [`RING_ROUNDS`] of the ring.
+/// so that the points a round completes fill at most 1 / [`RING_ROUNDS`] of the ring, a cap
+/// that falls away once fewer points are left than that: in the queue's tail, with few
+/// lanes live, a round holds several dispatches instead of one (each round costs the host a copy and a
+/// parse of the done words; a tail dispatch is short).
 #[derive(Debug)]
 pub(super) struct RoundSizer {
     size: u64,
@@ -200,9 +203,13 @@ impl RoundSizer {
         }
     }
 
-    /// Dispatches the next round may issue.
-    pub(super) fn size(&self) -> u64 {
-        let cap = (self.ring as f64 / (RING_ROUNDS * self.per_dispatch)).floor() as u64;
+    /// Dispatches the next round may issue, with `left` points not yet known complete.
+    pub(super) fn size(&self, left: u32) -> u64 {
+        let fill = self.ring as f64 / RING_ROUNDS;
+        let cap = match left as f64 <= fill {
+            true => u64::MAX,
+            false => (fill / self.per_dispatch).floor() as u64,
+        };
         self.size.min(cap).max(1)
     }
 
@@ -274,5 +281,25 @@ mod tests {
         // The 2^18 lanes launched before are capped by the ring: 4 slots each.
         let (capped, _) = lanes_within(device, (1 << 18, RING_PER_LANE), points, &numerics);
         assert_eq!(capped as u64, (1u64 << 31) / slot_bytes(&numerics) / 4);
+    }
+
+    #[test]
+    fn a_round_in_the_tail_holds_several_dispatches() {
+        // 128 lanes of 8192 steps, a ring of every one of 65,536 points, 1000 points
+        // completing a dispatch: 1/6 of the ring is 10 dispatches' worth.
+        let slots = 128 * 8192;
+        let (points, ring) = (65_536u32, 65_536u32);
+        let work = slots * points as u64 / 1000;
+        let mut sizer = RoundSizer::new(slots, ring, (points, work));
+        for _ in 0..6 {
+            sizer.read(1, 0); // quick rounds: the size doubles to 64
+        }
+        assert_eq!(sizer.size(points), 10, "capped by the ring");
+        assert_eq!(sizer.size(20_000), 10, "more left than 1/6 of the ring");
+        assert_eq!(
+            sizer.size(5_000),
+            64,
+            "fewer left: only time caps the round"
+        );
     }
 }
