@@ -3,7 +3,7 @@
 //
 // Rust twin: `src/engine/metrics.rs` (`Accum::start`, `Accum::step`, `Accum::end_period`,
 // `Accum::words`), run in f32 by the `cpu-f32` engine: the same operations in the same
-// order, so the words are the same bits (`tests/gpu.rs`). The host turns the words into the
+// order, so the words are the same bits (`tests/gpu/main.rs`). The host turns the words into the
 // columns (`Metrics::finish`). Appended after rk4.wgsl and before queue.wgsl, which calls
 // these; a lane's accumulators lie in the `state` binding from vec4 10 L + 10 lane (L =
 // `params.lanes`), after early exit's words.

@@ -2,7 +2,7 @@
 //
 // Rust twin: `src/model.rs` (`Coeffs`, `magnet_pair`, `magnet_force`, `rhs`, `is_diverged`). Keep the
 // operations and their order identical to the Rust code: the CPU f32 engine (`cpu-f32`) is
-// checked against this shader to ~1e-5 (`tests/gpu.rs`). The dual-number form of `rhs` for
+// checked against this shader to ~1e-5 (`tests/gpu/`). The dual-number form of `rhs` for
 // `--lyapunov` is `drhs` in `tangent.wgsl`; change both together. Signs are MODEL.md's: keep the
 // `+ alpha` coupling and the friction direction as written. Each `fma()` is the Rust twin's
 // `Real::mul_add`, in the same places: WGSL does not promise that `fma` is fused, but on a

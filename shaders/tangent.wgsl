@@ -6,7 +6,7 @@
 // which evaluate `src/model.rs::rhs` (and its `magnet_pair`) on dual numbers. Here a dual
 // number is a vec2: x = value, y = derivative along the tangent. `drhs` and `dmagnet` are
 // `rhs` and `magnet_pair` of model.wgsl written out on duals, operation for operation: the third
-// copy of the physics, pinned to `model.rs` by `tests/gpu.rs`
+// copy of the physics, pinned to `model.rs` by `tests/gpu/probe.rs`
 // (`drhs_matches_the_dual_rhs_of_model_rs`), which evaluates them on the GPU. `dmax` takes
 // the derivative of the branch it takes, as `Dual::max` does.
 //

@@ -4,7 +4,7 @@
 //! generic over the arithmetic, so the f64 engines, the f32 twin of the GPU, the SIMD lanes
 //! and the dual numbers of the tangent runs share one formula. Its GPU twins:
 //! `shaders/model.wgsl` (`rhs`, `magnet_pair`, `is_diverged`, line by line) and the dual form
-//! `drhs`/`dmagnet` in `shaders/tangent.wgsl`; `tests/gpu.rs` pins both to this file.
+//! `drhs`/`dmagnet` in `shaders/tangent.wgsl`; `tests/gpu/` pins both to this file (`probe.rs` the dual one).
 //!
 //! The right-hand side does not take time: it takes the forcing phase as `(cos, sin)` of
 //! `Omega tau`. Integrators derive that phase from an integer step counter (fixed step) or

@@ -2,7 +2,7 @@
 //! definitions (`src/engine/metrics.rs`, issue 35) from `inspect`'s every-step series, at
 //! points of every kind: P1 in partial contact, P2, P8, non-synchronous, no catcher bearing
 //! (K = 0) and permanent (annular) contact. The GPU's are checked against its `cpu-f32`
-//! twin in `tests/gpu.rs`.
+//! twin in `tests/gpu/main.rs`.
 //!
 //! The reference takes two passes where the engines take one (means first, then the
 //! deviations), types the magnet forces out from MODEL.md, and takes `bending_reversal`

@@ -9,7 +9,7 @@ use super::errors::{Limit, PlanError, MAX_PERIODS, MAX_RECORD, MAX_STEPS_PER_PER
 /// [`crate::section::position_distance`]).
 ///
 /// Why: an f32 RK4 orbit at the default step agrees with the f64 reference to ~1e-5 on
-/// periodic attractors (see `tests/gpu.rs` and the `validate` command), so 1e-4 leaves a
+/// periodic attractors (see `tests/gpu/main.rs` and the `validate` command), so 1e-4 leaves a
 /// factor of 10 for rounding; and the default transient of 1000 periods decays far below it
 /// at periodic points away from bifurcations, while chaotic and quasi-periodic orbits spread
 /// over 1e-2 and more. Near a period-doubling point the splitting of the orbit is below any
