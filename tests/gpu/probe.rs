@@ -112,13 +112,29 @@ fn drhs_probe(@builtin(global_invocation_id) gid: vec3<u32>) {
 /// Parameters, forcing phase (cos, sin), state and tangent of one probe.
 type DrhsCase = (Params, [f32; 2], [f32; 8], [f32; 8]);
 
+/// Probe state `i`: the journal at radius `rho` (clearance 0.5: in contact beyond), its angle,
+/// the disk and the velocities varying with `i` so every component is excited.
+fn state_at(i: u32, rho: f32) -> [f32; 8] {
+    let f = i as f32;
+    let ang = 0.7 + 1.3 * f;
+    [
+        0.1 * (f * 0.9).sin(),
+        -0.05 * (f * 1.7).cos(),
+        rho * ang.cos(),
+        rho * ang.sin(),
+        0.2 * (f * 0.3).cos(),
+        -0.1 * (f * 0.5).sin(),
+        0.3 * (f * 1.1).sin(),
+        0.25 * (f * 0.7).cos(),
+    ]
+}
+
 /// Probe inputs: states inside and outside the auxiliary clearance (contact on), in all four
 /// quadrants, with tangents that excite every component, at several phases and parameters.
 fn drhs_cases() -> Vec<DrhsCase> {
     let mut out = Vec::new();
     for i in 0..24u32 {
         let f = i as f32;
-        let ang = 0.7 + 1.3 * f;
         let rho = if i % 2 == 0 { 0.3 } else { 0.62 + 0.01 * f }; // clearance 0.5
         let params = Params {
             mu: 0.05 * (i % 5) as f64,
@@ -126,16 +142,7 @@ fn drhs_cases() -> Vec<DrhsCase> {
             d: 0.03 + 0.01 * (i % 3) as f64,
             ..Params::SEED
         };
-        let s = [
-            0.1 * (f * 0.9).sin(),
-            -0.05 * (f * 1.7).cos(),
-            rho * ang.cos(),
-            rho * ang.sin(),
-            0.2 * (f * 0.3).cos(),
-            -0.1 * (f * 0.5).sin(),
-            0.3 * (f * 1.1).sin(),
-            0.25 * (f * 0.7).cos(),
-        ];
+        let s = state_at(i, rho);
         let v: [f32; 8] = std::array::from_fn(|k| ((k as f32 + 1.0) * (f + 0.5)).sin());
         let ph = 0.4 * f;
         out.push((params, [ph.cos(), ph.sin()], s, v));
@@ -261,7 +268,6 @@ fn probes() -> Vec<Probe> {
     let mut out = Vec::new();
     for i in 0..24u32 {
         let f = i as f32;
-        let ang = 0.7 + 1.3 * f;
         let rho = if i % 2 == 0 { 0.3 } else { 0.55 + 0.015 * f };
         let params = Params {
             mu: 0.05 * (i % 5) as f64,
@@ -269,16 +275,7 @@ fn probes() -> Vec<Probe> {
             omega: 0.3 + 0.2 * (i % 9) as f64,
             ..Params::SEED
         };
-        let s = [
-            0.1 * (f * 0.9).sin(),
-            -0.05 * (f * 1.7).cos(),
-            rho * ang.cos(),
-            rho * ang.sin(),
-            0.2 * (f * 0.3).cos(),
-            -0.1 * (f * 0.5).sin(),
-            0.3 * (f * 1.1).sin(),
-            0.25 * (f * 0.7).cos(),
-        ];
+        let s = state_at(i, rho);
         out.push(Probe {
             group: "in range",
             params,
