@@ -18,7 +18,8 @@
 //!    owns [`engine::PointRun`]. [`engine::gpu`] is the only module that touches wgpu.
 //! 4. [`section`]: distances between Poincaré section hits and between cycles of them.
 //! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
-//!    [`attractor`]: a point's starts grouped into attractors with their basin fractions.
+//!    [`attractor`]: a point's starts grouped into attractors with their basin fractions;
+//!    [`floquet`]: a periodic run's Floquet multipliers (the monodromy of its p-period map).
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
 //! 7. [`jobs`]: the work of each command, in sub-stages (each uses only those before it and
 //!    the stages above):
@@ -43,6 +44,7 @@
 pub mod attractor;
 pub mod classify;
 pub mod engine;
+pub mod floquet;
 pub mod integrate;
 pub mod jobs;
 pub mod lock;

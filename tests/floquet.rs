@@ -1,0 +1,240 @@
+//! Floquet multipliers (`rotorsweep::floquet`) against an independent reference: the
+//! dual-number monodromy of the p-period map against central differences of the same map
+//! (plain f64 RK4, h = 1e-6), at 22 settled periodic points, P1, P2, P4 and P8, in contact
+//! with the auxiliary bearing and out of it; and the leading multiplier along the seed's K
+//! sweep, real and falling towards -1 as K nears the first period doubling (K about 0.945,
+//! `results/fig4b`).
+
+use rotorsweep::classify::{run_class, Class};
+use rotorsweep::engine::cpu::CpuEngine;
+use rotorsweep::engine::Engine;
+use rotorsweep::floquet::{monodromy, Floquet};
+use rotorsweep::integrate::rk4::{period_steps, steps_per_period, ForcingTable};
+use rotorsweep::model::{Coeffs, Params, State, DIM};
+use rotorsweep::plan::{Axis, Plan};
+
+/// Central differences' step, where the map is smooth on the stencil.
+const H: f64 = 1e-6;
+/// Central differences at h and h / 10 that disagree by more than this (over the monodromy's
+/// scale) mean the stencil spans a kink: a stage of a perturbed run on the other side of a
+/// contact's start (the force is continuous there, its derivative is not), which a smooth
+/// map's differences (truncation h^2, about 1e-10 here) never do. The step is then cut by 10,
+/// to 1e-8 at most, and the dual monodromy compared with the first pair that agrees.
+const KINK: f64 = 1e-7;
+/// Largest difference of the dual monodromy from central differences, over the larger of 1
+/// and its largest entry: the differences' truncation (h^2 times the third derivative) and
+/// rounding (1e-16 / h times the map's size) leave about 1e-8. Measured: 7.6e-8 at most (a P8
+/// point in contact), 4 of the 176 columns' steps cut at a kink, all at P8 points in contact
+/// (printed by `cargo test --release --test floquet -- --nocapture`).
+const CD_TOL: f64 = 1e-6;
+
+/// One case: the point and what it must be.
+struct Case {
+    params: Params,
+    period: u32,
+    contact: bool,
+}
+
+fn case(omega: f64, k: f64, mu: f64, clearance: f64, period: u32, contact: bool) -> Case {
+    let params = Params {
+        omega,
+        k,
+        mu,
+        clearance,
+        ..Params::SEED
+    };
+    Case {
+        params,
+        period,
+        contact,
+    }
+}
+
+/// P1, P2, P4 and P8 in contact (from a 28 x 21 Omega x K scan at mu 0.2), and out of it: no
+/// auxiliary bearing (K = 0, where the orbit passes the clearance but no force acts) and a
+/// wider clearance (0.8) that the orbit never reaches.
+fn cases() -> Vec<Case> {
+    let c = |o, k, p| case(o, k, 0.2, 0.5, p, true);
+    vec![
+        c(0.8, 0.25, 1),
+        c(1.0, 0.25, 1),
+        c(0.5, 0.25, 1),
+        c(0.8, 1.25, 2),
+        c(0.5, 1.5, 2),
+        c(0.8, 1.5, 2),
+        c(0.5, 1.75, 2),
+        c(0.7, 0.75, 4),
+        c(0.7, 1.0, 4),
+        c(0.3, 1.5, 4),
+        c(0.3, 1.75, 4),
+        c(0.3, 1.0, 8),
+        c(0.3, 1.25, 8),
+        c(0.9, 4.0, 8),
+        c(0.9, 4.25, 8),
+        case(0.5, 0.0, 0.2, 0.5, 1, false),
+        case(0.8, 0.0, 0.2, 0.5, 1, false),
+        case(0.7, 2.5, 0.2, 0.8, 1, false),
+        case(1.3, 2.5, 0.2, 0.8, 1, false),
+        case(0.25, 0.0, 0.0, 0.5, 2, false),
+        case(0.38, 0.0, 0.0, 0.5, 2, false),
+        case(0.23, 0.0, 0.0, 0.5, 4, false),
+    ]
+}
+
+/// The settled section state of `params` (a fresh run of the default numerics on `cpu`), its
+/// class and whether the auxiliary bearing carried load.
+fn settle(params: &Params) -> (State<f64>, Class, bool) {
+    let mut plan = Plan::new(vec![Axis::linear("omega", params.omega, params.omega, 1)]);
+    plan.params = *params;
+    let runs = CpuEngine::<f64>::new().run(&plan, 0..1).unwrap();
+    let r = &runs[0];
+    let class = run_class(r, &plan.numerics);
+    let contact = r.metrics.as_ref().is_some_and(|m| m.contact_share > 0.0);
+    (r.final_state, class, contact)
+}
+
+/// `periods` periods of the plain f64 map from `s`.
+fn map(params: &Params, s: &State<f64>, periods: u32) -> State<f64> {
+    let max_step = rotorsweep::plan::Numerics::default().max_step;
+    let n = steps_per_period(params.period(), max_step);
+    let table = ForcingTable::<f64>::new(n);
+    let c = Coeffs::<f64>::new(params);
+    let mut y = *s;
+    for _ in 0..periods {
+        period_steps(
+            &table,
+            &c,
+            params.period() / n as f64,
+            |x| x,
+            &mut y,
+            |_, _| true,
+        );
+    }
+    y
+}
+
+/// The largest difference (over `scale`) of `m` from central differences of the `periods`
+/// map at `s0`, and how many columns' steps were cut at a kink ([`KINK`]).
+fn against_central_differences(
+    params: &Params,
+    s0: &State<f64>,
+    periods: u32,
+    m: &[[f64; DIM]; DIM],
+    scale: f64,
+) -> (f64, usize) {
+    let (mut err, mut cut): (f64, usize) = (0.0, 0);
+    for j in 0..DIM {
+        let cd = |h: f64| -> State<f64> {
+            let (mut plus, mut minus) = (*s0, *s0);
+            plus[j] += h;
+            minus[j] -= h;
+            let (fp, fm) = (map(params, &plus, periods), map(params, &minus, periods));
+            std::array::from_fn(|k| (fp[k] - fm[k]) / (2.0 * h))
+        };
+        let apart = |a: &State<f64>, b: &State<f64>| {
+            (0..DIM)
+                .map(|k| (a[k] - b[k]).abs() / scale)
+                .fold(0.0, f64::max)
+        };
+        let mut h = H;
+        let mut column = cd(h);
+        while h > 1e-8 {
+            let finer = cd(h / 10.0);
+            if apart(&column, &finer) <= KINK {
+                break;
+            }
+            (h, column) = (h / 10.0, finer);
+            cut += 1;
+        }
+        for k in 0..DIM {
+            err = err.max((m[k][j] - column[k]).abs() / scale);
+        }
+    }
+    (err, cut)
+}
+
+#[test]
+fn the_dual_monodromy_is_the_central_difference_of_the_p_period_map() {
+    let max_step = rotorsweep::plan::Numerics::default().max_step;
+    let (mut worst, mut cuts): (f64, usize) = (0.0, 0);
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, c) in cases().iter().enumerate() {
+        let (s0, class, contact) = settle(&c.params);
+        assert_eq!(class, Class::Periodic(c.period), "case {i}: {:?}", c.params);
+        assert_eq!(contact, c.contact, "case {i}: contact");
+        seen.insert((c.period, c.contact));
+        let (m, end) = monodromy(&c.params, max_step, &s0, c.period).unwrap();
+        let back = (0..DIM).map(|k| (end[k] - s0[k]).abs()).fold(0.0, f64::max);
+        assert!(back < 1e-6, "case {i}: the orbit does not close ({back:e})");
+        let scale = m.iter().flatten().fold(1.0f64, |a, x| a.max(x.abs()));
+        let (err, cut) = against_central_differences(&c.params, &s0, c.period, &m, scale);
+        cuts += cut;
+        let f = Floquet::of(&m);
+        eprintln!(
+            "case {i}: P{} contact {}: |M| {scale:.3e}, error {err:.2e} ({cut} steps cut at a kink), \
+             leading {:.6} {:+.6}i",
+            c.period,
+            c.contact,
+            f.leading().re,
+            f.leading().im
+        );
+        assert!(err <= CD_TOL, "case {i}: {err:e} over {CD_TOL:e}");
+        // An attractor found by integrating forward is stable.
+        assert!(
+            f.modulus() < 1.0 + 1e-6,
+            "case {i}: leading {}",
+            f.modulus()
+        );
+        worst = worst.max(err);
+    }
+    eprintln!(
+        "largest relative difference from central differences: {worst:.2e}; {cuts} of {} \
+         columns' steps cut at a kink",
+        DIM * cases().len()
+    );
+    for p in [1, 2, 4, 8] {
+        assert!(seen.contains(&(p, true)), "P{p} in contact");
+    }
+    for p in [1, 2, 4] {
+        assert!(seen.contains(&(p, false)), "P{p} out of contact");
+    }
+}
+
+#[test]
+fn the_p1_multiplier_tends_to_minus_one_at_the_first_doubling() {
+    // Omega 0.75, mu 0.2: P1 up to K about 0.945, then P2 (the seed's cascade).
+    let max_step = rotorsweep::plan::Numerics::default().max_step;
+    let mut last = 0.0;
+    // Below about K 0.89 the leading pair is complex (-0.82 +- 0.14i at 0.85); it meets the
+    // negative real axis and one multiplier runs to -1.
+    for k in [0.9, 0.92, 0.93, 0.94] {
+        let params = Params {
+            omega: 0.75,
+            mu: 0.2,
+            k,
+            ..Params::SEED
+        };
+        let (s0, class, _) = settle(&params);
+        assert_eq!(class, Class::Periodic(1), "K {k}");
+        let (m, _) = monodromy(&params, max_step, &s0, 1).unwrap();
+        let f = Floquet::of(&m);
+        let mu = f.leading();
+        eprintln!(
+            "K {k}: leading multiplier {:.6} {:+.6}i, margin {:.4}",
+            mu.re,
+            mu.im,
+            f.stability_margin()
+        );
+        assert!(mu.im.abs() < 1e-9 && mu.re < 0.0, "K {k}: {mu}");
+        assert!(
+            f.modulus() > last,
+            "K {k}: |mu| {} after {last}",
+            f.modulus()
+        );
+        last = f.modulus();
+    }
+    assert!(
+        last > 0.8,
+        "near the doubling the margin is small: |mu| {last}"
+    );
+}
