@@ -45,8 +45,8 @@ pub fn monodromy(
                 return None;
             }
         }
-        for i in 0..DIM {
-            m[i][j] = s[i].d;
+        for (row, x) in m.iter_mut().zip(&s) {
+            row[j] = x.d;
         }
         end = std::array::from_fn(|i| s[i].v);
     }

@@ -762,6 +762,14 @@ fn cases() -> Vec<Case> {
             needle: "--zoom '2:1'",
         },
         Case {
+            what: "plot: a copy that keeps only summary.parquet (as results/ does)",
+            on: On::Finished,
+            args: &["plot", "{dir}"],
+            prep: |d| std::fs::remove_file(d.join("summary.csv")).unwrap(),
+            code: 2,
+            needle: "this copy keeps only summary.parquet: rerun the scan to read it",
+        },
+        Case {
             what: "plot: unknown --coord",
             on: On::Finished,
             args: &["plot", "{dir}", "--coord", "zz"],

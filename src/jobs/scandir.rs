@@ -312,13 +312,16 @@ fn check_manifest(
                 )));
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                // The largest studies under results/ keep only summary.parquet in git.
+                let why = match name == SUMMARY && dir.join("summary.parquet").is_file() {
+                    true => "; this copy keeps only summary.parquet: rerun the scan to read it",
+                    false => "",
+                };
                 return Err(InputError::new(format!(
-                    "{}: missing, though the scan wrote it ({} bytes); a copy without it (the \
-                     largest studies under results/ keep only summary.parquet in git) is read \
-                     again after rerunning its scan",
+                    "{}: missing, though the scan wrote it ({} bytes){why}",
                     p.display(),
                     rec.bytes
-                )))
+                )));
             }
             Err(e) => return Err(InputError::new(format!("{}: {e}", p.display()))),
         }
