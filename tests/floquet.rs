@@ -238,3 +238,68 @@ fn the_p1_multiplier_tends_to_minus_one_at_the_first_doubling() {
         "near the doubling the margin is small: |mu| {last}"
     );
 }
+
+#[test]
+fn inspect_reports_the_multipliers_of_a_periodic_point_and_none_otherwise() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |k: &str, name: &str| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+            .args([
+                "inspect",
+                "--set",
+                "omega=0.75",
+                "--set",
+                "mu=0.2",
+                "--set",
+                k,
+            ])
+            .arg("--out")
+            .arg(dir.path().join(name))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let p1 = run("k=0.94", "p1");
+    let line = p1.lines().find(|l| l.starts_with("floquet:")).expect(&p1);
+    assert!(
+        line.contains(
+            "largest |multiplier| 0.9862 (real), stability margin 0.0138, of the 1-period map"
+        ),
+        "{line}"
+    );
+    assert_eq!(
+        line.matches('±').count(),
+        3,
+        "three complex pairs and two real: {line}"
+    );
+    // K 2.75: non-synchronous (results/inspect-k2.75), so no multipliers.
+    let chaotic = run("k=2.75", "chaotic");
+    assert!(!chaotic.contains("floquet:"), "{chaotic}");
+}
+
+#[test]
+fn the_leading_multiplier_is_the_lyapunov_exponent_over_p_periods() {
+    // Two independent routes to one number at a P8 point (Omega 0.75, mu 0.2, K 1.75,
+    // results/inspect-k1.75): Benettin's renormalised tangent over the recorded periods
+    // (`--lyapunov`) and the leading eigenvalue of the 8-period monodromy, ln |mu| / (8 T).
+    let params = Params {
+        omega: 0.75,
+        mu: 0.2,
+        k: 1.75,
+        ..Params::SEED
+    };
+    let mut plan = Plan::new(vec![Axis::linear("omega", 0.75, 0.75, 1)]);
+    plan.params = params;
+    plan.numerics.lyapunov = true;
+    let run = &CpuEngine::<f64>::new().run(&plan, 0..1).unwrap()[0];
+    assert_eq!(run_class(run, &plan.numerics), Class::Periodic(8));
+    let lyapunov = run.lyapunov.unwrap();
+    let (m, _) = monodromy(&params, plan.numerics.max_step, &run.final_state, 8).unwrap();
+    let from_floquet = Floquet::of(&m).modulus().ln() / (8.0 * params.period());
+    eprintln!("Lyapunov {lyapunov:.6}, ln |mu| / 8T {from_floquet:.6}");
+    assert!(
+        (lyapunov - from_floquet).abs() < 0.01 * lyapunov.abs(),
+        "{lyapunov} against {from_floquet}"
+    );
+}

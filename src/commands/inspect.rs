@@ -200,6 +200,50 @@ fn report(out: &mut String, t: &Target, ins: &Inspection) -> anyhow::Result<()> 
         Some(None) => writeln!(out, "lyapunov: none (diverged)")?,
         None => {}
     }
+    if let (Class::Periodic(period), Some(s)) = (ins.class, ins.hits.last()) {
+        floquet_report(out, t, period, s)?;
+    }
+    Ok(())
+}
+
+/// Four decimals, or two significant digits where that would print a zero.
+fn number(x: f64) -> String {
+    match x.abs() >= 1e-3 || x == 0.0 {
+        true => format!("{x:.4}"),
+        false => format!("{x:.1e}"),
+    }
+}
+
+/// The Floquet multipliers of a periodic point's p-period map, from its last section hit
+/// (`rotorsweep::floquet`: the monodromy in f64 by dual numbers).
+fn floquet_report(out: &mut String, t: &Target, period: u32, s: &State<f64>) -> anyhow::Result<()> {
+    use rotorsweep::floquet::{monodromy, Floquet};
+    let Some((m, _)) = monodromy(&t.params, t.numerics.max_step, s, period) else {
+        return Ok(());
+    };
+    let f = Floquet::of(&m);
+    let mu = f.leading();
+    let kind = match mu.im.abs() < 1e-9 {
+        true => "real",
+        false => "a complex pair",
+    };
+    let all: Vec<String> = f
+        .multipliers
+        .iter()
+        .filter(|z| z.im >= 0.0)
+        .map(|z| match z.im.abs() < 1e-9 {
+            true => number(z.re),
+            false => format!("{}±{}i", number(z.re), number(z.im)),
+        })
+        .collect();
+    writeln!(
+        out,
+        "floquet:  largest |multiplier| {:.4} ({kind}), stability margin {:.4}, of the \
+         {period}-period map; all: {}",
+        f.modulus(),
+        f.stability_margin(),
+        all.join(", ")
+    )?;
     Ok(())
 }
 
