@@ -214,9 +214,16 @@ fn the_p1_multiplier_tends_to_minus_one_at_the_first_doubling() {
             k,
             ..Params::SEED
         };
+        let t0 = std::time::Instant::now();
         let (s0, class, _) = settle(&params);
+        let run_s = t0.elapsed().as_secs_f64();
         assert_eq!(class, Class::Periodic(1), "K {k}");
+        let t1 = std::time::Instant::now();
         let (m, _) = monodromy(&params, max_step, &s0, 1).unwrap();
+        // The cost beside the point's own run (1000 transient + 128 recorded periods, or
+        // fewer with early exit): printed, not asserted.
+        let cost = t1.elapsed().as_secs_f64() / run_s;
+        eprintln!("K {k}: monodromy {:.2} % of the point's run", 100.0 * cost);
         let f = Floquet::of(&m);
         let mu = f.leading();
         eprintln!(
