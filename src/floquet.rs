@@ -34,6 +34,7 @@ pub fn monodromy(
     let h = Dual::new(params.period() / n as f64, 0.0);
     let c = Coeffs::<f64>::new(params).map(|x| Dual::new(x, 0.0));
     let mut m = [[0.0; DIM]; DIM];
+    // Every direction carries the same values: the state reached.
     let mut end = *s0;
     for j in 0..DIM {
         let mut s: [Dual<f64>; DIM] =

@@ -54,20 +54,15 @@ pub fn run(a: BenchArgs, out: &mut String) -> anyhow::Result<()> {
 /// `bench --kernel`: the GPU kernel's steady-state rate, each row printed as it is measured
 /// (on stdout at once, so a record cut short keeps the rows it has).
 fn kernel(a: &BenchArgs, out: &mut String) -> anyhow::Result<()> {
+    use rotorsweep::engine::gpu::queue::MAX_LANES;
     use rotorsweep::jobs::bench::kernel;
-    if let Some(&n) = a.lanes.iter().find(|&&n| !(1..=1 << 24).contains(&n)) {
-        return Err(InputError::new(format!("bench --lanes {n}: allowed 1..=16777216")).into());
+    if let Some(&n) = a.lanes.iter().find(|&&n| !(1..=MAX_LANES).contains(&n)) {
+        return Err(InputError::new(format!("bench --lanes {n}: allowed 1..={MAX_LANES}")).into());
     }
     if a.starts != 1 {
         return Err(
             InputError::new("bench --kernel: --starts is not used (one start a point)").into(),
         );
-    }
-    if rotorsweep::engine::gpu::list_adapters().is_empty() {
-        return Err(InputError::new(
-            "bench --kernel: no GPU adapter found (`rotorsweep adapters`)",
-        )
-        .into());
     }
     let mut stdout = std::io::stdout();
     let json = a.json;

@@ -123,8 +123,13 @@ pub fn run(
     each: &mut dyn FnMut(&KernelRow),
 ) -> anyhow::Result<Vec<KernelRow>> {
     let pair = plans(runs, periods)?;
+    let adapters = crate::engine::gpu::list_adapters();
+    if adapters.is_empty() {
+        let no = "bench --kernel: no GPU adapter found (`rotorsweep adapters`)";
+        return Err(crate::InputError::new(no).into());
+    }
     let mut rows = Vec::new();
-    for (i, a) in crate::engine::gpu::list_adapters().iter().enumerate() {
+    for (i, a) in adapters.iter().enumerate() {
         let own = LoopShape::for_adapter(a.is_software())?;
         let other = match own {
             LoopShape::Flat => LoopShape::PeriodLoop,

@@ -54,8 +54,8 @@ use sizing::{adapter_lanes, lanes_in_flight, max_binding, max_texels};
 
 pub use buffers::Job;
 pub use sizing::{
-    lanes_from_env, KNOWN_SMS, LANES_DISCRETE, LANES_ENV, LANES_SOFTWARE_PER_CORE, RESIDENT_PER_SM,
-    RING_PER_LANE, RING_PER_LANE_MIN, TILES_IN_FLIGHT,
+    lanes_from_env, KNOWN_SMS, LANES_DISCRETE, LANES_ENV, LANES_SOFTWARE_PER_CORE, MAX_LANES,
+    RESIDENT_PER_SM, RING_PER_LANE, RING_PER_LANE_MIN, TILES_IN_FLIGHT,
 };
 
 /// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +

@@ -42,18 +42,20 @@ pub const LANES_DISCRETE: u32 = 1 << 16;
 /// holds run as waves, each dispatch's later lanes starting only as earlier ones end.
 pub const RESIDENT_PER_SM: u32 = 640;
 /// Streaming multiprocessors of the parts known by their adapter name (wgpu reports no
-/// count), first match wins: so `H100 PCIe` before `H100`.
-pub const KNOWN_SMS: [(&str, u32); 9] = [
+/// count), first match wins: so `H100 PCIe` before `H100` (a GH200 matches `H200`).
+pub const KNOWN_SMS: [(&str, u32); 8] = [
     ("H100 PCIe", 114),
     ("H100", 132),
     ("H200", 132),
-    ("GH200", 132),
     ("A100", 108),
     ("L40S", 142),
     ("RTX 4090", 128),
     ("A10", 72),
     ("L4", 58),
 ];
+
+/// Most lanes in flight anyone may ask for (`ROTORSWEEP_GPU_LANES`, `bench --lanes`).
+pub const MAX_LANES: u32 = 1 << 24;
 
 /// The variable that overrides lanes in flight (a count, for `bench --kernel`'s curve and
 /// for devices [`KNOWN_SMS`] does not list).
@@ -65,9 +67,9 @@ pub fn lanes_from_env() -> Result<Option<u32>, crate::InputError> {
     match std::env::var(LANES_ENV).ok().as_deref() {
         None | Some("") => Ok(None),
         Some(v) => match v.parse::<u32>() {
-            Ok(n) if (1..=1 << 24).contains(&n) => Ok(Some(n)),
+            Ok(n) if (1..=MAX_LANES).contains(&n) => Ok(Some(n)),
             _ => Err(crate::InputError::new(format!(
-                "{LANES_ENV} = '{v}': allowed a count of lanes 1 ..= 16777216 (or unset: the \
+                "{LANES_ENV} = '{v}': allowed a count of lanes 1 ..= {MAX_LANES} (or unset: the \
                  adapter's)"
             ))),
         },
