@@ -37,6 +37,7 @@
 use crate::classify::{run_class, Class, ClassCounts};
 use crate::engine::metrics::Metrics;
 use crate::engine::PointRun;
+use crate::floquet::Floquet;
 use crate::model::State;
 use crate::plan::{Numerics, Plan, RunPoint, Tile};
 use crate::section::position_distance;
@@ -60,11 +61,18 @@ pub struct Member<'a> {
     pub start: u32,
     pub run: &'a PointRun,
     pub class: Class,
+    /// Its Floquet multipliers, with `--floquet` and a periodic class.
+    pub floquet: Option<Floquet>,
 }
 
 impl<'a> Member<'a> {
-    /// The members of one point: the runs at `offsets` (start `s` at `offsets[s]`).
-    pub fn of_point(offsets: &[usize], runs: &'a [PointRun], classes: &[Class]) -> Vec<Self> {
+    /// The members of one point: the runs at `offsets` (start `s` at `offsets[s]`), with
+    /// `floquet` by run (empty without `--floquet`).
+    pub fn of_point(
+        offsets: &[usize],
+        runs: &'a [PointRun],
+        (classes, floquet): (&[Class], &[Option<Floquet>]),
+    ) -> Vec<Self> {
         offsets
             .iter()
             .enumerate()
@@ -72,6 +80,7 @@ impl<'a> Member<'a> {
                 start: s as u32,
                 run: &runs[o],
                 class: classes[o],
+                floquet: floquet.get(o).copied().flatten(),
             })
             .collect()
     }
@@ -96,6 +105,9 @@ pub struct Attractor {
     pub lyapunov: Option<f64>,
     /// The orbit metrics of its representative run (`rep_start`'s); none when diverged.
     pub metrics: Option<Metrics>,
+    /// The Floquet multipliers of its representative run, with `--floquet`; none unless
+    /// periodic.
+    pub floquet: Option<Floquet>,
 }
 
 /// A point's attractors and which one each start reached.
@@ -375,6 +387,7 @@ fn summarise(
         section,
         lyapunov: (!exps.is_empty()).then(|| exps.iter().sum::<f64>() / exps.len() as f64),
         metrics: members[first].run.metrics,
+        floquet: members[first].floquet,
     }
 }
 
@@ -384,6 +397,9 @@ fn summarise(
 pub struct TileOutcome<'a> {
     /// Each run's own class, in [`Plan::tile_runs`] order.
     pub classes: Vec<Class>,
+    /// Each run's Floquet multipliers with `--floquet` (none unless periodic), in the same
+    /// order; empty without it.
+    pub floquet: Vec<Option<Floquet>>,
     pub rows: Vec<RowOutcome<'a>>,
 }
 
@@ -405,6 +421,14 @@ impl RowOutcome<'_> {
         }
     }
 
+    /// The multipliers of the row's class: its run's, or its dominant attractor's.
+    pub fn floquet(&self) -> Option<Floquet> {
+        match &self.attractors {
+            None => self.members[0].floquet,
+            Some(id) => id.dominant().and_then(|a| a.floquet),
+        }
+    }
+
     /// The row's class: its one run's, or its dominant attractor's (diverged when none is).
     pub fn class(&self) -> Class {
         match &self.attractors {
@@ -414,15 +438,43 @@ impl RowOutcome<'_> {
     }
 }
 
+/// Every periodic run's multipliers, by run offset, on all cores (each is 8 tangent
+/// directions over p periods: a few percent of the run itself, `tests/floquet.rs`).
+fn tile_floquet(
+    plan: &Plan,
+    groups: &[(RunPoint, Vec<usize>)],
+    runs: &[PointRun],
+    classes: &[Class],
+) -> Vec<Option<Floquet>> {
+    use rayon::prelude::*;
+    let mut point_of = vec![0u64; runs.len()];
+    for (rp, offsets) in groups {
+        for &o in offsets {
+            point_of[o] = rp.point;
+        }
+    }
+    (0..runs.len())
+        .into_par_iter()
+        .map(|o| {
+            let params = plan.point_params(point_of[o]);
+            Floquet::of_run(&params, &plan.numerics, &runs[o], classes[o])
+        })
+        .collect()
+}
+
 impl<'a> TileOutcome<'a> {
     /// Classify `runs` (in [`Plan::tile_runs`] order of `tile`) and group each point's starts.
     pub fn of(plan: &Plan, tile: &Tile, runs: &'a [PointRun]) -> Self {
         let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
-        let rows = plan
-            .tile_groups(tile)
+        let groups = plan.tile_groups(tile);
+        let floquet = match plan.numerics.floquet {
+            true => tile_floquet(plan, &groups, runs, &classes),
+            false => Vec::new(),
+        };
+        let rows = groups
             .into_iter()
             .map(|(rp, offsets)| {
-                let members = Member::of_point(&offsets, runs, &classes);
+                let members = Member::of_point(&offsets, runs, (&classes, &floquet));
                 let attractors = plan
                     .multi_start()
                     .then(|| identify(&members, &plan.numerics));
@@ -433,7 +485,11 @@ impl<'a> TileOutcome<'a> {
                 }
             })
             .collect();
-        TileOutcome { classes, rows }
+        TileOutcome {
+            classes,
+            floquet,
+            rows,
+        }
     }
 
     /// The rows' period codes, in row order.
@@ -484,6 +540,7 @@ mod tests {
                 start: i as u32,
                 run: r,
                 class: run_class(r, &n),
+                floquet: None,
             })
             .collect();
         identify(&members, &n)

@@ -16,9 +16,12 @@
 
 use nalgebra::{Complex, SMatrix};
 
+use crate::classify::Class;
+use crate::engine::PointRun;
 use crate::integrate::rk4::{period_steps, steps_per_period, ForcingTable};
 use crate::integrate::tangent::Dual;
 use crate::model::{Coeffs, Params, State, DIM};
+use crate::plan::Numerics;
 
 /// The monodromy of `periods` forcing periods from the section state `s0`: `m[i][j]` is
 /// d s_i(periods T) / d s0_j, with the state reached (`None` where the run diverges, a state
@@ -55,13 +58,29 @@ pub fn monodromy(
 }
 
 /// The multipliers of a monodromy and what they say.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Floquet {
     /// All eight, largest modulus first (a conjugate pair: positive imaginary part first).
     pub multipliers: [Complex<f64>; DIM],
 }
 
 impl Floquet {
+    /// The multipliers of a run of class `class` at `params`: for a period-p run, the
+    /// monodromy of p periods from its last section hit (a point of the settled orbit);
+    /// none for a non-synchronous or diverged run, or where the p periods diverge.
+    pub fn of_run(
+        params: &Params,
+        numerics: &Numerics,
+        run: &PointRun,
+        class: Class,
+    ) -> Option<Self> {
+        let Class::Periodic(p) = class else {
+            return None;
+        };
+        let s0 = run.last_hit()?;
+        monodromy(params, numerics.max_step, s0, p).map(|(m, _)| Floquet::of(&m))
+    }
+
     /// The eigenvalues of `m`.
     pub fn of(m: &[[f64; DIM]; DIM]) -> Floquet {
         let a = SMatrix::<f64, DIM, DIM>::from_fn(|i, j| m[i][j]);

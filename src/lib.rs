@@ -19,7 +19,9 @@
 //! 4. [`section`]: distances between Poincaré section hits and between cycles of them.
 //! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
 //!    [`attractor`]: a point's starts grouped into attractors with their basin fractions;
-//!    [`floquet`]: a periodic run's Floquet multipliers (the monodromy of its p-period map).
+//!    [`floquet`]: a periodic run's Floquet multipliers (the monodromy of its p-period map);
+//!    [`bifurcation`]: class and stability changes between neighbouring grid cells, typed
+//!    from the multipliers and located.
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
 //! 7. [`jobs`]: the work of each command, in sub-stages (each uses only those before it and
 //!    the stages above):
@@ -42,6 +44,7 @@
 //! report.
 
 pub mod attractor;
+pub mod bifurcation;
 pub mod classify;
 pub mod engine;
 pub mod floquet;

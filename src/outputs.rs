@@ -29,6 +29,8 @@ pub const SUMMARY: &str = "summary.csv";
 pub const ATTRACTORS: &str = "attractors.csv";
 /// One row per (point, start) of a multi-start scan: where each start went.
 pub const STARTS: &str = "starts.csv";
+/// With `--floquet`: one row per located bifurcation between neighbouring grid points.
+pub const BIFURCATIONS: &str = "bifurcations.csv";
 /// Attractor id of each start over two initial-state axes.
 pub const BASIN_MAP: &str = "basin_map.png";
 /// Number of attractors per cell of a 2-axis multi-start scan.
@@ -314,6 +316,7 @@ pub fn is_ours(name: &str) -> bool {
         SUMMARY,
         ATTRACTORS,
         STARTS,
+        BIFURCATIONS,
         BASIN_MAP,
         COEXISTENCE_MAP,
         BASIN_STABILITY_MAP,

@@ -60,6 +60,7 @@ fn members<'a>(runs: &'a [PointRun], classes: &'a [Class]) -> Vec<Member<'a>> {
             start: i as u32,
             run,
             class,
+            floquet: None,
         })
         .collect()
 }

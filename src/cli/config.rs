@@ -217,6 +217,7 @@ mod tests {
         ("atol", &["--atol", "1e-11"]),
         ("lyapunov", &["--lyapunov"]),
         ("chaos_threshold", &["--chaos-threshold", "0.01"]),
+        ("floquet", &["--floquet"]),
         ("no_early_exit", &["--no-early-exit"]),
         ("early_exit", &["--early-exit"]),
         ("engine", &["--engine", "cpu-f32"]),

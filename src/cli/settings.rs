@@ -71,6 +71,11 @@ pub struct NumericsSettings {
     /// With --lyapunov: non-synchronous points above this exponent (1/tau) are chaotic.
     #[arg(long, allow_negative_numbers = true, default_value_t = default_chaos_threshold())]
     pub chaos_threshold: f64,
+    /// Also compute each periodic run's Floquet multipliers (the eigenvalues of its p-period
+    /// map's monodromy, f64 from its last section hit), the stability margin and
+    /// bifurcations.csv (all engines).
+    #[arg(long)]
+    pub floquet: bool,
 }
 
 impl Default for NumericsSettings {
@@ -90,6 +95,7 @@ impl NumericsSettings {
             max_period: self.max_period,
             lyapunov: self.lyapunov,
             chaos_threshold: self.chaos_threshold,
+            floquet: self.floquet,
             ..Numerics::default()
         }
     }
@@ -103,6 +109,7 @@ impl NumericsSettings {
             max_period: n.max_period,
             lyapunov: n.lyapunov,
             chaos_threshold: n.chaos_threshold,
+            floquet: n.floquet,
         }
     }
 }

@@ -168,8 +168,9 @@ pub struct Manifest {
 }
 
 /// The outputs whose records [`Manifest::files`] keeps, and whether by CRC (else length).
-pub const RECORDED: [(&str, bool); 5] = [
+pub const RECORDED: [(&str, bool); 6] = [
     (outputs::SUMMARY, true),
+    (outputs::BIFURCATIONS, true),
     (ATTRACTORS, true),
     (STARTS, true),
     (outputs::SCAN_JSON, true),

@@ -111,6 +111,9 @@ pub struct PointStates {
     /// Each run's orbit metrics (none where it diverged); empty for files written before
     /// metrics were recorded.
     pub metrics: Vec<Option<Metrics>>,
+    /// Each run's 8 Floquet multipliers as (re, im), none where it was not periodic; empty
+    /// without `--floquet` (and for files written before multipliers were recorded).
+    pub floquet: Vec<Option<[(f64, f64); DIM]>>,
 }
 
 /// Decode the states of a `/points` message (see [`PointStates`]).
@@ -163,11 +166,26 @@ pub fn decode_point_states(data: &[u8]) -> anyhow::Result<Option<PointStates>> {
             })
             .collect();
     }
+    let mut floquet = Vec::new();
+    if r.remaining() >= 4 {
+        let v = r.seq_f64()?;
+        anyhow::ensure!(
+            v.is_empty() || v.len() == start.len() * 2 * DIM,
+            "/points: {} multiplier numbers for {} runs",
+            v.len(),
+            start.len()
+        );
+        floquet = v
+            .chunks(2 * DIM)
+            .map(|c| (!c[0].is_nan()).then(|| std::array::from_fn(|k| (c[2 * k], c[2 * k + 1]))))
+            .collect();
+    }
     Ok(Some(PointStates {
         first,
         start,
         last,
         metrics,
+        floquet,
     }))
 }
 

@@ -78,6 +78,9 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     let _lock = prepare_out_dir(out, force || again, "merge", &inputs)?;
     merge_table(&by_index, out, SUMMARY)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+    if first.plan.numerics.floquet {
+        crate::sink::bifurcations::write(&first.plan, out)?;
+    }
     if first.plan.multi_start() {
         merge_table(&by_index, out, ATTRACTORS)?;
         merge_table(&by_index, out, STARTS)?;

@@ -3,11 +3,12 @@
 //! once, in order, every CRC checked, one batch of points in memory at a time.
 
 use super::info::read_file;
-use crate::attractor::TileOutcome;
+use crate::attractor::{Member, TileOutcome};
 use crate::classify::{run_class, ClassCounts};
 use crate::engine::metrics::Metrics;
 use crate::engine::EngineInfo;
 use crate::engine::PointRun;
+use crate::floquet::Floquet;
 use crate::jobs::hits::{decode_hits, decode_point_states, decode_points, scan_file};
 use crate::jobs::scandir::{prepare_out_dir, ScanRecord};
 use crate::model::State;
@@ -53,7 +54,18 @@ fn flush_batch(
         let run = stored_run(plan, idx, hits, metrics);
         let class = run_class(&run, &plan.numerics);
         counts.add(class);
-        csv.write_record(summary_row(plan, &plan.run_point(idx), class, &run))?;
+        let rp = plan.run_point(idx);
+        let floquet = match plan.numerics.floquet {
+            true => Floquet::of_run(&plan.point_params(rp.point), &plan.numerics, &run, class),
+            false => None,
+        };
+        let m = Member {
+            start: 0,
+            run: &run,
+            class,
+            floquet,
+        };
+        csv.write_record(summary_row(plan, &rp, &m))?;
     }
     Ok(())
 }
@@ -287,6 +299,9 @@ impl BatchReader<'_> {
         std::fs::rename(partial, out.join(name))?;
         if complete {
             crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+            if plan.numerics.floquet {
+                crate::sink::bifurcations::write(plan, out)?;
+            }
         }
         Ok(counts)
     }

@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use crate::attractor::TileOutcome;
-use crate::classify::{Class, ClassCounts, Window};
+use crate::classify::{ClassCounts, Window};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo, PointRun};
 use crate::jobs::checkpoint::{
@@ -334,6 +334,9 @@ pub fn run_scan(
     let ts = Instant::now();
     assemble_tables(out, &manifest)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+    if plan.numerics.floquet {
+        crate::sink::bifurcations::write(plan, out)?;
+    }
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
     // A resumed scan's figures count the earlier runs' tiles too.
@@ -559,7 +562,7 @@ impl TileRun<'_> {
             self.carried = Some((t, next));
         }
         if let Some(m) = mcap {
-            self.write_hits(m, t, tile, (starts, runs), &outcome.classes)?;
+            self.write_hits(m, t, tile, (starts, runs), &outcome)?;
         }
         self.sink_s += ts.elapsed().as_secs_f64();
         let work = (tile_steps, self.last_tile.elapsed().as_secs_f64());
@@ -579,7 +582,7 @@ impl TileRun<'_> {
         t: u32,
         tile: &Tile,
         (starts, runs): (&[State<f64>], &[PointRun]),
-        classes: &[Class],
+        outcome: &TileOutcome,
     ) -> anyhow::Result<()> {
         let plan = self.plan;
         let begin = run_starts(plan, tile, starts, runs);
@@ -592,7 +595,12 @@ impl TileRun<'_> {
                 false => Vec::new(),
             };
             let states = (&starts[..], &begin[r.clone()]);
-            m.write_batch(t, first, &runs[r.clone()], &classes[r], states)?;
+            let floquet = match outcome.floquet.is_empty() {
+                true => &[][..],
+                false => &outcome.floquet[r.clone()],
+            };
+            let classes = (&outcome.classes[r.clone()], floquet);
+            m.write_batch(t, first, &runs[r], classes, states)?;
         }
         m.sync()
     }

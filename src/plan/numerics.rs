@@ -41,6 +41,10 @@ pub struct Numerics {
     /// `quasiperiodic` (units of 1/tau).
     #[serde(default = "default_chaos_threshold")]
     pub chaos_threshold: f64,
+    /// Also compute each periodic run's Floquet multipliers (`crate::floquet`): the
+    /// eigenvalues of its p-period map's monodromy, from its last section hit.
+    #[serde(default)]
+    pub floquet: bool,
     /// End a point's transient early once its hits repeat (`crate::engine::settle`); off
     /// for plans written before it existed, so they resume as they began. Ignored with
     /// `lyapunov` ([`Numerics::settles`]).
@@ -70,6 +74,7 @@ impl Default for Numerics {
             atol: 1e-12,
             lyapunov: false,
             chaos_threshold: default_chaos_threshold(),
+            floquet: false,
             early_exit: true,
         }
     }

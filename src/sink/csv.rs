@@ -6,12 +6,16 @@
 //! `backward`, only with `--continuation both`), the parameters `omega, mu, k` and any other
 //! swept ones, `period` (p, 0 non-synchronous, -1 diverged), `status`, with `--lyapunov` the
 //! exponent `lyapunov` (1/tau) and the refined `class` (periodic, quasiperiodic, chaotic,
-//! diverged), for multi-start plans `attractors`, `diverged_fraction` and
+//! diverged), with `--floquet` the leading Floquet multiplier `floquet_modulus`,
+//! `floquet_re`, `floquet_im` and `stability_margin` (1 - the modulus; empty unless
+//! periodic), for multi-start plans `attractors`, `diverged_fraction` and
 //! `dominant_fraction` (then period, status, exponent and section point are the dominant
 //! attractor's), the last recorded section point `xd, yd, xj, yj` (empty when diverged),
 //! and the orbit metrics of `crate::engine::metrics` with the `rub` label (empty when
-//! diverged; of the dominant attractor's representative run for multi-start plans).
-//! `attractors.csv` ends with its representative run's metrics too.
+//! diverged; of the dominant attractor's representative run for multi-start plans), and
+//! with `--floquet` all 8 multipliers (`multiplier_1_re`, `multiplier_1_im`, ..., largest
+//! modulus first). `attractors.csv` ends with its representative run's metrics and
+//! multipliers too; `starts.csv` has each start's leading multiplier.
 //! Numbers are written in Rust's shortest round-trip form, so equal runs give byte-identical
 //! files.
 
@@ -22,9 +26,9 @@ use anyhow::Context;
 use crate::attractor::{Identified, Member, TileOutcome};
 use crate::classify::{refined_class, Class};
 use crate::engine::metrics::{Metrics, METRIC_NAMES};
-use crate::engine::PointRun;
-use crate::model::PARAM_NAMES;
+use crate::floquet::Floquet;
 use crate::model::{state_axis_index, state_index};
+use crate::model::{DIM, PARAM_NAMES};
 use crate::plan::{Plan, RunPoint, STATE_NAMES};
 
 /// The identifying columns of a row: `point`, `direction` for `--continuation both`.
@@ -91,10 +95,7 @@ fn strs(names: &'static [&'static str]) -> impl Iterator<Item = String> {
 pub fn summary_header(plan: &Plan) -> Vec<String> {
     let mut h = key_header(plan);
     h.extend(param_header(plan));
-    h.extend(strs(&["period", "status"]));
-    if plan.numerics.lyapunov {
-        h.extend(strs(&["lyapunov", "class"]));
-    }
+    h.extend(outcome_header(plan));
     if plan.multi_start() {
         h.extend(strs(&[
             "attractors",
@@ -104,7 +105,52 @@ pub fn summary_header(plan: &Plan) -> Vec<String> {
     }
     h.extend(strs(&["xd", "yd", "xj", "yj"]));
     h.extend(metric_header());
+    h.extend(multiplier_header(plan));
     h
+}
+
+/// The outcome columns: `period`, `status`, with `--lyapunov` the exponent and refined
+/// class, with `--floquet` the leading multiplier and the stability margin.
+fn outcome_header(plan: &Plan) -> Vec<String> {
+    let mut h: Vec<String> = strs(&["period", "status"]).collect();
+    if plan.numerics.lyapunov {
+        h.extend(strs(&["lyapunov", "class"]));
+    }
+    if plan.numerics.floquet {
+        h.extend(strs(&FLOQUET_COLUMNS));
+    }
+    h
+}
+
+/// With `--floquet`: the leading multiplier (largest modulus) and 1 - its modulus.
+pub const FLOQUET_COLUMNS: [&str; 4] = [
+    "floquet_modulus",
+    "floquet_re",
+    "floquet_im",
+    "stability_margin",
+];
+
+/// With `--floquet`, the columns that end a `summary.csv` or `attractors.csv` row: all 8
+/// multipliers, largest modulus first, `multiplier_1_re, multiplier_1_im, ...`.
+fn multiplier_header(plan: &Plan) -> Vec<String> {
+    match plan.numerics.floquet {
+        true => (1..=DIM)
+            .flat_map(|k| [format!("multiplier_{k}_re"), format!("multiplier_{k}_im")])
+            .collect(),
+        false => Vec::new(),
+    }
+}
+
+fn multiplier_cells(plan: &Plan, f: Option<&Floquet>) -> Vec<String> {
+    match (plan.numerics.floquet, f) {
+        (false, _) => Vec::new(),
+        (true, None) => vec![String::new(); 2 * DIM],
+        (true, Some(f)) => f
+            .multipliers
+            .iter()
+            .flat_map(|m| [num(m.re), num(m.im)])
+            .collect(),
+    }
 }
 
 /// The orbit-metric columns that end a row ([`crate::engine::metrics`]), then `rub`.
@@ -128,12 +174,27 @@ pub fn metric_cells(m: Option<&Metrics>) -> Vec<String> {
     }
 }
 
-/// What a row says of its outcome: class, exponent and a section point.
-fn outcome_cells(plan: &Plan, class: Class, lyapunov: Option<f64>) -> Vec<String> {
+/// What a row says of its outcome: class, exponent, the leading multiplier
+/// ([`outcome_header`]).
+fn outcome_cells(
+    plan: &Plan,
+    class: Class,
+    lyapunov: Option<f64>,
+    floquet: Option<&Floquet>,
+) -> Vec<String> {
     let mut row = vec![class.code().to_string(), class.status().to_string()];
     if plan.numerics.lyapunov {
         row.push(lyapunov.map(num).unwrap_or_default());
         row.push(refined_class(class, lyapunov, plan.numerics.chaos_threshold).to_string());
+    }
+    if plan.numerics.floquet {
+        match floquet {
+            None => row.extend(vec![String::new(); FLOQUET_COLUMNS.len()]),
+            Some(f) => {
+                let l = f.leading();
+                row.extend([f.modulus(), l.re, l.im, f.stability_margin()].map(num));
+            }
+        }
     }
     row
 }
@@ -146,13 +207,15 @@ fn section_cells(class: Class, section: Option<[f64; 4]>) -> Vec<String> {
 }
 
 /// One row of `summary.csv` of a single-start plan.
-pub fn summary_row(plan: &Plan, rp: &RunPoint, class: Class, run: &PointRun) -> Vec<String> {
+pub fn summary_row(plan: &Plan, rp: &RunPoint, m: &Member) -> Vec<String> {
+    let (class, run) = (m.class, m.run);
     let mut row = key_row(plan, rp);
     row.extend(param_row(plan, rp.point));
-    row.extend(outcome_cells(plan, class, run.lyapunov));
+    row.extend(outcome_cells(plan, class, run.lyapunov, m.floquet.as_ref()));
     let last = run.last_hit().map(|h| [h[0], h[1], h[2], h[3]]);
     row.extend(section_cells(class, last));
     row.extend(metric_cells(run.metrics.as_ref()));
+    row.extend(multiplier_cells(plan, m.floquet.as_ref()));
     row
 }
 
@@ -162,12 +225,19 @@ pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Str
     row.extend(param_row(plan, rp.point));
     let dom = id.dominant();
     let class = id.class();
-    row.extend(outcome_cells(plan, class, dom.and_then(|a| a.lyapunov)));
+    let floquet = dom.and_then(|a| a.floquet.as_ref());
+    row.extend(outcome_cells(
+        plan,
+        class,
+        dom.and_then(|a| a.lyapunov),
+        floquet,
+    ));
     row.push(id.count().to_string());
     row.push(id.diverged_fraction().to_string());
     row.push(dom.map_or(0.0, |a| a.fraction).to_string());
     row.extend(section_cells(class, dom.and_then(|a| a.section)));
     row.extend(metric_cells(dom.and_then(|a| a.metrics.as_ref())));
+    row.extend(multiplier_cells(plan, floquet));
     row
 }
 
@@ -176,14 +246,12 @@ pub fn attractors_header(plan: &Plan) -> Vec<String> {
     let mut h = key_header(plan);
     h.extend(param_header(plan));
     h.push("attractor".into());
-    h.extend(strs(&["period", "status"]));
-    if plan.numerics.lyapunov {
-        h.extend(strs(&["lyapunov", "class"]));
-    }
+    h.extend(outcome_header(plan));
     h.extend(strs(&["starts", "fraction", "fraction_stderr"]));
     h.extend(strs(&["xd", "yd", "xj", "yj", "rep_start"]));
     h.extend(STATE_NAMES.iter().map(|n| format!("final_{n}")));
     h.extend(metric_header());
+    h.extend(multiplier_header(plan));
     h
 }
 
@@ -199,7 +267,7 @@ pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<St
             k as i64
         };
         row.push(aid.to_string());
-        row.extend(outcome_cells(plan, a.class, a.lyapunov));
+        row.extend(outcome_cells(plan, a.class, a.lyapunov, a.floquet.as_ref()));
         row.push(a.starts.to_string());
         row.push(a.fraction.to_string());
         row.push(a.fraction_stderr.to_string());
@@ -207,6 +275,7 @@ pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<St
         row.push(a.rep_start.to_string());
         row.extend(a.final_state.iter().map(|&v| num(v)));
         row.extend(metric_cells(a.metrics.as_ref()));
+        row.extend(multiplier_cells(plan, a.floquet.as_ref()));
         rows.push(row);
     }
     rows
@@ -240,10 +309,7 @@ pub fn starts_header(plan: &Plan) -> Vec<String> {
     h.push("start".into());
     h.extend(param_header(plan));
     h.extend(varied_components(plan).into_iter().map(|(_, n)| n));
-    h.extend(strs(&["period", "status"]));
-    if plan.numerics.lyapunov {
-        h.extend(strs(&["lyapunov", "class"]));
-    }
+    h.extend(outcome_header(plan));
     h.push("attractor".into());
     h
 }
@@ -255,7 +321,12 @@ pub fn start_row(plan: &Plan, rp: &RunPoint, m: &Member, attractor: i32) -> Vec<
     row.extend(param_row(plan, rp.point));
     let s = plan.start_state(m.start);
     row.extend(varied_components(plan).into_iter().map(|(i, _)| num(s[i])));
-    row.extend(outcome_cells(plan, m.class, m.run.lyapunov));
+    row.extend(outcome_cells(
+        plan,
+        m.class,
+        m.run.lyapunov,
+        m.floquet.as_ref(),
+    ));
     row.push(attractor.to_string());
     row
 }
@@ -287,7 +358,7 @@ pub fn tile_tables(plan: &Plan, outcome: &TileOutcome) -> anyhow::Result<Tables>
         let rp = &row.rp;
         let Some(id) = &row.attractors else {
             let m = &row.members[0];
-            sw.write_record(summary_row(plan, rp, m.class, m.run))?;
+            sw.write_record(summary_row(plan, rp, m))?;
             continue;
         };
         sw.write_record(summary_row_multi(plan, rp, id))?;

@@ -53,6 +53,7 @@ use serde::Serialize;
 use super::cdr;
 use crate::classify::Class;
 use crate::engine::{EngineInfo, PointRun};
+use crate::floquet::Floquet;
 use crate::meta::{git_revision, now_rfc3339};
 use crate::model::{State, DIM};
 use crate::outputs::{self, Compression};
@@ -96,6 +97,7 @@ uint32[] start         # multi-start scans: the start index of each run of the b
 float64[] start_state  # the state each run started from, 8 numbers per run in state order
 float64[] final_state  # the state each run ended in (the last good one if it diverged)
 float64[] metrics      # the orbit metrics of each run, 8 per run as summary.csv orders them (NaN: diverged)
+float64[] floquet      # with --floquet: each run's 8 Floquet multipliers, largest modulus first, as re, im pairs (16 per run; NaN: not periodic), else empty
 ";
 
 /// The MCAP library's value for a chunk compression.
@@ -286,13 +288,14 @@ impl McapSink {
 
     /// Write one batch (the contiguous runs from `first`, part of tile `tile`); `starts` holds
     /// each run's start index (empty for single-start plans), `begin` each run's initial
-    /// state (what `inspect --point` reruns it from).
+    /// state (what `inspect --point` reruns it from); `floquet` each run's multipliers
+    /// (empty without `--floquet`).
     pub fn write_batch(
         &mut self,
         tile: u32,
         first: u64,
         runs: &[PointRun],
-        classes: &[Class],
+        (classes, floquet): (&[Class], &[Option<Floquet>]),
         (starts, begin): (&[u32], &[State<f64>]),
     ) -> anyhow::Result<()> {
         let record = runs.iter().map(|r| r.hits.len()).max().unwrap_or(0);
@@ -355,6 +358,14 @@ impl McapSink {
             None => [f64::NAN; METRIC_NAMES.len()],
         });
         w.seq_f64(ExactIter::new(metrics, runs.len() * METRIC_NAMES.len()));
+        let multipliers = floquet.iter().flat_map(|f| match f {
+            Some(f) => f.multipliers.map(|m| [m.re, m.im]),
+            None => [[f64::NAN; 2]; DIM],
+        });
+        w.seq_f64(ExactIter::new(
+            multipliers.flatten(),
+            floquet.len() * 2 * DIM,
+        ));
         self.write(
             self.points_channel,
             self.batches * self.periods + self.periods - 1,

@@ -1,9 +1,11 @@
 //! Where a scan's results go: `summary.csv` ([`csv`]) and its typed twin `summary.parquet`
 //! ([`parquet`]), and every section hit in
 //! `hits.mcap` ([`mcap`], with its hand-written CDR codec [`cdr`]), and figures ([`png`]: bifurcation diagrams; [`map`]: period and Lyapunov maps; [`metric_map`]: the orbit metrics' maps;
-//! multi-start maps in [`basins`]).
+//! multi-start maps in [`basins`]), and with `--floquet` `bifurcations.csv`
+//! ([`bifurcations`]).
 
 pub mod basins;
+pub mod bifurcations;
 pub mod cdr;
 pub mod csv;
 pub mod figure;
