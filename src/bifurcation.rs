@@ -213,7 +213,10 @@ fn doubles(low: &Cell, high: &Cell) -> bool {
         return false;
     };
     let minus = critical(&m, Target::Minus);
-    let near_minus = (minus + 1.0).norm() < CRITICAL_MARGIN;
+    // Twice the margin: near the cascade's accumulation the doubling multiplier moves
+    // fast (K 1.16 -> 1.18: from a pair of modulus 0.52 to -0.70), and a coarse grid's last
+    // period-p cell sees it far from -1.
+    let near_minus = (minus + 1.0).norm() < 2.0 * CRITICAL_MARGIN;
     let near_plus = high
         .multipliers
         .is_some_and(|h| (critical(&h, Target::Plus) - 1.0).norm() < CRITICAL_MARGIN);

@@ -298,12 +298,14 @@ pub fn zoom_suffix(ranges: &[(String, f64, f64)]) -> String {
 }
 
 /// Stems of the orbit metrics' maps ([`map_name`]; `sink::metric_map::METRIC_MAPS` draws
-/// them): the contact share, whirl, bending reversal and coil current.
-pub const METRIC_MAP_STEMS: [&str; 4] = [
+/// them): the contact share, whirl, bending reversal, coil current, and with `--floquet`
+/// the stability margin.
+pub const METRIC_MAP_STEMS: [&str; 5] = [
     "contact_share_map",
     "whirl_map",
     "bending_reversal_map",
     "coil_current_map",
+    "stability_margin_map",
 ];
 
 /// Prefixes of the figures [`bifurcation`], [`period_map`] and [`lyapunov_map`] name (and

@@ -310,3 +310,181 @@ fn the_leading_multiplier_is_the_lyapunov_exponent_over_p_periods() {
         "{lyapunov} against {from_floquet}"
     );
 }
+
+/// A `rotorsweep` command in a temporary directory; its stdout.
+fn rotorsweep(args: &[&str]) -> String {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_rotorsweep"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The rows of a CSV file, by column name.
+fn rows(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
+
+/// The seed's K sweep by continuation with `--floquet`, `count` points over K 0.8 .. 1.3.
+fn k_sweep(dir: &std::path::Path, count: u32) -> std::path::PathBuf {
+    let out = dir.join(format!("k{count}"));
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        &format!("k=0.8:1.3:{count}"),
+        "--set",
+        "omega=0.75",
+        "--set",
+        "mu=0.2",
+        "--continuation",
+        "forward",
+        "--floquet",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    out
+}
+
+/// Where the cascade's first three doublings are located (K), from a sweep's
+/// `bifurcations.csv`, checked against its class changes.
+fn doublings(out: &std::path::Path) -> Vec<f64> {
+    let summary = rows(&out.join("summary.csv"));
+    let k = |p: &str| {
+        summary[p.parse::<usize>().unwrap()]["k"]
+            .parse::<f64>()
+            .unwrap()
+    };
+    let found = rows(&out.join("bifurcations.csv"));
+    let mut at = Vec::new();
+    for b in &found {
+        assert_eq!(b["type"], "period-doubling", "{b:?}");
+        // The third doubling of a coarse sweep falls between cells where the multipliers
+        // move too fast to extrapolate: its midpoint stands.
+        assert!(
+            ["multiplier", "midpoint"].contains(&b["located"].as_str()),
+            "{b:?}"
+        );
+        let (from, to) = (
+            &summary[b["from_point"].parse::<usize>().unwrap()],
+            &summary[b["to_point"].parse::<usize>().unwrap()],
+        );
+        assert_ne!(from["period"], to["period"], "{b:?}");
+        let x: f64 = b["at"].parse().unwrap();
+        assert!(k(&b["from_point"]) <= x && x <= k(&b["to_point"]), "{b:?}");
+        at.push(x);
+    }
+    let periods: Vec<(String, String)> = found
+        .iter()
+        .map(|b| (b["from_period"].clone(), b["to_period"].clone()))
+        .collect();
+    let want = [("1", "2"), ("2", "4"), ("4", "8")].map(|(a, b)| (a.to_string(), b.to_string()));
+    assert_eq!(periods, want, "{found:?}");
+    at
+}
+
+#[test]
+fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
+    let dir = tempfile::tempdir().unwrap();
+    let coarse = k_sweep(dir.path(), 26);
+    let summary = rows(&coarse.join("summary.csv"));
+    // The P1 orbit's leading multiplier: real, negative, towards -1 as K nears the doubling.
+    let mut last = 0.0;
+    for r in summary.iter().filter(|r| r["period"] == "1") {
+        let k: f64 = r["k"].parse().unwrap();
+        let (re, im) = (
+            r["floquet_re"].parse::<f64>().unwrap(),
+            r["floquet_im"].parse::<f64>().unwrap(),
+        );
+        let margin: f64 = r["stability_margin"].parse().unwrap();
+        assert!((margin - (1.0 - re.hypot(im))).abs() < 1e-12, "{r:?}");
+        if k >= 0.9 {
+            assert!(im == 0.0 && re < 0.0 && -re > last, "K {k}: {re} {im}");
+            last = -re;
+        }
+    }
+    assert!(last > 0.98, "{last}");
+    let at = doublings(&coarse);
+    // Twice the resolution moves each located doubling by under half the coarse step
+    // (0.02): measured 0.0015, 0.0009, 0.0002.
+    let fine = doublings(&k_sweep(dir.path(), 51));
+    for (a, b) in at.iter().zip(&fine) {
+        assert!((a - b).abs() < 0.01, "coarse {at:?} fine {fine:?}");
+    }
+    eprintln!("doublings at K {at:?} (coarse), {fine:?} (fine)");
+    // The diagram draws them and the margin under it.
+    assert!(coarse.join("bifurcation_xj.png").is_file());
+    // The multipliers went to hits.mcap too: a reclassify from it gives the same table.
+    let again = dir.path().join("again");
+    rotorsweep(&[
+        "reclassify",
+        coarse.join("hits.mcap").to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        std::fs::read(again.join("bifurcations.csv")).unwrap(),
+        std::fs::read(coarse.join("bifurcations.csv")).unwrap()
+    );
+}
+
+#[test]
+fn symmetric_copies_of_an_orbit_share_their_multipliers() {
+    // K 0.5: the coexisting P1 orbits are images of one another under the quarter turn
+    // (W = 0), so their monodromies are similar matrices. They agree to the settled states'
+    // own accuracy (measured 5e-5), not exactly.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("k0.5");
+    rotorsweep(&[
+        "scan",
+        "--axis",
+        "k=0.5:0.5:1",
+        "--set",
+        "omega=0.75",
+        "--set",
+        "mu=0.2",
+        "--starts",
+        "32",
+        "--start-range",
+        "xj=-0.45:0.45",
+        "--start-range",
+        "yj=-0.45:0.45",
+        "--floquet",
+        "--engine",
+        "cpu",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let a = rows(&out.join("attractors.csv"));
+    assert!(a.len() >= 3, "{a:?}");
+    let lead = |r: &std::collections::HashMap<String, String>| {
+        (
+            r["floquet_re"].parse::<f64>().unwrap(),
+            r["floquet_im"].parse::<f64>().unwrap().abs(),
+        )
+    };
+    let first = lead(&a[0]);
+    for r in &a {
+        let (re, im) = lead(r);
+        assert!(
+            (re - first.0).abs() < 1e-3 && (im - first.1).abs() < 1e-3,
+            "{a:?}"
+        );
+    }
+    // The summary's leading multiplier is its dominant attractor's.
+    let s = rows(&out.join("summary.csv"));
+    assert_eq!(s[0]["floquet_re"], a[0]["floquet_re"]);
+}

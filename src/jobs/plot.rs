@@ -8,11 +8,13 @@ use std::path::Path;
 
 use anyhow::Context;
 
+use crate::bifurcation::Kind;
 use crate::engine::metrics::METRIC_NAMES;
 use crate::jobs::scandir::ScanRecord;
 use crate::model::STATE_NAMES;
 use crate::outputs;
 use crate::plan::Plan;
+use crate::sink::bifurcations::Drawn;
 use crate::sink::figure::Look;
 use crate::sink::map::{lyapunov_map, period_map};
 use crate::sink::metric_map::{metric_map, MetricMap, METRIC_MAPS};
@@ -171,7 +173,12 @@ pub fn plot_into(
     }
     let codes = forward_codes(dir, &plan)?;
     let lle = forward_column(dir, &plan, "lyapunov")?;
-    let metrics = metric_panels(dir, &plan, &o.metrics)?;
+    let mut metrics = metric_panels(dir, &plan, &o.metrics)?;
+    // With --floquet a diagram shows each doubling coming: the margin falls to 0.
+    if let Some(v) = forward_column(dir, &plan, "stability_margin")? {
+        metrics.insert(0, ("stability margin", v));
+    }
+    let bifurcations = crate::sink::bifurcations::read(dir)?.unwrap_or_default();
     if plan.axes.len() == 1 {
         let d = Diagram {
             dir,
@@ -180,6 +187,7 @@ pub fn plot_into(
             codes: &codes,
             lle: lle.as_deref(),
             metrics,
+            bifurcations: &bifurcations,
             coord_i,
             range: ranges.first().map(|r| (r.1, r.2)),
             look: &o.look,
@@ -203,6 +211,7 @@ pub fn plot_into(
             lle: lle.as_deref(),
             metrics,
             reversed,
+            bifurcations: &bifurcations,
             ranges: &ranges,
             look: &o.look,
         };
@@ -311,6 +320,8 @@ struct Diagram<'a> {
     lle: Option<&'a [Option<f64>]>,
     /// `--metric` panels: each metric's name and values by point.
     metrics: Vec<MetricColumn>,
+    /// `bifurcations.csv`'s rows (empty without `--floquet`), marked on the diagrams.
+    bifurcations: &'a [Drawn],
     coord_i: usize,
     range: Option<(f64, f64)>,
     look: &'a Look,
@@ -370,11 +381,18 @@ impl Diagram<'_> {
             curve: curve(v),
         });
         let panels: Vec<Panel> = lle.into_iter().chain(metrics).collect();
+        let marks: Vec<(f64, Kind)> = self
+            .bifurcations
+            .iter()
+            .filter(|b| !b.backward && held(&b.from))
+            .map(|b| (b.at, b.kind))
+            .collect();
         let series = Series {
             forward: &hits,
             backward: &back,
             band: &band,
             panels: &panels,
+            marks: &marks,
         };
         bifurcation(plan, coord_i, &series, self.range, self.look, &path)
     }
@@ -392,6 +410,8 @@ struct Maps<'a> {
     metrics: Vec<(&'static MetricMap, Vec<Option<f64>>)>,
     /// By point: whether the coil current reverses there (hatched on every map).
     reversed: Vec<bool>,
+    /// `bifurcations.csv`'s rows (empty without `--floquet`), marked on the period maps.
+    bifurcations: &'a [Drawn],
     ranges: &'a [(String, f64, f64)],
     look: &'a Look,
 }
@@ -414,7 +434,7 @@ impl Maps<'_> {
             let reversed = &self.reversed;
             written.extend(period_map(
                 plan,
-                (self.codes, reversed),
+                (self.codes, reversed, self.bifurcations),
                 s,
                 self.ranges,
                 self.look,

@@ -9,11 +9,14 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use super::bifurcations::Drawn;
 use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, Figure, Look, Px, Swatch,
     NOT_IN_VIEW,
 };
+use super::marks::{draw_legend, draw_mark};
 use super::png::fixed_params_caption;
+use crate::bifurcation::Kind;
 use crate::plan::{Axis, Plan};
 
 /// The cells of a map: two axes, the index of its first cell (cell `(i, j)` is
@@ -155,6 +158,8 @@ pub struct ColorBar {
 pub struct Marks {
     pub hatched: Vec<bool>,
     pub contour: Vec<Option<f64>>,
+    /// Located bifurcations, at their (x, y) values, with a legend of their types.
+    pub bifurcations: Vec<((f64, f64), Kind)>,
 }
 
 /// What a map's side panel shows, top to bottom: swatches or a colour bar, notes, then the
@@ -293,7 +298,11 @@ impl Figure for MapFigure<'_> {
                     }),
             )
             .map_err(err)?;
-        draw_side(&panel, px, &self.side)
+        for &(at, kind) in &self.marks.bifurcations {
+            draw_mark(chart.plotting_area(), kind, at, px)?;
+        }
+        let kinds: Vec<Kind> = self.marks.bifurcations.iter().map(|b| b.1).collect();
+        draw_side(&panel, px, &self.side, &kinds)
     }
 }
 
@@ -319,11 +328,13 @@ fn draw_side<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     px: Px,
     side: &SidePanel,
+    bifurcations: &[Kind],
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
 {
     let mut y = draw_swatches(area, px, &side.swatches, 60)?;
+    y = draw_legend(area, px, bifurcations, y + 4)?;
     if let Some(bar) = &side.bar {
         y = draw_bar(area, px, bar, y)?;
     }
@@ -385,7 +396,7 @@ where
 /// (`reversed[point]`) hatched.
 pub fn period_map(
     plan: &Plan,
-    (codes, reversed): (&[i32], &[bool]),
+    (codes, reversed, bifurcations): (&[i32], &[bool], &[Drawn]),
     slice: u32,
     ranges: &[(String, f64, f64)],
     look: &Look,
@@ -413,6 +424,7 @@ pub fn period_map(
     let marks = Marks {
         hatched: shown_cells(&grid).map(|k| reversed[k as usize]).collect(),
         contour: Vec::new(),
+        bifurcations: bifurcation_marks(&grid, bifurcations),
     };
     let mut side = side;
     if marks.hatched.iter().any(|h| *h) {
@@ -420,6 +432,31 @@ pub fn period_map(
     }
     marked_grid_figure(&grid, 240, color, marks, side, look, path)
 }
+/// The forward sweep's bifurcations between cells of `g` shown: along the first axis at
+/// (`at`, the row's value), along the second at (the column's value, `at`).
+fn bifurcation_marks(g: &Grid, found: &[Drawn]) -> Vec<((f64, f64), Kind)> {
+    let (nx, ny) = (g.ax.count as u64, g.ay.count as u64);
+    let mut out = Vec::new();
+    for b in found.iter().filter(|b| !b.backward) {
+        let Some(k) = b.from.checked_sub(g.base).filter(|&k| k < nx * ny) else {
+            continue;
+        };
+        let (i, j) = ((k % nx) as u32, (k / nx) as u32);
+        let (x, y) = (g.ax.value(i), g.ay.value(j));
+        let at = if b.axis == g.ax.name && g.xs.contains(&(i + 1)) {
+            (b.at, y)
+        } else if b.axis == g.ay.name && g.ys.contains(&(j + 1)) {
+            (x, b.at)
+        } else {
+            continue;
+        };
+        if g.xs.contains(&i) && g.ys.contains(&j) {
+            out.push((at, b.kind));
+        }
+    }
+    out
+}
+
 /// Diverging colour for an exponent: blue (negative) - white (0) - red (positive), `lim` the
 /// magnitude of full saturation.
 pub fn lyapunov_color(l: Option<f64>, lim: f64) -> RGBColor {

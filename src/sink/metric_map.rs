@@ -1,6 +1,7 @@
 //! Maps of the orbit metrics over two axes (`crate::engine::metrics`): the contact share,
 //! the whirl ratio (diverging about 0), the rotating-frame bending reversal and the smallest
-//! coil-current factor (diverging about 0, with its 0 contour), each with a colour bar.
+//! coil-current factor (diverging about 0, with its 0 contour), and with `--floquet` the
+//! stability margin (0 at a bifurcation; grey where not periodic), each with a colour bar.
 //! Cells where the PD law asks for a negative coil current are hatched on every one of them
 //! (and on the period map), since there the force law the model uses no longer holds.
 
@@ -44,8 +45,9 @@ pub struct MetricMap {
     pub contour: bool,
 }
 
-/// The metric maps every 2-axis scan gets.
-pub const METRIC_MAPS: [MetricMap; 4] = [
+/// The metric maps every 2-axis scan gets (the stability margin's with `--floquet`, the
+/// scans whose summary has its column).
+pub const METRIC_MAPS: [MetricMap; 5] = [
     MetricMap {
         column: "contact_share",
         stem: METRIC_MAP_STEMS[0],
@@ -77,6 +79,14 @@ pub const METRIC_MAPS: [MetricMap; 4] = [
         label: "1 − |P x + D x′|",
         scale: Scale::Unit,
         contour: true,
+    },
+    MetricMap {
+        column: "stability_margin",
+        stem: METRIC_MAP_STEMS[4],
+        title: "Stability margin of the periodic orbits",
+        label: "1 − largest |Floquet multiplier|",
+        scale: Scale::Share,
+        contour: false,
     },
 ];
 
@@ -169,6 +179,7 @@ pub fn metric_map(
     let marks = Marks {
         hatched: cells.iter().map(|&k| reversed[k as usize]).collect(),
         contour: if m.contour { shown } else { Vec::new() },
+        ..Marks::default()
     };
     let paint = |k: u64| color(values[k as usize], lo, hi);
     marked_grid_figure(&grid, 220, paint, marks, side, look, path)

@@ -10,6 +10,7 @@ pub mod cdr;
 pub mod csv;
 pub mod figure;
 pub mod map;
+pub mod marks;
 pub mod mcap;
 pub mod metric_map;
 pub mod parquet;

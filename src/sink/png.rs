@@ -17,6 +17,8 @@ use plotters::prelude::*;
 use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px,
 };
+use super::marks::{draw_mark, label};
+use crate::bifurcation::Kind;
 use crate::model::{PARAM_NAMES, STATE_NAMES};
 use crate::plan::{Axis, Plan, StartMode};
 
@@ -63,6 +65,8 @@ pub struct Series<'a> {
     pub backward: &'a [(f64, f64)],
     pub band: &'a [(f64, i32)],
     pub panels: &'a [Panel],
+    /// The forward sweep's located bifurcations (`--floquet`): a line and a marker each.
+    pub marks: &'a [(f64, Kind)],
 }
 
 /// A curve under a bifurcation diagram, on its x scale: (swept value, value) of each point
@@ -237,6 +241,13 @@ impl Bifurcation<'_> {
                 )
                 .map_err(err)?;
         }
+        let marks = self.s.marks.iter().filter(|(x, _)| self.inside(*x));
+        let (y0, y1) = (self.y.start, self.y.end);
+        for &(x, kind) in marks {
+            let line = PathElement::new(vec![(x, y0), (x, y1)], BLACK.mix(0.35));
+            chart.plotting_area().draw(&line).map_err(err)?;
+            draw_mark(chart.plotting_area(), kind, (x, y1), px)?;
+        }
         Ok(())
     }
 
@@ -324,6 +335,18 @@ impl Bifurcation<'_> {
                 ))
                 .map_err(err)?;
             x += px.i(width);
+        }
+        for k in Kind::ALL {
+            if !self.s.marks.iter().any(|m| m.1 == k && self.inside(m.0)) {
+                continue;
+            }
+            x += px.i(12);
+            draw_mark(legend, k, (x + px.i(6), y + px.i(8)), px)?;
+            let text = label(k);
+            legend
+                .draw(&Text::new(text, (x + px.i(16), y + px.i(1)), px.font(13.0)))
+                .map_err(err)?;
+            x += px.i(text.chars().count() as i32 * 8 + 24);
         }
         if !self.s.backward.is_empty() {
             for (c, label) in [(BLACK, "forward sweep"), (BACKWARD, "backward sweep")] {

@@ -369,6 +369,47 @@ fn gpu_agrees_with_rk45_on_a_32x32_map() {
     );
 }
 
+/// Leading Floquet modulus from the GPU engine's f32 settled state against the CPU f64
+/// engine's, on the seed's K sweep short of the first doubling. Measured on lavapipe: at
+/// most 2.1e-6 (`-- --nocapture`); the bound leaves room for a driver that approximates
+/// division and square root.
+const FLOQUET_TOL: f64 = 1e-4;
+
+fn floquet_of_gpu_runs_is_close_to_cpu_f64() {
+    let Some(mut g) = common::gpu("floquet_of_gpu_runs_is_close_to_cpu_f64") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let mut plan = Plan::new(vec!["k=0.8:0.94:8".parse().unwrap()]);
+    plan.params.omega = 0.75;
+    plan.params.mu = 0.2;
+    plan.start = StartMode::Continuation;
+    plan.numerics.floquet = true;
+    plan.validate().unwrap();
+    let n = plan.n_points();
+    let a = gpu.run(&plan, 0..n).unwrap();
+    let b = CpuEngine::<f64>::new().run(&plan, 0..n).unwrap();
+    let mut worst: f64 = 0.0;
+    for i in 0..n as usize {
+        let params = plan.point_params(i as u64);
+        let of = |r: &PointRun| {
+            let c = run_class(r, &plan.numerics);
+            assert_eq!(c, Class::Periodic(1), "K {}", params.k);
+            rotorsweep::floquet::Floquet::of_run(&params, &plan.numerics, r, c).unwrap()
+        };
+        let (fa, fb) = (of(&a[i]), of(&b[i]));
+        worst = worst.max((fa.modulus() - fb.modulus()).abs());
+        assert!(
+            (fa.leading() - fb.leading()).norm() < FLOQUET_TOL,
+            "K {}: gpu {} cpu {}",
+            params.k,
+            fa.leading(),
+            fb.leading()
+        );
+    }
+    eprintln!("floquet: gpu against cpu f64, largest modulus difference {worst:.2e}");
+}
+
 fn continuation_on_gpu_matches_cpu() {
     // A coarse version of the seed's K sweep (Omega 0.75, mu 0.2) by continuation, and two
     // chains at once (mu = 0.1, 0.2) so lanes are chains.
@@ -682,6 +723,7 @@ fn main() -> std::process::ExitCode {
             lyapunov_runs_survive_a_wrapping_ring,
             gpu_agrees_with_rk45_on_a_32x32_map,
             continuation_on_gpu_matches_cpu,
+            floquet_of_gpu_runs_is_close_to_cpu_f64,
             chains_as_lanes_carry_their_state_as_the_host_would,
             overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches,
             both_loop_shapes_give_the_same_runs,
