@@ -133,7 +133,7 @@ pub struct Bifurcation {
 
 /// The multiplier a type is decided by, as a target on the circle.
 #[derive(Debug, Clone, Copy)]
-enum Target {
+pub enum Target {
     Minus,
     Plus,
     Pair,
@@ -159,7 +159,7 @@ fn critical(m: &[Complex<f64>; DIM], t: Target) -> Complex<f64> {
 }
 
 /// The type of the change from `a` to `b`, and per side (a, b) which multiplier locates it.
-fn type_of(a: &Cell, b: &Cell, clearance: f64) -> (Kind, [Option<Target>; 2]) {
+pub fn type_of(a: &Cell, b: &Cell, clearance: f64) -> (Kind, [Option<Target>; 2]) {
     let (pa, pb) = (a.code, b.code);
     if pa > 0 && pb > 0 && (pb == 2 * pa || pa == 2 * pb) {
         let (low, high) = if pa < pb { (a, b) } else { (b, a) };
@@ -234,6 +234,28 @@ fn changes(a: &Cell, b: &Cell) -> bool {
     }
 }
 
+/// The multiplier that locates a `kind` on a side of class `code` facing class `other`
+/// (none for a grazing or other change).
+pub fn side_target(kind: Kind, code: i32, other: i32) -> Option<Target> {
+    match kind {
+        Kind::PeriodDoubling if other > code => Some(Target::Minus),
+        Kind::PeriodDoubling | Kind::Fold => Some(Target::Plus),
+        Kind::NeimarkSacker => Some(Target::Pair),
+        Kind::Grazing | Kind::Other => None,
+    }
+}
+
+/// The modulus of `m`'s multiplier that `t` follows.
+pub fn critical_modulus(m: &[Complex<f64>; DIM], t: Target) -> f64 {
+    critical(m, t).norm()
+}
+
+/// Where the line through (x0, g0) and (x1, g1) reaches modulus 1.
+pub fn crossing((x0, g0): (f64, f64), (x1, g1): (f64, f64)) -> Option<f64> {
+    let slope = (g1 - g0) / (x1 - x0);
+    (slope.is_finite() && slope != 0.0).then(|| x1 + (1.0 - g1) / slope)
+}
+
 /// One side's estimate: its critical multiplier's modulus at `x` (the side's cell) and
 /// `x_out` (the next cell out, same class) extrapolated to 1.
 fn extrapolate(t: Target, (x, c): (f64, &Cell), (x_out, out): (f64, &Cell)) -> Option<f64> {
@@ -241,9 +263,10 @@ fn extrapolate(t: Target, (x, c): (f64, &Cell), (x_out, out): (f64, &Cell)) -> O
         return None;
     }
     let (m, m_out) = (c.multipliers?, out.multipliers?);
-    let (g, g_out) = (critical(&m, t).norm(), critical(&m_out, t).norm());
-    let slope = (g - g_out) / (x - x_out);
-    (slope.is_finite() && slope != 0.0).then(|| x + (1.0 - g) / slope)
+    crossing(
+        (x_out, critical(&m_out, t).norm()),
+        (x, critical(&m, t).norm()),
+    )
 }
 
 /// The neighbours of a grid's rows: `cells` holds every `summary.csv` row (point-major,

@@ -28,8 +28,8 @@
 //! 8. [`jobs::checkpoint`] (tiles, shards, manifest), [`jobs::progress`] and [`jobs::hits`]
 //!    (`hits.mcap` read back: every CRC checked, batches decoded, salvage);
 //! 9. [`jobs::scandir`] (the one owner of a scan directory: prepares it, and verifies a
-//!    finished one before anything reads it) and [`jobs::plot`] (every figure a directory's
-//!    files support);
+//!    finished one before anything reads it), [`jobs::plot`] (every figure a directory's
+//!    files support) and [`jobs::refine`] (`bifurcations.csv`, bisected by `--refine`);
 //! 10. [`jobs::scan`] (tiles through an engine into a directory, and `--resume`),
 //!     [`jobs::validate`] (an engine against the reference) and [`jobs::bench`] (every engine
 //!     timed);

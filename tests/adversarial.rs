@@ -243,6 +243,31 @@ fn cases() -> Vec<Case> {
             "--chaos-threshold = -1"
         ),
         scan!(
+            "--refine past 30",
+            ["--axis", "k=0:5:2", "--floquet", "--refine", "31"],
+            "--refine = 31"
+        ),
+        scan!(
+            "--refine without --floquet",
+            ["--axis", "k=0:5:2", "--refine", "4"],
+            "--refine = 4"
+        ),
+        scan!(
+            "--refine with --starts",
+            [
+                "--axis",
+                "k=0:5:2",
+                "--floquet",
+                "--refine",
+                "4",
+                "--starts",
+                "4",
+                "--start-range",
+                "xj=-0.4:0.4"
+            ],
+            "--refine = 4"
+        ),
+        scan!(
             "--tile 0",
             ["--axis", "k=0:5:2", "--tile", "0"],
             "--tile: allowed >= 1"

@@ -424,6 +424,42 @@ fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
         assert!((a - b).abs() < 0.01, "coarse {at:?} fine {fine:?}");
     }
     eprintln!("doublings at K {at:?} (coarse), {fine:?} (fine)");
+    // --refine bisects each with extra runs and extrapolates the nearest runs' critical
+    // multiplier: 8 bisections agree with 12 to 1e-4 (measured 3e-6), and each value
+    // stays in its pair's bracket.
+    let refined = |n: &str| {
+        let out = dir.path().join(format!("refine{n}"));
+        rotorsweep(&[
+            "scan",
+            "--axis",
+            "k=0.8:1.3:26",
+            "--set",
+            "omega=0.75",
+            "--set",
+            "mu=0.2",
+            "--continuation",
+            "forward",
+            "--floquet",
+            "--refine",
+            n,
+            "--engine",
+            "cpu",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let rows = rows(&out.join("bifurcations.csv"));
+        assert!(rows.iter().all(|r| r["located"] == "refined"), "{rows:?}");
+        rows.iter()
+            .map(|r| r["at"].parse::<f64>().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let (r8, r12) = (refined("8"), refined("12"));
+    for ((a, b), c) in r8.iter().zip(&r12).zip(&fine) {
+        assert!((a - b).abs() < 1e-4, "{r8:?} {r12:?}");
+        assert!((a - c).abs() < 0.01, "{r8:?} {fine:?}");
+    }
+    eprintln!("refined (8 bisections): {r8:?}");
     // The diagram draws them and the margin under it.
     assert!(coarse.join("bifurcation_xj.png").is_file());
     // The multipliers went to hits.mcap too: a reclassify from it gives the same table.

@@ -218,6 +218,7 @@ mod tests {
         ("lyapunov", &["--lyapunov"]),
         ("chaos_threshold", &["--chaos-threshold", "0.01"]),
         ("floquet", &["--floquet"]),
+        ("refine", &["--refine", "4"]),
         ("no_early_exit", &["--no-early-exit"]),
         ("early_exit", &["--early-exit"]),
         ("engine", &["--engine", "cpu-f32"]),

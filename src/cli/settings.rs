@@ -76,6 +76,10 @@ pub struct NumericsSettings {
     /// bifurcations.csv (all engines).
     #[arg(long)]
     pub floquet: bool,
+    /// With --floquet: bisect each located bifurcation N times with extra runs (CPU f64,
+    /// each from the state the sweep carried there), to 2^-N of a grid step.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub refine: u32,
 }
 
 impl Default for NumericsSettings {
@@ -96,6 +100,7 @@ impl NumericsSettings {
             lyapunov: self.lyapunov,
             chaos_threshold: self.chaos_threshold,
             floquet: self.floquet,
+            refine: self.refine,
             ..Numerics::default()
         }
     }
@@ -110,6 +115,7 @@ impl NumericsSettings {
             lyapunov: n.lyapunov,
             chaos_threshold: n.chaos_threshold,
             floquet: n.floquet,
+            refine: n.refine,
         }
     }
 }

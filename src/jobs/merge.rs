@@ -79,7 +79,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     merge_table(&by_index, out, SUMMARY)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     if first.plan.numerics.floquet {
-        crate::sink::bifurcations::write(&first.plan, out)?;
+        crate::jobs::refine::write_bifurcations(&first.plan, out)?;
     }
     if first.plan.multi_start() {
         merge_table(&by_index, out, ATTRACTORS)?;

@@ -14,6 +14,7 @@ pub mod plot;
 pub mod progress;
 pub mod reclassify;
 pub mod reduce;
+pub mod refine;
 pub mod scan;
 pub mod scandir;
 pub mod validate;

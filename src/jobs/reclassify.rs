@@ -300,7 +300,7 @@ impl BatchReader<'_> {
         if complete {
             crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
             if plan.numerics.floquet {
-                crate::sink::bifurcations::write(plan, out)?;
+                crate::jobs::refine::write_bifurcations(plan, out)?;
             }
         }
         Ok(counts)

@@ -335,7 +335,7 @@ pub fn run_scan(
     assemble_tables(out, &manifest)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     if plan.numerics.floquet {
-        crate::sink::bifurcations::write(plan, out)?;
+        crate::jobs::refine::write_bifurcations(plan, out)?;
     }
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();

@@ -160,6 +160,14 @@ impl Plan {
         }
         check_initial(&self.initial)?;
         self.numerics.validate()?;
+        if self.numerics.refine > 0 && (self.multi_start() || self.axes.is_empty()) {
+            return Err(PlanError::Numerics {
+                field: "--refine",
+                value: self.numerics.refine.to_string(),
+                range: "0 for multi-start plans and point lists (a bisection follows one run \
+                        between grid neighbours)",
+            });
+        }
         self.numerics.check_steps(self.omega_min())
     }
 

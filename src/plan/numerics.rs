@@ -45,6 +45,9 @@ pub struct Numerics {
     /// eigenvalues of its p-period map's monodromy, from its last section hit.
     #[serde(default)]
     pub floquet: bool,
+    /// With `floquet`: bisections of each located bifurcation by extra runs (0: none).
+    #[serde(default)]
+    pub refine: u32,
     /// End a point's transient early once its hits repeat (`crate::engine::settle`); off
     /// for plans written before it existed, so they resume as they began. Ignored with
     /// `lyapunov` ([`Numerics::settles`]).
@@ -56,6 +59,9 @@ pub struct Numerics {
 /// verified span (up to 3 x max-period, 15 bits) and a settled flag into one word
 /// (`crate::engine::settle`).
 pub const EARLY_EXIT_MAX_PERIOD: u32 = 8191;
+
+/// Most `--refine` bisections: 2^-30 of a grid step is below what a period class resolves.
+pub const MAX_REFINE: u32 = 30;
 
 /// Default `--chaos-threshold` (see `docs/lyapunov.md` for the measured distribution).
 pub fn default_chaos_threshold() -> f64 {
@@ -75,6 +81,7 @@ impl Default for Numerics {
             lyapunov: false,
             chaos_threshold: default_chaos_threshold(),
             floquet: false,
+            refine: 0,
             early_exit: true,
         }
     }
@@ -121,6 +128,18 @@ impl Numerics {
         if !(self.chaos_threshold.is_finite() && self.chaos_threshold >= 0.0) {
             let v = self.chaos_threshold.to_string();
             return bad("--chaos-threshold", v, "a finite number >= 0 (1/tau)");
+        }
+        if self.refine > MAX_REFINE {
+            let v = self.refine.to_string();
+            return bad("--refine", v, "0 ..= 30 bisections (2^-30 of a grid step)");
+        }
+        if self.refine > 0 && !self.floquet {
+            let v = self.refine.to_string();
+            return bad(
+                "--refine",
+                v,
+                "0 unless --floquet is given (it bisects what --floquet finds)",
+            );
         }
         if self.early_exit && self.max_period > EARLY_EXIT_MAX_PERIOD {
             return bad(

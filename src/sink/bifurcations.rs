@@ -96,26 +96,28 @@ fn row(plan: &Plan, b: &Bifurcation) -> Vec<String> {
     r
 }
 
-/// Find the bifurcations of the scan in `dir` (its finished `summary.csv`) and write
-/// `bifurcations.csv`; returns them.
-pub fn write(plan: &Plan, dir: &Path) -> anyhow::Result<Vec<Bifurcation>> {
+/// The bifurcations of the scan in `dir`, from its finished `summary.csv`.
+pub fn find(plan: &Plan, dir: &Path) -> anyhow::Result<Vec<Bifurcation>> {
     let t = Columns::read(&dir.join(SUMMARY))?;
     let cells = cells(&t)?;
     let clearance = |p: u64| plan.point_params(p).clearance;
-    let found = Grid {
+    Ok(Grid {
         plan,
         cells: &cells,
         clearance: &clearance,
     }
-    .find();
+    .find())
+}
+
+/// Write `found` as `dir`'s `bifurcations.csv`.
+pub fn write(plan: &Plan, dir: &Path, found: &[Bifurcation]) -> anyhow::Result<()> {
     let mut w = ::csv::Writer::from_writer(Vec::new());
     w.write_record(header(plan))?;
-    for b in &found {
+    for b in found {
         w.write_record(row(plan, b))?;
     }
     let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-    write_durable(&dir.join(BIFURCATIONS), &bytes)?;
-    Ok(found)
+    write_durable(&dir.join(BIFURCATIONS), &bytes)
 }
 
 /// A row of `bifurcations.csv` as the figures draw it: the axis, the located value, the

@@ -1,0 +1,153 @@
+//! `bifurcations.csv` of a finished `--floquet` scan ([`crate::sink::bifurcations`]), each
+//! located bifurcation bisected `--refine N` times first.
+//!
+//! A bisection runs the point halfway between the bracket's ends (the other parameters the
+//! pair's) on the CPU in f64 ([`crate::engine::cpu::run_point`], the scan's numerics), and
+//! keeps the half whose ends differ in class. Each run starts where the sweep would have
+//! started it: from the plan's initial state for fresh starts, and under continuation from
+//! the final state of the bracket's end on the sweep's side (read from `hits.mcap`'s
+//! `/points`, then carried along as the bracket moves), so it follows the sweep's branch.
+//! A class is a poor witness right at a bifurcation: the critical multiplier is near the
+//! circle, so a run that jumps half a bracket converges too slowly to be classified (K 1.11
+//! of the seed's sweep, started from K 1.10's state: not yet P2 after 1000 periods, while the
+//! P2 orbit is stable to K 1.1137). So the value written is where the critical multiplier of
+//! the two bisection runs nearest the change, on the sweep's side, extrapolates to the unit
+//! circle, when that lies between the pair; else the last bracket's midpoint.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::bifurcation::{critical_modulus, crossing, side_target, Bifurcation, Located};
+use crate::classify::run_class;
+use crate::engine::cpu::run_point;
+use crate::engine::run::Stop;
+use crate::floquet::Floquet;
+use crate::jobs::hits::{decode_point_states, scan_file};
+use crate::model::{Params, State, PARAM_NAMES};
+use crate::outputs::HITS;
+use crate::plan::{Plan, StartMode};
+use crate::sink::mcap::POINTS_TOPIC;
+
+/// Find, refine (with `--refine`) and write the bifurcations of the scan in `dir`; returns
+/// how many there are.
+pub fn write_bifurcations(plan: &Plan, dir: &Path) -> anyhow::Result<usize> {
+    let mut found = crate::sink::bifurcations::find(plan, dir)?;
+    if plan.numerics.refine > 0 && !found.is_empty() {
+        let finals = final_states(plan, dir)?;
+        if finals.is_none() && plan.start != StartMode::Fresh {
+            crate::notice(
+                "--refine: no hits.mcap (--no-hits), so each bisection starts from the plan's \
+                 initial state rather than the state the sweep carried",
+            );
+        }
+        found = found
+            .into_par_iter()
+            .map(|b| refine(plan, b, finals.as_deref()))
+            .collect();
+    }
+    crate::sink::bifurcations::write(plan, dir, &found)?;
+    Ok(found.len())
+}
+
+/// Every run's final state, by run index, from `dir`'s `hits.mcap` (none without one).
+fn final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>>>> {
+    let path = dir.join(HITS);
+    let Ok(bytes) = std::fs::read(&path) else {
+        return Ok(None);
+    };
+    let mut finals = vec![plan.initial; plan.n_runs() as usize];
+    let scan = scan_file(&bytes, |topic, _, data| {
+        if topic != POINTS_TOPIC {
+            return Ok(());
+        }
+        if let Some(s) = decode_point_states(data)? {
+            for (k, last) in s.last.into_iter().enumerate() {
+                let r = s.first as usize + k;
+                anyhow::ensure!(r < finals.len(), "/points: run {r} past the plan's runs");
+                finals[r] = last;
+            }
+        }
+        Ok(())
+    });
+    if let Some(e) = scan.error {
+        anyhow::bail!("{}: {e}", path.display());
+    }
+    Ok(Some(finals))
+}
+
+/// The run index of `point`'s run in direction `backward` (single-start plans).
+fn run_of(plan: &Plan, point: u64, backward: bool) -> u64 {
+    (0..plan.n_runs())
+        .find(|&r| {
+            let rp = plan.run_point(r);
+            rp.point == point && rp.backward == backward
+        })
+        .expect("every point has a run")
+}
+
+/// `b` bisected `plan.numerics.refine` times.
+fn refine(plan: &Plan, b: Bifurcation, finals: Option<&[State<f64>]>) -> Bifurcation {
+    let ax = &plan.axes[b.axis];
+    let idx = PARAM_NAMES
+        .iter()
+        .position(|n| *n == ax.name)
+        .expect("an axis");
+    let base = plan.point_params(b.from);
+    let at = |x: f64| -> Params {
+        let mut p = base;
+        p.set(idx, x);
+        p
+    };
+    let i = plan.coords(b.from)[b.axis];
+    // The sweep's side: where it came from (the higher end for a backward sweep).
+    let forward = !b.backward;
+    let (mut near, mut far) = match forward {
+        true => (ax.value(i), ax.value(i + 1)),
+        false => (ax.value(i + 1), ax.value(i)),
+    };
+    let (near_code, far_code) = match forward {
+        true => (b.from_period, b.to_period),
+        false => (b.to_period, b.from_period),
+    };
+    let near_point = if forward { b.from } else { b.to };
+    let mut start = match (plan.start, finals) {
+        (StartMode::Fresh, _) | (_, None) => plan.initial,
+        (_, Some(f)) => f[run_of(plan, near_point, b.backward) as usize],
+    };
+    let stop = Stop::default();
+    let target = side_target(b.kind, near_code, far_code);
+    // (value, critical modulus) of the runs on the sweep's side, nearest the change last.
+    let mut seen: Vec<(f64, f64)> = Vec::new();
+    for _ in 0..plan.numerics.refine {
+        let mid = 0.5 * (near + far);
+        let params = at(mid);
+        let run = run_point::<f64>(plan, &params, start, &stop);
+        let class = run_class(&run, &plan.numerics);
+        if class.code() != near_code {
+            far = mid;
+            continue;
+        }
+        near = mid;
+        if plan.start != StartMode::Fresh && run.diverged_at.is_none() {
+            start = run.final_state;
+        }
+        let floquet = Floquet::of_run(&params, &plan.numerics, &run, class);
+        if let (Some(t), Some(f)) = (target, floquet) {
+            seen.push((mid, critical_modulus(&f.multipliers, t)));
+        }
+    }
+    let (lo, hi) = (
+        ax.value(i).min(ax.value(i + 1)),
+        ax.value(i).max(ax.value(i + 1)),
+    );
+    let extrapolated = match seen.as_slice() {
+        [.., a, b] => crossing(*a, *b).filter(|x| (lo..=hi).contains(x)),
+        _ => None,
+    };
+    Bifurcation {
+        at: extrapolated.unwrap_or(0.5 * (near + far)),
+        located: Located::Refined,
+        ..b
+    }
+}
