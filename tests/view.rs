@@ -242,6 +242,7 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     Scan::over(&["k=0:5:30"])
         .set(&["omega=0.75"])
         .switch("--continuation")
+        .switch("--floquet")
         .periods(150, 20)
         .with("--max-period", "8")
         .run(&dir);
@@ -249,6 +250,15 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     let rows = summary(&dir);
     let plan = serde_json::json!({ "hover": [[3, 0], [17, 0]], "click": [17, 0], "zoom": [10, 0] });
     let out = drive(&driver, &dir.join("view.html"), &screens("sweep"), plan);
+    // Every located bifurcation is marked, and the toggle hides them.
+    let found = std::fs::read_to_string(dir.join("bifurcations.csv")).unwrap();
+    let n = found.lines().count() - 1;
+    assert!(n > 0, "{found}");
+    assert_eq!(
+        out["marks"],
+        serde_json::json!({ "on": n, "off": 0 }),
+        "{found}"
+    );
     for (h, p) in out["hover"].as_array().unwrap().iter().zip([3usize, 17]) {
         assert_eq!(h["point"], p);
         assert_eq!(h["period"].to_string(), rows[p]["period"]);

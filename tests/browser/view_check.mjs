@@ -81,6 +81,14 @@ try {
     });
     await page.screenshot({ path: join(shots, "view-zoom.png") });
   }
+  // The bifurcation markers (--floquet): how many are drawn, then with the toggle off.
+  if (await page.$("#bifurcations")) {
+    const on = await page.evaluate(() => window.rsView.marks);
+    await page.screenshot({ path: join(shots, "view-bifurcations.png") });
+    await page.click("#bifurcations");
+    out.marks = { on, off: await page.evaluate(() => window.rsView.marks) };
+    await page.click("#bifurcations");
+  }
   const layers = await page.$$("input[name=layer]");
   for (const l of layers.slice(1)) {
     await l.click();

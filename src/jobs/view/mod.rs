@@ -1,7 +1,8 @@
 //! `rotorsweep view DIR`: one self-contained `DIR/view.html` to explore a finished scan in a
 //! browser, with no server and no network: the period map (or, for a 1-axis scan, the
 //! bifurcation diagram) on a canvas, the Lyapunov and attractor maps when the scan has
-//! them, a hover readout of each cell, a click panel with the cell's section hits, zoom and
+//! them, with `--floquet` the stability margin and the located bifurcations' markers (a
+//! toggle), a hover readout of each cell, a click panel with the cell's section hits, zoom and
 //! pan, and a "rescan this region" box that prints the exact `rotorsweep scan` command for
 //! the visible region at a chosen resolution.
 //!
@@ -83,6 +84,20 @@ pub fn script_json(data: &Value) -> anyhow::Result<String> {
         .replace('&', "\\u0026"))
 }
 
+/// The forward sweep's rows of `bifurcations.csv` (`--floquet`), for the page's markers:
+/// axis index, located value, type and the pair's lower point.
+fn bifurcations_json(dir: &Path, plan: &Plan) -> anyhow::Result<Vec<Value>> {
+    let found = crate::sink::bifurcations::read(dir)?.unwrap_or_default();
+    Ok(found
+        .iter()
+        .filter(|b| !b.backward)
+        .filter_map(|b| {
+            let axis = plan.axes.iter().position(|a| a.name == b.axis)?;
+            Some(json!({"axis": axis, "at": b.at, "type": b.kind.name(), "from": b.from}))
+        })
+        .collect())
+}
+
 fn b64(bytes: &[u8]) -> String {
     base64::engine::general_purpose::STANDARD.encode(bytes)
 }
@@ -122,7 +137,9 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
              beside the scan)"
         )
     });
-    for name in METRIC_NAMES.iter().filter(|_| embed) {
+    // With --floquet, the stability margin is a layer too.
+    let names = METRIC_NAMES.iter().chain(&["stability_margin"]);
+    for name in names.filter(|_| embed) {
         if let Some(v) = column(name)? {
             let f: Vec<f32> = v.iter().map(|x| x.map_or(f32::NAN, |x| x as f32)).collect();
             let scale = match scale_of(name) {
@@ -155,6 +172,7 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         "attractors": attractors,
         "metrics": metrics,
         "metrics_note": note,
+        "bifurcations": bifurcations_json(dir, plan)?,
         "viridis": VIRIDIS,
         "hits": hits_json(dir, plan)?,
         "rescan": rescan_flags(plan, &engine),
