@@ -67,8 +67,11 @@ want inspect-k1.75 && run inspect-k1.75 \
   "inspect --set omega=0.75 --set mu=0.2 --set k=1.75 --lyapunov --out $O/inspect-k1.75 --force"
 want inspect-k2.75 && run inspect-k2.75 \
   "inspect --set omega=0.75 --set mu=0.2 --set k=2.75 --lyapunov --out $O/inspect-k2.75 --force"
+want floquet-k && run floquet-k \
+  "scan --axis k=0.8:1.3:51 --set omega=0.75 --set mu=0.2 --continuation --floquet --refine 8 --engine cpu --out $O/floquet-k --force --quiet" \
+  "plot $O/floquet-k"
 want map-omega-k && run map-omega-k \
-  "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --engine gpu --no-hits --out $O/map-omega-k --force --quiet" \
+  "scan --axis omega=0.1:5:256 --axis k=0:5:256 --set mu=0.2 --floquet --engine gpu --no-hits --out $O/map-omega-k --force --quiet" \
   "plot $O/map-omega-k" \
   "view $O/map-omega-k"
 want map-omega-mu && run map-omega-mu \

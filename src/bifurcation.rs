@@ -251,9 +251,22 @@ pub fn critical_modulus(m: &[Complex<f64>; DIM], t: Target) -> f64 {
 }
 
 /// Where the line through (x0, g0) and (x1, g1) reaches modulus 1.
-pub fn crossing((x0, g0): (f64, f64), (x1, g1): (f64, f64)) -> Option<f64> {
+fn crossing((x0, g0): (f64, f64), (x1, g1): (f64, f64)) -> Option<f64> {
     let slope = (g1 - g0) / (x1 - x0);
     (slope.is_finite() && slope != 0.0).then(|| x1 + (1.0 - g1) / slope)
+}
+
+/// Where the least-squares line through `pts` (value, modulus) reaches modulus 1; none for
+/// fewer than 2 distinct values or a flat line.
+pub fn fitted_crossing(pts: &[(f64, f64)]) -> Option<f64> {
+    let n = pts.len() as f64;
+    let (mx, mg) = pts
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (x, g)| (a + x / n, b + g / n));
+    let sxx: f64 = pts.iter().map(|(x, _)| (x - mx) * (x - mx)).sum();
+    let sxg: f64 = pts.iter().map(|(x, g)| (x - mx) * (g - mg)).sum();
+    let slope = sxg / sxx;
+    (pts.len() >= 2 && slope.is_finite() && slope != 0.0).then(|| mx + (1.0 - mg) / slope)
 }
 
 /// One side's estimate: its critical multiplier's modulus at `x` (the side's cell) and

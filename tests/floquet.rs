@@ -425,8 +425,8 @@ fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
     }
     eprintln!("doublings at K {at:?} (coarse), {fine:?} (fine)");
     // --refine bisects each with extra runs and extrapolates the nearest runs' critical
-    // multiplier: 8 bisections agree with 12 to 1e-4 (measured 3e-6), and each value
-    // stays in its pair's bracket.
+    // multiplier: 8 bisections agree with 12 to 1e-4, and each value stays in its pair's
+    // bracket.
     let refined = |n: &str| {
         let out = dir.path().join(format!("refine{n}"));
         rotorsweep(&[
@@ -457,9 +457,10 @@ fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
     let (r8, r12) = (refined("8"), refined("12"));
     for ((a, b), c) in r8.iter().zip(&r12).zip(&fine) {
         assert!((a - b).abs() < 1e-4, "{r8:?} {r12:?}");
-        assert!((a - c).abs() < 0.01, "{r8:?} {fine:?}");
+        // The fine grid's extrapolation from cells 0.01 apart: measured within 0.0016.
+        assert!((a - c).abs() < 0.002, "{r8:?} {fine:?}");
     }
-    eprintln!("refined (8 bisections): {r8:?}");
+    eprintln!("refined (8 bisections): {r8:?}, (12): {r12:?}");
     // The diagram draws them and the margin under it.
     assert!(coarse.join("bifurcation_xj.png").is_file());
     // The multipliers went to hits.mcap too: a reclassify from it gives the same table.

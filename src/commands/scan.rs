@@ -18,7 +18,7 @@ use rotorsweep::jobs::plot;
 use rotorsweep::jobs::progress::ProgressMode;
 use rotorsweep::jobs::scan::{self as scanning, ScanOptions, ScanOutcome, ScanReport};
 use rotorsweep::lock::{DirLock, LOCK};
-use rotorsweep::outputs::{HITS, MANIFEST, SCAN_JSON, SUMMARY};
+use rotorsweep::outputs::{BIFURCATIONS, HITS, MANIFEST, SCAN_JSON, SUMMARY};
 use rotorsweep::plan::Plan;
 use rotorsweep::InputError;
 
@@ -443,5 +443,29 @@ fn write_report(
             report.sink_s
         )?;
     }
+    write_bifurcations(text, dir)?;
     writeln!(text, "plan:     {}", dir.join(SCAN_JSON).display())
+}
+
+/// With `--floquet`: where `bifurcations.csv` is, with how many of each type (forward and
+/// backward sweeps together).
+fn write_bifurcations(text: &mut String, dir: &Path) -> std::fmt::Result {
+    let path = dir.join(BIFURCATIONS);
+    let found = match rotorsweep::sink::bifurcations::read(dir) {
+        Ok(None) => return Ok(()),
+        Ok(Some(f)) => f,
+        Err(e) => return writeln!(text, "bifurcations: {} (unreadable: {e:#})", path.display()),
+    };
+    let counts: Vec<String> = rotorsweep::bifurcation::Kind::ALL
+        .iter()
+        .filter_map(|k| {
+            let n = found.iter().filter(|b| b.kind == *k).count();
+            (n > 0).then(|| format!("{} {n}", k.name()))
+        })
+        .collect();
+    let what = match counts.is_empty() {
+        true => "none".to_string(),
+        false => counts.join(", "),
+    };
+    writeln!(text, "bifurcations: {} ({what})", path.display())
 }

@@ -10,15 +10,17 @@
 //! A class is a poor witness right at a bifurcation: the critical multiplier is near the
 //! circle, so a run that jumps half a bracket converges too slowly to be classified (K 1.11
 //! of the seed's sweep, started from K 1.10's state: not yet P2 after 1000 periods, while the
-//! P2 orbit is stable to K 1.1137). So the value written is where the critical multiplier of
-//! the two bisection runs nearest the change, on the sweep's side, extrapolates to the unit
-//! circle, when that lies between the pair; else the last bracket's midpoint.
+//! P2 orbit is stable to K 1.1137), and one that does not jump stays in its class a little
+//! past the change (K 1.115: still P2, modulus 1.0008). So the value written is where a
+//! least-squares line through the critical multiplier's modulus at every bisection run on the
+//! sweep's side reaches 1 (two close runs alone are too noisy a slope), when that lies
+//! between the pair; else the last bracket's midpoint.
 
 use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::bifurcation::{critical_modulus, crossing, side_target, Bifurcation, Located};
+use crate::bifurcation::{critical_modulus, fitted_crossing, side_target, Bifurcation, Located};
 use crate::classify::run_class;
 use crate::engine::cpu::run_point;
 use crate::engine::run::Stop;
@@ -119,13 +121,18 @@ fn refine(plan: &Plan, b: Bifurcation, finals: Option<&[State<f64>]>) -> Bifurca
     let target = side_target(b.kind, near_code, far_code);
     // (value, critical modulus) of the runs on the sweep's side, nearest the change last.
     let mut seen: Vec<(f64, f64)> = Vec::new();
-    for _ in 0..plan.numerics.refine {
-        let mid = 0.5 * (near + far);
+    // The near end itself first (rerun from its own final state), so that a bracket whose
+    // every bisection fell on the far side still has two points to fit.
+    for k in 0..=plan.numerics.refine {
+        let mid = if k == 0 { near } else { 0.5 * (near + far) };
         let params = at(mid);
         let run = run_point::<f64>(plan, &params, start, &stop);
         let class = run_class(&run, &plan.numerics);
         if class.code() != near_code {
-            far = mid;
+            // (The near end rerun in another class moves nothing.)
+            if k > 0 {
+                far = mid;
+            }
             continue;
         }
         near = mid;
@@ -141,10 +148,7 @@ fn refine(plan: &Plan, b: Bifurcation, finals: Option<&[State<f64>]>) -> Bifurca
         ax.value(i).min(ax.value(i + 1)),
         ax.value(i).max(ax.value(i + 1)),
     );
-    let extrapolated = match seen.as_slice() {
-        [.., a, b] => crossing(*a, *b).filter(|x| (lo..=hi).contains(x)),
-        _ => None,
-    };
+    let extrapolated = fitted_crossing(&seen).filter(|x| (lo..=hi).contains(x));
     Bifurcation {
         at: extrapolated.unwrap_or(0.5 * (near + far)),
         located: Located::Refined,

@@ -334,10 +334,11 @@ pub fn run_scan(
     let ts = Instant::now();
     assemble_tables(out, &manifest)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
+    let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
+    // After hits.mcap is complete: `--refine` starts from the states it records.
     if plan.numerics.floquet {
         crate::jobs::refine::write_bifurcations(plan, out)?;
     }
-    let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     let sink_s = run.sink_s + ts.elapsed().as_secs_f64();
     // A resumed scan's figures count the earlier runs' tiles too.
     let (prior_steps, prior_s) = manifest.work_before(first_tile);

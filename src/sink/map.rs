@@ -14,7 +14,7 @@ use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, Figure, Look, Px, Swatch,
     NOT_IN_VIEW,
 };
-use super::marks::{draw_legend, draw_mark};
+use super::marks::{draw_legend, draw_mark, radius};
 use super::png::fixed_params_caption;
 use crate::bifurcation::Kind;
 use crate::plan::{Axis, Plan};
@@ -298,8 +298,9 @@ impl Figure for MapFigure<'_> {
                     }),
             )
             .map_err(err)?;
+        let r = radius(nx.max(g.ys.len()) as u32);
         for &(at, kind) in &self.marks.bifurcations {
-            draw_mark(chart.plotting_area(), kind, at, px)?;
+            draw_mark(chart.plotting_area(), kind, (at, r), px)?;
         }
         let kinds: Vec<Kind> = self.marks.bifurcations.iter().map(|b| b.1).collect();
         draw_side(&panel, px, &self.side, &kinds)

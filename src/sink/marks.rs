@@ -20,11 +20,17 @@ pub fn label(kind: Kind) -> &'static str {
     }
 }
 
-/// Draw `kind`'s marker centred at `at` (in `area`'s coordinates).
+/// A marker's radius in pixels at 1x: 5, or half a map cell on dense maps (a row of them then
+/// reads as a curve, not a band).
+pub fn radius(cells: u32) -> i32 {
+    (450 / cells.max(1) as i32).clamp(2, 5)
+}
+
+/// Draw `kind`'s marker of radius `r` (at 1x) centred at `at` (in `area`'s coordinates).
 pub fn draw_mark<DB, CT>(
     area: &DrawingArea<DB, CT>,
     kind: Kind,
-    at: CT::From,
+    (at, r): (CT::From, i32),
     px: Px,
 ) -> anyhow::Result<()>
 where
@@ -33,7 +39,7 @@ where
     CT: CoordTranslate,
     CT::From: Clone,
 {
-    let r = px.i(5);
+    let r = px.i(r);
     let ink = BLACK.stroke_width(px.n(1));
     let o = || EmptyElement::at(at.clone());
     match kind {
@@ -52,12 +58,14 @@ where
             )
         }
         Kind::Grazing => {
-            let sq = [(-r + 1, -r + 1), (r - 1, r - 1)];
+            let q = (r - 1).max(1);
+            let sq = [(-q, -q), (q, q)];
             area.draw(&(o() + Rectangle::new(sq, WHITE.filled()) + Rectangle::new(sq, ink)))
         }
-        Kind::Other => area.draw(
-            &(o() + Circle::new((0, 0), r - 1, WHITE.filled()) + Circle::new((0, 0), r - 1, ink)),
-        ),
+        Kind::Other => {
+            let q = (r - 1).max(1);
+            area.draw(&(o() + Circle::new((0, 0), q, WHITE.filled()) + Circle::new((0, 0), q, ink)))
+        }
     }
     .map_err(err)
 }
@@ -79,7 +87,7 @@ where
         if n == 0 {
             continue;
         }
-        draw_mark(area, k, (px.i(20), px.i(y + 9)), px)?;
+        draw_mark(area, k, ((px.i(20), px.i(y + 9)), 5), px)?;
         let text = format!("{} ({n})", label(k));
         area.draw(&Text::new(text, (px.i(38), px.i(y + 2)), px.font(15.0)))
             .map_err(err)?;

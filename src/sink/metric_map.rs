@@ -1,7 +1,8 @@
 //! Maps of the orbit metrics over two axes (`crate::engine::metrics`): the contact share,
 //! the whirl ratio (diverging about 0), the rotating-frame bending reversal and the smallest
 //! coil-current factor (diverging about 0, with its 0 contour), and with `--floquet` the
-//! stability margin (0 at a bifurcation; grey where not periodic), each with a colour bar.
+//! stability margin (0 at a bifurcation, up to its 98th percentile; grey where not
+//! periodic), each with a colour bar.
 //! Cells where the PD law asks for a negative coil current are hatched on every one of them
 //! (and on the period map), since there the force law the model uses no longer holds.
 
@@ -85,7 +86,8 @@ pub const METRIC_MAPS: [MetricMap; 5] = [
         stem: METRIC_MAP_STEMS[4],
         title: "Stability margin of the periodic orbits",
         label: "1 − largest |Floquet multiplier|",
-        scale: Scale::Share,
+        // Lightly damped orbits crowd near 0: the 98th percentile, not 1, is the top.
+        scale: Scale::Magnitude,
         contour: false,
     },
 ];
@@ -155,7 +157,11 @@ pub fn metric_map(
         }
         Scale::Unit => (-1.0, 1.0, |v, _, hi| lyapunov_color(v, hi)),
     };
-    let mut notes = vec!["grey: diverged".to_string()];
+    let grey = match m.column {
+        "stability_margin" => "grey: not periodic (no multipliers)",
+        _ => "grey: diverged",
+    };
+    let mut notes = vec![grey.to_string()];
     if matches!(m.scale, Scale::Magnitude | Scale::Diverging) {
         notes.push("colour limit: 98th percentile of |value|".into());
     }

@@ -246,7 +246,7 @@ impl Bifurcation<'_> {
         for &(x, kind) in marks {
             let line = PathElement::new(vec![(x, y0), (x, y1)], BLACK.mix(0.35));
             chart.plotting_area().draw(&line).map_err(err)?;
-            draw_mark(chart.plotting_area(), kind, (x, y1), px)?;
+            draw_mark(chart.plotting_area(), kind, ((x, y1), 5), px)?;
         }
         Ok(())
     }
@@ -341,7 +341,7 @@ impl Bifurcation<'_> {
                 continue;
             }
             x += px.i(12);
-            draw_mark(legend, k, (x + px.i(6), y + px.i(8)), px)?;
+            draw_mark(legend, k, ((x + px.i(6), y + px.i(8)), 5), px)?;
             let text = label(k);
             legend
                 .draw(&Text::new(text, (x + px.i(16), y + px.i(1)), px.font(13.0)))
