@@ -14,7 +14,7 @@ use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, Figure, Look, Px, Swatch,
     NOT_IN_VIEW,
 };
-use super::marks::{draw_legend, draw_mark, radius};
+use super::marks::{draw_legend, draw_segment, Segment};
 use super::png::fixed_params_caption;
 use crate::bifurcation::Kind;
 use crate::plan::{Axis, Plan};
@@ -158,8 +158,9 @@ pub struct ColorBar {
 pub struct Marks {
     pub hatched: Vec<bool>,
     pub contour: Vec<Option<f64>>,
-    /// Located bifurcations, at their (x, y) values, with a legend of their types.
-    pub bifurcations: Vec<((f64, f64), Kind)>,
+    /// Located bifurcations, as segments through their located values, with a legend of
+    /// their types.
+    pub bifurcations: Vec<(Segment, Kind)>,
 }
 
 /// What a map's side panel shows, top to bottom: swatches or a colour bar, notes, then the
@@ -298,9 +299,11 @@ impl Figure for MapFigure<'_> {
                     }),
             )
             .map_err(err)?;
-        let r = radius(nx.max(g.ys.len()) as u32);
-        for &(at, kind) in &self.marks.bifurcations {
-            draw_mark(chart.plotting_area(), kind, (at, r), px)?;
+        // Casings first, so that where segments meet no casing covers a line.
+        for casing in [true, false] {
+            for (seg, kind) in &self.marks.bifurcations {
+                draw_segment(chart.plotting_area(), *kind, seg, casing, px)?;
+            }
         }
         let kinds: Vec<Kind> = self.marks.bifurcations.iter().map(|b| b.1).collect();
         draw_side(&panel, px, &self.side, &kinds)
@@ -433,26 +436,30 @@ pub fn period_map(
     }
     marked_grid_figure(&grid, 240, color, marks, side, look, path)
 }
-/// The forward sweep's bifurcations between cells of `g` shown: along the first axis at
-/// (`at`, the row's value), along the second at (the column's value, `at`).
-fn bifurcation_marks(g: &Grid, found: &[Drawn]) -> Vec<((f64, f64), Kind)> {
+/// The forward sweep's bifurcations between cells of `g` shown, as segments in map
+/// coordinates through the located value: along the first axis across the row's cell at
+/// x = `at`, along the second across the column's cell at y = `at`. Neighbours' segments
+/// join into the boundary curve.
+fn bifurcation_marks(g: &Grid, found: &[Drawn]) -> Vec<(Segment, Kind)> {
     let (nx, ny) = (g.ax.count as u64, g.ay.count as u64);
+    let (ex, ey) = (cell_edges(g.ax), cell_edges(g.ay));
     let mut out = Vec::new();
     for b in found.iter().filter(|b| !b.backward) {
         let Some(k) = b.from.checked_sub(g.base).filter(|&k| k < nx * ny) else {
             continue;
         };
-        let (i, j) = ((k % nx) as u32, (k / nx) as u32);
-        let (x, y) = (g.ax.value(i), g.ay.value(j));
-        let at = if b.axis == g.ax.name && g.xs.contains(&(i + 1)) {
-            (b.at, y)
-        } else if b.axis == g.ay.name && g.ys.contains(&(j + 1)) {
-            (x, b.at)
+        let (i, j) = ((k % nx) as usize, (k / nx) as usize);
+        let seg = if b.axis == g.ax.name && g.xs.contains(&(i as u32 + 1)) {
+            let x = map_coord(g.ax, b.at);
+            [(x, ey[j]), (x, ey[j + 1])]
+        } else if b.axis == g.ay.name && g.ys.contains(&(j as u32 + 1)) {
+            let y = map_coord(g.ay, b.at);
+            [(ex[i], y), (ex[i + 1], y)]
         } else {
             continue;
         };
-        if g.xs.contains(&i) && g.ys.contains(&j) {
-            out.push((at, b.kind));
+        if g.xs.contains(&(i as u32)) && g.ys.contains(&(j as u32)) {
+            out.push((seg, b.kind));
         }
     }
     out

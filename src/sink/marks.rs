@@ -1,7 +1,10 @@
-//! The markers of located bifurcations (`bifurcations.csv`, [`crate::bifurcation`]) on
-//! period maps and bifurcation diagrams, one shape per type so that they read over any
-//! class colour and in grey: period doubling a black dot, fold a white triangle,
-//! Neimark–Sacker a black cross, grazing a white square, other a white ring.
+//! The marks of located bifurcations (`bifurcations.csv`, [`crate::bifurcation`]): on
+//! bifurcation diagrams a marker, one shape per type (period doubling a black dot, fold a
+//! white triangle, Neimark–Sacker a black cross, grazing a white square, other a white
+//! ring); on period maps a segment through the located value, one colour per type, cased in
+//! black like a road on a map so that it reads over any class colour (period doubling white,
+//! fold magenta, Neimark–Sacker gold, grazing cyan: light against dark, and apart in hue
+//! for the common colour-vision deficiencies), other a thin grey line.
 
 use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
@@ -20,10 +23,42 @@ pub fn label(kind: Kind) -> &'static str {
     }
 }
 
-/// A marker's radius in pixels at 1x: 5, or half a map cell on dense maps (a row of them then
-/// reads as a curve, not a band).
-pub fn radius(cells: u32) -> i32 {
-    (450 / cells.max(1) as i32).clamp(2, 5)
+/// A segment in a chart's coordinates.
+pub type Segment = [(f64, f64); 2];
+
+/// A type's line colour on a map; `None` for an uncased thin line (other).
+fn line_color(kind: Kind) -> Option<RGBColor> {
+    match kind {
+        Kind::PeriodDoubling => Some(WHITE),
+        Kind::Fold => Some(RGBColor(0xFF, 0x00, 0xFF)),
+        Kind::NeimarkSacker => Some(RGBColor(0xFF, 0xC8, 0x00)),
+        Kind::Grazing => Some(RGBColor(0x00, 0xE5, 0xFF)),
+        Kind::Other => None,
+    }
+}
+
+/// Draw `kind`'s segment `seg`: its black casing (`casing`), or its line.
+pub fn draw_segment<DB, CT>(
+    area: &DrawingArea<DB, CT>,
+    kind: Kind,
+    seg: &[CT::From; 2],
+    casing: bool,
+    px: Px,
+) -> anyhow::Result<()>
+where
+    DB: DrawingBackend,
+    DB::ErrorType: 'static,
+    CT: CoordTranslate,
+    CT::From: Clone,
+{
+    let style = match (line_color(kind), casing) {
+        (Some(_), true) => BLACK.stroke_width(px.n(4)),
+        (Some(c), false) => c.stroke_width(px.n(2)),
+        (None, true) => return Ok(()),
+        (None, false) => RGBColor(0x80, 0x80, 0x80).stroke_width(px.n(1)),
+    };
+    area.draw(&PathElement::new(seg.to_vec(), style))
+        .map_err(err)
 }
 
 /// Draw `kind`'s marker of radius `r` (at 1x) centred at `at` (in `area`'s coordinates).
@@ -70,8 +105,8 @@ where
     .map_err(err)
 }
 
-/// The legend of the types among `kinds` (with their counts), from height `y` of a side
-/// panel; returns the height below it.
+/// The legend of the map segments of the types among `kinds` (with their counts), from
+/// height `y` of a side panel; returns the height below it.
 pub fn draw_legend<DB>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     px: Px,
@@ -87,7 +122,10 @@ where
         if n == 0 {
             continue;
         }
-        draw_mark(area, k, ((px.i(20), px.i(y + 9)), 5), px)?;
+        let seg = [(px.i(10), px.i(y + 9)), (px.i(30), px.i(y + 9))];
+        for casing in [true, false] {
+            draw_segment(area, k, &seg, casing, px)?;
+        }
         let text = format!("{} ({n})", label(k));
         area.draw(&Text::new(text, (px.i(38), px.i(y + 2)), px.font(15.0)))
             .map_err(err)?;
