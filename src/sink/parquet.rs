@@ -3,10 +3,12 @@
 //!
 //! Written from the finished `summary.csv` (the one source of the rows), through
 //! `.partial`, fsync'd and renamed. Types by column: `point` INT64; `period`, `attractors`
-//! INT32; `status`, `class`, `direction` UTF8 strings; every other column DOUBLE. Every
+//! INT32; `status`, `class`, `direction` UTF8 strings; the `--floquet` multipliers
+//! `multiplier_K_re/im` FLOAT; every other column DOUBLE. Every
 //! column is OPTIONAL: an empty CSV field (an exponent a diverged point lacks) is a null.
 //! The `parquet` crate (Apache Arrow's Rust implementation), its low-level column writer,
-//! no compression codec: the file stays readable by any Parquet reader.
+//! zstd-compressed pages (pyarrow, polars and DuckDB read them): a `--floquet` map's 20 more
+//! columns took `results/map-omega-k`'s uncompressed all-DOUBLE file from 8.2 to 16.9 MB.
 //!
 //! `rotorsweep export DIR --hits parquet` writes `hits.parquet` the same way ([`HitsWriter`]):
 //! one row per section hit, for `pd.read_parquet` / `pl.read_parquet` with no MCAP reader.
@@ -14,10 +16,16 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, Int32Type, Int64Type};
+use parquet::data_type::{ByteArray, ByteArrayType, DoubleType, FloatType, Int32Type, Int64Type};
 use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::parser::parse_message_type;
+
+/// Every file's writer settings: zstd at its default level.
+fn properties() -> Arc<WriterProperties> {
+    let zstd = parquet::basic::Compression::ZSTD(parquet::basic::ZstdLevel::default());
+    Arc::new(WriterProperties::builder().set_compression(zstd).build())
+}
 
 /// A column's Parquet type.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,6 +34,7 @@ enum Kind {
     Int32,
     Text,
     Double,
+    Float,
 }
 
 fn kind(name: &str) -> Kind {
@@ -33,6 +42,9 @@ fn kind(name: &str) -> Kind {
         "point" => Kind::Int64,
         "period" | "attractors" => Kind::Int32,
         "status" | "class" | "direction" | "rub" => Kind::Text,
+        // The 8 multipliers of `--floquet`: 7 digits are more than the monodromy of a
+        // settled run holds (a GPU run's are good to about 1e-6), at half the bytes.
+        n if n.starts_with("multiplier_") => Kind::Float,
         _ => Kind::Double,
     }
 }
@@ -53,6 +65,7 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
                 Kind::Int32 => "INT32",
                 Kind::Text => "BYTE_ARRAY",
                 Kind::Double => "DOUBLE",
+                Kind::Float => "FLOAT",
             };
             let ann = if kind(n) == Kind::Text { " (UTF8)" } else { "" };
             format!("OPTIONAL {t} {n}{ann};")
@@ -65,8 +78,7 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
     let out = parquet_path(csv);
     let partial = PathBuf::from(format!("{}.partial", out.display()));
     let file = crate::outputs::create_fresh(&partial)?;
-    let mut w =
-        SerializedFileWriter::new(file, schema, Arc::new(WriterProperties::builder().build()))?;
+    let mut w = SerializedFileWriter::new(file, schema, properties())?;
     let mut rg = w.next_row_group()?;
     let mut i = 0;
     while let Some(mut col) = rg.next_column()? {
@@ -94,6 +106,12 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
                     .collect::<anyhow::Result<Vec<_>>>()?;
                 col.typed::<DoubleType>()
                     .write_batch(&x, Some(&def), None)?;
+            }
+            Kind::Float => {
+                let x = present
+                    .map(|v| v.parse::<f32>().map_err(|_| bad(v)))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                col.typed::<FloatType>().write_batch(&x, Some(&def), None)?;
             }
             Kind::Text => {
                 let x: Vec<ByteArray> = present.map(|v| ByteArray::from(v.as_str())).collect();
@@ -228,7 +246,7 @@ impl HitsWriter {
         );
         let partial = PathBuf::from(format!("{}.partial", out.display()));
         let file = crate::outputs::create_fresh(&partial)?;
-        let props = Arc::new(WriterProperties::builder().build());
+        let props = properties();
         let w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
         Ok(HitsWriter {
             w,
