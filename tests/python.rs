@@ -20,6 +20,7 @@ fn pandas_polars_and_xarray_read_the_outputs() {
         "--axis",
         "k=0:5:9",
         "--lyapunov",
+        "--floquet",
         "--transient",
         "60",
         "--record",
@@ -46,6 +47,28 @@ fn pandas_polars_and_xarray_read_the_outputs() {
     assert!(text.starts_with("ok: 108 rows"), "{text}");
     assert_eq!(text.contains("netcdf"), cfg!(feature = "netcdf"), "{text}");
     assert!(text.contains("hits.parquet"), "{text}");
+    // --floquet: the 8 multipliers over one more dimension, as summary.parquet has them
+    // (FLOAT there), NaN where a point is not periodic.
+    let check = format!(
+        "import numpy as np, pandas as pd, xarray as xr\n\
+         ds = xr.open_zarr('{o}/scan.zarr')\n\
+         m = ds.multiplier_re\n\
+         assert m.dims[-1] == 'multiplier' and m.sizes['multiplier'] == 8, m\n\
+         t = pd.read_parquet('{o}/summary.parquet')\n\
+         a = m.isel(multiplier=0).transpose('k', 'omega').values.ravel()\n\
+         b = t.multiplier_1_re.to_numpy(dtype=float)\n\
+         assert np.array_equal(np.isnan(a), np.isnan(b)) and (~np.isnan(a)).sum() > 0\n\
+         assert np.allclose(a[~np.isnan(a)], b[~np.isnan(b)], atol=1e-6)\n\
+         assert np.allclose(ds.stability_margin, 1 - ds.floquet_modulus, equal_nan=True)\n\
+         print('ok', int((~np.isnan(a)).sum()))"
+    );
+    let r = Command::new("python3")
+        .args(["-c", &check])
+        .output()
+        .unwrap();
+    let text =
+        String::from_utf8_lossy(&r.stdout).into_owned() + &String::from_utf8_lossy(&r.stderr);
+    assert!(r.status.success() && text.starts_with("ok "), "{text}");
     // A design study's export: its parameters are coordinates over `point`, not data.
     let design = dir.path().join("design");
     common::Scan::over(&[])

@@ -23,7 +23,9 @@ def main(d):
     assert list(pdq.columns) == list(csv.columns), (pdq.columns, csv.columns)
     for c in csv.columns:
         a, b = pdq[c].to_numpy(), csv[c].to_numpy()
-        if a.dtype.kind in "if":
+        if a.dtype == np.float32:  # the --floquet multipliers: f32 in the parquet
+            assert np.allclose(a, b, rtol=1e-6, atol=1e-7, equal_nan=True), c
+        elif a.dtype.kind in "if":
             assert np.array_equal(a.astype(float), b.astype(float), equal_nan=True), c
         else:
             assert list(a) == list(b), c

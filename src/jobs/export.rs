@@ -9,7 +9,9 @@
 //! - Variables: `period` (int32: p periodic, 0 non-synchronous, -1 diverged), `class` (int8
 //!   with CF `flag_values` / `flag_meanings`), `lyapunov` (1/tau, NaN fill) and `attractors`
 //!   where the scan has them, the last section hit `xd yd xj yj`, the orbit metrics
-//!   (`crate::engine::metrics`, NaN fill where diverged) and `rub` (int8 CF flags).
+//!   (`crate::engine::metrics`, NaN fill where diverged) and `rub` (int8 CF flags); with
+//!   `--floquet` the leading multiplier and `stability_margin`, and all 8 multipliers as
+//!   `multiplier_re` / `multiplier_im` over one more dimension `multiplier` (innermost).
 //! - Global attributes: `Conventions = CF-1.8`, `title`, `source`, `history`, every fixed
 //!   parameter (`mu = 0.2`) and the whole plan as JSON (`rotorsweep_plan`).
 //!
@@ -20,7 +22,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::engine::metrics::{METRIC_HELP, METRIC_NAMES, METRIC_UNITS, RUB_FLAGS};
-use crate::model::PARAM_NAMES;
+use crate::model::{DIM, PARAM_NAMES};
 use crate::plan::Plan;
 use crate::sink::csv::Columns;
 
@@ -244,12 +246,79 @@ pub fn dataset(dir: &Path) -> anyhow::Result<Dataset> {
         }
     }
     vars.extend(metric_vars(&t, &all));
+    let (floquet, multipliers) = floquet_vars(&t, &all);
+    vars.extend(floquet);
+    let mut dims = dims.clone();
+    if let Some(m) = multipliers {
+        dims.push((MULTIPLIER_DIM.into(), DIM));
+        vars.extend(m);
+    }
     mark_coordinates(&plan, &mut vars);
     Ok(Dataset {
         dims,
         vars,
         attrs: global_attributes(&plan, dir)?,
     })
+}
+
+/// The dimension of the 8 Floquet multipliers (innermost), largest modulus first.
+const MULTIPLIER_DIM: &str = "multiplier";
+
+/// With `--floquet`: the leading multiplier and the margin over the grid (NaN where not
+/// periodic), and the 8 multipliers' real and imaginary parts over the grid and
+/// [`MULTIPLIER_DIM`].
+fn floquet_vars(t: &Columns, all: &[&str]) -> (Vec<Var>, Option<Vec<Var>>) {
+    let mut vars = Vec::new();
+    for (name, long) in [
+        (
+            "floquet_modulus",
+            "largest modulus of the Floquet multipliers",
+        ),
+        (
+            "floquet_re",
+            "real part of the multiplier of largest modulus",
+        ),
+        (
+            "floquet_im",
+            "imaginary part of the multiplier of largest modulus",
+        ),
+        (
+            "stability_margin",
+            "1 - the largest Floquet multiplier modulus",
+        ),
+    ] {
+        if let Some(x) = t.numbers(name) {
+            let attrs = vec![text("long_name", long), text("units", "1")];
+            vars.push(Var::new(name, all, Data::F64(x), attrs));
+        }
+    }
+    let part = |s: &str| -> Option<Vec<Vec<f64>>> {
+        (1..=DIM)
+            .map(|k| t.numbers(&format!("multiplier_{k}_{s}")))
+            .collect()
+    };
+    let (Some(re), Some(im)) = (part("re"), part("im")) else {
+        return (vars, None);
+    };
+    let mut dims: Vec<&str> = all.to_vec();
+    dims.push(MULTIPLIER_DIM);
+    let inner = |cols: &[Vec<f64>]| -> Vec<f64> {
+        (0..cols[0].len())
+            .flat_map(|r| cols.iter().map(move |c| c[r]))
+            .collect()
+    };
+    let m = [
+        ("multiplier_re", &re, "real"),
+        ("multiplier_im", &im, "imaginary"),
+    ]
+    .into_iter()
+    .map(|(name, cols, what)| {
+        let long = format!("{what} part of the Floquet multipliers, largest modulus first");
+        let attrs = vec![text("long_name", &long), text("units", "1")];
+        Var::new(name, &dims, Data::F64(inner(cols)), attrs)
+    })
+    .collect();
+    (vars, Some(m))
 }
 
 /// The orbit metrics (NaN where a point diverged) and `rub` as CF flags (-1: diverged).
