@@ -356,7 +356,10 @@ fn metric_maps_show_the_summary_values_and_panels_stack_under_a_diagram() {
     use rotorsweep::sink::metric_map::{sequential, METRIC_MAPS};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m");
-    Scan::over(&["omega=0.6:3:8", "k=0:5:6"]).run(&out);
+    // With --floquet, so that the stability margin's map is drawn too.
+    Scan::over(&["omega=0.6:3:8", "k=0:5:6"])
+        .switch("--floquet")
+        .run(&out);
     for m in &METRIC_MAPS {
         let (w, _, _) = decode(&out.join(format!("{}.png", m.stem)));
         assert!(w > 300, "{}", m.stem);
@@ -373,9 +376,11 @@ fn metric_maps_show_the_summary_values_and_panels_stack_under_a_diagram() {
         assert!(hist.contains_key(&[c.0, c.1, c.2]), "share {v:?} missing");
     }
     assert!(share.iter().flatten().any(|&s| s == 0.0) && share.iter().flatten().any(|&s| s > 0.5));
-    // Two --metric panels under a 1-axis diagram: two panel heights more.
+    // Two --metric panels under a 1-axis diagram: two panel heights more (and no margin
+    // panel or map without --floquet).
     let b = dir.path().join("b");
     Scan::over(&["omega=0.5:2:12"]).periods(100, 40).run(&b);
+    assert!(!b.join("stability_margin_map.png").exists());
     let bs = b.to_str().unwrap();
     rotorsweep(&[
         "plot",

@@ -74,17 +74,16 @@ fn sigkill_at_random_moments_then_resume_equals_uninterrupted() {
     let reference = reference(dir.path());
     let out = dir.path().join("killed");
     let o = out.to_str().unwrap();
-    // Kill delays in ms, deterministic; the first run starts the scan, the others resume it.
+    // Kill delays in ms, deterministic; a run starts the scan while none has saved its plan
+    // (on a loaded machine a kill can come before the first one does), the others resume it.
     let mut trials = Vec::new();
-    let mut first = true;
     for delay in [120u64, 260, 90, 400, 170] {
         let before = complete_tiles(&out);
-        let mut child = if first {
-            spawn(&scan_args(o, &[]))
-        } else {
+        let mut child = if out.join("manifest.json").exists() {
             spawn(&["scan", "--resume", o, "--quiet"])
+        } else {
+            spawn(&scan_args(o, &["--force"]))
         };
-        first = false;
         std::thread::sleep(Duration::from_millis(delay));
         let _ = child.kill(); // SIGKILL
         let res = child.wait_with_output().unwrap();
