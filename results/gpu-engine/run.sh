@@ -166,6 +166,9 @@ step "GPU tests (tests/gpu)" tests --test-threads 1 "${ONE[@]}"
 # 6. Continuation and --lyapunov on the queue.
 step "Continuation along Omega, ${G} chains" scan continuation "${grid[@]}" --continuation --engine gpu
 step "--lyapunov map" scan lyapunov "${grid[@]}" --lyapunov --engine gpu
+# The multipliers are the host's (f64, all cores) after the device's runs: what they cost
+# beside a GPU (against step 3's map, which keeps hits) and how many bifurcations it types.
+step "--floquet map (monodromy on the host)" scan floquet "${grid[@]}" --floquet --engine gpu
 step "GPU vs rk45, $V x $V map" rs validate --axis "omega=0.3:3:$V" --axis "k=0:5:$V" --engine gpu --compare 1024
 # 7. One chain, one lane: the case `auto` keeps off the GPU; classes against cpu-f32.
 kargs=(--axis "k=0:5:$KS" --set omega=0.75 --set mu=0.2 --transient "$T" --continuation)
