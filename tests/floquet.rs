@@ -5,6 +5,8 @@
 //! sweep, real and falling towards -1 as K nears the first period doubling (K about 0.945,
 //! `results/fig4b`).
 
+mod common;
+
 use rotorsweep::classify::{run_class, Class};
 use rotorsweep::engine::cpu::CpuEngine;
 use rotorsweep::engine::Engine;
@@ -321,27 +323,15 @@ fn rotorsweep(args: &[&str]) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
-/// The rows of a CSV file, by column name.
-fn rows(path: &std::path::Path) -> Vec<std::collections::HashMap<String, String>> {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    r.records()
-        .map(|rec| {
-            h.iter()
-                .cloned()
-                .zip(rec.unwrap().iter().map(String::from))
-                .collect()
-        })
-        .collect()
-}
-
-/// The seed's K sweep by continuation with `--floquet`, `count` points over K 0.8 .. 1.3.
-fn k_sweep(dir: &std::path::Path, count: u32) -> std::path::PathBuf {
-    let out = dir.join(format!("k{count}"));
-    rotorsweep(&[
+/// The seed's K sweep by continuation with `--floquet`, `count` points over K 0.8 .. 1.3,
+/// and `extra` flags, into `dir/name`.
+fn k_sweep(dir: &std::path::Path, name: &str, count: u32, extra: &[&str]) -> std::path::PathBuf {
+    let out = dir.join(name);
+    let axis = format!("k=0.8:1.3:{count}");
+    let mut args = vec![
         "scan",
         "--axis",
-        &format!("k=0.8:1.3:{count}"),
+        &axis,
         "--set",
         "omega=0.75",
         "--set",
@@ -352,22 +342,23 @@ fn k_sweep(dir: &std::path::Path, count: u32) -> std::path::PathBuf {
         "--engine",
         "cpu",
         "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out.to_str().unwrap()]);
+    rotorsweep(&args);
     out
 }
 
 /// Where the cascade's first three doublings are located (K), from a sweep's
 /// `bifurcations.csv`, checked against its class changes.
 fn doublings(out: &std::path::Path) -> Vec<f64> {
-    let summary = rows(&out.join("summary.csv"));
+    let summary = common::csv_rows(&out.join("summary.csv"));
     let k = |p: &str| {
         summary[p.parse::<usize>().unwrap()]["k"]
             .parse::<f64>()
             .unwrap()
     };
-    let found = rows(&out.join("bifurcations.csv"));
+    let found = common::csv_rows(&out.join("bifurcations.csv"));
     let mut at = Vec::new();
     for b in &found {
         assert_eq!(b["type"], "period-doubling", "{b:?}");
@@ -398,8 +389,8 @@ fn doublings(out: &std::path::Path) -> Vec<f64> {
 #[test]
 fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
     let dir = tempfile::tempdir().unwrap();
-    let coarse = k_sweep(dir.path(), 26);
-    let summary = rows(&coarse.join("summary.csv"));
+    let coarse = k_sweep(dir.path(), "k26", 26, &[]);
+    let summary = common::csv_rows(&coarse.join("summary.csv"));
     // The P1 orbit's leading multiplier: real, negative, towards -1 as K nears the doubling.
     let mut last = 0.0;
     for r in summary.iter().filter(|r| r["period"] == "1") {
@@ -419,7 +410,7 @@ fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
     let at = doublings(&coarse);
     // Twice the resolution moves each located doubling by under half the coarse step
     // (0.02): measured 0.0015, 0.0009, 0.0002.
-    let fine = doublings(&k_sweep(dir.path(), 51));
+    let fine = doublings(&k_sweep(dir.path(), "k51", 51, &[]));
     for (a, b) in at.iter().zip(&fine) {
         assert!((a - b).abs() < 0.01, "coarse {at:?} fine {fine:?}");
     }
@@ -428,27 +419,8 @@ fn a_k_sweep_locates_its_doublings_by_the_multipliers() {
     // multiplier: 8 bisections agree with 12 to 1e-4, and each value stays in its pair's
     // bracket.
     let refined = |n: &str| {
-        let out = dir.path().join(format!("refine{n}"));
-        rotorsweep(&[
-            "scan",
-            "--axis",
-            "k=0.8:1.3:26",
-            "--set",
-            "omega=0.75",
-            "--set",
-            "mu=0.2",
-            "--continuation",
-            "forward",
-            "--floquet",
-            "--refine",
-            n,
-            "--engine",
-            "cpu",
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        let rows = rows(&out.join("bifurcations.csv"));
+        let out = k_sweep(dir.path(), &format!("refine{n}"), 26, &["--refine", n]);
+        let rows = common::csv_rows(&out.join("bifurcations.csv"));
         assert!(rows.iter().all(|r| r["located"] == "refined"), "{rows:?}");
         rows.iter()
             .map(|r| r["at"].parse::<f64>().unwrap())
@@ -505,9 +477,9 @@ fn symmetric_copies_of_an_orbit_share_their_multipliers() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let a = rows(&out.join("attractors.csv"));
+    let a = common::csv_rows(&out.join("attractors.csv"));
     assert!(a.len() >= 3, "{a:?}");
-    let lead = |r: &std::collections::HashMap<String, String>| {
+    let lead = |r: &std::collections::BTreeMap<String, String>| {
         (
             r["floquet_re"].parse::<f64>().unwrap(),
             r["floquet_im"].parse::<f64>().unwrap().abs(),
@@ -522,6 +494,6 @@ fn symmetric_copies_of_an_orbit_share_their_multipliers() {
         );
     }
     // The summary's leading multiplier is its dominant attractor's.
-    let s = rows(&out.join("summary.csv"));
+    let s = common::csv_rows(&out.join("summary.csv"));
     assert_eq!(s[0]["floquet_re"], a[0]["floquet_re"]);
 }

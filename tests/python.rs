@@ -9,6 +9,14 @@ use std::process::Command;
 mod common;
 use common::rotorsweep_ok;
 
+/// `python3 ARGS...`: whether it succeeded, and its stdout then stderr.
+fn python(args: &[&str]) -> (bool, String) {
+    let r = Command::new("python3").args(args).output().unwrap();
+    let text =
+        String::from_utf8_lossy(&r.stdout).into_owned() + &String::from_utf8_lossy(&r.stderr);
+    (r.status.success(), text)
+}
+
 fn pandas_polars_and_xarray_read_the_outputs() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("scan");
@@ -37,13 +45,8 @@ fn pandas_polars_and_xarray_read_the_outputs() {
         rotorsweep_ok(&["export", o, "--format", "netcdf"]);
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/python/check_outputs.py");
-    let r = Command::new("python3").arg(script).arg(o).output().unwrap();
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&r.stdout),
-        String::from_utf8_lossy(&r.stderr)
-    );
-    assert!(r.status.success(), "{text}");
+    let (ok, text) = python(&[script, o]);
+    assert!(ok, "{text}");
     assert!(text.starts_with("ok: 108 rows"), "{text}");
     assert_eq!(text.contains("netcdf"), cfg!(feature = "netcdf"), "{text}");
     assert!(text.contains("hits.parquet"), "{text}");
@@ -62,13 +65,8 @@ fn pandas_polars_and_xarray_read_the_outputs() {
          assert np.allclose(ds.stability_margin, 1 - ds.floquet_modulus, equal_nan=True)\n\
          print('ok', int((~np.isnan(a)).sum()))"
     );
-    let r = Command::new("python3")
-        .args(["-c", &check])
-        .output()
-        .unwrap();
-    let text =
-        String::from_utf8_lossy(&r.stdout).into_owned() + &String::from_utf8_lossy(&r.stderr);
-    assert!(r.status.success() && text.starts_with("ok "), "{text}");
+    let (ok, text) = python(&["-c", &check]);
+    assert!(ok && text.starts_with("ok "), "{text}");
     // A design study's export: its parameters are coordinates over `point`, not data.
     let design = dir.path().join("design");
     common::Scan::over(&[])
@@ -88,13 +86,8 @@ fn pandas_polars_and_xarray_read_the_outputs() {
          assert set(ds.data_vars) >= {{'period', 'class'}} and 'omega' not in ds.data_vars, ds\n\
          print('ok', ds.sizes['point'])"
     );
-    let r = Command::new("python3")
-        .args(["-c", &check])
-        .output()
-        .unwrap();
-    let text =
-        String::from_utf8_lossy(&r.stdout).into_owned() + &String::from_utf8_lossy(&r.stderr);
-    assert!(r.status.success() && text.starts_with("ok 32"), "{text}");
+    let (ok, text) = python(&["-c", &check]);
+    assert!(ok && text.starts_with("ok 32"), "{text}");
 }
 
 fn main() -> std::process::ExitCode {

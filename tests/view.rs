@@ -49,16 +49,7 @@ fn drive(driver: &Path, page: &Path, shots: &Path, plan: serde_json::Value) -> s
 
 /// summary.csv as rows of column -> text.
 fn summary(dir: &Path) -> Vec<BTreeMap<String, String>> {
-    let mut r = csv::Reader::from_path(dir.join("summary.csv")).unwrap();
-    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    r.records()
-        .map(|rec| {
-            h.iter()
-                .cloned()
-                .zip(rec.unwrap().iter().map(String::from))
-                .collect()
-        })
-        .collect()
+    common::csv_rows(&dir.join("summary.csv"))
 }
 
 /// A summary.parquet's rows, each cell as text.

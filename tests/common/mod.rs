@@ -233,3 +233,17 @@ impl Scan {
         rotorsweep_ok(&args.iter().map(String::as_str).collect::<Vec<_>>())
     }
 }
+
+/// The rows of a CSV file (a `summary.csv`), each as column -> text.
+pub fn csv_rows(path: &std::path::Path) -> Vec<std::collections::BTreeMap<String, String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    r.records()
+        .map(|rec| {
+            h.iter()
+                .cloned()
+                .zip(rec.unwrap().iter().map(String::from))
+                .collect()
+        })
+        .collect()
+}
