@@ -21,10 +21,21 @@ use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use parquet::schema::parser::parse_message_type;
 
-/// Every file's writer settings: zstd at its default level.
-fn properties() -> Arc<WriterProperties> {
-    let zstd = parquet::basic::Compression::ZSTD(parquet::basic::ZstdLevel::default());
-    Arc::new(WriterProperties::builder().set_compression(zstd).build())
+/// Every file's writer settings: zstd at its default level, and the floating-point columns
+/// byte-stream-split (their bytes grouped by significance, which zstd compresses far better
+/// than whole values; pyarrow, polars and DuckDB decode it) without a dictionary.
+fn properties_for(float_columns: &[&str]) -> Arc<WriterProperties> {
+    use parquet::basic::{Compression, Encoding, ZstdLevel};
+    use parquet::schema::types::ColumnPath;
+    let mut b =
+        WriterProperties::builder().set_compression(Compression::ZSTD(ZstdLevel::default()));
+    for c in float_columns {
+        let path = ColumnPath::from(*c);
+        b = b
+            .set_column_dictionary_enabled(path.clone(), false)
+            .set_column_encoding(path, Encoding::BYTE_STREAM_SPLIT);
+    }
+    Arc::new(b.build())
 }
 
 /// A column's Parquet type.
@@ -78,7 +89,12 @@ pub fn write_beside(csv: &Path) -> anyhow::Result<PathBuf> {
     let out = parquet_path(csv);
     let partial = PathBuf::from(format!("{}.partial", out.display()));
     let file = crate::outputs::create_fresh(&partial)?;
-    let mut w = SerializedFileWriter::new(file, schema, properties())?;
+    let floats: Vec<&str> = names
+        .iter()
+        .map(String::as_str)
+        .filter(|n| matches!(kind(n), Kind::Double | Kind::Float))
+        .collect();
+    let mut w = SerializedFileWriter::new(file, schema, properties_for(&floats))?;
     let mut rg = w.next_row_group()?;
     let mut i = 0;
     while let Some(mut col) = rg.next_column()? {
@@ -246,7 +262,7 @@ impl HitsWriter {
         );
         let partial = PathBuf::from(format!("{}.partial", out.display()));
         let file = crate::outputs::create_fresh(&partial)?;
-        let props = properties();
+        let props = properties_for(&crate::model::STATE_NAMES);
         let w = SerializedFileWriter::new(file, Arc::new(parse_message_type(&schema)?), props)?;
         Ok(HitsWriter {
             w,
