@@ -10,7 +10,7 @@
 #   rehearsal on lavapipe, cargo off the PATH (CI runs it):
 #     bash results/gpu-engine/run.sh --carried .carry --smoke
 #
-# The tracked tree, .carry/ and the loader stay under 48 MiB (pack.sh checks: 38.4 MB of tree).
+# The tracked tree, .carry/ and the loader stay under 48 MiB (pack.sh checks: 39.3 MB of tree).
 # --carried DIR  unpack DIR's rotorsweep.xz, gpu.xz and *.deb (the Vulkan loader and glvnd, into
 #                a private directory on LD_LIBRARY_PATH, not into /); else BIN= and GPU_TEST=
 #                (the tests/gpu binary) name them, else target/release (built if cargo is there)
