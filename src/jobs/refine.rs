@@ -52,7 +52,8 @@ pub fn write_bifurcations(plan: &Plan, dir: &Path) -> anyhow::Result<usize> {
     Ok(found.len())
 }
 
-/// Every run's final state, by run index, from `dir`'s `hits.mcap` (none without one).
+/// Every row's final state (point-major, forward before backward, as `summary.csv`; a
+/// single-start plan has one run a row), from `dir`'s `hits.mcap` (none without one).
 fn final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>>>> {
     let path = dir.join(HITS);
     let Ok(bytes) = std::fs::read(&path) else {
@@ -65,9 +66,10 @@ fn final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>
         }
         if let Some(s) = decode_point_states(data)? {
             for (k, last) in s.last.into_iter().enumerate() {
-                let r = s.first as usize + k;
-                anyhow::ensure!(r < finals.len(), "/points: run {r} past the plan's runs");
-                finals[r] = last;
+                let r = s.first + k as u64;
+                anyhow::ensure!(r < plan.n_runs(), "/points: run {r} past the plan's runs");
+                let rp = plan.run_point(r);
+                finals[row(plan, rp.point, rp.backward)] = last;
             }
         }
         Ok(())
@@ -78,14 +80,9 @@ fn final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>
     Ok(Some(finals))
 }
 
-/// The run index of `point`'s run in direction `backward` (single-start plans).
-fn run_of(plan: &Plan, point: u64, backward: bool) -> u64 {
-    (0..plan.n_runs())
-        .find(|&r| {
-            let rp = plan.run_point(r);
-            rp.point == point && rp.backward == backward
-        })
-        .expect("every point has a run")
+/// The row of `point`'s run in direction `backward` (single-start plans).
+fn row(plan: &Plan, point: u64, backward: bool) -> usize {
+    (point * plan.directions() as u64 + backward as u64) as usize
 }
 
 /// `b` bisected `plan.numerics.refine` times.
@@ -115,7 +112,7 @@ fn refine(plan: &Plan, b: Bifurcation, finals: Option<&[State<f64>]>) -> Bifurca
     let near_point = if forward { b.from } else { b.to };
     let mut start = match (plan.start, finals) {
         (StartMode::Fresh, _) | (_, None) => plan.initial,
-        (_, Some(f)) => f[run_of(plan, near_point, b.backward) as usize],
+        (_, Some(f)) => f[row(plan, near_point, b.backward)],
     };
     let stop = Stop::default();
     let target = side_target(b.kind, near_code, far_code);
