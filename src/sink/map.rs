@@ -338,7 +338,9 @@ where
     DB::ErrorType: 'static,
 {
     let mut y = draw_swatches(area, px, &side.swatches, 60)?;
-    y = draw_legend(area, px, bifurcations, y + 4)?;
+    if !bifurcations.is_empty() {
+        y = draw_legend(area, px, bifurcations, y + 4)?;
+    }
     if let Some(bar) = &side.bar {
         y = draw_bar(area, px, bar, y)?;
     }
