@@ -34,12 +34,12 @@
 //! does not depend on how the starts are numbered. Attractors are numbered by basin fraction,
 //! largest first (ties in feature order).
 
-use crate::classify::{run_class, Class, ClassCounts};
+use crate::classify::Class;
 use crate::engine::metrics::Metrics;
 use crate::engine::PointRun;
 use crate::floquet::Floquet;
 use crate::model::State;
-use crate::plan::{Numerics, Plan, RunPoint, Tile};
+use crate::plan::Numerics;
 use crate::section::position_distance;
 
 /// Cycles match within this many `--tol` (see the module's rules).
@@ -108,6 +108,10 @@ pub struct Attractor {
     /// The Floquet multipliers of its representative run, with `--floquet`; none unless
     /// periodic.
     pub floquet: Option<Floquet>,
+    /// Its family ([`crate::family`]): the attractors that are images of one another under
+    /// the model's symmetries share one, numbered from 0 by summed basin fraction. None
+    /// when diverged, or before [`crate::family::assign`].
+    pub family: Option<u32>,
 }
 
 /// A point's attractors and which one each start reached.
@@ -126,6 +130,18 @@ impl Identified {
             .iter()
             .filter(|a| a.class != Class::Diverged)
             .count()
+    }
+
+    /// Distinct families of its non-diverged attractors (as many as attractors until
+    /// [`crate::family::assign`]).
+    pub fn families(&self) -> usize {
+        let mut f: Vec<u32> = self.attractors.iter().filter_map(|a| a.family).collect();
+        f.sort_unstable();
+        f.dedup();
+        match f.is_empty() {
+            true => self.count(),
+            false => f.len(),
+        }
     }
 
     /// The point's class: its dominant attractor's, diverged when every start diverged.
@@ -149,9 +165,9 @@ impl Identified {
     }
 }
 
-/// What a run is matched by.
+/// What a run is matched by (and an attractor's image, [`crate::family`]).
 #[derive(Debug, Clone)]
-enum Feature {
+pub(crate) enum Feature {
     /// The cycle's last p hits' positions, rotated to start at its lowest-`xj` hit.
     Cycle(Vec<[f64; 4]>),
     Cloud(Cloud),
@@ -161,7 +177,7 @@ enum Feature {
 /// A non-synchronous run's section cloud: bounding box of the positions, occupancy of an
 /// [`OCC`] x [`OCC`] grid over its `(xj, yj)` box, and the `(xj, yj)` points.
 #[derive(Debug, Clone)]
-struct Cloud {
+pub(crate) struct Cloud {
     lo: [f64; 4],
     hi: [f64; 4],
     cells: Vec<bool>,
@@ -247,20 +263,33 @@ fn positions(s: &State<f64>) -> [f64; 4] {
     [s[0], s[1], s[2], s[3]]
 }
 
-fn feature(m: &Member) -> Feature {
-    match m.class {
-        Class::Diverged => Feature::Diverged,
-        Class::Periodic(p) => {
-            let hits = &m.run.hits[m.run.hits.len() - p as usize..];
-            let lowest = (0..hits.len())
-                .min_by(|&a, &b| hits[a][2].total_cmp(&hits[b][2]))
-                .expect("p >= 1");
-            let cycle = (0..hits.len())
-                .map(|i| positions(&hits[(lowest + i) % hits.len()]))
-                .collect();
-            Feature::Cycle(cycle)
+impl Feature {
+    /// A member's feature: from its run's hits.
+    pub(crate) fn of_member(m: &Member) -> Feature {
+        Feature::of(m.class, &m.run.hits)
+    }
+
+    /// The feature of section hits `hits` of class `class` (a cycle from the last p).
+    pub(crate) fn of(class: Class, hits: &[State<f64>]) -> Feature {
+        match class {
+            Class::Diverged => Feature::Diverged,
+            Class::Periodic(p) => {
+                let hits = &hits[hits.len().saturating_sub(p as usize)..];
+                let lowest = (0..hits.len())
+                    .min_by(|&a, &b| hits[a][2].total_cmp(&hits[b][2]))
+                    .expect("p >= 1");
+                let cycle = (0..hits.len())
+                    .map(|i| positions(&hits[(lowest + i) % hits.len()]))
+                    .collect();
+                Feature::Cycle(cycle)
+            }
+            Class::NonSync => Feature::Cloud(Cloud::of(hits)),
         }
-        Class::NonSync => Feature::Cloud(Cloud::of(&m.run.hits)),
+    }
+
+    /// Do two features of the same class describe the same attractor?
+    pub(crate) fn same(&self, other: &Feature, tol: f64) -> bool {
+        same(self, other, tol)
     }
 }
 
@@ -309,7 +338,7 @@ fn same(a: &Feature, b: &Feature, tol: f64) -> bool {
 
 /// Group a point's runs into attractors (see the module's rules).
 pub fn identify(members: &[Member], numerics: &Numerics) -> Identified {
-    let features: Vec<Feature> = members.iter().map(feature).collect();
+    let features: Vec<Feature> = members.iter().map(Feature::of_member).collect();
     let mut order: Vec<usize> = (0..members.len()).collect();
     order.sort_by(|&a, &b| {
         let (ka, kb) = (
@@ -388,126 +417,7 @@ fn summarise(
         lyapunov: (!exps.is_empty()).then(|| exps.iter().sum::<f64>() / exps.len() as f64),
         metrics: members[first].run.metrics,
         floquet: members[first].floquet,
-    }
-}
-
-/// What classification made of one tile's runs: a row per point (and direction), in
-/// [`Plan::tile_groups`] order. The sinks write it; the scan keeps its codes and counts.
-#[derive(Debug)]
-pub struct TileOutcome<'a> {
-    /// Each run's own class, in [`Plan::tile_runs`] order.
-    pub classes: Vec<Class>,
-    /// Each run's Floquet multipliers with `--floquet` (none unless periodic), in the same
-    /// order; empty without it.
-    pub floquet: Vec<Option<Floquet>>,
-    pub rows: Vec<RowOutcome<'a>>,
-}
-
-/// One point's (and direction's) outcome: its starts' runs and, for multi-start plans,
-/// the attractors they were grouped into.
-#[derive(Debug)]
-pub struct RowOutcome<'a> {
-    pub rp: RunPoint,
-    pub members: Vec<Member<'a>>,
-    pub attractors: Option<Identified>,
-}
-
-impl RowOutcome<'_> {
-    /// The exponent of the row's class: its run's, or its dominant attractor's.
-    pub fn lyapunov(&self) -> Option<f64> {
-        match &self.attractors {
-            None => self.members[0].run.lyapunov,
-            Some(id) => id.dominant().and_then(|a| a.lyapunov),
-        }
-    }
-
-    /// The multipliers of the row's class: its run's, or its dominant attractor's.
-    pub fn floquet(&self) -> Option<Floquet> {
-        match &self.attractors {
-            None => self.members[0].floquet,
-            Some(id) => id.dominant().and_then(|a| a.floquet),
-        }
-    }
-
-    /// The row's class: its one run's, or its dominant attractor's (diverged when none is).
-    pub fn class(&self) -> Class {
-        match &self.attractors {
-            None => self.members[0].class,
-            Some(id) => id.class(),
-        }
-    }
-}
-
-/// Every periodic run's multipliers, by run offset, on all cores (each is 8 tangent
-/// directions over p periods: a few percent of the run itself, `tests/floquet.rs`).
-fn tile_floquet(
-    plan: &Plan,
-    groups: &[(RunPoint, Vec<usize>)],
-    runs: &[PointRun],
-    classes: &[Class],
-) -> Vec<Option<Floquet>> {
-    use rayon::prelude::*;
-    let mut point_of = vec![0u64; runs.len()];
-    for (rp, offsets) in groups {
-        for &o in offsets {
-            point_of[o] = rp.point;
-        }
-    }
-    (0..runs.len())
-        .into_par_iter()
-        .map(|o| {
-            let params = plan.point_params(point_of[o]);
-            Floquet::of_run(&params, &plan.numerics, &runs[o], classes[o])
-        })
-        .collect()
-}
-
-impl<'a> TileOutcome<'a> {
-    /// Classify `runs` (in [`Plan::tile_runs`] order of `tile`) and group each point's starts.
-    pub fn of(plan: &Plan, tile: &Tile, runs: &'a [PointRun]) -> Self {
-        let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
-        let groups = plan.tile_groups(tile);
-        let floquet = match plan.numerics.floquet {
-            true => tile_floquet(plan, &groups, runs, &classes),
-            false => Vec::new(),
-        };
-        let rows = groups
-            .into_iter()
-            .map(|(rp, offsets)| {
-                let members = Member::of_point(&offsets, runs, (&classes, &floquet));
-                let attractors = plan
-                    .multi_start()
-                    .then(|| identify(&members, &plan.numerics));
-                RowOutcome {
-                    rp,
-                    members,
-                    attractors,
-                }
-            })
-            .collect();
-        TileOutcome {
-            classes,
-            floquet,
-            rows,
-        }
-    }
-
-    /// The rows' period codes, in row order.
-    pub fn codes(&self) -> Vec<i32> {
-        self.rows.iter().map(|r| r.class().code()).collect()
-    }
-
-    /// The rows' class counts; with `--lyapunov` the non-synchronous ones split by
-    /// `numerics`' chaos threshold.
-    pub fn counts(&self, numerics: &Numerics) -> ClassCounts {
-        let mut c = ClassCounts {
-            chaotic: numerics.lyapunov.then_some(0),
-            ..Default::default()
-        };
-        for r in &self.rows {
-            c.add_refined(r.class(), r.lyapunov(), numerics.chaos_threshold);
-        }
-        c
+        family: None,
     }
 }
 

@@ -20,6 +20,8 @@
 //! 5. [`classify`]: period classes, refined (Lyapunov) classes, class counts;
 //!    [`attractor`]: a point's starts grouped into attractors with their basin fractions;
 //!    [`floquet`]: a periodic run's Floquet multipliers (the monodromy of its p-period map);
+//!    [`family`]: attractors grouped into families of images under the model's symmetries;
+//!    [`outcome`]: all of that for one tile of runs;
 //!    [`bifurcation`]: class and stability changes between neighbouring grid cells, typed
 //!    from the multipliers and located.
 //! 6. [`sink`]: `summary.csv`, `hits.mcap`, figures (PNG and SVG, [`sink::figure`]).
@@ -29,7 +31,8 @@
 //!    (`hits.mcap` read back: every CRC checked, batches decoded, salvage);
 //! 9. [`jobs::scandir`] (the one owner of a scan directory: prepares it, and verifies a
 //!    finished one before anything reads it), [`jobs::plot`] (every figure a directory's
-//!    files support) and [`jobs::refine`] (`bifurcations.csv`, bisected by `--refine`);
+//!    files support), [`jobs::refine`] (`bifurcations.csv`, bisected by `--refine`) and
+//!    [`jobs::census`] (a multi-start scan's attractors and families at a glance);
 //! 10. [`jobs::scan`] (tiles through an engine into a directory, and `--resume`),
 //!     [`jobs::validate`] (an engine against the reference) and [`jobs::bench`] (every engine
 //!     timed);
@@ -47,6 +50,7 @@ pub mod attractor;
 pub mod bifurcation;
 pub mod classify;
 pub mod engine;
+pub mod family;
 pub mod floquet;
 pub mod integrate;
 pub mod jobs;
@@ -54,6 +58,7 @@ pub mod lock;
 pub mod meta;
 pub mod model;
 pub mod names;
+pub mod outcome;
 pub mod outputs;
 pub mod plan;
 pub mod section;
@@ -66,10 +71,11 @@ pub fn say(msg: impl std::fmt::Display) {
     let _ = writeln!(std::io::stderr(), "rotorsweep: {msg}");
 }
 
-/// `n` and its noun, plural unless `n` is 1: `1 point`, `256 runs`.
+/// `n` and its noun, plural unless `n` is 1: `1 point`, `256 runs`, `2 families`.
 pub fn counted(n: u64, noun: &str) -> String {
-    match n {
-        1 => format!("1 {noun}"),
+    match (n, noun.strip_suffix('y')) {
+        (1, _) => format!("1 {noun}"),
+        (_, Some(stem)) if !stem.ends_with(['a', 'e', 'o', 'u']) => format!("{n} {stem}ies"),
         _ => format!("{n} {noun}s"),
     }
 }

@@ -189,8 +189,9 @@ impl DrawSettings {
 pub struct RunSettings {
     /// A grid axis NAME=START:STOP:COUNT (inclusive; up to 8 axes in all, the first is the
     /// continuation axis), or an initial-state axis (xd0 yd0 xj0 yj0 vxd0 vyd0 vxj0 vyj0): a
-    /// grid of starts at every point. Without any: the seed's Figure 3(a) sweep,
-    /// omega=0.05:5:496 with mu=0 and k=0 unless --set says otherwise.
+    /// grid of starts at every point. Without any: one point where --set fixes omega, else
+    /// the seed's Figure 3(a) sweep, omega=0.05:5:496 with mu=0 and k=0 unless --set says
+    /// otherwise.
     #[arg(long = "axis", value_name = "NAME=START:STOP:COUNT")]
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub axis: Vec<String>,

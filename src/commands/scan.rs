@@ -13,6 +13,7 @@ use rotorsweep::classify::Window;
 use rotorsweep::counted;
 use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
+use rotorsweep::jobs::census::{Census, Spread};
 use rotorsweep::jobs::checkpoint::{Manifest, Shard};
 use rotorsweep::jobs::plot;
 use rotorsweep::jobs::progress::ProgressMode;
@@ -385,6 +386,64 @@ fn write_hysteresis(text: &mut String, windows: &[Window]) -> std::fmt::Result {
     Ok(())
 }
 
+/// A multi-start scan's attractors and families: per point (min, median, max) and the
+/// points with the most, or a one-point scan's attractors one by one.
+fn write_census(text: &mut String, c: &Census) -> std::fmt::Result {
+    if let [only] = &c.listed[..] {
+        // The point's one outcome, or every start diverged.
+        return writeln!(text, "attractors: {} ({} starts)", only.class, only.starts);
+    }
+    if !c.listed.is_empty() {
+        let n = c.listed.iter().filter(|a| a.attractor >= 0).count() as u64;
+        let fams = c.families.max as u64;
+        let starts: u64 = c.listed.iter().map(|a| a.starts).sum();
+        writeln!(
+            text,
+            "attractors: {} in {} ({starts} starts; basin share ± its standard error)",
+            counted(n, "attractor"),
+            counted(fams, "family"),
+        )?;
+        for a in &c.listed {
+            let (id, family) = match (a.attractor, a.family) {
+                (-1, _) => ("diverged".to_string(), String::new()),
+                (k, Some(f)) => (k.to_string(), format!("family {f}")),
+                (k, None) => (k.to_string(), String::new()),
+            };
+            writeln!(
+                text,
+                "  {id:>8}  {:<15} {family:<9} {:>5.1} % ± {:.1} %  ({})",
+                a.class,
+                100.0 * a.fraction,
+                100.0 * a.fraction_stderr,
+                counted(a.starts, "start"),
+            )?;
+        }
+        return Ok(());
+    }
+    let spread = |s: &Spread| format!("{} .. {} (median {})", s.min, s.max, s.median);
+    writeln!(
+        text,
+        "attractors: {} a point; families {}",
+        spread(&c.attractors),
+        spread(&c.families)
+    )?;
+    for m in &c.most {
+        let dir = m
+            .direction
+            .as_deref()
+            .map_or(String::new(), |d| format!(" {d}"));
+        writeln!(
+            text,
+            "  most: point {}{dir} ({}): {} in {}",
+            m.point,
+            m.params.join(" "),
+            counted(m.attractors as u64, "attractor"),
+            counted(m.families as u64, "family"),
+        )?;
+    }
+    Ok(())
+}
+
 /// The summary that goes to stdout.
 fn write_report(
     text: &mut String,
@@ -428,6 +487,9 @@ fn write_report(
         report.lane_steps
     )?;
     writeln!(text, "classes:  {}", report.counts)?;
+    if let Some(c) = &report.census {
+        write_census(text, c)?;
+    }
     if let Some(w) = &report.hysteresis {
         write_hysteresis(text, w)?;
     }

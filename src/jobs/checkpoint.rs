@@ -20,9 +20,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 
-use crate::attractor::TileOutcome;
 use crate::classify::{hysteresis_windows, ClassCounts, Window};
 use crate::model::State;
+use crate::outcome::TileOutcome;
 use crate::outputs::{self, Compression, ATTRACTORS, MANIFEST, STARTS, TILES};
 use crate::plan::{parse_pair, Plan, StartMode, Tile};
 use crate::InputError;

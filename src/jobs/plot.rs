@@ -265,6 +265,13 @@ fn metric_panels(dir: &Path, plan: &Plan, names: &[String]) -> anyhow::Result<Ve
 
 /// Why [`plot_dir`] draws nothing for `plan`, or `None` when it draws something.
 pub fn nothing_to_draw(plan: &Plan) -> Option<String> {
+    if plan.points.is_none() && plan.axes.is_empty() && plan.state_axes.len() < 2 {
+        return Some(
+            "one point: no parameter to draw along; `rotorsweep inspect DIR --point 0` draws \
+             its orbit"
+                .into(),
+        );
+    }
     let varied = plan.varied_params();
     (plan.axes.is_empty() && !plan.multi_start() && varied.len() < 2).then(|| {
         format!(

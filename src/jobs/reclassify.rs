@@ -3,7 +3,7 @@
 //! once, in order, every CRC checked, one batch of points in memory at a time.
 
 use super::info::read_file;
-use crate::attractor::{Member, TileOutcome};
+use crate::attractor::Member;
 use crate::classify::{run_class, ClassCounts};
 use crate::engine::metrics::Metrics;
 use crate::engine::EngineInfo;
@@ -12,6 +12,7 @@ use crate::floquet::Floquet;
 use crate::jobs::hits::{decode_hits, decode_point_states, decode_points, scan_file};
 use crate::jobs::scandir::{prepare_out_dir, ScanRecord};
 use crate::model::State;
+use crate::outcome::TileOutcome;
 use crate::outputs::{ATTRACTORS, RECLASSIFY_JSON, STARTS, SUMMARY, SUMMARY_INCOMPLETE};
 use crate::plan::Plan;
 use crate::sink::csv::{

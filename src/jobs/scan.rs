@@ -19,7 +19,6 @@ use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use crate::attractor::TileOutcome;
 use crate::classify::{ClassCounts, Window};
 use crate::engine::run::{lane_steps, next_start, Stop, Stopped};
 use crate::engine::{Engine, EngineInfo, PointRun};
@@ -30,6 +29,7 @@ use crate::jobs::checkpoint::{
 use crate::jobs::progress::{Progress, ProgressMode};
 use crate::jobs::scandir::ScanRecord;
 use crate::model::State;
+use crate::outcome::TileOutcome;
 use crate::outputs::{self, Compression, ATTRACTORS, HITS, STARTS, SUMMARY, TILES};
 use crate::plan::{Plan, Tile};
 use crate::sink::csv::{attractors_header, starts_header, summary_header, tile_tables};
@@ -46,6 +46,8 @@ pub struct ScanReport {
     pub runs: u64,
     /// `--continuation both`: where the two directions disagree.
     pub hysteresis: Option<Vec<Window>>,
+    /// Multi-start plans: attractors and families per point.
+    pub census: Option<crate::jobs::census::Census>,
     /// RK4 steps times lanes the plan needed (for rk45: the fixed-step equivalent).
     pub lane_steps: u64,
     pub counts: ClassCounts,
@@ -343,7 +345,15 @@ pub fn run_scan(
     // A resumed scan's figures count the earlier runs' tiles too.
     let (prior_steps, prior_s) = manifest.work_before(first_tile);
     let (counts, hysteresis) = manifest.take_classes()?;
+    let census = match plan.multi_start() {
+        true => {
+            let axes: Vec<String> = plan.axes.iter().map(|a| a.name.clone()).collect();
+            crate::jobs::census::of(out, &axes)?
+        }
+        false => None,
+    };
     let report = ScanReport {
+        census,
         points: manifest.n_points(),
         rows: manifest.n_rows(),
         runs: manifest.n_runs(),

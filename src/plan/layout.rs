@@ -115,10 +115,9 @@ impl Plan {
     /// Check everything a run depends on; the error names the field.
     pub fn validate(&self) -> Result<(), PlanError> {
         self.params.validate()?;
+        // No axes and no points: one point, at `params`.
         if let Some(ps) = &self.points {
             self.validate_points(ps)?;
-        } else if self.axes.is_empty() && self.state_axes.is_empty() {
-            return Err(PlanError::AxisSyntax("(none given)".into()));
         }
         if self.start != StartMode::Fresh && self.axes.is_empty() {
             let first = self.state_axes.first().map_or("-", |a| a.name.as_str());

@@ -1,5 +1,6 @@
 //! What a caller asks for, and the plan's rules that turn it into a [`Plan`]
-//! ([`Plan::resolve`]): the seed's Figure 3(a) sweep when nothing is varied, a parameter
+//! ([`Plan::resolve`]): the seed's Figure 3(a) sweep when nothing is varied nor omega fixed
+//! (one point when `--set` fixes omega and nothing is varied), a parameter
 //! either fixed or varied, and early exit by start mode (on for fresh starts, asked for
 //! under continuation, never with `--lyapunov`). The command line only copies its flags in.
 
@@ -11,8 +12,8 @@ use super::points::PointSet;
 use super::starts::Starts;
 use crate::model::{State, DEFAULT_INITIAL, PARAM_NAMES};
 
-/// The sweep of a plan that varies nothing: the seed's Figure 3(a), Omega 0.05..5 in 496
-/// points with mu = 0 and K = 0.
+/// The sweep of a plan that varies nothing and does not fix omega: the seed's Figure 3(a),
+/// Omega 0.05..5 in 496 points with mu = 0 and K = 0.
 pub const DEFAULT_SWEEP: &str = "omega=0.05:5:496";
 
 /// A plan as asked for, before its rules.
@@ -56,13 +57,16 @@ impl Plan {
         let mut plan = Plan::new(Vec::new());
         plan.state_axes = state_axes;
         plan.points = r.points;
-        if axes.is_empty() && plan.state_axes.is_empty() && plan.points.is_none() {
+        let sets = parse_sets(&r.sets)?;
+        let omega = crate::model::Params::index_of("omega").expect("a parameter");
+        let one_point = sets.iter().any(|(i, _)| *i == omega);
+        if axes.is_empty() && plan.state_axes.is_empty() && plan.points.is_none() && !one_point {
             axes.push(DEFAULT_SWEEP.parse()?);
             plan.params.mu = 0.0;
             plan.params.k = 0.0;
         }
         plan.axes = axes;
-        for (text, (idx, v)) in r.sets.iter().zip(parse_sets(&r.sets)?) {
+        for (text, (idx, v)) in r.sets.iter().zip(sets) {
             plan.check_fixed(text, idx)?;
             plan.params.set(idx, v);
         }
@@ -158,5 +162,17 @@ mod tests {
             ..PlanRequest::default()
         };
         assert_eq!(Plan::resolve(r).unwrap().params.mu, 0.3);
+    }
+
+    #[test]
+    fn fixing_omega_with_nothing_varied_is_one_point_at_the_seed_values() {
+        let r = PlanRequest {
+            sets: vec!["omega=0.75".into(), "k=0.5".into()],
+            ..PlanRequest::default()
+        };
+        let p = Plan::resolve(r).unwrap();
+        assert!(p.axes.is_empty());
+        assert_eq!(p.n_points(), 1);
+        assert_eq!((p.params.omega, p.params.mu, p.params.k), (0.75, 0.2, 0.5));
     }
 }

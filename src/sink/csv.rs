@@ -8,14 +8,16 @@
 //! exponent `lyapunov` (1/tau) and the refined `class` (periodic, quasiperiodic, chaotic,
 //! diverged), with `--floquet` the leading Floquet multiplier `floquet_modulus`,
 //! `floquet_re`, `floquet_im` and `stability_margin` (1 - the modulus; empty unless
-//! periodic), for multi-start plans `attractors`, `diverged_fraction` and
+//! periodic), for multi-start plans `attractors`, `families` (images of one another under the
+//! model's symmetries count once, `crate::family`), `diverged_fraction` and
 //! `dominant_fraction` (then period, status, exponent and section point are the dominant
 //! attractor's), the last recorded section point `xd, yd, xj, yj` (empty when diverged),
 //! and the orbit metrics of `crate::engine::metrics` with the `rub` label (empty when
 //! diverged; of the dominant attractor's representative run for multi-start plans), and
 //! with `--floquet` all 8 multipliers (`multiplier_1_re`, `multiplier_1_im`, ..., largest
-//! modulus first). `attractors.csv` ends with its representative run's metrics and
-//! multipliers too; `starts.csv` has each start's leading multiplier.
+//! modulus first). `attractors.csv` has each attractor's `family` after its id, and ends with
+//! its representative run's metrics and multipliers too; `starts.csv` has each start's
+//! leading multiplier.
 //! Numbers are written in Rust's shortest round-trip form, so equal runs give byte-identical
 //! files.
 
@@ -23,12 +25,13 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use crate::attractor::{Identified, Member, TileOutcome};
+use crate::attractor::{Identified, Member};
 use crate::classify::{refined_class, Class};
 use crate::engine::metrics::{Metrics, METRIC_NAMES};
 use crate::floquet::Floquet;
 use crate::model::{state_axis_index, state_index};
 use crate::model::{DIM, PARAM_NAMES};
+use crate::outcome::TileOutcome;
 use crate::plan::{Plan, RunPoint, STATE_NAMES};
 
 /// The identifying columns of a row: `point`, `direction` for `--continuation both`.
@@ -99,6 +102,7 @@ pub fn summary_header(plan: &Plan) -> Vec<String> {
     if plan.multi_start() {
         h.extend(strs(&[
             "attractors",
+            "families",
             "diverged_fraction",
             "dominant_fraction",
         ]));
@@ -233,6 +237,7 @@ pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Str
         floquet,
     ));
     row.push(id.count().to_string());
+    row.push(id.families().to_string());
     row.push(id.diverged_fraction().to_string());
     row.push(dom.map_or(0.0, |a| a.fraction).to_string());
     row.extend(section_cells(class, dom.and_then(|a| a.section)));
@@ -245,7 +250,7 @@ pub fn summary_row_multi(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Str
 pub fn attractors_header(plan: &Plan) -> Vec<String> {
     let mut h = key_header(plan);
     h.extend(param_header(plan));
-    h.push("attractor".into());
+    h.extend(strs(&["attractor", "family"]));
     h.extend(outcome_header(plan));
     h.extend(strs(&["starts", "fraction", "fraction_stderr"]));
     h.extend(strs(&["xd", "yd", "xj", "yj", "rep_start"]));
@@ -267,6 +272,7 @@ pub fn attractor_rows(plan: &Plan, rp: &RunPoint, id: &Identified) -> Vec<Vec<St
             k as i64
         };
         row.push(aid.to_string());
+        row.push(a.family.map_or(String::new(), |f| f.to_string()));
         row.extend(outcome_cells(plan, a.class, a.lyapunov, a.floquet.as_ref()));
         row.push(a.starts.to_string());
         row.push(a.fraction.to_string());

@@ -51,7 +51,7 @@ enum Kind {
 fn kind(name: &str) -> Kind {
     match name {
         "point" => Kind::Int64,
-        "period" | "attractors" => Kind::Int32,
+        "period" | "attractors" | "families" => Kind::Int32,
         "status" | "class" | "direction" | "rub" => Kind::Text,
         // The 8 multipliers of `--floquet`: 7 digits are more than the monodromy of a
         // settled run holds (a GPU run's are good to about 1e-6), at half the bytes.

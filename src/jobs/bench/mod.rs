@@ -18,7 +18,6 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::attractor::TileOutcome;
 use crate::classify::run_class;
 use crate::engine::cpu::{CpuEngine, ScalarEngine};
 use crate::engine::gpu::queue::LoopShape;
@@ -26,6 +25,7 @@ use crate::engine::gpu::{GpuContext, GpuEngine};
 use crate::engine::rk45::Rk45Engine;
 use crate::engine::run::lane_steps;
 use crate::engine::{Engine, PointRun};
+use crate::outcome::TileOutcome;
 use crate::plan::{Axis, Plan, StartRange, Starts};
 
 pub mod emulate;
