@@ -35,6 +35,10 @@ pub const BIFURCATIONS: &str = "bifurcations.csv";
 pub const BASIN_MAP: &str = "basin_map.png";
 /// Number of attractors per cell of a 2-axis multi-start scan.
 pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
+/// Number of families (attractors that are images of one another counted once) per cell.
+pub const FAMILY_MAP: &str = "family_map.png";
+/// The family of each start's attractor over two initial-state axes.
+pub const BASIN_FAMILY_MAP: &str = "basin_family_map.png";
 /// Fraction of starts reaching the dominant (or a chosen) class per cell.
 pub const BASIN_STABILITY_MAP: &str = "basin_stability_map.png";
 /// `export`'s NetCDF dataset.
@@ -321,6 +325,8 @@ pub fn is_ours(name: &str) -> bool {
         BIFURCATIONS,
         BASIN_MAP,
         COEXISTENCE_MAP,
+        FAMILY_MAP,
+        BASIN_FAMILY_MAP,
         BASIN_STABILITY_MAP,
         SCAN_JSON,
         MANIFEST,
@@ -533,6 +539,8 @@ mod tests {
             partial(STARTS),
             BASIN_MAP.to_string(),
             COEXISTENCE_MAP.to_string(),
+            FAMILY_MAP.to_string(),
+            "basin_family_map.svg".to_string(),
             BASIN_STABILITY_MAP.to_string(),
         ] {
             assert!(is_ours(&n), "{n}");

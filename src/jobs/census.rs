@@ -10,6 +10,7 @@ use serde::Serialize;
 
 use crate::classify::Class;
 use crate::outputs::{ATTRACTORS, SUMMARY};
+use crate::sink::figure::tick;
 
 /// Rows listed as having the most attractors.
 pub const MOST_LISTED: usize = 3;
@@ -41,7 +42,7 @@ impl Spread {
 }
 
 /// A `summary.csv` row with many attractors: its point (and direction), its parameters as
-/// `name=value` texts, and its counts.
+/// `name=value` texts (4 significant digits), and its counts.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Crowded {
     pub point: u64,
@@ -101,8 +102,8 @@ pub fn of(dir: &Path, axes: &[String]) -> anyhow::Result<Option<Census>> {
             direction: idir.map(|d| rec[d].to_string()),
             params: iaxes
                 .iter()
-                .map(|(i, a)| format!("{a}={}", &rec[*i]))
-                .collect(),
+                .map(|(i, a)| Ok(format!("{a}={}", tick(rec[*i].parse()?))))
+                .collect::<anyhow::Result<_>>()?,
             attractors: a,
             families: f,
         });

@@ -2,9 +2,10 @@
 //!
 //! - `basin_map.png`: two initial-state axes at one parameter point; each cell is a start,
 //!   coloured by the attractor it reached, legend "A0: P1" (id and class), diverged in its
-//!   own colour;
+//!   own colour; `basin_family_map.png` the same coloured by family ("F0: 4 × P1": the
+//!   attractors that are images of one another under the model's symmetries share a colour);
 //! - `coexistence_map.png`: over two parameter axes, the number of distinct attractors found
-//!   at each point;
+//!   at each point; `family_map.png` the number of families;
 //! - `basin_stability_map.png`: over two parameter axes, the fraction of starts reaching the
 //!   dominant attractor, or (`--stability-class P1`) an attractor of that class.
 
@@ -14,7 +15,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use plotters::prelude::*;
 
-use crate::outputs::{self, ATTRACTORS, BASIN_MAP, BASIN_STABILITY_MAP, COEXISTENCE_MAP, STARTS};
+use crate::outputs::{
+    self, ATTRACTORS, BASIN_FAMILY_MAP, BASIN_MAP, BASIN_STABILITY_MAP, COEXISTENCE_MAP,
+    FAMILY_MAP, STARTS,
+};
 use crate::plan::Plan;
 
 use super::figure::{symbol, Look, Swatch};
@@ -52,6 +56,18 @@ impl Table {
         let header = r.headers()?.iter().map(String::from).collect();
         let rows = r.records().collect::<Result<_, _>>()?;
         Ok(Table { header, rows })
+    }
+
+    /// Column `name` of every row as text (forward rows only for both-way plans).
+    fn strings(&self, name: &str) -> anyhow::Result<Vec<String>> {
+        let c = self.col(name)?;
+        let dir = self.col("direction").ok();
+        Ok(self
+            .rows
+            .iter()
+            .filter(|r| dir.is_none_or(|d| &r[d] == "forward"))
+            .map(|r| r[c].to_string())
+            .collect())
     }
 
     fn col(&self, name: &str) -> anyhow::Result<usize> {
@@ -105,14 +121,32 @@ pub fn figures(
 ) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     if plan.axes.is_empty() && plan.state_axes.len() == 2 {
-        let path = out_dir.join(BASIN_MAP);
-        out.extend(basin_map(dir, plan, look, &path)?);
+        out.extend(basin_map(dir, plan, look, (out_dir, Colouring::Attractor))?);
+        out.extend(basin_map(dir, plan, look, (out_dir, Colouring::Family))?);
     }
     if plan.axes.len() == 2 {
         let summary = Table::read(&dir.join(outputs::SUMMARY))?;
         let counts: Vec<u32> = summary.by_point(plan, "attractors", 0)?;
         let path = out_dir.join(COEXISTENCE_MAP);
-        out.extend(coexistence_map(plan, &counts, look, &path)?);
+        out.extend(coexistence_map(
+            plan,
+            &counts,
+            Colouring::Attractor,
+            look,
+            &path,
+        )?);
+        // Scans from before families have no `families` column: their one map stands.
+        if summary.col("families").is_ok() {
+            let counts: Vec<u32> = summary.by_point(plan, "families", 0)?;
+            let path = out_dir.join(FAMILY_MAP);
+            out.extend(coexistence_map(
+                plan,
+                &counts,
+                Colouring::Family,
+                look,
+                &path,
+            )?);
+        }
         let stability = match stability_class {
             None => summary.by_point(plan, "dominant_fraction", 0.0)?,
             Some(code) => class_fractions(dir, plan, code)?,
@@ -146,14 +180,29 @@ fn class_fractions(dir: &Path, plan: &Plan, code: i32) -> anyhow::Result<Vec<f64
     Ok(out)
 }
 
-/// The basin map of a plan of two state axes at one point.
-fn basin_map(dir: &Path, plan: &Plan, look: &Look, path: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// What a basin or coexistence map tells apart: attractors, or their families
+/// ([`crate::family`]: images of one another under the model's symmetries).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Colouring {
+    Attractor,
+    Family,
+}
+
+/// The basin map of a plan of two state axes at one point, coloured by attractor
+/// (`basin_map.png`) or by family (`basin_family_map.png`), into `out_dir`.
+fn basin_map(
+    dir: &Path,
+    plan: &Plan,
+    look: &Look,
+    (out_dir, by): (&Path, Colouring),
+) -> anyhow::Result<Vec<PathBuf>> {
     let starts = Table::read(&dir.join(STARTS))?;
     let of_start: Vec<i32> = starts.numbers("attractor")?;
     let attractors = Table::read(&dir.join(ATTRACTORS))?;
     let ids: Vec<i32> = attractors.numbers("attractor")?;
-    let periods: Vec<i32> = attractors.numbers("period")?;
-    let fractions: Vec<f64> = attractors.numbers("fraction")?;
+    if by == Colouring::Family && attractors.col("family").is_err() {
+        return Ok(Vec::new()); // a scan from before families
+    }
     let n_cells = (plan.state_axes[0].count * plan.state_axes[1].count) as usize;
     anyhow::ensure!(
         of_start.len() >= n_cells,
@@ -161,9 +210,26 @@ fn basin_map(dir: &Path, plan: &Plan, look: &Look, path: &Path) -> anyhow::Resul
         STARTS,
         of_start.len()
     );
-    let color = |id: i32| match id {
-        i if i < 0 => DIVERGED,
-        i => ATTRACTOR_COLORS[(i as usize).min(ATTRACTOR_COLORS.len() - 1)],
+    let (groups, legend, title, name) = match by {
+        Colouring::Attractor => (
+            ids.clone(),
+            attractor_legend(&attractors)?,
+            "Basins of attraction",
+            BASIN_MAP,
+        ),
+        Colouring::Family => {
+            let (groups, legend) = family_legend(&attractors)?;
+            (groups, legend, "Basins by family", BASIN_FAMILY_MAP)
+        }
+    };
+    // The colour group of each attractor id (the diverged outcome -1).
+    let group_of = |id: i32| match ids.iter().position(|&a| a == id) {
+        Some(k) if id >= 0 => groups[k],
+        _ => -1,
+    };
+    let color = |g: i32| match g {
+        g if g < 0 => DIVERGED,
+        g => ATTRACTOR_COLORS[(g as usize).min(ATTRACTOR_COLORS.len() - 1)],
     };
     // Cell (i, j) is start i + nx j: the first state axis runs fastest. With --starts too,
     // the map shows Sobol sample 0 of each cell.
@@ -172,20 +238,39 @@ fn basin_map(dir: &Path, plan: &Plan, look: &Look, path: &Path) -> anyhow::Resul
         &plan.state_axes[1],
         0,
         format!(
-            "Basins of attraction: {} × {}",
+            "{title}: {} × {}",
             symbol(&plan.state_axes[0].name),
             symbol(&plan.state_axes[1].name)
         ),
     );
+    let side = legend_panel(plan, legend, None);
+    let path = out_dir.join(name);
+    grid_figure(
+        &grid,
+        260,
+        |i| color(group_of(of_start[i as usize])),
+        side,
+        look,
+        &path,
+    )
+}
+
+/// A basin map's legend by attractor: `A0: P1 (42.0 %)`, the ids from the last colour on
+/// grouped.
+fn attractor_legend(attractors: &Table) -> anyhow::Result<Vec<Swatch>> {
+    let ids: Vec<i32> = attractors.numbers("attractor")?;
+    let periods: Vec<i32> = attractors.numbers("period")?;
+    let fractions: Vec<f64> = attractors.numbers("fraction")?;
     let last = ATTRACTOR_COLORS.len() - 1;
     let mut legend: Vec<Swatch> = Vec::new();
     let (mut rest, mut rest_f) = (0, 0.0);
     for ((&id, &p), &f) in ids.iter().zip(&periods).zip(&fractions) {
         match id {
             -1 => legend.push((DIVERGED, format!("diverged ({})", pct(f)))),
-            id if (id as usize) < last => {
-                legend.push((color(id), format!("A{id}: {} ({})", class_name(p), pct(f))))
-            }
+            id if (id as usize) < last => legend.push((
+                ATTRACTOR_COLORS[id as usize],
+                format!("A{id}: {} ({})", class_name(p), pct(f)),
+            )),
             _ => (rest, rest_f) = (rest + 1, rest_f + f),
         }
     }
@@ -193,15 +278,43 @@ fn basin_map(dir: &Path, plan: &Plan, look: &Look, path: &Path) -> anyhow::Resul
         let label = format!("A{last}..: {rest} more ({})", pct(rest_f));
         legend.insert(last.min(legend.len()), (ATTRACTOR_COLORS[last], label));
     }
-    let side = legend_panel(plan, legend, None);
-    grid_figure(
-        &grid,
-        260,
-        |i| color(of_start[i as usize]),
-        side,
-        look,
-        path,
-    )
+    Ok(legend)
+}
+
+/// Each attractor row's family (-1 for the diverged outcome), and the legend by family:
+/// `F0: 4 × P1 (100 %)`.
+fn family_legend(attractors: &Table) -> anyhow::Result<(Vec<i32>, Vec<Swatch>)> {
+    let fams: Vec<i32> = attractors
+        .strings("family")?
+        .iter()
+        .map(|f| f.parse().unwrap_or(-1))
+        .collect();
+    let periods: Vec<i32> = attractors.numbers("period")?;
+    let fractions: Vec<f64> = attractors.numbers("fraction")?;
+    let last = ATTRACTOR_COLORS.len() - 1;
+    // Per family: members, their classes (one, unless a family mixes them: it cannot, an
+    // image has its original's period) and summed fraction.
+    let mut per: BTreeMap<i32, (u32, i32, f64)> = BTreeMap::new();
+    for ((&g, &p), &f) in fams.iter().zip(&periods).zip(&fractions) {
+        let e = per.entry(g).or_insert((0, p, 0.0));
+        e.0 += 1;
+        e.2 += f;
+    }
+    let mut legend: Vec<Swatch> = Vec::new();
+    for (&g, &(n, p, f)) in &per {
+        let label = match g {
+            -1 => format!("diverged ({})", pct(f)),
+            g => format!("F{g}: {n} × {} ({})", class_name(p), pct(f)),
+        };
+        let colour = match g {
+            -1 => DIVERGED,
+            g => ATTRACTOR_COLORS[(g as usize).min(last)],
+        };
+        legend.push((colour, label));
+    }
+    // The diverged outcome last, as in the attractor legend.
+    legend.rotate_left(per.contains_key(&-1) as usize);
+    Ok((fams, legend))
 }
 
 /// A fraction as a percentage, with two decimals below 1 % (a basin of 3 starts in 4096).
@@ -231,10 +344,11 @@ fn legend_panel(plan: &Plan, swatches: Vec<Swatch>, note: Option<&str>) -> SideP
     }
 }
 
-/// Number of attractors per point over two parameter axes.
+/// Number of attractors (or of families) per point over two parameter axes.
 fn coexistence_map(
     plan: &Plan,
     counts: &[u32],
+    by: Colouring,
     look: &Look,
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
@@ -251,7 +365,11 @@ fn coexistence_map(
     for &c in counts {
         *per.entry(c.min(5)).or_default() += 1;
     }
-    let grid = Grid::of_plan(plan, 0, "Coexisting attractors")?;
+    let title = match by {
+        Colouring::Attractor => "Coexisting attractors",
+        Colouring::Family => "Coexisting families (symmetric images counted once)",
+    };
+    let grid = Grid::of_plan(plan, 0, title)?;
     let legend: Vec<Swatch> = per
         .iter()
         .map(|(&n, &k)| {

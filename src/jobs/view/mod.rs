@@ -117,16 +117,20 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         let f: Vec<f32> = v.iter().map(|x| x.map_or(f32::NAN, |x| x as f32)).collect();
         b64(bytemuck::cast_slice(&f))
     });
-    let attractors = match plan.multi_start() {
-        true => column("attractors")?.map(|v| {
-            let a: Vec<u8> = v
-                .iter()
-                .map(|x| x.map_or(0, |x| x.min(255.0) as u8))
-                .collect();
-            b64(&a)
+    // Attractors and families per point, a byte each (a scan from before families has none).
+    let counts = |name: &str| match plan.multi_start() {
+        true => column(name).map(|c| {
+            c.map(|v| {
+                let a: Vec<u8> = v
+                    .iter()
+                    .map(|x| x.map_or(0, |x| x.min(255.0) as u8))
+                    .collect();
+                b64(&a)
+            })
         }),
-        false => None,
+        false => Ok(None),
     };
+    let (attractors, families) = (counts("attractors")?, counts("families")?);
     // Every orbit metric the summary has: a layer each, and the readout's rows; up to a
     // budget of points (each costs 8 f32s, 43 bytes of base64: 2.9 MB at 65,536 points).
     let mut metrics = Vec::new();
@@ -170,6 +174,7 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         "codes": b64(bytemuck::cast_slice(&codes)),
         "lyapunov": lle,
         "attractors": attractors,
+        "families": families,
         "metrics": metrics,
         "metrics_note": note,
         "bifurcations": bifurcations_json(dir, plan)?,
