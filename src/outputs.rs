@@ -37,6 +37,8 @@ pub const BASIN_MAP: &str = "basin_map.png";
 pub const COEXISTENCE_MAP: &str = "coexistence_map.png";
 /// Number of families (attractors that are images of one another counted once) per cell.
 pub const FAMILY_MAP: &str = "family_map.png";
+/// Basin fraction of each attractor track along a one-axis multi-start scan.
+pub const BASIN_FRACTION: &str = "basin_fraction.png";
 /// The family of each start's attractor over two initial-state axes.
 pub const BASIN_FAMILY_MAP: &str = "basin_family_map.png";
 /// Fraction of starts reaching the dominant (or a chosen) class per cell.
@@ -327,6 +329,7 @@ pub fn is_ours(name: &str) -> bool {
         COEXISTENCE_MAP,
         FAMILY_MAP,
         BASIN_FAMILY_MAP,
+        BASIN_FRACTION,
         BASIN_STABILITY_MAP,
         SCAN_JSON,
         MANIFEST,
@@ -541,6 +544,7 @@ mod tests {
             COEXISTENCE_MAP.to_string(),
             FAMILY_MAP.to_string(),
             "basin_family_map.svg".to_string(),
+            BASIN_FRACTION.to_string(),
             BASIN_STABILITY_MAP.to_string(),
         ] {
             assert!(is_ours(&n), "{n}");

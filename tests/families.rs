@@ -172,3 +172,81 @@ fn with_gravity_near_copies_are_not_one_family() {
     let tol = CYCLE_TOL_FACTOR * Numerics::default().tol;
     assert!(gaps.iter().all(|(d, _)| *d > tol && *d < 0.1), "{gaps:?}");
 }
+
+/// Max-norm distance of two section points (xd, yd, xj, yj) of attractors.csv rows.
+fn section_gap(a: &BTreeMap<String, String>, b: &BTreeMap<String, String>) -> f64 {
+    ["xd", "yd", "xj", "yj"]
+        .iter()
+        .map(|k| (a[*k].parse::<f64>().unwrap() - b[*k].parse::<f64>().unwrap()).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn tracks_follow_the_k_sweeps_attractors_across_the_first_doubling() {
+    // K 0.3 .. 1.05 in 0.05: the four P1 orbits persist and double (K 0.947) into P2.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("tk");
+    let o = rotorsweep_ok(&[
+        "scan",
+        "--engine",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--axis",
+        "k=0.3:1.05:16",
+        "--set",
+        "omega=0.75",
+        "--set",
+        "mu=0.2",
+        "--starts",
+        "64",
+        "--start-range",
+        "xj=-0.5:0.5",
+        "--start-range",
+        "yj=-0.5:0.5",
+    ]);
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert!(stdout.contains("basin_fraction.png"), "{stdout}");
+    let rows = read_csv(&out.join("attractors.csv"));
+    let mut by_track: BTreeMap<u64, Vec<&BTreeMap<String, String>>> = BTreeMap::new();
+    for r in &rows {
+        by_track
+            .entry(r["track"].parse().unwrap())
+            .or_default()
+            .push(r);
+    }
+    // The two largest basins' tracks span the sweep, through the doubling.
+    let spanning: Vec<u64> = by_track
+        .iter()
+        .filter(|(_, v)| v.len() == 16)
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(spanning.len() >= 2, "{by_track:?}");
+    for t in &spanning {
+        let v = &by_track[t];
+        assert_eq!(
+            (&v[0]["period"][..], &v[15]["period"][..]),
+            ("1", "2"),
+            "track {t}"
+        );
+        // Followed by state: at each step the track's attractor is, of the spanning
+        // tracks' attractors there, the nearest to where it was. (Not of all attractors:
+        // next to the doubling slow runs make stragglers beside a cycle.)
+        for k in 1..16 {
+            let step = section_gap(v[k - 1], v[k]);
+            for u in spanning.iter().filter(|u| *u != t) {
+                let other = section_gap(v[k - 1], by_track[u][k]);
+                assert!(
+                    other > step,
+                    "track {t} step {k}: {step} vs track {u} {other}"
+                );
+            }
+        }
+    }
+    // A track is one attractor per point.
+    for (t, v) in &by_track {
+        let mut points: Vec<&str> = v.iter().map(|r| &r["point"][..]).collect();
+        points.dedup();
+        assert_eq!(points.len(), v.len(), "track {t}");
+    }
+}

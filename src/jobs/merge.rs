@@ -84,6 +84,8 @@ pub fn merge(dirs: &[PathBuf], out: &Path, force: bool) -> anyhow::Result<Vec<Pa
     if first.plan.multi_start() {
         merge_table(&by_index, out, ATTRACTORS)?;
         merge_table(&by_index, out, STARTS)?;
+        // Each shard tracked only its own points' lines: track the whole again.
+        crate::jobs::tracks::write_tracks(&first.plan, out)?;
     }
     // hits.mcap: when every shard has one.
     let has_hits = by_index

@@ -18,5 +18,6 @@ pub mod reduce;
 pub mod refine;
 pub mod scan;
 pub mod scandir;
+pub mod tracks;
 pub mod validate;
 pub mod view;

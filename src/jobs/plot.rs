@@ -166,6 +166,11 @@ pub fn plot_into(
             o.stability_class,
             &o.look,
         )?);
+        written.extend(crate::sink::basin_fraction::figure(
+            (dir, out),
+            &plan,
+            &o.look,
+        )?);
     }
     if plan.axes.is_empty() {
         written.extend(pairs((dir, out), &plan, &o.look)?);

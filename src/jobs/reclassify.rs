@@ -299,6 +299,9 @@ impl BatchReader<'_> {
         };
         std::fs::rename(partial, out.join(name))?;
         if complete {
+            if self.gather {
+                crate::jobs::tracks::write_tracks(plan, out)?;
+            }
             crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
             if plan.numerics.floquet {
                 crate::jobs::refine::write_bifurcations(plan, out)?;

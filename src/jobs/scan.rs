@@ -335,6 +335,7 @@ pub fn run_scan(
     progress.finish();
     let ts = Instant::now();
     assemble_tables(out, &manifest)?;
+    crate::jobs::tracks::write_tracks(plan, out)?;
     crate::sink::parquet::write_beside(&out.join(SUMMARY))?;
     let mcap_stats = mcap.map(|m| m.finish()).transpose()?;
     // After hits.mcap is complete: `--refine` starts from the states it records.

@@ -27,7 +27,7 @@ use super::png::fixed_params_caption;
 
 /// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
 /// from the last (grey) on share it, and the legend groups them.
-const ATTRACTOR_COLORS: [RGBColor; 12] = [
+pub(crate) const ATTRACTOR_COLORS: [RGBColor; 12] = [
     RGBColor(0x00, 0x72, 0xB2),
     RGBColor(0xE6, 0x9F, 0x00),
     RGBColor(0x00, 0x9E, 0x73),
