@@ -92,6 +92,9 @@ want basin-k3.8 && run basin-k3.8 \
 want coexistence-omega-k && run coexistence-omega-k \
   "scan --axis omega=0.3:3:32 --axis k=0:5:32 --set mu=0.2 --starts 64 --start-range xj=-0.45:0.45 --start-range yj=-0.45:0.45 --engine gpu --no-hits --out $O/coexistence-omega-k --force --quiet" \
   "plot $O/coexistence-omega-k"
+want tracks-k && run tracks-k \
+  "scan --axis k=0.3:1.3:41 --set omega=0.75 --set mu=0.2 --starts 64 --start-range xj=-0.5:0.5 --start-range yj=-0.5:0.5 --engine cpu --out $O/tracks-k --force --quiet" \
+  "plot $O/tracks-k"
 want hysteresis-k && run hysteresis-k \
   "scan --axis k=0:5:501 --set mu=0.2 --set omega=0.75 --continuation both --engine cpu --out $O/hysteresis-k --force --quiet" \
   "plot $O/hysteresis-k" \

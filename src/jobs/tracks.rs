@@ -5,11 +5,13 @@
 //! axis's neighbour, the other axes and the direction the same, in the sweep's order: a
 //! backward sweep's rows from the high end down): its final state is run at the next point's
 //! parameters on the CPU in f64 (the scan's numerics, early exit on), and the run is matched
-//! against that point's attractors by the rules that grouped the starts
-//! ([`crate::attractor`]): a cycle by its hits within `CYCLE_TOL_FACTOR` x `--tol` of the
-//! attractor's section point (two cycles of one map sharing a hit are one cycle), a cloud by
-//! the cloud the attractor's final state traces over `--record` periods. So a track is a
-//! state carried across parameters, not a guess from similar numbers.
+//! against that point's attractors of its class: a cycle goes to the attractor whose section
+//! point is nearest one of its hits (Attractors.jl's matching by state-space distance, with
+//! no threshold: next to a bifurcation a transported run converges too slowly to come within
+//! the `CYCLE_TOL_FACTOR` x `--tol` that groups starts), a cloud to one whose traced cloud
+//! (the attractor's final state over `--record` periods) the cloud rules of
+//! [`crate::attractor`] match. So a track is a state carried across parameters, not a guess
+//! from similar numbers.
 //!
 //! An attractor that some previous attractor reaches continues the track of the largest of
 //! them (by basin fraction); the others end there (a merger is a death of the smaller). One
@@ -24,7 +26,7 @@ use std::path::Path;
 use anyhow::Context;
 use rayon::prelude::*;
 
-use crate::attractor::{Feature, CYCLE_TOL_FACTOR};
+use crate::attractor::Feature;
 use crate::classify::{run_class, Class};
 use crate::engine::cpu::run_point;
 use crate::engine::run::Stop;
@@ -143,9 +145,18 @@ fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<(LineKey, u64)>> {
             }
         }
     }
+    // Each non-synchronous target's cloud once (not once per run that may land on it).
+    let clouds: Vec<Option<Feature>> = (0..rows.len())
+        .into_par_iter()
+        .map(|k| {
+            let r = &rows[k];
+            (r.attractor >= 0 && r.class == Class::NonSync)
+                .then(|| trace(plan, &plan.point_params(r.point), r.last))
+        })
+        .collect();
     let landed: Vec<Option<usize>> = steps
         .par_iter()
-        .map(|(from, to)| transport(plan, rows, *from, to))
+        .map(|(from, to)| transport(plan, (rows, &clouds), *from, to))
         .collect();
     let reached: BTreeMap<usize, Option<usize>> = steps.iter().map(|s| s.0).zip(landed).collect();
     let mut out: Vec<Option<(LineKey, u64)>> = vec![None; rows.len()];
@@ -186,8 +197,14 @@ fn ordered(at: &BTreeMap<u32, Vec<usize>>, backward: bool) -> Vec<&Vec<usize>> {
     v
 }
 
-/// Where attractor row `from` lands at the next point, among rows `to` (all of one point).
-fn transport(plan: &Plan, rows: &[Row], from: usize, to: &[usize]) -> Option<usize> {
+/// Where attractor row `from` lands at the next point, among rows `to` (all of one point);
+/// `clouds` are the rows' traced clouds (non-synchronous rows).
+fn transport(
+    plan: &Plan,
+    (rows, clouds): (&[Row], &[Option<Feature>]),
+    from: usize,
+    to: &[usize],
+) -> Option<usize> {
     let next = rows[*to.first()?].point;
     let params = plan.point_params(next);
     let mut p = plan.clone();
@@ -198,23 +215,31 @@ fn transport(plan: &Plan, rows: &[Row], from: usize, to: &[usize]) -> Option<usi
     }
     let run = run_point::<f64>(&p, &params, start, &Stop::default());
     let class = run_class(&run, &p.numerics);
-    let tol = CYCLE_TOL_FACTOR * p.numerics.tol;
-    to.iter().copied().find(|&k| {
+    // Same class, then the nearest by state: a cycle by its hits' distance to the
+    // attractor's section point, a cloud only where the cloud rules match.
+    let distance = |k: usize| -> Option<f64> {
         let a = &rows[k];
         match (class, a.class) {
             (Class::Periodic(x), Class::Periodic(y)) if x == y => {
                 let cycle = &run.hits[run.hits.len().saturating_sub(x as usize)..];
-                cycle
-                    .iter()
-                    .any(|h| (0..4).all(|d| (h[d] - a.section[d]).abs() <= tol))
+                let d = |h: &State<f64>| {
+                    (0..4)
+                        .map(|i| (h[i] - a.section[i]).abs())
+                        .fold(0.0, f64::max)
+                };
+                cycle.iter().map(d).min_by(f64::total_cmp)
             }
-            (Class::NonSync, Class::NonSync) => {
-                let cloud = trace(plan, &params, a.last);
-                Feature::of(Class::NonSync, &run.hits).same(&cloud, p.numerics.tol)
-            }
-            _ => false,
+            (Class::NonSync, Class::NonSync) => clouds[k]
+                .as_ref()
+                .filter(|c| Feature::of(Class::NonSync, &run.hits).same(c, p.numerics.tol))
+                .map(|_| 0.0),
+            _ => None,
         }
-    })
+    };
+    to.iter()
+        .filter_map(|&k| Some((k, distance(k)?)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(k, _)| k)
 }
 
 /// The cloud an attractor's final state traces at `params` over `--record` periods.
