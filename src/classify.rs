@@ -187,6 +187,25 @@ pub struct Window {
     pub points: u64,
     /// The other axes' values of its chain (`mu=0.2`), empty for a 1-axis sweep.
     pub at: String,
+    /// The classes each direction ends on in the window (period codes, distinct, in axis
+    /// order).
+    pub forward: Vec<i32>,
+    pub backward: Vec<i32>,
+}
+
+impl Window {
+    /// Hysteresis needs the two directions apart over at least two neighbouring points; a
+    /// single point is more often one direction still converging at a slow bifurcation
+    /// (K 1.11, 1.81 and 3.55 of the seed's sweep: the multiplier near the circle).
+    pub fn is_slow_convergence(&self) -> bool {
+        self.points < 2
+    }
+
+    /// `P1` or `P2/P4`: a direction's classes in the window.
+    pub fn classes(codes: &[i32]) -> String {
+        let labels: Vec<String> = codes.iter().map(|&c| Class::from_code(c).label()).collect();
+        labels.join("/")
+    }
 }
 
 /// The windows of a both-way scan where the directions disagree, chain by chain along the
@@ -196,6 +215,11 @@ pub fn hysteresis_windows(plan: &Plan, rows: &[(u64, i32)]) -> Vec<Window> {
     let axis = &plan.axes[0];
     let n0 = axis.count as usize;
     let mut out: Vec<Window> = Vec::new();
+    let add = |v: &mut Vec<i32>, c: i32| {
+        if !v.contains(&c) {
+            v.push(c);
+        }
+    };
     for (p, pair) in rows.chunks(2).enumerate() {
         let i0 = (p % n0) as u32;
         if pair[0].1 == pair[1].1 {
@@ -217,12 +241,16 @@ pub fn hysteresis_windows(plan: &Plan, rows: &[(u64, i32)]) -> Vec<Window> {
             {
                 w.to = x;
                 w.points += 1;
+                add(&mut w.forward, pair[0].1);
+                add(&mut w.backward, pair[1].1);
             }
             _ => out.push(Window {
                 from: x,
                 to: x,
                 points: 1,
                 at,
+                forward: vec![pair[0].1],
+                backward: vec![pair[1].1],
             }),
         }
     }

@@ -276,25 +276,63 @@ fn forward_and_backward_sweeps_disagree_where_stdout_says() {
     let text = String::from_utf8(o.stdout).unwrap();
     let rows = read_csv(&out.join("summary.csv"));
     assert_eq!(rows.len(), 82);
-    let mut differ = Vec::new();
-    for pair in rows.chunks(2) {
+    // Runs of neighbouring points whose directions differ: (first k, points, classes).
+    let mut runs: Vec<(String, usize, String, String)> = Vec::new();
+    let mut last: Option<usize> = None;
+    for (i, pair) in rows.chunks(2).enumerate() {
         assert_eq!(pair[0]["point"], pair[1]["point"]);
         assert_eq!(
             (&*pair[0]["direction"], &*pair[1]["direction"]),
             ("forward", "backward")
         );
-        if pair[0]["period"] != pair[1]["period"] {
-            differ.push(pair[0]["k"].clone());
+        if pair[0]["period"] == pair[1]["period"] {
+            continue;
         }
+        let label = |r: &BTreeMap<String, String>| match r["period"].parse::<i32>().unwrap() {
+            p if p > 0 => format!("P{p}"),
+            0 => "non-synchronous".into(),
+            _ => "diverged".into(),
+        };
+        match runs.last_mut() {
+            Some(r) if last == Some(i - 1) => r.1 += 1,
+            _ => runs.push((pair[0]["k"].clone(), 1, label(&pair[0]), label(&pair[1]))),
+        }
+        last = Some(i);
     }
-    assert!(!differ.is_empty(), "no hysteresis found:\n{text}");
+    let (windows, slow): (Vec<_>, Vec<_>) = runs.iter().partition(|r| r.1 >= 2);
+    assert!(!windows.is_empty(), "no hysteresis found:\n{text}");
+    let points: usize = windows.iter().map(|r| r.1).sum();
     let listed = text.contains(&format!(
-        "disagree at {} point{}",
-        differ.len(),
-        if differ.len() == 1 { "" } else { "s" }
+        "disagree at {points} point{}",
+        if points == 1 { "" } else { "s" }
     ));
     assert!(listed, "{text}");
-    assert!(text.contains(&format!("  {} .. ", differ[0])), "{text}");
+    // The first window is listed with both directions' classes (its first point's among them).
+    let (k, _, f, b) = windows[0];
+    let line = text
+        .lines()
+        .find(|l| l.starts_with(&format!("  {k} .. ")))
+        .expect(&text);
+    assert!(
+        line.contains("forward ") && line.contains(f.as_str()),
+        "{line}"
+    );
+    assert!(
+        line.contains(", backward ") && line.contains(b.as_str()),
+        "{line}"
+    );
+    // One-point differences are listed apart, never as hysteresis.
+    for (k, ..) in &slow {
+        assert!(
+            !text.contains(&format!("  {k} .. ")),
+            "{k} listed as a window:\n{text}"
+        );
+        let slow_line = text
+            .lines()
+            .find(|l| l.starts_with("slow convergence"))
+            .expect(&text);
+        assert!(slow_line.contains(&format!("{k} (")), "{slow_line}");
+    }
     // The backward sweep starts from the forward sweep's last state: at the last K both rows
     // are the same run continued, so they agree.
     assert_eq!(rows[80]["period"], rows[81]["period"]);

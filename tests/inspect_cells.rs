@@ -202,6 +202,10 @@ fn inspect_reruns_either_sweep_of_a_both_way_scan() {
         .periods(200, 40)
         .switch("--no-plots")
         .run(&d);
+    // Some cell's two sweeps end on different classes: the backward rerun is that cell's.
+    let rows = rotorsweep::sink::csv::read_summary_periods(&d.join("summary.csv")).unwrap();
+    let differs = rows.chunks(2).filter(|r| r[0].1 != r[1].1).count();
+    assert!(differs > 0, "{rows:?}");
     for dir in ["forward", "backward"] {
         for p in 0..7 {
             let out = tmp.path().join(format!("i-{dir}-{p}"));
@@ -220,4 +224,62 @@ fn inspect_reruns_either_sweep_of_a_both_way_scan() {
             assert!(text.contains("(same)"), "{dir} point {p}: {text}");
         }
     }
+}
+
+/// `inspect --attractor A` reruns the first start that reached attractor A (its
+/// `rep_start`), and `--start S` any start: each reruns to the class its row gives.
+#[test]
+fn inspect_reruns_a_chosen_start_or_attractor_of_a_multi_start_cell() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path().join("ms");
+    common::Scan::over(&["k=0.5:1.1:2"])
+        .set(&["omega=0.75", "mu=0.2"])
+        .with("--starts", "16")
+        .with("--start-range", "xj=-0.5:0.5")
+        .with("--start-range", "yj=-0.5:0.5")
+        .switch("--no-plots")
+        .run(&d);
+    let table = rotorsweep::sink::csv::Columns::read(&d.join("attractors.csv")).unwrap();
+    let (points, ids) = (table.get("point").unwrap(), table.get("attractor").unwrap());
+    let (periods, reps) = (
+        table.get("period").unwrap(),
+        table.get("rep_start").unwrap(),
+    );
+    assert!(points.len() >= 4, "{points:?}");
+    for k in 0..points.len() {
+        let out = tmp.path().join(format!("a{k}"));
+        let o = common::rotorsweep_ok(&[
+            "inspect",
+            d.to_str().unwrap(),
+            "--point",
+            &points[k],
+            "--attractor",
+            &ids[k],
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains(&format!("start {} of 16", reps[k])), "{text}");
+        let class = match periods[k].parse::<i32>().unwrap() {
+            p if p > 0 => format!("P{p}"),
+            0 => "non-synchronous".into(),
+            _ => "diverged".into(),
+        };
+        assert!(text.contains(&format!("class:    {class} (")), "{text}");
+        assert!(text.contains("(same)"), "{text}");
+    }
+    let out = tmp.path().join("s");
+    let o = common::rotorsweep(&[
+        "inspect",
+        d.to_str().unwrap(),
+        "--point",
+        "1",
+        "--start",
+        "16",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--start 16: allowed 0..=15"));
+    assert!(!out.exists());
 }

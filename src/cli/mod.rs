@@ -229,6 +229,18 @@ pub struct InspectArgs {
     /// With DIR of a `--continuation both` scan: which sweep's run of the cell to rerun.
     #[arg(long, value_parser = ["forward", "backward"], default_value = "forward", requires = "dir")]
     pub direction: String,
+    /// With DIR of a multi-start scan: which start of the cell to rerun (default 0).
+    #[arg(long, value_name = "S", requires = "dir", conflicts_with = "attractor")]
+    pub start: Option<u32>,
+    /// With DIR of a multi-start scan: rerun the first start that reached this attractor
+    /// (attractors.csv's `attractor` and `rep_start`).
+    #[arg(
+        long,
+        value_name = "A",
+        requires = "dir",
+        allow_negative_numbers = true
+    )]
+    pub attractor: Option<i64>,
     #[command(flatten)]
     pub model: ModelSettings,
     #[command(flatten)]

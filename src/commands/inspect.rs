@@ -6,7 +6,7 @@ use std::path::Path;
 
 use rotorsweep::classify::{refined_class, Class};
 use rotorsweep::integrate::rk4::steps_per_period;
-use rotorsweep::jobs::inspect::cell::{locate, Cell, Select};
+use rotorsweep::jobs::inspect::cell::{locate, Cell, Select, Which};
 use rotorsweep::jobs::inspect::{self, Inspection, OutputOptions};
 use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{check_initial, parse_initial, Numerics, Plan};
@@ -147,7 +147,12 @@ fn of_cell(a: &InspectArgs, dir: &Path) -> anyhow::Result<Target> {
             .into())
         }
     };
-    let cell = locate(dir, &select, a.direction == "backward")?;
+    let which = Which {
+        backward: a.direction == "backward",
+        start: a.start,
+        attractor: a.attractor,
+    };
+    let cell = locate(dir, &select, which)?;
     Ok(Target {
         params: cell.params,
         start: cell.start,

@@ -350,37 +350,63 @@ finished tile is kept (a second signal stops at once; the directory stays resuma
 const MAX_WINDOWS: usize = 20;
 
 /// Where the forward and backward sweeps disagree.
-fn write_hysteresis(text: &mut String, windows: &[Window]) -> std::fmt::Result {
+fn write_hysteresis(text: &mut String, all: &[Window]) -> std::fmt::Result {
+    let (slow, windows): (Vec<&Window>, Vec<&Window>) =
+        all.iter().partition(|w| w.is_slow_convergence());
+    let at = |w: &Window| match w.at.is_empty() {
+        true => String::new(),
+        false => format!(" at {}", w.at),
+    };
     let points: u64 = windows.iter().map(|w| w.points).sum();
     if windows.is_empty() {
-        return writeln!(
-            text,
-            "hysteresis: forward and backward sweeps agree at every point"
-        );
-    }
-    let (pl, wl) = (
-        if points == 1 { "" } else { "s" },
-        if windows.len() == 1 { "" } else { "s" },
-    );
-    writeln!(
-        text,
-        "hysteresis: forward and backward sweeps disagree at {points} point{pl} in {} window{wl}:",
-        windows.len()
-    )?;
-    for w in windows.iter().take(MAX_WINDOWS) {
-        let at = if w.at.is_empty() {
-            String::new()
-        } else {
-            format!(" at {}", w.at)
-        };
-        let s = if w.points == 1 { "" } else { "s" };
-        writeln!(text, "  {} .. {} ({} point{s}){at}", w.from, w.to, w.points)?;
-    }
-    if windows.len() > MAX_WINDOWS {
         writeln!(
             text,
-            "  ... {} more (compare the directions in summary.csv)",
-            windows.len() - MAX_WINDOWS
+            "hysteresis: none (the directions never disagree over two neighbouring points)"
+        )?;
+    } else {
+        writeln!(
+            text,
+            "hysteresis: forward and backward sweeps disagree at {} in {}:",
+            counted(points, "point"),
+            counted(windows.len() as u64, "window")
+        )?;
+        for w in windows.iter().take(MAX_WINDOWS) {
+            writeln!(
+                text,
+                "  {} .. {} ({}){}: forward {}, backward {}",
+                w.from,
+                w.to,
+                counted(w.points, "point"),
+                at(w),
+                Window::classes(&w.forward),
+                Window::classes(&w.backward)
+            )?;
+        }
+        if windows.len() > MAX_WINDOWS {
+            writeln!(
+                text,
+                "  ... {} more (compare the directions in summary.csv)",
+                windows.len() - MAX_WINDOWS
+            )?;
+        }
+    }
+    if !slow.is_empty() {
+        let list: Vec<String> = slow
+            .iter()
+            .take(MAX_WINDOWS)
+            .map(|w| {
+                let (f, b) = (Window::classes(&w.forward), Window::classes(&w.backward));
+                format!("{}{} ({f} / {b})", w.from, at(w))
+            })
+            .collect();
+        let more = match slow.len() > MAX_WINDOWS {
+            true => format!(", ... {} more", slow.len() - MAX_WINDOWS),
+            false => String::new(),
+        };
+        writeln!(
+            text,
+            "slow convergence (one point apart, forward / backward, not hysteresis): {}{more}",
+            list.join(", ")
         )?;
     }
     Ok(())

@@ -9,6 +9,8 @@
 
 use std::path::Path;
 
+use anyhow::Context;
+
 use crate::jobs::hits::{decode_point_states, scan_file};
 use crate::jobs::scandir::{ScanDir, Scope};
 use crate::model::{Params, State};
@@ -26,11 +28,20 @@ pub enum Select {
     At(Vec<(String, f64)>),
 }
 
+/// Which of a cell's runs: a direction, and of a multi-start scan's starts one by index or
+/// the one an attractor's row names (`attractors.csv`'s `rep_start`); start 0 when neither.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Which {
+    pub backward: bool,
+    pub start: Option<u32>,
+    pub attractor: Option<i64>,
+}
+
 /// A scan's cell, ready to rerun.
 #[derive(Debug, Clone)]
 pub struct Cell {
     pub point: u64,
-    /// The run rerun: the forward run of start 0.
+    /// The run rerun ([`Which`]).
     pub run: u64,
     pub params: Params,
     pub start: State<f64>,
@@ -43,9 +54,10 @@ pub struct Cell {
     pub origin: String,
 }
 
-/// Find `select` in scan directory `dir`: its forward run, or with `backward` its run of the
-/// backward sweep of a `--continuation both` scan.
-pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cell> {
+/// Find `select` in scan directory `dir`: its forward run, or with `which.backward` its run of
+/// the backward sweep of a `--continuation both` scan, from start 0 or the one `which` names.
+pub fn locate(dir: &Path, select: &Select, which: Which) -> anyhow::Result<Cell> {
+    let backward = which.backward;
     let scan = ScanDir::open(dir, "inspect", Scope::Whole)?;
     let plan = scan.plan;
     let point = match select {
@@ -72,15 +84,19 @@ pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cel
         ))
         .into());
     }
+    let start_index = start_of(dir, &plan, point, which)?;
     let run = match backward {
-        true => backward_run(&plan, point),
-        false => forward_run(&plan, point),
+        true => backward_run(&plan, point, start_index),
+        false => forward_run(&plan, point, start_index),
     };
     let start = match plan.start {
         StartMode::Fresh => plan.chain_initial(run / plan.chain_len()),
         _ => start_from_hits(dir, run)?,
     };
-    let code = map_code(dir, point, backward)?;
+    let code = match plan.multi_start() {
+        true => start_code(dir, point, (start_index, backward))?,
+        false => map_code(dir, point, backward)?,
+    };
     let f32 = scan.record.engine.precision == "f32";
     let coords: Vec<String> = plan
         .axes
@@ -93,7 +109,10 @@ pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cel
         origin += &format!(" ({})", coords.join(", "));
     }
     if plan.multi_start() {
-        origin += &format!(", start 0 of {}", plan.n_starts());
+        origin += &format!(", start {start_index} of {}", plan.n_starts());
+        if let Some(a) = which.attractor {
+            origin += &format!(" (attractor {a}'s first)");
+        }
     }
     if plan.start == StartMode::Both {
         origin += if backward {
@@ -114,24 +133,76 @@ pub fn locate(dir: &Path, select: &Select, backward: bool) -> anyhow::Result<Cel
     })
 }
 
-/// The run index of a point's forward run from its first start.
-fn forward_run(plan: &Plan, point: u64) -> u64 {
+/// The start `which` names at `point` (0 by default), checked against the plan and, for an
+/// attractor, read from `attractors.csv`.
+fn start_of(dir: &Path, plan: &Plan, point: u64, which: Which) -> anyhow::Result<u32> {
+    let n = plan.n_starts();
+    let single = |flag: &str| {
+        InputError::new(format!(
+            "{flag}: {} has one start a point (not a multi-start scan)",
+            dir.display()
+        ))
+    };
+    match (which.start, which.attractor) {
+        (Some(_), Some(_)) => Err(InputError::new("--start and --attractor: give one").into()),
+        (Some(_), None) if n == 1 => Err(single("--start").into()),
+        (None, Some(_)) if n == 1 => Err(single("--attractor").into()),
+        (Some(s), None) if s as u64 >= n => Err(InputError::new(format!(
+            "--start {s}: allowed 0..={} (the scan has {n} starts a point)",
+            n - 1
+        ))
+        .into()),
+        (Some(s), None) => Ok(s),
+        (None, Some(a)) => attractor_start(dir, point, (a, which.backward)),
+        (None, None) => Ok(0),
+    }
+}
+
+/// `rep_start` of attractor `a` of `point` (in direction `backward`) in `attractors.csv`.
+fn attractor_start(dir: &Path, point: u64, (a, backward): (i64, bool)) -> anyhow::Result<u32> {
+    let t = crate::sink::csv::Columns::read(&dir.join(outputs::ATTRACTORS))?;
+    let col = |n: &str| {
+        t.get(n)
+            .with_context(|| format!("attractors.csv: no '{n}' column"))
+    };
+    let (points, ids, reps) = (col("point")?, col("attractor")?, col("rep_start")?);
+    let dirs = t.get("direction");
+    let want = if backward { "backward" } else { "forward" };
+    let mut ids_here = Vec::new();
+    for k in 0..points.len() {
+        let here = points[k] == point.to_string() && dirs.is_none_or(|d| d[k] == want);
+        if here {
+            ids_here.push(ids[k].clone());
+            if ids[k] == a.to_string() {
+                return Ok(reps[k].parse()?);
+            }
+        }
+    }
+    Err(InputError::new(format!(
+        "--attractor {a}: point {point} has attractors {} (attractors.csv)",
+        ids_here.join(", ")
+    ))
+    .into())
+}
+
+/// The run index of a point's forward run from start `start`.
+fn forward_run(plan: &Plan, point: u64, start: u32) -> u64 {
     let s = plan.n_starts();
     match plan.start {
-        StartMode::Fresh => plan.run_of(point * s, 0),
+        StartMode::Fresh => plan.run_of(point * s + start as u64, 0),
         _ => {
             let n0 = plan.axes[0].count as u64;
-            plan.run_of((point / n0) * s, (point % n0) as u32)
+            plan.run_of((point / n0) * s + start as u64, (point % n0) as u32)
         }
     }
 }
 
 /// The run index of a point's run on the backward sweep (positions `n0..2 n0` of its chain
 /// run the first axis back down, [`Plan::run_point`]).
-fn backward_run(plan: &Plan, point: u64) -> u64 {
+fn backward_run(plan: &Plan, point: u64, start: u32) -> u64 {
     let (s, n0) = (plan.n_starts(), plan.axes[0].count as u64);
     let i0 = point % n0;
-    plan.run_of((point / n0) * s, (2 * n0 - 1 - i0) as u32)
+    plan.run_of((point / n0) * s + start as u64, (2 * n0 - 1 - i0) as u32)
 }
 
 /// The grid point nearest to `values` (in each axis's own scale: log axes by ratio).
@@ -231,6 +302,27 @@ fn start_from_hits(dir: &Path, run: u64) -> anyhow::Result<State<f64>> {
 
 /// The period code of a point's forward row in `summary.csv` (its first), or of its
 /// backward row (its second, under `--continuation both`).
+/// The period code `starts.csv` gives start `start` of `point` in direction `backward`.
+fn start_code(dir: &Path, point: u64, (start, backward): (u32, bool)) -> anyhow::Result<i32> {
+    let t = crate::sink::csv::Columns::read(&dir.join(outputs::STARTS))?;
+    let col = |n: &str| {
+        t.get(n)
+            .with_context(|| format!("starts.csv: no '{n}' column"))
+    };
+    let (points, starts, periods) = (col("point")?, col("start")?, col("period")?);
+    let dirs = t.get("direction");
+    let want = if backward { "backward" } else { "forward" };
+    (0..points.len())
+        .find(|&k| {
+            points[k] == point.to_string()
+                && starts[k] == start.to_string()
+                && dirs.is_none_or(|d| d[k] == want)
+        })
+        .map(|k| periods[k].parse())
+        .transpose()?
+        .with_context(|| format!("starts.csv has no row of point {point}, start {start}"))
+}
+
 fn map_code(dir: &Path, point: u64, backward: bool) -> anyhow::Result<i32> {
     let rows = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
     rows.iter()
