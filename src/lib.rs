@@ -32,8 +32,9 @@
 //! 9. [`jobs::scandir`] (the one owner of a scan directory: prepares it, and verifies a
 //!    finished one before anything reads it), [`jobs::plot`] (every figure a directory's
 //!    files support), [`jobs::refine`] (`bifurcations.csv`, bisected by `--refine`),
-//!    [`jobs::tracks`] (attractors followed along the first axis) and [`jobs::census`] (a
-//!    multi-start scan's attractors and families at a glance);
+//!    [`jobs::tracks`] (attractors followed along the first axis), [`jobs::branches`] (a
+//!    both-way scan's directions on different cycles of one class, or on images) and
+//!    [`jobs::census`] (a multi-start scan's attractors and families at a glance);
 //! 10. [`jobs::scan`] (tiles through an engine into a directory, and `--resume`),
 //!     [`jobs::validate`] (an engine against the reference) and [`jobs::bench`] (every engine
 //!     timed);

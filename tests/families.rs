@@ -250,3 +250,49 @@ fn tracks_follow_the_k_sweeps_attractors_across_the_first_doubling() {
         assert_eq!(points.len(), v.len(), "track {t}");
     }
 }
+
+#[test]
+fn a_backward_mirror_branch_is_named_one_family_not_hysteresis() {
+    // K 3.9 .. 5 of the seed's both-way sweep from K 3.4 in steps of 0.05: the backward
+    // sweep stays on the forward orbit's half-turn image (xJ about +0.3 against -0.36), a
+    // different attractor of one class. (Which branch a sweep is on depends on its history:
+    // from K 3.9 both directions take the same one.)
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("both");
+    let o = rotorsweep_ok(&[
+        "scan",
+        "--engine",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--axis",
+        "k=3.4:5:33",
+        "--set",
+        "omega=0.75",
+        "--set",
+        "mu=0.2",
+        "--continuation",
+        "both",
+        "--no-plots",
+    ]);
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    let rows = read_csv(&out.join("summary.csv"));
+    // The data: both directions the same class at every point, on opposite sides in xJ.
+    let opposite = rows
+        .chunks(2)
+        .filter(|r| {
+            let xj = |k: usize| r[k]["xj"].parse::<f64>().unwrap_or(f64::NAN);
+            r[0]["period"] == r[1]["period"] && xj(0) * xj(1) < 0.0
+        })
+        .count();
+    assert!(opposite >= 20, "{rows:?}");
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("branches: 3.9 .. 5 "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        line.contains("half turn") && line.contains("one family, not hysteresis"),
+        "{line}"
+    );
+    assert!(!stdout.contains("different branches"), "{stdout}");
+}

@@ -13,6 +13,7 @@ use rotorsweep::classify::Window;
 use rotorsweep::counted;
 use rotorsweep::engine::kind::{make_engine_for, EngineKind};
 use rotorsweep::engine::EngineInfo;
+use rotorsweep::jobs::branches::BranchWindow;
 use rotorsweep::jobs::census::{Census, Spread};
 use rotorsweep::jobs::checkpoint::{Manifest, Shard};
 use rotorsweep::jobs::plot;
@@ -412,6 +413,60 @@ fn write_hysteresis(text: &mut String, all: &[Window]) -> std::fmt::Result {
     Ok(())
 }
 
+/// Where a both-way scan's directions end on different cycles of one class: images of one
+/// another (one family, not hysteresis) or different branches.
+fn write_branches(text: &mut String, all: &[BranchWindow]) -> std::fmt::Result {
+    // As for classes: one point apart is not hysteresis.
+    let (lone, windows): (Vec<&BranchWindow>, Vec<&BranchWindow>) =
+        all.iter().partition(|w| !w.family && w.points < 2);
+    for w in windows.iter().take(MAX_WINDOWS) {
+        let at = match w.at.is_empty() {
+            true => String::new(),
+            false => format!(" at {}", w.at),
+        };
+        let what = match w.family {
+            true => format!(
+                "the backward attractor is the forward one's image ({}): one family, not \
+                 hysteresis",
+                w.images.join(", ")
+            ),
+            false => "different branches (hysteresis)".to_string(),
+        };
+        writeln!(
+            text,
+            "branches: {} .. {} ({}){at}: both {}; {what}",
+            w.from,
+            w.to,
+            counted(w.points, "point"),
+            w.classes.join("/"),
+        )?;
+    }
+    if windows.len() > MAX_WINDOWS {
+        writeln!(
+            text,
+            "branches: ... {} more windows",
+            windows.len() - MAX_WINDOWS
+        )?;
+    }
+    if !lone.is_empty() {
+        let list: Vec<String> = lone
+            .iter()
+            .take(MAX_WINDOWS)
+            .map(|w| format!("{} ({})", w.from, w.classes.join("/")))
+            .collect();
+        let more = match lone.len() > MAX_WINDOWS {
+            true => format!(", ... {} more", lone.len() - MAX_WINDOWS),
+            false => String::new(),
+        };
+        writeln!(
+            text,
+            "branches one point apart (slow convergence, not hysteresis): {}{more}",
+            list.join(", ")
+        )?;
+    }
+    Ok(())
+}
+
 /// A multi-start scan's attractors and families: per point (min, median, max) and the
 /// points with the most, or a one-point scan's attractors one by one.
 fn write_census(text: &mut String, c: &Census) -> std::fmt::Result {
@@ -518,6 +573,9 @@ fn write_report(
     }
     if let Some(w) = &report.hysteresis {
         write_hysteresis(text, w)?;
+    }
+    if let Some(b) = &report.branches {
+        write_branches(text, b)?;
     }
     writeln!(text, "summary:  {}", dir.join(SUMMARY).display())?;
     if let Some(m) = &report.mcap {

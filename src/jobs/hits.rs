@@ -539,3 +539,36 @@ pub fn carried(
     }
     Ok(out)
 }
+
+/// Every row's final state of a single-start plan (point-major, forward before backward, as
+/// `summary.csv`: one run a row), from `dir`'s `hits.mcap` (none without one).
+pub fn row_final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>>>> {
+    let path = dir.join(crate::outputs::HITS);
+    let Ok(bytes) = std::fs::read(&path) else {
+        return Ok(None);
+    };
+    let mut finals = vec![plan.initial; plan.n_runs() as usize];
+    let scan = scan_file(&bytes, |topic, _, data| {
+        if topic != POINTS_TOPIC {
+            return Ok(());
+        }
+        if let Some(s) = decode_point_states(data)? {
+            for (k, last) in s.last.into_iter().enumerate() {
+                let r = s.first + k as u64;
+                anyhow::ensure!(r < plan.n_runs(), "/points: run {r} past the plan's runs");
+                let rp = plan.run_point(r);
+                finals[row(plan, rp.point, rp.backward)] = last;
+            }
+        }
+        Ok(())
+    });
+    if let Some(e) = scan.error {
+        anyhow::bail!("{}: {e}", path.display());
+    }
+    Ok(Some(finals))
+}
+
+/// The row of `point`'s run in direction `backward` (single-start plans).
+pub fn row(plan: &Plan, point: u64, backward: bool) -> usize {
+    (point * plan.directions() as u64 + backward as u64) as usize
+}

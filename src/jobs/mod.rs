@@ -4,6 +4,7 @@
 //! (plan, engine, section, classify, sink) and knows nothing of clap.
 
 pub mod bench;
+pub mod branches;
 pub mod census;
 pub mod checkpoint;
 pub mod export;

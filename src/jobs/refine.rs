@@ -25,18 +25,16 @@ use crate::classify::run_class;
 use crate::engine::cpu::run_point;
 use crate::engine::run::Stop;
 use crate::floquet::Floquet;
-use crate::jobs::hits::{decode_point_states, scan_file};
+use crate::jobs::hits::{row, row_final_states};
 use crate::model::{Params, State, PARAM_NAMES};
-use crate::outputs::HITS;
 use crate::plan::{Plan, StartMode};
-use crate::sink::mcap::POINTS_TOPIC;
 
 /// Find, refine (with `--refine`) and write the bifurcations of the scan in `dir`; returns
 /// how many there are.
 pub fn write_bifurcations(plan: &Plan, dir: &Path) -> anyhow::Result<usize> {
     let mut found = crate::sink::bifurcations::find(plan, dir)?;
     if plan.numerics.refine > 0 && !found.is_empty() {
-        let finals = final_states(plan, dir)?;
+        let finals = row_final_states(plan, dir)?;
         if finals.is_none() && plan.start != StartMode::Fresh {
             crate::notice(
                 "--refine: no hits.mcap (--no-hits), so each bisection starts from the plan's \
@@ -50,39 +48,6 @@ pub fn write_bifurcations(plan: &Plan, dir: &Path) -> anyhow::Result<usize> {
     }
     crate::sink::bifurcations::write(plan, dir, &found)?;
     Ok(found.len())
-}
-
-/// Every row's final state (point-major, forward before backward, as `summary.csv`; a
-/// single-start plan has one run a row), from `dir`'s `hits.mcap` (none without one).
-fn final_states(plan: &Plan, dir: &Path) -> anyhow::Result<Option<Vec<State<f64>>>> {
-    let path = dir.join(HITS);
-    let Ok(bytes) = std::fs::read(&path) else {
-        return Ok(None);
-    };
-    let mut finals = vec![plan.initial; plan.n_runs() as usize];
-    let scan = scan_file(&bytes, |topic, _, data| {
-        if topic != POINTS_TOPIC {
-            return Ok(());
-        }
-        if let Some(s) = decode_point_states(data)? {
-            for (k, last) in s.last.into_iter().enumerate() {
-                let r = s.first + k as u64;
-                anyhow::ensure!(r < plan.n_runs(), "/points: run {r} past the plan's runs");
-                let rp = plan.run_point(r);
-                finals[row(plan, rp.point, rp.backward)] = last;
-            }
-        }
-        Ok(())
-    });
-    if let Some(e) = scan.error {
-        anyhow::bail!("{}: {e}", path.display());
-    }
-    Ok(Some(finals))
-}
-
-/// The row of `point`'s run in direction `backward` (single-start plans).
-fn row(plan: &Plan, point: u64, backward: bool) -> usize {
-    (point * plan.directions() as u64 + backward as u64) as usize
 }
 
 /// `b` bisected `plan.numerics.refine` times.

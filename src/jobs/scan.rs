@@ -48,6 +48,9 @@ pub struct ScanReport {
     pub hysteresis: Option<Vec<Window>>,
     /// Multi-start plans: attractors and families per point.
     pub census: Option<crate::jobs::census::Census>,
+    /// `--continuation both` with hits: where the directions end on different cycles of one
+    /// class, and whether one is an image of the other.
+    pub branches: Option<Vec<crate::jobs::branches::BranchWindow>>,
     /// RK4 steps times lanes the plan needed (for rk45: the fixed-step equivalent).
     pub lane_steps: u64,
     pub counts: ClassCounts,
@@ -353,8 +356,13 @@ pub fn run_scan(
         }
         false => None,
     };
+    let branches = match mcap_stats.is_some() {
+        true => crate::jobs::branches::of(plan, out)?,
+        false => None,
+    };
     let report = ScanReport {
         census,
+        branches,
         points: manifest.n_points(),
         rows: manifest.n_rows(),
         runs: manifest.n_runs(),
