@@ -23,10 +23,16 @@ use crate::sink::png::{bifurcation, Panel, Series};
 /// Per point, the period code of its forward row of `summary.csv` (a point's rows come
 /// forward first under `--continuation both`); -1 for a point without a row.
 pub fn forward_codes(dir: &Path, plan: &Plan) -> anyhow::Result<Vec<i32>> {
+    direction_codes(dir, plan, false)
+}
+
+/// Each point's period code on one sweep of a scan: its forward (or only) rows, or with
+/// `backward` the backward rows of a `--continuation both` scan; -1 where a point has none.
+pub fn direction_codes(dir: &Path, plan: &Plan, backward: bool) -> anyhow::Result<Vec<i32>> {
     let periods = crate::sink::csv::read_summary_periods(&dir.join(outputs::SUMMARY))?;
     let mut codes = vec![-1i32; plan.n_points() as usize];
     for (r, &(i, c)) in periods.iter().enumerate() {
-        if is_forward(plan, r) {
+        if is_forward(plan, r) != backward {
             if let Some(slot) = codes.get_mut(i as usize) {
                 *slot = c;
             }
@@ -190,6 +196,10 @@ pub fn plot_into(
             out,
             plan: &plan,
             codes: &codes,
+            back_codes: match plan.directions() {
+                2 => Some(direction_codes(dir, &plan, true)?),
+                _ => None,
+            },
             lle: lle.as_deref(),
             metrics,
             bifurcations: &bifurcations,
@@ -329,6 +339,8 @@ struct Diagram<'a> {
     out: &'a Path,
     plan: &'a Plan,
     codes: &'a [i32],
+    /// The backward sweep's codes of a `--continuation both` scan (a second class strip).
+    back_codes: Option<Vec<i32>>,
     lle: Option<&'a [Option<f64>]>,
     /// `--metric` panels: each metric's name and values by point.
     metrics: Vec<MetricColumn>,
@@ -375,6 +387,13 @@ impl Diagram<'_> {
             .filter(held)
             .map(|i| (axis.value(i as u32), self.codes[i as usize]))
             .collect();
+        let band_back: Vec<(f64, i32)> = match &self.back_codes {
+            Some(c) => (0..plan.n_points())
+                .filter(held)
+                .map(|i| (axis.value(i as u32), c[i as usize]))
+                .collect(),
+            None => Vec::new(),
+        };
         let path = self
             .out
             .join(outputs::bifurcation(coord, self.range) + ".png");
@@ -403,6 +422,7 @@ impl Diagram<'_> {
             forward: &hits,
             backward: &back,
             band: &band,
+            band_back: &band_back,
             panels: &panels,
             marks: &marks,
         };

@@ -64,6 +64,9 @@ pub struct Series<'a> {
     pub forward: &'a [(f64, f64)],
     pub backward: &'a [(f64, f64)],
     pub band: &'a [(f64, i32)],
+    /// The backward sweep's (swept value, period code) of `--continuation both`: a second
+    /// class strip (empty otherwise).
+    pub band_back: &'a [(f64, i32)],
     pub panels: &'a [Panel],
     /// The forward sweep's located bifurcations (`--floquet`): a line and a marker each.
     pub marks: &'a [(f64, Kind)],
@@ -162,12 +165,20 @@ impl Figure for Bifurcation<'_> {
         let h = root.dim_in_pixel().1;
         let panel_h = px.n(PANEL_H);
         let panels_h = panel_h * self.s.panels.len() as u32;
-        let fixed = px.n(STRIP_H) + px.n(STRIP_LEGEND_H) + panels_h + px.n(FOOTER_H);
+        let strips = 1 + !self.s.band_back.is_empty() as u32;
+        let fixed = px.n(STRIP_H) * strips + px.n(STRIP_LEGEND_H) + panels_h + px.n(FOOTER_H);
         let (main, rest) = root.split_vertically(h.saturating_sub(fixed).max(px.n(200)));
-        let (strip, rest) = rest.split_vertically(px.n(STRIP_H));
-        let (legend, mut rest) = rest.split_vertically(px.n(STRIP_LEGEND_H));
+        let (strip, mut rest) = rest.split_vertically(px.n(STRIP_H));
         self.draw_main(&main, px)?;
-        self.draw_strip(&strip, px)?;
+        let both = !self.s.band_back.is_empty();
+        let label = if both { "class (fwd)" } else { "class" };
+        self.draw_strip(&strip, (self.s.band, label), px)?;
+        if both {
+            let (back, below) = rest.split_vertically(px.n(STRIP_H));
+            self.draw_strip(&back, (self.s.band_back, "class (bwd)"), px)?;
+            rest = below;
+        }
+        let (legend, mut rest) = rest.split_vertically(px.n(STRIP_LEGEND_H));
         self.draw_strip_legend(&legend, px)?;
         for panel in self.s.panels {
             let (area, below) = rest.split_vertically(panel_h);
@@ -251,28 +262,20 @@ impl Bifurcation<'_> {
         Ok(())
     }
 
-    /// The class strip (one bar per point, on the diagram's x scale) and its legend: the
-    /// buckets that occur in the visible range, in palette order.
+    /// A class strip (one bar per point of `band`, on the diagram's x scale), labelled.
     fn draw_strip<DB: DrawingBackend>(
         &self,
         strip: &DrawingArea<DB, Shift>,
+        (band, label): (&[(f64, i32)], &str),
         px: Px,
     ) -> anyhow::Result<()>
     where
         DB::ErrorType: 'static,
     {
         let palette = &self.look.palette;
-        let (dx, band) = (self.dx, self.s.band);
+        let dx = self.dx;
         strip
-            .draw(&Text::new(
-                if self.s.backward.is_empty() {
-                    "class"
-                } else {
-                    "class (fwd)"
-                },
-                (px.i(4), px.i(8)),
-                px.font(13.0),
-            ))
+            .draw(&Text::new(label, (px.i(4), px.i(8)), px.font(13.0)))
             .map_err(err)?;
         let mut chart = ChartBuilder::on(strip)
             .margin_left(px.n(Y_LABEL_W))
