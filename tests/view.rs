@@ -266,6 +266,49 @@ fn view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser() {
     run_printed(cmd, &tmp.path().join("zoom"));
 }
 
+/// A both-way K 3.6 .. 4 sweep: the page shows both directions (hits of each, a strip
+/// each, the backward class in the readout), and its sweep toggle shows one at a time.
+fn view_of_a_both_way_sweep_shows_both_directions_in_a_real_browser() {
+    let test = "view_of_a_both_way_sweep_shows_both_directions_in_a_real_browser";
+    let Some(driver) = browser(test) else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("both");
+    Scan::over(&["k=3.6:4:17"])
+        .set(&["omega=0.75", "mu=0.2"])
+        .with("--continuation", "both")
+        .periods(200, 40)
+        .run(&dir);
+    common::rotorsweep_ok(&["view", dir.to_str().unwrap()]);
+    let rows = summary(&dir);
+    let plan = serde_json::json!({ "hover": [[2, 0], [9, 0]] });
+    let out = drive(&driver, &dir.join("view.html"), &screens("both"), plan);
+    for (h, p) in out["hover"].as_array().unwrap().iter().zip([2usize, 9]) {
+        // summary.csv: a point's forward row, then its backward one.
+        let (f, b) = (&rows[2 * p], &rows[2 * p + 1]);
+        assert_eq!(h["period"].to_string(), f["period"]);
+        let label = |r: &BTreeMap<String, String>| match r["period"].parse::<i32>().unwrap() {
+            c if c > 0 => format!("P{c}"),
+            0 => "non-synchronous".to_string(),
+            _ => "diverged".to_string(),
+        };
+        assert_eq!(h["rows"]["backward"], label(b), "{h}");
+    }
+    let s = &out["sweeps"];
+    let n = |k: &str, d: &str| s[k][d].as_u64().unwrap_or(0);
+    assert!(n("both", "forward") > 0 && n("both", "backward") > 0, "{s}");
+    assert_eq!(n("initial", "backward"), n("both", "backward"), "{s}");
+    assert!(
+        n("forward", "forward") > 0 && n("forward", "backward") == 0,
+        "{s}"
+    );
+    assert!(
+        n("backward", "backward") > 0 && n("backward", "forward") == 0,
+        "{s}"
+    );
+}
+
 /// The committed 256 x 256 map of `results/map-omega-k` (scanned with --no-hits): its
 /// committed page opens, every hovered cell reads as its summary says (`summary.parquet`: git
 /// keeps only the parquet twin of this study's table), the click panel says there are no
@@ -459,6 +502,7 @@ fn main() -> std::process::ExitCode {
         Need::Browser => [
             view_of_a_map_reads_like_its_files_in_a_real_browser,
             view_of_a_continuation_sweep_draws_the_diagram_in_a_real_browser,
+            view_of_a_both_way_sweep_shows_both_directions_in_a_real_browser,
             view_of_the_results_map_omega_k_in_a_real_browser,
             hostile_names_inject_nothing_in_a_real_browser,
             partial_view_of_a_shard_blanks_the_other_points_in_a_real_browser,

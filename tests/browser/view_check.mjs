@@ -89,6 +89,17 @@ try {
     out.marks = { on, off: await page.evaluate(() => window.rsView.marks) };
     await page.click("#bifurcations");
   }
+  // --continuation both: the hits drawn for each sweep the toggle offers.
+  const sweeps = await page.$$("input[name=sweep]");
+  if (sweeps.length) {
+    out.sweeps = { initial: await page.evaluate(() => window.rsView.drawn || null) };
+    for (const r of sweeps) {
+      await r.click();
+      const name = await page.evaluate(e => e.value, r);
+      out.sweeps[name] = await page.evaluate(() => window.rsView.drawn || null);
+      await page.screenshot({ path: join(shots, "view-sweep-" + name + ".png") });
+    }
+  }
   const layers = await page.$$("input[name=layer]");
   for (const l of layers.slice(1)) {
     await l.click();

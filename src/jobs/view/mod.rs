@@ -179,7 +179,8 @@ fn page_data(dir: &Path, plan: &Plan, palette: &Palette) -> anyhow::Result<Value
         "metrics_note": note,
         "bifurcations": bifurcations_json(dir, plan)?,
         "viridis": VIRIDIS,
-        "hits": hits_json(dir, plan)?,
+        "hits": hits_json(dir, plan, false)?,
+        "back": back_json(dir, plan)?,
         "rescan": rescan_flags(plan, &engine),
         "engine": engine,
     }))
@@ -220,7 +221,25 @@ fn engine_of(dir: &Path) -> String {
 
 /// The first `k` recorded hits (x_J, y_J) of every point's forward run from its first
 /// start, `k` = min(record, [`MAX_HITS_PER_POINT`], [`HIT_BUDGET`] / points) (at least 1).
-fn hits_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
+/// A `--continuation both` scan's backward sweep: its period codes and hits, as the
+/// forward ones (`Value::Null` for a one-way scan).
+fn back_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
+    if plan.directions() != 2 {
+        return Ok(Value::Null);
+    }
+    let codes: Vec<i16> = crate::jobs::plot::direction_codes(dir, plan, true)?
+        .iter()
+        .map(|&c| c as i16)
+        .collect();
+    Ok(json!({
+        "codes": b64(bytemuck::cast_slice(&codes)),
+        "hits": hits_json(dir, plan, true)?,
+    }))
+}
+
+/// Up to a budget of each point's first start's section hits (xj, yj) on the forward sweep,
+/// or with `backward` the backward one.
+fn hits_json(dir: &Path, plan: &Plan, backward: bool) -> anyhow::Result<Value> {
     let path = hits_path(dir);
     let Ok(bytes) = std::fs::read(&path) else {
         return Ok(Value::Null);
@@ -237,7 +256,7 @@ fn hits_json(dir: &Path, plan: &Plan) -> anyhow::Result<Value> {
         |b| {
             for (run, s) in b.hits() {
                 let rp = plan.run_point(run);
-                if rp.backward || rp.start != 0 {
+                if rp.backward != backward || rp.start != 0 {
                     continue;
                 }
                 let p = rp.point as usize;
