@@ -490,11 +490,9 @@ fn a_both_way_scan_resumed_keeps_its_counts_and_hysteresis_windows() {
     let r = dir.path().join("r");
     let whole = Command::new(BIN).args(args(&r)).output().unwrap();
     assert!(whole.status.success());
-    assert!(
-        report(&whole).contains("in 3 windows"),
-        "{}",
-        report(&whole)
-    );
+    // Two windows of two or more points, and one point apart listed as slow convergence.
+    let r0 = report(&whole);
+    assert!(r0.contains("in 2 windows") && r0.contains("slow convergence"), "{r0}");
     for (name, strip) in [("k", false), ("old", true)] {
         let k = dir.path().join(name);
         let stopped = Command::new(BIN)
