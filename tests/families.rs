@@ -13,25 +13,12 @@ use rotorsweep::model::{rhs, Coeffs, Params, State};
 use rotorsweep::plan::Numerics;
 
 mod common;
-use common::rotorsweep_ok;
+use common::{csv_rows as read_csv, rotorsweep_ok};
 
 /// How close the integrated image of a settled P1 orbit lands on another attractor's
 /// section state: the runs' own settling (their hits stop moving by `--tol` a period, and
 /// these orbits contract far faster) and the rk4 step's error, both far below this.
 const IMAGE_TOL: f64 = 1e-6;
-
-fn read_csv(path: &Path) -> Vec<BTreeMap<String, String>> {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let h: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
-    r.records()
-        .map(|rec| {
-            h.iter()
-                .cloned()
-                .zip(rec.unwrap().iter().map(String::from))
-                .collect()
-        })
-        .collect()
-}
 
 /// A one-point multi-start scan at Omega 0.75, mu 0.2, K 0.5 with `extra` settings; its
 /// attractors.csv rows and stdout.

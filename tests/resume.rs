@@ -492,7 +492,10 @@ fn a_both_way_scan_resumed_keeps_its_counts_and_hysteresis_windows() {
     assert!(whole.status.success());
     // Two windows of two or more points, and one point apart listed as slow convergence.
     let r0 = report(&whole);
-    assert!(r0.contains("in 2 windows") && r0.contains("slow convergence"), "{r0}");
+    assert!(
+        r0.contains("in 2 windows") && r0.contains("slow convergence"),
+        "{r0}"
+    );
     for (name, strip) in [("k", false), ("old", true)] {
         let k = dir.path().join(name);
         let stopped = Command::new(BIN)
