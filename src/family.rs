@@ -135,6 +135,25 @@ pub fn advance(
     Some(y)
 }
 
+/// `periods` section hits from section state `s` at `params` (fixed-step RK4 in f64, the
+/// engines' steps): a cycle's or a cloud's trace. `None` where it diverges.
+pub fn trace(
+    params: &Params,
+    max_step: f64,
+    mut s: State<f64>,
+    periods: u32,
+) -> Option<Vec<State<f64>>> {
+    let stepper = crate::integrate::rk4::RotorStepper::<f64>::new(params, max_step);
+    let mut hits = Vec::with_capacity(periods as usize);
+    for _ in 0..periods {
+        if !stepper.period(&mut s) {
+            return None;
+        }
+        hits.push(s);
+    }
+    Some(hits)
+}
+
 /// The section states whose images stand for an attractor: a cycle's last p hits, a cloud's
 /// last [`CLOUD_SAMPLE`].
 fn sample<'a>(m: &Member<'a>) -> &'a [State<f64>] {

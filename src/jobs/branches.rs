@@ -17,8 +17,7 @@ use serde::Serialize;
 
 use crate::attractor::Feature;
 use crate::classify::Class;
-use crate::family::{Symmetry, CLOUD_SAMPLE};
-use crate::integrate::rk4::RotorStepper;
+use crate::family::{trace, Symmetry, CLOUD_SAMPLE};
 use crate::jobs::hits::{row, row_final_states};
 use crate::model::{Params, State};
 use crate::plan::{Plan, StartMode};
@@ -120,7 +119,7 @@ fn verdict(
         Class::Periodic(p) => p,
         _ => plan.numerics.record,
     };
-    let cycle = |s: &State<f64>| cycle_of(plan, params, periods, *s);
+    let cycle = |s: &State<f64>| trace(params, plan.numerics.max_step, *s, periods);
     let (cf, cb) = (cycle(fwd)?, cycle(bwd)?);
     let target = Feature::of(class, &cb);
     if Feature::of(class, &cf).same(&target, tol) {
@@ -157,17 +156,4 @@ fn element_name(g: &Symmetry, k: u32) -> String {
         (false, 2) => "half turn".into(),
         _ => "three quarter turns".into(),
     }
-}
-
-/// `p` section hits from `s`: the cycle through it (none where it diverges).
-fn cycle_of(plan: &Plan, params: &Params, p: u32, mut s: State<f64>) -> Option<Vec<State<f64>>> {
-    let stepper = RotorStepper::<f64>::new(params, plan.numerics.max_step);
-    let mut hits = Vec::with_capacity(p as usize);
-    for _ in 0..p {
-        if !stepper.period(&mut s) {
-            return None;
-        }
-        hits.push(s);
-    }
-    Some(hits)
 }

@@ -30,7 +30,7 @@ use crate::attractor::Feature;
 use crate::classify::{run_class, Class};
 use crate::engine::cpu::run_point;
 use crate::engine::run::Stop;
-use crate::integrate::rk4::RotorStepper;
+use crate::family::trace;
 use crate::model::{State, STATE_NAMES};
 use crate::outputs::{write_durable, ATTRACTORS};
 use crate::plan::Plan;
@@ -61,14 +61,8 @@ pub fn write_tracks(plan: &Plan, dir: &Path) -> anyhow::Result<Option<u64>> {
     let (header, records) = read_table(&path)?;
     let rows = parse_rows(&header, &records).with_context(|| path.display().to_string())?;
     let tracks = assign(plan, &rows);
-    let count = tracks
-        .iter()
-        .flatten()
-        .map(|t| t.1)
-        .max()
-        .map_or(0, |m| m + 1);
-    let by_row: Vec<Option<u64>> = tracks.into_iter().map(|t| t.map(|t| t.1)).collect();
-    write_table(&path, &header, &records, &by_row)?;
+    let count = tracks.iter().flatten().max().map_or(0, |m| m + 1);
+    write_table(&path, &header, &records, &tracks)?;
     Ok(Some(count))
 }
 
@@ -118,8 +112,8 @@ fn parse_rows(header: &[String], records: &[csv::StringRecord]) -> anyhow::Resul
         .collect()
 }
 
-/// Each row's (line, track), none for the diverged outcome.
-fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<(LineKey, u64)>> {
+/// Each row's track, none for the diverged outcome.
+fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<u64>> {
     // Rows by line, then by position along the line in the sweep's order.
     let mut lines: BTreeMap<LineKey, BTreeMap<u32, Vec<usize>>> = BTreeMap::new();
     for (k, r) in rows.iter().enumerate() {
@@ -150,8 +144,18 @@ fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<(LineKey, u64)>> {
         .into_par_iter()
         .map(|k| {
             let r = &rows[k];
-            (r.attractor >= 0 && r.class == Class::NonSync)
-                .then(|| trace(plan, &plan.point_params(r.point), r.last))
+            (r.attractor >= 0 && r.class == Class::NonSync).then(|| {
+                let params = plan.point_params(r.point);
+                // A cloud that diverges within `--record` periods matches nothing.
+                let hits = trace(
+                    &params,
+                    plan.numerics.max_step,
+                    r.last,
+                    plan.numerics.record,
+                )
+                .unwrap_or_default();
+                Feature::of(Class::NonSync, &hits)
+            })
         })
         .collect();
     let landed: Vec<Option<usize>> = steps
@@ -159,7 +163,7 @@ fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<(LineKey, u64)>> {
         .map(|(from, to)| transport(plan, (rows, &clouds), *from, to))
         .collect();
     let reached: BTreeMap<usize, Option<usize>> = steps.iter().map(|s| s.0).zip(landed).collect();
-    let mut out: Vec<Option<(LineKey, u64)>> = vec![None; rows.len()];
+    let mut out: Vec<Option<u64>> = vec![None; rows.len()];
     let mut next = 0u64;
     for (key, at) in &lines {
         let order = ordered(at, key.1);
@@ -173,14 +177,14 @@ fn assign(plan: &Plan, rows: &[Row]) -> Vec<Option<(LineKey, u64)>> {
                     .filter(|p| reached.get(p).copied().flatten() == Some(k))
                     .collect();
                 from.sort_by(|a, b| rows[*b].fraction.total_cmp(&rows[*a].fraction));
-                let track = match from.first().and_then(|f| out[*f].as_ref()) {
-                    Some((_, t)) => *t,
+                let track = match from.first().and_then(|f| out[*f]) {
+                    Some(t) => t,
                     None => {
                         next += 1;
                         next - 1
                     }
                 };
-                out[k] = Some((key.clone(), track));
+                out[k] = Some(track);
             }
             prev = here;
         }
@@ -240,19 +244,6 @@ fn transport(
         .filter_map(|&k| Some((k, distance(k)?)))
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(k, _)| k)
-}
-
-/// The cloud an attractor's final state traces at `params` over `--record` periods.
-fn trace(plan: &Plan, params: &crate::model::Params, mut s: State<f64>) -> Feature {
-    let stepper = RotorStepper::<f64>::new(params, plan.numerics.max_step);
-    let mut hits = Vec::with_capacity(plan.numerics.record as usize);
-    for _ in 0..plan.numerics.record {
-        if !stepper.period(&mut s) {
-            break;
-        }
-        hits.push(s);
-    }
-    Feature::of(Class::NonSync, &hits)
 }
 
 /// `path` rewritten with a `track` column after `family` (replacing one already there).
