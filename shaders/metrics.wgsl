@@ -1,5 +1,5 @@
 // Orbit metrics of the recorded periods, f32: a lane's accumulators, one step of them, the
-// fold at a period's end, and their words in a point's ring slot.
+// fold at a period's end, and their words in a point's completion record.
 //
 // Rust twin: `src/engine/metrics.rs` (`Accum::start`, `Accum::step`, `Accum::end_period`,
 // `Accum::words`), run in f32 by the `cpu-f32` engine: the same operations in the same
@@ -14,7 +14,7 @@ const FIBRE_S0 = vec4<f32>(0.0, 0.3826834323650898, 0.7071067811865476, 0.923879
 const FIBRE_C1 = vec4<f32>(0.0, -0.3826834323650898, -0.7071067811865476, -0.9238795325112867);
 const FIBRE_S1 = vec4<f32>(1.0, 0.9238795325112867, 0.7071067811865476, 0.3826834323650898);
 const METRICS_VEC4S: u32 = 10u;
-// Floats of a point's metric words in its ring slot (`metrics::WORDS`).
+// Floats of a point's metric words in its completion record (`metrics::WORDS`).
 const METRIC_WORDS: u32 = 32u;
 
 // `Accum`'s fields: the peaks (rho_J, rho_D^2, |F|^2, |control|), the origin with this

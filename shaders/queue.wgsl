@@ -5,15 +5,16 @@
 // Rust twin: the point driver `src/engine/run.rs` (`drive_observed`, `Slot`: per-lane clocks,
 // a freed lane refilled) over the SIMD lane queues of `src/engine/simd.rs`, run in f32 by the
 // `cpu-f32` engine, and `engine::run::next_start` for where a chain's next point starts;
-// host side `src/engine/gpu/queue/` (its memory `buffers.rs`, its submissions `rounds.rs`). Appended to model.wgsl, rk4.wgsl and a stepping
-// file: it uses rk4.wgsl's `settle_jump` and the `params`, `state` and `clock` bindings (the
-// state and clock of a lane in flight; early exit's per-lane words lie where rk4.wgsl puts
-// them, with `params.lanes` lanes in flight). The stepping file supplies `Carry` (what a
+// host side `src/engine/gpu/queue/` (its memory `buffers.rs`, its submissions `rounds.rs`).
+// Appended to model.wgsl, rk4.wgsl and a stepping file: it uses rk4.wgsl's `settle_jump`
+// and the `params`, `state` and `clock` bindings (the state and clock of a lane in flight;
+// early exit's per-lane words lie where rk4.wgsl puts them, with `params.lanes` lanes in
+// flight). The stepping file supplies `Carry` (what a
 // lane keeps in registers from step to step) with `carry_load`, `carry_step`,
 // `carry_state`, `carry_period_end` and `carry_store`, and `point_started`,
 // `point_finished` and `SLOT_EXTRA`: `queue_step.wgsl` for plain runs,
 // `queue_tangent.wgsl` (after tangent.wgsl) for `--lyapunov`, which steps each lane's
-// tangent vector along and puts the point's sum of ln |v| in its slot. The queue logic is
+// tangent vector along and puts the point's sum of ln |v| in its completion record. The queue logic is
 // written once, for both.
 //
 // The queue: `jobs` holds every point of the run, chain by chain: `params.chain_len`
@@ -25,18 +26,29 @@
 // the chain's initial state, at the chain's first position or after a divergence): no
 // position waits for the other chains' points.
 //
-// A point's outputs go to a ring slot of its own: `queue[1]` hands out the next sequence
-// number, and the point's slot is seq % `params.hit_slots`. A point starts only when its
-// slot is free (seq < params.limit, which the host raises as it drains the ring in sequence
-// order); until then its lane waits. Lane l's four words at `queue[4 + 4 l]`: its chain
-// (0 = none, claim one; QUEUE_EMPTY = nothing left; else chain + 1), the position in the
-// chain, seq + 1 of its point (0 = none yet) with RUNNING set once the point has started,
-// and 1 when the next position continues from the lane's state.
+// A point's outputs are appended to two lists, each through an atomic counter: a hit, tagged
+// with its job and recorded period, at each recorded period's end, and the point's
+// completion record (its final state, `METRIC_WORDS` metric words, `SLOT_EXTRA` floats of the
+// stepping file's own, and in `done` its job, 1 + the period it diverged in (0 if not) and
+// 1 + the period it settled at (0 if it ran the whole transient)) when it ends. Each list
+// has two halves, used by rounds in turn (`params.half`); the host copies a round's used
+// parts in the round after next, before that one's dispatches reuse them, so nothing waits
+// for a slot and only what was written crosses to the host. A lane that finds a list full
+// keeps what it could not append in its own words and stops for this dispatch; it appends
+// that first when it next runs (the round after, in the other half). So a lane's hits reach
+// the lists in order, and before its point's completion record.
 //
-// In a slot: in `hits`, the point's `record` section hits then its final state (8 floats
-// each), its `METRIC_WORDS` metric words (metrics.wgsl), then `SLOT_EXTRA` floats; in `done`, four words: seq + 1 (written last: the host's sign that the slot is
-// complete), 1 + the period it diverged in (0 if not), 1 + the period it settled at (0 if
-// it ran the whole transient), and the job's index.
+// Lane l's five words at `queue[QUEUE_HEAD + 5 l]`: its chain (0 = none, claim one;
+// QUEUE_EMPTY = nothing left; else chain + 1), the position in the chain, its point's state
+// (0 = not started, 1 = running, 2 + the diverged word = ended, its completion record not
+// appended yet), 1 when the next position continues from the lane's state, and 1 + the
+// recorded period of a hit not appended yet (0 = none; the hit is the lane's state).
+// `queue[0]` is the next unclaimed chain; `queue[2 + 2 h]` and `queue[3 + 2 h]` count the
+// hits and completion records appended to half h this round (the host clears them).
+//
+// In half h of `hits` (floats): `hit_cap` hits of 8 floats, then `done_cap` completion
+// records of 8 + METRIC_WORDS + SLOT_EXTRA floats; of `done` (words): each hit's (job,
+// recorded period), then each completion record's three words.
 //
 // A dispatch gives every lane `params.steps` steps of work across as many points as that
 // covers. Mesa's software drivers silently stop a shader's loops after 65535 iterations
@@ -44,7 +56,7 @@
 // host keeps `steps` far below that cap.
 //
 // One loop, one step an iteration: the work of a period's end (its hit, the settling test)
-// and of a point's end (its slot, the next claim and start) are branches inside it, not
+// and of a point's end (its completion record, the next claim and start) are branches inside it, not
 // the exits of an inner step loop. On a SIMT device a subgroup reconverges at the end of a
 // loop, so with an inner loop to each period's end a lane that reached its own waited there
 // for its subgroup's longest N, every period (`schedule::held_slots`, docs/performance.md
@@ -61,7 +73,12 @@ struct Job {
 }
 
 const QUEUE_EMPTY: u32 = 0xffffffffu;
-const RUNNING: u32 = 0x80000000u;
+// Words of `queue` before the lanes' (Rust twin: `QUEUE_HEAD_WORDS`), and a lane's.
+const QUEUE_HEAD: u32 = 8u;
+const LANE_WORDS: u32 = 5u;
+// A lane's point state: not started, running; 2 + the diverged word once it ended.
+const RUNNING: u32 = 1u;
+const ENDED: u32 = 2u;
 
 @group(0) @binding(9) var<storage, read> jobs: array<Job>;
 @group(0) @binding(10) var<storage, read_write> queue: array<atomic<u32>>;
@@ -91,14 +108,20 @@ fn start_point(lane: u32, s: array<vec4<f32>, 2>) {
     point_started(lane);
 }
 
-// Base of point `p`'s slot in the hits ring (record hits, the final state, then
-// `SLOT_EXTRA` floats of the stepping file's own).
-fn ring_base(p: u32) -> u32 {
-    let record = params.period_end - params.record_from;
-    return (p % params.hit_slots) * ((record + 1u) * 8u + METRIC_WORDS + SLOT_EXTRA);
+// Floats of a completion record, and of one half of `hits`; words of one half of `done`.
+fn record_floats() -> u32 {
+    return 8u + METRIC_WORDS + SLOT_EXTRA;
 }
 
-fn ring_store(base: u32, s: State) {
+fn half_floats() -> u32 {
+    return params.hit_cap * 8u + params.done_cap * record_floats();
+}
+
+fn half_words() -> u32 {
+    return params.hit_cap * 2u + params.done_cap * 3u;
+}
+
+fn store_state(base: u32, s: State) {
     hits[base] = s.pos.x;
     hits[base + 1u] = s.pos.y;
     hits[base + 2u] = s.pos.z;
@@ -109,21 +132,40 @@ fn ring_store(base: u32, s: State) {
     hits[base + 7u] = s.vel.w;
 }
 
-// Job `job`, sequence number `p`, ended with state `s` (the diverged one when st != 0) and
-// metrics `m`: its final state, its metric words and the stepping file's floats
-// (`point_finished`), then its done words, the tag last.
-fn finish_point(lane: u32, p: u32, job: u32, s: State, st: u32, m: Metrics) {
-    let record = params.period_end - params.record_from;
-    let base = ring_base(p) + record * 8u;
-    ring_store(base, s);
+// Append hit `s` of job `job`'s recorded period `r` to this round's half; false where the
+// half's hits are full.
+fn append_hit(job: u32, r: u32, s: State) -> bool {
+    let h = params.half;
+    let i = atomicAdd(&queue[2u + 2u * h], 1u);
+    if (i >= params.hit_cap) {
+        return false;
+    }
+    store_state(h * half_floats() + 8u * i, s);
+    let d = h * half_words() + 2u * i;
+    done[d] = job;
+    done[d + 1u] = r;
+    return true;
+}
+
+// Append job `job`'s completion record (ended with state `s`, the diverged one when
+// st != 0, and metrics `m`; the stepping file's floats from `point_finished`); false where
+// the half's completion records are full.
+fn append_done(lane: u32, job: u32, s: State, st: u32, m: Metrics) -> bool {
+    let h = params.half;
+    let i = atomicAdd(&queue[3u + 2u * h], 1u);
+    if (i >= params.done_cap) {
+        return false;
+    }
+    let base = h * half_floats() + params.hit_cap * 8u + i * record_floats();
+    store_state(base, s);
     metrics_store(base + 8u, m);
     point_finished(lane, base + 8u + METRIC_WORDS);
     let c = clock[lane];
-    let d = 4u * (p % params.hit_slots);
+    let d = h * half_words() + params.hit_cap * 2u + 3u * i;
+    done[d] = job;
     done[d + 1u] = st;
     done[d + 2u] = select(0u, c.z + 1u, (c.w >> 31u) == 1u);
-    done[d + 3u] = job;
-    done[d] = p + 1u;
+    return true;
 }
 
 // A workgroup holds `params.group_lanes` live lanes (fewer than 64 where a software
@@ -137,16 +179,16 @@ fn rk4_queue(
     if (lid.x >= params.group_lanes || lane >= params.lanes) {
         return;
     }
-    let words = 4u + 4u * lane;
+    let words = QUEUE_HEAD + LANE_WORDS * lane;
     var chain = atomicLoad(&queue[words]);
     var k = atomicLoad(&queue[words + 1u]);
     var w = atomicLoad(&queue[words + 2u]);
     var continues = atomicLoad(&queue[words + 3u]);
+    var pending = atomicLoad(&queue[words + 4u]);
     var budget = params.steps;
-    // The running point, in registers while `live`: its job, sequence number, record, clock
-    // and continues, and the phase at its next step's start.
+    // The running point, in registers while `live`: its job, record, clock and the phase
+    // at its next step's start.
     var live = false;
-    var p = 0u;
     var job = 0u;
     var ln: Lane;
     var c: Carry;
@@ -158,6 +200,29 @@ fn rk4_queue(
     var sixth_h = 0.0;
     loop {
         if (!live) {
+            // What a full list refused in an earlier dispatch: a hit, then the record of
+            // an ended point (both the lane's state).
+            if (pending != 0u || w >= ENDED) {
+                job = (chain - 1u) * params.chain_len + k;
+                let s = State(state[2u * lane], state[2u * lane + 1u]);
+                if (pending != 0u) {
+                    if (!append_hit(job, pending - 1u, s)) {
+                        break;
+                    }
+                    pending = 0u;
+                }
+                if (w >= ENDED) {
+                    if (!append_done(lane, job, s, w - ENDED, metrics_load(lane))) {
+                        break;
+                    }
+                    continues = select(0u, 1u, w == ENDED);
+                    w = 0u;
+                    k = k + 1u;
+                    if (k == params.chain_len) {
+                        chain = 0u;
+                    }
+                }
+            }
             if (budget == 0u) {
                 break;
             }
@@ -168,21 +233,14 @@ fn rk4_queue(
             if (chain == QUEUE_EMPTY) {
                 break;
             }
-            if (w == 0u) {
-                w = atomicAdd(&queue[1u], 1u) + 1u;
-            }
-            p = (w & ~RUNNING) - 1u;
             job = (chain - 1u) * params.chain_len + k;
-            if ((w & RUNNING) == 0u) {
-                if (p >= params.limit) {
-                    break; // its ring slot is not drained yet: wait for the next round
-                }
+            if (w == 0u) {
                 var start = jobs[job].start;
                 if (k > 0u && continues == 1u) {
                     start = array<vec4<f32>, 2>(state[2u * lane], state[2u * lane + 1u]);
                 }
                 start_point(lane, start);
-                w = w | RUNNING;
+                w = RUNNING;
             }
             ln = jobs[job].lane;
             c = carry_load(lane, State(state[2u * lane], state[2u * lane + 1u]));
@@ -217,12 +275,15 @@ fn rk4_queue(
         }
         if (st != 0u || j == ln.n || budget == 0u) {
             // A period's end, a divergence or the dispatch's last step.
+            var stored = true;
             if (st == 0u && j == ln.n) {
                 j = 0u;
                 carry_period_end(&c, period);
                 m = metrics_fold(m);
                 if (period >= params.record_from) {
-                    ring_store(ring_base(p) + (period - params.record_from) * 8u, s);
+                    let r = period - params.record_from;
+                    stored = append_hit(job, r, s);
+                    pending = select(r + 1u, 0u, stored);
                 }
                 period = settle_jump(lane, period + 1u, s);
                 if (period == params.record_from) {
@@ -231,23 +292,25 @@ fn rk4_queue(
             }
             clock[lane].x = j;
             clock[lane].y = period;
-            if (st == 0u) {
-                // The state carried: to the next dispatch, or to the chain's next position.
-                state[2u * lane] = s.pos;
-                state[2u * lane + 1u] = s.vel;
-            }
+            // The state carried: to the next dispatch, to the chain's next position (not
+            // after a divergence), or to what a full list refused.
+            state[2u * lane] = s.pos;
+            state[2u * lane + 1u] = s.vel;
             carry_store(lane, c);
             metrics_save(lane, m);
             if (st != 0u || period >= params.period_end) {
-                finish_point(lane, p, job, s, st, m);
+                live = false;
+                if (!stored || !append_done(lane, job, s, st, m)) {
+                    w = ENDED + st;
+                    break;
+                }
                 continues = select(0u, 1u, st == 0u);
                 w = 0u;
                 k = k + 1u;
                 if (k == params.chain_len) {
                     chain = 0u;
                 }
-                live = false;
-            } else if (budget == 0u) {
+            } else if (!stored || budget == 0u) {
                 break;
             }
         }
@@ -256,4 +319,5 @@ fn rk4_queue(
     atomicStore(&queue[words + 1u], k);
     atomicStore(&queue[words + 2u], w);
     atomicStore(&queue[words + 3u], continues);
+    atomicStore(&queue[words + 4u], pending);
 }

@@ -5,7 +5,7 @@
 // Rust twin: `engine::simd`'s period stepper under `engine::run` (the `cpu-f32` engine), and
 // `rk4_step_at` of rk4.wgsl for the step itself.
 
-// No floats of its own in a point's ring slot.
+// No floats of its own in a point's completion record.
 const SLOT_EXTRA: u32 = 0u;
 
 struct Carry {

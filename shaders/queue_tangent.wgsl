@@ -12,7 +12,7 @@
 // host), lane l's tangent at `tangent[2 + 2 l ..]`, its sum of ln |v| and the periods counted
 // in `lnsum[l]`.
 
-// A point's ring slot ends with its (sum of ln |v|, periods counted).
+// A point's completion record ends with its (sum of ln |v|, periods counted).
 const SLOT_EXTRA: u32 = 2u;
 
 struct Carry {

@@ -33,27 +33,28 @@ struct DispatchParams {
     // Periods a point runs (transient + record), and the first one recorded.
     period_end: u32,
     record_from: u32,
-    // Slots of the hits ring.
-    hit_slots: u32,
+    // Hits one half of the queue's hit list holds (queue.wgsl).
+    hit_cap: u32,
     // Early exit (`engine::settle`, the f32 rule): the bound on a span's drift, max_period
     // (0 = off) and the closeness band.
     settle_eps: f32,
     settle_max_period: u32,
     settle_band: f32,
-    // The queue (queue.wgsl): points of the run, the first sequence number whose ring slot
-    // is not free yet, the positions of a chain, and live lanes per workgroup.
+    // The queue (queue.wgsl): points of the run, completion records one half of its list
+    // holds, the positions of a chain, live lanes per workgroup, and the half this round
+    // appends to.
     points: u32,
-    limit: u32,
+    done_cap: u32,
     chain_len: u32,
     group_lanes: u32,
-    _pad0: u32,
+    half: u32,
     _pad1: u32,
     _pad2: u32,
     _pad3: u32,
 }
 
 // Bindings 1 and 5 were the removed lockstep kernel's (per-lane records, status words):
-// the queue keeps its records in `jobs` and a point's status in its ring slot.
+// the queue keeps its records in `jobs` and a point's status in its completion record.
 @group(0) @binding(0) var<uniform> params: DispatchParams;
 // Each lane's forcing table, N texels from texel `Lane::table`, FORCING_WIDTH to a row:
 // texel j holds step j's phases at its middle and end, (cos, sin) twice. A texture, not a

@@ -157,7 +157,7 @@ fn struct_layouts_match_wgsl() {
         ("steps", offset_of!(DispatchParams, steps)),
         ("period_end", offset_of!(DispatchParams, period_end)),
         ("record_from", offset_of!(DispatchParams, record_from)),
-        ("hit_slots", offset_of!(DispatchParams, hit_slots)),
+        ("hit_cap", offset_of!(DispatchParams, hit_cap)),
         ("settle_eps", offset_of!(DispatchParams, settle_eps)),
         (
             "settle_max_period",
@@ -165,13 +165,13 @@ fn struct_layouts_match_wgsl() {
         ),
         ("settle_band", offset_of!(DispatchParams, settle_band)),
         ("points", offset_of!(DispatchParams, points)),
-        ("limit", offset_of!(DispatchParams, limit)),
+        ("done_cap", offset_of!(DispatchParams, done_cap)),
         ("chain_len", offset_of!(DispatchParams, chain_len)),
         ("group_lanes", offset_of!(DispatchParams, group_lanes)),
-        ("_pad0", offset_of!(DispatchParams, _pad)),
-        ("_pad1", offset_of!(DispatchParams, _pad) + 4),
-        ("_pad2", offset_of!(DispatchParams, _pad) + 8),
-        ("_pad3", offset_of!(DispatchParams, _pad) + 12),
+        ("half", offset_of!(DispatchParams, half)),
+        ("_pad1", offset_of!(DispatchParams, _pad)),
+        ("_pad2", offset_of!(DispatchParams, _pad) + 4),
+        ("_pad3", offset_of!(DispatchParams, _pad) + 8),
     ];
     assert_eq!(members.len(), rust.len());
     for ((wn, wo), (rn, ro)) in members.iter().zip(rust) {

@@ -6,7 +6,7 @@
 //! (f32 for `cpu-f32`, whose twin is the accumulation in `shaders/queue.wgsl`, operation for
 //! operation; f64 for `cpu`, `cpu-scalar`, `rk45` and the tangent runs). [`Metrics::finish`]
 //! turns one lane's words into the columns, in f64, the same code for every engine (the GPU
-//! hands its words back in the point's ring slot).
+//! hands its words back in the point's completion record).
 //!
 //! Sums are taken about the journal's position when recording began, one period at a time
 //! and folded into the totals at each period's end: an f32 sum of xJ ~ 0.5 over 10^5 steps
@@ -46,8 +46,8 @@ pub const FIBRE_DIRS: [(f64, f64); FIBRES] = [
     (-0.923_879_532_511_286_7, 0.382_683_432_365_089_8),
 ];
 
-/// Words of one lane's accumulator, in the order [`Accum::words`] gives and the shader's ring
-/// slot holds: the four peaks (rho_J, rho_D^2, |F|^2, |control|), the origin (xJ, yJ), this
+/// Words of one lane's accumulator, in the order [`Accum::words`] gives and the shader's
+/// completion record holds: the four peaks (rho_J, rho_D^2, |F|^2, |control|), the origin (xJ, yJ), this
 /// period's and the total contact steps, the eight sums, the fibres' highs, then their lows.
 pub const WORDS: usize = 4 + 4 + 8 + 2 * FIBRES;
 

@@ -73,6 +73,9 @@ pub struct DispatchStats {
     /// Sum over dispatches of their lanes (mean lanes in flight = this / dispatches).
     pub lanes: u64,
     pub readback_bytes: u64,
+    /// Rounds in which a lane found one of the GPU queue's lists full (and paused until the
+    /// next round).
+    pub full_rounds: u64,
 }
 
 /// A scan engine.

@@ -223,33 +223,41 @@ fn diverged_lanes_do_not_disturb_others() {
     }
 }
 
-/// `plan`'s runs on the default ring, checked equal, point by point, to its runs on a ring
-/// of one slot per lane in flight (points wait for their slots, slots are reused many times
-/// over).
-fn runs_unchanged_by_a_wrapping_ring(gpu: &mut GpuEngine, plan: &Plan) -> Vec<PointRun> {
+/// `plan`'s runs on the default lists, checked equal, point by point, to its runs on lists
+/// of one entry per lane in flight (lanes find them full round after round, pause, and
+/// append what was refused in the next round's half).
+fn runs_unchanged_by_full_lists(gpu: &mut GpuEngine, plan: &Plan) -> Vec<PointRun> {
     let n = plan.n_runs();
     let whole = gpu.run(plan, 0..n).unwrap();
-    gpu.set_ring_per_lane(1);
-    let wrapped = gpu.run(plan, 0..n);
-    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
-    for (i, (a, b)) in whole.iter().zip(&wrapped.unwrap()).enumerate() {
+    assert_eq!(
+        gpu.dispatch_stats().unwrap().full_rounds,
+        0,
+        "default lists"
+    );
+    gpu.set_list_per_lane(Some(1));
+    let small = gpu.run(plan, 0..n);
+    gpu.set_list_per_lane(None);
+    let full = gpu.dispatch_stats().unwrap().full_rounds;
+    eprintln!("lists of one entry a lane: full in {full} rounds");
+    assert!(full > 0, "the lists of one entry a lane never filled");
+    for (i, (a, b)) in whole.iter().zip(&small.unwrap()).enumerate() {
         assert_eq!(a, b, "point {i}");
     }
     whole
 }
 
-fn a_ring_that_wraps_gives_the_same_runs() {
-    // Points wait for their ring slot and slots are reused many times over when the ring
-    // holds one slot per lane in flight: the runs must be those of a ring that holds every
-    // point. Omega spreads N over 5x and early exit ends points at different periods, so
-    // points complete far out of their start order.
-    let Some(mut g) = common::gpu("a_ring_that_wraps_gives_the_same_runs") else {
+fn full_lists_give_the_same_runs() {
+    // With lists of one entry a lane in flight, lanes find them full, pause and retry in the
+    // next round's half: the runs must be those of lists that never fill. Omega spreads N
+    // over 5x and early exit ends points at different periods, so points complete far out
+    // of their start order.
+    let Some(mut g) = common::gpu("full_lists_give_the_same_runs") else {
         return;
     };
     let gpu = g.as_mut().unwrap();
     let plan = common::grid_plan(["omega=0.6:3:30", "k=0:5:20"], (60, 12, 4));
     let n = plan.n_runs();
-    let whole = runs_unchanged_by_a_wrapping_ring(gpu, &plan);
+    let whole = runs_unchanged_by_full_lists(gpu, &plan);
     let settled = whole.iter().filter(|r| r.settled_at.is_some()).count();
     eprintln!("{n} points, {settled} settled early");
     assert!(
@@ -258,55 +266,57 @@ fn a_ring_that_wraps_gives_the_same_runs() {
     );
 }
 
-fn a_ring_smaller_than_the_queue_keeps_the_lanes_busy() {
-    // 8192 short points of one N on a ring of 16 slots per lane in flight: each lane runs
-    // dozens of points, so slots are reused round after round. Rounds must stay short
-    // enough for the ring (`RING_ROUNDS`) or lanes wait for slots while their dispatches
-    // are counted: uncapped, the time rule grew rounds of waiting lanes to 128 dispatches
-    // and lane utilisation fell to 65 % on lavapipe.
-    let Some(mut g) = common::gpu("a_ring_smaller_than_the_queue_keeps_the_lanes_busy") else {
+fn small_lists_keep_the_lanes_busy() {
+    // 8192 short points of one N on lists of 64 entries per lane in flight: each lane runs
+    // dozens of points and appends hundreds of hits, so the lists are refilled round after
+    // round. Rounds must stay short enough for the lists (`LIST_FILL`) or lanes pause on a
+    // full list while their dispatches are counted.
+    let Some(mut g) = common::gpu("small_lists_keep_the_lanes_busy") else {
         return;
     };
     let gpu = g.as_mut().unwrap();
     let mut plan = common::grid_plan(["k=0:5:8192", "mu=0.2:0.2:1"], (8, 8, 4));
     plan.params.omega = 1.5;
     plan.numerics.early_exit = false;
-    gpu.set_ring_per_lane(16);
+    gpu.set_list_per_lane(Some(64));
     let runs = gpu.run(&plan, 0..plan.n_runs());
-    gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+    gpu.set_list_per_lane(None);
     assert_eq!(runs.unwrap().len(), 8192);
     let st = gpu.dispatch_stats().unwrap();
     let lanes = st.lanes / st.dispatches.max(1);
     let used = gpu.lane_steps() as f64 / st.lane_slots as f64;
     eprintln!(
-        "{} dispatches of {lanes} lanes, lane utilisation {:.1} %",
+        "{} dispatches of {lanes} lanes, lane utilisation {:.1} %, a list full in {} rounds",
         st.dispatches,
-        100.0 * used
+        100.0 * used,
+        st.full_rounds
     );
     // The work over the lanes' slots, one more for the last points' tail (a point is 16
     // periods of N < 300 steps, under one dispatch) and one for the round issued ahead of
-    // the reads. On lavapipe (128 lanes): 27 + 2 allowed, 28 issued, 48 uncapped.
+    // the reads. On lavapipe (128 lanes), with the ring of 16 slots a lane this replaced:
+    // 27 + 2 allowed, 28 issued, 48 uncapped.
     let per_dispatch = lanes * rotorsweep::engine::gpu::MAX_STEPS_PER_DISPATCH as u64;
     let ideal = gpu.lane_steps().div_ceil(per_dispatch);
     assert!(
         st.dispatches <= ideal + 2,
-        "{} dispatches for {ideal} dispatches' work: lanes waited for ring slots",
+        "{} dispatches for {ideal} dispatches' work: lanes paused on full lists",
         st.dispatches
     );
 }
 
-fn lyapunov_runs_survive_a_wrapping_ring() {
-    // The tangent queue's slots end in each point's sum of ln |v|: with one slot per lane in
-    // flight, points wait and slots are reused, and every exponent must still come back
-    // with its own point (N spread over 5x, so points finish out of their start order).
-    let Some(mut g) = common::gpu("lyapunov_runs_survive_a_wrapping_ring") else {
+fn lyapunov_runs_survive_full_lists() {
+    // The tangent queue's completion records end in each point's sum of ln |v|: with lists
+    // of one entry per lane in flight, lanes pause and retry, and every exponent must still
+    // come back with its own point (N spread over 5x, so points finish out of their start
+    // order).
+    let Some(mut g) = common::gpu("lyapunov_runs_survive_full_lists") else {
         return;
     };
     let gpu = g.as_mut().unwrap();
     let mut plan = common::grid_plan(["omega=0.6:3:20", "k=0:5:12"], (40, 8, 4));
     plan.numerics.lyapunov = true;
     let n = plan.n_runs();
-    let whole = runs_unchanged_by_a_wrapping_ring(gpu, &plan);
+    let whole = runs_unchanged_by_full_lists(gpu, &plan);
     let exponents: Vec<f64> = whole.iter().filter_map(|r| r.lyapunov).collect();
     let spread = exponents.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x))
         - exponents.iter().fold(f64::INFINITY, |m, &x| m.min(x));
@@ -314,7 +324,7 @@ fn lyapunov_runs_survive_a_wrapping_ring() {
         "{n} points, {} exponents, spread {spread:.4}",
         exponents.len()
     );
-    // Nearly every point has one, and they differ: a slot read from the wrong point shows.
+    // Nearly every point has one, and they differ: a record read for the wrong point shows.
     assert!(exponents.len() as u64 >= n * 9 / 10 && spread > 1e-3);
 }
 
@@ -654,7 +664,7 @@ fn overlapping_tiles_hand_each_tile_over_complete_with_fewer_dispatches() {
 fn both_loop_shapes_give_the_same_runs() {
     // The flat loop (hardware adapters) and the period loop (software ones) run the same
     // steps in the same order per lane, so every run must be the same bits: points of N
-    // over 5x ending out of order with early exit, on a ring that wraps; points that
+    // over 5x ending out of order with early exit, on lists that fill; points that
     // diverge; continuation chains carried in their lanes; the tangent's exponents; and
     // periods cut by dispatch ends (2 x 10^4 steps a point, 8192 a dispatch).
     let Some(mut g) = common::gpu("both_loop_shapes_give_the_same_runs") else {
@@ -684,9 +694,9 @@ fn both_loop_shapes_give_the_same_runs() {
             .iter()
             .map(|&shape| {
                 gpu.set_shape(shape);
-                gpu.set_ring_per_lane(1);
+                gpu.set_list_per_lane(Some(1));
                 let runs = gpu.run(plan, 0..n).unwrap();
-                gpu.set_ring_per_lane(rotorsweep::engine::gpu::queue::RING_PER_LANE);
+                gpu.set_list_per_lane(None);
                 runs
             })
             .collect();
@@ -718,9 +728,9 @@ fn main() -> std::process::ExitCode {
             no_silent_loop_cap_over_many_dispatches,
             early_exit_settles_where_the_cpu_twin_does,
             diverged_lanes_do_not_disturb_others,
-            a_ring_that_wraps_gives_the_same_runs,
-            a_ring_smaller_than_the_queue_keeps_the_lanes_busy,
-            lyapunov_runs_survive_a_wrapping_ring,
+            full_lists_give_the_same_runs,
+            small_lists_keep_the_lanes_busy,
+            lyapunov_runs_survive_full_lists,
             gpu_agrees_with_rk45_on_a_32x32_map,
             continuation_on_gpu_matches_cpu,
             floquet_of_gpu_runs_is_close_to_cpu_f64,

@@ -62,8 +62,8 @@ pub struct DispatchParams {
     /// Periods a point runs (transient + record), and the first one recorded.
     pub period_end: u32,
     pub record_from: u32,
-    /// Slots of the hits ring.
-    pub hit_slots: u32,
+    /// Hits one half of the queue's hit list holds.
+    pub hit_cap: u32,
     /// Early exit's bound on a span's drift ([`crate::engine::settle::SettleRule::eps_f32`]).
     pub settle_eps: f32,
     /// Early exit's max period; 0 turns it off.
@@ -72,12 +72,14 @@ pub struct DispatchParams {
     pub settle_band: f32,
     /// Points of the queue.
     pub points: u32,
-    /// The first sequence number whose ring slot is not free yet.
-    pub limit: u32,
+    /// Completion records one half of the queue's list holds.
+    pub done_cap: u32,
     /// Positions of a chain (1 when starting fresh), and live lanes per workgroup.
     pub chain_len: u32,
     pub group_lanes: u32,
-    pub _pad: [u32; 4],
+    /// The half of the lists this round appends to (0 or 1).
+    pub half: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Texels per row of the forcing texture: a power of two (the shader splits a texel index

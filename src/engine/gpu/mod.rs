@@ -8,7 +8,7 @@
 //!   every run (`--lyapunov` too, with the tangent stepping): a fixed number of lanes in
 //!   flight, sized from the adapter, each running a whole continuation chain (one point when
 //!   starting fresh) and taking the next chain as soon as its own ends, hits drained through
-//!   a ring; its sizing, buffers and rounds in files of their own;
+//!   two lists appended to; its sizing, buffers and rounds in files of their own;
 //! - [`kernel`]: what the kernel's host side needs that is not about the queue (shader
 //!   sources, the WGSL structs' Rust twins, forcing tables, pipelines, buffers, reads, and
 //!   what a dispatch holds);
@@ -70,9 +70,9 @@ impl GpuEngine {
     /// Rebuild the kernel in `shape` (tests and `bench` run both on one device).
     pub fn set_shape(&mut self, shape: queue::LoopShape) {
         if shape != self.queue.shape {
-            let (ring, lanes) = (self.queue.ring_per_lane, self.queue.lanes_wanted);
+            let (lists, lanes) = (self.queue.list_per_lane, self.queue.lanes_wanted);
             self.queue = queue::Queue::new(&self.ctx, shape);
-            (self.queue.ring_per_lane, self.queue.lanes_wanted) = (ring, lanes);
+            (self.queue.list_per_lane, self.queue.lanes_wanted) = (lists, lanes);
         }
     }
 
@@ -85,10 +85,11 @@ impl GpuEngine {
         &self.ctx
     }
 
-    /// Ring slots per lane in flight for the queue's later tiles (default
-    /// [`queue::RING_PER_LANE`]): a test's way to make the ring wrap and lanes wait.
-    pub fn set_ring_per_lane(&mut self, slots: u32) {
-        self.queue.ring_per_lane = slots.max(1);
+    /// Entries of each list half per lane in flight for the queue's later tiles (`None`:
+    /// [`queue::HITS_PER_LANE`] and [`queue::DONE_PER_LANE`]): a test's way to fill the
+    /// lists so lanes pause and retry.
+    pub fn set_list_per_lane(&mut self, entries: Option<u32>) {
+        self.queue.list_per_lane = entries.map(|n| n.max(1));
     }
 
     /// Lanes in flight wanted (`None`: the adapter's, `queue::sizing::adapter_lanes`); the

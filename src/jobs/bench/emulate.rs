@@ -28,8 +28,9 @@
 //! period end, as the period loop of a software adapter holds them ([`held_slots`]). Beside it, `occupancy` = useful lane-steps over every lane
 //! in flight in every dispatch: how full the device is over the whole run, which the queue
 //! cannot raise past the bound that its longest point sets (`docs/performance.md`). Also
-//! lanes in flight per dispatch, and readback bytes per useful lane-step (hits and status
-//! words of each recorded chunk, and the final states).
+//! lanes in flight per dispatch, and readback bytes per useful lane-step (buckets: hits and
+//! status words of each recorded chunk, and the final states; the queue: each hit with its
+//! tag and each point's completion record, as its lists carry them).
 
 use serde::Serialize;
 
@@ -37,6 +38,7 @@ use crate::engine::gpu::kernel::{
     CLOCK_BYTES, HARDWARE_STEPS_PER_DISPATCH, LNSUM_BYTES, MAX_STEPS_PER_DISPATCH, STATE_BYTES,
     SUBMISSION_LANE_STEPS,
 };
+use crate::engine::gpu::queue;
 use crate::engine::DispatchStats;
 use crate::integrate::rk4::steps_per_period;
 use crate::model::DIM;
@@ -101,6 +103,7 @@ fn submission(lanes: u32, n_max: u32, periods: u32) -> DispatchStats {
         lanes: dispatches * lanes as u64,
         lane_slots: dispatches * lanes as u64 * MAX_STEPS_PER_DISPATCH as u64,
         readback_bytes: 0,
+        full_rounds: 0,
     }
 }
 
@@ -416,8 +419,11 @@ fn queues(
         total.lane_slots += dispatches * lanes as u64 * step;
         max_lanes = max_lanes.max(lanes as u64);
     }
+    // What the queue's lists carry back: each hit with its tag, each point's completion
+    // record (`engine::gpu::queue`).
     let record = plan.numerics.record as u64 * plan.n_points();
-    total.readback_bytes = record * HIT_BYTES + plan.n_points() * (STATE_BYTES + 16);
+    let completion = queue::record_floats(&plan.numerics) as u64 * 4 + queue::DONE_WORDS * 4;
+    total.readback_bytes = record * queue::LIST_HIT_BYTES + plan.n_points() * completion;
     let useful = work.iter().sum();
     let mut e = Emulated::of(
         design,

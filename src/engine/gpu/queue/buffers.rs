@@ -1,6 +1,7 @@
 //! The queue's device memory: the job records (`Job`, twin of `shaders/queue.wgsl`'s), the
-//! forcing texture, the lanes' states, the ring of finished points' hits, the queue and done
-//! words, the staging buffers the rounds copy into, and the uniform of a queue's rounds.
+//! forcing texture, the lanes' states, the two halves of the lists the points append to
+//! (floats in `hits`, words in `done`), the queue words, the staging buffers the rounds copy
+//! into, and the uniform of a queue's rounds.
 
 use bytemuck::{Pod, Zeroable};
 
@@ -10,7 +11,7 @@ use crate::engine::gpu::kernel::{
     DispatchParams, Lane, FORCING_WIDTH,
 };
 use crate::engine::gpu::kernel::{CLOCK_BYTES, LNSUM_BYTES, STATE_BYTES};
-use crate::engine::gpu::queue::sizing::{slot_bytes, DONE_WORDS, LANE_STATE_BYTES};
+use crate::engine::gpu::queue::sizing::{Lists, LANE_STATE_BYTES, QUEUE_LANE_WORDS};
 use crate::engine::run::PositionJob;
 use crate::engine::settle::SettleRule;
 use crate::model::DIM;
@@ -25,18 +26,23 @@ pub struct Job {
     pub start: [f32; DIM],
 }
 
-/// Words of `queue`: the two counters (chains, sequence numbers) and two unused, then four
-/// per lane in flight.
-pub(super) const QUEUE_HEAD_WORDS: u64 = 4;
-pub(super) const QUEUE_LANE_WORDS: u64 = 4;
+/// Words of `queue` before the lanes' (`QUEUE_HEAD` in `shaders/queue.wgsl`): the chain
+/// counter, one unused, each half's two append counters (hits, completion records), two
+/// unused.
+pub(super) const QUEUE_HEAD_WORDS: u64 = 8;
 
-/// What a set of buffers holds: lanes in flight, ring slots (done words) and bytes of the
-/// hits ring, jobs, and forcing entries.
+/// The byte of `queue` where half `half`'s two append counters start.
+pub(super) fn counters_at(half: usize) -> u64 {
+    (2 + 2 * half as u64) * 4
+}
+
+/// What a set of buffers holds: lanes in flight, the bytes of one half of each list (floats,
+/// words), jobs, and forcing entries.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(super) struct Capacity {
     pub lanes: u32,
-    pub ring: u32,
-    pub hits_bytes: u64,
+    pub half_floats: u64,
+    pub half_words: u64,
     pub jobs: u64,
     pub forcing: u64,
 }
@@ -45,8 +51,8 @@ impl Capacity {
     /// Does this hold `want`?
     fn holds(&self, want: &Capacity) -> bool {
         self.lanes >= want.lanes
-            && self.ring >= want.ring
-            && self.hits_bytes >= want.hits_bytes
+            && self.half_floats >= want.half_floats
+            && self.half_words >= want.half_words
             && self.jobs >= want.jobs
             && self.forcing >= want.forcing
     }
@@ -55,8 +61,8 @@ impl Capacity {
     fn max(self, o: Capacity) -> Capacity {
         Capacity {
             lanes: self.lanes.max(o.lanes),
-            ring: self.ring.max(o.ring),
-            hits_bytes: self.hits_bytes.max(o.hits_bytes),
+            half_floats: self.half_floats.max(o.half_floats),
+            half_words: self.half_words.max(o.half_words),
             jobs: self.jobs.max(o.jobs),
             forcing: self.forcing.max(o.forcing),
         }
@@ -75,7 +81,7 @@ pub(super) struct Buffers {
     /// `--lyapunov`'s: the start vector then each lane's tangent
     /// (`shaders/queue_tangent.wgsl`; the lanes' sums of ln |v| only in the bind group).
     pub(super) tangent: wgpu::Buffer,
-    /// Per round in turn: the done words, then the copied slots.
+    /// Per half: a round's counters, then the used parts of the lists it copies.
     pub(super) staging: [wgpu::Buffer; 2],
     pub(super) bind_group: wgpu::BindGroup,
 }
@@ -98,14 +104,16 @@ impl Buffers {
         // The lanes' states and clocks live on the device only (the bind group holds them).
         let state = storage("lane states", l * LANE_STATE_BYTES);
         let clock = storage("lane clocks", l * CLOCK_BYTES);
-        let hits = storage("hits ring", cap.hits_bytes);
+        // Both halves of the lists: hits' and completion records' floats, then their words.
+        let hits = storage("list floats", 2 * cap.half_floats);
         let queue = storage("queue words", (QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * l) * 4);
-        let done = storage("done words", cap.ring as u64 * DONE_WORDS * 4);
+        let done = storage("list words", 2 * cap.half_words);
         // The start vector, then one tangent per lane; one (sum, count) per lane.
         let tangent = storage("lane tangents", (l + 1) * STATE_BYTES);
         let lnsum = storage("lane ln |v| sums", l * LNSUM_BYTES);
-        // A round copies at most one ring's worth of slots after the done words.
-        let staging_bytes = cap.ring as u64 * DONE_WORDS * 4 + cap.hits_bytes;
+        // A round copies its half's two counters (16 bytes kept for the map's alignment),
+        // then at most a whole half of each list.
+        let staging_bytes = 16 + cap.half_floats + cap.half_words;
         let staging = [(); 2].map(|()| {
             let usage = wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST;
             plain_buffer(dev, "queue staging", staging_bytes, usage)
@@ -155,12 +163,13 @@ impl Buffers {
     }
 }
 
-/// Upload one queue of `(lanes, ring)` into `bufs` (grown where they are too small): job
-/// records, forcing tables, zeroed queue and done words.
+/// Upload one queue of `lanes` lanes and `lists` into `bufs` (grown where they are too
+/// small): job records, forcing tables, zeroed queue words (the lists need no clearing:
+/// only what a round's counters count is read).
 pub(super) fn upload<'a>(
     bufs: &'a mut Option<Buffers>,
     (ctx, layout): (&GpuContext, &wgpu::BindGroupLayout),
-    (lanes, ring): (u32, u32),
+    (lanes, lists): (u32, Lists),
     numerics: &Numerics,
     jobs: &[PositionJob],
 ) -> &'a Buffers {
@@ -173,10 +182,11 @@ pub(super) fn upload<'a>(
             start: j.start.map(|x| x as f32),
         })
         .collect();
+    let (half_floats, half_words) = lists.half_bytes(numerics);
     let want = Capacity {
         lanes,
-        ring,
-        hits_bytes: ring as u64 * slot_bytes(numerics),
+        half_floats,
+        half_words,
         jobs: jobs.len() as u64,
         forcing: forcing.len() as u64,
     };
@@ -187,11 +197,6 @@ pub(super) fn upload<'a>(
     write_forcing(q, &b.forcing, &forcing);
     let words = QUEUE_HEAD_WORDS + QUEUE_LANE_WORDS * lanes as u64;
     q.write_buffer(&b.queue, 0, &vec![0u8; words as usize * 4]);
-    q.write_buffer(
-        &b.done,
-        0,
-        &vec![0u8; (ring as u64 * DONE_WORDS * 4) as usize],
-    );
     if numerics.lyapunov {
         // Each point's tangent starts from this (`point_started`), as on the CPU.
         let v0 = crate::integrate::tangent::start_vector::<DIM>().map(|x| x as f32);
@@ -200,10 +205,10 @@ pub(super) fn upload<'a>(
     b
 }
 
-/// The uniform of a queue's rounds (`limit` set per round).
+/// The uniform of a queue's rounds (`half` set per round).
 pub(super) fn params(
     numerics: &Numerics,
-    (lanes, ring): (u32, u32),
+    (lanes, lists): (u32, Lists),
     (points, chain_len): (u32, u32),
     (group_lanes, steps): (u32, u32),
 ) -> DispatchParams {
@@ -213,7 +218,7 @@ pub(super) fn params(
         steps,
         period_end: numerics.transient + numerics.record,
         record_from: numerics.transient,
-        hit_slots: ring,
+        hit_cap: lists.hits,
         settle_eps: rule.map_or(0.0, |r| r.eps_f32()),
         settle_max_period: if numerics.settles() {
             numerics.max_period
@@ -222,9 +227,10 @@ pub(super) fn params(
         },
         settle_band: rule.map_or(0.0, |r| r.band_f32()),
         points,
-        limit: 0,
+        done_cap: lists.done,
         chain_len,
         group_lanes,
-        _pad: [0; 4],
+        half: 0,
+        _pad: [0; 3],
     }
 }

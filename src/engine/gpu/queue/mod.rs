@@ -7,23 +7,27 @@
 //! (starting fresh, a chain is one point). The tile's chains, sorted by their steps per
 //! period, longest first, are one queue (cut only where their forcing tables would
 //! overflow the forcing texture): lanes that claim at about the same time, neighbours in a subgroup,
-//! have similar N, and the chains that set the queue's end start first. A point takes the
-//! next ring slot when it starts; the host drains the slots in that order. A queue runs in
-//! **rounds**, each one submission:
+//! have similar N, and the chains that set the queue's end start first. A point appends its
+//! hits (tagged with its job and period) and, at its end, its completion record to two lists
+//! through atomic counters; each list has two halves, which rounds use in turn. A queue runs
+//! in **rounds**, each one submission in its half:
 //!
-//! 1. the uniform with `limit`, the first sequence number whose ring slot is undrained;
-//! 2. dispatches of [`steps_per_dispatch`] steps for every lane in flight (none once
-//!    every point is known complete);
-//! 3. a copy of the ring's `done` words, and a copy of the hits and final states of the
-//!    points found complete (a contiguous run of sequence numbers) by an earlier round.
+//! 1. the uniform, naming the half;
+//! 2. copies of the used parts of the lists the round before last appended to this half
+//!    (their counts were read by then), and the clearing of its counters;
+//! 3. dispatches of [`steps_per_dispatch`] steps for every lane in flight (none once
+//!    every point's record is counted);
+//! 4. a copy of the half's two counters.
 //!
-//! Round k+1 is submitted before round k's copies are read, so the device always has the
-//! next round queued while the host drains the last one (two staging buffers, used in turn).
-//! Lanes in flight come from the adapter ([`Queue::lanes_in_flight`]), never from the
-//! plan's structure; the ring holds up to [`RING_PER_LANE`] slots per lane in flight, within the
-//! device's binding size. Only section hits, final states and the done words cross to the
-//! host. A queue that stops making progress (no point completes in twice the longest
-//! point's dispatches) is an error, not a hang ([`Watchdog`]).
+//! Round k+1 is submitted before round k is read, so the device always has the next round
+//! queued while the host parses the last one (a staging buffer per half). Nothing waits for
+//! a slot: a lane pauses only where a list is full, until the next round. Lanes in flight
+//! come from the adapter ([`Queue::lanes_in_flight`]), never from the plan's structure, and
+//! the lists never cap them ([`HITS_PER_LANE`] and [`DONE_PER_LANE`] entries a lane, within
+//! the device's binding size). Only what was appended crosses to the host. A queue that
+//! stops making progress (no point completes in twice the longest point's dispatches) is an
+//! error, not a hang ([`Watchdog`]), and so is a list the host finds inconsistent (a hit out
+//! of order, a point completed twice or missing hits).
 //!
 //! The kernel is built in one of two loop shapes ([`LoopShape`]): flat on a hardware adapter
 //! (a lane never waits at its period end for its subgroup's longest N), an inner loop to each
@@ -33,7 +37,7 @@
 //! `--lyapunov` runs go through the same queue with the tangent stepping
 //! (`shaders/queue_tangent.wgsl`, compiled on first use): each lane carries its point's
 //! tangent vector and sum of ln |v| on the device, reset when it starts a point, and the sum
-//! comes back in the point's ring slot.
+//! comes back in the point's completion record.
 
 mod buffers;
 mod rounds;
@@ -54,8 +58,9 @@ use sizing::{adapter_lanes, lanes_in_flight, max_binding, max_texels};
 
 pub use buffers::Job;
 pub use sizing::{
-    lanes_from_env, KNOWN_SMS, LANES_DISCRETE, LANES_ENV, LANES_SOFTWARE_PER_CORE, MAX_LANES,
-    RESIDENT_PER_SM, RING_PER_LANE, RING_PER_LANE_MIN, TILES_IN_FLIGHT,
+    lanes_from_env, record_floats, Lists, DONE_PER_LANE, DONE_WORDS, HALF_BYTES_MAX, HITS_PER_LANE,
+    HIT_BYTES as LIST_HIT_BYTES, KNOWN_SMS, LANES_DISCRETE, LANES_ENV, LANES_SOFTWARE_PER_CORE,
+    MAX_LANES, RESIDENT_PER_SM, TILES_IN_FLIGHT,
 };
 
 /// The persistent-lane kernel: model + stepping kernel (for its helpers and bindings) +
@@ -102,9 +107,9 @@ pub struct Queue {
     pub lane_steps: u64,
     /// What the last [`Queue::run`] or [`Queue::run_tiles`] issued.
     pub stats: DispatchStats,
-    /// Ring slots wanted per lane in flight ([`RING_PER_LANE`]; tests lower it to make the
-    /// ring wrap and lanes wait for their slots).
-    pub ring_per_lane: u32,
+    /// Entries of each list half per lane in flight where not [`HITS_PER_LANE`] and
+    /// [`DONE_PER_LANE`] (tests set one, so lanes find the lists full and pause).
+    pub list_per_lane: Option<u32>,
     /// Lanes in flight wanted, where not the adapter's ([`adapter_lanes`]): `bench --kernel`'s
     /// curve, or [`LANES_ENV`].
     pub lanes_wanted: Option<u32>,
@@ -194,7 +199,7 @@ impl Queue {
             bufs: None,
             lane_steps: 0,
             stats: DispatchStats::default(),
-            ring_per_lane: RING_PER_LANE,
+            list_per_lane: None,
             lanes_wanted: None,
         }
     }
@@ -206,21 +211,21 @@ impl Queue {
         ((max_binding(ctx) / per_tile) as usize).clamp(1, TILES_IN_FLIGHT)
     }
 
-    /// Lanes in flight and ring slots for a queue ([`sizing::lanes_in_flight`] with this
-    /// queue's [`Queue::lanes_wanted`] and [`Queue::ring_per_lane`]).
+    /// Lanes in flight and list sizes for a queue ([`sizing::lanes_in_flight`] with this
+    /// queue's [`Queue::lanes_wanted`] and [`Queue::list_per_lane`]).
     pub fn lanes_in_flight(
         &self,
         ctx: &GpuContext,
         (chains, points): (u32, u32),
         numerics: &Numerics,
-    ) -> (u32, u32) {
+    ) -> (u32, Lists) {
         let a = &ctx.adapter;
         let target = self
             .lanes_wanted
             .unwrap_or_else(|| adapter_lanes(a.is_software(), &a.name));
         lanes_in_flight(
             ctx,
-            (target, self.ring_per_lane),
+            (target, self.list_per_lane),
             (chains, points),
             numerics,
         )

@@ -1,11 +1,12 @@
 //! How big a queue is on a device: lanes in flight (the adapter's kind sets the target, its
-//! limits cap it, never the plan's structure), the ring of finished points' slots, and how
-//! many dispatches a round issues ([`RoundSizer`]).
+//! limits cap it, never the plan's structure), what the lists its points append to hold
+//! ([`Lists`]), and how many dispatches a round issues ([`RoundSizer`]).
 
 use crate::engine::gpu::device::GpuContext;
 use crate::engine::gpu::kernel::{FORCING_WIDTH, WORKGROUP};
 use crate::engine::gpu::kernel::{LNSUM_BYTES, STATE_BYTES, SUBMISSION_LANE_STEPS};
 use crate::engine::metrics::WORDS as METRIC_WORDS;
+use crate::model::DIM;
 use crate::plan::Numerics;
 
 /// Lanes in flight on a software adapter, per core: lavapipe runs a workgroup of 64 on one
@@ -88,15 +89,19 @@ pub fn adapter_lanes(software: bool, name: &str) -> u32 {
         .find(|(part, _)| name.contains(part))
         .map_or(LANES_DISCRETE, |(_, sms)| sms * RESIDENT_PER_SM)
 }
-/// Ring slots per lane in flight, at least: fewer lanes run where the binding cannot hold
-/// this many.
-pub const RING_PER_LANE_MIN: u32 = 4;
-/// Ring slots per lane in flight wanted. A finished point's slot is free again about four
-/// rounds later (seen complete, copied, read, the new limit submitted), so a lane whose
-/// points take less than a round each needs several rounds' worth or it waits. Measured on
-/// lavapipe (2 cores, 128 lanes, 4096 points of 256 periods): 4 slots 11.4 s with the
-/// cores 58 % busy, 16 slots 7.7 s, 64 slots 6.6 s; byte-identical summaries.
-pub const RING_PER_LANE: u32 = 64;
+/// Hits one half of the hit list holds per lane in flight, where the binding allows: a lane
+/// appends at most one a period, so this is at least one hardware dispatch's worth
+/// ([`crate::engine::gpu::kernel::HARDWARE_STEPS_PER_DISPATCH`]) for N >= 32. A lane that
+/// finds the list full pauses until the next round, so this sets how often that happens, not
+/// whether the run is right (the tests run with one entry a lane).
+pub const HITS_PER_LANE: u32 = 1024;
+/// Completion records one half of the list holds per lane in flight, where the binding
+/// allows: a lane completes many points a round only where they are short (early exit,
+/// divergence), and the round sizer cuts such rounds short instead.
+pub const DONE_PER_LANE: u32 = 64;
+/// Most bytes of one half of both lists (hits and completion records, floats and words): the
+/// host copies only the used part, but maps a staging buffer of this size per half.
+pub const HALF_BYTES_MAX: u64 = 512 << 20;
 /// Fresh tiles one queue holds at most ([`super::Queue::run_tiles`], where they may join). More
 /// would hold more tiles' runs in host memory while the first one's longest points run.
 /// Emulated (`jobs::bench::emulate::tests::overlapping_tiles_remove_all_but_the_last_tiles_tail`:
@@ -108,17 +113,33 @@ pub const TILES_IN_FLIGHT: usize = 4;
 pub(super) const LANE_STATE_BYTES: u64 = 5 * STATE_BYTES + 10 * 16;
 /// Target seconds of one round: the latency of the stop check and of a point's hits.
 pub(super) const ROUND_S: f64 = 0.5;
-/// Rounds of points the ring must hold. A slot is free again about four rounds after its
-/// point ends (above), and its point was claimed a round or more before that; with fewer
-/// slots lanes wait for theirs while the dispatches are counted in full, and a round of
-/// waiting lanes is quick, so the time rule grew such rounds further. Measured on lavapipe
-/// (128 lanes, ring 8192, 65,536 points of 32 periods, 455 dispatches at 99.5 % lane
-/// utilisation with a ring of every point): uncapped 699 dispatches at 64.7 %; a cap of
-/// 1/4 of the ring 487 at 92.9 %; 1/6, 1/8 and 1/12 455 at 99.5 %; same wall time within
-/// noise, byte-identical summaries.
-pub(super) const RING_ROUNDS: f64 = 6.0;
-/// Words per ring slot in `done`.
-pub(super) const DONE_WORDS: u64 = 4;
+/// Share of a list a round's dispatches are expected to fill (from the last round's rates):
+/// room for a round faster than the last before lanes pause.
+pub(super) const LIST_FILL: f64 = 0.5;
+/// Words of `queue` at a lane's start: its chain, position, point state, continues, and
+/// pending hit (`shaders/queue.wgsl`).
+pub(super) const QUEUE_LANE_WORDS: u64 = 5;
+/// Bytes of a hit in the lists: its state (floats), and its job and recorded period (words).
+pub const HIT_BYTES: u64 = STATE_BYTES + 8;
+/// Words of a completion record in `done`: job, 1 + diverged period, 1 + settled period.
+pub const DONE_WORDS: u64 = 3;
+
+/// What one half of each list holds: hits and completion records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Lists {
+    pub hits: u32,
+    pub done: u32,
+}
+
+impl Lists {
+    /// Bytes of one half in the float buffer (`hits`) and in the word buffer (`done`).
+    pub(super) fn half_bytes(&self, numerics: &Numerics) -> (u64, u64) {
+        let (h, d) = (self.hits as u64, self.done as u64);
+        let floats = h * STATE_BYTES + d * record_floats(numerics) as u64 * 4;
+        (floats, h * 8 + d * DONE_WORDS * 4)
+    }
+}
+
 /// Largest binding the device allows, in bytes.
 pub(super) fn max_binding(ctx: &GpuContext) -> u64 {
     ctx.limits
@@ -131,74 +152,88 @@ pub(super) fn max_texels(ctx: &GpuContext) -> u64 {
     FORCING_WIDTH as u64 * ctx.limits.max_texture_dimension_2d as u64
 }
 
-/// Lanes in flight on this device for a queue of `chains` chains and `points` points
-/// of `numerics` (its hits and Lyapunov sums in the ring), and the ring's slots: `target`
-/// lanes ([`adapter_lanes`] or an override), capped by the device's limits (workgroups per
-/// dispatch, binding sizes) and the chains (a chain is one lane's); the ring must hold
-/// [`RING_PER_LANE_MIN`] slots per lane (fewer lanes where it cannot) and holds up to
-/// `ring_per_lane` ([`RING_PER_LANE`]) where the binding allows.
+/// Lanes in flight on this device for a queue of `chains` chains and `points` points of
+/// `numerics`, and what its lists hold ([`lanes_within`]).
 pub fn lanes_in_flight(
     ctx: &GpuContext,
-    (target, ring_per_lane): (u32, u32),
+    (target, per_lane): (u32, Option<u32>),
     (chains, points): (u32, u32),
     numerics: &Numerics,
-) -> (u32, u32) {
+) -> (u32, Lists) {
     let by_dispatch = ctx.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
     let device = (max_binding(ctx), by_dispatch);
-    lanes_within(device, (target, ring_per_lane), (chains, points), numerics)
+    lanes_within(device, (target, per_lane), (chains, points), numerics)
 }
 
 /// [`lanes_in_flight`] on a device whose largest binding is `max` bytes and whose dispatch
-/// holds `by_dispatch` lanes.
+/// holds `by_dispatch` lanes: `target` lanes ([`adapter_lanes`] or an override), capped by
+/// those limits and the chains (a chain is one lane's), never by the lists; each list half
+/// holds [`HITS_PER_LANE`] and [`DONE_PER_LANE`] entries a lane (`per_lane` of each where a
+/// test asks), no more than the queue appends in all, within [`HALF_BYTES_MAX`] and half the
+/// binding.
 fn lanes_within(
     (max, by_dispatch): (u64, u64),
-    (target, ring_per_lane): (u32, u32),
+    (target, per_lane): (u32, Option<u32>),
     (chains, points): (u32, u32),
     numerics: &Numerics,
-) -> (u32, u32) {
-    let by_state = max / LANE_STATE_BYTES;
-    let slot_bytes = slot_bytes(numerics);
-    let ring_max = (max / slot_bytes).min(max / (DONE_WORDS * 4)).max(1);
+) -> (u32, Lists) {
     let lanes = (target as u64)
         .min(by_dispatch)
-        .min(by_state)
+        .min(max / LANE_STATE_BYTES)
         .min(chains as u64)
-        .min((ring_max / RING_PER_LANE_MIN as u64).max(1))
         .max(1);
-    let ring = (lanes * ring_per_lane as u64)
-        .min(ring_max)
-        .min(points as u64);
-    (lanes as u32, ring.max(1) as u32)
+    // The staging buffer of a half holds its two counters, then both lists' used parts.
+    let budget = (max / 2).min(HALF_BYTES_MAX) - 16;
+    let (hits_per, done_per) = per_lane.map_or((HITS_PER_LANE, DONE_PER_LANE), |n| (n, n));
+    let record_bytes = record_floats(numerics) as u64 * 4 + DONE_WORDS * 4;
+    let done = (lanes * done_per as u64)
+        .min(points as u64)
+        .min(budget / 2 / record_bytes)
+        .max(1);
+    let hits = (lanes * hits_per as u64)
+        .min(points as u64 * numerics.record as u64)
+        .min((budget - done * record_bytes) / HIT_BYTES)
+        .max(1);
+    let lists = Lists {
+        hits: hits as u32,
+        done: done as u32,
+    };
+    (lanes as u32, lists)
 }
 
 /// Dispatches a round. Sized by time: doubled while a round takes under [`ROUND_S`] / 2,
 /// halved over 2 [`ROUND_S`], so the stop flag is seen within seconds on any device. Capped
-/// so that the points a round completes fill at most 1 / [`RING_ROUNDS`] of the ring, a cap
-/// that falls away once fewer points are left than that: in the queue's tail, with few
-/// lanes live, a round holds several dispatches instead of one (each round costs the host a copy and a
-/// parse of the done words; a tail dispatch is short).
+/// so that a round's hits and completion records are expected to fill at most
+/// [`LIST_FILL`] of their lists (at the last round's rates), each cap falling away once
+/// less is left than its list holds: in the queue's tail, with few lanes live, a round holds
+/// several dispatches instead of one. A round that appends more than expected only pauses
+/// the lanes that find a list full.
 #[derive(Debug)]
 pub(super) struct RoundSizer {
     size: u64,
     /// A submission's worth of dispatches ([`SUBMISSION_LANE_STEPS`]).
     budget: u64,
-    ring: u64,
-    /// Points a dispatch completes: at first every point running its whole transient, then
-    /// the latest round's count where that is higher (early exit, short points).
-    per_dispatch: f64,
-    whole: f64,
+    lists: Lists,
+    record: u64,
+    /// (Completion records, hits) a dispatch appends: at first as if every point ran its
+    /// whole transient, then the latest round's where that is higher (early exit, short
+    /// points).
+    per_dispatch: (f64, f64),
+    whole: (f64, f64),
     last: std::time::Instant,
 }
 
 impl RoundSizer {
-    /// For dispatches of `slots` lane-step slots, a ring of `ring` slots, and a queue of
-    /// `points` points of `work` lane-steps in all when none exits early.
-    pub(super) fn new(slots: u64, ring: u32, (points, work): (u32, u64)) -> Self {
-        let whole = slots as f64 * points as f64 / work.max(1) as f64;
+    /// For dispatches of `slots` lane-step slots, lists of `lists`, and a queue of `points`
+    /// points of `work` lane-steps in all when none exits early, `record` hits each.
+    pub(super) fn new(slots: u64, lists: Lists, (points, work, record): (u32, u64, u32)) -> Self {
+        let done = slots as f64 * points as f64 / work.max(1) as f64;
+        let whole = (done, done * record as f64);
         RoundSizer {
             size: 1,
             budget: (SUBMISSION_LANE_STEPS / slots).max(1),
-            ring: ring as u64,
+            lists,
+            record: record as u64,
             per_dispatch: whole,
             whole,
             last: std::time::Instant::now(),
@@ -207,17 +242,22 @@ impl RoundSizer {
 
     /// Dispatches the next round may issue, with `left` points not yet known complete.
     pub(super) fn size(&self, left: u32) -> u64 {
-        let fill = self.ring as f64 / RING_ROUNDS;
-        let cap = match left as f64 <= fill {
+        let cap = |held: u32, left: u64, rate: f64| match left <= held as u64 {
             true => u64::MAX,
-            false => (fill / self.per_dispatch).floor() as u64,
+            false => (LIST_FILL * held as f64 / rate.max(1e-9)).floor() as u64,
         };
-        self.size.min(cap).max(1)
+        let done = cap(self.lists.done, left as u64, self.per_dispatch.0);
+        let hits = cap(
+            self.lists.hits,
+            left as u64 * self.record,
+            self.per_dispatch.1,
+        );
+        self.size.min(done).min(hits).max(1)
     }
 
-    /// After reading a round of `dispatches` dispatches in which `completed` more points
-    /// became known complete.
-    pub(super) fn read(&mut self, dispatches: u64, completed: u32) {
+    /// After reading a round of `dispatches` dispatches that appended `done` completion
+    /// records and `hits` hits.
+    pub(super) fn read(&mut self, dispatches: u64, (done, hits): (u32, u32)) {
         let took = self.last.elapsed().as_secs_f64();
         self.last = std::time::Instant::now();
         if took < ROUND_S / 2.0 {
@@ -226,17 +266,25 @@ impl RoundSizer {
             self.size = (self.size / 2).max(1);
         }
         if dispatches > 0 {
-            self.per_dispatch = self.whole.max(completed as f64 / dispatches as f64);
+            let n = dispatches as f64;
+            self.per_dispatch = (
+                self.whole.0.max(done as f64 / n),
+                self.whole.1.max(hits as f64 / n),
+            );
         }
     }
 }
 
-/// Bytes of one ring slot: `record` hits and the final state, the metric words, then with
+/// Floats of one completion record: the final state, the metric words, then with
 /// `--lyapunov` the sum of ln |v| and the periods it counts (`SLOT_EXTRA` of the stepping
 /// shader).
-pub(super) fn slot_bytes(numerics: &Numerics) -> u64 {
-    let extra = if numerics.lyapunov { LNSUM_BYTES } else { 0 };
-    (numerics.record as u64 + 1) * STATE_BYTES + METRIC_WORDS as u64 * 4 + extra
+pub fn record_floats(numerics: &Numerics) -> usize {
+    let extra = if numerics.lyapunov {
+        LNSUM_BYTES / 4
+    } else {
+        0
+    };
+    DIM + METRIC_WORDS + extra as usize
 }
 
 /// Lane-step slots of one dispatch of `lanes` lanes, `steps` each.
@@ -261,47 +309,103 @@ mod tests {
     }
 
     #[test]
-    fn at_the_2_gib_binding_and_record_128_an_h100_keeps_its_lanes_but_few_slots_each() {
+    fn at_the_2_gib_binding_and_record_128_lanes_are_not_capped_by_the_lists() {
         // A discrete GPU's binding cap (2 GiB) and dispatch size, 2^20 points of one start.
-        let device = (1u64 << 31, 65_535 * WORKGROUP as u64);
+        let max = 1u64 << 31;
+        let device = (max, 65_535 * WORKGROUP as u64);
         let numerics = Numerics {
             record: 128,
             ..Numerics::default()
         };
         let points = (1 << 20, 1 << 20);
-        let (lanes, ring) = lanes_within(device, (84_480, RING_PER_LANE), points, &numerics);
-        assert_eq!(lanes, 84_480, "an H100's resident lanes fit");
+        for target in [84_480, 1 << 18, 1 << 20] {
+            let (lanes, lists) = lanes_within(device, (target, None), points, &numerics);
+            assert_eq!(
+                lanes, target,
+                "the lanes asked for (the ring capped 2^18 at 130k)"
+            );
+            let (floats, words) = lists.half_bytes(&numerics);
+            assert!(
+                2 * floats <= max && 2 * words <= max,
+                "{lists:?}: within the binding"
+            );
+            assert!(
+                floats + words + 16 <= HALF_BYTES_MAX,
+                "{lists:?}: the staging half"
+            );
+            assert!(lists.hits >= 1 && lists.done >= 1, "{lists:?}");
+        }
+        // An H100's lanes each keep about 100 hits a half, and the half holds every point's
+        // completion record (fewer than 64 a lane).
+        let (lanes, lists) = lanes_within(device, (84_480, None), points, &numerics);
+        assert_eq!(lists.done, (lanes * DONE_PER_LANE).min(1 << 20));
+        assert!(lists.hits / lanes >= 64, "{lists:?}");
+        // On a small device the lists shrink, the lanes stay.
+        let (small, lists) = lanes_within((64 << 20, 1 << 20), (4096, None), points, &numerics);
+        assert_eq!(small, 4096);
+        let (floats, words) = lists.half_bytes(&numerics);
+        assert!(floats + words + 16 <= 32 << 20, "{lists:?}");
+    }
+
+    #[test]
+    fn lists_hold_no_more_than_the_queue_appends() {
+        let numerics = Numerics {
+            record: 16,
+            ..Numerics::default()
+        };
+        let (lanes, lists) = lanes_within((1 << 31, 1 << 22), (128, None), (10, 10), &numerics);
+        assert_eq!(lanes, 10, "a chain is one lane's");
         assert_eq!(
-            ring as u64,
-            (1u64 << 31) / slot_bytes(&numerics),
-            "the ring fills the binding"
+            lists,
+            Lists {
+                hits: 160,
+                done: 10
+            }
         );
-        assert!(
-            ring / lanes < 8,
-            "about 6 slots a lane where {RING_PER_LANE} are wanted"
+        let (_, one) = lanes_within((1 << 31, 1 << 22), (128, Some(1)), (500, 500), &numerics);
+        assert_eq!(
+            one,
+            Lists {
+                hits: 128,
+                done: 128
+            }
         );
-        // The 2^18 lanes launched before are capped by the ring: 4 slots each.
-        let (capped, _) = lanes_within(device, (1 << 18, RING_PER_LANE), points, &numerics);
-        assert_eq!(capped as u64, (1u64 << 31) / slot_bytes(&numerics) / 4);
     }
 
     #[test]
     fn a_round_in_the_tail_holds_several_dispatches() {
-        // 128 lanes of 8192 steps, a ring of every one of 65,536 points, 1000 points
-        // completing a dispatch: 1/6 of the ring is 10 dispatches' worth.
+        // 128 lanes of 8192 steps, lists of 8192 completion records and 2^20 hits, 1000
+        // points (16,000 hits) completing a dispatch: half the records are 4 dispatches'
+        // worth.
         let slots = 128 * 8192;
-        let (points, ring) = (65_536u32, 65_536u32);
+        let points = 65_536u32;
+        let lists = Lists {
+            hits: 1 << 20,
+            done: 8192,
+        };
         let work = slots * points as u64 / 1000;
-        let mut sizer = RoundSizer::new(slots, ring, (points, work));
+        let mut sizer = RoundSizer::new(slots, lists, (points, work, 16));
         for _ in 0..6 {
-            sizer.read(1, 0); // quick rounds: the size doubles to 64
+            sizer.read(1, (0, 0)); // quick rounds: the size doubles to 64
         }
-        assert_eq!(sizer.size(points), 10, "capped by the ring");
-        assert_eq!(sizer.size(20_000), 10, "more left than 1/6 of the ring");
+        assert_eq!(sizer.size(points), 4, "capped by the completion list");
+        assert_eq!(sizer.size(20_000), 4, "more left than the list holds");
         assert_eq!(
             sizer.size(5_000),
             64,
             "fewer left: only time caps the round"
         );
+        // A round that appended more hits than expected caps the next by its rate.
+        let roomy = Lists {
+            hits: 1 << 20,
+            done: 1 << 20,
+        };
+        let mut sizer = RoundSizer::new(slots, roomy, (points << 8, work << 8, 16));
+        for _ in 0..6 {
+            sizer.read(1, (0, 0));
+        }
+        assert_eq!(sizer.size(points << 8), 32, "at 16,000 hits a dispatch");
+        sizer.read(1, (1000, 100_000));
+        assert_eq!(sizer.size(points << 8), 5, "at 100,000 (half of 2^20)");
     }
 }
