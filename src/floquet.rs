@@ -17,7 +17,7 @@
 use nalgebra::{Complex, SMatrix};
 
 use crate::classify::Class;
-use crate::engine::PointRun;
+use crate::engine::{MonodromyJob, PointRun};
 use crate::integrate::rk4::{period_steps, steps_per_period, ForcingTable};
 use crate::integrate::tangent::Dual;
 use crate::model::{Coeffs, Params, State, DIM};
@@ -57,6 +57,19 @@ pub fn monodromy(
     Some((m, end))
 }
 
+/// The monodromy a run of class `class` at `params` has (none unless periodic): for a
+/// period-p run, p periods from its last section hit (a point of the settled orbit).
+pub fn job(params: &Params, run: &PointRun, class: Class) -> Option<MonodromyJob> {
+    let Class::Periodic(p) = class else {
+        return None;
+    };
+    Some(MonodromyJob {
+        params: *params,
+        start: *run.last_hit()?,
+        periods: p,
+    })
+}
+
 /// The multipliers of a monodromy and what they say.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Floquet {
@@ -74,11 +87,8 @@ impl Floquet {
         run: &PointRun,
         class: Class,
     ) -> Option<Self> {
-        let Class::Periodic(p) = class else {
-            return None;
-        };
-        let s0 = run.last_hit()?;
-        monodromy(params, numerics.max_step, s0, p).map(|(m, _)| Floquet::of(&m))
+        let j = job(params, run, class)?;
+        monodromy(params, numerics.max_step, &j.start, j.periods).map(|(m, _)| Floquet::of(&m))
     }
 
     /// The eigenvalues of `m`.

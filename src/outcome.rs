@@ -7,8 +7,8 @@ use rayon::prelude::*;
 
 use crate::attractor::{identify, Identified, Member};
 use crate::classify::{run_class, Class, ClassCounts};
-use crate::engine::PointRun;
-use crate::floquet::Floquet;
+use crate::engine::{Engine, MonodromyJob, PointRun};
+use crate::floquet::{monodromy, Floquet};
 use crate::plan::{Numerics, Plan, RunPoint, Tile};
 
 /// What classification made of one tile's runs: a row per point (and direction), in
@@ -58,36 +58,76 @@ impl RowOutcome<'_> {
     }
 }
 
-/// Every periodic run's multipliers, by run offset, on all cores (each is 8 tangent
-/// directions over p periods: a few percent of the run itself, `tests/floquet.rs`).
-fn tile_floquet(
+/// The monodromy jobs of a tile's runs ([`crate::floquet::job`]), each with its run's
+/// offset.
+fn tile_jobs(
     plan: &Plan,
     groups: &[(RunPoint, Vec<usize>)],
     runs: &[PointRun],
     classes: &[Class],
-) -> Vec<Option<Floquet>> {
-    let mut point_of = vec![0u64; runs.len()];
+) -> Vec<(usize, MonodromyJob)> {
+    let mut jobs = Vec::new();
     for (rp, offsets) in groups {
+        let params = plan.point_params(rp.point);
         for &o in offsets {
-            point_of[o] = rp.point;
+            if let Some(j) = crate::floquet::job(&params, &runs[o], classes[o]) {
+                jobs.push((o, j));
+            }
         }
     }
-    (0..runs.len())
-        .into_par_iter()
-        .map(|o| {
-            let params = plan.point_params(point_of[o]);
-            Floquet::of_run(&params, &plan.numerics, &runs[o], classes[o])
-        })
-        .collect()
+    jobs
+}
+
+/// Every periodic run's multipliers, by run offset: from `engine`'s device where it computes
+/// monodromies (the GPU engine, f32), else on all cores in f64 (each is 8 tangent directions
+/// over p periods: a few percent of the run itself, `tests/floquet.rs`).
+fn tile_floquet(
+    engine: Option<&mut dyn Engine>,
+    plan: &Plan,
+    runs: usize,
+    jobs: &[(usize, MonodromyJob)],
+) -> anyhow::Result<Vec<Option<Floquet>>> {
+    let max_step = plan.numerics.max_step;
+    let flat: Vec<MonodromyJob> = jobs.iter().map(|(_, j)| *j).collect();
+    let device = match engine {
+        Some(e) => e.monodromies(max_step, &flat)?,
+        None => None,
+    };
+    let host = || {
+        flat.par_iter()
+            .map(|j| monodromy(&j.params, max_step, &j.start, j.periods).map(|(m, _)| m))
+            .collect::<Vec<_>>()
+    };
+    let ms = device.unwrap_or_else(host);
+    let mut out = vec![None; runs];
+    for ((o, _), m) in jobs.iter().zip(ms) {
+        out[*o] = m.map(|m| Floquet::of(&m));
+    }
+    Ok(out)
 }
 
 impl<'a> TileOutcome<'a> {
-    /// Classify `runs` (in [`Plan::tile_runs`] order of `tile`) and group each point's starts.
+    /// Classify `runs` (in [`Plan::tile_runs`] order of `tile`) and group each point's
+    /// starts; with `--floquet` the multipliers computed on the host.
     pub fn of(plan: &Plan, tile: &Tile, runs: &'a [PointRun]) -> Self {
+        Self::on(None, plan, tile, runs).expect("the host's multipliers do not fail")
+    }
+
+    /// [`TileOutcome::of`] with `--floquet`'s monodromies on `engine`'s device where it
+    /// has one for them (the GPU engine's), else on the host.
+    pub fn on(
+        engine: Option<&mut dyn Engine>,
+        plan: &Plan,
+        tile: &Tile,
+        runs: &'a [PointRun],
+    ) -> anyhow::Result<Self> {
         let classes: Vec<Class> = runs.iter().map(|r| run_class(r, &plan.numerics)).collect();
         let groups = plan.tile_groups(tile);
         let floquet = match plan.numerics.floquet {
-            true => tile_floquet(plan, &groups, runs, &classes),
+            true => {
+                let jobs = tile_jobs(plan, &groups, runs, &classes);
+                tile_floquet(engine, plan, runs.len(), &jobs)?
+            }
             false => Vec::new(),
         };
         // Each point's attractors and families on all cores: a family's image is a short
@@ -109,11 +149,11 @@ impl<'a> TileOutcome<'a> {
                 }
             })
             .collect();
-        TileOutcome {
+        Ok(TileOutcome {
             classes,
             floquet,
             rows,
-        }
+        })
     }
 
     /// The rows' period codes, in row order.

@@ -78,6 +78,18 @@ pub struct DispatchStats {
     pub full_rounds: u64,
 }
 
+/// A periodic run's monodromy to compute (`--floquet`): the derivative of the `periods`-period
+/// map at the section state `start`, at `params`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MonodromyJob {
+    pub params: Params,
+    pub start: State<f64>,
+    pub periods: u32,
+}
+
+/// A monodromy: `m[i][j]` = d s_i / d s0_j over the periods.
+pub type Monodromy = [[f64; crate::model::DIM]; crate::model::DIM];
+
 /// A scan engine.
 pub trait Engine {
     fn info(&self) -> EngineInfo;
@@ -119,6 +131,17 @@ pub trait Engine {
     /// a time by default; the GPU engine runs them as one queue, so that the lanes a tile's
     /// longest points would leave idle take the next tile's points (`docs/performance.md`,
     /// "Tiles that overlap").
+    /// The monodromies of `jobs` (steps of at most `max_step`) on this engine's device, each
+    /// `None` where its periods diverge; `None` in all where the engine leaves them to the
+    /// host's f64 twin (`floquet::monodromy`), as the CPU engines do.
+    fn monodromies(
+        &mut self,
+        _max_step: f64,
+        _jobs: &[MonodromyJob],
+    ) -> anyhow::Result<Option<Vec<Option<Monodromy>>>> {
+        Ok(None)
+    }
+
     fn run_tiles(
         &mut self,
         plan: &Plan,

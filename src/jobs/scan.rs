@@ -512,16 +512,21 @@ impl TileRun<'_> {
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let name = self.engine_info.name.clone();
-        let r = engine.run_tiles(self.plan, &tiles, &mut |i, runs| {
-            let (tile, starts) = &tiles[i];
-            let n = t + i as u32;
-            let files = self.write(n, tile, starts, &runs, mcap.as_deref_mut())?;
-            manifest.tile_files.push(files);
-            manifest.complete = n + 1;
-            manifest.save(self.out)?;
-            progress.advance(tile.n_runs(), self.lane_steps);
-            Ok(())
+        let mut kept = None;
+        let floquet = self.plan.numerics.floquet;
+        let r = engine.run_tiles(self.plan, &tiles, &mut |i, runs| match floquet {
+            // The device's monodromies need the engine, which is busy until it returns:
+            // with `--floquet` one tile at a time (`tiles_in_flight`), kept until then.
+            true => Ok(kept = Some(runs)),
+            false => {
+                let held = (&mut *manifest, mcap.as_deref_mut(), &mut *progress);
+                self.finish_tile(None, (t + i as u32, &tiles[i]), &runs, held)
+            }
         });
+        if let Some(runs) = kept {
+            let held = (manifest, mcap.as_deref_mut(), &mut *progress);
+            self.finish_tile(Some(engine), (t, &tiles[0]), &runs, held)?;
+        }
         match r {
             Err(e) if e.downcast_ref::<Stopped>().is_some() => Ok(false),
             r => r
@@ -538,13 +543,29 @@ impl TileRun<'_> {
         }
     }
 
+    /// Tile `t`'s runs made durable ([`TileRun::write`], `--floquet`'s monodromies on
+    /// `engine`'s device where given) and recorded in the manifest.
+    fn finish_tile(
+        &mut self,
+        engine: Option<&mut dyn Engine>,
+        (t, (tile, starts)): (u32, &(Tile, Vec<State<f64>>)),
+        runs: &[PointRun],
+        (manifest, mcap, progress): (&mut Manifest, Option<&mut McapSink>, &mut Progress),
+    ) -> anyhow::Result<()> {
+        let files = self.write(engine, (t, tile, starts), runs, mcap)?;
+        manifest.tile_files.push(files);
+        manifest.complete = t + 1;
+        manifest.save(self.out)?;
+        progress.advance(tile.n_runs(), self.lane_steps);
+        Ok(())
+    }
+
     /// Make tile `t`'s runs durable: its rows, its carried states and its hits. Returns the
     /// record of its files for the manifest.
     fn write(
         &mut self,
-        t: u32,
-        tile: &Tile,
-        starts: &[State<f64>],
+        engine: Option<&mut dyn Engine>,
+        (t, tile, starts): (u32, &Tile, &[State<f64>]),
         runs: &[PointRun],
         mcap: Option<&mut McapSink>,
     ) -> anyhow::Result<TileFiles> {
@@ -556,7 +577,7 @@ impl TileRun<'_> {
             tile.n_runs()
         );
         let ts = Instant::now();
-        let outcome = TileOutcome::of(plan, tile, runs);
+        let outcome = TileOutcome::on(engine, plan, tile, runs)?;
         let tile_steps: u64 = plan
             .tile_runs(tile)
             .zip(runs)
@@ -647,7 +668,8 @@ impl TileRun<'_> {
 
 /// Fresh tiles run at once: `--tiles-in-flight`, else the engine's choice for this tile
 /// size, within what [`MAX_HELD_HIT_BYTES`] holds (a tile's runs wait in memory until all
-/// of it is complete), and with the `--stop-after` failpoint.
+/// of it is complete), and with the `--stop-after` failpoint. One with `--floquet`: the
+/// device's monodromies of a tile run after the engine hands it over.
 fn tiles_in_flight(
     plan: &Plan,
     engine: &dyn Engine,
@@ -663,6 +685,7 @@ fn tiles_in_flight(
             .tiles_in_flight(runs)
             .min((MAX_HELD_HIT_BYTES / bytes) as usize)
     });
+    let k = if plan.numerics.floquet { 1 } else { k };
     (k.max(1), opts.stop_after)
 }
 

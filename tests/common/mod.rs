@@ -6,6 +6,7 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::plan::Plan;
 
+pub mod floquet_cases;
 pub mod harness;
 
 /// One GPU engine for the whole test binary, behind a lock: lavapipe shares the two cores

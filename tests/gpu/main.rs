@@ -17,7 +17,8 @@ use rotorsweep::engine::gpu::GpuEngine;
 use rotorsweep::engine::metrics::METRIC_NAMES;
 use rotorsweep::engine::rk45::{run_point_rk45, Rk45Engine};
 use rotorsweep::engine::run::{next_start, Stop, Stopped};
-use rotorsweep::engine::{Engine, PointRun};
+use rotorsweep::engine::{Engine, MonodromyJob, PointRun};
+use rotorsweep::floquet::{monodromy, Floquet};
 use rotorsweep::jobs::validate::{compare, confirmed_by_reference, mismatches};
 use rotorsweep::model::{Params, State};
 use rotorsweep::plan::{Plan, StartMode, Tile};
@@ -420,6 +421,69 @@ fn floquet_of_gpu_runs_is_close_to_cpu_f64() {
     eprintln!("floquet: gpu against cpu f64, largest modulus difference {worst:.2e}");
 }
 
+/// Largest difference of the device's f32 monodromy from the host's f64 one, over the larger
+/// of 1 and the host's largest entry, at the shared Floquet cases (P1 .. P8, in contact and
+/// out of it), and of their leading multipliers. f32 over p N steps of the tangent: measured
+/// on lavapipe 1.2e-4 (entries, a P4 point out of contact) and 1.8e-4 (leading multiplier,
+/// a P8 point in contact), most cases below 1e-5 (the table this test prints).
+const MONODROMY_TOL: f64 = 1e-3;
+const MULTIPLIER_TOL: f64 = 1e-3;
+
+fn device_monodromy_is_close_to_the_host_f64_one() {
+    let Some(mut g) = common::gpu("device_monodromy_is_close_to_the_host_f64_one") else {
+        return;
+    };
+    let gpu = g.as_mut().unwrap();
+    let max_step = rotorsweep::plan::Numerics::default().max_step;
+    let cases = common::floquet_cases::cases();
+    let mut jobs: Vec<MonodromyJob> = cases
+        .iter()
+        .map(|c| {
+            let (start, class, contact) = common::floquet_cases::settle(&c.params);
+            assert_eq!((class, contact), (Class::Periodic(c.period), c.contact));
+            MonodromyJob {
+                params: c.params,
+                start,
+                periods: c.period,
+            }
+        })
+        .collect();
+    // Past the magnet's pole: diverged on both, no monodromy.
+    let mut pole = jobs[0];
+    pole.start[0] = 2.0;
+    jobs.push(pole);
+    let device = gpu.monodromies(max_step, &jobs).unwrap();
+    let device = device.expect("the GPU engine computes monodromies on the device");
+    let (mut worst_m, mut worst_mu): (f64, f64) = (0.0, 0.0);
+    eprintln!("| Omega | K | p | contact | monodromy diff | leading multiplier | diff |");
+    eprintln!("|---|---|---|---|---|---|---|");
+    for (k, (j, d)) in jobs.iter().zip(&device).enumerate() {
+        let host = monodromy(&j.params, max_step, &j.start, j.periods).map(|(m, _)| m);
+        let (Some(h), Some(d)) = (host, d) else {
+            assert!(host.is_none() && d.is_none() && k == cases.len(), "job {k}");
+            continue;
+        };
+        let scale = h.iter().flatten().fold(1.0f64, |m, x| m.max(x.abs()));
+        let diff = (0..64)
+            .map(|e| (d[e / 8][e % 8] - h[e / 8][e % 8]).abs() / scale)
+            .fold(0.0, f64::max);
+        let (fd, fh) = (Floquet::of(d), Floquet::of(&h));
+        let mu = (fd.leading() - fh.leading()).norm();
+        let c = &cases[k];
+        eprintln!(
+            "| {} | {} | {} | {} | {diff:.2e} | {:.6} | {mu:.2e} |",
+            c.params.omega,
+            c.params.k,
+            c.period,
+            c.contact,
+            fh.leading()
+        );
+        (worst_m, worst_mu) = (worst_m.max(diff), worst_mu.max(mu));
+    }
+    eprintln!("device monodromy against host f64: {worst_m:.2e} (entries), {worst_mu:.2e} (leading multiplier)");
+    assert!(worst_m < MONODROMY_TOL && worst_mu < MULTIPLIER_TOL);
+}
+
 fn continuation_on_gpu_matches_cpu() {
     // A coarse version of the seed's K sweep (Omega 0.75, mu 0.2) by continuation, and two
     // chains at once (mu = 0.1, 0.2) so lanes are chains.
@@ -731,6 +795,7 @@ fn main() -> std::process::ExitCode {
             full_lists_give_the_same_runs,
             small_lists_keep_the_lanes_busy,
             lyapunov_runs_survive_full_lists,
+            device_monodromy_is_close_to_the_host_f64_one,
             gpu_agrees_with_rk45_on_a_32x32_map,
             continuation_on_gpu_matches_cpu,
             floquet_of_gpu_runs_is_close_to_cpu_f64,

@@ -346,10 +346,9 @@ pub(super) fn plain_buffer(
 pub(super) fn compute_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
-    source: &str,
+    (source, entry): (&str, &str),
     constants: &[(&str, f64)],
 ) -> wgpu::ComputePipeline {
-    let entry = "rk4_queue";
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(entry),
         source: wgpu::ShaderSource::Wgsl(source.into()),

@@ -1,6 +1,6 @@
 //! The GPU engine: fixed-step RK4 in a WGSL compute shader, f32, on any wgpu adapter.
 //!
-//! This is the only module that imports wgpu. It is split in three:
+//! This is the only module that imports wgpu. It is split in four:
 //!
 //! - [`device`]: finding adapters and opening a device ([`GpuContext`]), separate from the
 //!   work so tests and benches can open one device and pass it in;
@@ -9,6 +9,8 @@
 //!   flight, sized from the adapter, each running a whole continuation chain (one point when
 //!   starting fresh) and taking the next chain as soon as its own ends, hits drained through
 //!   two lists appended to; its sizing, buffers and rounds in files of their own;
+//! - [`monodromy`]: `--floquet`'s monodromies on the device (`shaders/monodromy.wgsl`, one
+//!   lane per point and tangent direction over the point's p periods);
 //! - [`kernel`]: what the kernel's host side needs that is not about the queue (shader
 //!   sources, the WGSL structs' Rust twins, forcing tables, pipelines, buffers, reads, and
 //!   what a dispatch holds);
@@ -18,12 +20,13 @@
 //! `shaders/rk4.wgsl` (the twin of `src/integrate/rk4.rs`), a stepping file and
 //! `shaders/queue.wgsl`; the CPU engine `cpu-f32` runs the same arithmetic in the same order.
 
-use super::{Engine, EngineInfo, PointRun, Runs, Stop};
+use super::{Engine, EngineInfo, Monodromy, MonodromyJob, PointRun, Runs, Stop};
 use crate::model::State;
 use crate::plan::{Plan, Tile};
 
 pub mod device;
 pub mod kernel;
+pub mod monodromy;
 pub mod queue;
 
 pub use crate::engine::DispatchStats;
@@ -38,6 +41,8 @@ pub struct GpuEngine {
     queue: queue::Queue,
     /// Checked before every round: a set flag gives up the tile.
     stop: Stop,
+    /// `--floquet`'s kernel, compiled on first use.
+    monodromy: Option<monodromy::MonodromyKernel>,
 }
 
 impl GpuEngine {
@@ -47,6 +52,7 @@ impl GpuEngine {
             queue: queue::Queue::new(&ctx, shape),
             ctx,
             stop: Stop::default(),
+            monodromy: None,
         }
     }
 
@@ -164,5 +170,17 @@ impl Engine for GpuEngine {
     ) -> anyhow::Result<()> {
         self.queue
             .run_tiles(&self.ctx, &self.stop, plan, tiles, done)
+    }
+
+    fn monodromies(
+        &mut self,
+        max_step: f64,
+        jobs: &[MonodromyJob],
+    ) -> anyhow::Result<Option<Vec<Option<Monodromy>>>> {
+        let ctx = &self.ctx;
+        let kernel = self
+            .monodromy
+            .get_or_insert_with(|| monodromy::MonodromyKernel::new(ctx));
+        kernel.run(ctx, &self.stop, max_step, jobs).map(Some)
     }
 }

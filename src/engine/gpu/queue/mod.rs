@@ -93,6 +93,9 @@ pub const QUEUE_TANGENT_SHADER_SOURCE: &str = concat!(
     include_str!("../../../../shaders/queue.wgsl")
 );
 
+/// The queue kernel's entry point.
+const ENTRY: &str = "rk4_queue";
+
 /// The compiled queue kernel on a device, and reusable buffers.
 pub struct Queue {
     layout: wgpu::BindGroupLayout,
@@ -189,7 +192,7 @@ impl Queue {
         ];
         let (layout, pl) = layouts(&ctx.device, "queue", &storage);
         let constants = shape.constants();
-        let pipeline = compute_pipeline(&ctx.device, &pl, QUEUE_SHADER_SOURCE, constants);
+        let pipeline = compute_pipeline(&ctx.device, &pl, (QUEUE_SHADER_SOURCE, ENTRY), constants);
         Queue {
             layout,
             pipeline_layout: pl,
@@ -356,7 +359,7 @@ impl Queue {
         if plan.numerics.lyapunov && self.tangent_pipeline.is_none() {
             let (pl, src) = (&self.pipeline_layout, QUEUE_TANGENT_SHADER_SOURCE);
             let constants = self.shape.constants();
-            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, src, constants));
+            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, (src, ENTRY), constants));
         }
     }
 
