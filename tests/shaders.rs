@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use rotorsweep::engine::gpu::{
-    DispatchParams, Job, Lane, FORCING_WIDTH, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE,
-    SHADER_SOURCE, TANGENT_SHADER_SOURCE,
+    DispatchParams, Job, Lane, FORCING_WIDTH, MONODROMY_SHADER_SOURCE, QUEUE_SHADER_SOURCE,
+    QUEUE_TANGENT_SHADER_SOURCE, SHADER_SOURCE, TANGENT_SHADER_SOURCE,
 };
 use rotorsweep::model::Coeffs;
 
@@ -49,6 +49,11 @@ fn every_shader_validates() {
             "queue tangent source",
             QUEUE_TANGENT_SHADER_SOURCE,
             Some("rk4_queue"),
+        ),
+        (
+            "monodromy source",
+            MONODROMY_SHADER_SOURCE,
+            Some("monodromy"),
         ),
     ];
     for (name, src, entry) in sources {

@@ -158,17 +158,18 @@ step "First-contact probe: rhs, one RK4 step and the divergence test against cpu
 step "The kernel's steady-state rate (bench --kernel)" rs bench --kernel "${K[@]}"
 # 3. A whole scan on this device, host included: early exit, hits kept.
 step "Fresh ${G}x$G map, early exit and hits, host included" rs scan "${grid[@]}" --engine gpu --out "$work/fresh" --force --quiet --no-plots
-# 4. The queue's dispatch figures: the tail (64 periods) and the ring case (--record 128).
+# 4. The queue's dispatch figures: the tail (64 periods) and the lists at --record 128.
 step "Dispatch figures, $R runs of $P periods (bench --no-cpu)" rs bench --no-cpu --runs "$R" --periods "$P"
-step "Dispatch figures at --record 128, $R runs (the ring case)" rs bench --no-cpu --runs "$R" --periods 256
-# 5. The GPU tests (twin, early exit, divergence, ring wraps, rk45, continuation, shapes).
+step "Dispatch figures at --record 128, $R runs (the lists full of hits)" rs bench --no-cpu --runs "$R" --periods 256
+# 5. The GPU tests (twin, early exit, divergence, full lists, rk45, continuation, shapes,
+#    the device's monodromy against the host's).
 step "GPU tests (tests/gpu)" tests --test-threads 1 "${ONE[@]}"
 # 6. Continuation and --lyapunov on the queue.
 step "Continuation along Omega, ${G} chains" scan continuation "${grid[@]}" --continuation --engine gpu
 step "--lyapunov map" scan lyapunov "${grid[@]}" --lyapunov --engine gpu
-# The multipliers are the host's (f64, all cores) after the device's runs: what they cost
-# beside a GPU (against step 3's map, which keeps hits) and how many bifurcations it types.
-step "--floquet map (monodromy on the host)" scan floquet "${grid[@]}" --floquet --engine gpu
+# The monodromies on the device (f32, a lane per point and direction) after each tile's
+# runs: what they cost (against step 3's map, which keeps hits) and the bifurcations typed.
+step "--floquet map (monodromy on the device)" scan floquet "${grid[@]}" --floquet --engine gpu
 step "GPU vs rk45, $V x $V map" rs validate --axis "omega=0.3:3:$V" --axis "k=0:5:$V" --engine gpu --compare 1024
 # 7. One chain, one lane: the case `auto` keeps off the GPU; classes against cpu-f32.
 kargs=(--axis "k=0:5:$KS" --set omega=0.75 --set mu=0.2 --transient "$T" --continuation)

@@ -517,14 +517,17 @@ impl TileRun<'_> {
         let r = engine.run_tiles(self.plan, &tiles, &mut |i, runs| match floquet {
             // The device's monodromies need the engine, which is busy until it returns:
             // with `--floquet` one tile at a time (`tiles_in_flight`), kept until then.
-            true => Ok(kept = Some(runs)),
+            true => {
+                kept = Some(runs);
+                Ok(())
+            }
             false => {
                 let held = (&mut *manifest, mcap.as_deref_mut(), &mut *progress);
                 self.finish_tile(None, (t + i as u32, &tiles[i]), &runs, held)
             }
         });
         if let Some(runs) = kept {
-            let held = (manifest, mcap.as_deref_mut(), &mut *progress);
+            let held = (manifest, mcap, &mut *progress);
             self.finish_tile(Some(engine), (t, &tiles[0]), &runs, held)?;
         }
         match r {

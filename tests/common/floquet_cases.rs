@@ -72,4 +72,3 @@ pub fn settle(params: &Params) -> (State<f64>, Class, bool) {
     let contact = r.metrics.as_ref().is_some_and(|m| m.contact_share > 0.0);
     (r.final_state, class, contact)
 }
-

@@ -33,6 +33,7 @@ pub use crate::engine::DispatchStats;
 pub use device::{find_adapter, list_adapters, AdapterSummary, GpuContext, GpuError};
 pub use kernel::MAX_STEPS_PER_DISPATCH;
 pub use kernel::{DispatchParams, Lane, FORCING_WIDTH, SHADER_SOURCE, TANGENT_SHADER_SOURCE};
+pub use monodromy::MONODROMY_SHADER_SOURCE;
 pub use queue::{Job, QUEUE_SHADER_SOURCE, QUEUE_TANGENT_SHADER_SOURCE};
 
 /// The GPU engine: a device plus the compiled pipelines.

@@ -123,7 +123,11 @@ impl MonodromyKernel {
             wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         );
         let bytes = |v: &[f32]| std::mem::size_of_val(v) as u64;
-        let points = storage_buffer(dev, "monodromy points", std::mem::size_of_val(records.as_slice()) as u64);
+        let points = storage_buffer(
+            dev,
+            "monodromy points",
+            std::mem::size_of_val(records.as_slice()) as u64,
+        );
         let state_buf = storage_buffer(dev, "monodromy states", lanes as u64 * STATE_BYTES);
         let tangent_buf = storage_buffer(dev, "monodromy tangents", bytes(&tangent));
         let clock_buf = storage_buffer(dev, "monodromy clocks", lanes as u64 * CLOCK_BYTES);

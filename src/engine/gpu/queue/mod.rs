@@ -359,7 +359,8 @@ impl Queue {
         if plan.numerics.lyapunov && self.tangent_pipeline.is_none() {
             let (pl, src) = (&self.pipeline_layout, QUEUE_TANGENT_SHADER_SOURCE);
             let constants = self.shape.constants();
-            self.tangent_pipeline = Some(compute_pipeline(&ctx.device, pl, (src, ENTRY), constants));
+            self.tangent_pipeline =
+                Some(compute_pipeline(&ctx.device, pl, (src, ENTRY), constants));
         }
     }
 
