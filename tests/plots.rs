@@ -195,13 +195,22 @@ fn plot_options_zoom_recolour_resize_and_refuse_empty_ranges() {
     let out = dir.path().join("m");
     let o = out.to_str().unwrap();
     Scan::over(&["omega=0.3:3:24", "k=0:5:20"]).run(&out);
-    // Every figure has its SVG.
+    // Every figure has its SVG: the 480 cells one embedded PNG, not a rectangle each (the
+    // legend's swatches and the frame are the only rectangles), in the stated font.
     let svg = std::fs::read_to_string(out.join("period_map.svg")).unwrap();
     assert!(
         svg.starts_with("<svg") && svg.contains("Ω"),
         "{}",
         &svg[..80]
     );
+    assert_eq!(svg.matches("<image").count(), 1, "one raster");
+    assert!(svg.contains("data:image/png;base64,"));
+    assert!(
+        svg.matches("<rect").count() < 40,
+        "{} rects",
+        svg.matches("<rect").count()
+    );
+    assert!(svg.contains("font-family=\"DejaVu Sans, sans-serif\""));
     // --size and --dpi: the PNG is size x dpi / 100 with the resolution recorded; the SVG
     // keeps the size.
     rotorsweep(&["plot", o, "--size", "800x600", "--dpi", "200"]);

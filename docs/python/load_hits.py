@@ -87,29 +87,37 @@ def check(directory):
     point, period, state = load_hits(f"{directory}/hits.mcap")
     seconds = time.perf_counter() - t0
     # The fast path equals the generic decoder's, number for number.
+    t1 = time.perf_counter()
     ref = load_hits_decoded(f"{directory}/hits.mcap")
     assert all(np.array_equal(a, b) for a, b in zip((point, period, state), ref))
+    decoded = time.perf_counter() - t1
+    t2 = time.perf_counter()
     plan = load_plan(f"{directory}/hits.mcap")
     record, transient = plan["numerics"]["record"], plan["numerics"]["transient"]
     rows = list(csv.DictReader(open(f"{directory}/summary.csv")))
     assert len(rows) > 0
+    # Sorted by point then period, each point's hits are one slice: linear in the hits.
     order = np.lexsort((period, point))
     point, period, state = point[order], period[order], state[order]
-    expected = 0
-    for row in rows:
-        i = int(row["point"])
-        sel = point == i
-        n = int(sel.sum())
+    ids = np.array([int(row["point"]) for row in rows])
+    los, his = np.searchsorted(point, ids, "left"), np.searchsorted(point, ids, "right")
+    for row, lo, hi in zip(rows, los, his):
+        i, n = int(row["point"]), int(hi - lo)
         if row["status"] == "diverged":
             assert n < record, (i, n)
             continue
         assert n == record, (i, n, record)
-        assert period[sel][0] == transient and period[sel][-1] == transient + record - 1
-        last = state[sel][-1][:4]
+        assert period[lo] == transient and period[hi - 1] == transient + record - 1
+        last = state[hi - 1][:4]
         want = np.array([float(row[c]) for c in ("xd", "yd", "xj", "yj")])
         assert np.array_equal(last, want), (i, last, want)
-        expected += n
-    print(f"ok: {len(point)} hits of {len(rows)} points in {seconds:.2f} s; last hits equal summary.csv")
+    assert his.max(initial=0) <= len(point)
+    checked = time.perf_counter() - t2
+    print(
+        f"ok: {len(point)} hits of {len(rows)} points loaded in {seconds:.2f} s; last hits "
+        f"equal summary.csv (checked in {checked:.2f} s; the generic decoder's cross-check "
+        f"{decoded:.2f} s)"
+    )
 
 
 if __name__ == "__main__":

@@ -74,6 +74,7 @@ pub fn run(a: InspectArgs, out: &mut String) -> anyhow::Result<()> {
         timeseries: a.timeseries,
         look: &look,
         origin: t.cell.as_ref().map(|c| c.origin.clone()),
+        chaos_threshold: t.numerics.chaos_threshold,
     };
     let written = inspect::write_outputs(&t.params, &ins, t.numerics.transient, &a.out, &opts)?;
     report(out, &t, &ins)?;

@@ -24,7 +24,11 @@ use crate::InputError;
 
 static FONTS: Once = Once::new();
 
-/// Register the embedded font as plotters' "sans-serif" (once per process).
+/// The figures' font, embedded (DejaVu Sans), and the family an SVG names: a viewer without
+/// it falls back to its own sans-serif.
+pub const FONT: &str = "DejaVu Sans, sans-serif";
+
+/// Register the embedded font as plotters' [`FONT`] (once per process).
 pub fn init_fonts() {
     FONTS.call_once(|| {
         for (style, bytes) in [
@@ -34,7 +38,7 @@ pub fn init_fonts() {
             (FontStyle::Italic, dejavu::sans::oblique()),
         ] {
             // The font is compiled in: failing to parse it is a build defect.
-            plotters::style::register_font("sans-serif", style, bytes)
+            plotters::style::register_font(FONT, style, bytes)
                 .unwrap_or_else(|_| panic!("embedded DejaVu font does not parse"));
         }
     });
@@ -239,10 +243,11 @@ pub fn symbol(name: &str) -> String {
         "gamma" => "γ",
         "alpha" => "α",
         "zeta" => "ζ",
-        "freq_ratio" => "ω_n/ω_r",
+        // Unicode's subscript letters where it has them (no capital one exists: x_J stays).
+        "freq_ratio" => "ωₙ/ωᵣ",
         "p" => "P",
         "d" => "D",
-        "clearance" => "c_a",
+        "clearance" => "cₐ",
         "xd" => "x_D",
         "yd" => "y_D",
         "xj" => "x_J",
@@ -386,7 +391,7 @@ impl Px {
 
     /// The figure font at `size` points at 100 dpi.
     pub fn font(&self, size: f64) -> FontDesc<'static> {
-        ("sans-serif", size * self.0).into_font()
+        (FONT, size * self.0).into_font()
     }
 }
 
@@ -467,6 +472,9 @@ pub fn save(fig: &impl Figure, look: &Look, png: &Path) -> anyhow::Result<Vec<Pa
         draw_banner(&root, Px(1.0), look)?;
         root.present().map_err(err)?;
     }
+    // plotters-svg writes an embedded raster as `data:png`; the media type is `image/png`
+    // (viewers stricter than a browser show nothing otherwise).
+    let svg = svg.replace("href=\"data:png;base64,", "href=\"data:image/png;base64,");
     write_durable(&svg_path, svg.as_bytes())?;
     Ok(vec![png.to_path_buf(), svg_path])
 }
@@ -661,7 +669,8 @@ mod tests {
         assert_eq!(symbol("xj"), "x_J");
         assert_eq!(symbol("vyd"), "y_D′");
         assert_eq!(symbol("xj0"), "x_J(0)");
-        assert_eq!(symbol("freq_ratio"), "ω_n/ω_r");
+        assert_eq!(symbol("freq_ratio"), "ωₙ/ωᵣ");
+        assert_eq!(symbol("clearance"), "cₐ");
         assert_eq!(wrap("a  bb  ccc", "  ", 6), ["a  bb", "ccc"]);
     }
 }

@@ -14,7 +14,7 @@ use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, Figure, Look, Px, Swatch,
     NOT_IN_VIEW,
 };
-use super::marks::{draw_legend, draw_segment, Segment};
+use super::marks::{chains, draw_legend, draw_segment, Segment};
 use super::png::fixed_params_caption;
 use crate::bifurcation::Kind;
 use crate::plan::{Axis, Plan};
@@ -261,12 +261,26 @@ impl Figure for MapFigure<'_> {
         draw_axes(&mut chart, px, (&axis_label(g.ax), &axis_label(g.ay)), 14.0)?;
         let nx = g.xs.len();
         let (ex, ey) = (&ex, &ey);
-        chart
-            .draw_series(self.colors.iter().enumerate().map(|(k, c)| {
-                let (i, j) = (g.xs.start as usize + k % nx, g.ys.start as usize + k / nx);
-                Rectangle::new([(ex[i], ey[j]), (ex[i + 1], ey[j + 1])], c.filled())
-            }))
-            .map_err(err)?;
+        // The cells as one raster at the plotting area's pixels (one image in the SVG, not a
+        // rectangle a cell: 6 MB for 256 x 256 cells), each pixel the cell its centre falls
+        // in through the cells' edges.
+        let (xr, yr) = (span(ex, &g.xs), span(ey, &g.ys));
+        let (pw, ph) = chart.plotting_area().dim_in_pixel();
+        let cols = cells_of_pixels(ex, &g.xs, &xr, (pw, false));
+        let rows = cells_of_pixels(ey, &g.ys, &yr, (ph, true));
+        let mut raster = Vec::with_capacity(pw as usize * ph as usize * 3);
+        for r in &rows {
+            for c in &cols {
+                let RGBColor(red, green, blue) = match (r, c) {
+                    (Some(j), Some(i)) => self.colors[j * nx + i],
+                    _ => WHITE,
+                };
+                raster.extend([red, green, blue]);
+            }
+        }
+        let image = BitMapElement::with_owned_buffer((xr.start, yr.end), (pw, ph), raster)
+            .expect("a buffer of the plotting area's pixels");
+        chart.draw_series(std::iter::once(image)).map_err(err)?;
         let cell = |k: usize| (g.xs.start as usize + k % nx, g.ys.start as usize + k / nx);
         let ink = BLACK.stroke_width(px.n(1));
         // Hatching: three diagonals across each flagged cell.
@@ -300,14 +314,40 @@ impl Figure for MapFigure<'_> {
             )
             .map_err(err)?;
         // Casings first, so that where segments meet no casing covers a line.
+        let lines = chains(&self.marks.bifurcations);
         for casing in [true, false] {
-            for (seg, kind) in &self.marks.bifurcations {
-                draw_segment(chart.plotting_area(), *kind, seg, casing, px)?;
+            for (line, kind) in &lines {
+                draw_segment(chart.plotting_area(), *kind, line, casing, px)?;
             }
         }
         let kinds: Vec<Kind> = self.marks.bifurcations.iter().map(|b| b.1).collect();
         draw_side(&panel, px, &self.side, &kinds)
     }
+}
+
+/// For each of `pixels` pixels across the coordinate range `span` (from its high end when
+/// `down`, as a y axis runs on screen), the shown cell (an offset into `shown`) whose edges
+/// hold the pixel's centre; `None` where none does.
+fn cells_of_pixels(
+    edges: &[f64],
+    shown: &Range<u32>,
+    span: &Range<f64>,
+    (pixels, down): (u32, bool),
+) -> Vec<Option<usize>> {
+    let width = span.end - span.start;
+    (0..pixels)
+        .map(|p| {
+            let f = (p as f64 + 0.5) / pixels as f64;
+            let v = match down {
+                true => span.end - f * width,
+                false => span.start + f * width,
+            };
+            shown.clone().position(|i| {
+                let (a, b) = (edges[i as usize], edges[i as usize + 1]);
+                a.min(b) <= v && v < a.max(b)
+            })
+        })
+        .collect()
 }
 
 /// The neighbouring cells (of `nx` to a row) on either side of 0 of `v`, as `(b, vertical)`

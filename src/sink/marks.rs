@@ -41,7 +41,7 @@ fn line_color(kind: Kind) -> Option<RGBColor> {
 pub fn draw_segment<DB, CT>(
     area: &DrawingArea<DB, CT>,
     kind: Kind,
-    seg: &[CT::From; 2],
+    seg: &[CT::From],
     casing: bool,
     px: Px,
 ) -> anyhow::Result<()>
@@ -59,6 +59,50 @@ where
     };
     area.draw(&PathElement::new(seg.to_vec(), style))
         .map_err(err)
+}
+
+/// `segments` joined into polylines, kind by kind, where one ends at another's end (a
+/// boundary along cell edges is one line, not a segment an edge: one SVG element each).
+pub fn chains(segments: &[(Segment, Kind)]) -> Vec<(Vec<(f64, f64)>, Kind)> {
+    use std::collections::HashMap;
+    let key = |p: (f64, f64)| (p.0.to_bits(), p.1.to_bits());
+    let mut out = Vec::new();
+    for kind in Kind::ALL {
+        let segs: Vec<&Segment> = segments
+            .iter()
+            .filter(|s| s.1 == kind)
+            .map(|s| &s.0)
+            .collect();
+        let mut at: HashMap<(u64, u64), Vec<usize>> = HashMap::new();
+        for (i, s) in segs.iter().enumerate() {
+            for p in s.iter() {
+                at.entry(key(*p)).or_default().push(i);
+            }
+        }
+        let mut used = vec![false; segs.len()];
+        // The unused segment at `p`, and its other end.
+        let next = |p: (f64, f64), used: &mut [bool]| {
+            let i = *at.get(&key(p))?.iter().find(|&&i| !used[i])?;
+            used[i] = true;
+            let s = segs[i];
+            Some(if key(s[0]) == key(p) { s[1] } else { s[0] })
+        };
+        for i in 0..segs.len() {
+            if used[i] {
+                continue;
+            }
+            used[i] = true;
+            let mut line = std::collections::VecDeque::from(segs[i].to_vec());
+            while let Some(p) = next(*line.back().expect("two points"), &mut used) {
+                line.push_back(p);
+            }
+            while let Some(p) = next(*line.front().expect("two points"), &mut used) {
+                line.push_front(p);
+            }
+            out.push((line.into(), kind));
+        }
+    }
+    out
 }
 
 /// Draw `kind`'s marker of radius `r` (at 1x) centred at `at` (in `area`'s coordinates).

@@ -12,7 +12,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::point::Inspection;
-use crate::classify::Class;
+use crate::classify::{refined_class, Class};
 use crate::engine::metrics::rotating_bending;
 use crate::model::{Params, State, PARAM_NAMES};
 use crate::sink::figure::{draw_axes, err, symbol, tick, Figure, Px};
@@ -24,6 +24,8 @@ pub struct InspectFigure<'a> {
     pub transient: u32,
     /// Where the point comes from (a scan's cell), if anywhere.
     pub origin: Option<&'a str>,
+    /// Splits a non-synchronous point with an exponent into chaotic and quasi-periodic.
+    pub chaos_threshold: f64,
 }
 
 const ORANGE: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
@@ -46,20 +48,23 @@ impl Figure for InspectFigure<'_> {
         self.draw_head(&top, px)?;
         let panels = bottom.split_evenly((3, 2));
         let (ins, c) = (self.ins, self.params.clearance);
+        // One pixel at 100 dpi: plotters' wider lines break up along an orbit's short
+        // segments (tried at 2: dashes), so a column-width figure wants `--dpi 300`.
+        let line = Mark::Line(1);
         let j = "Journal orbit (x_J, y_J)";
-        orbit_panel(
-            &panels[0],
-            px,
-            j,
-            &coords(&ins.series, 2, 3),
-            false,
-            Some(c),
-        )?;
+        orbit_panel(&panels[0], px, j, &coords(&ins.series, 2, 3), line, Some(c))?;
         // The clearance bounds the journal, not the disk: no circle there.
         let d = "Disk orbit (x_D, y_D)";
-        orbit_panel(&panels[1], px, d, &coords(&ins.series, 0, 1), false, None)?;
+        orbit_panel(&panels[1], px, d, &coords(&ins.series, 0, 1), line, None)?;
         let p = "Poincaré map: section hits (x_J, y_J)";
-        orbit_panel(&panels[2], px, p, &coords(&ins.hits, 2, 3), true, Some(c))?;
+        orbit_panel(
+            &panels[2],
+            px,
+            p,
+            &coords(&ins.hits, 2, 3),
+            Mark::Dots,
+            Some(c),
+        )?;
         spectrum_panel(&panels[3], px, &ins.spectrum)?;
         contact_panel(&panels[4], px, self.params, ins)?;
         let bent = bending_series(ins);
@@ -71,8 +76,15 @@ impl Figure for InspectFigure<'_> {
             xy: bent,
             axes: ("b_x (rotating)".into(), "b_y (rotating)".into()),
         };
-        orbit_panel(&panels[5], px, &b, &bent, false, None)
+        orbit_panel(&panels[5], px, &b, &bent, line, None)
     }
+}
+
+/// How an orbit panel draws its points: dots (section hits), or a line this wide at 100 dpi.
+#[derive(Debug, Clone, Copy)]
+enum Mark {
+    Dots,
+    Line(u32),
 }
 
 /// Points of an orbit panel and its axis labels.
@@ -150,7 +162,7 @@ where
         .map_err(err)?;
     let x = format!("forcing periods recorded (the last {CONTACT_PERIODS})");
     draw_axes(&mut ch, px, (&x, "K (ρ_J − c_a)⁺"), 13.0)?;
-    ch.draw_series(LineSeries::new(force, ORANGE.stroke_width(px.n(1))))
+    ch.draw_series(LineSeries::new(force, ORANGE.stroke_width(px.n(2))))
         .map_err(err)?;
     Ok(())
 }
@@ -166,10 +178,14 @@ impl InspectFigure<'_> {
         DB::ErrorType: 'static,
     {
         let (p, ins) = (self.params, self.ins);
-        let class = match ins.class {
-            Class::Periodic(n) => format!("period {n}"),
-            Class::NonSync => "non-synchronous".into(),
-            Class::Diverged => "diverged".into(),
+        let class = match (ins.class, ins.lyapunov) {
+            (Class::Periodic(n), _) => format!("period {n}"),
+            (Class::NonSync, Some(Some(l))) => format!(
+                "non-synchronous, {}",
+                refined_class(ins.class, Some(l), self.chaos_threshold)
+            ),
+            (Class::NonSync, _) => "non-synchronous".into(),
+            (Class::Diverged, _) => "diverged".into(),
         };
         let lle = match ins.lyapunov {
             Some(Some(l)) => format!(", λ₁ = {l:.5} /τ"),
@@ -208,7 +224,11 @@ impl InspectFigure<'_> {
             PathElement::new([(px.i(x), y), (px.i(x + 24), y)], c.stroke_width(px.n(2)))
         };
         area.draw(&line(20, ORANGE)).map_err(err)?;
-        let label = format!("auxiliary bearing clearance c_a = {}", p.clearance);
+        let label = format!(
+            "auxiliary bearing clearance {} = {}",
+            symbol("clearance"),
+            p.clearance
+        );
         area.draw(&Text::new(label, (px.i(50), y - px.i(8)), px.font(13.0)))
             .map_err(err)?;
         area.draw(&line(380, ORBIT)).map_err(err)?;
@@ -292,7 +312,7 @@ fn orbit_panel<DB: DrawingBackend>(
     px: Px,
     title: &str,
     orbit: &Orbit,
-    dots: bool,
+    mark: Mark,
     clearance: Option<f64>,
 ) -> anyhow::Result<()>
 where
@@ -330,13 +350,27 @@ where
         ))
         .map_err(err)?;
     }
-    if dots {
-        let r = px.n(3);
-        ch.draw_series(xy.iter().map(|&p| Circle::new(p, r, BLACK.filled())))
-            .map_err(err)?;
-    } else {
-        ch.draw_series(LineSeries::new(xy.iter().copied(), ORBIT))
-            .map_err(err)?;
+    match mark {
+        Mark::Dots => {
+            let r = px.n(3);
+            ch.draw_series(xy.iter().map(|&p| Circle::new(p, r, BLACK.filled())))
+                .map_err(err)?;
+        }
+        Mark::Line(w) => {
+            // Points closer than the line's width apart dropped: they add nothing to the
+            // line but SVG size (100k steps an orbit).
+            let near = (xr.1 - xr.0) / plot.0.max(1) as f64 * w as f64;
+            let mut last = (f64::INFINITY, f64::INFINITY);
+            let kept = xy.iter().copied().filter(|&(x, y)| {
+                let far = (x - last.0).hypot(y - last.1) >= near;
+                if far {
+                    last = (x, y);
+                }
+                far
+            });
+            let style = ORBIT.stroke_width(px.n(w));
+            ch.draw_series(LineSeries::new(kept, style)).map_err(err)?;
+        }
     }
     Ok(())
 }
@@ -381,7 +415,7 @@ where
     )?;
     ch.draw_series(LineSeries::new(
         spec.iter().copied(),
-        RGBColor(0x00, 0x72, 0xB2).stroke_width(px.n(1)),
+        RGBColor(0x00, 0x72, 0xB2).stroke_width(px.n(2)),
     ))
     .map_err(err)?;
     Ok(())

@@ -30,6 +30,8 @@ pub struct OutputOptions<'a> {
     pub look: &'a Look,
     /// Where the point comes from (a scan cell), for the figure's subtitle.
     pub origin: Option<String>,
+    /// The exponent above which a non-synchronous point is chaotic (`--chaos-threshold`).
+    pub chaos_threshold: f64,
 }
 
 /// Write `inspect.png` and `inspect.svg` (and with `timeseries`, `timeseries.csv`) into
@@ -52,6 +54,7 @@ pub fn write_outputs(
         ins,
         transient,
         origin: o.origin.as_deref(),
+        chaos_threshold: o.chaos_threshold,
     };
     written.extend(crate::sink::figure::save(
         &fig,
