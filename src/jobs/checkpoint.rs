@@ -330,25 +330,21 @@ impl Manifest {
 
     /// CRC-32 (hex) of the fields a resume must find unchanged.
     fn compute_fingerprint(&self) -> String {
-        let fixed = serde_json::json!([
-            self.format,
-            self.rotorsweep_version,
-            self.plan,
-            self.engine,
-            self.precision,
-            self.shard,
-            self.chains,
-            self.chains_per_tile,
-            self.segment,
-            self.tiles,
-            self.hits,
-        ]);
-        format!("{:08x}", crc32fast::hash(fixed.to_string().as_bytes()))
+        let value = serde_json::to_value(self).expect("a manifest serialises");
+        fingerprint_of(&value)
+    }
+
+    /// A manifest from its file's text, and the text's JSON (what [`Manifest::check`]
+    /// hashes).
+    fn parse(text: &str) -> Result<(Manifest, serde_json::Value), serde_json::Error> {
+        let raw: serde_json::Value = serde_json::from_str(text)?;
+        Ok((serde_json::from_value(raw.clone())?, raw))
     }
 
     /// Check what a loaded manifest claims: its format, version, plan and layout, its
-    /// fingerprint and tile records. The error says what is wrong.
-    fn check(&self) -> Result<(), String> {
+    /// fingerprint (over `raw`, the fields as its file holds them) and tile records. The
+    /// error says what is wrong.
+    fn check(&self, raw: &serde_json::Value) -> Result<(), String> {
         if self.format != FORMAT {
             return Err(format!(
                 "format {} (this rotorsweep reads format {FORMAT}; resume with version {})",
@@ -375,7 +371,7 @@ impl Manifest {
         if layout(&fresh) != layout(self) {
             return Err("its tile layout does not follow from its plan and shard".into());
         }
-        if self.fingerprint != self.compute_fingerprint() {
+        if self.fingerprint != fingerprint_of(raw) {
             return Err("its fingerprint does not match its fields (the file was edited)".into());
         }
         let records_short = !self.finished && self.tile_files.len() != self.complete as usize;
@@ -547,13 +543,13 @@ impl Manifest {
             return Ok(None);
         }
         let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest")?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+        let (m, raw) = Manifest::parse(&text).map_err(|e| {
             InputError::new(format!(
                 "{}: not a manifest of rotorsweep's ({e})",
                 p.display()
             ))
         })?;
-        m.check()
+        m.check(&raw)
             .map_err(|e| InputError::new(format!("{}: {e}", p.display())))?;
         Ok(Some(m))
     }
@@ -579,20 +575,42 @@ impl Manifest {
             })
         })?;
         let text = outputs::read_bounded_text(&p, outputs::RECORD_LIMIT, "manifest")?;
-        let m: Manifest = serde_json::from_str(&text).map_err(|e| {
+        let corrupt = |e: String| {
             InputError::new(format!(
                 "{}: corrupt manifest ({e}); start the scan again with --force",
                 p.display()
             ))
-        })?;
-        m.check().map_err(|e| {
-            InputError::new(format!(
-                "{}: corrupt manifest ({e}); start the scan again with --force",
-                p.display()
-            ))
-        })?;
+        };
+        let (m, raw) = Manifest::parse(&text).map_err(|e| corrupt(e.to_string()))?;
+        m.check(&raw).map_err(corrupt)?;
         Ok(m)
     }
+}
+
+/// CRC-32 (hex) of a manifest's fields that a resume must find unchanged, as `manifest`
+/// (the JSON of one) holds them: a reader hashes its file's own fields, so fields that a
+/// later version added to the plan (with defaults) do not make an older scan's manifest
+/// read as edited.
+fn fingerprint_of(manifest: &serde_json::Value) -> String {
+    let fields = [
+        "format",
+        "rotorsweep_version",
+        "plan",
+        "engine",
+        "precision",
+        "shard",
+        "chains",
+        "chains_per_tile",
+        "segment",
+        "tiles",
+        "hits",
+    ];
+    let fixed: Vec<serde_json::Value> = fields
+        .iter()
+        .map(|k| manifest.get(k).cloned().unwrap_or(serde_json::Value::Null))
+        .collect();
+    let text = serde_json::Value::Array(fixed).to_string();
+    format!("{:08x}", crc32fast::hash(text.as_bytes()))
 }
 
 /// Paths of a tile's files.
@@ -718,6 +736,30 @@ mod tests {
         assert_eq!(m.chains, 105..210);
         assert_eq!(m.tiles, 3);
         assert_eq!(m.tile(2).chains, 205..210);
+    }
+
+    #[test]
+    fn an_older_manifest_without_a_later_field_reads_and_an_edited_one_does_not() {
+        let plan = Plan::new(vec!["k=0:5:7".parse().unwrap()]);
+        let m = Manifest::new(&plan, "cpu", "f64", Shard::WHOLE, 2, None);
+        let mut raw = serde_json::to_value(&m).unwrap();
+        assert_eq!(
+            m.fingerprint,
+            fingerprint_of(&raw),
+            "the writer's and a reader's agree"
+        );
+        // As a version before `chaos_threshold` wrote it (the field defaults when read).
+        let numerics = raw["plan"]["numerics"].as_object_mut().unwrap();
+        assert!(numerics.remove("chaos_threshold").is_some());
+        raw["fingerprint"] = fingerprint_of(&raw).into();
+        let (old, file) = Manifest::parse(&raw.to_string()).unwrap();
+        old.check(&file).expect("an older scan's manifest reads");
+        assert_eq!(old.plan, plan, "the missing field takes its default");
+        // Edited after it was written: refused.
+        raw["plan"]["params"]["k"] = 3.0.into();
+        let (edited, file) = Manifest::parse(&raw.to_string()).unwrap();
+        let err = edited.check(&file).unwrap_err();
+        assert!(err.contains("fingerprint does not match"), "{err}");
     }
 
     #[test]

@@ -161,7 +161,7 @@ where
         .build_cartesian_2d(first..end, 0.0..top)
         .map_err(err)?;
     let x = format!("forcing periods recorded (the last {CONTACT_PERIODS})");
-    draw_axes(&mut ch, px, (&x, "K (ρ_J − c_a)⁺"), 13.0)?;
+    draw_axes(&mut ch, px, (&x, "K (ρ_J − cₐ)⁺"), 13.0)?;
     ch.draw_series(LineSeries::new(force, ORANGE.stroke_width(px.n(2))))
         .map_err(err)?;
     Ok(())
