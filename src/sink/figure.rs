@@ -44,17 +44,23 @@ pub fn init_fonts() {
     });
 }
 
-/// Colours of the listed period groups, in order.
+/// Colours of the listed period groups, in order (Okabe–Ito). The default groups make P1,
+/// P2, P4, P8 and P16 (a period-doubling cascade's neighbours) sky blue, orange, blue,
+/// reddish purple and vermillion: apart under protan, deutan and tritan vision too
+/// (`tests/palette.rs` measures it).
 pub const GROUP_COLORS: [RGBColor; 8] = [
     RGBColor(0x56, 0xB4, 0xE9), // sky blue
     RGBColor(0xE6, 0x9F, 0x00), // orange
     RGBColor(0x00, 0x9E, 0x73), // bluish green
-    RGBColor(0xF0, 0xE4, 0x42), // yellow
     RGBColor(0x00, 0x72, 0xB2), // blue
-    RGBColor(0xD5, 0x5E, 0x00), // vermillion
+    RGBColor(0xF0, 0xE4, 0x42), // yellow
     RGBColor(0xCC, 0x79, 0xA7), // reddish purple
+    RGBColor(0xD5, 0x5E, 0x00), // vermillion
     RGBColor(0x88, 0x22, 0x55), // wine
 ];
+/// The backward sweep's hits (the forward ones are black): wine, the one colour the default
+/// groups leave free.
+pub const BACKWARD_COLOR: RGBColor = RGBColor(0x88, 0x22, 0x55);
 /// Periods not listed by `--classes`.
 pub const OTHER_COLOR: RGBColor = RGBColor(0xBB, 0xBB, 0xBB);
 pub const NONSYNC_COLOR: RGBColor = RGBColor(0x00, 0x00, 0x00);

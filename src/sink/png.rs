@@ -16,6 +16,7 @@ use plotters::prelude::*;
 
 use super::figure::{
     draw_axes, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px,
+    BACKWARD_COLOR,
 };
 use super::marks::{draw_mark, label};
 use crate::bifurcation::Kind;
@@ -78,9 +79,6 @@ pub struct Panel {
     pub label: String,
     pub curve: Vec<(f64, f64)>,
 }
-
-/// Colour of the backward sweep's hits (the forward ones are black).
-const BACKWARD: RGBColor = RGBColor(0xD5, 0x5E, 0x00);
 
 /// Heights (100 dpi) of the bifurcation figure's fixed rows.
 const STRIP_H: u32 = 34;
@@ -248,7 +246,7 @@ impl Bifurcation<'_> {
                         .backward
                         .iter()
                         .filter(|(x, _)| self.inside(*x))
-                        .map(|&(x, y)| Circle::new((x, y), dot, BACKWARD.mix(0.6).filled())),
+                        .map(|&(x, y)| Circle::new((x, y), dot, BACKWARD_COLOR.mix(0.6).filled())),
                 )
                 .map_err(err)?;
         }
@@ -352,7 +350,7 @@ impl Bifurcation<'_> {
             x += px.i(text.chars().count() as i32 * 8 + 24);
         }
         if !self.s.backward.is_empty() {
-            for (c, label) in [(BLACK, "forward sweep"), (BACKWARD, "backward sweep")] {
+            for (c, label) in [(BLACK, "forward sweep"), (BACKWARD_COLOR, "backward sweep")] {
                 x += px.i(12);
                 legend
                     .draw(&Circle::new(
