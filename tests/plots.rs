@@ -292,7 +292,7 @@ fn a_design_study_draws_its_pairs_or_says_why_not() {
     let o = Scan::over(&[])
         .with("--sample", "sobol:64")
         .with("--range", "omega=0.5:3")
-        .with("--range", "k=0:5")
+        .with("--range", "d=0.01:0.3:log")
         .switch("--no-hits")
         .periods(100, 40)
         .run(&two);
@@ -307,6 +307,12 @@ fn a_design_study_draws_its_pairs_or_says_why_not() {
         "{w}x{h}, {} colours",
         hist.len()
     );
+    // D was sampled on a log scale and is drawn on one: labels at 2 and 5 times a decade,
+    // which a linear axis from 0.01 to 0.3 (0, 0.1, 0.2, 0.3) never has.
+    let svg = std::fs::read_to_string(two.join("pairs.svg")).unwrap();
+    for label in ["\n0.02\n", "\n0.05\n", "\n0.1\n", "\n0.2\n"] {
+        assert!(svg.contains(label), "no tick {label:?} on the log axis");
+    }
     // One varied parameter: nothing to pair, and both scan and plot say so.
     let one = dir.path().join("one");
     let o = Scan::over(&[])

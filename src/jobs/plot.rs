@@ -306,9 +306,9 @@ fn pairs(
     look: &Look,
 ) -> anyhow::Result<Vec<std::path::PathBuf>> {
     let names = plan.varied_params();
-    if plan.points.is_none() || names.len() < 2 {
+    let Some(ps) = plan.points.as_ref().filter(|_| names.len() >= 2) else {
         return Ok(Vec::new());
-    }
+    };
     let path = dir.join(outputs::SUMMARY);
     let cols = crate::sink::csv::Columns::read(&path)?;
     let values = names
@@ -328,7 +328,8 @@ fn pairs(
         .enumerate()
         .map(|(r, &c)| (values.iter().map(|v| v[r]).collect(), c as i32))
         .collect();
-    crate::sink::png::pairs_figure(&names, &points, look, &out.join(outputs::PAIRS))
+    let axes: Vec<(String, bool)> = names.iter().map(|n| (n.clone(), ps.is_log(n))).collect();
+    crate::sink::png::pairs_figure(&axes, &points, look, &out.join(outputs::PAIRS))
 }
 
 /// The bifurcation diagram of a 1-axis scan directory (PNG and SVG), from its hits: every

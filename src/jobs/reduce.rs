@@ -487,11 +487,7 @@ fn kept_dims(plan: &Plan, over: &[String], bins: u32, rows: &[Row]) -> Result<Ke
     };
     let mut axes = Vec::new();
     for name in varied.iter().filter(|v| !over.contains(v)) {
-        let log = ps
-            .sample
-            .as_ref()
-            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
-            .is_some_and(|r| r.log);
+        let log = ps.is_log(name);
         let (lo, hi) = match ps
             .sample
             .as_ref()
@@ -667,7 +663,7 @@ fn draw_map(
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
     let grid = crate::sink::map::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
-    crate::sink::basins::scalar_map(plan, &grid, &grid_values, (lo, hi), look, &path)?;
+    crate::sink::basins::scalar_map(plan, &grid, (&grid_values, stat), (lo, hi), look, &path)?;
     Ok(name.to_string())
 }
 
@@ -704,11 +700,7 @@ fn sample_figures(
         table += &format!(",{}", l.replace(' ', "_").replace('–', "-"));
     }
     for name in &names {
-        let log = ps
-            .sample
-            .as_ref()
-            .and_then(|s| s.ranges.iter().find(|r| &r.name == name))
-            .is_some_and(|r| r.log);
+        let log = ps.is_log(name);
         let v: Vec<f64> = rows.iter().map(|r| r.params[name]).collect();
         let (lo, hi) = (
             v.iter().copied().fold(f64::INFINITY, f64::min),
@@ -749,7 +741,8 @@ fn sample_figures(
             .iter()
             .map(|r| (names.iter().map(|n| r.params[n]).collect(), code(r)))
             .collect();
-        crate::sink::png::pairs_figure(&names, &points, look, &out.join(crate::outputs::PAIRS))?;
+        let axes: Vec<(String, bool)> = names.iter().map(|n| (n.clone(), ps.is_log(n))).collect();
+        crate::sink::png::pairs_figure(&axes, &points, look, &out.join(crate::outputs::PAIRS))?;
         written.push(crate::outputs::PAIRS.to_string());
     }
     Ok(written)

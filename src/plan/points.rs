@@ -193,6 +193,15 @@ impl Sample {
 }
 
 impl PointSet {
+    /// Whether column `name` was sampled on a log scale (`--range NAME=LO:HI:log`): its
+    /// figures draw it on a log axis.
+    pub fn is_log(&self, name: &str) -> bool {
+        self.sample
+            .as_ref()
+            .and_then(|s| s.ranges.iter().find(|r| r.name == name))
+            .is_some_and(|r| r.log)
+    }
+
     /// A sample's point set.
     pub fn of_sample(sample: Sample) -> Self {
         PointSet {

@@ -22,7 +22,7 @@ use crate::outputs::{
 use crate::plan::Plan;
 
 use super::figure::{symbol, Look, Swatch};
-use super::map::{grid_figure, Grid, SidePanel};
+use super::map::{green_ramp, grid_figure, ColorBar, Grid, SidePanel};
 use super::png::fixed_params_caption;
 
 /// Colours of attractor ids in a basin map (Okabe & Ito, then Paul Tol's muted scheme); ids
@@ -386,34 +386,20 @@ fn coexistence_map(
     grid_figure(&grid, 260, |i| shades(counts[i as usize]), side, look, path)
 }
 
-/// A map of a value per cell of two axes (`reduce`'s map): `range.0` white to `range.1`
-/// dark green, grey where a cell has no value; cell `(i, j)` is `values[j nx + i]`.
+/// A map of a value per cell of two axes (`reduce`'s map) labelled `label` on its colour
+/// bar: `range.0` white to `range.1` dark green, grey where a cell has no value; cell
+/// `(i, j)` is `values[j nx + i]`.
 pub fn scalar_map(
     plan: &Plan,
     grid: &Grid,
-    values: &[f64],
-    range: (f64, f64),
+    (values, label): (&[f64], &str),
+    (lo, hi): (f64, f64),
     look: &Look,
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    let (lo, hi) = range;
-    let shade = |v: f64| {
-        if !v.is_finite() {
-            return RGBColor(0xB0, 0xB0, 0xB0);
-        }
-        let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
-        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
-        RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
-    };
-    let legend: Vec<Swatch> = [1.0, 0.75, 0.5, 0.25, 0.0]
-        .iter()
-        .map(|&f| {
-            let v = lo + f * (hi - lo);
-            (shade(v), format!("{v:.3}"))
-        })
-        .collect();
-    let side = legend_panel(plan, legend, Some("grey: no points"));
-    grid_figure(grid, 260, |i| shade(values[i as usize]), side, look, path)
+    let side = bar_panel(plan, (lo, hi), label, "grey: no points");
+    let color = |i: u64| green_ramp(Some(values[i as usize]), lo, hi);
+    grid_figure(grid, 240, color, side, look, path)
 }
 
 /// Basin stability per point over two parameter axes: 0 white to 1 dark green.
@@ -424,27 +410,27 @@ fn stability_map(
     look: &Look,
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    let shade = |f: f64| {
-        let t = f.clamp(0.0, 1.0);
-        let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
-        RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
-    };
     let what = match class {
         None => "starts reaching the dominant attractor".to_string(),
         Some(c) => format!("starts reaching {}", class_name(c)),
     };
     let grid = Grid::of_plan(plan, 0, "Basin stability")?;
-    let legend: Vec<Swatch> = [1.0, 0.75, 0.5, 0.25, 0.0]
-        .iter()
-        .map(|&f| (shade(f), format!("{:.0} %", 100.0 * f)))
-        .collect();
-    let side = legend_panel(plan, legend, Some(&what));
-    grid_figure(
-        &grid,
-        260,
-        |i| shade(fraction[i as usize]),
-        side,
-        look,
-        path,
-    )
+    let side = bar_panel(plan, (0.0, 1.0), "fraction of starts", &what);
+    let color = |i: u64| green_ramp(Some(fraction[i as usize]), 0.0, 1.0);
+    grid_figure(&grid, 240, color, side, look, path)
+}
+
+/// A side panel with the green colour bar from `lo` to `hi` and a note.
+fn bar_panel(plan: &Plan, (lo, hi): (f64, f64), label: &str, note: &str) -> SidePanel {
+    SidePanel {
+        swatches: Vec::new(),
+        bar: Some(ColorBar {
+            lo,
+            hi,
+            label: label.into(),
+            color: green_ramp,
+        }),
+        notes: vec![note.to_string()],
+        caption: fixed_params_caption(plan),
+    }
 }

@@ -286,7 +286,7 @@ pub fn tick(v: f64) -> String {
 
 /// `v` rounded to 4 significant digits (ticks fall on round values; this removes the
 /// float noise of the tick arithmetic), and 0 for a value within 1e-12 of it.
-fn snap_tick(v: f64) -> f64 {
+pub fn snap_tick(v: f64) -> f64 {
     if v.abs() < 1e-12 {
         return 0.0;
     }

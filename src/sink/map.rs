@@ -422,18 +422,61 @@ where
         BLACK.stroke_width(px.n(1)),
     ))
     .map_err(err)?;
-    for frac in [0.0, 0.5, 1.0] {
-        let v = hi + (lo - hi) * frac;
-        let y = top + (frac * (height - 1) as f64) as i32;
-        let text = match (v == 0.0, lo == -hi) {
+    for v in bar_ticks(lo, hi) {
+        let y = top + ((hi - v) / (hi - lo) * (height - 1) as f64).round() as i32;
+        area.draw(&PathElement::new(
+            [(px.i(50), px.i(y)), (px.i(55), px.i(y))],
+            BLACK.stroke_width(px.n(1)),
+        ))
+        .map_err(err)?;
+        let text = match (v == 0.0, lo == -hi && v > 0.0) {
             (true, _) => "0".to_string(),
-            (false, true) => format!("{v:+.4}"),
+            (false, true) => format!("+{}", super::figure::tick(v)),
             (false, false) => super::figure::tick(v),
         };
-        area.draw(&Text::new(text, (px.i(56), px.i(y - 7)), px.font(14.0)))
+        area.draw(&Text::new(text, (px.i(58), px.i(y - 7)), px.font(14.0)))
             .map_err(err)?;
     }
     Ok(top + height + 16)
+}
+
+/// The values a colour bar from `lo` to `hi` labels: both ends (the colour limits) and the
+/// round values between them at a 1, 2 or 5 step giving four to eight labels, less any
+/// round value so near an end that its label would overlap the end's.
+pub fn bar_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = hi - lo;
+    if !(span > 0.0 && span.is_finite()) {
+        return vec![lo];
+    }
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|m| m * mag)
+        .find(|&s| span / s <= 6.5)
+        .unwrap_or(10.0 * mag);
+    let mut ticks = vec![lo];
+    let mut k = (lo / step).ceil();
+    while k * step <= hi {
+        let v = k * step;
+        if v - lo > 0.3 * step && hi - v > 0.3 * step {
+            ticks.push(super::figure::snap_tick(v));
+        }
+        k += 1.0;
+    }
+    ticks.push(hi);
+    ticks
+}
+
+/// White at `lo` to dark green at `hi`, grey where there is no value: the ramp of maps of
+/// a fraction or a reduced statistic (one hue, so lightness alone carries the value).
+pub fn green_ramp(v: Option<f64>, lo: f64, hi: f64) -> RGBColor {
+    let Some(v) = v.filter(|v| v.is_finite()) else {
+        return RGBColor(0xB0, 0xB0, 0xB0);
+    };
+    let t = ((v - lo) / (hi - lo)).clamp(0.0, 1.0);
+    let mix = |a: u8, b: u8| (a as f64 + (b as f64 - a as f64) * t).round() as u8;
+    RGBColor(mix(0xFF, 0x00), mix(0xFF, 0x44), mix(0xFF, 0x1B))
 }
 
 /// A period map of a 2-axis grid (or one slice of a bigger one, at index `slice` of the
@@ -573,4 +616,36 @@ pub fn lyapunov_map(
     };
     let color = |i: u64| lyapunov_color(lle[i as usize], lim);
     grid_figure(&grid, 200, color, side, look, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_colour_bar_labels_its_ends_and_round_values_between() {
+        assert_eq!(bar_ticks(0.0, 1.0), [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]);
+        // A colour limit at a percentile: its ends, and round values not crowding them.
+        let t = bar_ticks(-0.0373, 0.0373);
+        assert_eq!(t, [-0.0373, -0.02, 0.0, 0.02, 0.0373]);
+        let t = bar_ticks(3.2, 41.7);
+        assert_eq!(t, [3.2, 10.0, 20.0, 30.0, 41.7]);
+        assert!((4..=9).contains(&bar_ticks(0.0, 7.3e-5).len()));
+        assert_eq!(bar_ticks(1.0, 1.0), [1.0]);
+    }
+
+    #[test]
+    fn the_green_ramp_runs_white_to_green_and_greys_a_missing_value() {
+        assert_eq!(green_ramp(Some(0.0), 0.0, 1.0), RGBColor(0xFF, 0xFF, 0xFF));
+        assert_eq!(green_ramp(Some(1.0), 0.0, 1.0), RGBColor(0x00, 0x44, 0x1B));
+        // 0.94 is not 1: the point of a continuous ramp over swatches.
+        assert_ne!(
+            green_ramp(Some(0.94), 0.0, 1.0),
+            green_ramp(Some(1.0), 0.0, 1.0)
+        );
+        assert_eq!(
+            green_ramp(None, 0.0, 1.0),
+            green_ramp(Some(f64::NAN), 0.0, 1.0)
+        );
+    }
 }

@@ -11,6 +11,7 @@
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -417,35 +418,129 @@ impl Bifurcation<'_> {
     }
 }
 
-/// The pairs figure of a sample: for every pair (i < j) of `names`, a panel of the points'
-/// (value i, value j) dots coloured by period code, in the lower triangle; the class legend
-/// on the right.
+/// The pairs figure of a sample: for every pair (i < j) of `axes` (name, whether it was
+/// sampled on a log scale), a panel of the points' (value i, value j) dots coloured by
+/// period code, in the lower triangle; the legend of the classes that occur on the right.
+/// The commonest class is drawn first and lighter, so the rarer ones stay in sight.
 pub fn pairs_figure(
-    names: &[String],
+    axes: &[(String, bool)],
     points: &[(Vec<f64>, i32)],
     look: &Look,
     path: &Path,
 ) -> anyhow::Result<Vec<PathBuf>> {
-    save(
-        &Pairs {
-            names,
-            points,
-            look,
-        },
-        look,
-        path,
-    )
+    save(&Pairs { axes, points, look }, look, path)
+}
+
+/// A log axis's labels from `lo` to `hi`: 1, 2 and 5 times the decades (plotters' own
+/// give only the decades, two on a one-decade sample), just the decades past three of them.
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let decades = (hi / lo).log10();
+    let steps: &[f64] = if decades > 3.0 {
+        &[1.0]
+    } else {
+        &[1.0, 2.0, 5.0]
+    };
+    let mut out = Vec::new();
+    let mut e = lo.log10().floor() as i32;
+    while 10f64.powi(e) <= hi {
+        for m in steps {
+            let v = super::figure::snap_tick(m * 10f64.powi(e));
+            if (lo..=hi).contains(&v) {
+                out.push(v);
+            }
+        }
+        e += 1;
+    }
+    out
 }
 
 struct Pairs<'a> {
-    names: &'a [String],
+    axes: &'a [(String, bool)],
     points: &'a [(Vec<f64>, i32)],
     look: &'a Look,
 }
 
+impl Pairs<'_> {
+    /// The value range of column `k`, padded by 3 % (of its logarithm on a log axis).
+    fn extent(&self, k: usize) -> Range<f64> {
+        let v = self.points.iter().map(|p| p.0[k]);
+        let lo = v.clone().fold(f64::INFINITY, f64::min);
+        let hi = v.fold(f64::NEG_INFINITY, f64::max);
+        if self.axes[k].1 && lo > 0.0 {
+            let pad = ((hi / lo).powf(0.03)).max(1.0 + 1e-9);
+            return (lo / pad)..(hi * pad);
+        }
+        let pad = ((hi - lo) * 0.03).max(1e-9);
+        (lo - pad)..(hi + pad)
+    }
+
+    /// The points in drawing order: the buckets by count, commonest first.
+    fn in_drawing_order(&self) -> Vec<&(Vec<f64>, i32)> {
+        let palette = &self.look.palette;
+        let counts = palette.counts(self.points.iter().map(|(_, c)| *c));
+        let mut order: Vec<&(Vec<f64>, i32)> = self.points.iter().collect();
+        order.sort_by_key(|(_, c)| std::cmp::Reverse(counts[palette.bucket(*c)]));
+        order
+    }
+
+    /// One panel: column `col` across, `row` up, each on its own scale.
+    fn panel<DB: DrawingBackend, X, Y>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        px: Px,
+        (col, row): (usize, usize),
+        (x, y): (X, Y),
+    ) -> anyhow::Result<()>
+    where
+        DB::ErrorType: 'static,
+        X: AsRangedCoord<Value = f64>,
+        Y: AsRangedCoord<Value = f64>,
+        X::CoordDescType: ValueFormatter<f64>,
+        Y::CoordDescType: ValueFormatter<f64>,
+    {
+        let d = self.axes.len();
+        let mut chart = ChartBuilder::on(area)
+            .margin(px.n(6))
+            .x_label_area_size(px.n(if row == d - 1 { 34 } else { 14 }))
+            .y_label_area_size(px.n(if col == 0 { 48 } else { 14 }))
+            .build_cartesian_2d(x, y)
+            .map_err(err)?;
+        let mut mesh = chart.configure_mesh();
+        mesh.disable_mesh()
+            .label_style(px.font(11.0))
+            .x_labels(4)
+            .y_labels(4)
+            .x_label_formatter(&|v| tick(*v))
+            .y_label_formatter(&|v| tick(*v));
+        if row == d - 1 {
+            mesh.x_desc(symbol(&self.axes[col].0));
+        }
+        if col == 0 {
+            mesh.y_desc(symbol(&self.axes[row].0));
+        }
+        mesh.axis_desc_style(px.font(13.0));
+        mesh.draw().map_err(err)?;
+        let palette = &self.look.palette;
+        let order = self.in_drawing_order();
+        let first = order.first().map(|(_, c)| palette.bucket(*c));
+        let r = px.n(2);
+        chart
+            .draw_series(order.iter().map(|(v, c)| {
+                let colour = palette.color(*c);
+                let style = match Some(palette.bucket(*c)) == first {
+                    true => colour.mix(0.45).filled(),
+                    false => colour.filled(),
+                };
+                Circle::new((v[col], v[row]), r, style)
+            }))
+            .map_err(err)?;
+        Ok(())
+    }
+}
+
 impl Figure for Pairs<'_> {
     fn size(&self) -> (u32, u32) {
-        let d = self.names.len() as u32;
+        let d = self.axes.len() as u32;
         (220 * (d - 1) + 220, 220 * (d - 1) + 40)
     }
 
@@ -453,53 +548,29 @@ impl Figure for Pairs<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let (names, points) = (self.names, self.points);
-        let d = names.len();
+        let (axes, points) = (self.axes, self.points);
+        let d = axes.len();
         let w = root.dim_in_pixel().0;
         let (plots, legend) = root.split_horizontally(w.saturating_sub(px.n(220)));
         let cells = plots.margin(px.n(20), 0, 0, 0).split_evenly((d - 1, d - 1));
-        let extent = |k: usize| {
-            let v = points.iter().map(|p| p.0[k]);
-            let lo = v.clone().fold(f64::INFINITY, f64::min);
-            let hi = v.fold(f64::NEG_INFINITY, f64::max);
-            let pad = ((hi - lo) * 0.03).max(1e-9);
-            (lo - pad)..(hi + pad)
-        };
-        let palette = &self.look.palette;
         for row in 1..d {
             for col in 0..row {
                 let area = &cells[(row - 1) * (d - 1) + col];
-                let mut chart = ChartBuilder::on(area)
-                    .margin(px.n(6))
-                    .x_label_area_size(px.n(if row == d - 1 { 34 } else { 14 }))
-                    .y_label_area_size(px.n(if col == 0 { 48 } else { 14 }))
-                    .build_cartesian_2d(extent(col), extent(row))
-                    .map_err(err)?;
-                let mut mesh = chart.configure_mesh();
-                mesh.disable_mesh()
-                    .label_style(px.font(11.0))
-                    .x_labels(4)
-                    .y_labels(4);
-                mesh.x_label_formatter(&|v| tick(*v))
-                    .y_label_formatter(&|v| tick(*v));
-                if row == d - 1 {
-                    mesh.x_desc(symbol(&names[col]));
+                let (x, y) = (self.extent(col), self.extent(row));
+                let log = |r: Range<f64>| {
+                    let keys = log_ticks(r.start, r.end);
+                    r.log_scale().with_key_points(keys)
+                };
+                let at = (col, row);
+                match (axes[col].1, axes[row].1) {
+                    (false, false) => self.panel(area, px, at, (x, y))?,
+                    (true, false) => self.panel(area, px, at, (log(x), y))?,
+                    (false, true) => self.panel(area, px, at, (x, log(y)))?,
+                    (true, true) => self.panel(area, px, at, (log(x), log(y)))?,
                 }
-                if col == 0 {
-                    mesh.y_desc(symbol(&names[row]));
-                }
-                mesh.axis_desc_style(px.font(13.0));
-                mesh.draw().map_err(err)?;
-                let r = px.n(2);
-                chart
-                    .draw_series(
-                        points.iter().map(|(v, c)| {
-                            Circle::new((v[col], v[row]), r, palette.color(*c).filled())
-                        }),
-                    )
-                    .map_err(err)?;
             }
         }
+        let palette = &self.look.palette;
         let counts = palette.counts(points.iter().map(|(_, c)| *c));
         draw_swatches(&legend, px, &palette.legend(Some(&counts)), 30)?;
         Ok(())
