@@ -134,14 +134,22 @@ impl Figure for Fractions<'_> {
         let (plot, side) = root.split_horizontally(w.saturating_sub(px.n(230)));
         let (lo, hi) = self.range;
         let pad = ((hi - lo) * 0.02).max(1e-9);
+        let title = "Basin fraction of each attractor track";
+        let plot = super::rich::titled(&plot, title, &px.font(16.0))?;
         let mut chart = ChartBuilder::on(&plot)
-            .caption("Basin fraction of each attractor track", px.font(16.0))
             .margin(px.n(10))
             .x_label_area_size(px.n(40))
             .y_label_area_size(px.n(50))
             .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.02)
             .map_err(err)?;
-        draw_axes(&mut chart, px, (&symbol(self.name), "basin fraction"), 12.0)?;
+        draw_axes(
+            &mut chart,
+            &plot,
+            px,
+            (&symbol(self.name), "basin fraction"),
+            12.0,
+            (px.n(40), px.n(50)),
+        )?;
         let r = px.n(4);
         let stroke = px.n(2);
         for (k, t) in self.tracks.iter().enumerate() {
@@ -179,8 +187,7 @@ impl Figure for Fractions<'_> {
         }
         let y = draw_swatches(&side, px, &legend, 30)?;
         let note = "● born inside the sweep, × ends";
-        side.draw(&Text::new(note, (px.i(10), px.i(y + 6)), px.font(13.0)))
-            .map_err(err)?;
+        super::rich::draw_at(&side, note, (px.i(10), px.i(y + 6)), &px.font(13.0))?;
         Ok(())
     }
 }

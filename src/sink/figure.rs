@@ -421,13 +421,18 @@ pub type Chart<'a, 'b, DB> = plotters::chart::ChartContext<
     >,
 >;
 
-/// The axes of every chart: no grid, the two descriptions, [`tick`] labels, tick labels at
-/// `label` points and descriptions at `label + 2`.
+/// The axes of every chart: no grid, [`tick`] labels at `label` points, and the two
+/// descriptions at `label + 2` with real subscripts ([`super::rich`]), where plotters would
+/// put them: the x one at the bottom of the x label area, the y one read upwards at the
+/// left of the y label area; `on` is the area the chart was built on, `areas` the label
+/// areas' sizes in pixels, as it was built with.
 pub fn draw_axes<DB: DrawingBackend>(
     chart: &mut Chart<'_, '_, DB>,
+    on: &DrawingArea<DB, Shift>,
     px: Px,
-    (x_desc, y_desc): (&str, &str),
+    descs: (&str, &str),
     label: f64,
+    areas: (u32, u32),
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -435,14 +440,45 @@ where
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_desc(x_desc)
-        .y_desc(y_desc)
         .x_label_formatter(&|v| tick(*v))
         .y_label_formatter(&|v| tick(*v))
         .label_style(px.font(label))
-        .axis_desc_style(px.font(label + 2.0))
         .draw()
-        .map_err(err)
+        .map_err(err)?;
+    draw_descs((chart.plotting_area(), on), px, descs, label + 2.0, areas)
+}
+
+/// An x and a y description outside `plot`, the plotting area of a chart built on `on`
+/// whose label areas are `areas` (x below, y left) pixels: see [`draw_axes`]. They are
+/// drawn on `on`: a drawing area keeps what it draws inside itself.
+pub fn draw_descs<DB: DrawingBackend, C: plotters::coord::CoordTranslate>(
+    (plot, on): (&DrawingArea<DB, C>, &DrawingArea<DB, Shift>),
+    px: Px,
+    (x_desc, y_desc): (&str, &str),
+    size: f64,
+    (x_area, y_area): (u32, u32),
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    use super::rich::{draw, Direction};
+    let (x0, y0) = plot.get_base_pixel();
+    let (bx, by) = on.get_base_pixel();
+    let (x0, y0) = (x0 - bx, y0 - by);
+    let (w, h) = plot.dim_in_pixel();
+    let (w, h) = (w as i32, h as i32);
+    let font = px.font(size);
+    if !x_desc.is_empty() {
+        let at = (x0 + w / 2, y0 + h + x_area as i32);
+        let pos = Pos::new(HPos::Center, VPos::Bottom);
+        draw(on, x_desc, at, (&font, BLACK), pos, Direction::Across)?;
+    }
+    if !y_desc.is_empty() {
+        let at = (x0 - y_area as i32, y0 + h / 2);
+        let pos = Pos::new(HPos::Center, VPos::Top);
+        draw(on, y_desc, at, (&font, BLACK), pos, Direction::Up)?;
+    }
+    Ok(())
 }
 
 /// The cell colour of a point a `--partial` view does not hold.
@@ -546,12 +582,7 @@ where
         area.draw(&Rectangle::new(r, c.filled())).map_err(err)?;
         area.draw(&Rectangle::new(r, BLACK.stroke_width(px.n(1))))
             .map_err(err)?;
-        area.draw(&Text::new(
-            label.clone(),
-            (px.i(38), px.i(y + 2)),
-            px.font(15.0),
-        ))
-        .map_err(err)?;
+        super::rich::draw_at(area, label, (px.i(38), px.i(y + 2)), &px.font(15.0))?;
         y += 28;
     }
     Ok(y)
@@ -571,8 +602,7 @@ where
     DB::ErrorType: 'static,
 {
     for line in wrap(text, sep, chars) {
-        area.draw(&Text::new(line, (px.i(x), px.i(y)), px.font(size)))
-            .map_err(err)?;
+        super::rich::draw_at(area, &line, (px.i(x), px.i(y)), &px.font(size))?;
         y += (size * 1.35).round() as i32;
     }
     Ok(y)

@@ -251,14 +251,15 @@ impl Figure for MapFigure<'_> {
             let (a, b) = (e[r.start as usize], e[r.end as usize]);
             a.min(b)..a.max(b)
         };
+        let main = super::rich::titled(&main, &g.title, &px.font(21.0))?;
         let mut chart = ChartBuilder::on(&main)
-            .caption(g.title.as_str(), px.font(21.0))
             .margin(px.n(12))
             .x_label_area_size(px.n(44))
             .y_label_area_size(px.n(64))
             .build_cartesian_2d(span(&ex, &g.xs), span(&ey, &g.ys))
             .map_err(err)?;
-        draw_axes(&mut chart, px, (&axis_label(g.ax), &axis_label(g.ay)), 14.0)?;
+        let descs = (&axis_label(g.ax)[..], &axis_label(g.ay)[..]);
+        draw_axes(&mut chart, &main, px, descs, 14.0, (px.n(44), px.n(64)))?;
         let nx = g.xs.len();
         let (ex, ey) = (&ex, &ey);
         // The cells as one raster at the plotting area's pixels (one image in the SVG, not a
@@ -403,12 +404,12 @@ where
 {
     let (lo, hi) = (bar.lo, bar.hi);
     let (top, height) = (top + 10, 340i32);
-    area.draw(&Text::new(
-        bar.label.clone(),
+    super::rich::draw_at(
+        area,
+        &bar.label.clone(),
         (px.i(14), px.i(top - 30)),
-        px.font(15.0),
-    ))
-    .map_err(err)?;
+        &px.font(15.0),
+    )?;
     for k in 0..height {
         let v = hi + (lo - hi) * k as f64 / (height - 1) as f64;
         area.draw(&Rectangle::new(
@@ -434,8 +435,7 @@ where
             (false, true) => format!("+{}", super::figure::tick(v)),
             (false, false) => super::figure::tick(v),
         };
-        area.draw(&Text::new(text, (px.i(58), px.i(y - 7)), px.font(14.0)))
-            .map_err(err)?;
+        super::rich::draw_at(area, &text, (px.i(58), px.i(y - 7)), &px.font(14.0))?;
     }
     Ok(top + height + 16)
 }

@@ -171,8 +171,7 @@ where
             draw_segment(area, k, &seg, casing, px)?;
         }
         let text = format!("{} ({n})", label(k));
-        area.draw(&Text::new(text, (px.i(38), px.i(y + 2)), px.font(15.0)))
-            .map_err(err)?;
+        super::rich::draw_at(area, &text, (px.i(38), px.i(y + 2)), &px.font(15.0))?;
         y += 26;
     }
     Ok(y)

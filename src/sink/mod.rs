@@ -16,3 +16,4 @@ pub mod mcap;
 pub mod metric_map;
 pub mod parquet;
 pub mod png;
+pub mod rich;

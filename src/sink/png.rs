@@ -16,7 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::figure::{
-    draw_axes, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px,
+    draw_axes, draw_descs, draw_swatches, draw_wrapped, err, save, symbol, tick, Figure, Look, Px,
     BACKWARD_COLOR,
 };
 use super::marks::{draw_mark, label};
@@ -215,21 +215,27 @@ impl Bifurcation<'_> {
     {
         let axis = &self.plan.axes[0];
         let coord = symbol(STATE_NAMES[self.coord]);
+        let title = format!(
+            "Bifurcation diagram: {coord} at the Poincaré section vs {}",
+            symbol(&axis.name)
+        );
+        let area = &super::rich::titled(area, &title, &px.font(22.0))?;
         let mut chart = ChartBuilder::on(area)
-            .caption(
-                format!(
-                    "Bifurcation diagram: {coord} at the Poincaré section vs {}",
-                    symbol(&axis.name)
-                ),
-                px.font(22.0),
-            )
             .margin(px.n(12))
             .margin_bottom(px.n(4))
             .x_label_area_size(px.n(44))
             .y_label_area_size(px.n(Y_LABEL_W) - px.n(12))
             .build_cartesian_2d(self.x.clone(), self.y.clone())
             .map_err(err)?;
-        draw_axes(&mut chart, px, (&symbol(&axis.name), &coord), 14.0)?;
+        let labels = (px.n(44), px.n(Y_LABEL_W) - px.n(12));
+        draw_axes(
+            &mut chart,
+            area,
+            px,
+            (&symbol(&axis.name), &coord),
+            14.0,
+            labels,
+        )?;
         let dot = px.n(1);
         chart
             .draw_series(
@@ -273,9 +279,7 @@ impl Bifurcation<'_> {
     {
         let palette = &self.look.palette;
         let dx = self.dx;
-        strip
-            .draw(&Text::new(label, (px.i(4), px.i(8)), px.font(13.0)))
-            .map_err(err)?;
+        super::rich::draw_at(strip, label, (px.i(4), px.i(8)), &px.font(13.0))?;
         let mut chart = ChartBuilder::on(strip)
             .margin_left(px.n(Y_LABEL_W))
             .margin_right(px.n(12))
@@ -329,13 +333,7 @@ impl Bifurcation<'_> {
                 label
             };
             let width = label.chars().count() as i32 * 8 + 40;
-            legend
-                .draw(&Text::new(
-                    label,
-                    (x + px.i(21), y + px.i(1)),
-                    px.font(13.0),
-                ))
-                .map_err(err)?;
+            super::rich::draw_at(legend, &label, (x + px.i(21), y + px.i(1)), &px.font(13.0))?;
             x += px.i(width);
         }
         for k in Kind::ALL {
@@ -345,9 +343,7 @@ impl Bifurcation<'_> {
             x += px.i(12);
             draw_mark(legend, k, ((x + px.i(6), y + px.i(8)), 5), px)?;
             let text = label(k);
-            legend
-                .draw(&Text::new(text, (x + px.i(16), y + px.i(1)), px.font(13.0)))
-                .map_err(err)?;
+            super::rich::draw_at(legend, text, (x + px.i(16), y + px.i(1)), &px.font(13.0))?;
             x += px.i(text.chars().count() as i32 * 8 + 24);
         }
         if !self.s.backward.is_empty() {
@@ -360,13 +356,7 @@ impl Bifurcation<'_> {
                         c.filled(),
                     ))
                     .map_err(err)?;
-                legend
-                    .draw(&Text::new(
-                        label,
-                        (x + px.i(16), y + px.i(1)),
-                        px.font(13.0),
-                    ))
-                    .map_err(err)?;
+                super::rich::draw_at(legend, label, (x + px.i(16), y + px.i(1)), &px.font(13.0))?;
                 x += px.i(label.len() as i32 * 8 + 24);
             }
         }
@@ -402,9 +392,11 @@ impl Bifurcation<'_> {
             .map_err(err)?;
         draw_axes(
             &mut lc,
+            area,
             px,
             (&symbol(&self.plan.axes[0].name), &panel.label),
             12.0,
+            (px.n(44), px.n(Y_LABEL_W) - px.n(12)),
         )?;
         let (x0, x1) = (self.x.start, self.x.end);
         lc.draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.mix(0.4)))
@@ -499,27 +491,34 @@ impl Pairs<'_> {
         Y::CoordDescType: ValueFormatter<f64>,
     {
         let d = self.axes.len();
+        let x_area = px.n(if row == d - 1 { 34 } else { 14 });
+        let y_area = px.n(if col == 0 { 48 } else { 14 });
         let mut chart = ChartBuilder::on(area)
             .margin(px.n(6))
-            .x_label_area_size(px.n(if row == d - 1 { 34 } else { 14 }))
-            .y_label_area_size(px.n(if col == 0 { 48 } else { 14 }))
+            .x_label_area_size(x_area)
+            .y_label_area_size(y_area)
             .build_cartesian_2d(x, y)
             .map_err(err)?;
-        let mut mesh = chart.configure_mesh();
-        mesh.disable_mesh()
+        chart
+            .configure_mesh()
+            .disable_mesh()
             .label_style(px.font(11.0))
             .x_labels(4)
             .y_labels(4)
             .x_label_formatter(&|v| tick(*v))
-            .y_label_formatter(&|v| tick(*v));
-        if row == d - 1 {
-            mesh.x_desc(symbol(&self.axes[col].0));
-        }
-        if col == 0 {
-            mesh.y_desc(symbol(&self.axes[row].0));
-        }
-        mesh.axis_desc_style(px.font(13.0));
-        mesh.draw().map_err(err)?;
+            .y_label_formatter(&|v| tick(*v))
+            .draw()
+            .map_err(err)?;
+        let desc = |k: usize, shown: bool| {
+            if shown {
+                symbol(&self.axes[k].0)
+            } else {
+                String::new()
+            }
+        };
+        let descs = (desc(col, row == d - 1), desc(row, col == 0));
+        let plot = (chart.plotting_area(), area);
+        draw_descs(plot, px, (&descs.0, &descs.1), 13.0, (x_area, y_area))?;
         let palette = &self.look.palette;
         let order = self.in_drawing_order();
         let first = order.first().map(|(_, c)| palette.bucket(*c));

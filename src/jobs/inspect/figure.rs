@@ -161,7 +161,7 @@ where
         .build_cartesian_2d(first..end, 0.0..top)
         .map_err(err)?;
     let x = format!("forcing periods recorded (the last {CONTACT_PERIODS})");
-    draw_axes(&mut ch, px, (&x, "K (ρ_J − cₐ)⁺"), 13.0)?;
+    draw_axes(&mut ch, &body, px, (&x, "K (ρ_J − cₐ)⁺"), 13.0, labels(px))?;
     ch.draw_series(LineSeries::new(force, ORANGE.stroke_width(px.n(2))))
         .map_err(err)?;
     Ok(())
@@ -199,8 +199,7 @@ impl InspectFigure<'_> {
             tick(p.mu),
             tick(p.k)
         );
-        area.draw(&Text::new(title, (px.i(20), px.i(8)), px.font(22.0)))
-            .map_err(err)?;
+        crate::sink::rich::draw_at(area, &title, (px.i(20), px.i(8)), &px.font(22.0))?;
         let mut sub = format!(
             "{} RK4, N = {} steps/period, {} periods recorded after {} transient",
             ins.precision,
@@ -211,14 +210,8 @@ impl InspectFigure<'_> {
         if let Some(o) = self.origin {
             sub = format!("{o};  {sub}");
         }
-        area.draw(&Text::new(sub, (px.i(20), px.i(38)), px.font(13.0)))
-            .map_err(err)?;
-        area.draw(&Text::new(
-            fixed_params(p),
-            (px.i(20), px.i(58)),
-            px.font(12.0),
-        ))
-        .map_err(err)?;
+        crate::sink::rich::draw_at(area, &sub, (px.i(20), px.i(38)), &px.font(13.0))?;
+        crate::sink::rich::draw_at(area, &fixed_params(p), (px.i(20), px.i(58)), &px.font(12.0))?;
         let y = px.i(86);
         let line = |x: i32, c: RGBColor| {
             PathElement::new([(px.i(x), y), (px.i(x + 24), y)], c.stroke_width(px.n(2)))
@@ -229,19 +222,17 @@ impl InspectFigure<'_> {
             symbol("clearance"),
             p.clearance
         );
-        area.draw(&Text::new(label, (px.i(50), y - px.i(8)), px.font(13.0)))
-            .map_err(err)?;
+        crate::sink::rich::draw_at(area, &label, (px.i(50), y - px.i(8)), &px.font(13.0))?;
         area.draw(&line(380, ORBIT)).map_err(err)?;
-        area.draw(&Text::new("orbit", (px.i(410), y - px.i(8)), px.font(13.0)))
-            .map_err(err)?;
+        crate::sink::rich::draw_at(area, "orbit", (px.i(410), y - px.i(8)), &px.font(13.0))?;
         area.draw(&Circle::new((px.i(492), y), px.n(3), BLACK.filled()))
             .map_err(err)?;
-        area.draw(&Text::new(
+        crate::sink::rich::draw_at(
+            area,
             "section hit (one per forcing period)",
             (px.i(502), y - px.i(8)),
-            px.font(13.0),
-        ))
-        .map_err(err)?;
+            &px.font(13.0),
+        )?;
         Ok(())
     }
 }
@@ -268,8 +259,7 @@ where
 {
     let (head, body) = area.split_vertically(px.n(TITLE_H));
     let at = (px.i(Y_LABELS as i32), px.i(6));
-    head.draw(&Text::new(title, at, px.font(17.0)))
-        .map_err(err)?;
+    crate::sink::rich::draw_at(&head, title, at, &px.font(17.0))?;
     Ok(body)
 }
 
@@ -278,6 +268,11 @@ const TITLE_H: u32 = 30;
 const MARGIN: u32 = 10;
 const X_LABELS: u32 = 40;
 const Y_LABELS: u32 = 64;
+
+/// The label areas' sizes in pixels, for [`draw_axes`].
+fn labels(px: Px) -> (u32, u32) {
+    (px.n(X_LABELS), px.n(Y_LABELS))
+}
 
 /// Ranges of `(x, y)` points at equal aspect for a plot of `w x h` pixels: the data's box,
 /// padded by 8 % (a single point gets a box of 5 % of `c`), widened along the short side.
@@ -333,7 +328,14 @@ where
         .y_label_area_size(px.n(Y_LABELS))
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
         .map_err(err)?;
-    draw_axes(&mut ch, px, (&orbit.axes.0, &orbit.axes.1), 13.0)?;
+    draw_axes(
+        &mut ch,
+        &body,
+        px,
+        (&orbit.axes.0, &orbit.axes.1),
+        13.0,
+        labels(px),
+    )?;
     let circle = (0..=720).map(|d| {
         let a = (d as f64 / 2.0).to_radians();
         (c * a.cos(), c * a.sin())
@@ -409,9 +411,11 @@ where
         .map_err(err)?;
     draw_axes(
         &mut ch,
+        &body,
         px,
         ("frequency / forcing frequency", "log₁₀ amplitude"),
         13.0,
+        labels(px),
     )?;
     ch.draw_series(LineSeries::new(
         spec.iter().copied(),
