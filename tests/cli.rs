@@ -571,3 +571,34 @@ fn docs_cli_md_is_the_help_text() {
     );
     assert!(subs.len() >= 12, "{subs:?}");
 }
+
+#[test]
+fn progress_moves_inside_a_tile() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s");
+    let o = Command::new(BIN)
+        .args(["scan", "--axis", "omega=0.1:5:48", "--axis", "k=0:5:48"])
+        .args([
+            "--set",
+            "mu=0.2",
+            "--engine",
+            "cpu-f32",
+            "--no-hits",
+            "--no-plots",
+        ])
+        .args(["--log-every", "0.05", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0));
+    let manifest = read(&out.join("manifest.json"));
+    assert!(manifest.contains("\"tiles\": 1,"), "one tile: {manifest}");
+    // The engines' count shows between 0 and all of the one tile's points.
+    let err = String::from_utf8_lossy(&o.stderr);
+    let inside: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("rotorsweep: progress "))
+        .filter(|l| !l.contains("progress 0/") && !l.contains("progress 2304/"))
+        .collect();
+    assert!(!inside.is_empty(), "no progress inside the tile: {err}");
+}

@@ -320,7 +320,9 @@ fn run_queue<T: LaneFloat, const L: usize>(
         std::iter::from_fn(|| queue.claim())
             .map(|i| {
                 let j = queue.job(i);
-                (i, scalar_point::<T>(plan, &j.params, j.start, queue.stop()))
+                let run = scalar_point::<T>(plan, &j.params, j.start, queue.stop());
+                queue.stop().count(1);
+                (i, run)
             })
             .collect()
     } else {

@@ -195,9 +195,14 @@ impl<E: PointEngine> Engine for E {
         *PointEngine::stop(self) = stop;
     }
     fn run_tile(&mut self, plan: &Plan, tile: &Tile, starts: &[State<f64>]) -> Runs {
+        let stop = PointEngine::stop(self).clone();
         let this = &*self;
         let runs = run::par_chains(tile, starts, |c, positions, start| {
-            run::run_chain_with(plan, c, positions, start, |p, s| this.point(plan, p, s))
+            run::run_chain_with(plan, c, positions, start, |p, s| {
+                let run = this.point(plan, p, s);
+                stop.count(1);
+                run
+            })
         });
         PointEngine::stop(self).check()?;
         Ok(runs)

@@ -12,7 +12,7 @@
 //! position for the CPU SIMD engines, chain by chain for the scalar ones, chains as lanes for
 //! the GPU's queue, [`chain_jobs`]) and where each point of a chain starts ([`next_start`]).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use super::metrics::Metrics;
@@ -21,18 +21,37 @@ use crate::integrate::rk4::steps_per_period;
 use crate::model::{Params, State, DIM};
 use crate::plan::{Numerics, Plan, StartMode, Tile};
 
-/// A request to stop (set by a signal handler). Engines check it between units of work of
-/// about a second and give up the tile with [`Stopped`]; the scan then discards that tile.
+/// The scan's line to an engine running a tile: a request to stop (set by a signal
+/// handler), which engines check between units of work of about a second and answer by
+/// giving up the tile with [`Stopped`] (the scan then discards it); and the engines' count
+/// of the points they have finished, which a progress line reads while a tile runs.
 #[derive(Debug, Clone, Default)]
-pub struct Stop(Option<Arc<AtomicBool>>);
+pub struct Stop {
+    flag: Option<Arc<AtomicBool>>,
+    done: Arc<AtomicU64>,
+}
 
 impl Stop {
     pub fn new(flag: Arc<AtomicBool>) -> Self {
-        Stop(Some(flag))
+        Stop {
+            flag: Some(flag),
+            done: Arc::default(),
+        }
     }
 
     pub fn is_set(&self) -> bool {
-        self.0.as_ref().is_some_and(|f| f.load(Ordering::SeqCst))
+        self.flag.as_ref().is_some_and(|f| f.load(Ordering::SeqCst))
+    }
+
+    /// `n` more points finished (completed runs, kept or not: a stopped tile's count
+    /// stays).
+    pub fn count(&self, n: u64) {
+        self.done.fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// The points finished since this stop was made, by every engine holding a clone.
+    pub fn points_done(&self) -> Arc<AtomicU64> {
+        self.done.clone()
     }
 
     /// `Err(Stopped)` once a stop was requested.
@@ -182,6 +201,10 @@ pub trait PeriodStepper {
     fn stopped(&self) -> bool {
         false
     }
+
+    /// A point has finished: steppers that run a tile's queue count it on their stop
+    /// ([`Stop::count`]) for progress inside the tile.
+    fn point_done(&self) {}
 }
 
 /// Run `transient + record` periods of every point of `stepper` and return one run per
@@ -310,6 +333,7 @@ pub fn drive_observed<S: PeriodStepper, O: StepObserver>(
             }
             let s = slots[lane].take().expect("busy lane");
             runs[s.point] = Some(s.run);
+            stepper.point_done();
             slots[lane] = stepper
                 .refill(lane)
                 .map(|p| Slot::new(p, stepper.state(lane), numerics, rule.is_some()));

@@ -244,6 +244,9 @@ impl<T: LaneFloat, const L: usize> PeriodStepper for LaneGroup<'_, T, L> {
     fn stopped(&self) -> bool {
         self.queue.stop.is_set()
     }
+    fn point_done(&self) {
+        self.queue.stop.count(1);
+    }
     fn refill(&mut self, i: usize) -> Option<usize> {
         let p = self.queue.claim()?;
         let job = self.queue.job(p);

@@ -296,7 +296,10 @@ pub fn run_scan(
     let mut manifest = open_manifest(plan, engine, out, opts)?;
     let plan = &manifest.plan.clone();
     let mut mcap = open_hits(out, plan, &engine_info, &manifest)?;
-    let mut progress = Progress::new(opts.progress, manifest.n_runs(), completed_runs(&manifest));
+    // The engines count finished points on it (progress inside a tile) and answer its flag.
+    let stop = Stop::new(opts.stop.clone().unwrap_or_default());
+    let counts = (manifest.n_runs(), completed_runs(&manifest));
+    let mut progress = Progress::new(opts.progress, counts, stop.points_done());
     let mut run = TileRun {
         out,
         plan,
@@ -306,9 +309,7 @@ pub fn run_scan(
         carried: None,
         last_tile: t0,
     };
-    if let Some(flag) = &opts.stop {
-        engine.set_stop(Stop::new(flag.clone()));
-    }
+    engine.set_stop(stop);
     let first_tile = manifest.complete;
     let in_flight = tiles_in_flight(plan, engine, &manifest, opts);
     while manifest.complete < manifest.tiles {

@@ -224,8 +224,9 @@ impl Rounds<'_> {
             d.unissued_work = d.unissued_work.saturating_sub(work as u64 * per_dispatch);
             let round = self.submit(&params, work, &mut d);
             if let Some(prev) = pending.replace(round) {
-                let (dispatches, counted) = (prev.dispatches, d.counted);
+                let (dispatches, counted, read) = (prev.dispatches, d.counted, d.read);
                 let hits = self.read(numerics, jobs, prev, &mut d)?;
+                stop.count((d.read - read) as u64);
                 d.groups.hand_complete(stop, &mut d.runs, hand)?;
                 appended += hits as u64;
                 watchdog.read(dispatches, (d.counted, d.read, appended), points)?;
