@@ -365,7 +365,14 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
     crate::jobs::checkpoint::write_durable(&out.join(crate::outputs::REDUCED), table.as_bytes())?;
     let map = match kept.axes.len() {
         2 => {
-            let title = format!("{stat_text} over {}", over.join(", "));
+            // In words, with the axes' symbols: "Fraction of P1 over Ω, K".
+            let what = stat_text.replacen(':', " of ", 1).replace('&', " & ");
+            let what = what[..1].to_uppercase() + &what[1..];
+            let over: Vec<String> = over
+                .iter()
+                .map(|n| crate::sink::figure::symbol(n))
+                .collect();
+            let title = format!("{what} over {}", over.join(", "));
             Some(draw_map(&plan, &kept.axes, &values, (&title, look), out)?)
         }
         _ => None,
@@ -663,7 +670,9 @@ fn draw_map(
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
     let grid = crate::sink::map::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
-    crate::sink::basins::scalar_map(plan, &grid, (&grid_values, stat), (lo, hi), look, &path)?;
+    // The bar names the statistic (fraction, max, ...); the title says of what, and over what.
+    let label = stat.split(" of ").next().unwrap_or(stat).to_lowercase();
+    crate::sink::basins::scalar_map(plan, &grid, (&grid_values, &label), (lo, hi), look, &path)?;
     Ok(name.to_string())
 }
 

@@ -403,7 +403,10 @@ where
     DB::ErrorType: 'static,
 {
     let (lo, hi) = (bar.lo, bar.hi);
-    let (top, height) = (top + 10, 340i32);
+    // 340 px where the figure is tall enough; shorter in a small one, leaving room below
+    // for the notes and the fixed parameters.
+    let tall = (area.dim_in_pixel().1 as f64 / px.0) as i32;
+    let (top, height) = (top + 10, (tall - top - 200).clamp(120, 340));
     super::rich::draw_at(
         area,
         &bar.label.clone(),

@@ -540,7 +540,7 @@ impl Pairs<'_> {
 impl Figure for Pairs<'_> {
     fn size(&self) -> (u32, u32) {
         let d = self.axes.len() as u32;
-        (220 * (d - 1) + 220, 220 * (d - 1) + 40)
+        (220 * (d - 1) + 220, 220 * (d - 1) + 50)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, px: Px) -> anyhow::Result<()>

@@ -151,7 +151,7 @@ where
 }
 
 /// `area` with `title` drawn centred along its top at `font`, and the area below it: what
-/// plotters' `titled` (a chart's caption) does, with subscripts.
+/// a chart's caption does (plotters' `titled` after the chart's margin), with subscripts.
 pub fn titled<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     title: &str,
@@ -164,7 +164,7 @@ where
     let (_, h) = area
         .estimate_text_size(&plain(title), &style)
         .map_err(err)?;
-    let pad = (h / 2).min(5) as i32;
+    let pad = (h / 2) as i32;
     let (w, _) = area.dim_in_pixel();
     let pos = Pos::new(HPos::Center, VPos::Top);
     let at = (w as i32 / 2, pad);
