@@ -484,10 +484,8 @@ where
 /// The cell colour of a point a `--partial` view does not hold.
 pub const NOT_IN_VIEW: RGBColor = RGBColor(0xF2, 0xF2, 0xF2);
 
-/// A drawing error as an `anyhow` error.
-pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("drawing: {e:?}")
-}
+/// A drawing error as an `anyhow` error (defined with the label drawer, below this module).
+pub use super::rich::err;
 
 /// Draw `fig` as `png` and as the `.svg` beside it, each written durably; returns both
 /// paths.

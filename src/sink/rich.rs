@@ -12,7 +12,10 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::FontTransform;
 
-use super::figure::err;
+/// A drawing error as an `anyhow` error (`figure` re-exports it for every figure).
+pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("drawing: {e:?}")
+}
 
 /// A subscript's size, as a fraction of the label's.
 pub const SUB_SCALE: f64 = 0.72;
