@@ -373,7 +373,10 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
                 .map(|n| crate::sink::figure::symbol(n))
                 .collect();
             let title = format!("{what} over {}", over.join(", "));
-            Some(draw_map(&plan, &kept.axes, &values, (&title, look), out)?)
+            // The bar names the statistic (fraction, max, ...): the title says of what.
+            let kind = stat_text.split(':').next().unwrap_or(&stat_text);
+            let labels = (&title[..], kind);
+            Some(draw_map(&plan, &kept.axes, &values, (labels, look), out)?)
         }
         _ => None,
     };
@@ -640,11 +643,12 @@ fn window(c: ClassSel, g: &[&Row], plan: &Plan, name: &str) -> (f64, Vec<String>
     }
 }
 
+/// `reduce`'s map of a 2-axis result, titled `title`, its colour bar labelled `label`.
 fn draw_map(
     plan: &Plan,
     axes: &[Axis],
     values: &BTreeMap<Vec<u32>, f64>,
-    (stat, look): (&str, &crate::sink::figure::Look),
+    ((title, label), look): ((&str, &str), &crate::sink::figure::Look),
     out: &Path,
 ) -> anyhow::Result<String> {
     let (nx, ny) = (axes[0].count as usize, axes[1].count as usize);
@@ -669,10 +673,8 @@ fn draw_map(
         .max(lo + 1e-12);
     let name = crate::outputs::REDUCED_MAP;
     let path = out.join(name);
-    let grid = crate::sink::map::Grid::new(&axes[0], &axes[1], 0, stat.to_string());
-    // The bar names the statistic (fraction, max, ...); the title says of what, and over what.
-    let label = stat.split(" of ").next().unwrap_or(stat).to_lowercase();
-    crate::sink::basins::scalar_map(plan, &grid, (&grid_values, &label), (lo, hi), look, &path)?;
+    let grid = crate::sink::map::Grid::new(&axes[0], &axes[1], 0, title.to_string());
+    crate::sink::basins::scalar_map(plan, &grid, (&grid_values, label), (lo, hi), look, &path)?;
     Ok(name.to_string())
 }
 

@@ -136,10 +136,11 @@ impl Figure for Fractions<'_> {
         let pad = ((hi - lo) * 0.02).max(1e-9);
         let title = "Basin fraction of each attractor track";
         let plot = super::rich::titled(&plot, title, &px.font(16.0))?;
+        let labels = (px.n(40), px.n(50));
         let mut chart = ChartBuilder::on(&plot)
             .margin(px.n(10))
-            .x_label_area_size(px.n(40))
-            .y_label_area_size(px.n(50))
+            .x_label_area_size(labels.0)
+            .y_label_area_size(labels.1)
             .build_cartesian_2d((lo - pad)..(hi + pad), 0.0..1.02)
             .map_err(err)?;
         draw_axes(
@@ -148,7 +149,7 @@ impl Figure for Fractions<'_> {
             px,
             (&symbol(self.name), "basin fraction"),
             12.0,
-            (px.n(40), px.n(50)),
+            labels,
         )?;
         let r = px.n(4);
         let stroke = px.n(2);

@@ -249,7 +249,8 @@ pub fn symbol(name: &str) -> String {
         "gamma" => "γ",
         "alpha" => "α",
         "zeta" => "ζ",
-        // Unicode's subscript letters where it has them (no capital one exists: x_J stays).
+        // Unicode's subscript letters where it has them; no capital one exists, so x_J stays
+        // as written and `sink::rich` draws it.
         "freq_ratio" => "ωₙ/ωᵣ",
         "p" => "P",
         "d" => "D",

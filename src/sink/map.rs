@@ -252,14 +252,15 @@ impl Figure for MapFigure<'_> {
             a.min(b)..a.max(b)
         };
         let main = super::rich::titled(&main, &g.title, &px.font(21.0))?;
+        let labels = (px.n(44), px.n(64));
         let mut chart = ChartBuilder::on(&main)
             .margin(px.n(12))
-            .x_label_area_size(px.n(44))
-            .y_label_area_size(px.n(64))
+            .x_label_area_size(labels.0)
+            .y_label_area_size(labels.1)
             .build_cartesian_2d(span(&ex, &g.xs), span(&ey, &g.ys))
             .map_err(err)?;
         let descs = (&axis_label(g.ax)[..], &axis_label(g.ay)[..]);
-        draw_axes(&mut chart, &main, px, descs, 14.0, (px.n(44), px.n(64)))?;
+        draw_axes(&mut chart, &main, px, descs, 14.0, labels)?;
         let nx = g.xs.len();
         let (ex, ey) = (&ex, &ey);
         // The cells as one raster at the plotting area's pixels (one image in the SVG, not a
@@ -407,12 +408,7 @@ where
     // for the notes and the fixed parameters.
     let tall = (area.dim_in_pixel().1 as f64 / px.0) as i32;
     let (top, height) = (top + 10, (tall - top - 200).clamp(120, 340));
-    super::rich::draw_at(
-        area,
-        &bar.label.clone(),
-        (px.i(14), px.i(top - 30)),
-        &px.font(15.0),
-    )?;
+    super::rich::draw_at(area, &bar.label, (px.i(14), px.i(top - 30)), &px.font(15.0))?;
     for k in 0..height {
         let v = hi + (lo - hi) * k as f64 / (height - 1) as f64;
         area.draw(&Rectangle::new(

@@ -81,6 +81,11 @@ pub struct Panel {
     pub curve: Vec<(f64, f64)>,
 }
 
+/// The sizes in pixels of the diagram's and its panels' x and y label areas.
+fn label_areas(px: Px) -> (u32, u32) {
+    (px.n(44), px.n(Y_LABEL_W) - px.n(12))
+}
+
 /// Heights (100 dpi) of the bifurcation figure's fixed rows.
 const STRIP_H: u32 = 34;
 const STRIP_LEGEND_H: u32 = 30;
@@ -223,19 +228,12 @@ impl Bifurcation<'_> {
         let mut chart = ChartBuilder::on(area)
             .margin(px.n(12))
             .margin_bottom(px.n(4))
-            .x_label_area_size(px.n(44))
-            .y_label_area_size(px.n(Y_LABEL_W) - px.n(12))
+            .x_label_area_size(label_areas(px).0)
+            .y_label_area_size(label_areas(px).1)
             .build_cartesian_2d(self.x.clone(), self.y.clone())
             .map_err(err)?;
-        let labels = (px.n(44), px.n(Y_LABEL_W) - px.n(12));
-        draw_axes(
-            &mut chart,
-            area,
-            px,
-            (&symbol(&axis.name), &coord),
-            14.0,
-            labels,
-        )?;
+        let descs = (&symbol(&axis.name)[..], &coord[..]);
+        draw_axes(&mut chart, area, px, descs, 14.0, label_areas(px))?;
         let dot = px.n(1);
         chart
             .draw_series(
@@ -386,8 +384,8 @@ impl Bifurcation<'_> {
             .margin_left(px.n(12))
             .margin_right(px.n(12))
             .margin_top(px.n(8))
-            .x_label_area_size(px.n(44))
-            .y_label_area_size(px.n(Y_LABEL_W) - px.n(12))
+            .x_label_area_size(label_areas(px).0)
+            .y_label_area_size(label_areas(px).1)
             .build_cartesian_2d(self.x.clone(), (lo - pad)..(hi + pad))
             .map_err(err)?;
         draw_axes(
@@ -396,7 +394,7 @@ impl Bifurcation<'_> {
             px,
             (&symbol(&self.plan.axes[0].name), &panel.label),
             12.0,
-            (px.n(44), px.n(Y_LABEL_W) - px.n(12)),
+            label_areas(px),
         )?;
         let (x0, x1) = (self.x.start, self.x.end);
         lc.draw_series(LineSeries::new([(x0, 0.0), (x1, 0.0)], BLACK.mix(0.4)))

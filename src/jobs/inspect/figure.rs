@@ -156,8 +156,8 @@ where
     let body = titled(area, px, &title)?;
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
-        .x_label_area_size(px.n(X_LABELS))
-        .y_label_area_size(px.n(Y_LABELS))
+        .x_label_area_size(labels(px).0)
+        .y_label_area_size(labels(px).1)
         .build_cartesian_2d(first..end, 0.0..top)
         .map_err(err)?;
     let x = format!("forcing periods recorded (the last {CONTACT_PERIODS})");
@@ -324,8 +324,8 @@ where
     let (xr, yr) = equal_aspect(xy, c, plot);
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
-        .x_label_area_size(px.n(X_LABELS))
-        .y_label_area_size(px.n(Y_LABELS))
+        .x_label_area_size(labels(px).0)
+        .y_label_area_size(labels(px).1)
         .build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
         .map_err(err)?;
     draw_axes(
@@ -405,8 +405,8 @@ where
     let body = titled(area, px, "Spectrum of x_J (Hann window)")?;
     let mut ch = ChartBuilder::on(&body)
         .margin(px.n(MARGIN))
-        .x_label_area_size(px.n(X_LABELS))
-        .y_label_area_size(px.n(Y_LABELS))
+        .x_label_area_size(labels(px).0)
+        .y_label_area_size(labels(px).1)
         .build_cartesian_2d(0.0..fmax, lo..hi)
         .map_err(err)?;
     draw_axes(
