@@ -374,7 +374,7 @@ pub fn reduce(dir: &Path, req: &Request, out: &Path) -> anyhow::Result<Reduced> 
                 .collect();
             let title = format!("{what} over {}", over.join(", "));
             // The bar names the statistic (fraction, max, ...): the title says of what.
-            let kind = stat_text.split(':').next().unwrap_or(&stat_text);
+            let kind = stat_text.split(':').next().unwrap_or(stat_text);
             let labels = (&title[..], kind);
             Some(draw_map(&plan, &kept.axes, &values, (labels, look), out)?)
         }
